@@ -1,0 +1,440 @@
+"""The body model (thesis §1.2, Table 1.1).
+
+A hierarchy of joints, each parameterised by Euler-angle rotations, carries tapered
+cylinders ("limbs") whose cross-sections are scaled independently along two axes.
+Every joint may sit at a static offset from its parent (the hips beside the pelvis,
+the shoulders beside the top of the torso).
+
+Frames: the world is the calibration's frame (metres, z up).  The body frame at the
+root (pelvis) has x forward, y to the person's left, z up, so a state of all zeros
+is a person standing upright at the world origin facing +x.
+
+Four models share one set of joints and limbs:
+
+- ``walking``: the 16-DOF model of Table 1.1 (world position 3, world rotation 3,
+  1-DOF hips, knees, shoulders and elbows, 2-DOF neck), ten limbs.
+- ``lower_body``: pelvis, thighs and calves, with the torso and head by default
+  (§4.5.1 "tracking modulo arms": the head stops the legs creeping up the body);
+  ``torso=False`` gives the legs alone with a pelvis block.
+- ``single_limb``: one calf whose root is the knee (§4.1).
+- ``full``: 3-DOF hips and shoulders for motion other than walking.
+
+Forward kinematics is vectorised over particles: every function takes states of
+shape (N, D) and loops only over the (few) joints.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field, replace
+
+import numpy as np
+
+# The 15 joints of the joint-positions CSV (../shared/spec/formats.md §3), in order.
+JOINT_NAMES = (
+    "pelvis", "thorax", "head",
+    "right_hip", "right_knee", "right_ankle",
+    "left_hip", "left_knee", "left_ankle",
+    "right_shoulder", "right_elbow", "right_wrist",
+    "left_shoulder", "left_elbow", "left_wrist",
+)
+
+MODEL_NAMES = ("walking", "lower_body", "single_limb", "full")
+
+_X = np.array([1.0, 0.0, 0.0])
+_Y = np.array([0.0, 1.0, 0.0])
+_Z = np.array([0.0, 0.0, 1.0])
+
+# Static limb weights of Table 3.1 before normalisation.  The thesis's table lost
+# its numbers in print; they are recovered exactly from Tables 3.2 and 3.3, whose
+# per-camera ratio merged/view-dependent is the same for all three cameras:
+# thigh 3, calf 10, torso 0.5, upper arm 0.5, forearm 15, head 19 (normalised to
+# sum 10 these give 0.392, 1.307, 0.065, 0.065, 1.961, 2.484).  (In the text as we
+# have it, Table 3.2's head entries of cameras 1 and 2 are swapped and its L. Forearm
+# row is lost; with the head values exchanged every camera gives the same ratios.)  The pelvis block of
+# the legs-only model has no thesis value; it gets the torso's.
+STATIC_WEIGHTS = {
+    "torso": 0.5, "pelvis": 0.5, "head": 19.0,
+    "thigh": 3.0, "calf": 10.0, "upper_arm": 0.5, "forearm": 15.0,
+}
+
+
+@dataclass(frozen=True)
+class Dof:
+    """One degree of freedom: a position in metres or an angle in radians."""
+
+    name: str
+    kind: str  # "position" or "angle"
+    low: float = -np.inf
+    high: float = np.inf
+
+    @property
+    def wraps(self) -> bool:
+        """An angle without limits (the world yaw) lives on the circle."""
+        return self.kind == "angle" and not (np.isfinite(self.low) and np.isfinite(self.high))
+
+
+@dataclass(frozen=True)
+class Joint:
+    name: str
+    parent: int  # index into BodyModel.joints, -1 for the root
+    offset: np.ndarray  # static translation from the parent joint, parent frame
+    axes: tuple  # ((unit axis in the joint frame, dof index), ...): R = R1 R2 ...
+    rest: np.ndarray  # static rotation applied after the Euler rotations
+    translation: tuple | None = None  # (dof x, dof y, dof z) for the root
+
+
+@dataclass(frozen=True)
+class Limb:
+    name: str
+    kind: str  # key into STATIC_WEIGHTS
+    joint: int
+    direction: np.ndarray  # unit vector in the joint frame, joint towards far end
+    length: float
+    radii0: np.ndarray  # (2,) semi-axes at the joint end along cross1, cross2
+    radii1: np.ndarray  # (2,) semi-axes at the far end
+    cross1: np.ndarray  # unit cross-section axis in the joint frame, orthogonal to direction
+
+    @property
+    def static_weight(self) -> float:
+        return STATIC_WEIGHTS[self.kind]
+
+
+@dataclass
+class LimbGeometry:
+    """Every limb of every particle in the world frame."""
+
+    start: np.ndarray  # (N, L, 3) joint end of the axis
+    end: np.ndarray  # (N, L, 3) far end of the axis
+    cross1: np.ndarray  # (N, L, 3) unit cross-section axes
+    cross2: np.ndarray  # (N, L, 3)
+    radii0: np.ndarray  # (L, 2)
+    radii1: np.ndarray  # (L, 2)
+
+    @property
+    def axis(self) -> np.ndarray:
+        d = self.end - self.start
+        return d / np.linalg.norm(d, axis=-1, keepdims=True)
+
+    def radius_towards(self, direction: np.ndarray, t: np.ndarray | float) -> np.ndarray:
+        """Half-width of the cross-section at fraction ``t`` seen along ``direction``.
+
+        ``direction`` (..., N, L, 3) is a unit vector orthogonal to the axis (the
+        silhouette normal in 3D).  For an elliptical cross-section with semi-axes
+        a, b along cross1, cross2 the support half-width is sqrt((a c1.w)^2 + (b c2.w)^2).
+        """
+        t = np.asarray(t, dtype=float)
+        radii = self.radii0 + t[..., None] * (self.radii1 - self.radii0) if t.ndim else (
+            self.radii0 + float(t) * (self.radii1 - self.radii0))
+        c1 = np.sum(self.cross1 * direction, axis=-1)
+        c2 = np.sum(self.cross2 * direction, axis=-1)
+        return np.sqrt((radii[..., 0] * c1) ** 2 + (radii[..., 1] * c2) ** 2)
+
+
+@dataclass
+class BodyShape:
+    """The static part of a body: lengths, radii, offsets and rest rotations.
+
+    ``segments`` maps a limb name to (length, radii at the joint end, radii at the
+    far end); ``offsets`` maps a joint name to its translation in the parent frame;
+    ``rest`` maps a joint name to a static rotation (3x3) after its Euler angles;
+    ``torso_direction`` is the unit torso axis in the root frame.
+    """
+
+    stature: float
+    segments: dict = field(default_factory=dict)
+    offsets: dict = field(default_factory=dict)
+    rest: dict = field(default_factory=dict)
+    torso_direction: np.ndarray = field(default_factory=lambda: _Z.copy())
+
+    @classmethod
+    def from_stature(cls, stature: float = 1.75) -> "BodyShape":
+        """Average proportions (Winter's anthropometric fractions of stature)."""
+        h = float(stature)
+        seg = {}
+        for side in ("right", "left"):
+            seg[f"{side}_thigh"] = (0.245 * h, np.array([0.046, 0.046]) * h, np.array([0.030, 0.030]) * h)
+            seg[f"{side}_calf"] = (0.246 * h, np.array([0.032, 0.032]) * h, np.array([0.021, 0.021]) * h)
+            seg[f"{side}_upper_arm"] = (0.172 * h, np.array([0.026, 0.026]) * h, np.array([0.020, 0.020]) * h)
+            seg[f"{side}_forearm"] = (0.157 * h, np.array([0.020, 0.020]) * h, np.array([0.015, 0.015]) * h)
+        # torso: semi-axes along (forward, left); wider than deep
+        seg["torso"] = (0.300 * h, np.array([0.062, 0.088]) * h, np.array([0.066, 0.090]) * h)
+        seg["head"] = (0.165 * h, np.array([0.046, 0.040]) * h, np.array([0.052, 0.046]) * h)
+        seg["pelvis"] = (0.090 * h, np.array([0.062, 0.088]) * h, np.array([0.062, 0.088]) * h)
+        offsets = {
+            "right_hip": np.array([0.0, -0.052, 0.0]) * h,
+            "left_hip": np.array([0.0, 0.052, 0.0]) * h,
+            "right_shoulder": np.array([0.0, -0.112, 0.275]) * h,
+            "left_shoulder": np.array([0.0, 0.112, 0.275]) * h,
+        }
+        return cls(stature=h, segments=seg, offsets=offsets)
+
+    def scaled_radii(self, factor: float) -> "BodyShape":
+        seg = {k: (v[0], v[1] * factor, v[2] * factor) for k, v in self.segments.items()}
+        return replace(self, segments=seg)
+
+
+def rotation_about(axis: np.ndarray, angle: np.ndarray) -> np.ndarray:
+    """Rotation matrices (..., 3, 3) about a fixed unit ``axis`` by ``angle`` (...)."""
+    angle = np.asarray(angle, dtype=float)
+    x, y, z = axis
+    k = np.array([[0.0, -z, y], [z, 0.0, -x], [-y, x, 0.0]])
+    c = np.cos(angle)[..., None, None]
+    s = np.sin(angle)[..., None, None]
+    return np.eye(3) + s * k + (1.0 - c) * (k @ k)
+
+
+def euler_zyx(yaw, pitch, roll) -> np.ndarray:
+    """R = Rz(yaw) Ry(pitch) Rx(roll), vectorised."""
+    return rotation_about(_Z, yaw) @ rotation_about(_Y, pitch) @ rotation_about(_X, roll)
+
+
+def _cross_axis(direction: np.ndarray) -> np.ndarray:
+    """A unit vector orthogonal to ``direction``: the body's forward axis where possible."""
+    ref = _X if abs(direction @ _X) < 0.9 else _Y
+    c = ref - (ref @ direction) * direction
+    return c / np.linalg.norm(c)
+
+
+class BodyModel:
+    """Joints, limbs and degrees of freedom of one model, with vectorised kinematics."""
+
+    def __init__(self, name: str, dofs, joints, limbs, keypoints, shape: BodyShape):
+        self.name = name
+        self.dofs = tuple(dofs)
+        self.joints = tuple(joints)
+        self.limbs = tuple(limbs)
+        # keypoints: JOINT_NAMES entry -> (joint index, local point) ; absent = unknown
+        self.keypoints = dict(keypoints)
+        self.shape = shape
+        self.dof_names = tuple(d.name for d in self.dofs)
+        self.dim = len(self.dofs)
+        self.low = np.array([d.low for d in self.dofs])
+        self.high = np.array([d.high for d in self.dofs])
+        self.is_angle = np.array([d.kind == "angle" for d in self.dofs])
+        self.wraps = np.array([d.wraps for d in self.dofs])
+        self.limb_names = tuple(lb.name for lb in self.limbs)
+        self.static_weights = np.array([lb.static_weight for lb in self.limbs])
+        self._radii0 = np.array([lb.radii0 for lb in self.limbs])
+        self._radii1 = np.array([lb.radii1 for lb in self.limbs])
+
+    def __repr__(self) -> str:
+        return f"BodyModel({self.name!r}, dof={self.dim}, limbs={len(self.limbs)})"
+
+    def dof_index(self, name: str) -> int:
+        return self.dof_names.index(name)
+
+    # -- kinematics -------------------------------------------------------------
+    def forward(self, states: np.ndarray):
+        """World rotation (N, J, 3, 3) and origin (N, J, 3) of every joint."""
+        states = np.atleast_2d(np.asarray(states, dtype=float))
+        n = states.shape[0]
+        rot = np.empty((n, len(self.joints), 3, 3))
+        pos = np.empty((n, len(self.joints), 3))
+        for j, joint in enumerate(self.joints):
+            local = np.broadcast_to(np.eye(3), (n, 3, 3))
+            for axis, k in joint.axes:
+                local = local @ rotation_about(axis, states[:, k])
+            local = local @ joint.rest
+            if joint.parent < 0:
+                base = np.zeros((n, 3))
+                if joint.translation is not None:
+                    base = states[:, list(joint.translation)]
+                rot[:, j] = local
+                pos[:, j] = base + joint.offset
+            else:
+                prot = rot[:, joint.parent]
+                rot[:, j] = prot @ local
+                pos[:, j] = pos[:, joint.parent] + prot @ joint.offset
+        return rot, pos
+
+    def limb_geometry(self, states: np.ndarray) -> LimbGeometry:
+        rot, pos = self.forward(states)
+        idx = [lb.joint for lb in self.limbs]
+        r = rot[:, idx]  # (N, L, 3, 3)
+        d = np.array([lb.direction * lb.length for lb in self.limbs])  # (L, 3)
+        c1 = np.array([lb.cross1 for lb in self.limbs])
+        c2 = np.array([np.cross(lb.direction, lb.cross1) for lb in self.limbs])
+        start = pos[:, idx]
+        end = start + np.einsum("nlij,lj->nli", r, d)
+        return LimbGeometry(
+            start=start, end=end,
+            cross1=np.einsum("nlij,lj->nli", r, c1),
+            cross2=np.einsum("nlij,lj->nli", r, c2),
+            radii0=self._radii0, radii1=self._radii1,
+        )
+
+    def joint_positions(self, states: np.ndarray) -> np.ndarray:
+        """The 15 CSV joints (N, 15, 3) in metres; NaN where the model has no such joint."""
+        rot, pos = self.forward(states)
+        out = np.full((rot.shape[0], len(JOINT_NAMES), 3), np.nan)
+        for i, name in enumerate(JOINT_NAMES):
+            if name in self.keypoints:
+                j, local = self.keypoints[name]
+                out[:, i] = pos[:, j] + rot[:, j] @ local
+        return out
+
+    def known_joints(self) -> np.ndarray:
+        """Boolean mask over JOINT_NAMES: which joints this model estimates."""
+        return np.array([n in self.keypoints for n in JOINT_NAMES])
+
+    # -- limits -----------------------------------------------------------------
+    def clip(self, states: np.ndarray) -> np.ndarray:
+        """Reflect states off the joint limits (then clip), wrap unlimited angles."""
+        s = np.array(states, dtype=float, copy=True)
+        lo, hi = self.low, self.high
+        finite = np.isfinite(lo) & np.isfinite(hi)
+        if finite.any():
+            v = s[..., finite]
+            a, b = lo[finite], hi[finite]
+            v = np.where(v < a, 2 * a - v, v)
+            v = np.where(v > b, 2 * b - v, v)
+            s[..., finite] = np.clip(v, a, b)
+        if self.wraps.any():
+            s[..., self.wraps] = wrap_angle(s[..., self.wraps])
+        return s
+
+    def neutral_state(self) -> np.ndarray:
+        """Standing upright at the origin with the hips at their rest height."""
+        s = np.zeros(self.dim)
+        if "z" in self.dof_names:
+            leg = self.shape.segments["right_thigh"][0] + self.shape.segments["right_calf"][0]
+            s[self.dof_index("z")] = leg + 0.039 * self.shape.stature
+        return self.clip(s)
+
+
+def wrap_angle(a):
+    return (np.asarray(a) + np.pi) % (2 * np.pi) - np.pi
+
+
+# ----------------------------------------------------------------------------------
+# model construction
+
+_LIMITS = {
+    "hip_flexion": (-0.8, 1.8),
+    "hip_abduction": (-0.5, 0.9),
+    "hip_rotation": (-0.8, 0.8),
+    "knee_flexion": (-0.05, 2.5),
+    "shoulder_flexion": (-1.6, 2.8),
+    "shoulder_abduction": (-0.3, 2.8),
+    "shoulder_rotation": (-1.2, 1.2),
+    "elbow_flexion": (-0.05, 2.6),
+    "neck_flexion": (-0.7, 0.9),
+    "neck_lateral": (-0.6, 0.6),
+}
+
+
+class _Builder:
+    def __init__(self, shape: BodyShape):
+        self.shape = shape
+        self.dofs: list[Dof] = []
+        self.joints: list[Joint] = []
+        self.limbs: list[Limb] = []
+        self.keypoints: dict = {}
+
+    def dof(self, name, kind="angle", limits=None):
+        lo, hi = limits if limits is not None else (-np.inf, np.inf)
+        self.dofs.append(Dof(name, kind, lo, hi))
+        return len(self.dofs) - 1
+
+    def joint(self, name, parent, offset, axes, translation=None):
+        parent_idx = -1 if parent is None else [j.name for j in self.joints].index(parent)
+        ax = tuple((np.asarray(a, dtype=float), k) for a, k in axes)
+        rest = self.shape.rest.get(name, np.eye(3))
+        self.joints.append(Joint(name, parent_idx, np.asarray(offset, dtype=float), ax,
+                                 np.asarray(rest, dtype=float), translation))
+        return len(self.joints) - 1
+
+    def limb(self, name, kind, joint, direction):
+        length, r0, r1 = self.shape.segments[name]
+        direction = np.asarray(direction, dtype=float)
+        direction = direction / np.linalg.norm(direction)
+        self.limbs.append(Limb(name, kind, joint, direction, float(length),
+                               np.asarray(r0, float), np.asarray(r1, float), _cross_axis(direction)))
+        return len(self.limbs) - 1
+
+    def key(self, name, joint, local=(0.0, 0.0, 0.0)):
+        self.keypoints[name] = (joint, np.asarray(local, dtype=float))
+
+
+def _root(b: _Builder, rotation_axes=("yaw", "pitch", "roll")):
+    tx, ty, tz = b.dof("x", "position"), b.dof("y", "position"), b.dof("z", "position")
+    axes = []
+    for name in rotation_axes:
+        lim = None if name == "yaw" else (-np.pi / 2, np.pi / 2)
+        axes.append(({"yaw": _Z, "pitch": _Y, "roll": _X}[name], b.dof(name, "angle", lim)))
+    return b.joint("root", None, np.zeros(3), axes, translation=(tx, ty, tz))
+
+
+def _legs(b: _Builder, root: int, hip_dofs: int):
+    for side, sign in (("right", -1.0), ("left", 1.0)):
+        axes = [(-_Y, b.dof(f"{side}_hip_flexion", limits=_LIMITS["hip_flexion"]))]
+        if hip_dofs == 3:
+            axes.append((sign * _X, b.dof(f"{side}_hip_abduction", limits=_LIMITS["hip_abduction"])))
+            axes.append((sign * _Z, b.dof(f"{side}_hip_rotation", limits=_LIMITS["hip_rotation"])))
+        hip = b.joint(f"{side}_hip", "root", b.shape.offsets[f"{side}_hip"], axes)
+        thigh = b.shape.segments[f"{side}_thigh"][0]
+        knee = b.joint(f"{side}_knee", f"{side}_hip", [0.0, 0.0, -thigh],
+                       [(_Y, b.dof(f"{side}_knee_flexion", limits=_LIMITS["knee_flexion"]))])
+        b.limb(f"{side}_thigh", "thigh", hip, -_Z)
+        b.limb(f"{side}_calf", "calf", knee, -_Z)
+        b.key(f"{side}_hip", hip)
+        b.key(f"{side}_knee", knee)
+        b.key(f"{side}_ankle", knee, [0.0, 0.0, -b.shape.segments[f"{side}_calf"][0]])
+
+
+def _torso_and_head(b: _Builder, root: int):
+    tdir = np.asarray(b.shape.torso_direction, dtype=float)
+    tlen = b.shape.segments["torso"][0]
+    b.limb("torso", "torso", root, tdir)
+    neck = b.joint("neck", "root", tdir * tlen,
+                   [(_Y, b.dof("neck_flexion", limits=_LIMITS["neck_flexion"])),
+                    (-_X, b.dof("neck_lateral", limits=_LIMITS["neck_lateral"]))])
+    b.limb("head", "head", neck, _Z)
+    b.key("thorax", neck)
+    b.key("head", neck, [0.0, 0.0, b.shape.segments["head"][0]])
+
+
+def _arms(b: _Builder, root: int, shoulder_dofs: int):
+    for side, sign in (("right", -1.0), ("left", 1.0)):
+        axes = [(-_Y, b.dof(f"{side}_shoulder_flexion", limits=_LIMITS["shoulder_flexion"]))]
+        if shoulder_dofs == 3:
+            axes.append((sign * _X, b.dof(f"{side}_shoulder_abduction",
+                                            limits=_LIMITS["shoulder_abduction"])))
+            axes.append((sign * _Z, b.dof(f"{side}_shoulder_rotation",
+                                           limits=_LIMITS["shoulder_rotation"])))
+        sh = b.joint(f"{side}_shoulder", "root", b.shape.offsets[f"{side}_shoulder"], axes)
+        upper = b.shape.segments[f"{side}_upper_arm"][0]
+        el = b.joint(f"{side}_elbow", f"{side}_shoulder", [0.0, 0.0, -upper],
+                     [(-_Y, b.dof(f"{side}_elbow_flexion", limits=_LIMITS["elbow_flexion"]))])
+        b.limb(f"{side}_upper_arm", "upper_arm", sh, -_Z)
+        b.limb(f"{side}_forearm", "forearm", el, -_Z)
+        b.key(f"{side}_shoulder", sh)
+        b.key(f"{side}_elbow", el)
+        b.key(f"{side}_wrist", el, [0.0, 0.0, -b.shape.segments[f"{side}_forearm"][0]])
+
+
+def build_model(name: str = "walking", shape: BodyShape | None = None, *, torso: bool = True) -> BodyModel:
+    """Build one of MODEL_NAMES over ``shape`` (average proportions if omitted)."""
+    shape = shape or BodyShape.from_stature()
+    b = _Builder(shape)
+    if name == "single_limb":
+        # §4.1: one calf, its root the knee: position 3, direction 2 (the roll of a
+        # round limb about its own axis is unobservable).
+        root = _root(b, ("yaw", "pitch"))
+        b.limb("right_calf", "calf", root, -_Z)
+        b.key("right_knee", root)
+        b.key("right_ankle", root, [0.0, 0.0, -shape.segments["right_calf"][0]])
+    elif name in ("walking", "lower_body", "full"):
+        root = _root(b)
+        b.key("pelvis", root)
+        if name == "lower_body" and not torso:
+            b.limb("pelvis", "pelvis", root, _Z)
+        _legs(b, root, 3 if name == "full" else 1)
+        if name != "lower_body" or torso:
+            _torso_and_head(b, root)
+        if name != "lower_body":
+            _arms(b, root, 3 if name == "full" else 1)
+    else:
+        raise ValueError(f"unknown body model {name!r}; expected one of {', '.join(MODEL_NAMES)}")
+    model_name = name if (name != "lower_body" or torso) else "lower_body_legs"
+    return BodyModel(model_name, b.dofs, b.joints, b.limbs, b.keypoints, shape)

@@ -1,0 +1,256 @@
+"""``body-tracker``: the offline commands.
+
+    body-tracker synth OUT [--frames N] [--seed S]
+    body-tracker track --mobo ROOT --subject S --walk W --cameras A,B,C --calib CAL.yaml
+                       --init JOINTS.csv --out RESULT.csv [--model M] [--particles N]
+                       [--measurements edge,ridge,background,template] [--frames N] [--seed S]
+    body-tracker eval RESULT.csv TRUTH.csv [--json]
+    body-tracker bench [--json]
+
+Bad input ends with one line on stderr naming the file or option, and exit status 2.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+from pathlib import Path
+
+from .errors import InputError
+from .likelihood import DEFAULT_LAMBDAS
+from .measurements import MEASUREMENTS
+from .prior import PriorConfig
+from .projection import Sampling
+from .resampling import SCHEMES
+from .tracker import TrackerConfig
+
+PROG = "body-tracker"
+
+
+def _csv_list(text: str) -> list[str]:
+    items = [t.strip() for t in text.split(",") if t.strip()]
+    if not items:
+        raise argparse.ArgumentTypeError("expected a comma-separated list")
+    return items
+
+
+def _lambdas(text: str) -> dict:
+    out = {}
+    for item in _csv_list(text):
+        name, _, value = item.partition("=")
+        if name not in MEASUREMENTS or not value:
+            raise argparse.ArgumentTypeError(f"expected NAME=VALUE with NAME in {', '.join(MEASUREMENTS)}")
+        try:
+            out[name] = float(value)
+        except ValueError:
+            raise argparse.ArgumentTypeError(f"{value!r} is not a number") from None
+    return out
+
+
+def _positive_int(text: str) -> int:
+    try:
+        v = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"{text!r} is not an integer") from None
+    if v < 1:
+        raise argparse.ArgumentTypeError(f"must be at least 1, not {v}")
+    return v
+
+
+def add_tracker_options(p: argparse.ArgumentParser) -> None:
+    """Options that make a TrackerConfig (shared by track and the pipeline)."""
+    d = TrackerConfig()
+    pr = PriorConfig()
+    g = p.add_argument_group("tracker")
+    g.add_argument("--model", default="walking", choices=["walking", "lower_body", "full", "single_limb"])
+    g.add_argument("--legs-only", action="store_true",
+                   help="lower_body without torso and head (pelvis, thighs, calves)")
+    g.add_argument("--particles", type=_positive_int, default=d.particles)
+    g.add_argument("--measurements", type=_csv_list, default=None,
+                   help="comma-separated subset of edge,ridge,background,template "
+                        "(default edge,background; all four for walking and full)")
+    g.add_argument("--lambda", dest="lambdas", type=_lambdas, default={},
+                   help="e.g. edge=0.9,background=0.45 (defaults " +
+                        ",".join(f"{k}={v}" for k, v in DEFAULT_LAMBDAS.items()) + ")")
+    g.add_argument("--seed", type=int, default=0)
+    g.add_argument("--window", type=_positive_int, default=d.window, help="frames behind each likelihood")
+    g.add_argument("--threshold", type=float, default=d.background_threshold,
+                   help="background subtraction threshold on intensities in [0, 1]")
+    g.add_argument("--position-sigma", type=float, default=pr.position_sigma, help="metres per frame")
+    g.add_argument("--angle-sigma", type=float, default=pr.angle_sigma, help="radians per frame")
+    g.add_argument("--root-angle-sigma", type=float, default=pr.root_angle_sigma, help="radians per frame")
+    g.add_argument("--velocity", type=float, default=pr.velocity, help="constant-velocity factor in [0, 1]")
+    g.add_argument("--resampling", default=d.resampling, choices=SCHEMES)
+    g.add_argument("--estimate", default=d.estimate, choices=["mean", "best"])
+    g.add_argument("--top-k", type=_positive_int, default=d.top_k)
+    g.add_argument("--no-occlusion", action="store_true", help="ignore self-occlusion")
+    g.add_argument("--no-view-weights", action="store_true", help="static limb weights only")
+
+
+def tracker_config(args) -> TrackerConfig:
+    measurements = args.measurements
+    if measurements is None:
+        measurements = list(MEASUREMENTS) if args.model in ("walking", "full") else ["edge", "background"]
+    lambdas = dict(DEFAULT_LAMBDAS)
+    lambdas.update(args.lambdas)
+    return TrackerConfig(
+        model=args.model, torso=not args.legs_only, particles=args.particles,
+        measurements=tuple(measurements), lambdas=lambdas, window=args.window,
+        background_threshold=args.threshold, sampling=Sampling(),
+        prior=PriorConfig(position_sigma=args.position_sigma, angle_sigma=args.angle_sigma,
+                          root_angle_sigma=args.root_angle_sigma, velocity=args.velocity),
+        resampling=args.resampling, estimate=args.estimate, top_k=args.top_k, seed=args.seed,
+        occlusion=not args.no_occlusion, view_weights=not args.no_view_weights,
+    )
+
+
+def _cmd_synth(args) -> int:
+    from .synth import synthesize
+    r = synthesize(args.out, frames=args.frames, seed=args.seed, subject=args.subject, walk=args.walk)
+    print(f"wrote {r.frames} frames x {len(r.cameras)} cameras to {r.root}")
+    print(f"  calibration: {r.calibration_path}\n  ground truth: {r.truth_path}")
+    print(f"  track it: {PROG} track --mobo {r.root} --subject {r.subject} --walk {r.walk} "
+          f"--cameras {','.join(r.cameras)} --calib {r.calibration_path} --init {r.truth_path} "
+          f"--out result.csv")
+    return 0
+
+
+def _cmd_track(args) -> int:
+    from .offline import TrackJob, track
+    job = TrackJob(mobo=Path(args.mobo), subject=args.subject, walk=args.walk, cameras=args.cameras,
+                   calib=Path(args.calib), init=Path(args.init), out=Path(args.out),
+                   config=tracker_config(args), frames=args.frames, start=args.start,
+                   overlays=Path(args.overlays) if args.overlays else None, overlay_every=args.overlay_every,
+                   plots=Path(args.plots) if args.plots else None,
+                   diagnostics=Path(args.diagnostics) if args.diagnostics else None, progress=not args.quiet)
+    s = track(job)
+    notes = ", ".join(f"{c}: {src}" for c, src in s.backgrounds.items())
+    print(f"tracked {s.frames} frames in {s.seconds:.1f} s ({s.fps:.2f} frames/s), mean ESS {s.mean_ess:.1f}"
+          + (f"; backgrounds {notes}" if notes else "") + f"; wrote {args.out}")
+    return 0
+
+
+def _cmd_eval(args) -> int:
+    from .evaluation import evaluate, format_report
+    from .joints import read_joints
+    ev = evaluate(read_joints(args.result), read_joints(args.truth))
+    if args.json:
+        print(json.dumps(ev.to_dict(), indent=2))
+    else:
+        print(format_report(ev))
+    return 0
+
+
+def _cmd_bench(args) -> int:
+    from .bench import run_bench
+    run_bench(particles=args.particles, models=args.models, frames=args.frames, as_json=args.json)
+    return 0
+
+
+def _cmd_demo(args) -> int:
+    from .pipeline import run_pipeline
+    r = run_pipeline(Path(args.out), frames=args.frames, seed=args.seed, particles=args.particles,
+                     model=args.model, rate=args.rate, quiet=args.quiet)
+    print(f"tracked {r.frames} frames through the replay, synchronizer and tracker nodes: "
+          f"{r.fps:.2f} frames/s ({r.seconds:.1f} s)")
+    print(f"accuracy: mean {r.mean_mm:.1f} mm, worst frame {r.max_frame_mm:.1f} mm (HumanEva, vs ground truth)")
+    print(f"  joints: {r.result_csv}\n  overlays: {r.overlays}/\n  node logs: {r.logs}/")
+    return 0
+
+
+def _cmd_mobo2bag(args) -> int:
+    from .bag import write_mobo_bag
+    from .calibration import load_calibration
+    from .mobo import MoboSequence
+    seq = MoboSequence(args.mobo, args.subject, args.walk, args.cameras)
+    s = write_mobo_bag(seq, load_calibration(args.calib), args.out, fps=args.fps, storage=args.storage,
+                       topic_prefix=args.prefix, overwrite=args.overwrite)
+    print(f"wrote {s.frames} frames x {len(args.cameras)} cameras ({len(s.topics)} topics, "
+          f"{s.duration_ns / 1e9:.2f} s) to {s.path} [{s.storage}]")
+    return 0
+
+
+def build_parser() -> argparse.ArgumentParser:
+    p = argparse.ArgumentParser(prog=PROG, description="Multi-camera 3D body tracking (Sigelman 2003).")
+    sub = p.add_subparsers(dest="command", required=True)
+
+    s = sub.add_parser("synth", help="render a synthetic MoBo sequence with ground truth")
+    s.add_argument("out")
+    s.add_argument("--frames", type=_positive_int, default=60)
+    s.add_argument("--seed", type=int, default=1)
+    s.add_argument("--subject", default="04002")
+    s.add_argument("--walk", default="slowWalk")
+    s.set_defaults(func=_cmd_synth)
+
+    t = sub.add_parser("track", help="track a MoBo sequence, write the joints CSV")
+    t.add_argument("--mobo", required=True, help="MoBo root directory")
+    t.add_argument("--subject", required=True)
+    t.add_argument("--walk", required=True)
+    t.add_argument("--cameras", required=True, type=_csv_list)
+    t.add_argument("--calib", required=True, help="calibration parameter file (YAML)")
+    t.add_argument("--init", required=True, help="joints CSV holding the initial pose")
+    t.add_argument("--out", required=True, help="result joints CSV")
+    t.add_argument("--frames", type=_positive_int, default=None, help="track at most N frames")
+    t.add_argument("--start", type=int, default=0, help="first frame to track")
+    t.add_argument("--overlays", default=None, help="directory for overlay PNGs")
+    t.add_argument("--overlay-every", type=_positive_int, default=1)
+    t.add_argument("--plots", default=None, help="directory for eccentricity plots")
+    t.add_argument("--diagnostics", default=None, help="JSON-lines file of per-frame diagnostics")
+    t.add_argument("--quiet", action="store_true")
+    add_tracker_options(t)
+    t.set_defaults(func=_cmd_track)
+
+    e = sub.add_parser("eval", help="HumanEva error of a result against a ground truth")
+    e.add_argument("result")
+    e.add_argument("truth")
+    e.add_argument("--json", action="store_true")
+    e.set_defaults(func=_cmd_eval)
+
+    d = sub.add_parser("demo", help="the main job: a synthetic sequence through the three ROS nodes")
+    d.add_argument("--out", default="demo-output", help="directory for the sequence, results and logs")
+    d.add_argument("--frames", type=_positive_int, default=60)
+    d.add_argument("--seed", type=int, default=1)
+    d.add_argument("--particles", type=_positive_int, default=1000)
+    d.add_argument("--model", default="lower_body", choices=["walking", "lower_body", "full"])
+    d.add_argument("--rate", type=float, default=1.0, help="replay rate")
+    d.add_argument("--quiet", action="store_true")
+    d.set_defaults(func=_cmd_demo)
+
+    mb = sub.add_parser("mobo2bag", help="write a MoBo sequence as a rosbag2 bag (Image + CameraInfo)")
+    mb.add_argument("--mobo", required=True)
+    mb.add_argument("--subject", required=True)
+    mb.add_argument("--walk", required=True)
+    mb.add_argument("--cameras", required=True, type=_csv_list)
+    mb.add_argument("--calib", required=True)
+    mb.add_argument("--out", required=True, help="bag directory to create")
+    mb.add_argument("--fps", type=float, default=30.0)
+    mb.add_argument("--storage", default="sqlite3", choices=["sqlite3", "mcap"])
+    mb.add_argument("--prefix", default="", help="topic namespace")
+    mb.add_argument("--overwrite", action="store_true")
+    mb.set_defaults(func=_cmd_mobo2bag)
+
+    b = sub.add_parser("bench", help="milliseconds per frame for a few particle counts and models")
+    b.add_argument("--particles", type=_csv_list, default=["250", "1000", "2000"])
+    b.add_argument("--models", type=_csv_list, default=["lower_body", "walking"])
+    b.add_argument("--frames", type=_positive_int, default=5)
+    b.add_argument("--json", action="store_true")
+    b.set_defaults(func=_cmd_bench)
+    return p
+
+
+def main(argv=None) -> int:
+    parser = build_parser()
+    args = parser.parse_args(argv)
+    try:
+        return args.func(args)
+    except InputError as e:
+        print(f"{PROG}: error: {e}", file=sys.stderr)
+        return 2
+    except KeyboardInterrupt:
+        print(f"{PROG}: interrupted", file=sys.stderr)
+        return 130
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,9 @@
+"""The one exception type that means "the input is wrong", not "the code is wrong".
+
+Commands turn it into a single line on stderr and a non-zero exit; nodes log it
+once and keep running.  Its message always names the file, topic or parameter.
+"""
+
+
+class InputError(Exception):
+    """Bad user input: a file, directory, topic or parameter that cannot be used."""

@@ -1,0 +1,85 @@
+"""The joint-positions CSV (../shared/spec/formats.md §3): ground truth, initial pose, results.
+
+``frame`` then x, y, z in metres for the 15 joints of :data:`body.JOINT_NAMES`.
+Unknown values are empty fields (NaN here); extra columns after these are ignored.
+"""
+
+from __future__ import annotations
+
+import csv
+import math
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from .body import JOINT_NAMES
+from .errors import InputError
+
+HEADER = ["frame"] + [f"{j}_{a}" for j in JOINT_NAMES for a in "xyz"]
+
+
+@dataclass
+class JointTrack:
+    frames: np.ndarray  # (F,) int frame indices
+    positions: np.ndarray  # (F, 15, 3) metres, NaN where unknown
+
+    def row(self, frame: int) -> np.ndarray:
+        hit = np.nonzero(self.frames == frame)[0]
+        if hit.size == 0:
+            raise KeyError(frame)
+        return self.positions[hit[0]]
+
+    def __len__(self) -> int:
+        return len(self.frames)
+
+
+def read_joints(path) -> JointTrack:
+    path = Path(path)
+    try:
+        with path.open(newline="") as fh:
+            rows = list(csv.reader(fh))
+    except FileNotFoundError:
+        raise InputError(f"{path}: joints file does not exist") from None
+    except (OSError, UnicodeDecodeError) as e:
+        raise InputError(f"{path}: cannot read joints file ({e})") from None
+    if not rows:
+        raise InputError(f"{path}: joints file is empty")
+    header = [h.strip() for h in rows[0]]
+    if not header or header[0] != "frame":
+        raise InputError(f"{path}: first column must be 'frame'")
+    col = {name: i for i, name in enumerate(header)}
+    frames, data = [], []
+    for lineno, row in enumerate(rows[1:], start=2):
+        if not any(cell.strip() for cell in row):
+            continue
+        try:
+            frames.append(int(row[0]))
+        except ValueError:
+            raise InputError(f"{path}:{lineno}: frame {row[0]!r} is not an integer") from None
+        values = np.full((len(JOINT_NAMES), 3), np.nan)
+        for j, name in enumerate(JOINT_NAMES):
+            for a, axis in enumerate("xyz"):
+                i = col.get(f"{name}_{axis}")
+                if i is None or i >= len(row) or not row[i].strip():
+                    continue
+                try:
+                    v = float(row[i])
+                except ValueError:
+                    raise InputError(f"{path}:{lineno}: {name}_{axis} = {row[i]!r} is not a number") from None
+                if not math.isfinite(v):
+                    raise InputError(f"{path}:{lineno}: {name}_{axis} is not finite")
+                values[j, a] = v
+        data.append(values)
+    if not frames:
+        raise InputError(f"{path}: joints file has a header but no rows")
+    return JointTrack(np.array(frames, dtype=int), np.array(data))
+
+
+def write_joints(path, frames, positions) -> None:
+    positions = np.asarray(positions, dtype=float)
+    with Path(path).open("w", newline="") as fh:
+        w = csv.writer(fh)
+        w.writerow(HEADER)
+        for f, p in zip(frames, positions):
+            w.writerow([int(f)] + ["" if not np.isfinite(v) else f"{v:.6f}" for v in p.reshape(-1)])

@@ -1,0 +1,130 @@
+"""CMU MoBo frame directories (../shared/spec/formats.md §1), read and written.
+
+::
+
+    <root>/moboJpg/<subject>/<walk>/<camera>/im22_<8 digits>.jpg
+    <root>/moboJpg/<subject>/bgImage/<camera>/backgroundImage22_<8 digits>.jpg
+    <root>/moboBgSub/<subject>/<walk>/<camera>/sil1<4 digits>.pbm   (optional)
+
+Frame k of every camera is the k-th file in ascending suffix order; other files are
+ignored.  Several background images of one camera are combined by their median.
+"""
+
+from __future__ import annotations
+
+import re
+from pathlib import Path
+
+import cv2
+import numpy as np
+
+from .errors import InputError
+
+FRAME_RE = re.compile(r"^im22_(\d{8})\.jpg$")
+BACKGROUND_RE = re.compile(r"^backgroundImage22_(\d{8})\.jpg$")
+SILHOUETTE_RE = re.compile(r"^sil1(\d{4})\.pbm$")
+
+
+def frame_path(root, subject, walk, camera, index: int) -> Path:
+    return Path(root) / "moboJpg" / subject / walk / camera / f"im22_{index:08d}.jpg"
+
+
+def background_path(root, subject, camera, index: int) -> Path:
+    return Path(root) / "moboJpg" / subject / "bgImage" / camera / f"backgroundImage22_{index:08d}.jpg"
+
+
+def silhouette_path(root, subject, walk, camera, index: int) -> Path:
+    return Path(root) / "moboBgSub" / subject / walk / camera / f"sil1{index:04d}.pbm"
+
+
+def _listing(directory: Path, pattern: re.Pattern) -> list[Path]:
+    found = []
+    for p in directory.iterdir():
+        m = pattern.match(p.name)
+        if m and p.is_file():
+            found.append((int(m.group(1)), p))
+    return [p for _, p in sorted(found)]
+
+
+def read_image(path, flags=cv2.IMREAD_COLOR) -> np.ndarray:
+    """An image, or an InputError naming the file."""
+    path = Path(path)
+    try:
+        data = np.fromfile(str(path), dtype=np.uint8)
+    except FileNotFoundError:
+        raise InputError(f"{path}: image does not exist") from None
+    except OSError as e:
+        raise InputError(f"{path}: cannot read image ({e.strerror})") from None
+    img = cv2.imdecode(data, flags) if data.size else None
+    if img is None:
+        raise InputError(f"{path}: not a readable image")
+    return img
+
+
+class MoboSequence:
+    """One walk of one subject seen by several cameras."""
+
+    def __init__(self, root, subject: str, walk: str, cameras):
+        self.root = Path(root)
+        self.subject = subject
+        self.walk = walk
+        self.cameras = list(cameras)
+        if not self.cameras:
+            raise InputError("no cameras named")
+        base = self.root / "moboJpg" / subject
+        if not self.root.is_dir():
+            raise InputError(f"{self.root}: MoBo root does not exist or is not a directory")
+        if not (base / walk).is_dir():
+            raise InputError(f"{base / walk}: no such subject/walk directory")
+        self.files: dict[str, list[Path]] = {}
+        for cam in self.cameras:
+            d = base / walk / cam
+            if not d.is_dir():
+                raise InputError(f"{d}: camera directory does not exist")
+            files = _listing(d, FRAME_RE)
+            if not files:
+                raise InputError(f"{d}: no frames (im22_<8 digits>.jpg)")
+            self.files[cam] = files
+        counts = {cam: len(f) for cam, f in self.files.items()}
+        if len(set(counts.values())) != 1:
+            detail = ", ".join(f"{c}: {n}" for c, n in counts.items())
+            raise InputError(f"{base / walk}: cameras have different frame counts ({detail})")
+        self.num_frames = next(iter(counts.values()))
+
+    def __len__(self) -> int:
+        return self.num_frames
+
+    def frame_files(self, k: int) -> list[Path]:
+        return [self.files[c][k] for c in self.cameras]
+
+    def frame(self, k: int) -> list[np.ndarray]:
+        """The k-th colour frame (BGR uint8) of every camera."""
+        return [read_image(p) for p in self.frame_files(k)]
+
+    def background_files(self, camera: str) -> list[Path]:
+        d = self.root / "moboJpg" / self.subject / "bgImage" / camera
+        return _listing(d, BACKGROUND_RE) if d.is_dir() else []
+
+    def background(self, camera: str) -> np.ndarray | None:
+        """The camera's background image (median of several), or None if it has none."""
+        files = self.background_files(camera)
+        if not files:
+            return None
+        imgs = [read_image(p) for p in files]
+        if len({im.shape for im in imgs}) != 1:
+            raise InputError(f"{files[0].parent}: background images differ in size")
+        return imgs[0] if len(imgs) == 1 else np.median(np.stack(imgs), axis=0).astype(np.uint8)
+
+    def silhouette_files(self, camera: str) -> list[Path]:
+        d = self.root / "moboBgSub" / self.subject / self.walk / camera
+        return _listing(d, SILHOUETTE_RE) if d.is_dir() else []
+
+
+def temporal_median(frames, count: int = 25) -> np.ndarray:
+    """A background estimated as the per-pixel median of ``count`` frames spread over
+    the sequence (the thesis's future work, §2.2.3 and §5.1).  ``frames`` is a sequence
+    of images or a callable ``k -> image`` with ``len``."""
+    n = len(frames)
+    picks = np.unique(np.linspace(0, n - 1, min(count, n)).round().astype(int))
+    stack = np.stack([frames[int(k)] for k in picks])
+    return np.median(stack, axis=0).astype(np.uint8)

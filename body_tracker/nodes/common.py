@@ -1,0 +1,204 @@
+"""What the three nodes share: start-up and shutdown, parameters, QoS, reporting.
+
+Nodes are thin: they declare parameters (with descriptors and ranges), convert
+messages and hand the work to the ROS-free core.  A bad parameter at start-up ends the
+node with one line naming it and exit status 2; a bad message at run time is logged
+once per topic and kind, counted, and skipped.
+"""
+
+from __future__ import annotations
+
+import sys
+import threading
+
+import rclpy
+from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
+from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescriptor, ParameterType
+from rclpy.exceptions import (InvalidParameterTypeException, InvalidParameterValueException,
+                              ParameterUninitializedException)
+from rclpy.executors import ExternalShutdownException, MultiThreadedExecutor, SingleThreadedExecutor
+from rclpy.node import Node
+from rclpy.parameter import Parameter
+from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
+
+from ..calibration import Calibration, calibration_from_parameters
+from ..camera import TsaiCamera
+from ..errors import InputError
+
+_TYPE_NAMES = {
+    Parameter.Type.BOOL: "a boolean", Parameter.Type.INTEGER: "an integer", Parameter.Type.DOUBLE: "a double",
+    Parameter.Type.STRING: "a string", Parameter.Type.STRING_ARRAY: "a list of strings",
+    Parameter.Type.DOUBLE_ARRAY: "a list of doubles", Parameter.Type.INTEGER_ARRAY: "a list of integers",
+}
+
+
+def sensor_qos(depth: int = 10) -> QoSProfile:
+    """Best effort, volatile: matches reliable and best-effort camera drivers alike."""
+    return QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=depth, reliability=ReliabilityPolicy.BEST_EFFORT,
+                      durability=DurabilityPolicy.VOLATILE)
+
+
+def reliable_qos(depth: int = 10) -> QoSProfile:
+    """What our nodes publish with: serves reliable and best-effort subscribers."""
+    return QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=depth, reliability=ReliabilityPolicy.RELIABLE,
+                      durability=DurabilityPolicy.VOLATILE)
+
+
+class Parameters:
+    """Declares a node's parameters with descriptors and turns errors into InputError."""
+
+    def __init__(self, node: Node):
+        self.node = node
+
+    def declare(self, name: str, default, description: str, *, low=None, high=None, choices=None,
+                read_only: bool = True, kind: Parameter.Type | None = None):
+        kind = kind or _parameter_type(default)
+        desc = ParameterDescriptor(name=name, type=kind.value, description=description, read_only=read_only)
+        if choices:
+            desc.additional_constraints = "one of: " + ", ".join(choices)
+        if low is not None or high is not None:
+            if kind == Parameter.Type.INTEGER:
+                desc.integer_range = [IntegerRange(from_value=int(low), to_value=int(high), step=0)]
+            else:
+                desc.floating_point_range = [FloatingPointRange(from_value=float(low), to_value=float(high), step=0.0)]
+        try:
+            if isinstance(default, (list, tuple)) and not default:
+                # an empty list has no type of its own: declare the type, default to []
+                try:
+                    value = self.node.declare_parameter(name, kind, desc).value
+                except ParameterUninitializedException:
+                    value = []
+            else:
+                value = self.node.declare_parameter(name, default, desc).value
+        except InvalidParameterTypeException:
+            raise InputError(f"parameter '{name}': must be {_TYPE_NAMES.get(kind, kind.name)}"
+                             + (" (write doubles with a decimal point, e.g. 1.0)" if kind == Parameter.Type.DOUBLE
+                                else "")) from None
+        except InvalidParameterValueException:
+            raise InputError(f"parameter '{name}': must lie in [{low}, {high}]") from None
+        if choices and value not in choices:
+            raise InputError(f"parameter '{name}': {value!r} is not one of {', '.join(choices)}")
+        return value
+
+    def any_value(self, name: str, description: str):
+        """A parameter of any type that must be given (calibration keys)."""
+        desc = ParameterDescriptor(name=name, description=description, dynamic_typing=True, read_only=True)
+        try:
+            return self.node.declare_parameter(name, None, desc).value
+        except ParameterUninitializedException:
+            return None
+
+
+def _parameter_type(default) -> Parameter.Type:
+    if isinstance(default, Parameter.Type):
+        return default
+    return Parameter.Type.from_parameter_value(default)
+
+
+def calibration_from_node(params: Parameters, cameras_default=None) -> Calibration:
+    """The calibration parameter file (formats.md §2) as loaded by ``--params-file``.
+
+    Reads the same keys the offline tools read from the YAML file and checks them with
+    the same code, so both report bad calibrations alike.
+    """
+    names = params.any_value("cameras", "camera names, in order; each has its own parameters")
+    if names is None:
+        names = cameras_default
+    table = {"cameras": list(names) if isinstance(names, (list, tuple)) else names}
+    frame = params.any_value("world_frame", "frame_id of every 3D output")
+    if frame is not None:
+        table["world_frame"] = frame
+    if not isinstance(table["cameras"], list) or not table["cameras"]:
+        raise InputError("parameter 'cameras': give the camera names (load the calibration with "
+                         "--ros-args --params-file calibration.yaml)")
+    for cam in table["cameras"]:
+        entry = {}
+        for key in ("model", "image_width", "image_height"):
+            v = params.any_value(f"{cam}.{key}", f"camera {cam}: {key}")
+            if v is not None:
+                entry[key] = v
+        if entry.get("model") == "tsai":
+            entry["tsai"] = {}
+            for key in TsaiCamera.PARAMS:
+                v = params.any_value(f"{cam}.tsai.{key}", f"camera {cam}: Tsai {key}")
+                if v is not None:
+                    entry["tsai"][key] = v
+        elif entry.get("model") == "opencv":
+            entry["opencv"] = {}
+            for key in ("k", "d", "rvec", "tvec"):
+                v = params.any_value(f"{cam}.opencv.{key}", f"camera {cam}: OpenCV {key}")
+                if v is not None:
+                    entry["opencv"][key] = list(v)
+        table[cam] = entry if entry else None
+    return calibration_from_parameters(table, "parameters")
+
+
+class OnceLog:
+    """Logs a problem once per (topic, kind), counts every occurrence."""
+
+    def __init__(self, node: Node):
+        self.node = node
+        self.counts: dict = {}
+        self._lock = threading.Lock()
+
+    def __call__(self, topic: str, kind: str, message: str) -> None:
+        with self._lock:
+            key = (topic, kind)
+            first = key not in self.counts
+            self.counts[key] = self.counts.get(key, 0) + 1
+        if first:
+            self.node.get_logger().warning(f"{topic}: {message} (skipped; further '{kind}' problems on this "
+                                           "topic are counted in the diagnostics)")
+
+    def total(self) -> int:
+        return sum(self.counts.values())
+
+
+def diagnostic(node: Node, name: str, level: int, message: str, values: dict) -> DiagnosticArray:
+    arr = DiagnosticArray()
+    arr.header.stamp = node.get_clock().now().to_msg()
+    st = DiagnosticStatus(level=bytes([level]), name=f"{node.get_name()}: {name}", message=message,
+                          hardware_id=node.get_fully_qualified_name())
+    st.values = [KeyValue(key=str(k), value=str(v)) for k, v in values.items()]
+    arr.status = [st]
+    return arr
+
+
+OK, WARN, ERROR = DiagnosticStatus.OK[0], DiagnosticStatus.WARN[0], DiagnosticStatus.ERROR[0]
+
+
+def run(factory, args=None, threads: int = 2) -> int:
+    """Start a node, spin it until Ctrl-C or shutdown, clean up; exit status.
+
+    An InputError while the node starts (a bad parameter, a missing bag) is one line
+    on stderr and status 2.
+    """
+    rclpy.init(args=args)
+    node = None
+    code = 0
+    try:
+        node = factory()
+        executor = MultiThreadedExecutor(num_threads=threads) if threads > 1 else SingleThreadedExecutor()
+        executor.add_node(node)
+        try:
+            executor.spin()
+        finally:
+            executor.shutdown()
+        code = getattr(node, "exit_code", 0)
+    except InputError as e:
+        print(f"{_name(factory)}: error: {e}", file=sys.stderr)
+        code = 2
+    except (KeyboardInterrupt, ExternalShutdownException):
+        pass
+    finally:
+        if node is not None:
+            close = getattr(node, "close", None)
+            if close is not None:
+                close()
+            node.destroy_node()
+        rclpy.try_shutdown()
+    return code
+
+
+def _name(factory) -> str:
+    return getattr(factory, "node_name", getattr(factory, "__name__", "node"))

@@ -1,0 +1,146 @@
+"""Offline tracking of a MoBo sequence: the work behind ``body-tracker track``.
+
+Reads the frames, the calibration and the initial pose, builds a
+:class:`~body_tracker.tracker.Tracker`, runs it over the frames and writes the joints
+CSV, optionally with overlay pictures and eccentricity plots.  Backgrounds come from
+the sequence's bgImage directory; a camera without one gets the temporal median of
+its frames (the thesis's future work, §5.1).
+"""
+
+from __future__ import annotations
+
+import json
+import sys
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import cv2
+import numpy as np
+
+from .calibration import load_calibration
+from .errors import InputError
+from .joints import read_joints, write_joints
+from .mobo import MoboSequence, temporal_median
+from .overlay import draw_pose, eccentricity_plot
+from .tracker import FrameEstimate, Tracker, TrackerConfig
+
+
+@dataclass
+class TrackJob:
+    mobo: Path
+    subject: str
+    walk: str
+    cameras: list
+    calib: Path
+    init: Path
+    out: Path
+    config: TrackerConfig
+    frames: int | None = None  # how many frames to track (default: all)
+    start: int = 0  # first frame tracked
+    overlays: Path | None = None  # directory for overlay PNGs
+    overlay_every: int = 1
+    overlay_particles: int = 10
+    plots: Path | None = None  # directory for eccentricity plots
+    diagnostics: Path | None = None  # JSON lines, one per frame
+    progress: bool = True
+
+
+@dataclass
+class TrackSummary:
+    frames: int
+    seconds: float
+    fps: float
+    mean_ess: float
+    backgrounds: dict = field(default_factory=dict)  # camera -> "bgImage" | "temporal median"
+
+
+def _initial_row(path: Path, start: int) -> tuple[np.ndarray, str]:
+    track = read_joints(path)
+    try:
+        return track.row(start), f"{path} frame {start}"
+    except KeyError:
+        return track.positions[0], f"{path} frame {int(track.frames[0])}"
+
+
+def _backgrounds(seq: MoboSequence) -> tuple[list, dict]:
+    images, source = [], {}
+    for ci, cam in enumerate(seq.cameras):
+        bg = seq.background(cam)
+        if bg is None:
+            bg = temporal_median(_CameraFrames(seq, ci))
+            source[cam] = "temporal median"
+        else:
+            source[cam] = "bgImage"
+        images.append(bg)
+    return images, source
+
+
+class _CameraFrames:
+    """One camera's frames as a lazy sequence (for the temporal median)."""
+
+    def __init__(self, seq: MoboSequence, ci: int):
+        self.seq, self.ci = seq, ci
+
+    def __len__(self):
+        return len(self.seq)
+
+    def __getitem__(self, k):
+        from .mobo import read_image
+        return read_image(self.seq.frame_files(k)[self.ci])
+
+
+def track(job: TrackJob) -> TrackSummary:
+    calib = load_calibration(job.calib)
+    cameras = calib.select(job.cameras)
+    seq = MoboSequence(job.mobo, job.subject, job.walk, job.cameras)
+    if not 0 <= job.start < len(seq):
+        raise InputError(f"--start {job.start}: the sequence has frames 0..{len(seq) - 1}")
+    stop = len(seq) if job.frames is None else min(len(seq), job.start + job.frames)
+    joints0, where = _initial_row(job.init, job.start)
+    backgrounds, source = (None, {})
+    if "background" in job.config.measurements:
+        backgrounds, source = _backgrounds(seq)
+    tracker = Tracker(job.config, cameras, joints0, backgrounds, init_source=where)
+    for d in (job.overlays, job.plots):
+        if d is not None:
+            Path(d).mkdir(parents=True, exist_ok=True)
+    diag = open(job.diagnostics, "w") if job.diagnostics else None
+    frames, rows, ess, seconds = [], [], [], 0.0
+    try:
+        for k in range(job.start, stop):
+            images = seq.frame(k)
+            est = tracker.step(images)
+            frames.append(k)
+            rows.append(est.joints)
+            seconds += est.seconds
+            if est.index:
+                ess.append(est.ess)
+            if diag:
+                diag.write(json.dumps(_diagnostics(k, est)) + "\n")
+            if job.overlays is not None and (k - job.start) % max(job.overlay_every, 1) == 0:
+                _write_overlays(job, tracker, est, images, k)
+            if job.plots is not None and est.index:
+                img = eccentricity_plot({f"frame {k}": est.weights})
+                cv2.imwrite(str(Path(job.plots) / f"eccentricity_{k:05d}.png"), img)
+            if job.progress and (est.index % 10 == 0 or k == stop - 1):
+                print(f"frame {k}: ESS {est.ess:7.1f}  {est.seconds * 1000:7.1f} ms", file=sys.stderr)
+    finally:
+        if diag:
+            diag.close()
+    job.out.parent.mkdir(parents=True, exist_ok=True)
+    write_joints(job.out, frames, np.array(rows))
+    steps = max(len(frames) - 1, 1)
+    return TrackSummary(frames=len(frames), seconds=seconds, fps=steps / max(seconds, 1e-9),
+                        mean_ess=float(np.mean(ess)) if ess else float("nan"), backgrounds=source)
+
+
+def _diagnostics(k: int, est: FrameEstimate) -> dict:
+    return {"frame": k, "ess": est.ess, "eccentricity": est.eccentricity, "ms": est.seconds * 1000,
+            "mappings": {m: {"mu": mu, "sigma": s} for m, (mu, s) in est.mappings.items()}}
+
+
+def _write_overlays(job: TrackJob, tracker: Tracker, est: FrameEstimate, images, k: int) -> None:
+    others = est.top_states[: job.overlay_particles]
+    tiles = [draw_pose(img, tracker.model, cam, est.state, others, f"{cam.name} frame {k}")
+             for img, cam in zip(images, tracker.cameras)]
+    cv2.imwrite(str(Path(job.overlays) / f"overlay_{k:05d}.png"), np.hstack(tiles))

@@ -1,0 +1,159 @@
+"""The whole pipeline on the embedded default: ``body-tracker demo``.
+
+1. Render a synthetic MoBo sequence with ground truth (:mod:`body_tracker.synth`),
+   unless the output directory already holds one for the same seed and length.
+2. Start the three real nodes as separate processes, DDS confined to loopback on a
+   domain of this run's own: ``synchronizer``, ``tracker`` (every set processed,
+   the joints CSV and overlay pictures written) and ``replay`` (the MoBo sequence with
+   its calibration from the parameter file, started paused).
+3. Wait until the graph is connected (the synchronizer hears the cameras, the tracker
+   hears the synchronizer), then resume the replay through its ``~/resume`` service.
+4. When the tracker has processed every frame, stop the nodes, and report the
+   accuracy against the ground truth and the frames per second reached.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import signal
+import subprocess
+import sys
+import time
+from dataclasses import dataclass
+from pathlib import Path
+
+from .calibration import load_calibration
+from .errors import InputError
+from .evaluation import evaluate
+from .joints import read_joints
+from .mobo import MoboSequence
+from .rosenv import loopback_environment
+
+NODES = ("synchronizer", "tracker", "replay")
+
+
+@dataclass
+class PipelineResult:
+    frames: int
+    seconds: float
+    fps: float
+    mean_mm: float
+    max_frame_mm: float
+    result_csv: Path
+    overlays: Path
+    logs: Path
+
+
+def _node_command(name: str, ros_args: list[str]) -> list[str]:
+    return [sys.executable, "-m", f"body_tracker.nodes.{name}", "--ros-args", *ros_args]
+
+
+def _param(name: str, value) -> list[str]:
+    if isinstance(value, bool):
+        text = "true" if value else "false"
+    elif isinstance(value, (list, tuple)):
+        text = "[" + ",".join("'" + str(v).replace("'", "''") + "'" for v in value) + "]"
+    elif isinstance(value, (int, float)):
+        text = repr(value)
+    else:  # quoted: ROS reads a bare 04002 as an integer
+        text = "'" + str(value).replace("'", "''") + "'"
+    return ["-p", f"{name}:={text}"]
+
+
+def _wait_for_graph(cameras, domain_id: int, timeout: float, procs) -> None:
+    """Block until every image topic has the synchronizer and every synchronized topic
+    the tracker as subscriber, then resume the replay."""
+    os.environ.update(loopback_environment(domain_id))
+    import rclpy
+    from std_srvs.srv import Trigger
+
+    rclpy.init(args=None)
+    node = rclpy.create_node("body_tracker_demo")
+    try:
+        deadline = time.monotonic() + timeout
+        client = node.create_client(Trigger, "/replay/resume")
+        wanted = [f"/{c}/image_raw" for c in cameras] + [f"/synchronized/{c}/image_raw" for c in cameras]
+        while True:
+            for name, p in procs.items():
+                if p.poll() is not None:
+                    raise InputError(f"the {name} node exited early (status {p.returncode}); see its log")
+            if all(node.count_subscribers(t) > 0 for t in wanted) and client.service_is_ready():
+                break
+            if time.monotonic() > deadline:
+                raise InputError(f"the nodes did not connect within {timeout:.0f} s")
+            rclpy.spin_once(node, timeout_sec=0.2)
+        future = client.call_async(Trigger.Request())
+        rclpy.spin_until_future_complete(node, future, timeout_sec=10.0)
+        if not future.done() or not future.result().success:
+            raise InputError("the replay node did not resume")
+    finally:
+        node.destroy_node()
+        rclpy.try_shutdown()
+
+
+def run_pipeline(out: Path, frames: int = 60, seed: int = 1, particles: int = 1000, model: str = "lower_body",
+                 measurements=("edge", "background"), rate: float = 1.0, timeout: float = 1800.0,
+                 quiet: bool = False) -> PipelineResult:
+    from .synth import synthesize
+
+    out = Path(out)
+    out.mkdir(parents=True, exist_ok=True)
+    data = out / "sequence"
+    stamp_file = data / "synth.json"
+    subject, walk = "04002", "slowWalk"
+    wanted = {"frames": frames, "seed": seed, "subject": subject, "walk": walk}
+    if not (stamp_file.is_file() and json.loads(stamp_file.read_text()) == wanted):
+        synthesize(data, frames=frames, seed=seed, subject=subject, walk=walk)
+        stamp_file.write_text(json.dumps(wanted))
+    calib_path = data / "calibration.yaml"
+    truth_path = data / "ground_truth.csv"
+    cameras = list(load_calibration(calib_path).cameras)
+    seq = MoboSequence(data, subject, walk, cameras)
+    backgrounds = [str(seq.background_files(c)[0]) for c in cameras]
+    result_csv = out / "result.csv"
+    overlays = out / "overlays"
+    overlays.mkdir(exist_ok=True)
+    logs = out / "logs"
+    logs.mkdir(exist_ok=True)
+    domain = 10 + (os.getpid() % 80)
+    env = loopback_environment(domain)
+    args = {
+        "synchronizer": _param("cameras", cameras) + _param("queue_size", 30),
+        "tracker": ["--params-file", str(calib_path)] + _param("initial_pose", truth_path)
+        + _param("model", model) + _param("particles", particles) + _param("measurements", list(measurements))
+        + _param("backgrounds", backgrounds) + _param("process_every_set", True) + _param("exit_after", frames)
+        + _param("output_csv", result_csv) + _param("overlay_dir", overlays) + _param("seed", seed),
+        "replay": ["--params-file", str(calib_path)] + _param("mobo_root", data) + _param("subject", subject)
+        + _param("walk", walk) + _param("rate", rate) + _param("start_paused", True),
+    }
+    procs = {}
+    try:
+        for name in NODES:
+            log = open(logs / f"{name}.log", "w")
+            procs[name] = subprocess.Popen(_node_command(name, args[name]), env=env, stdout=log,
+                                           stderr=subprocess.STDOUT)
+        _wait_for_graph(cameras, domain, 60.0, procs)
+        started = time.monotonic()
+        if not quiet:
+            print(f"pipeline running: {frames} frames, {particles} particles, model {model}", file=sys.stderr)
+        try:
+            code = procs["tracker"].wait(timeout=timeout)
+        except subprocess.TimeoutExpired:
+            raise InputError(f"the tracker did not finish {frames} frames within {timeout:.0f} s") from None
+        seconds = time.monotonic() - started
+        if code != 0:
+            raise InputError(f"the tracker node failed (status {code}); see {logs / 'tracker.log'}")
+    finally:
+        for p in procs.values():
+            if p.poll() is None:
+                p.send_signal(signal.SIGINT)
+        for p in procs.values():
+            try:
+                p.wait(timeout=10)
+            except subprocess.TimeoutExpired:
+                p.kill()
+    result = read_joints(result_csv)
+    ev = evaluate(result, read_joints(truth_path))
+    return PipelineResult(frames=len(result), seconds=seconds, fps=len(result) / seconds, mean_mm=ev.mean_mm,
+                          max_frame_mm=ev.max_frame_mm, result_csv=result_csv, overlays=overlays, logs=logs)

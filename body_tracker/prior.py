@@ -1,0 +1,62 @@
+"""The temporal prior p(phi_t | phi_t-1) (thesis §1.4, §1.5 step 2).
+
+The thesis's prior is Gaussian diffusion with separate variances for the angular and
+the positional parameters (§4.1, footnote 1).  Optionally each particle also keeps
+moving with a fraction ``velocity`` of its own last step (a damped constant-velocity
+model: the particle's state one frame ago travels with it through resampling), which
+helps a walking person whose root moves steadily.  Joint limits are enforced by
+reflection (body.BodyModel.clip).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from .body import BodyModel, wrap_angle
+
+
+@dataclass
+class PriorConfig:
+    position_sigma: float = 0.02  # metres per frame, world position
+    angle_sigma: float = 0.08  # radians per frame, joint angles
+    root_angle_sigma: float = 0.03  # radians per frame, world rotation
+    velocity: float = 0.5  # 0: pure diffusion (the thesis); 1: full constant velocity
+    sigmas: dict = field(default_factory=dict)  # per-DOF overrides by name
+
+    def validate(self) -> None:
+        for name in ("position_sigma", "angle_sigma", "root_angle_sigma"):
+            v = getattr(self, name)
+            if not np.isfinite(v) or v < 0:
+                raise ValueError(f"{name} must be a non-negative number, not {v}")
+        if not 0.0 <= self.velocity <= 1.0:
+            raise ValueError(f"velocity must lie in [0, 1], not {self.velocity}")
+
+
+class TemporalPrior:
+    def __init__(self, model: BodyModel, config: PriorConfig | None = None):
+        self.model = model
+        self.config = config or PriorConfig()
+        self.config.validate()
+        c = self.config
+        sig = np.where(model.is_angle, c.angle_sigma, c.position_sigma).astype(float)
+        for i, name in enumerate(model.dof_names):
+            if name in ("yaw", "pitch", "roll"):
+                sig[i] = c.root_angle_sigma
+        for name, value in c.sigmas.items():
+            if name not in model.dof_names:
+                raise ValueError(f"prior sigma for unknown DOF {name!r}")
+            sig[model.dof_index(name)] = float(value)
+        self.sigma = sig
+
+    def step_of(self, states: np.ndarray, previous: np.ndarray) -> np.ndarray:
+        d = states - previous
+        if self.model.wraps.any():
+            d[..., self.model.wraps] = wrap_angle(d[..., self.model.wraps])
+        return d
+
+    def propagate(self, states: np.ndarray, previous: np.ndarray, rng: np.random.Generator) -> np.ndarray:
+        drift = self.config.velocity * self.step_of(states, previous) if self.config.velocity else 0.0
+        noise = rng.standard_normal(states.shape) * self.sigma
+        return self.model.clip(states + drift + noise)

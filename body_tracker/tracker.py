@@ -1,0 +1,241 @@
+"""The multi-camera tracker: body model, cameras, measurements, likelihoods and filter.
+
+One :class:`Tracker` follows one person.  Give it the cameras, the initial joint
+positions and (for background subtraction) a background image per camera; then feed
+it one set of synchronised images per frame.  The first set is frame t0: the pose is
+known there (§1.5), the template appearance of every limb is captured from it
+(§2.2.4), and the estimate is the initial pose.  Every later set runs one
+CONDENSATION step:
+
+1. resample and propagate the particles through the temporal prior;
+2. for each camera, project every limb of every particle and take the selected
+   measurements (§2.2) on the frame's image pyramids;
+3. map each measurement to a log-likelihood with its dynamic Gaussian (§3.1),
+   weigh the limbs per camera (§3.2.1) and sum over limbs and cameras;
+4. normalise per measurement and merge (§3.2.2) into the particle weights.
+
+The ROS tracker node and the offline ``body-tracker track`` command both drive this
+class; it imports nothing from ROS.
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass, field
+
+import cv2
+import numpy as np
+
+from .body import JOINT_NAMES, MODEL_NAMES
+from .camera import Camera
+from .diagnostics import eccentricity_area, effective_sample_size
+from .errors import InputError
+from .filter import ParticleFilter
+from .fitting import fit_body
+from .likelihood import DEFAULT_LAMBDAS, DynamicGaussian, merge
+from .measurements import MEASUREMENTS, Template, background, edge, ridge, ridge_levels, template
+from .prior import PriorConfig, TemporalPrior
+from .projection import Sampling, area_layout, edge_layout, place, project_limbs
+from .pyramid import LEVELS, Pyramid
+from .resampling import SCHEMES
+from .weights import limb_weights
+
+
+@dataclass
+class TrackerConfig:
+    model: str = "walking"
+    torso: bool = True  # lower_body only: include torso and head (§4.5.1)
+    particles: int = 1000
+    measurements: tuple = ("edge", "background")
+    lambdas: dict = field(default_factory=lambda: dict(DEFAULT_LAMBDAS))
+    window: int = 3  # frames of measurements behind each likelihood mapping
+    refit_every: int = 1  # frames between refits of mu and sigma
+    background_threshold: float = 0.12  # nu of §2.2.3, on intensities in [0, 1]
+    sampling: Sampling = field(default_factory=Sampling)
+    prior: PriorConfig = field(default_factory=PriorConfig)
+    resampling: str = "systematic"
+    ess_threshold: float = 1.0  # resample when ESS < this fraction of N (1: always)
+    static_weights: bool = True
+    view_weights: bool = True
+    occlusion: bool = True
+    estimate: str = "mean"  # which state gives the published joints: mean or best
+    top_k: int = 10
+    seed: int = 0
+
+    def validate(self) -> None:
+        """Refuse bad values with a message naming the setting."""
+        if self.model not in MODEL_NAMES:
+            raise InputError(f"model: unknown body model {self.model!r} (expected {', '.join(MODEL_NAMES)})")
+        if not isinstance(self.particles, (int, np.integer)) or self.particles < 1:
+            raise InputError(f"particles: must be a positive integer, not {self.particles!r}")
+        if not self.measurements:
+            raise InputError("measurements: name at least one of " + ", ".join(MEASUREMENTS))
+        bad = [m for m in self.measurements if m not in MEASUREMENTS]
+        if bad:
+            raise InputError(f"measurements: unknown {', '.join(bad)} (expected {', '.join(MEASUREMENTS)})")
+        if len(set(self.measurements)) != len(self.measurements):
+            raise InputError("measurements: each measurement may be named once")
+        for m in self.measurements:
+            lam = self.lambdas.get(m, DEFAULT_LAMBDAS[m])
+            if not (isinstance(lam, (int, float)) and 0.0 < lam < 1.0):
+                raise InputError(f"lambda for {m}: must lie strictly between 0 and 1, not {lam!r}")
+        if self.window < 1 or self.refit_every < 1:
+            raise InputError("window and refit_every must be at least 1")
+        if not 0.0 < self.background_threshold < 1.0:
+            raise InputError(f"background_threshold: must lie in (0, 1), not {self.background_threshold}")
+        if self.resampling not in SCHEMES:
+            raise InputError(f"resampling: unknown scheme {self.resampling!r} (expected {', '.join(SCHEMES)})")
+        if not 0.0 <= self.ess_threshold <= 1.0:
+            raise InputError(f"ess_threshold: must lie in [0, 1], not {self.ess_threshold}")
+        if self.estimate not in ("mean", "best"):
+            raise InputError(f"estimate: must be 'mean' or 'best', not {self.estimate!r}")
+        if self.top_k < 1:
+            raise InputError(f"top_k: must be at least 1, not {self.top_k}")
+        try:
+            self.prior.validate()
+        except ValueError as e:
+            raise InputError(f"prior: {e}") from None
+
+
+@dataclass
+class FrameEstimate:
+    """What the tracker knows after one frame."""
+
+    index: int  # frames seen so far, minus one (0 is the initial frame)
+    state: np.ndarray  # (D,) the published state (mean or best)
+    joints: np.ndarray  # (15, 3) of that state, NaN where the model has no such joint
+    mean: np.ndarray
+    best: np.ndarray
+    top_states: np.ndarray  # (K, D), heaviest first
+    top_weights: np.ndarray  # (K,)
+    weights: np.ndarray  # (N,) all normalised weights
+    ess: float
+    eccentricity: float  # area under the sorted cumulative weight curve (0.5 = even)
+    seconds: float  # wall time of the step
+    mappings: dict  # measurement -> (mu, sigma)
+
+
+class Tracker:
+    def __init__(self, config: TrackerConfig, cameras: list[Camera], initial_joints: np.ndarray,
+                 backgrounds: list[np.ndarray] | None = None, *, init_source: str = "initial pose"):
+        config.validate()
+        if not cameras:
+            raise InputError("no cameras given")
+        self.config = config
+        self.cameras = list(cameras)
+        self.model, self.initial_state = fit_body(config.model, initial_joints, torso=config.torso,
+                                                  where=init_source)
+        self.rng = np.random.default_rng(config.seed)
+        self.filter = ParticleFilter(TemporalPrior(self.model, config.prior), config.particles, self.rng,
+                                     resampling=config.resampling, ess_threshold=config.ess_threshold)
+        self.mappings = {m: DynamicGaussian(config.lambdas.get(m, DEFAULT_LAMBDAS[m]), config.window,
+                                            config.refit_every) for m in config.measurements}
+        self.background_pyramids = None
+        if "background" in config.measurements:
+            if backgrounds is None or len(backgrounds) != len(self.cameras) or any(b is None for b in backgrounds):
+                raise InputError("the background measurement needs a background image for every camera")
+            self.background_pyramids = [Pyramid(self._checked(b, cam, "background")) for b, cam
+                                        in zip(backgrounds, self.cameras)]
+        self.templates = None
+        self.frames_seen = 0
+        self._step_pyramids = None
+
+    @property
+    def dof_names(self) -> tuple[str, ...]:
+        return self.model.dof_names
+
+    # -- input ------------------------------------------------------------------
+    def _checked(self, image, cam: Camera, what: str) -> np.ndarray:
+        img = np.asarray(image)
+        if img.ndim == 2:
+            img = cv2.cvtColor(img, cv2.COLOR_GRAY2BGR)
+        if img.ndim != 3 or img.shape[2] != 3:
+            raise InputError(f"camera {cam.name}: {what} image has shape {img.shape}, expected HxWx3")
+        if img.shape[:2] != (cam.height, cam.width):
+            raise InputError(f"camera {cam.name}: {what} image is {img.shape[1]}x{img.shape[0]}, "
+                             f"calibration says {cam.width}x{cam.height}")
+        return img
+
+    def _pyramids(self, images) -> list[Pyramid]:
+        if len(images) != len(self.cameras):
+            raise InputError(f"got {len(images)} images for {len(self.cameras)} cameras")
+        return [Pyramid(self._checked(img, cam, "frame")) for img, cam in zip(images, self.cameras)]
+
+    # -- tracking ---------------------------------------------------------------
+    def step(self, images) -> FrameEstimate:
+        """Consume one synchronised set of images (one per camera, in camera order)."""
+        t0 = time.perf_counter()
+        pyramids = self._pyramids(images)
+        if self.frames_seen == 0:
+            self._start(pyramids)
+            est = self.filter.estimate(self.config.top_k)
+        else:
+            self._step_pyramids = pyramids
+            try:
+                est = self.filter.step(self.log_likelihood, self.config.top_k)
+            finally:
+                self._step_pyramids = None
+        self.frames_seen += 1
+        state = est.mean if self.config.estimate == "mean" else est.best
+        w = self.filter.weights
+        return FrameEstimate(
+            index=self.frames_seen - 1, state=state, joints=self.model.joint_positions(state[None])[0],
+            mean=est.mean, best=est.best, top_states=est.top_states, top_weights=est.top_weights,
+            weights=w, ess=effective_sample_size(w), eccentricity=eccentricity_area(w),
+            seconds=time.perf_counter() - t0,
+            mappings={m: (g.mu, g.sigma) for m, g in self.mappings.items()},
+        )
+
+    def _start(self, pyramids) -> None:
+        self.filter.initialise(self.initial_state)
+        if "template" in self.config.measurements:
+            geom = self.model.limb_geometry(self.initial_state[None])
+            self.templates = [Template.capture(p, project_limbs(cam, geom)) for p, cam
+                              in zip(pyramids, self.cameras)]
+
+    def measure(self, states: np.ndarray, pyramids) -> dict:
+        """Raw measurements: name -> (values (C, N, L), visible (C, N, L), weights (C, N, L))."""
+        cfg = self.config
+        geom = self.model.limb_geometry(states)
+        n_limbs = len(self.model.limbs)
+        static = self.model.static_weights if cfg.static_weights else np.ones(n_limbs)
+        mid = 0.5 * (geom.start + geom.end)
+        out = {m: ([], [], []) for m in cfg.measurements}
+        need_area = any(m in cfg.measurements for m in ("ridge", "background", "template"))
+        for c, (cam, pyr) in enumerate(zip(self.cameras, pyramids)):
+            proj = project_limbs(cam, geom)
+            if cfg.view_weights:
+                e = limb_weights(static, geom.axis, cam.view_vectors(mid))
+            else:
+                e = np.broadcast_to(n_limbs * static / static.sum(), (states.shape[0], n_limbs))
+            edges = place(proj, edge_layout(proj, cfg.sampling), cfg.occlusion) if "edge" in out else None
+            area = place(proj, area_layout(proj, cfg.sampling), cfg.occlusion) if need_area else None
+            for m in cfg.measurements:
+                if m == "edge":
+                    v, vis = edge(pyr, edges, n_limbs)
+                elif m == "ridge":
+                    levels = ridge_levels(np.nanmean(proj.width_px, axis=0), LEVELS)
+                    v, vis = ridge(pyr, area, n_limbs, levels)
+                elif m == "background":
+                    v, vis = background(pyr, self.background_pyramids[c], area, n_limbs,
+                                        cfg.background_threshold)
+                else:
+                    v, vis = template(pyr, self.templates[c], area, n_limbs)
+                out[m][0].append(v)
+                out[m][1].append(vis)
+                out[m][2].append(e)
+        return {m: tuple(np.stack(x) for x in parts) for m, parts in out.items()}
+
+    def log_likelihood(self, states: np.ndarray) -> np.ndarray:
+        """Merged, normalised log weights (N,) of ``states`` on the current frame."""
+        if self._step_pyramids is None:
+            raise RuntimeError("log_likelihood is evaluated inside step()")
+        per_measure = []
+        for m, (values, visible, e) in self.measure(states, self._step_pyramids).items():
+            ll = self.mappings[m].observe(values, visible)  # (C, N, L)
+            per_measure.append(np.sum(e * ll, axis=(0, 2)))
+        return merge(per_measure)
+
+
+def joint_names() -> tuple[str, ...]:
+    return JOINT_NAMES

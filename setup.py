@@ -1,0 +1,60 @@
+"""body_tracker: an ament_python package that also installs with pip.
+
+``colcon build`` puts the node executables in ``install/body_tracker/lib/body_tracker``
+(setup.cfg), where ``ros2 run body_tracker <node>`` finds them; ``pip install .`` puts
+the same entry points on PATH.  rclpy and the message packages come from the ROS 2
+install, or on a machine without one from PyPI's ``ros-*`` wheels (extra ``ros``).
+"""
+
+from glob import glob
+
+from setuptools import find_packages, setup
+
+PACKAGE = "body_tracker"
+
+ROS_WHEELS = [
+    "ros-rclpy>=9,<10",
+    "ros-rmw-fastrtps-cpp>=9,<10",
+    "ros-std-msgs>=5,<6",
+    "ros-std-srvs>=5,<6",
+    "ros-sensor-msgs>=5,<6",
+    "ros-geometry-msgs>=5,<6",
+    "ros-visualization-msgs>=5,<6",
+    "ros-diagnostic-msgs>=5,<6",
+    "ros-rosgraph-msgs>=2,<3",
+]
+
+setup(
+    name=PACKAGE,
+    version="0.1.0",
+    description="Multi-camera 3D human body tracking with a particle filter (Sigelman 2003), ROS 2 nodes",
+    license="BSD-3-Clause",
+    python_requires=">=3.11",
+    packages=find_packages(include=[PACKAGE, f"{PACKAGE}.*"]),
+    package_data={PACKAGE: ["data/*.xml"]},
+    data_files=[
+        ("share/ament_index/resource_index/packages", [f"resource/{PACKAGE}"]),
+        (f"share/{PACKAGE}", ["package.xml"]),
+        (f"share/{PACKAGE}/config", glob("config/*")),
+    ],
+    install_requires=[
+        "numpy>=1.24,<3",
+        "opencv-python-headless>=4.8,<6",
+        "scipy>=1.10,<2",
+        "PyYAML>=6,<7",
+        "rosbags>=0.10,<0.12",
+    ],
+    extras_require={
+        "ros": ROS_WHEELS,
+        "test": ["pytest>=7,<10"],
+    },
+    zip_safe=True,
+    entry_points={
+        "console_scripts": [
+            "body-tracker = body_tracker.cli:main",
+            "tracker = body_tracker.nodes.tracker:main",
+            "synchronizer = body_tracker.nodes.synchronizer:main",
+            "replay = body_tracker.nodes.replay:main",
+        ],
+    },
+)

@@ -1,0 +1,64 @@
+import numpy as np
+
+from body_tracker.body import build_model
+from body_tracker.filter import ParticleFilter
+from body_tracker.prior import PriorConfig, TemporalPrior
+
+
+def _track(seed, steps=40, particles=500, **prior):
+    model = build_model("single_limb")
+    truth0 = model.neutral_state()
+    pf = ParticleFilter(TemporalPrior(model, PriorConfig(**prior)), particles, np.random.default_rng(seed))
+    pf.initialise(truth0)
+    errs = []
+    for t in range(steps):
+        truth = truth0.copy()
+        truth[0] += 0.02 * t  # walks along x at 2 cm per frame
+        truth[model.dof_index("pitch")] = 0.3 * np.sin(t / 6)
+
+        def loglik(states):
+            return -0.5 * np.sum(((states - truth) / 0.02) ** 2, axis=1)
+
+        est = pf.step(loglik)
+        errs.append(np.abs(est.mean - truth))
+    return np.array(errs), est
+
+
+def test_condensation_follows_a_moving_target():
+    errs, est = _track(1, position_sigma=0.02, angle_sigma=0.05, root_angle_sigma=0.05)
+    assert errs[10:, 0].mean() < 0.01 and errs[10:, 4].mean() < 0.03
+    assert est.top_weights[0] >= est.top_weights[-1] and 1 <= est.ess <= 500
+
+
+def test_same_seed_same_result_different_seed_different():
+    a, _ = _track(5, steps=5)
+    b, _ = _track(5, steps=5)
+    c, _ = _track(6, steps=5)
+    np.testing.assert_array_equal(a, b)
+    assert not np.array_equal(a, c)
+
+
+def test_constant_velocity_keeps_up_with_steady_motion():
+    slow, _ = _track(2, position_sigma=0.005, velocity=0.0)
+    fast, _ = _track(2, position_sigma=0.005, velocity=1.0)
+    assert fast[15:, 0].mean() < 0.5 * slow[15:, 0].mean()
+
+
+def test_weighted_mean_of_yaw_is_circular():
+    model = build_model("single_limb")
+    pf = ParticleFilter(TemporalPrior(model), 2, np.random.default_rng(0))
+    pf.initialise(model.neutral_state())
+    pf.states[:, model.dof_index("yaw")] = [np.pi - 0.1, -np.pi + 0.1]
+    mean = pf.estimate().mean[model.dof_index("yaw")]
+    assert abs(abs(mean) - np.pi) < 1e-9
+
+
+def test_ess_threshold_skips_resampling_when_weights_are_even():
+    model = build_model("single_limb")
+    pf = ParticleFilter(TemporalPrior(model), 100, np.random.default_rng(0), ess_threshold=0.5)
+    pf.initialise(model.neutral_state())
+    pf.step(lambda s: np.zeros(len(s)))
+    before = pf.states.copy()
+    pf.step(lambda s: np.zeros(len(s)))
+    # not resampled: every particle moved on from itself (by at most a few sigma)
+    assert np.all(np.abs(pf.states - before)[:, :3] < 0.2)
