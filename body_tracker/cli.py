@@ -19,7 +19,7 @@ from pathlib import Path
 
 from .errors import InputError
 from .likelihood import DEFAULT_LAMBDAS
-from .measurements import MEASUREMENTS
+from .measurements import MEASUREMENTS, THESIS_MEASUREMENTS
 from .prior import PriorConfig
 from .projection import Sampling
 from .resampling import SCHEMES
@@ -68,8 +68,8 @@ def add_tracker_options(p: argparse.ArgumentParser) -> None:
                    help="lower_body without torso and head (pelvis, thighs, calves)")
     g.add_argument("--particles", type=_positive_int, default=d.particles)
     g.add_argument("--measurements", type=_csv_list, default=None,
-                   help="comma-separated subset of edge,ridge,background,template "
-                        "(default edge,background; all four for walking and full)")
+                   help="comma-separated subset of " + ",".join(MEASUREMENTS) +
+                        " (default edge,background; the thesis's four for walking and full)")
     g.add_argument("--lambda", dest="lambdas", type=_lambdas, default={},
                    help="e.g. edge=0.9,background=0.45 (defaults " +
                         ",".join(f"{k}={v}" for k, v in DEFAULT_LAMBDAS.items()) + ")")
@@ -81,6 +81,8 @@ def add_tracker_options(p: argparse.ArgumentParser) -> None:
     g.add_argument("--angle-sigma", type=float, default=pr.angle_sigma, help="radians per frame")
     g.add_argument("--root-angle-sigma", type=float, default=pr.root_angle_sigma, help="radians per frame")
     g.add_argument("--velocity", type=float, default=pr.velocity, help="constant-velocity factor in [0, 1]")
+    g.add_argument("--layers", type=_positive_int, default=d.layers,
+                   help="annealing layers per frame (1: plain CONDENSATION, as in the thesis)")
     g.add_argument("--resampling", default=d.resampling, choices=SCHEMES)
     g.add_argument("--estimate", default=d.estimate, choices=["mean", "best"])
     g.add_argument("--top-k", type=_positive_int, default=d.top_k)
@@ -91,7 +93,7 @@ def add_tracker_options(p: argparse.ArgumentParser) -> None:
 def tracker_config(args) -> TrackerConfig:
     measurements = args.measurements
     if measurements is None:
-        measurements = list(MEASUREMENTS) if args.model in ("walking", "full") else ["edge", "background"]
+        measurements = list(THESIS_MEASUREMENTS) if args.model in ("walking", "full") else ["edge", "background"]
     lambdas = dict(DEFAULT_LAMBDAS)
     lambdas.update(args.lambdas)
     return TrackerConfig(
@@ -100,7 +102,7 @@ def tracker_config(args) -> TrackerConfig:
         background_threshold=args.threshold, sampling=Sampling(),
         prior=PriorConfig(position_sigma=args.position_sigma, angle_sigma=args.angle_sigma,
                           root_angle_sigma=args.root_angle_sigma, velocity=args.velocity),
-        resampling=args.resampling, estimate=args.estimate, top_k=args.top_k, seed=args.seed,
+        layers=args.layers, resampling=args.resampling, estimate=args.estimate, top_k=args.top_k, seed=args.seed,
         occlusion=not args.no_occlusion, view_weights=not args.no_view_weights,
     )
 
@@ -246,6 +248,10 @@ def main(argv=None) -> int:
         return args.func(args)
     except InputError as e:
         print(f"{PROG}: error: {e}", file=sys.stderr)
+        return 2
+    except OSError as e:  # e.g. an output directory that cannot be written
+        where = f" {e.filename}" if getattr(e, "filename", None) else ""
+        print(f"{PROG}: error:{where}: {e.strerror or e}", file=sys.stderr)
         return 2
     except KeyboardInterrupt:
         print(f"{PROG}: interrupted", file=sys.stderr)

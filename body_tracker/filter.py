@@ -9,6 +9,16 @@ with the thesis's measurements.
 
 Resampling happens every step, as in the thesis, unless ``ess_threshold`` < 1 asks
 for it only when the effective sample size falls below that fraction of N.
+
+Annealing (beyond the thesis).  With ``layers`` > 1 each step refines the particle
+set in the manner of Deutscher, Blake and Reid's annealed particle filter (CVPR
+2000): the propagated particles are weighed by the likelihood raised to a power
+beta < 1 chosen so that a fraction ``survival`` of them effectively survives,
+resampled, and diffused again with the prior's noise scaled by ``anneal_scale``
+per layer; the last layer weighs with the likelihood itself (beta = 1).  This
+spends ``layers`` likelihood evaluations per frame to follow fast limbs that
+plain CONDENSATION loses with the same number of particles; ``layers=1`` is the
+thesis's filter exactly.
 """
 
 from __future__ import annotations
@@ -34,9 +44,17 @@ class Estimate:
 
 class ParticleFilter:
     def __init__(self, prior: TemporalPrior, particles: int, rng: np.random.Generator,
-                 resampling: str = "systematic", ess_threshold: float = 1.0):
+                 resampling: str = "systematic", ess_threshold: float = 1.0, layers: int = 1,
+                 survival: float = 0.5, anneal_scale: float = 0.5):
         if particles < 1:
             raise ValueError("need at least one particle")
+        if layers < 1:
+            raise ValueError("need at least one layer")
+        if not 0.0 < survival <= 1.0 or not 0.0 < anneal_scale <= 1.0:
+            raise ValueError("survival and anneal_scale must lie in (0, 1]")
+        self.layers = int(layers)
+        self.survival = float(survival)
+        self.anneal_scale = float(anneal_scale)
         self.prior = prior
         self.model = prior.model
         self.n = int(particles)
@@ -73,12 +91,25 @@ class ParticleFilter:
             carried = self.log_weights
         parents, grand = self.states[idx], self.previous[idx]
         moved = self.prior.propagate(parents, grand, self.rng)
-        ll = np.asarray(log_likelihood(moved), dtype=float)
-        if ll.shape != (self.n,):
-            raise ValueError(f"likelihood returned shape {ll.shape}, expected ({self.n},)")
-        self.log_weights = normalise_log(carried + np.where(np.isfinite(ll), ll, -np.inf))
+        ll = self._evaluate(log_likelihood, moved)
+        for layer in range(1, self.layers):
+            beta = annealing_exponent(carried, ll, self.survival * self.n) if np.isfinite(ll).any() else 1.0
+            w = np.exp(normalise_log(carried + beta * ll))
+            pick = resample(self.resampling, w, self.n, self.rng)
+            parents = parents[pick]
+            scale = self.anneal_scale ** layer
+            moved = self.model.clip(moved[pick] + self.rng.standard_normal(moved.shape) * self.prior.sigma * scale)
+            carried = np.full(self.n, -np.log(self.n))
+            ll = self._evaluate(log_likelihood, moved)
+        self.log_weights = normalise_log(carried + ll)
         self.previous, self.states = parents, moved
         return self.estimate(top_k)
+
+    def _evaluate(self, log_likelihood, states: np.ndarray) -> np.ndarray:
+        ll = np.asarray(log_likelihood(states), dtype=float)
+        if ll.shape != (self.n,):
+            raise ValueError(f"likelihood returned shape {ll.shape}, expected ({self.n},)")
+        return np.where(np.isfinite(ll), ll, -np.inf)
 
     def estimate(self, top_k: int = 10) -> Estimate:
         w = self.weights
@@ -90,3 +121,20 @@ class ParticleFilter:
         order = np.argsort(-w, kind="stable")[: max(1, top_k)]
         return Estimate(mean=mean, best=self.states[order[0]].copy(), top_states=self.states[order].copy(),
                         top_weights=w[order].copy(), ess=effective_sample_size(w))
+
+
+def annealing_exponent(carried: np.ndarray, ll: np.ndarray, target_ess: float, iterations: int = 40) -> float:
+    """The largest beta in (0, 1] whose weights exp(carried + beta * ll) keep an effective
+    sample size of at least ``target_ess`` (bisection: the ESS falls as beta grows)."""
+    def ess(beta):
+        return effective_sample_size(np.exp(normalise_log(carried + beta * ll)))
+    if ess(1.0) >= target_ess:
+        return 1.0
+    lo, hi = 0.0, 1.0
+    for _ in range(iterations):
+        mid = 0.5 * (lo + hi)
+        if ess(mid) >= target_ess:
+            lo = mid
+        else:
+            hi = mid
+    return max(lo, 1e-6)

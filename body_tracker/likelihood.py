@@ -23,7 +23,7 @@ from collections import deque
 
 import numpy as np
 
-DEFAULT_LAMBDAS = {"edge": 0.9, "ridge": 0.9, "background": 0.45, "template": 0.45}
+DEFAULT_LAMBDAS = {"edge": 0.9, "ridge": 0.9, "background": 0.45, "template": 0.45, "coverage": 0.45}
 _MIN_SIGMA = 1e-4
 
 
@@ -73,13 +73,15 @@ class DynamicGaussian:
         z = (np.asarray(values, dtype=float) - self.mu) / self.sigma
         return -0.5 * z * z
 
-    def observe(self, values: np.ndarray, visible: np.ndarray) -> np.ndarray:
+    def observe(self, values: np.ndarray, visible: np.ndarray, learn: bool = True) -> np.ndarray:
         """One frame: fill hidden limbs with the median of *previous* measurements,
-        add the visible ones to the window, and return the log-likelihoods."""
+        add the visible ones to the window (unless ``learn`` is false: a second look
+        at the same frame), and return the log-likelihoods."""
         values = np.asarray(values, dtype=float)
         visible = np.asarray(visible, dtype=bool)
         median_before = self.median if self.fitted else None
-        self.add(values[visible])
+        if learn or not self.fitted:
+            self.add(values[visible])
         fill = self.median if median_before is None else median_before
         return self.log_likelihood(np.where(visible, values, fill))
 

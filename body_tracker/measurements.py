@@ -15,6 +15,17 @@ measurement; the likelihood gives it the median of recent ones (§2.1.3, §3.1.4
 - ``template``: 1 - mean |I_t - I_t0| over the interior, where I_t0 is the same limb
   point, in the limb's (a, b) coordinates, in the first frame.
 
+Beyond the thesis:
+
+- ``coverage``: the fraction of the frame's foreground (pixels that differ from the
+  background, found once per frame on a coarse pyramid level) that falls inside some
+  limb of the particle.  ``background`` asks whether each limb lies on foreground; it
+  cannot tell two legs stacked on one image leg, or a body that has slid up inside
+  its own silhouette, from the truth.  ``coverage`` asks the converse question, whether
+  the body explains the foreground, which makes the silhouette term two-sided (as in
+  Deutscher, Blake and Reid, CVPR 2000).  It is one value per particle and camera,
+  not per limb, and enters the merge like the other measurements.
+
 Notes on the thesis text:
 
 - §2.2.3's prose says the count grows when image and background lie *within* the
@@ -36,8 +47,10 @@ import numpy as np
 from .projection import LimbProjection, Samples, area_layout, place, Sampling
 from .pyramid import EDGE_KAPPA, RIDGE_KAPPA, Pyramid, sample
 
-MEASUREMENTS = ("edge", "ridge", "background", "template")
+MEASUREMENTS = ("edge", "ridge", "background", "template", "coverage")
+THESIS_MEASUREMENTS = MEASUREMENTS[:4]
 AREA_MEASUREMENTS = ("ridge", "background", "template")
+NEEDS_BACKGROUND = ("background", "coverage")
 
 
 def _channel_max(a: np.ndarray) -> np.ndarray:
@@ -170,3 +183,47 @@ def template(pyr: Pyramid, tpl: Template, samples: Samples, n_limbs: int):
         ok = ref_ok
     masked = Samples(samples.layout, samples.x, samples.y, samples.valid & ok[None], samples.normal)
     return _levels_mean(per_level, masked, n_limbs)
+
+
+def foreground_points(pyr: Pyramid, bg: Pyramid, threshold: float, level: int = 2,
+                      max_points: int = 400) -> np.ndarray:
+    """Level-0 pixel positions (P, 2) of up to ``max_points`` foreground pixels.
+
+    Foreground is where the frame differs from the background by more than
+    ``threshold`` (max over channels) at pyramid ``level``; an even subsample keeps
+    the count bounded whatever the person's size in the image.
+    """
+    level = min(level, len(pyr) - 1)
+    diff = _channel_max(np.abs(pyr.levels[level] - bg.levels[level]))
+    ys, xs = np.nonzero(diff > threshold)
+    if xs.size > max_points:
+        pick = np.linspace(0, xs.size - 1, max_points).round().astype(int)
+        xs, ys = xs[pick], ys[pick]
+    scale = float(2 ** level)
+    # the centre of a level-k pixel in level-0 pixel coordinates
+    return np.stack([(xs + 0.5) * scale - 0.5, (ys + 0.5) * scale - 0.5], axis=1).astype(np.float32)
+
+
+def coverage(points: np.ndarray, proj: LimbProjection, margin: float = 1.0):
+    """Fraction (N, 1) of ``points`` inside some limb band of each particle.
+
+    A point is inside a limb when it projects between the band's ends and lies within
+    the band's half-width there (plus ``margin`` pixels).  With no foreground at all
+    the measurement is missing (visible False) and the likelihood fills it in.
+    """
+    n = proj.start_px.shape[0]
+    if len(points) == 0:
+        return np.zeros((n, 1)), np.zeros((n, 1), bool)
+    a = proj.start_px.astype(np.float32)[:, :, None, :]  # (N, L, 1, 2)
+    d = (proj.end_px - proj.start_px).astype(np.float32)[:, :, None, :]
+    length = np.maximum(np.sqrt(np.sum(d * d, axis=-1)), 1e-6)  # (N, L, 1)
+    rel = points[None, None] - a  # (N, L, P, 2)
+    u = (rel[..., 0] * d[..., 0] + rel[..., 1] * d[..., 1]) / (length * length)
+    across = np.abs(rel[..., 0] * d[..., 1] - rel[..., 1] * d[..., 0]) / length
+    h0 = proj.half0.astype(np.float32)[..., None]
+    h1 = proj.half1.astype(np.float32)[..., None]
+    half = h0 + np.clip(u, 0.0, 1.0) * (h1 - h0) + margin
+    with np.errstate(invalid="ignore"):
+        inside = (u >= 0.0) & (u <= 1.0) & (across <= half)
+    covered = inside.any(axis=1)  # (N, P)
+    return covered.mean(axis=1, keepdims=True), np.ones((n, 1), bool)

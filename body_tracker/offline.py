@@ -22,6 +22,7 @@ from .errors import InputError
 from .joints import read_joints, write_joints
 from .mobo import MoboSequence, temporal_median
 from .overlay import draw_pose, eccentricity_plot
+from .measurements import NEEDS_BACKGROUND
 from .tracker import FrameEstimate, Tracker, TrackerConfig
 
 
@@ -98,7 +99,7 @@ def track(job: TrackJob) -> TrackSummary:
     stop = len(seq) if job.frames is None else min(len(seq), job.start + job.frames)
     joints0, where = _initial_row(job.init, job.start)
     backgrounds, source = (None, {})
-    if "background" in job.config.measurements:
+    if any(m in NEEDS_BACKGROUND for m in job.config.measurements):
         backgrounds, source = _backgrounds(seq)
     tracker = Tracker(job.config, cameras, joints0, backgrounds, init_source=where)
     for d in (job.overlays, job.plots):

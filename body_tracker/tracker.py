@@ -33,7 +33,8 @@ from .errors import InputError
 from .filter import ParticleFilter
 from .fitting import fit_body
 from .likelihood import DEFAULT_LAMBDAS, DynamicGaussian, merge
-from .measurements import MEASUREMENTS, Template, background, edge, ridge, ridge_levels, template
+from .measurements import (MEASUREMENTS, NEEDS_BACKGROUND, Template, background, coverage, edge,
+                           foreground_points, ridge, ridge_levels, template)
 from .prior import PriorConfig, TemporalPrior
 from .projection import Sampling, area_layout, edge_layout, place, project_limbs
 from .pyramid import LEVELS, Pyramid
@@ -55,6 +56,9 @@ class TrackerConfig:
     prior: PriorConfig = field(default_factory=PriorConfig)
     resampling: str = "systematic"
     ess_threshold: float = 1.0  # resample when ESS < this fraction of N (1: always)
+    layers: int = 1  # annealing layers per frame (1: the thesis's CONDENSATION)
+    survival: float = 0.5  # annealing: fraction of particles effectively kept per layer
+    anneal_scale: float = 0.5  # annealing: prior noise scale per layer
     static_weights: bool = True
     view_weights: bool = True
     occlusion: bool = True
@@ -85,6 +89,10 @@ class TrackerConfig:
             raise InputError(f"background_threshold: must lie in (0, 1), not {self.background_threshold}")
         if self.resampling not in SCHEMES:
             raise InputError(f"resampling: unknown scheme {self.resampling!r} (expected {', '.join(SCHEMES)})")
+        if not isinstance(self.layers, (int, np.integer)) or not 1 <= self.layers <= 20:
+            raise InputError(f"layers: must be an integer in [1, 20], not {self.layers!r}")
+        if not 0.0 < self.survival <= 1.0 or not 0.0 < self.anneal_scale <= 1.0:
+            raise InputError("survival and anneal_scale: must lie in (0, 1]")
         if not 0.0 <= self.ess_threshold <= 1.0:
             raise InputError(f"ess_threshold: must lie in [0, 1], not {self.ess_threshold}")
         if self.estimate not in ("mean", "best"):
@@ -127,18 +135,21 @@ class Tracker:
                                                   where=init_source)
         self.rng = np.random.default_rng(config.seed)
         self.filter = ParticleFilter(TemporalPrior(self.model, config.prior), config.particles, self.rng,
-                                     resampling=config.resampling, ess_threshold=config.ess_threshold)
+                                     resampling=config.resampling, ess_threshold=config.ess_threshold,
+                                     layers=config.layers, survival=config.survival,
+                                     anneal_scale=config.anneal_scale)
         self.mappings = {m: DynamicGaussian(config.lambdas.get(m, DEFAULT_LAMBDAS[m]), config.window,
                                             config.refit_every) for m in config.measurements}
         self.background_pyramids = None
-        if "background" in config.measurements:
+        if any(m in NEEDS_BACKGROUND for m in config.measurements):
             if backgrounds is None or len(backgrounds) != len(self.cameras) or any(b is None for b in backgrounds):
-                raise InputError("the background measurement needs a background image for every camera")
+                raise InputError("the background and coverage measurements need a background image for every camera")
             self.background_pyramids = [Pyramid(self._checked(b, cam, "background")) for b, cam
                                         in zip(backgrounds, self.cameras)]
         self.templates = None
         self.frames_seen = 0
         self._step_pyramids = None
+        self._evaluations = 0
 
     @property
     def dof_names(self) -> tuple[str, ...]:
@@ -171,6 +182,7 @@ class Tracker:
             est = self.filter.estimate(self.config.top_k)
         else:
             self._step_pyramids = pyramids
+            self._evaluations = 0
             try:
                 est = self.filter.step(self.log_likelihood, self.config.top_k)
             finally:
@@ -202,6 +214,8 @@ class Tracker:
         mid = 0.5 * (geom.start + geom.end)
         out = {m: ([], [], []) for m in cfg.measurements}
         need_area = any(m in cfg.measurements for m in ("ridge", "background", "template"))
+        if "coverage" in out:
+            fg = [foreground_points(p, b, cfg.background_threshold) for p, b in zip(pyramids, self.background_pyramids)]
         for c, (cam, pyr) in enumerate(zip(self.cameras, pyramids)):
             proj = project_limbs(cam, geom)
             if cfg.view_weights:
@@ -219,6 +233,12 @@ class Tracker:
                 elif m == "background":
                     v, vis = background(pyr, self.background_pyramids[c], area, n_limbs,
                                         cfg.background_threshold)
+                elif m == "coverage":  # one value per particle, weighted like all limbs together
+                    v, vis = coverage(fg[c], proj)
+                    out[m][0].append(v)
+                    out[m][1].append(vis)
+                    out[m][2].append(np.full(v.shape, float(n_limbs)))
+                    continue
                 else:
                     v, vis = template(pyr, self.templates[c], area, n_limbs)
                 out[m][0].append(v)
@@ -231,11 +251,10 @@ class Tracker:
         if self._step_pyramids is None:
             raise RuntimeError("log_likelihood is evaluated inside step()")
         per_measure = []
+        learn = self._evaluations == 0  # annealing layers re-use the frame's first mapping
+        self._evaluations += 1
         for m, (values, visible, e) in self.measure(states, self._step_pyramids).items():
-            ll = self.mappings[m].observe(values, visible)  # (C, N, L)
+            ll = self.mappings[m].observe(values, visible, learn=learn)  # (C, N, L)
             per_measure.append(np.sum(e * ll, axis=(0, 2)))
         return merge(per_measure)
 
-
-def joint_names() -> tuple[str, ...]:
-    return JOINT_NAMES

@@ -67,7 +67,8 @@ class Parameters:
                 try:
                     value = self.node.declare_parameter(name, kind, desc).value
                 except ParameterUninitializedException:
-                    value = []
+                    value = None
+                value = [] if value is None else list(value)
             else:
                 value = self.node.declare_parameter(name, default, desc).value
         except InvalidParameterTypeException:

@@ -39,7 +39,7 @@ from ..errors import InputError
 from ..imagemsg import bgr_to_image_fields, image_to_bgr
 from ..joints import HEADER, read_joints
 from ..likelihood import DEFAULT_LAMBDAS
-from ..measurements import MEASUREMENTS
+from ..measurements import MEASUREMENTS, NEEDS_BACKGROUND, THESIS_MEASUREMENTS
 from ..mobo import read_image
 from ..overlay import draw_pose
 from ..prior import PriorConfig
@@ -86,9 +86,9 @@ class TrackerNode(Node):
         model = p.declare("model", "walking", "body model", choices=MODEL_NAMES)
         legs_only = p.declare("legs_only", False, "lower_body without torso and head")
         measurements = p.declare("measurements", [], "subset of " + ", ".join(MEASUREMENTS) +
-                                 " (empty: all four for walking and full, else edge and background)",
+                                 " (empty: the thesis's four for walking and full, else edge and background)",
                                  kind=Parameter.Type.STRING_ARRAY) or (
-            list(MEASUREMENTS) if model in ("walking", "full") else ["edge", "background"])
+            list(THESIS_MEASUREMENTS) if model in ("walking", "full") else ["edge", "background"])
         lambdas = {m: p.declare(f"lambda_{m}", DEFAULT_LAMBDAS[m], f"lambda of the {m} likelihood (§3.1.3)",
                                 low=0.01, high=0.99) for m in MEASUREMENTS}
         config = TrackerConfig(
@@ -105,6 +105,8 @@ class TrackerNode(Node):
                 root_angle_sigma=p.declare("root_angle_sigma", pr.root_angle_sigma, "radians per frame",
                                            low=0.0, high=3.2),
                 velocity=p.declare("velocity", pr.velocity, "constant-velocity factor", low=0.0, high=1.0)),
+            layers=p.declare("layers", d.layers, "annealing layers per frame (1: plain CONDENSATION)",
+                             low=1, high=20),
             resampling=p.declare("resampling", d.resampling, "resampling scheme", choices=SCHEMES),
             estimate=p.declare("estimate", d.estimate, "published state", choices=("mean", "best")),
             top_k=p.declare("top_k", d.top_k, "particles in top_particles", low=1, high=10000),
@@ -119,7 +121,7 @@ class TrackerNode(Node):
         joints0, where = self._initial_joints(init_file, init_frame, init_values)
         backgrounds = p.declare("backgrounds", [], "one background image file per camera, in camera order",
                                 kind=Parameter.Type.STRING_ARRAY)
-        bg_images = self._backgrounds(backgrounds, cams) if "background" in config.measurements else None
+        bg_images = self._backgrounds(backgrounds, cams) if any(m in NEEDS_BACKGROUND for m in config.measurements) else None
         self.tracker = Tracker(config, cams, joints0, bg_images, init_source=where)
         self.process_every_set = p.declare("process_every_set", False,
                                            "queue every set (replay) instead of keeping only the newest")

@@ -1,0 +1,29 @@
+# Parameters of the tracker node (an example; load it after the calibration file):
+#   ros2 run body_tracker tracker --ros-args --params-file calibration.yaml \
+#       --params-file config/tracker.yaml -p initial_pose:=/path/to/init.csv
+/**:
+  ros__parameters:
+    model: lower_body          # walking (16 DOF, Table 1.1), lower_body, full (24 DOF), single_limb
+    legs_only: false           # lower_body without torso and head
+    particles: 1000
+    measurements: [edge, background, coverage]   # subset of edge, ridge, background, template, coverage
+    lambda_edge: 0.9           # dynamic likelihood lambdas (thesis §3.1.3, §4.2)
+    lambda_ridge: 0.9
+    lambda_background: 0.45
+    lambda_template: 0.45
+    lambda_coverage: 0.45
+    window: 3                  # frames of measurements behind each likelihood mapping
+    background_threshold: 0.12 # on intensities in [0, 1]
+    layers: 3                  # annealing layers per frame; 1 = the thesis's CONDENSATION
+    position_sigma: 0.02       # prior: metres per frame
+    angle_sigma: 0.08          # prior: radians per frame, joints
+    root_angle_sigma: 0.03     # prior: radians per frame, world rotation
+    velocity: 0.5              # damped constant velocity, 0 = pure diffusion
+    resampling: systematic     # systematic, multinomial, stratified, residual
+    estimate: mean             # published state: weighted mean or best particle
+    top_k: 10                  # particles in top_particles
+    seed: 0
+    backgrounds: []            # one background image per camera, in the calibration's camera order
+    process_every_set: false   # true: never skip a set (offline replay)
+    publish_overlays: false
+    world_frame: world
