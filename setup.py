@@ -46,7 +46,7 @@ setup(
     ],
     extras_require={
         "ros": ROS_WHEELS,
-        "test": ["pytest>=7,<10"],
+        "test": ["pytest>=7,<10", "colcon-core>=0.15,<1", "colcon-ros>=0.4,<1", "ros-ament-package>=0.17,<1"],
     },
     zip_safe=True,
     entry_points={

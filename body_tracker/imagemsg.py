@@ -37,6 +37,15 @@ def _supported() -> str:
     return ", ".join(ENCODINGS)
 
 
+class ImageError(ValueError):
+    """An Image message that cannot be decoded; ``kind`` says what is wrong with it
+    (encoding, layout or data), so a node can report each kind once per topic."""
+
+    def __init__(self, kind: str, message: str):
+        super().__init__(message)
+        self.kind = kind
+
+
 def _bytes_of(data) -> np.ndarray:
     """The message's data as a flat uint8 array (no copy for buffer objects)."""
     if isinstance(data, (list, tuple)):
@@ -48,21 +57,21 @@ def image_to_bgr(msg) -> np.ndarray:
     """A sensor_msgs/Image (any object with its fields) as a BGR uint8 image."""
     encoding = str(msg.encoding)
     if encoding not in ENCODINGS:
-        raise ValueError(f"unsupported image encoding {encoding!r} (supported: {_supported()})")
+        raise ImageError("encoding", f"unsupported image encoding {encoding!r} (supported: {_supported()})")
     channels, to_bgr, _ = ENCODINGS[encoding]
     height, width, step = int(msg.height), int(msg.width), int(msg.step)
     if height <= 0 or width <= 0:
-        raise ValueError(f"empty image ({width}x{height})")
+        raise ImageError("layout", f"empty image ({width}x{height})")
     row = width * channels
     if step < row:
-        raise ValueError(f"step {step} is less than width * channels = {row} ({encoding})")
+        raise ImageError("layout", f"step {step} is less than width * channels = {row} ({encoding})")
     data = _bytes_of(msg.data)
     expected = step * height
     if data.size < expected:
-        raise ValueError(f"image data truncated: {data.size} bytes, "
+        raise ImageError("data", f"image data truncated: {data.size} bytes, "
                          f"expected step * height = {expected}")
     if data.size > expected:
-        raise ValueError(f"image data too long: {data.size} bytes, "
+        raise ImageError("data", f"image data too long: {data.size} bytes, "
                          f"expected step * height = {expected}")
     pixels = data.reshape(height, step)[:, :row].reshape(height, width, channels)
     if to_bgr is None:

@@ -45,11 +45,11 @@ class PipelineResult:
     logs: Path
 
 
-def _node_command(name: str, ros_args: list[str]) -> list[str]:
+def node_command(name: str, ros_args: list[str]) -> list[str]:
     return [sys.executable, "-m", f"body_tracker.nodes.{name}", "--ros-args", *ros_args]
 
 
-def _param(name: str, value) -> list[str]:
+def ros_param(name: str, value) -> list[str]:
     if isinstance(value, bool):
         text = "true" if value else "false"
     elif isinstance(value, (list, tuple)):
@@ -93,7 +93,7 @@ def _wait_for_graph(cameras, domain_id: int, timeout: float, procs) -> None:
 
 
 def run_pipeline(out: Path, frames: int = 60, seed: int = 1, particles: int = 1000, model: str = "lower_body",
-                 measurements=("edge", "background"), rate: float = 1.0, timeout: float = 1800.0,
+                 measurements=("edge", "background", "coverage"), layers: int = 3, rate: float = 1.0, timeout: float = 1800.0,
                  quiet: bool = False) -> PipelineResult:
     from .synth import synthesize
 
@@ -119,19 +119,21 @@ def run_pipeline(out: Path, frames: int = 60, seed: int = 1, particles: int = 10
     domain = 10 + (os.getpid() % 80)
     env = loopback_environment(domain)
     args = {
-        "synchronizer": _param("cameras", cameras) + _param("queue_size", 30),
-        "tracker": ["--params-file", str(calib_path)] + _param("initial_pose", truth_path)
-        + _param("model", model) + _param("particles", particles) + _param("measurements", list(measurements))
-        + _param("backgrounds", backgrounds) + _param("process_every_set", True) + _param("exit_after", frames)
-        + _param("output_csv", result_csv) + _param("overlay_dir", overlays) + _param("seed", seed),
-        "replay": ["--params-file", str(calib_path)] + _param("mobo_root", data) + _param("subject", subject)
-        + _param("walk", walk) + _param("rate", rate) + _param("start_paused", True),
+        "synchronizer": ros_param("cameras", cameras) + ros_param("queue_size", 30)
+        + ros_param("wait_for_subscribers", 1),
+        "tracker": ["--params-file", str(calib_path)] + ros_param("initial_pose", truth_path)
+        + ros_param("model", model) + ros_param("particles", particles) + ros_param("measurements", list(measurements))
+        + ros_param("layers", layers) + ros_param("backgrounds", backgrounds) + ros_param("process_every_set", True) + ros_param("exit_after", frames)
+        + ros_param("output_csv", result_csv) + ros_param("overlay_dir", overlays) + ros_param("seed", seed),
+        "replay": ["--params-file", str(calib_path)] + ros_param("mobo_root", data) + ros_param("subject", subject)
+        + ros_param("walk", walk) + ros_param("rate", rate) + ros_param("start_paused", True)
+        + ros_param("wait_for_subscribers", 1),
     }
     procs = {}
     try:
         for name in NODES:
             log = open(logs / f"{name}.log", "w")
-            procs[name] = subprocess.Popen(_node_command(name, args[name]), env=env, stdout=log,
+            procs[name] = subprocess.Popen(node_command(name, args[name]), env=env, stdout=log,
                                            stderr=subprocess.STDOUT)
         _wait_for_graph(cameras, domain, 60.0, procs)
         started = time.monotonic()

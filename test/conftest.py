@@ -1,9 +1,20 @@
-"""Shared fixtures: small cameras and scenes built in memory (no files, no ROS)."""
+"""Shared fixtures: small cameras and scenes built in memory.
 
-import numpy as np
-import pytest
+Before any test can import rclpy, DDS is confined to this machine: loopback only,
+the package's Fast DDS profile and a domain of this run's own (../shared/ros/README.md).
+Node tests inherit this environment in the processes they start.
+"""
 
-from body_tracker.camera import TsaiCamera, angles_zyx, look_at
+import os
+
+from body_tracker.rosenv import confine_this_process
+
+confine_this_process(int(os.environ.get("BODY_TRACKER_TEST_DOMAIN", 10 + os.getpid() % 90)))
+
+import numpy as np  # noqa: E402
+import pytest  # noqa: E402
+
+from body_tracker.camera import TsaiCamera, angles_zyx, look_at  # noqa: E402
 
 
 def tsai_camera(name="cam", center=(0.0, -4.0, 1.0), target=(0.0, 0.0, 0.9), kappa1=4e-4, f=8.0,

@@ -69,6 +69,8 @@ class ReplayNode(Node):
         self.publish_clock = p.declare("publish_clock", True, "publish the bag time on /clock")
         clock_hz = p.declare("clock_frequency", 100.0, "/clock messages per second of wall time while playing",
                              low=1.0, high=10000.0)
+        self.wait_for = p.declare("wait_for_subscribers", 0, "before playing, wait until every image topic has "
+                                  "this many subscribers", low=0, high=1000)
         self.exit_at_end = p.declare("exit_at_end", False, "shut down when playback ends (unless looping)")
         if bool(bag) == bool(root):
             raise InputError("give exactly one of the parameters 'bag' and 'mobo_root'")
@@ -177,8 +179,21 @@ class ReplayNode(Node):
             self.bag_now_ns = min(now_bag, bag_ns)
             self._publish_clock(self.bag_now_ns)
 
+    def _wait_for_subscribers(self) -> bool:
+        images = [pub for topic, pub in self.publishers_by_topic.items() if self._types[topic][0] == IMAGE]
+        told = False
+        while self._running and self.wait_for and min((p.get_subscription_count() for p in images),
+                                                       default=self.wait_for) < self.wait_for:
+            if not told:
+                self.get_logger().info(f"waiting for {self.wait_for} subscriber(s) on every image topic")
+                told = True
+            time.sleep(0.05)
+        return self._running
+
     def _play(self) -> None:
         try:
+            if not self._wait_for_subscribers():
+                return
             while True:
                 anchor = [time.monotonic(), self._first_ns]  # wall time of bag time anchor[1]
                 for msg in self._source(self._first_ns):

@@ -15,6 +15,7 @@ dropped as out of order.
 
 from __future__ import annotations
 
+import collections
 import threading
 
 from diagnostic_msgs.msg import DiagnosticArray
@@ -53,6 +54,8 @@ class SynchronizerNode(Node):
                                      "last resets the matcher", low=0.0, high=1e6)
         self.silent_after = p.declare("silent_after", 2.0, "seconds without images before a camera is "
                                       "reported silent", low=0.1, high=1e6)
+        self.wait_for = p.declare("wait_for_subscribers", 0, "hold sets (up to queue_size) until every output "
+                                  "topic has this many subscribers", low=0, high=1000)
         in_prefix = p.declare("input_prefix", "", "namespace of the camera image topics")
         out_prefix = p.declare("output_prefix", "synchronized", "namespace of the synchronized topics")
         period = int(max(0.0, 1e9 / fps - 2e9 * jitter)) if fps > 0 else 0
@@ -66,6 +69,11 @@ class SynchronizerNode(Node):
         self._last_stamp = [None] * len(self.cameras)
         self._last_seen = [None] * len(self.cameras)
         self.resets = 0
+        self._pending: collections.deque = collections.deque()
+        self._queue = queue
+        self.held_dropped = 0
+        if self.wait_for:
+            self.create_timer(0.05, self._flush)
         for i, topic in enumerate(self.inputs):
             self.create_subscription(Image, topic, lambda m, i=i: self._on_image(i, m), sensor_qos(queue))
         self.create_timer(1.0, self._diagnostics)
@@ -93,7 +101,22 @@ class SynchronizerNode(Node):
                 self.problems(self.inputs[i], "order", f"stamp {stamp / 1e9:.6f} s is not after the last one")
             self._last_stamp[i] = stamp if last is None else max(last, stamp)
             sets = self.sync.add(i, stamp, msg)
-        for s in sets:
+            for s in sets:
+                if len(self._pending) >= self._queue:
+                    self._pending.popleft()
+                    self.held_dropped += 1
+                self._pending.append(s)
+        self._flush()
+
+    def _flush(self) -> None:
+        """Publish the sets formed so far (once the outputs have their subscribers)."""
+        if self.wait_for and min(pub.get_subscription_count() for pub in self.outputs) < self.wait_for:
+            return
+        while True:
+            with self._lock:
+                if not self._pending:
+                    return
+                s = self._pending.popleft()
             sec, nanosec = ns_to_stamp(s.stamp_ns)
             for pub, image in zip(self.outputs, s.payloads):
                 image.header.stamp.sec, image.header.stamp.nanosec = sec, nanosec
@@ -106,6 +129,7 @@ class SynchronizerNode(Node):
             seen = list(self._last_seen)
         silent = [topic for topic, t in zip(self.inputs, seen) if t is None or now - t > self.silent_after * 1e9]
         values = {"sets": st.emitted, "incomplete_instants": st.incomplete_instants, "resets": self.resets,
+                  "held_dropped": self.held_dropped,
                   "problems": self.problems.total()}
         for cam, rec, drop in zip(self.cameras, st.received, st.dropped):
             values[f"{cam}.received"] = rec

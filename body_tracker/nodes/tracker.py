@@ -36,7 +36,7 @@ from visualization_msgs.msg import Marker, MarkerArray
 from ..bag import stamp_to_ns
 from ..body import JOINT_NAMES, MODEL_NAMES
 from ..errors import InputError
-from ..imagemsg import bgr_to_image_fields, image_to_bgr
+from ..imagemsg import ImageError, bgr_to_image_fields, image_to_bgr
 from ..joints import HEADER, read_joints
 from ..likelihood import DEFAULT_LAMBDAS
 from ..measurements import MEASUREMENTS, NEEDS_BACKGROUND, THESIS_MEASUREMENTS
@@ -240,15 +240,15 @@ class TrackerNode(Node):
         for topic, msg in zip(self.topics, msgs):
             try:
                 images.append(image_to_bgr(msg))
-            except ValueError as e:
+            except ImageError as e:
                 self.stats["rejected"] += 1
-                self.problems(topic, "image", str(e))
+                self.problems(topic, e.kind, str(e))
                 return
         try:
             est = self.tracker.step(images)
         except InputError as e:
             self.stats["rejected"] += 1
-            self.problems(self.topics[0] if "camera" not in str(e) else self._topic_named(str(e)), "set", str(e))
+            self.problems(self._topic_named(str(e)), "size", str(e))
             return
         self.stats["sets"] += 1
         self._last_estimate = est

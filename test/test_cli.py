@@ -1,0 +1,120 @@
+"""The offline commands end to end, and what they say about bad input."""
+
+import json
+import shutil
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+from body_tracker.synth import synthesize
+
+SUBJECT, WALK = "04002", "slowWalk"
+
+
+@pytest.fixture(scope="module")
+def seq(tmp_path_factory):
+    return synthesize(tmp_path_factory.mktemp("cli_seq"), frames=6, seed=3, subject=SUBJECT, walk=WALK)
+
+
+def cli(*args, timeout=600):
+    return subprocess.run([sys.executable, "-m", "body_tracker.cli", *map(str, args)], capture_output=True,
+                          text=True, timeout=timeout)
+
+
+def track_args(seq, out, root=None, calib=None, init=None, cameras=None, extra=()):
+    return ["track", "--mobo", root or seq.root, "--subject", SUBJECT, "--walk", WALK,
+            "--cameras", ",".join(cameras or seq.cameras), "--calib", calib or seq.calibration_path,
+            "--init", init or seq.truth_path, "--out", out, "--quiet", *extra]
+
+
+def one_line_error(r, *needles):
+    assert r.returncode == 2, r.stdout + r.stderr
+    assert "Traceback" not in r.stderr
+    lines = [line for line in r.stderr.splitlines() if line.strip()]
+    assert len(lines) == 1, r.stderr
+    for n in needles:
+        assert str(n) in lines[0], lines[0]
+    return lines[0]
+
+
+def test_track_then_eval(seq, tmp_path):
+    out = tmp_path / "result.csv"
+    r = cli(*track_args(seq, out, extra=["--model", "lower_body", "--particles", "500", "--layers", "2",
+                                         "--measurements", "edge,background,coverage", "--seed", "1",
+                                         "--overlays", tmp_path / "ov", "--overlay-every", "5"]))
+    assert r.returncode == 0, r.stderr
+    e = cli("eval", out, seq.truth_path, "--json")
+    assert e.returncode == 0, e.stderr
+    report = json.loads(e.stdout)
+    assert report["frames"] == 6
+    assert report["mean_mm"] <= 40.0, report["mean_mm"]
+    assert sorted(p.name for p in (tmp_path / "ov").iterdir()) == ["overlay_00000.png", "overlay_00005.png"]
+
+
+def test_missing_and_empty_directories(seq, tmp_path):
+    one_line_error(cli(*track_args(seq, tmp_path / "r.csv", root=tmp_path / "nowhere")), tmp_path / "nowhere")
+    empty = tmp_path / "empty"
+    empty.mkdir()
+    one_line_error(cli(*track_args(seq, tmp_path / "r.csv", root=empty)), empty)
+
+
+def _copy(seq, tmp_path) -> Path:
+    root = tmp_path / "copy"
+    shutil.copytree(seq.root, root)
+    return root
+
+
+def _frames_dir(root, cam):
+    return Path(root) / "moboJpg" / SUBJECT / WALK / cam
+
+
+def test_cameras_with_different_frame_counts(seq, tmp_path):
+    root = _copy(seq, tmp_path)
+    cam = seq.cameras[1]
+    sorted(_frames_dir(root, cam).iterdir())[-1].unlink()
+    one_line_error(cli(*track_args(seq, tmp_path / "r.csv", root=root)), cam)
+
+
+def test_unreadable_image(seq, tmp_path):
+    root = _copy(seq, tmp_path)
+    bad = sorted(_frames_dir(root, seq.cameras[0]).iterdir())[2]
+    bad.write_bytes(b"not a jpeg")
+    one_line_error(cli(*track_args(seq, tmp_path / "r.csv", root=root)), bad.name)
+
+
+@pytest.mark.parametrize("change, needle", [
+    (lambda t, cam: t.replace("kappa1:", "kappa_one:", 1), "kappa1"),
+    (lambda t, cam: t.replace("kappa1:", "kappa1: .nan, old_k:", 1), "kappa1"),
+    (lambda t, cam: _set_f(t, "-3.0"), "'f' must be positive"),
+    (lambda t, cam: _set_f(t, "0.0"), "'f' must be positive"),
+])
+def test_bad_calibration(seq, tmp_path, change, needle):
+    cal = tmp_path / "cal.yaml"
+    cal.write_text(change(Path(seq.calibration_path).read_text(), seq.cameras[0]))
+    line = one_line_error(cli(*track_args(seq, tmp_path / "r.csv", calib=cal)), cal)
+    assert needle in line
+
+
+def _set_f(text: str, value: str) -> str:
+    head, sep, tail = text.partition(" f: ")
+    rest = tail.split(",", 1)[1]
+    return head + sep + value + "," + rest
+
+
+def test_init_file_without_the_needed_joints(seq, tmp_path):
+    lines = Path(seq.truth_path).read_text().splitlines()
+    header = lines[0].split(",")
+    keep = [i for i, h in enumerate(header) if not h.startswith("left_knee")]
+    init = tmp_path / "init.csv"
+    init.write_text("\n".join(",".join(row.split(",")[i] for i in keep) for row in lines) + "\n")
+    one_line_error(cli(*track_args(seq, tmp_path / "r.csv", init=init)), init)
+
+
+def test_unwritable_output(seq, tmp_path):
+    blocker = tmp_path / "file"
+    blocker.write_text("x")
+    r = cli(*track_args(seq, blocker / "sub" / "r.csv", extra=["--frames", "2", "--particles", "20",
+                                                             "--model", "lower_body"]))
+    one_line_error(r, blocker)

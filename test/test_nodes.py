@@ -1,0 +1,412 @@
+"""The three nodes as separate processes on a loopback-only DDS graph (real rclpy).
+
+conftest.py confined DDS to this machine before rclpy was imported; every node started
+here inherits that environment.  A listener node in the test process subscribes to
+what the nodes publish and drives the replay through its services.
+"""
+
+from __future__ import annotations
+
+import os
+import signal
+import subprocess
+import sys
+import threading
+import time
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+rclpy = pytest.importorskip("rclpy")
+
+from diagnostic_msgs.msg import DiagnosticArray  # noqa: E402
+from geometry_msgs.msg import PoseArray  # noqa: E402
+from rclpy.executors import SingleThreadedExecutor  # noqa: E402
+from rclpy.qos import QoSProfile, ReliabilityPolicy  # noqa: E402
+from rosgraph_msgs.msg import Clock  # noqa: E402
+from sensor_msgs.msg import CameraInfo, Image, JointState  # noqa: E402
+from std_srvs.srv import Trigger  # noqa: E402
+
+from body_tracker.bag import stamp_to_ns  # noqa: E402
+from body_tracker.calibration import load_calibration  # noqa: E402
+from body_tracker.evaluation import evaluate  # noqa: E402
+from body_tracker.joints import read_joints  # noqa: E402
+from body_tracker.mobo import MoboSequence  # noqa: E402
+from body_tracker.pipeline import node_command, ros_param  # noqa: E402
+from body_tracker.synth import synthesize  # noqa: E402
+
+FRAMES = 8
+FPS = 30.0
+SUBJECT, WALK = "04002", "slowWalk"
+
+
+@pytest.fixture(scope="module")
+def sequence(tmp_path_factory):
+    root = tmp_path_factory.mktemp("nodes_seq")
+    r = synthesize(root, frames=FRAMES, seed=2, subject=SUBJECT, walk=WALK)
+    return r
+
+
+class Nodes:
+    """Node processes started by one test; all stopped (SIGINT, then kill) at its end."""
+
+    def __init__(self, tmp: Path):
+        self.tmp = tmp
+        self.procs: dict = {}
+
+    def start(self, name: str, ros_args: list[str], label: str | None = None) -> subprocess.Popen:
+        label = label or name
+        log = open(self.tmp / f"{label}.log", "w")
+        p = subprocess.Popen(node_command(name, ros_args), stdout=log, stderr=subprocess.STDOUT, env=os.environ)
+        self.procs[label] = p
+        return p
+
+    def log(self, label: str) -> str:
+        return (self.tmp / f"{label}.log").read_text()
+
+    def stop(self) -> None:
+        for p in self.procs.values():
+            if p.poll() is None:
+                p.send_signal(signal.SIGINT)
+        for p in self.procs.values():
+            try:
+                p.wait(timeout=10)
+            except subprocess.TimeoutExpired:
+                p.kill()
+                p.wait()
+
+
+@pytest.fixture
+def nodes(tmp_path):
+    n = Nodes(tmp_path)
+    yield n
+    n.stop()
+
+
+class Listener:
+    """A node in the test process, spun on a thread, recording what arrives."""
+
+    def __init__(self, name: str = "test_listener"):
+        rclpy.init()
+        self.node = rclpy.create_node(name)
+        self.executor = SingleThreadedExecutor()
+        self.executor.add_node(self.node)
+        self.lock = threading.Lock()
+        self.received: dict = {}
+        self._thread = threading.Thread(target=self.executor.spin, daemon=True)
+        self._thread.start()
+
+    def record(self, msg_type, topic: str, depth: int = 100, best_effort: bool = False) -> list:
+        box = self.received.setdefault(topic, [])
+        qos = QoSProfile(depth=depth)
+        if best_effort:
+            qos.reliability = ReliabilityPolicy.BEST_EFFORT
+
+        def keep(msg):
+            with self.lock:
+                box.append((time.monotonic(), msg))
+
+        self.node.create_subscription(msg_type, topic, keep, qos)
+        return box
+
+    def wait_for(self, predicate, timeout: float, what: str, procs=()):
+        deadline = time.monotonic() + timeout
+        while time.monotonic() < deadline:
+            with self.lock:
+                if predicate():
+                    return
+            for p in procs:
+                if p.poll() is not None:
+                    raise AssertionError(f"a node exited early (status {p.returncode}) while waiting for {what}")
+            time.sleep(0.05)
+        raise AssertionError(f"timed out after {timeout:.0f} s waiting for {what}")
+
+    def wait_subscribed(self, topics, timeout: float = 30.0, procs=()):
+        self.wait_for(lambda: all(self.node.count_subscribers(t) > 0 for t in topics), timeout,
+                      f"subscribers on {', '.join(topics)}", procs)
+
+    def call(self, service: str, timeout: float = 20.0) -> Trigger.Response:
+        client = self.node.create_client(Trigger, service)
+        assert client.wait_for_service(timeout_sec=timeout), f"service {service} never appeared"
+        future = client.call_async(Trigger.Request())
+        deadline = time.monotonic() + timeout
+        while not future.done() and time.monotonic() < deadline:
+            time.sleep(0.02)
+        assert future.done(), f"service {service} did not answer"
+        return future.result()
+
+    def close(self):
+        self.executor.shutdown()
+        self.node.destroy_node()
+        rclpy.try_shutdown()
+
+
+@pytest.fixture
+def listener():
+    lis = Listener()
+    yield lis
+    lis.close()
+
+
+def replay_args(seq, **params) -> list[str]:
+    args = ["--params-file", str(seq.calibration_path)] + ros_param("mobo_root", seq.root) \
+        + ros_param("subject", SUBJECT) + ros_param("walk", WALK)
+    for k, v in params.items():
+        args += ros_param(k, v)
+    return args
+
+
+def image_topics(seq, prefix: str = "") -> list[str]:
+    return [f"{prefix}/{c}/image_raw" for c in seq.cameras]
+
+
+# -- the whole pipeline -----------------------------------------------------------------
+
+def test_replay_synchronizer_tracker_publish_stamped_poses(sequence, nodes, listener, tmp_path):
+    seq = sequence
+    cams = list(seq.cameras)
+    mobo = MoboSequence(seq.root, SUBJECT, WALK, cams)
+    backgrounds = [str(mobo.background_files(c)[0]) for c in cams]
+    result_csv = tmp_path / "result.csv"
+    joints = listener.record(JointState, "/joint_states")
+    particles = listener.record(PoseArray, "/top_particles")
+    body = listener.record(PoseArray, "/body_joints")
+    procs = [
+        nodes.start("synchronizer", ros_param("cameras", cams) + ros_param("queue_size", 30)
+                    + ros_param("wait_for_subscribers", 1)),
+        nodes.start("tracker", ["--params-file", str(seq.calibration_path)]
+                    + ros_param("initial_pose", seq.truth_path) + ros_param("model", "lower_body")
+                    + ros_param("particles", 600) + ros_param("layers", 3)
+                    + ros_param("measurements", ["edge", "background", "coverage"])
+                    + ros_param("backgrounds", backgrounds) + ros_param("process_every_set", True)
+                    + ros_param("top_k", 5) + ros_param("output_csv", result_csv) + ros_param("seed", 3)),
+        nodes.start("replay", replay_args(seq, start_paused=True, rate=1.0, wait_for_subscribers=1)),
+    ]
+    listener.wait_subscribed(image_topics(seq) + image_topics(seq, "/synchronized"), procs=procs)
+    listener.wait_for(lambda: listener.node.count_publishers("/joint_states") > 0, 30, "the tracker", procs)
+    assert listener.call("/replay/resume").success
+    listener.wait_for(lambda: len(joints) >= FRAMES and len(particles) >= FRAMES and len(body) >= FRAMES,
+                      240, f"{FRAMES} JointState and PoseArray messages", procs)
+
+    expected = [round(k * 1e9 / FPS) for k in range(FRAMES)]
+    got = [stamp_to_ns(m.header.stamp) for _, m in joints[:FRAMES]]
+    assert got == expected
+    assert [stamp_to_ns(m.header.stamp) for _, m in particles[:FRAMES]] == expected
+    js = joints[-1][1]
+    assert js.header.frame_id == "world"
+    assert "right_knee_flexion" in js.name and len(js.name) == len(js.position)
+    assert np.all(np.isfinite(js.position))
+    pa = particles[-1][1]
+    assert len(pa.poses) == 5 and pa.header.frame_id == "world"
+    # the best particle's root is where the published state says the body is
+    x, y, z = js.position[:3]
+    assert abs(pa.poses[0].position.x - x) < 0.2 and abs(pa.poses[0].position.z - z) < 0.2
+
+    # the tracker closes its CSV on shutdown: stop it, then compare with the truth
+    nodes.stop()
+    result = read_joints(result_csv)
+    assert len(result) == FRAMES
+    ev = evaluate(result, read_joints(seq.truth_path))
+    # Issue 1 asks for <= 40 mm on 60-frame sequences; the tracker does not reach it on
+    # every seed yet (see the accuracy table in the notes).  This bound catches a broken
+    # pipeline (a lost or unsynchronised tracker is off by 150 mm and more).
+    assert ev.mean_mm <= 60.0, f"mean joint error {ev.mean_mm:.1f} mm over the streamed frames"
+    assert ev.max_frame_mm <= 100.0, f"worst frame {ev.max_frame_mm:.1f} mm"
+    # the PoseArray of body joints carries the same positions as the CSV
+    last = np.array([[p.position.x, p.position.y, p.position.z] for p in body[FRAMES - 1][1].poses])
+    np.testing.assert_allclose(last, result.positions[FRAMES - 1][: len(last)], atol=1e-6)
+
+
+# -- replay ---------------------------------------------------------------------------
+
+def test_replay_writes_a_bag_that_anyreader_reads_back(sequence, nodes, tmp_path):
+    from rosbags.highlevel import AnyReader
+
+    bag = tmp_path / "seq_bag"
+    p = nodes.start("replay", replay_args(sequence, write_bag=str(bag), storage="mcap", rate=50.0,
+                                          exit_at_end=True, publish_clock=False))
+    assert p.wait(timeout=120) == 0, nodes.log("replay")
+    with AnyReader([bag]) as reader:
+        counts = {c.topic: c.msgcount for c in reader.connections}
+        stamps = sorted({t for _, t, _ in reader.messages()})
+    for cam in sequence.cameras:
+        assert counts[f"/{cam}/image_raw"] == FRAMES
+        assert counts[f"/{cam}/camera_info"] == FRAMES
+    assert stamps == [round(k * 1e9 / FPS) for k in range(FRAMES)]
+
+
+def _arrivals(listener, nodes, seq, label, topic, **params) -> list:
+    box = listener.record(Image, topic, depth=200)
+    for cam in seq.cameras[1:]:  # the replay waits for a subscriber on every image topic
+        listener.record(Image, f"/{label}/{cam}/image_raw", depth=200)
+    p = nodes.start("replay", replay_args(seq, start_paused=True, wait_for_subscribers=1, **params)
+                    + ["-r", f"__node:={label}"],
+                    label=label)
+    listener.wait_for(lambda: listener.node.count_publishers(topic) > 0, 30, f"{label} publishing", [p])
+    time.sleep(0.5)  # discovery both ways before the first frame
+    assert listener.call(f"/{label}/resume").success
+    listener.wait_for(lambda: len(box) >= FRAMES, 60, f"{FRAMES} frames from {label}", [p])
+    return [t for t, _ in box]
+
+
+def test_rate_two_takes_half_the_time_and_clock_is_published(sequence, nodes, listener):
+    cam = sequence.cameras[0]
+    clock = listener.record(Clock, "/clock", depth=1000)
+    # fps 5: 1.0 s of bag time from frame 2 to frame 7 (the first arrivals carry start-up latency)
+    t1 = _arrivals(listener, nodes, sequence, "slow", f"/slow/{cam}/image_raw", fps=5.0, rate=1.0,
+                   topic_prefix="slow")
+    slow_clock = [stamp_to_ns(m.clock) for _, m in clock]
+    t2 = _arrivals(listener, nodes, sequence, "fast", f"/fast/{cam}/image_raw", fps=5.0, rate=2.0,
+                   topic_prefix="fast")
+    span1, span2 = t1[FRAMES - 1] - t1[2], t2[FRAMES - 1] - t2[2]
+    assert 0.8 < span1 < 1.4, span1
+    assert 0.35 < span2 / span1 < 0.65, (span1, span2)
+    # /clock carried the bag time while the slow replay played, monotonic, within the bag
+    assert len(slow_clock) >= 10
+    assert all(b >= a for a, b in zip(slow_clock, slow_clock[1:]))
+    assert slow_clock[-1] <= round((FRAMES - 1) * 1e9 / 5.0)
+
+
+def test_loop_replays_from_the_start(sequence, nodes, listener):
+    cam = sequence.cameras[0]
+    topic = f"/looped/{cam}/image_raw"
+    box = listener.record(Image, topic, depth=200)
+    for other in sequence.cameras[1:]:
+        listener.record(Image, f"/looped/{other}/image_raw", depth=200)
+    p = nodes.start("replay", replay_args(sequence, loop=True, rate=4.0, topic_prefix="looped",
+                                          start_paused=True, wait_for_subscribers=1)
+                    + ["-r", "__node:=looped"], label="looped")
+    listener.wait_for(lambda: listener.node.count_publishers(topic) > 0, 30, "the looping replay", [p])
+    time.sleep(0.5)
+    assert listener.call("/looped/resume").success
+    listener.wait_for(lambda: len(box) >= 2 * FRAMES + 2, 60, "a second pass", [p])
+    stamps = [stamp_to_ns(m.header.stamp) for _, m in box]
+    wraps = [i for i in range(1, len(stamps)) if stamps[i] < stamps[i - 1]]
+    assert wraps, "the stamps never went back to the start"
+    assert stamps[wraps[0]] == 0
+
+
+@pytest.mark.parametrize("case", ["missing bag", "not a bag", "no such camera"])
+def test_bad_sources_give_one_line_and_nonzero_exit(sequence, tmp_path, case):
+    if case == "missing bag":
+        args = ros_param("bag", tmp_path / "nope")
+    elif case == "not a bag":
+        d = tmp_path / "plain"
+        d.mkdir()
+        (d / "notes.txt").write_text("hello\n")
+        args = ros_param("bag", d)
+    else:
+        cal = tmp_path / "cal.yaml"
+        text = Path(sequence.calibration_path).read_text()
+        cal.write_text(text.replace(sequence.cameras[0], "vr99_9"))
+        args = ["--params-file", str(cal)] + ros_param("mobo_root", sequence.root) \
+            + ros_param("subject", SUBJECT) + ros_param("walk", WALK)
+    r = subprocess.run(node_command("replay", args), capture_output=True, text=True, timeout=60)
+    assert r.returncode != 0
+    err = [line for line in r.stderr.splitlines() if line.strip()]
+    assert "Traceback" not in r.stderr and "Traceback" not in r.stdout
+    assert len(err) == 1 and "error" in err[0], r.stderr
+    if case == "no such camera":
+        assert "vr99_9" in err[0]
+    else:
+        assert str(tmp_path) in err[0]
+
+
+# -- synchronizer -----------------------------------------------------------------------
+
+def _image(stamp_ns: int, width=64, height=48, encoding="bgr8", data=None) -> Image:
+    m = Image()
+    m.header.stamp.sec, m.header.stamp.nanosec = divmod(int(stamp_ns), 1_000_000_000)
+    m.height, m.width, m.encoding = height, width, encoding
+    m.step = width * 3
+    m.data = bytes(width * height * 3) if data is None else data
+    return m
+
+
+def test_a_silent_camera_gives_no_sets_and_a_diagnostic(nodes, listener):
+    sets = listener.record(Image, "/synchronized/a/image_raw")
+    diags = listener.record(DiagnosticArray, "/diagnostics")
+    p = nodes.start("synchronizer", ros_param("cameras", ["a", "b", "c"]) + ros_param("silent_after", 0.5))
+    pubs = [listener.node.create_publisher(Image, f"/{c}/image_raw", 10) for c in ("a", "b")]
+    listener.wait_subscribed(["/a/image_raw", "/b/image_raw"], procs=[p])
+    for k in range(40):
+        for pub in pubs:
+            pub.publish(_image(k * 33_333_333))
+        time.sleep(0.05)
+
+    def silent_reported():
+        for _, arr in diags:
+            for st in arr.status:
+                if "synchronizer" in st.name and st.level != b"\x00" and "c" in st.message:
+                    return True
+        return False
+
+    listener.wait_for(silent_reported, 15, "a diagnostic naming the silent camera", [p])
+    assert not sets
+    assert p.poll() is None
+
+
+def test_bad_images_are_logged_once_and_skipped(sequence, nodes, listener):
+    """Wrong encoding, wrong size, truncated data, CameraInfo of the wrong size and
+    out-of-order stamps: each logged once with its topic; the tracker keeps going."""
+    seq = sequence
+    cams = list(seq.cameras)
+    calib = load_calibration(seq.calibration_path)
+    cam0 = calib.cameras[cams[0]]
+    joints = listener.record(JointState, "/joint_states")
+    p = nodes.start("tracker", ["--params-file", str(seq.calibration_path)]
+                    + ros_param("initial_pose", seq.truth_path) + ros_param("model", "lower_body")
+                    + ros_param("particles", 50) + ros_param("measurements", ["edge"])
+                    + ros_param("process_every_set", True))
+    pubs = {c: listener.node.create_publisher(Image, f"/synchronized/{c}/image_raw", 10) for c in cams}
+    info = listener.node.create_publisher(CameraInfo, f"/{cams[0]}/camera_info", 10)
+    listener.wait_subscribed([f"/synchronized/{c}/image_raw" for c in cams] + [f"/{cams[0]}/camera_info"],
+                             procs=[p])
+    mobo = MoboSequence(seq.root, SUBJECT, WALK, cams)
+    frames = [mobo.frame(k) for k in range(3)]
+    w, h = cam0.width, cam0.height
+
+    def stamp(k):
+        return round(k * 1e9 / FPS)
+
+    def send_set(k, replace=None):
+        """Images of frame k % 3 stamped k; ``replace`` stands in for the first camera's."""
+        for i, c in enumerate(cams):
+            img = frames[k % 3][i]
+            msg = _image(stamp(k), w, h, data=img.tobytes())
+            if replace is not None and i == 0:
+                msg = replace(stamp(k))
+            pubs[c].publish(msg)
+        time.sleep(0.3)
+
+    send_set(0)
+    listener.wait_for(lambda: len(joints) >= 1, 60, "the first estimate", [p])
+    bad = [lambda t: _image(t, w, h, encoding="yuv422_weird"),
+           lambda t: _image(t, 320, 240),
+           lambda t: _image(t, w, h, data=bytes(100))]
+    k = 1
+    for _ in range(2):  # every problem twice: logged once, counted twice
+        for make in bad:
+            send_set(k, replace=make)
+            k += 1
+        ci = CameraInfo()
+        ci.width, ci.height = 320, 240
+        info.publish(ci)
+    send_set(k)
+    listener.wait_for(lambda: len(joints) >= 2, 60, "an estimate after the bad images", [p])
+    send_set(1)  # a whole set older than the last one joined
+    time.sleep(1.0)
+    assert p.poll() is None, "the tracker died"
+    assert [stamp_to_ns(m.header.stamp) for _, m in joints] == [0, stamp(k)]
+    nodes.stop()
+    log = nodes.log("tracker")
+    topic = f"synchronized/{cams[0]}/image_raw"
+    warnings = [line for line in log.splitlines() if "WARN" in line]
+    assert "Traceback" not in log
+    assert sum("yuv422_weird" in line for line in warnings) == 1, log
+    assert sum("320x240" in line and topic in line for line in warnings) == 1, log
+    assert sum(f"{cams[0]}/camera_info" in line for line in warnings) == 1, log
+    assert sum(("truncated" in line or "bytes" in line) and topic in line for line in warnings) == 1, log
+    assert sum("older" in line for line in warnings) >= 1, log
+    assert all(topic in line or "camera_info" in line or "older" in line for line in warnings), log
