@@ -1,14 +1,17 @@
 import numpy as np
 
 from body_tracker.body import build_model
-from body_tracker.filter import ParticleFilter
+from body_tracker.diagnostics import effective_sample_size
+from body_tracker.filter import ParticleFilter, annealing_exponent
+from body_tracker.likelihood import normalise_log
 from body_tracker.prior import PriorConfig, TemporalPrior
 
 
-def _track(seed, steps=40, particles=500, **prior):
+def _track(seed, steps=40, particles=500, layers=1, **prior):
     model = build_model("single_limb")
     truth0 = model.neutral_state()
-    pf = ParticleFilter(TemporalPrior(model, PriorConfig(**prior)), particles, np.random.default_rng(seed))
+    pf = ParticleFilter(TemporalPrior(model, PriorConfig(**prior)), particles, np.random.default_rng(seed),
+                        layers=layers)
     pf.initialise(truth0)
     errs = []
     for t in range(steps):
@@ -62,3 +65,22 @@ def test_ess_threshold_skips_resampling_when_weights_are_even():
     pf.step(lambda s: np.zeros(len(s)))
     # not resampled: every particle moved on from itself (by at most a few sigma)
     assert np.all(np.abs(pf.states - before)[:, :3] < 0.2)
+
+
+def test_annealing_layers_track_a_sharp_likelihood_better_with_the_same_particles():
+    # a prior three times broader than the likelihood: plain CONDENSATION wastes most particles
+    plain = np.mean([_track(s, particles=50, position_sigma=0.06, angle_sigma=0.1)[0][5:, 0].mean()
+                     for s in range(4)])
+    annealed = np.mean([_track(s, particles=50, layers=3, position_sigma=0.06, angle_sigma=0.1)[0][5:, 0].mean()
+                        for s in range(4)])
+    assert annealed < 0.7 * plain
+
+
+def test_annealing_exponent_keeps_the_asked_effective_sample_size():
+    ll = np.random.default_rng(0).normal(0, 20, 1000)
+    flat = np.full(1000, -np.log(1000))
+    beta = annealing_exponent(flat, ll, 500)
+    assert 0 < beta < 1
+    ess = effective_sample_size(np.exp(normalise_log(flat + beta * ll)))
+    assert abs(ess - 500) < 5
+    assert annealing_exponent(flat, np.zeros(1000), 500) == 1.0

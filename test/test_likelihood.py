@@ -5,7 +5,17 @@ from body_tracker.likelihood import DEFAULT_LAMBDAS, DynamicGaussian, merge, nor
 
 
 def test_defaults_are_the_thesis_values():
-    assert DEFAULT_LAMBDAS == {"edge": 0.9, "ridge": 0.9, "background": 0.45, "template": 0.45}
+    assert {k: DEFAULT_LAMBDAS[k] for k in ("edge", "ridge", "background", "template")} == \
+        {"edge": 0.9, "ridge": 0.9, "background": 0.45, "template": 0.45}
+
+
+def test_a_second_look_at_a_frame_does_not_enter_the_window():
+    g = DynamicGaussian(0.5, window=2)
+    g.observe(np.array([[0.2, 0.4]]), np.ones((1, 2), bool))
+    before = g.window.copy()
+    g.observe(np.array([[0.9, 0.9]]), np.ones((1, 2), bool), learn=False)
+    np.testing.assert_array_equal(g.window, before)
+    assert g.mu == np.float32(0.4)
 
 
 def test_mean_is_max_and_sigma_follows_its_definition():

@@ -115,3 +115,22 @@ def test_per_limb_mean_ignores_hidden_samples():
     mean, visible = M.per_limb_mean(values, s, 2)
     np.testing.assert_allclose(mean, [[1.0, 3.0], [0.0, 2.0]])
     np.testing.assert_array_equal(visible, [[True, True], [False, True]])
+
+
+def test_coverage_counts_the_foreground_inside_the_limbs():
+    from body_tracker.measurements import coverage
+    from body_tracker.projection import LimbProjection
+
+    # one particle, two horizontal limbs of half-width 5 px; a second particle misses the lower one
+    start = np.array([[[10.0, 20.0], [10.0, 60.0]], [[10.0, 20.0], [10.0, 200.0]]])
+    end = start + np.array([100.0, 0.0])
+    half = np.full((2, 2), 5.0)
+    proj = LimbProjection(camera=None, geometry=None, start_px=start, end_px=end, half0=half, half1=half,
+                          depth0=half, depth1=half, radius0=half, radius1=half,
+                          normal=np.zeros((2, 2, 2)), silhouette_dir=np.zeros((2, 2, 3)))
+    pts = np.array([[50.0, 20.0], [50.0, 24.0], [50.0, 60.0], [50.0, 63.0], [300.0, 20.0]], np.float32)
+    v, vis = coverage(pts, proj)
+    np.testing.assert_allclose(v[:, 0], [4 / 5, 2 / 5])
+    assert vis.all()
+    v, vis = coverage(np.zeros((0, 2), np.float32), proj)
+    assert not vis.any()
