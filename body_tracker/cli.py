@@ -153,7 +153,7 @@ def _cmd_bench(args) -> int:
 def _cmd_demo(args) -> int:
     from .pipeline import run_pipeline
     r = run_pipeline(Path(args.out), frames=args.frames, seed=args.seed, particles=args.particles,
-                     model=args.model, rate=args.rate, quiet=args.quiet)
+                     model=args.model, layers=args.layers, rate=args.rate, quiet=args.quiet)
     print(f"tracked {r.frames} frames through the replay, synchronizer and tracker nodes: "
           f"{r.fps:.2f} frames/s ({r.seconds:.1f} s)")
     print(f"accuracy: mean {r.mean_mm:.1f} mm, worst frame {r.max_frame_mm:.1f} mm (HumanEva, vs ground truth)")
@@ -215,6 +215,7 @@ def build_parser() -> argparse.ArgumentParser:
     d.add_argument("--seed", type=int, default=1)
     d.add_argument("--particles", type=_positive_int, default=1000)
     d.add_argument("--model", default="lower_body", choices=["walking", "lower_body", "full"])
+    d.add_argument("--layers", type=_positive_int, default=3, help="annealing layers per frame")
     d.add_argument("--rate", type=float, default=1.0, help="replay rate")
     d.add_argument("--quiet", action="store_true")
     d.set_defaults(func=_cmd_demo)

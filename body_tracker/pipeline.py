@@ -14,6 +14,7 @@
 
 from __future__ import annotations
 
+import hashlib
 import json
 import os
 import signal
@@ -93,8 +94,9 @@ def _wait_for_graph(cameras, domain_id: int, timeout: float, procs) -> None:
 
 
 def run_pipeline(out: Path, frames: int = 60, seed: int = 1, particles: int = 1000, model: str = "lower_body",
-                 measurements=("edge", "background", "coverage"), layers: int = 3, rate: float = 1.0, timeout: float = 1800.0,
-                 quiet: bool = False) -> PipelineResult:
+                 measurements=("edge", "background", "coverage"), layers: int = 3, rate: float = 1.0,
+                 timeout: float = 1800.0, quiet: bool = False) -> PipelineResult:
+    from . import synth as synth_module
     from .synth import synthesize
 
     out = Path(out)
@@ -102,7 +104,9 @@ def run_pipeline(out: Path, frames: int = 60, seed: int = 1, particles: int = 10
     data = out / "sequence"
     stamp_file = data / "synth.json"
     subject, walk = "04002", "slowWalk"
-    wanted = {"frames": frames, "seed": seed, "subject": subject, "walk": walk}
+    # the cached sequence is reused only if it was rendered by this very renderer
+    renderer = hashlib.sha256(Path(synth_module.__file__).read_bytes()).hexdigest()[:16]
+    wanted = {"frames": frames, "seed": seed, "subject": subject, "walk": walk, "renderer": renderer}
     if not (stamp_file.is_file() and json.loads(stamp_file.read_text()) == wanted):
         synthesize(data, frames=frames, seed=seed, subject=subject, walk=walk)
         stamp_file.write_text(json.dumps(wanted))
@@ -123,7 +127,8 @@ def run_pipeline(out: Path, frames: int = 60, seed: int = 1, particles: int = 10
         + ros_param("wait_for_subscribers", 1),
         "tracker": ["--params-file", str(calib_path)] + ros_param("initial_pose", truth_path)
         + ros_param("model", model) + ros_param("particles", particles) + ros_param("measurements", list(measurements))
-        + ros_param("layers", layers) + ros_param("backgrounds", backgrounds) + ros_param("process_every_set", True) + ros_param("exit_after", frames)
+        + ros_param("layers", layers) + ros_param("backgrounds", backgrounds)
+        + ros_param("process_every_set", True) + ros_param("exit_after", frames)
         + ros_param("output_csv", result_csv) + ros_param("overlay_dir", overlays) + ros_param("seed", seed),
         "replay": ["--params-file", str(calib_path)] + ros_param("mobo_root", data) + ros_param("subject", subject)
         + ros_param("walk", walk) + ros_param("rate", rate) + ros_param("start_paused", True)

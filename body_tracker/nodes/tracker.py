@@ -121,7 +121,8 @@ class TrackerNode(Node):
         joints0, where = self._initial_joints(init_file, init_frame, init_values)
         backgrounds = p.declare("backgrounds", [], "one background image file per camera, in camera order",
                                 kind=Parameter.Type.STRING_ARRAY)
-        bg_images = self._backgrounds(backgrounds, cams) if any(m in NEEDS_BACKGROUND for m in config.measurements) else None
+        needs_bg = any(m in NEEDS_BACKGROUND for m in config.measurements)
+        bg_images = self._backgrounds(backgrounds, cams) if needs_bg else None
         self.tracker = Tracker(config, cams, joints0, bg_images, init_source=where)
         self.process_every_set = p.declare("process_every_set", False,
                                            "queue every set (replay) instead of keeping only the newest")
