@@ -234,7 +234,11 @@ class TrackerNode(Node):
                 if not self._running:
                     return
                 stamp, msgs = self._ready.popleft()
-            self._process(stamp, msgs)
+            try:
+                self._process(stamp, msgs)
+            except Exception as e:  # a bug must not silently stop tracking: report it, go on
+                self.stats["rejected"] += 1
+                self.get_logger().error(f"set at {stamp / 1e9:.6f} s: step failed: {type(e).__name__}: {e}")
 
     def _process(self, stamp: int, msgs) -> None:
         images = []
