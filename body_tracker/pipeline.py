@@ -123,7 +123,8 @@ def run_pipeline(out: Path, frames: int = 60, seed: int = 1, particles: int = 10
     domain = 10 + (os.getpid() % 80)
     env = loopback_environment(domain)
     args = {
-        "synchronizer": ros_param("cameras", cameras) + ros_param("queue_size", 30)
+        # every set is kept until the tracker takes it: the history must hold the whole sequence
+        "synchronizer": ros_param("cameras", cameras) + ros_param("queue_size", frames + 10)
         + ros_param("wait_for_subscribers", 1),
         "tracker": ["--params-file", str(calib_path)] + ros_param("initial_pose", truth_path)
         + ros_param("model", model) + ros_param("particles", particles) + ros_param("measurements", list(measurements))
