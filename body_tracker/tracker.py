@@ -150,6 +150,7 @@ class Tracker:
         self.frames_seen = 0
         self._step_pyramids = None
         self._evaluations = 0
+        self._fg_cache = None  # (pyramids, foreground points) of the current frame
 
     @property
     def dof_names(self) -> tuple[str, ...]:
@@ -215,7 +216,7 @@ class Tracker:
         out = {m: ([], [], []) for m in cfg.measurements}
         need_area = any(m in cfg.measurements for m in ("ridge", "background", "template"))
         if "coverage" in out:
-            fg = [foreground_points(p, b, cfg.background_threshold) for p, b in zip(pyramids, self.background_pyramids)]
+            fg = self._foreground(pyramids)
         for c, (cam, pyr) in enumerate(zip(self.cameras, pyramids)):
             proj = project_limbs(cam, geom)
             if cfg.view_weights:
@@ -245,6 +246,14 @@ class Tracker:
                 out[m][1].append(vis)
                 out[m][2].append(e)
         return {m: tuple(np.stack(x) for x in parts) for m, parts in out.items()}
+
+    def _foreground(self, pyramids) -> list:
+        """Foreground points per camera, found once per frame (annealing layers re-use them)."""
+        if self._fg_cache is None or self._fg_cache[0] is not pyramids:
+            pts = [foreground_points(p, b, self.config.background_threshold)
+                   for p, b in zip(pyramids, self.background_pyramids)]
+            self._fg_cache = (pyramids, pts)
+        return self._fg_cache[1]
 
     def log_likelihood(self, states: np.ndarray) -> np.ndarray:
         """Merged, normalised log weights (N,) of ``states`` on the current frame."""
