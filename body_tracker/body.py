@@ -93,6 +93,10 @@ class Limb:
     radii0: np.ndarray  # (2,) semi-axes at the joint end along cross1, cross2
     radii1: np.ndarray  # (2,) semi-axes at the far end
     cross1: np.ndarray  # unit cross-section axis in the joint frame, orthogonal to direction
+    # Where along its segment the limb's cylinder lies (fractions of ``length``) and
+    # how much its far radii shrink there; the whole segment for every limb but the head.
+    extent: tuple = (0.0, 1.0)
+    far_scale: float = 1.0
 
     @property
     def static_weight(self) -> float:
@@ -216,6 +220,11 @@ class BodyModel:
         self.static_weights = np.array([lb.static_weight for lb in self.limbs])
         self._radii0 = np.array([lb.radii0 for lb in self.limbs])
         self._radii1 = np.array([lb.radii1 for lb in self.limbs])
+        ext = np.array([lb.extent for lb in self.limbs], dtype=float).reshape(-1, 2)
+        self._extent = ext
+        r0, r1 = self._radii0, self._radii1
+        self._cyl_radii0 = r0 + ext[:, :1] * (r1 - r0)
+        self._cyl_radii1 = (r0 + ext[:, 1:] * (r1 - r0)) * np.array([[lb.far_scale] for lb in self.limbs])
 
     def __repr__(self) -> str:
         return f"BodyModel({self.name!r}, dof={self.dim}, limbs={len(self.limbs)})"
@@ -247,20 +256,33 @@ class BodyModel:
                 pos[:, j] = pos[:, joint.parent] + prot @ joint.offset
         return rot, pos
 
-    def limb_geometry(self, states: np.ndarray) -> LimbGeometry:
+    def limb_geometry(self, states: np.ndarray, *, whole: bool = False) -> LimbGeometry:
+        """The limbs' tapered cylinders, as the measurements see them.
+
+        ``whole``: each limb's whole segment, joint to far end, with the radii given
+        at its ends, ignoring a limb's ``extent`` (the synthetic renderer draws the
+        neck and the crown on the head's segment itself).
+        """
         rot, pos = self.forward(states)
         idx = [lb.joint for lb in self.limbs]
         r = rot[:, idx]  # (N, L, 3, 3)
         d = np.array([lb.direction * lb.length for lb in self.limbs])  # (L, 3)
         c1 = np.array([lb.cross1 for lb in self.limbs])
         c2 = np.array([np.cross(lb.direction, lb.cross1) for lb in self.limbs])
-        start = pos[:, idx]
-        end = start + np.einsum("nlij,lj->nli", r, d)
+        joint = pos[:, idx]
+        along = np.einsum("nlij,lj->nli", r, d)
+        if whole:
+            start, end, radii0, radii1 = joint, joint + along, self._radii0, self._radii1
+        else:
+            ext = self._extent
+            start = joint + ext[:, 0, None] * along
+            end = joint + ext[:, 1, None] * along
+            radii0, radii1 = self._cyl_radii0, self._cyl_radii1
         return LimbGeometry(
             start=start, end=end,
             cross1=np.einsum("nlij,lj->nli", r, c1),
             cross2=np.einsum("nlij,lj->nli", r, c2),
-            radii0=self._radii0, radii1=self._radii1,
+            radii0=radii0, radii1=radii1,
         )
 
     def joint_positions(self, states: np.ndarray) -> np.ndarray:
@@ -344,12 +366,13 @@ class _Builder:
                                  np.asarray(rest, dtype=float), translation))
         return len(self.joints) - 1
 
-    def limb(self, name, kind, joint, direction):
+    def limb(self, name, kind, joint, direction, extent=(0.0, 1.0), far_scale=1.0):
         length, r0, r1 = self.shape.segments[name]
         direction = np.asarray(direction, dtype=float)
         direction = direction / np.linalg.norm(direction)
         self.limbs.append(Limb(name, kind, joint, direction, float(length),
-                               np.asarray(r0, float), np.asarray(r1, float), _cross_axis(direction)))
+                               np.asarray(r0, float), np.asarray(r1, float), _cross_axis(direction),
+                               tuple(extent), float(far_scale)))
         return len(self.limbs) - 1
 
     def key(self, name, joint, local=(0.0, 0.0, 0.0)):
@@ -382,6 +405,10 @@ def _legs(b: _Builder, root: int, hip_dofs: int):
         b.key(f"{side}_ankle", knee, [0.0, 0.0, -b.shape.segments[f"{side}_calf"][0]])
 
 
+HEAD_EXTENT = (0.25, 0.9)  # chin to near the crown, as fractions of base of neck -> crown
+HEAD_FAR_SCALE = 0.8
+
+
 def _torso_and_head(b: _Builder, root: int):
     tdir = np.asarray(b.shape.torso_direction, dtype=float)
     tlen = b.shape.segments["torso"][0]
@@ -389,7 +416,13 @@ def _torso_and_head(b: _Builder, root: int):
     neck = b.joint("neck", "root", tdir * tlen,
                    [(_Y, b.dof("neck_flexion", limits=_LIMITS["neck_flexion"])),
                     (-_X, b.dof("neck_lateral", limits=_LIMITS["neck_lateral"]))])
-    b.limb("head", "head", neck, _Z)
+    # The head's segment runs from the base of the neck to the crown; its cylinder is
+    # the head itself: above the neck (its lowest quarter) and short of the rounded
+    # crown, narrowing towards it.  A cylinder over the whole segment is a quarter
+    # wider than the neck and overhangs the crown: with the head's large static weight
+    # (Table 3.2) its background measurement then pulls the whole body down until the
+    # cylinder sits inside the skull and shoulders.
+    b.limb("head", "head", neck, _Z, extent=HEAD_EXTENT, far_scale=HEAD_FAR_SCALE)
     b.key("thorax", neck)
     b.key("head", neck, [0.0, 0.0, b.shape.segments["head"][0]])
 

@@ -14,6 +14,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import os
 import sys
 from pathlib import Path
 
@@ -75,11 +76,14 @@ def add_tracker_options(p: argparse.ArgumentParser) -> None:
                         ",".join(f"{k}={v}" for k, v in DEFAULT_LAMBDAS.items()) + ")")
     g.add_argument("--seed", type=int, default=0)
     g.add_argument("--window", type=_positive_int, default=d.window, help="frames behind each likelihood")
+    g.add_argument("--outlier-z", type=float, default=d.outlier_z,
+                   help="robust likelihood: no limb costs more than this many sigmas (inf: the thesis)")
     g.add_argument("--threshold", type=float, default=d.background_threshold,
                    help="background subtraction threshold on intensities in [0, 1]")
     g.add_argument("--position-sigma", type=float, default=pr.position_sigma, help="metres per frame")
     g.add_argument("--angle-sigma", type=float, default=pr.angle_sigma, help="radians per frame")
     g.add_argument("--root-angle-sigma", type=float, default=pr.root_angle_sigma, help="radians per frame")
+    g.add_argument("--neck-sigma", type=float, default=pr.neck_sigma, help="radians per frame, neck joints")
     g.add_argument("--velocity", type=float, default=pr.velocity, help="constant-velocity factor in [0, 1]")
     g.add_argument("--layers", type=_positive_int, default=d.layers,
                    help="annealing layers per frame (1: plain CONDENSATION, as in the thesis)")
@@ -88,6 +92,8 @@ def add_tracker_options(p: argparse.ArgumentParser) -> None:
     g.add_argument("--top-k", type=_positive_int, default=d.top_k)
     g.add_argument("--no-occlusion", action="store_true", help="ignore self-occlusion")
     g.add_argument("--no-view-weights", action="store_true", help="static limb weights only")
+    g.add_argument("--static-weights", action="store_true",
+                   help="the thesis's static limb weights (Tables 3.2, 3.3); default: every limb alike")
 
 
 def tracker_config(args) -> TrackerConfig:
@@ -98,12 +104,14 @@ def tracker_config(args) -> TrackerConfig:
     lambdas.update(args.lambdas)
     return TrackerConfig(
         model=args.model, torso=not args.legs_only, particles=args.particles,
-        measurements=tuple(measurements), lambdas=lambdas, window=args.window,
+        measurements=tuple(measurements), lambdas=lambdas, window=args.window, outlier_z=args.outlier_z,
         background_threshold=args.threshold, sampling=Sampling(),
         prior=PriorConfig(position_sigma=args.position_sigma, angle_sigma=args.angle_sigma,
-                          root_angle_sigma=args.root_angle_sigma, velocity=args.velocity),
+                          root_angle_sigma=args.root_angle_sigma, neck_sigma=args.neck_sigma,
+                          velocity=args.velocity),
         layers=args.layers, resampling=args.resampling, estimate=args.estimate, top_k=args.top_k, seed=args.seed,
         occlusion=not args.no_occlusion, view_weights=not args.no_view_weights,
+        static_weights=args.static_weights,
     )
 
 
@@ -250,9 +258,12 @@ def main(argv=None) -> int:
     except InputError as e:
         print(f"{PROG}: error: {e}", file=sys.stderr)
         return 2
+    except BrokenPipeError:  # stdout closed early (e.g. piped into head): not an error of ours
+        os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())  # no complaint at exit
+        return 1
     except OSError as e:  # e.g. an output directory that cannot be written
-        where = f" {e.filename}" if getattr(e, "filename", None) else ""
-        print(f"{PROG}: error:{where}: {e.strerror or e}", file=sys.stderr)
+        where = f" {e.filename}:" if getattr(e, "filename", None) else ""
+        print(f"{PROG}: error:{where} {e.strerror or e}", file=sys.stderr)
         return 2
     except KeyboardInterrupt:
         print(f"{PROG}: interrupted", file=sys.stderr)

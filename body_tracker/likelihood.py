@@ -15,6 +15,15 @@ evaluated, so it neither rewards nor penalises its particle.
 
 Everything stays in the log domain: the log-likelihood of one measurement value is
 -(m - mu)^2 / (2 sigma^2) (the normalising constant is the same for all particles).
+
+Beyond the thesis, the mapping can be made robust: with ``outlier_z`` = c, a
+measurement more than c sigmas from mu costs no more than one at c sigmas (a
+truncated quadratic, i.e. a Gaussian mixed with a flat outlier density).  One limb
+seen by one camera can then no longer veto a pose on its own.  This matters on real
+footage: where a limb's colour matches the background (dark hair against a dark
+wall), the background measurement of the true pose is near zero, and the head's
+large static weight (Table 3.2) let that one value drag the whole body off the
+person.  ``outlier_z`` = inf is the thesis's mapping.
 """
 
 from __future__ import annotations
@@ -30,12 +39,15 @@ _MIN_SIGMA = 1e-4
 class DynamicGaussian:
     """The likelihood mapping p(m | m_k) of one measurement function."""
 
-    def __init__(self, lam: float, window: int = 3, refit_every: int = 1):
+    def __init__(self, lam: float, window: int = 3, refit_every: int = 1, outlier_z: float = np.inf):
         if not 0.0 < lam < 1.0:
             raise ValueError(f"lambda must lie in (0, 1), not {lam}")
         if window < 1 or refit_every < 1:
             raise ValueError("window and refit_every must be at least 1")
+        if not outlier_z > 0:
+            raise ValueError(f"outlier_z must be positive, not {outlier_z}")
         self.lam = float(lam)
+        self.outlier_z = float(outlier_z)
         self.refit_every = int(refit_every)
         self._frames: deque = deque(maxlen=int(window))
         self._since_fit = 0
@@ -70,7 +82,7 @@ class DynamicGaussian:
         self._since_fit = 0
 
     def log_likelihood(self, values: np.ndarray) -> np.ndarray:
-        z = (np.asarray(values, dtype=float) - self.mu) / self.sigma
+        z = np.minimum(np.abs(np.asarray(values, dtype=float) - self.mu) / self.sigma, self.outlier_z)
         return -0.5 * z * z
 
     def observe(self, values: np.ndarray, visible: np.ndarray, learn: bool = True) -> np.ndarray:

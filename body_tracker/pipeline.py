@@ -94,7 +94,7 @@ def _wait_for_graph(cameras, domain_id: int, timeout: float, procs) -> None:
 
 
 def run_pipeline(out: Path, frames: int = 60, seed: int = 1, particles: int = 1000, model: str = "lower_body",
-                 measurements=("edge", "background", "coverage"), layers: int = 3, rate: float = 1.0,
+                 measurements=("edge", "background"), layers: int = 3, rate: float = 1.0,
                  timeout: float = 1800.0, quiet: bool = False) -> PipelineResult:
     from . import synth as synth_module
     from .synth import synthesize

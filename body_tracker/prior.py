@@ -22,11 +22,12 @@ class PriorConfig:
     position_sigma: float = 0.02  # metres per frame, world position
     angle_sigma: float = 0.08  # radians per frame, joint angles
     root_angle_sigma: float = 0.03  # radians per frame, world rotation
+    neck_sigma: float = 0.03  # radians per frame, the neck's joints (the head rides the torso)
     velocity: float = 0.5  # 0: pure diffusion (the thesis); 1: full constant velocity
     sigmas: dict = field(default_factory=dict)  # per-DOF overrides by name
 
     def validate(self) -> None:
-        for name in ("position_sigma", "angle_sigma", "root_angle_sigma"):
+        for name in ("position_sigma", "angle_sigma", "root_angle_sigma", "neck_sigma"):
             v = getattr(self, name)
             if not np.isfinite(v) or v < 0:
                 raise ValueError(f"{name} must be a non-negative number, not {v}")
@@ -44,6 +45,8 @@ class TemporalPrior:
         for i, name in enumerate(model.dof_names):
             if name in ("yaw", "pitch", "roll"):
                 sig[i] = c.root_angle_sigma
+            elif name.startswith("neck_"):
+                sig[i] = c.neck_sigma
         for name, value in c.sigmas.items():
             if name not in model.dof_names:
                 raise ValueError(f"prior sigma for unknown DOF {name!r}")

@@ -589,7 +589,7 @@ def _ellipsoid(centre, axes, semi):
 def _person_surface(person: _Person, states, foot_centres, foot_axes) -> _Surface:
     """Triangulate the rendered body (model limbs plus extra parts) for each state."""
     model, shape = person.model, person.shape
-    g = model.limb_geometry(states)
+    g = model.limb_geometry(states, whole=True)
     li = {name: i for i, name in enumerate(model.limb_names)}
     caps = _joint_caps(shape)
     pieces = []

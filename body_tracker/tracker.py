@@ -51,15 +51,16 @@ class TrackerConfig:
     lambdas: dict = field(default_factory=lambda: dict(DEFAULT_LAMBDAS))
     window: int = 3  # frames of measurements behind each likelihood mapping
     refit_every: int = 1  # frames between refits of mu and sigma
+    outlier_z: float = 2.0  # robust mapping: no term costs more than this many sigmas (inf: the thesis)
     background_threshold: float = 0.12  # nu of §2.2.3, on intensities in [0, 1]
     sampling: Sampling = field(default_factory=Sampling)
     prior: PriorConfig = field(default_factory=PriorConfig)
     resampling: str = "systematic"
     ess_threshold: float = 1.0  # resample when ESS < this fraction of N (1: always)
-    layers: int = 1  # annealing layers per frame (1: the thesis's CONDENSATION)
+    layers: int = 3  # annealing layers per frame (1: the thesis's CONDENSATION)
     survival: float = 0.5  # annealing: fraction of particles effectively kept per layer
     anneal_scale: float = 0.5  # annealing: prior noise scale per layer
-    static_weights: bool = True
+    static_weights: bool = False  # True: the thesis's Tables 3.2/3.3; False: every limb alike
     view_weights: bool = True
     occlusion: bool = True
     estimate: str = "mean"  # which state gives the published joints: mean or best
@@ -85,6 +86,8 @@ class TrackerConfig:
                 raise InputError(f"lambda for {m}: must lie strictly between 0 and 1, not {lam!r}")
         if self.window < 1 or self.refit_every < 1:
             raise InputError("window and refit_every must be at least 1")
+        if not (isinstance(self.outlier_z, (int, float)) and self.outlier_z > 0):
+            raise InputError(f"outlier_z: must be a positive number (inf: the thesis's mapping), not {self.outlier_z!r}")
         if not 0.0 < self.background_threshold < 1.0:
             raise InputError(f"background_threshold: must lie in (0, 1), not {self.background_threshold}")
         if self.resampling not in SCHEMES:
@@ -139,7 +142,7 @@ class Tracker:
                                      layers=config.layers, survival=config.survival,
                                      anneal_scale=config.anneal_scale)
         self.mappings = {m: DynamicGaussian(config.lambdas.get(m, DEFAULT_LAMBDAS[m]), config.window,
-                                            config.refit_every) for m in config.measurements}
+                                            config.refit_every, config.outlier_z) for m in config.measurements}
         self.background_pyramids = None
         if any(m in NEEDS_BACKGROUND for m in config.measurements):
             if backgrounds is None or len(backgrounds) != len(self.cameras) or any(b is None for b in backgrounds):

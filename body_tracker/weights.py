@@ -9,6 +9,16 @@ vector from the limb to the camera and k the number of limbs, so the weights of 
 particle in one camera sum to k.  A limb seen along its axis has no silhouette and
 weighs nothing; if every limb of a particle were seen end-on the weights fall back
 to the static ones.
+
+The tracker uses the thesis's static weights only when asked
+(``TrackerConfig.static_weights``); by default every limb has static weight 1 and
+only the view-dependent factor remains.  The thesis set its static weights from how
+reliable each limb's measurements were in its own footage (head 19, torso 0.5).
+Where that does not hold they hurt: a camouflaged head (hair against a wall of its
+colour) then outweighs everything else, and the torso, the largest and steadiest
+region, barely counts.  Measured on the synthetic sequences (lower_body, edge and
+background, 1000 particles, 3 layers, seeds 1-3) the mean joint error went from
+85 / 79 / 49 mm with the thesis's static weights to 22 / 51 / 29 mm with equal ones.
 """
 
 from __future__ import annotations

@@ -6,18 +6,21 @@
     model: lower_body          # walking (16 DOF, Table 1.1), lower_body, full (24 DOF), single_limb
     legs_only: false           # lower_body without torso and head
     particles: 1000
-    measurements: [edge, background, coverage]   # subset of edge, ridge, background, template, coverage
+    measurements: [edge, background]   # subset of edge, ridge, background, template, coverage
     lambda_edge: 0.9           # dynamic likelihood lambdas (thesis §3.1.3, §4.2)
     lambda_ridge: 0.9
     lambda_background: 0.45
     lambda_template: 0.45
     lambda_coverage: 0.45
     window: 3                  # frames of measurements behind each likelihood mapping
+    outlier_z: 2.0             # robust likelihood: no limb costs more than 2 sigmas (.inf = the thesis)
+    static_weights: false      # true: the thesis's static limb weights (Tables 3.2, 3.3)
     background_threshold: 0.12 # on intensities in [0, 1]
     layers: 3                  # annealing layers per frame; 1 = the thesis's CONDENSATION
     position_sigma: 0.02       # prior: metres per frame
     angle_sigma: 0.08          # prior: radians per frame, joints
     root_angle_sigma: 0.03     # prior: radians per frame, world rotation
+    neck_sigma: 0.03           # prior: radians per frame, neck joints
     velocity: 0.5              # damped constant velocity, 0 = pure diffusion
     resampling: systematic     # systematic, multinomial, stratified, residual
     estimate: mean             # published state: weighted mean or best particle

@@ -1,7 +1,8 @@
 import numpy as np
 import pytest
 
-from body_tracker.body import JOINT_NAMES, STATIC_WEIGHTS, BodyShape, build_model, rotation_about
+from body_tracker.body import (HEAD_EXTENT, HEAD_FAR_SCALE, JOINT_NAMES, STATIC_WEIGHTS, BodyShape, build_model,
+                               rotation_about)
 
 TABLE_1_1 = {"x": 1, "y": 1, "z": 1, "yaw": 1, "pitch": 1, "roll": 1, "right_hip_flexion": 1,
              "left_hip_flexion": 1, "right_knee_flexion": 1, "left_knee_flexion": 1,
@@ -39,7 +40,7 @@ def test_forward_kinematics_is_vectorised_consistently(rng):
     together = m.joint_positions(states)
     one_by_one = np.stack([m.joint_positions(s[None])[0] for s in states])
     np.testing.assert_allclose(together, one_by_one, atol=1e-12)
-    g = m.limb_geometry(states)
+    g = m.limb_geometry(states, whole=True)
     lengths = np.linalg.norm(g.end - g.start, axis=-1)
     np.testing.assert_allclose(lengths, np.broadcast_to([lb.length for lb in m.limbs], lengths.shape))
     # cross-section axes stay orthonormal to the limb axis
@@ -95,3 +96,23 @@ def test_rotation_about_is_a_rotation(rng):
     r = rotation_about(axis, rng.uniform(-3, 3, size=10))
     np.testing.assert_allclose(r @ np.swapaxes(r, -1, -2), np.broadcast_to(np.eye(3), r.shape), atol=1e-12)
     np.testing.assert_allclose(r @ axis, np.broadcast_to(axis, (10, 3)), atol=1e-12)
+
+
+def test_the_head_cylinder_is_the_head_not_the_neck_or_the_crown():
+    m = build_model("walking")
+    s = m.neutral_state()[None]
+    whole, cyl = m.limb_geometry(s, whole=True), m.limb_geometry(s)
+    h = m.limb_names.index("head")
+    neck, crown = whole.start[0, h], whole.end[0, h]
+    lo, hi = HEAD_EXTENT
+    np.testing.assert_allclose(cyl.start[0, h], neck + lo * (crown - neck), atol=1e-12)
+    np.testing.assert_allclose(cyl.end[0, h], neck + hi * (crown - neck), atol=1e-12)
+    r0, r1 = whole.radii0[h], whole.radii1[h]
+    np.testing.assert_allclose(cyl.radii0[h], r0 + lo * (r1 - r0))
+    np.testing.assert_allclose(cyl.radii1[h], (r0 + hi * (r1 - r0)) * HEAD_FAR_SCALE)
+    assert np.all(cyl.radii1[h] < cyl.radii0[h])  # narrowing towards the crown
+    # every other limb is its whole segment; the head keypoint stays the crown
+    others = [i for i in range(len(m.limbs)) if i != h]
+    np.testing.assert_allclose(cyl.start[:, others], whole.start[:, others])
+    np.testing.assert_allclose(cyl.end[:, others], whole.end[:, others])
+    np.testing.assert_allclose(m.joint_positions(s)[0, JOINT_NAMES.index("head")], crown, atol=1e-12)

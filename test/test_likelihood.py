@@ -69,6 +69,18 @@ def test_log_likelihood_peaks_at_mu():
     assert np.argmax(ll) == 10 and np.all(np.diff(ll) > 0)
 
 
+def test_outlier_z_caps_what_one_measurement_can_cost():
+    plain, robust = DynamicGaussian(0.5), DynamicGaussian(0.5, outlier_z=2.0)
+    for g in (plain, robust):
+        g.add(np.linspace(0.5, 1.0, 11))  # mu 1, sigma 0.25
+    m = np.array([1.0, 0.8, 0.5, 0.2, 0.0])  # z = 0, 0.8, 2, 3.2, 4
+    np.testing.assert_allclose(robust.log_likelihood(m[:3]), plain.log_likelihood(m[:3]))
+    np.testing.assert_allclose(robust.log_likelihood(m[2:]), -2.0)  # flat beyond 2 sigmas
+    assert plain.log_likelihood(m[4]) == pytest.approx(-8.0)
+    with pytest.raises(ValueError):
+        DynamicGaussian(0.5, outlier_z=0.0)
+
+
 def test_merge_keeps_the_best_particle_best():
     """§3.2.2 as printed, exp(LogMax - log pi), would make the best particle the worst."""
     a = np.log(np.array([0.1, 0.7, 0.2]))

@@ -178,7 +178,7 @@ def test_replay_synchronizer_tracker_publish_stamped_poses(sequence, nodes, list
         nodes.start("tracker", ["--params-file", str(seq.calibration_path)]
                     + ros_param("initial_pose", seq.truth_path) + ros_param("model", "lower_body")
                     + ros_param("particles", 600) + ros_param("layers", 3)
-                    + ros_param("measurements", ["edge", "background", "coverage"])
+                    + ros_param("measurements", ["edge", "background"])
                     + ros_param("backgrounds", backgrounds) + ros_param("process_every_set", True)
                     + ros_param("top_k", 5) + ros_param("output_csv", result_csv) + ros_param("seed", 3)),
         nodes.start("replay", replay_args(seq, start_paused=True, rate=1.0, wait_for_subscribers=1)),
@@ -208,10 +208,8 @@ def test_replay_synchronizer_tracker_publish_stamped_poses(sequence, nodes, list
     result = read_joints(result_csv)
     assert len(result) == FRAMES
     ev = evaluate(result, read_joints(seq.truth_path))
-    # Issue 1 asks for <= 40 mm on 60-frame sequences; the tracker does not reach it on
-    # every seed yet (see the accuracy table in the notes).  This bound catches a broken
-    # pipeline (a lost or unsynchronised tracker is off by 150 mm and more).
-    assert ev.mean_mm <= 60.0, f"mean joint error {ev.mean_mm:.1f} mm over the streamed frames"
+    # issue 1's bounds for lower_body with edge and background: 40 mm mean, no frame over 100 mm
+    assert ev.mean_mm <= 40.0, f"mean joint error {ev.mean_mm:.1f} mm over the streamed frames"
     assert ev.max_frame_mm <= 100.0, f"worst frame {ev.max_frame_mm:.1f} mm"
     # the PoseArray of body joints carries the same positions as the CSV
     last = np.array([[p.position.x, p.position.y, p.position.z] for p in body[FRAMES - 1][1].poses])
