@@ -9,7 +9,10 @@
 3. Wait until the graph is connected (the synchronizer hears the cameras, the tracker
    hears the synchronizer), then resume the replay through its ``~/resume`` service.
 4. When the tracker has processed every frame, stop the nodes, and report the
-   accuracy against the ground truth and the frames per second reached.
+   accuracy against the ground truth and the frames per second reached.  If some sets
+   never reach the tracker (a lost message), the run ends once playback has finished
+   and the tracker has written nothing for ``idle`` seconds, and says how many frames
+   it got.
 """
 
 from __future__ import annotations
@@ -32,6 +35,7 @@ from .mobo import MoboSequence
 from .rosenv import loopback_environment
 
 NODES = ("synchronizer", "tracker", "replay")
+FPS = 30.0  # MoBo's frame rate, at which the replay stamps and plays the sequence
 
 
 @dataclass
@@ -93,9 +97,34 @@ def _wait_for_graph(cameras, domain_id: int, timeout: float, procs) -> None:
         rclpy.try_shutdown()
 
 
+def _wait_for_tracker(procs, result_csv: Path, played: float, deadline: float, idle: float, frames: int,
+                      quiet: bool):
+    """The tracker's exit status once it has done ``exit_after`` frames, or None when
+    playback has ended (at monotonic time ``played``) and the tracker's output has not
+    grown for ``idle`` seconds."""
+    size, changed = -1, time.monotonic()
+    while True:
+        code = procs["tracker"].poll()
+        if code is not None:
+            return code
+        now = time.monotonic()
+        current = result_csv.stat().st_size if result_csv.exists() else 0
+        if current != size:
+            size, changed = current, now
+        if now > played and now - changed > idle:
+            if not quiet:
+                got = max(0, len(result_csv.read_text().splitlines()) - 1) if result_csv.exists() else 0
+                print(f"playback ended and the tracker was idle for {idle:.0f} s: it got {got} of "
+                      f"{frames} frames (see the synchronizer's log for lost sets)", file=sys.stderr)
+            return None
+        if now > deadline:
+            raise InputError(f"the tracker did not finish {frames} frames in time")
+        time.sleep(0.5)
+
+
 def run_pipeline(out: Path, frames: int = 60, seed: int = 1, particles: int = 1000, model: str = "lower_body",
                  measurements=("edge", "background"), layers: int = 3, rate: float = 1.0,
-                 timeout: float = 1800.0, quiet: bool = False) -> PipelineResult:
+                 timeout: float = 1800.0, idle: float = 60.0, quiet: bool = False) -> PipelineResult:
     from . import synth as synth_module
     from .synth import synthesize
 
@@ -133,7 +162,7 @@ def run_pipeline(out: Path, frames: int = 60, seed: int = 1, particles: int = 10
         + ros_param("output_csv", result_csv) + ros_param("overlay_dir", overlays) + ros_param("seed", seed),
         "replay": ["--params-file", str(calib_path)] + ros_param("mobo_root", data) + ros_param("subject", subject)
         + ros_param("walk", walk) + ros_param("rate", rate) + ros_param("start_paused", True)
-        + ros_param("wait_for_subscribers", 1),
+        + ros_param("wait_for_subscribers", 1) + ros_param("fps", FPS),
     }
     procs = {}
     try:
@@ -145,12 +174,10 @@ def run_pipeline(out: Path, frames: int = 60, seed: int = 1, particles: int = 10
         started = time.monotonic()
         if not quiet:
             print(f"pipeline running: {frames} frames, {particles} particles, model {model}", file=sys.stderr)
-        try:
-            code = procs["tracker"].wait(timeout=timeout)
-        except subprocess.TimeoutExpired:
-            raise InputError(f"the tracker did not finish {frames} frames within {timeout:.0f} s") from None
+        played = started + frames / (FPS * rate)  # when the replay has published the last frame
+        code = _wait_for_tracker(procs, result_csv, played, started + timeout, idle, frames, quiet)
         seconds = time.monotonic() - started
-        if code != 0:
+        if code not in (0, None):
             raise InputError(f"the tracker node failed (status {code}); see {logs / 'tracker.log'}")
     finally:
         for p in procs.values():

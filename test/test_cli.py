@@ -118,3 +118,12 @@ def test_unwritable_output(seq, tmp_path):
     r = cli(*track_args(seq, blocker / "sub" / "r.csv", extra=["--frames", "2", "--particles", "20",
                                                              "--model", "lower_body"]))
     one_line_error(r, blocker)
+
+
+@pytest.mark.parametrize("option, value, needle", [
+    ("--outlier-z", "0", "outlier_z"), ("--outlier-z", "-1", "outlier_z"),
+    ("--neck-sigma", "-0.1", "neck_sigma"), ("--layers", "0", "--layers")])
+def test_bad_tracker_settings_name_the_setting(seq, tmp_path, option, value, needle):
+    r = cli(*track_args(seq, tmp_path / "r.csv", extra=[option, value, "--model", "lower_body"]))
+    assert r.returncode == 2 and "Traceback" not in r.stderr
+    assert needle in r.stderr.strip().splitlines()[-1], r.stderr

@@ -257,9 +257,12 @@ def test_rate_two_takes_half_the_time_and_clock_is_published(sequence, nodes, li
     slow_clock = [stamp_to_ns(m.clock) for _, m in clock]
     t2 = _arrivals(listener, nodes, sequence, "fast", f"/fast/{cam}/image_raw", fps=5.0, rate=2.0,
                    topic_prefix="fast")
-    span1, span2 = t1[FRAMES - 1] - t1[2], t2[FRAMES - 1] - t2[2]
+    span1 = t1[FRAMES - 1] - t1[2]
     assert 0.8 < span1 < 1.4, span1
-    assert 0.35 < span2 / span1 < 0.65, (span1, span2)
+    # the median gap between frames: one arrival delayed by a busy machine moves a span,
+    # not the median
+    gap1, gap2 = np.median(np.diff(t1[2:FRAMES])), np.median(np.diff(t2[2:FRAMES]))
+    assert 0.35 < gap2 / gap1 < 0.65, (gap1, gap2)
     # /clock carried the bag time while the slow replay played, monotonic, within the bag
     assert len(slow_clock) >= 10
     assert all(b >= a for a, b in zip(slow_clock, slow_clock[1:]))
@@ -336,7 +339,9 @@ def test_a_silent_camera_gives_no_sets_and_a_diagnostic(nodes, listener):
     def silent_reported():
         for _, arr in diags:
             for st in arr.status:
-                if "synchronizer" in st.name and st.level != b"\x00" and "c" in st.message:
+                first = st.message.split(";")[0]  # "no images yet on <topics>"
+                if ("synchronizer" in st.name and st.level != b"\x00" and first.startswith("no images yet on")
+                        and "c/image_raw" in first and "a/image_raw" not in first and "b/image_raw" not in first):
                     return True
         return False
 

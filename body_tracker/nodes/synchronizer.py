@@ -127,7 +127,8 @@ class SynchronizerNode(Node):
         with self._lock:
             st = self.sync.stats
             seen = list(self._last_seen)
-        silent = [topic for topic, t in zip(self.inputs, seen) if t is None or now - t > self.silent_after * 1e9]
+        never = [topic for topic, t in zip(self.inputs, seen) if t is None]
+        quiet = [topic for topic, t in zip(self.inputs, seen) if t is not None and now - t > self.silent_after * 1e9]
         values = {"sets": st.emitted, "incomplete_instants": st.incomplete_instants, "resets": self.resets,
                   "held_dropped": self.held_dropped,
                   "problems": self.problems.total()}
@@ -135,8 +136,10 @@ class SynchronizerNode(Node):
             values[f"{cam}.received"] = rec
             values[f"{cam}.dropped"] = drop
         level, message = OK, f"{st.emitted} sets"
-        if silent:
-            level, message = WARN, "no images on " + ", ".join(silent) + ": no sets can be formed"
+        if never or quiet:
+            parts = (["no images yet on " + ", ".join(never)] if never else []) + \
+                    ([f"silent for over {self.silent_after:g} s: " + ", ".join(quiet)] if quiet else [])
+            level, message = WARN, "; ".join(parts) + ": no sets can be formed"
         self.pub_diag.publish(diagnostic(self, "sets", level, message, values))
 
 
