@@ -40,7 +40,7 @@ def run_bench(particles=("250", "1000", "2000"), models=("lower_body", "walking"
                 cfg = TrackerConfig(model=model, particles=n, measurements=tuple(measurements), seed=seed)
                 tracker = Tracker(cfg, cams, init, backgrounds)
                 times = [tracker.step(img).seconds for img in images][1:]
-                rows.append({"model": model, "dof": tracker.model.dim, "particles": n,
+                rows.append({"model": model, "dof": tracker.model.dim, "particles": n, "layers": cfg.layers,
                              "measurements": list(measurements), "cameras": len(cams), "frames": len(times),
                              "median_ms": 1000 * float(np.median(times)), "min_ms": 1000 * float(np.min(times)),
                              "ms_per_1000_particles": 1000 * float(np.median(times)) * 1000 / n})
@@ -48,8 +48,9 @@ def run_bench(particles=("250", "1000", "2000"), models=("lower_body", "walking"
         print(json.dumps({"machine": {"python": platform.python_version(), "cpus": os.cpu_count(),
                                       "processor": platform.machine()}, "results": rows}, indent=2))
     else:
-        print(f"{'model':12s} {'dof':>3s} {'particles':>9s} {'median ms':>10s} {'min ms':>8s} {'ms/1000 p':>10s}")
+        print(f"{'model':12s} {'dof':>3s} {'particles':>9s} {'layers':>6s} {'median ms':>10s} {'min ms':>8s} "
+              f"{'ms/1000 p':>10s}")
         for r in rows:
-            print(f"{r['model']:12s} {r['dof']:3d} {r['particles']:9d} {r['median_ms']:10.1f} {r['min_ms']:8.1f} "
-                  f"{r['ms_per_1000_particles']:10.1f}")
+            print(f"{r['model']:12s} {r['dof']:3d} {r['particles']:9d} {r['layers']:6d} {r['median_ms']:10.1f} "
+                  f"{r['min_ms']:8.1f} {r['ms_per_1000_particles']:10.1f}")
     return rows
