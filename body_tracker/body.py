@@ -418,11 +418,11 @@ def _torso_and_head(b: _Builder, root: int):
                     (-_X, b.dof("neck_lateral", limits=_LIMITS["neck_lateral"]))])
     # The head's segment runs from the base of the neck to the crown; its cylinder is
     # the head itself: above the neck (its lowest quarter) and short of the rounded
-    # crown, narrowing towards it.  A cylinder over the whole segment is a third
-    # wider than the neck and overhangs the crown: its background measurement then
-    # pulls the whole body down until the cylinder sits inside the skull and the
-    # shoulders (measured on the synthetic sequences: the pelvis sank 6-10 cm within
-    # five frames with the thesis's head weight).
+    # crown, narrowing towards it.  A cylinder over the whole segment is wider than
+    # the neck and overhangs the crown: its background measurement then pulls the
+    # whole body down until the cylinder sits inside the skull and the shoulders
+    # (measured on synthetic seed 2 with the thesis's head weight: the pelvis 6-7 cm
+    # low by frames 2-5, 9 cm by frame 6).
     b.limb("head", "head", neck, _Z, extent=HEAD_EXTENT, far_scale=HEAD_FAR_SCALE)
     b.key("thorax", neck)
     b.key("head", neck, [0.0, 0.0, b.shape.segments["head"][0]])
