@@ -43,6 +43,7 @@ setup(
         "scipy>=1.10,<2",
         "PyYAML>=6,<7",
         "rosbags>=0.10,<0.12",
+        "numba>=0.60,<1",  # the compiled sample loops of kernels.py (README: Dependencies)
     ],
     extras_require={
         "ros": ROS_WHEELS,

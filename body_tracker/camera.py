@@ -136,6 +136,12 @@ class Camera:
         """Local image scale (pixels per metre, orthogonal to the ray) at ``points``."""
         return self.project_with_scale(points)[1]
 
+    def kernel_model(self) -> tuple[int, np.ndarray]:
+        """(model code, parameters) for the compiled projection of kernels.py: the
+        rotation (9, row-major) and translation (3) of world -> camera, then the model's
+        own numbers."""
+        return self._kernel_code, np.concatenate([self.rotation.ravel(), self.translation, self._kernel_params()])
+
     def in_image(self, pixels: np.ndarray, margin: float = 0.0) -> np.ndarray:
         u, v = pixels[..., 0], pixels[..., 1]
         return ((u >= -margin) & (u <= self.width - 1 + margin) &
@@ -163,9 +169,15 @@ class TsaiCamera(Camera):
             return params[key]
         raise AttributeError(key)
 
+    _kernel_code = 0  # kernels.TSAI
+
     def focal_pixels(self) -> float:
         """Vertical focal length in pixels (horizontal is sx times it, scaled by dpy/dpx)."""
         return self.params["f"] / self.params["dpy"]
+
+    def _kernel_params(self) -> np.ndarray:
+        p = self.params
+        return np.array([p["f"], p["kappa1"], p["sx"], p["dpx"], p["dpy"], p["cx"], p["cy"]])
 
     def _radial_factor(self, r_normalized):
         """Rd / Ru at normalised radius r = Ru / f."""
@@ -238,8 +250,14 @@ class OpenCVCamera(Camera):
         rot, _ = cv2.Rodrigues(self.rvec)
         super().__init__(name, width, height, rot, np.asarray(tvec, dtype=float).ravel())
 
+    _kernel_code = 1  # kernels.OPENCV
+
     def focal_pixels(self) -> float:
         return float(self.k[1, 1])
+
+    def _kernel_params(self) -> np.ndarray:
+        k = self.k
+        return np.concatenate([[k[0, 0], k[0, 1], k[0, 2], k[1, 1], k[1, 2]], self._d8])
 
     def _distortion(self, x, y):
         k1, k2, p1, p2, k3, k4, k5, k6 = self._d8

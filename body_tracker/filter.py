@@ -30,7 +30,7 @@ import numpy as np
 from .diagnostics import effective_sample_size
 from .likelihood import normalise_log
 from .prior import TemporalPrior
-from .resampling import resample
+from .resampling import SCHEMES, resample
 
 
 @dataclass
@@ -64,7 +64,8 @@ class ParticleFilter:
         self.states = None
         self.previous = None
         self.log_weights = None
-        resample(resampling, np.ones(1), 1, rng)  # validates the scheme name early
+        if resampling not in SCHEMES:  # checked without drawing: the random stream stays the filter's
+            raise ValueError(f"unknown resampling scheme {resampling!r}; expected one of {', '.join(SCHEMES)}")
 
     @property
     def weights(self) -> np.ndarray:
@@ -80,6 +81,8 @@ class ParticleFilter:
         self.log_weights = np.full(self.n, -np.log(self.n))
 
     def step(self, log_likelihood, top_k: int = 10) -> Estimate:
+        """One frame.  ``log_likelihood(states (N, D), layer)`` returns log weights (N,);
+        ``layer`` counts the annealing layers of this frame from 0."""
         if self.states is None:
             raise RuntimeError("initialise the filter before stepping it")
         w = self.weights
@@ -91,7 +94,7 @@ class ParticleFilter:
             carried = self.log_weights
         parents, grand = self.states[idx], self.previous[idx]
         moved = self.prior.propagate(parents, grand, self.rng)
-        ll = self._evaluate(log_likelihood, moved)
+        ll = self._evaluate(log_likelihood, moved, 0)
         for layer in range(1, self.layers):
             beta = annealing_exponent(carried, ll, self.survival * self.n) if np.isfinite(ll).any() else 1.0
             w = np.exp(normalise_log(carried + beta * ll))
@@ -100,13 +103,13 @@ class ParticleFilter:
             scale = self.anneal_scale ** layer
             moved = self.model.clip(moved[pick] + self.rng.standard_normal(moved.shape) * self.prior.sigma * scale)
             carried = np.full(self.n, -np.log(self.n))
-            ll = self._evaluate(log_likelihood, moved)
+            ll = self._evaluate(log_likelihood, moved, layer)
         self.log_weights = normalise_log(carried + ll)
         self.previous, self.states = parents, moved
         return self.estimate(top_k)
 
-    def _evaluate(self, log_likelihood, states: np.ndarray) -> np.ndarray:
-        ll = np.asarray(log_likelihood(states), dtype=float)
+    def _evaluate(self, log_likelihood, states: np.ndarray, layer: int) -> np.ndarray:
+        ll = np.asarray(log_likelihood(states, layer), dtype=float)
         if ll.shape != (self.n,):
             raise ValueError(f"likelihood returned shape {ll.shape}, expected ({self.n},)")
         return np.where(np.isfinite(ll), ll, -np.inf)

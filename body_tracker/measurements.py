@@ -1,19 +1,33 @@
-"""The four per-limb image measurements (thesis §2.2), each in [0, 1], larger = better.
+"""The per-limb image measurements (thesis §2.2), each in [0, 1], larger = better.
 
-Every function takes the frame's :class:`~body_tracker.pyramid.Pyramid` for one camera
-and the :class:`~body_tracker.projection.Samples` of every particle, and returns
-``(values, visible)``, both (N, L): the measurement of each limb of each particle and
-whether any of its samples was visible.  A limb with no visible sample has no
-measurement; the likelihood gives it the median of recent ones (§2.1.3, §3.1.4).
+Each measurement reads per-frame maps of one camera's image (a :class:`CameraFrame`)
+at the samples that :mod:`body_tracker.projection` lays out, and gives, per particle
+and limb, the mean over the limb's visible samples and whether any sample was
+visible.  A limb with no visible sample has no measurement; the likelihood gives it
+the median of recent ones (§2.1.3, §3.1.4).
 
-- ``edge``: mean |steered gradient| across the silhouette lines, max over colour
-  channels, averaged over all four pyramid levels, divided by its bound kappa.
-- ``ridge``: mean |steered second derivative| across the limb over its interior, at
-  the one pyramid level matched to the limb's width (Sidenbladh's scale rule).
+The maps are built once per frame and camera, only over the image region the
+particles can reach, and hold what does not depend on the particle; a sample then
+reads its nearest level-0 pixel.  The thesis averages each measurement over the four
+pyramid levels; here each level's map is brought to level-0 resolution by bilinear
+interpolation (exactly what sampling level l at p / 2**l reads) and the levels are
+averaged in the map:
+
+- ``edge``: mean over the four levels of max over colour channels of the gradient
+  steered across the silhouette line, |n . grad I| (divided by its bound kappa), on
+  the silhouette samples.  The steering direction is quantised to
+  ``ORIENTATIONS`` = 16 directions over 180 degrees (at most 5.6 degrees off: the
+  response of a straight edge is then within 0.5 % of the exact one).
+- ``ridge``: |steered second derivative| across the limb (max over channels, divided
+  by its bound) over the interior, at the one pyramid level matched to the limb's
+  width (Sidenbladh's scale rule), steered along the limb's normal with the same 16
+  directions.
 - ``background``: fraction of interior samples that differ from the background image
-  by more than a threshold, over all four levels.
-- ``template``: 1 - mean |I_t - I_t0| over the interior, where I_t0 is the same limb
-  point, in the limb's (a, b) coordinates, in the first frame.
+  by more than a threshold (max over channels of |I - B|, the difference interpolated
+  at each level, then thresholded), averaged over the four levels.
+- ``template``: 1 - mean |I_t - I_t0| over colour channels and levels on the interior,
+  where I_t0 is the same limb point, in the limb's (a, b) coordinates, in the first
+  frame.
 
 Beyond the thesis:
 
@@ -24,7 +38,12 @@ Beyond the thesis:
   its own silhouette, from the truth.  ``coverage`` asks the converse question, whether
   the body explains the foreground, which makes the silhouette term two-sided (as in
   Deutscher, Blake and Reid, CVPR 2000).  It is one value per particle and camera,
-  not per limb, and enters the merge like the other measurements.
+  weighted like all limbs together.
+
+What each assumes: edges, that the person's silhouette and limb outlines contrast with
+what lies behind them; ridges, that a limb is lighter or darker than both its sides;
+background and coverage, a background image of the empty scene taken under the same
+light; template, that a limb looks as it did in the first frame.
 
 Notes on the thesis text:
 
@@ -44,60 +63,49 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .projection import LimbProjection, Samples, area_layout, place, Sampling
-from .pyramid import EDGE_KAPPA, RIDGE_KAPPA, Pyramid, sample
+from . import kernels
+from .projection import LimbProjection, Sampling, area_layout, edge_layout, fixed_layout, place, region
+from .pyramid import EDGE_KAPPA, LEVELS, RIDGE_KAPPA, Pyramid, gradient, hessian, level_window, upsample
 
 MEASUREMENTS = ("edge", "ridge", "background", "template", "coverage")
 THESIS_MEASUREMENTS = MEASUREMENTS[:4]
-AREA_MEASUREMENTS = ("ridge", "background", "template")
-NEEDS_BACKGROUND = ("background", "coverage")
+ORIENTATIONS = 16
+
+
+@dataclass(frozen=True)
+class Measurement:
+    """How one measurement is taken: on which samples, with what it needs."""
+
+    name: str
+    samples: str  # "edge" (silhouette lines), "area" (interior) or "foreground" (points)
+    needs_background: bool = False
+    per_limb: bool = True  # False: one value per particle and camera (weighted as all limbs)
+
+
+TABLE = {m.name: m for m in (
+    Measurement("edge", "edge"),
+    Measurement("ridge", "area"),
+    Measurement("background", "area", needs_background=True),
+    Measurement("template", "area"),
+    Measurement("coverage", "foreground", needs_background=True, per_limb=False),
+)}
+NEEDS_BACKGROUND = tuple(m.name for m in TABLE.values() if m.needs_background)
 
 
 def _channel_max(a: np.ndarray) -> np.ndarray:
     """max over the (short) last axis; numpy's reduction along it is slow."""
-    out = a[..., 0]
+    out = a[..., 0].copy()
     for c in range(1, a.shape[-1]):
-        out = np.maximum(out, a[..., c])
+        np.maximum(out, a[..., c], out=out)
     return out
 
 
-def _channel_mean(a: np.ndarray) -> np.ndarray:
-    out = a[..., 0]
-    for c in range(1, a.shape[-1]):
-        out = out + a[..., c]
-    return out * np.float32(1.0 / a.shape[-1])
-
-
-def per_limb_mean(values: np.ndarray, samples: Samples, n_limbs: int):
-    """Mean of (N, S) ``values`` over each limb's visible samples -> (N, L), visible (N, L)."""
-    layout = samples.layout
-    starts = np.searchsorted(layout.limb, np.arange(n_limbs))
-    v = samples.valid
-    sums = np.add.reduceat(np.where(v, values, 0.0), starts, axis=1)
-    counts = np.add.reduceat(v.astype(np.int32), starts, axis=1)
-    visible = counts > 0
-    return np.where(visible, sums / np.maximum(counts, 1), 0.0), visible
-
-
-def _levels_mean(per_level, samples, n_limbs):
-    total = None
-    for v in per_level:
-        m, visible = per_limb_mean(v, samples, n_limbs)
-        total = m if total is None else total + m
-    return np.clip(total / len(per_level), 0.0, 1.0), visible
-
-
-def edge(pyr: Pyramid, samples: Samples, n_limbs: int):
-    nx = samples.normal[..., 0:1]
-    ny = samples.normal[..., 1:2]
-    c = pyr.channels
-    per_level = []
-    for level, grad in enumerate(pyr.gradients):
-        x, y = pyr.level_coords(samples.x, samples.y, level)
-        g = sample(grad, x, y)  # (N, S, 2C)
-        steered = np.abs(nx * g[..., :c] + ny * g[..., c:])
-        per_level.append(_channel_max(steered) / EDGE_KAPPA)
-    return _levels_mean(per_level, samples, n_limbs)
+def _steering(second: bool) -> np.ndarray:
+    """(terms, ORIENTATIONS) weights steering derivatives to each orientation's normal
+    n = (cos a, sin a): first (Ix, Iy) -> n . grad I, second (Ixx, Iyy, Ixy) -> n^T H n."""
+    a = np.arange(ORIENTATIONS) * np.pi / ORIENTATIONS
+    c, s = np.cos(a), np.sin(a)
+    return np.stack((c * c, s * s, 2.0 * c * s) if second else (c, s)).astype(np.float32)
 
 
 def ridge_levels(width_px: np.ndarray, levels: int) -> np.ndarray:
@@ -108,122 +116,206 @@ def ridge_levels(width_px: np.ndarray, levels: int) -> np.ndarray:
     return np.clip(np.round(lv), 0, levels - 1).astype(int)
 
 
-def ridge(pyr: Pyramid, samples: Samples, n_limbs: int, limb_levels: np.ndarray):
-    c = pyr.channels
-    nx = samples.normal[..., 0:1]
-    ny = samples.normal[..., 1:2]
-    out = np.zeros(samples.x.shape, np.float32)
-    lvl_of_sample = limb_levels[samples.layout.limb]
-    for level in np.unique(lvl_of_sample):
-        cols = np.nonzero(lvl_of_sample == level)[0]
-        x, y = pyr.level_coords(samples.x[:, cols], samples.y[:, cols], int(level))
-        h = sample(pyr.hessians[int(level)], x, y)  # (N, S', 3C): Ixx, Iyy, Ixy
-        r = np.abs(nx[:, cols] ** 2 * h[..., :c] + ny[:, cols] ** 2 * h[..., c:2 * c]
-                   + 2.0 * nx[:, cols] * ny[:, cols] * h[..., 2 * c:])
-        out[:, cols] = _channel_max(r) / RIDGE_KAPPA
-    m, visible = per_limb_mean(out, samples, n_limbs)
-    return np.clip(m, 0.0, 1.0), visible
+class CameraFrame:
+    """One camera's image of one frame as the measurements read it: its pyramid, the
+    background's, and maps over a region of level-0 pixels, built on first use and
+    rebuilt over a larger region when particles reach beyond it."""
+
+    def __init__(self, pyramid: Pyramid, background: Pyramid | None = None, threshold: float = 0.12):
+        self.pyramid = pyramid
+        self.background = background
+        self.threshold = float(threshold)
+        self.box: tuple | None = None  # (x0, y0, x1, y1) inclusive
+        self._maps: dict = {}
+        self._points = None
+
+    @property
+    def shape(self) -> tuple[int, int]:
+        return self.pyramid.shape
+
+    def cover(self, box: tuple) -> None:
+        """Make the maps hold ``box``; keep them if they already do."""
+        if self.box is not None:
+            x0, y0, x1, y1 = self.box
+            if box[0] >= x0 and box[1] >= y0 and box[2] <= x1 and box[3] <= y1:
+                return
+            box = (min(box[0], x0), min(box[1], y0), max(box[2], x1), max(box[3], y1))
+        self.box = tuple(int(v) for v in box)
+        self._maps.clear()
+
+    @property
+    def region_size(self) -> tuple[int, int]:
+        x0, y0, x1, y1 = self.box
+        return x1 - x0 + 1, y1 - y0 + 1
+
+    def map(self, name: str, level: int = 0) -> np.ndarray:
+        key = (name, level)
+        if key not in self._maps:
+            self._maps[key] = np.ascontiguousarray(_BUILDERS[name](self, level), np.float32)
+        return self._maps[key]
+
+    def _levels(self, pyramid: Pyramid, op=None, levels=None):
+        """Per level: (window origin, op(window of the level)) for the current box."""
+        for lv in range(len(pyramid)) if levels is None else levels:
+            img = pyramid.levels[lv]
+            x0, y0, x1, y1 = level_window(img.shape, lv, self.box)
+            part = img[y0:y1, x0:x1]
+            yield lv, (x0, y0), (part if op is None else op(part))
+
+    def _edge(self, _level):
+        steer = _steering(second=False)
+        scale = np.float32(1.0 / (EDGE_KAPPA * len(self.pyramid)))
+        total = None
+        for lv, origin, g in self._levels(self.pyramid, gradient):
+            up = upsample(kernels.steer_max(g, steer, scale), origin, lv, self.box)
+            if total is None:
+                total = up.copy()
+            else:
+                total += up
+        return total
+
+    def _ridge(self, level):
+        steer = _steering(second=True)
+        for lv, origin, hs in self._levels(self.pyramid, hessian, levels=[level]):
+            return upsample(kernels.steer_max(hs, steer, np.float32(1.0 / RIDGE_KAPPA)), origin, lv, self.box)
+
+    def _foreground(self, _level):
+        if self.background is None:
+            raise ValueError("the background measurement needs a background image")
+        total = None
+        for (lv, origin, img), (_, _, bg) in zip(self._levels(self.pyramid), self._levels(self.background)):
+            diff = _channel_max(np.abs(upsample(img - bg, origin, lv, self.box)))
+            fg = (diff > self.threshold).astype(np.float32)
+            total = fg if total is None else total + fg
+        return total / np.float32(len(self.pyramid))
+
+    def _colours(self, _level):
+        return np.concatenate([upsample(img, origin, lv, self.box) for lv, origin, img
+                               in self._levels(self.pyramid)], axis=2)
+
+    def foreground_points(self, level: int = 2, max_points: int = 400) -> np.ndarray:
+        """Level-0 pixel positions (P, 2) of up to ``max_points`` foreground pixels.
+
+        Foreground is where the frame differs from the background by more than the
+        threshold (max over channels) at pyramid ``level``, over the whole image; an
+        even subsample keeps the count bounded whatever the person's size in the image.
+        """
+        if self._points is None:
+            pyr, bg = self.pyramid, self.background
+            level = min(level, len(pyr) - 1)
+            diff = _channel_max(np.abs(pyr.levels[level] - bg.levels[level]))
+            ys, xs = np.nonzero(diff > self.threshold)
+            if xs.size > max_points:
+                pick = np.linspace(0, xs.size - 1, max_points).round().astype(int)
+                xs, ys = xs[pick], ys[pick]
+            scale = float(2 ** level)
+            # the centre of a level-k pixel in level-0 pixel coordinates
+            self._points = np.stack([(xs + 0.5) * scale - 0.5, (ys + 0.5) * scale - 0.5],
+                                    axis=1).astype(np.float32)
+        return self._points
 
 
-def background(pyr: Pyramid, bg: Pyramid, samples: Samples, n_limbs: int, threshold: float):
-    per_level = []
-    for level in range(len(pyr)):
-        x, y = pyr.level_coords(samples.x, samples.y, level)
-        diff = _channel_max(np.abs(sample(pyr.levels[level], x, y) - sample(bg.levels[level], x, y)))
-        per_level.append((diff > threshold).astype(np.float32))
-    return _levels_mean(per_level, samples, n_limbs)
+_BUILDERS = {"edge": CameraFrame._edge, "ridge": CameraFrame._ridge, "foreground": CameraFrame._foreground,
+             "colours": CameraFrame._colours}
 
 
 @dataclass
 class Template:
     """First-frame appearance of every limb in one camera, on a fixed (a, b) grid."""
 
-    values: list  # per level: (L, A, B, C) float32
+    values: np.ndarray  # (L, A, B, levels x C) float32
     valid: np.ndarray  # (L, A, B) visible at t0
 
     @classmethod
-    def capture(cls, pyr: Pyramid, proj: LimbProjection, along: int = 24, across: int = 8):
+    def capture(cls, frame: CameraFrame, proj: LimbProjection, along: int = 24, across: int = 8):
         """Sample the limbs of a single-particle projection (the initial pose)."""
-        n_limbs = proj.start_px.shape[1]
-        fixed = Sampling(area_spacing=1e-9, max_along=along, min_along=along,
-                         max_across=across, min_across=across)
-        samples = place(proj, area_layout(proj, fixed))
-        values = []
-        for level in range(len(pyr)):
-            x, y = pyr.level_coords(samples.x, samples.y, level)
-            v = sample(pyr.levels[level], x, y)[0]  # (S, C)
-            values.append(v.reshape(n_limbs, along, across, -1))
+        n_limbs = proj.n_limbs
+        frame.cover(region(proj))
+        samples = place(proj, fixed_layout(n_limbs, along, across))
+        colours = frame.map("colours")
+        x0, y0, x1, y1 = frame.box
+        ix = np.clip(np.floor(samples.x[0] + 0.5).astype(int) - x0, 0, x1 - x0)
+        iy = np.clip(np.floor(samples.y[0] + 0.5).astype(int) - y0, 0, y1 - y0)
+        values = colours[iy, ix].reshape(n_limbs, along, across, -1)
         return cls(values, samples.valid[0].reshape(n_limbs, along, across))
 
-    def lookup(self, level: int, samples: Samples):
-        """Template values (S, C) and validity (S,) at a layout's (limb, t, s)."""
-        lay = samples.layout
+    def lookup(self, layout):
+        """Template values (S, levels x C) and validity (S,) at a layout's (limb, t, s)."""
         _, na, nb = self.valid.shape
-        ga = np.clip(lay.t * na - 0.5, 0, na - 1)
-        gb = np.clip((lay.s + 1.0) * 0.5 * nb - 0.5, 0, nb - 1)
+        ga = np.clip(layout.t * na - 0.5, 0, na - 1)
+        gb = np.clip((layout.s + 1.0) * 0.5 * nb - 0.5, 0, nb - 1)
         a0 = np.minimum(np.floor(ga).astype(int), na - 2)
         b0 = np.minimum(np.floor(gb).astype(int), nb - 2)
         fa, fb = (ga - a0)[:, None], (gb - b0)[:, None]
-        v = self.values[level]
-        li = lay.limb
+        v = self.values
+        li = layout.limb
         out = ((1 - fa) * (1 - fb) * v[li, a0, b0] + fa * (1 - fb) * v[li, a0 + 1, b0]
                + (1 - fa) * fb * v[li, a0, b0 + 1] + fa * fb * v[li, a0 + 1, b0 + 1])
         near_a, near_b = np.round(ga).astype(int), np.round(gb).astype(int)
         return out.astype(np.float32), self.valid[li, near_a, near_b]
 
 
-def template(pyr: Pyramid, tpl: Template, samples: Samples, n_limbs: int):
-    per_level = []
-    ok = None
-    for level in range(len(pyr)):
-        x, y = pyr.level_coords(samples.x, samples.y, level)
-        ref, ref_ok = tpl.lookup(level, samples)
-        diff = _channel_mean(np.abs(sample(pyr.levels[level], x, y) - ref[None]))
-        per_level.append(1.0 - diff)
-        ok = ref_ok
-    masked = Samples(samples.layout, samples.x, samples.y, samples.valid & ok[None], samples.normal)
-    return _levels_mean(per_level, masked, n_limbs)
+_EMPTY = np.zeros(0, np.float32)
 
 
-def foreground_points(pyr: Pyramid, bg: Pyramid, threshold: float, level: int = 2,
-                      max_points: int = 400) -> np.ndarray:
-    """Level-0 pixel positions (P, 2) of up to ``max_points`` foreground pixels.
-
-    Foreground is where the frame differs from the background by more than
-    ``threshold`` (max over channels) at pyramid ``level``; an even subsample keeps
-    the count bounded whatever the person's size in the image.
-    """
-    level = min(level, len(pyr) - 1)
-    diff = _channel_max(np.abs(pyr.levels[level] - bg.levels[level]))
-    ys, xs = np.nonzero(diff > threshold)
-    if xs.size > max_points:
-        pick = np.linspace(0, xs.size - 1, max_points).round().astype(int)
-        xs, ys = xs[pick], ys[pick]
-    scale = float(2 ** level)
-    # the centre of a level-k pixel in level-0 pixel coordinates
-    return np.stack([(xs + 0.5) * scale - 0.5, (ys + 0.5) * scale - 0.5], axis=1).astype(np.float32)
+def _mean(sums: np.ndarray, counts: np.ndarray):
+    visible = counts > 0
+    return np.clip(np.where(visible, sums / np.maximum(counts, 1), 0.0), 0.0, 1.0), visible
 
 
-def coverage(points: np.ndarray, proj: LimbProjection, margin: float = 1.0):
-    """Fraction (N, 1) of ``points`` inside some limb band of each particle.
-
-    A point is inside a limb when it projects between the band's ends and lies within
-    the band's half-width there (plus ``margin`` pixels).  With no foreground at all
-    the measurement is missing (visible False) and the likelihood fills it in.
-    """
-    n = proj.start_px.shape[0]
-    if len(points) == 0:
-        return np.zeros((n, 1)), np.zeros((n, 1), bool)
-    a = proj.start_px.astype(np.float32)[:, :, None, :]  # (N, L, 1, 2)
-    d = (proj.end_px - proj.start_px).astype(np.float32)[:, :, None, :]
-    length = np.maximum(np.sqrt(np.sum(d * d, axis=-1)), 1e-6)  # (N, L, 1)
-    rel = points[None, None] - a  # (N, L, P, 2)
-    u = (rel[..., 0] * d[..., 0] + rel[..., 1] * d[..., 1]) / (length * length)
-    across = np.abs(rel[..., 0] * d[..., 1] - rel[..., 1] * d[..., 0]) / length
-    h0 = proj.half0.astype(np.float32)[..., None]
-    h1 = proj.half1.astype(np.float32)[..., None]
-    half = h0 + np.clip(u, 0.0, 1.0) * (h1 - h0) + margin
-    with np.errstate(invalid="ignore"):
-        inside = (u >= 0.0) & (u <= 1.0) & (across <= half)
-    covered = inside.any(axis=1)  # (N, P)
-    return covered.mean(axis=1, keepdims=True), np.ones((n, 1), bool)
+def measure(frame: CameraFrame, proj: LimbProjection, names, sampling: Sampling | None = None,
+            occlusion: bool = True, template: Template | None = None, margin: float = 1.0) -> dict:
+    """The measurements ``names`` of every particle of ``proj`` in one camera:
+    name -> (values (N, L) or (N, 1), visible of the same shape)."""
+    sampling = sampling or Sampling()
+    names = tuple(names)
+    unknown = [m for m in names if m not in TABLE]
+    if unknown:
+        raise ValueError(f"unknown measurement {', '.join(unknown)}")
+    cam = proj.camera
+    params = np.ascontiguousarray(proj.params)
+    geometry = (bool(occlusion), float(cam.width), float(cam.height), float(margin)) + proj.occluders
+    out = {}
+    wanted = {TABLE[m].samples for m in names}
+    if wanted & {"edge", "area"}:
+        frame.cover(region(proj))
+        x0, y0, _, _ = frame.box
+        rw, rh = frame.region_size
+    if "edge" in wanted:
+        lay = edge_layout(proj, sampling)
+        sums, counts = kernels.edge_sums(params, lay.starts, lay.t, lay.s, *geometry, x0, y0, rw, rh,
+                                         frame.map("edge").ravel(), ORIENTATIONS)
+        out["edge"] = _mean(sums, counts)
+    if "area" in wanted:
+        lay = area_layout(proj, sampling)
+        fg = frame.map("foreground").ravel() if "background" in names else _EMPTY
+        ridge_maps, levels = _EMPTY, np.zeros(proj.n_limbs, np.int64)
+        if "ridge" in names:
+            per_limb = ridge_levels(proj.extents()[1], LEVELS)
+            used = sorted(set(per_limb.tolist()))
+            ridge_maps = np.concatenate([frame.map("ridge", lv).ravel() for lv in used])
+            levels = np.array([used.index(lv) for lv in per_limb], np.int64)
+        colours, channels, ref, ref_ok = _EMPTY, 1, _EMPTY, np.zeros(lay.size, bool)
+        if "template" in names:
+            if template is None:
+                raise ValueError("the template measurement needs the first frame's template")
+            c = frame.map("colours")
+            colours, channels = c.ravel(), c.shape[2]
+            ref, ref_ok = template.lookup(lay)
+            ref = np.ascontiguousarray(ref).ravel()
+        counts, fg_s, ridge_s, tpl_s, tpl_n = kernels.area_sums(
+            params, lay.starts, lay.t, lay.s, *geometry, x0, y0, rw, rh, fg, ridge_maps, levels,
+            ORIENTATIONS, colours, channels, ref, ref_ok)
+        for name, sums, n in (("background", fg_s, counts), ("ridge", ridge_s, counts),
+                              ("template", tpl_s, tpl_n)):
+            if name in names:
+                out[name] = _mean(sums, n)
+    if "coverage" in names:
+        pts = frame.foreground_points()
+        n = params.shape[0]
+        if len(pts) == 0:
+            out["coverage"] = (np.zeros((n, 1)), np.zeros((n, 1), bool))
+        else:
+            frac = kernels.coverage(params, np.ascontiguousarray(pts[:, 0]), np.ascontiguousarray(pts[:, 1]), 1.0)
+            out["coverage"] = (frac[:, None], np.ones((n, 1), bool))
+    return {m: out[m] for m in names}

@@ -7,8 +7,9 @@ pixel coordinates are level-0 coordinates divided by 2**l, because pyrDown keeps
 even pixels.
 
 First derivatives (for oriented edges) and second derivatives (for oriented ridges)
-of every colour channel are computed once per frame and camera, lazily, and only for
-the measurements that ask for them.  Images are float32 in [0, 1].
+of every colour channel are computed lazily, only for the measurements that ask for
+them, and only over the region of the image the particles can reach
+(:func:`level_window`, :func:`upsample`).  Images are float32 in [0, 1].
 """
 
 from __future__ import annotations
@@ -17,7 +18,6 @@ import cv2
 import numpy as np
 
 LEVELS = 4
-_MAP_COLS = 4096  # cv2.remap wants maps smaller than 32767 in each dimension
 
 
 def to_float(image: np.ndarray) -> np.ndarray:
@@ -30,31 +30,61 @@ def to_float(image: np.ndarray) -> np.ndarray:
     return out[..., None] if out.ndim == 2 else out
 
 
-def sample(image: np.ndarray, x: np.ndarray, y: np.ndarray) -> np.ndarray:
-    """Bilinear samples of ``image`` (H, W[, C]) at float pixel coordinates.
+def gradient(img: np.ndarray) -> np.ndarray:
+    """(H, W, 2C) float32, channels [Ix(c0..), Iy(c0..)] (Sobel / 8).
 
-    ``x`` and ``y`` have any common shape S; the result has shape S + (C,).  Points
-    outside the image take the nearest border value (callers mask them anyway).
+    The Sobel derivative of an image in [0, 1] is at most 0.5 per axis, so a
+    steered edge response |sin(t) Ix - cos(t) Iy| is at most 1.
     """
-    shape = np.shape(x)
-    n = int(np.prod(shape))
-    img = image if image.ndim == 3 else image[..., None]
-    channels = img.shape[2]
-    if n == 0:
-        return np.zeros(shape + (channels,), np.float32)
-    rows = -(-n // _MAP_COLS)
-    mx = np.zeros(rows * _MAP_COLS, np.float32)
-    my = np.zeros(rows * _MAP_COLS, np.float32)
-    mx[:n] = np.ravel(x)
-    my[:n] = np.ravel(y)
-    mx, my = mx.reshape(rows, _MAP_COLS), my.reshape(rows, _MAP_COLS)
-    out = []
-    # remap handles up to 4 channels per call efficiently
-    for c0 in range(0, channels, 4):
-        part = np.ascontiguousarray(img[..., c0:c0 + 4])
-        r = cv2.remap(part, mx, my, cv2.INTER_LINEAR, borderMode=cv2.BORDER_REPLICATE)
-        out.append(r.reshape(rows * _MAP_COLS, -1)[:n])
-    return np.concatenate(out, axis=1).reshape(shape + (channels,))
+    ix = cv2.Sobel(img, cv2.CV_32F, 1, 0, ksize=3, scale=0.125, borderType=cv2.BORDER_REFLECT)
+    iy = cv2.Sobel(img, cv2.CV_32F, 0, 1, ksize=3, scale=0.125, borderType=cv2.BORDER_REFLECT)
+    ix = ix if ix.ndim == 3 else ix[..., None]
+    iy = iy if iy.ndim == 3 else iy[..., None]
+    return np.concatenate([ix, iy], axis=2)
+
+
+def hessian(img: np.ndarray) -> np.ndarray:
+    """(H, W, 3C) float32, channels [Ixx.., Iyy.., Ixy..].
+
+    Ixx, Iyy are [1 -2 1] x [1 2 1]/4 (at most 2 in magnitude on [0, 1] images),
+    Ixy is the 3x3 cross kernel / 4 (at most 0.5); a steered ridge response is
+    therefore at most 2 + 0.5 = 2.5 (RIDGE_KAPPA).
+    """
+    parts = []
+    for dx, dy in ((2, 0), (0, 2), (1, 1)):
+        d = cv2.Sobel(img, cv2.CV_32F, dx, dy, ksize=3, scale=0.25, borderType=cv2.BORDER_REFLECT)
+        parts.append(d if d.ndim == 3 else d[..., None])
+    return np.concatenate(parts, axis=2)
+
+
+def level_window(shape: tuple, level: int, box: tuple, pad: int = 2) -> tuple[int, int, int, int]:
+    """The level-``level`` pixels (x0, y0, x1, y1), end exclusive, that bilinear reads at
+    ``p / 2**level`` need for every level-0 pixel p of ``box`` (x0, y0, x1, y1 inclusive),
+    plus ``pad`` pixels on each side so that 3x3 derivatives there equal the whole image's."""
+    h, w = shape[:2]
+    f = 1 << level
+    bx0, by0, bx1, by1 = box
+    return (max(bx0 // f - pad, 0), max(by0 // f - pad, 0),
+            min(-(-bx1 // f) + pad + 1, w), min(-(-by1 // f) + pad + 1, h))
+
+
+def upsample(part: np.ndarray, origin: tuple[int, int], level: int, box: tuple) -> np.ndarray:
+    """Bilinear values of a level-``level`` map at ``p / 2**level`` for every level-0 pixel p
+    of ``box``: (h, w[, C]) float32.  ``part`` holds the level's pixels from ``origin`` on.
+
+    For level 0 this is the crop itself; otherwise the sample positions fall on
+    multiples of 1 / 2**level, which OpenCV's interpolation table holds exactly.
+    """
+    bx0, by0, bx1, by1 = box
+    ox, oy = origin
+    size = (bx1 - bx0 + 1, by1 - by0 + 1)
+    if level == 0:
+        return part[by0 - oy:by1 - oy + 1, bx0 - ox:bx1 - ox + 1]
+    f = 1.0 / (1 << level)
+    m = np.array([[f, 0.0, bx0 * f - ox], [0.0, f, by0 * f - oy]])
+    out = cv2.warpAffine(part, m, size, flags=cv2.INTER_LINEAR | cv2.WARP_INVERSE_MAP,
+                         borderMode=cv2.BORDER_REPLICATE)
+    return out if out.ndim == part.ndim else out[..., None]
 
 
 class Pyramid:
@@ -81,37 +111,16 @@ class Pyramid:
 
     @property
     def gradients(self) -> list[np.ndarray]:
-        """Per level: (H, W, 2C) float32, channels [Ix(c0..), Iy(c0..)] (Sobel / 8).
-
-        The Sobel derivative of an image in [0, 1] is at most 0.5 per axis, so a
-        steered edge response |sin(t) Ix - cos(t) Iy| is at most 1.
-        """
+        """Per level: :func:`gradient` of the whole level."""
         if self._grad is None:
-            self._grad = []
-            for img in self.levels:
-                ix = cv2.Sobel(img, cv2.CV_32F, 1, 0, ksize=3, scale=0.125, borderType=cv2.BORDER_REFLECT)
-                iy = cv2.Sobel(img, cv2.CV_32F, 0, 1, ksize=3, scale=0.125, borderType=cv2.BORDER_REFLECT)
-                ix = ix if ix.ndim == 3 else ix[..., None]
-                iy = iy if iy.ndim == 3 else iy[..., None]
-                self._grad.append(np.concatenate([ix, iy], axis=2))
+            self._grad = [gradient(img) for img in self.levels]
         return self._grad
 
     @property
     def hessians(self) -> list[np.ndarray]:
-        """Per level: (H, W, 3C) float32, channels [Ixx.., Iyy.., Ixy..].
-
-        Ixx, Iyy are [1 -2 1] x [1 2 1]/4 (at most 2 in magnitude on [0, 1] images),
-        Ixy is the 3x3 cross kernel / 4 (at most 0.5); a steered ridge response is
-        therefore at most 2 + 0.5 = 2.5 (RIDGE_KAPPA).
-        """
+        """Per level: :func:`hessian` of the whole level."""
         if self._hess is None:
-            self._hess = []
-            for img in self.levels:
-                parts = []
-                for dx, dy in ((2, 0), (0, 2), (1, 1)):
-                    d = cv2.Sobel(img, cv2.CV_32F, dx, dy, ksize=3, scale=0.25, borderType=cv2.BORDER_REFLECT)
-                    parts.append(d if d.ndim == 3 else d[..., None])
-                self._hess.append(np.concatenate(parts, axis=2))
+            self._hess = [hessian(img) for img in self.levels]
         return self._hess
 
 

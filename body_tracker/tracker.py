@@ -33,13 +33,12 @@ from .errors import InputError
 from .filter import ParticleFilter
 from .fitting import fit_body
 from .likelihood import DEFAULT_LAMBDAS, DynamicGaussian, merge
-from .measurements import (MEASUREMENTS, NEEDS_BACKGROUND, Template, background, coverage, edge,
-                           foreground_points, ridge, ridge_levels, template)
+from .measurements import MEASUREMENTS, NEEDS_BACKGROUND, TABLE, CameraFrame, Template, measure
 from .prior import PriorConfig, TemporalPrior
-from .projection import Sampling, area_layout, edge_layout, place, project_limbs
-from .pyramid import LEVELS, Pyramid
+from .projection import Sampling, project_limbs
+from .pyramid import Pyramid
 from .resampling import SCHEMES
-from .weights import limb_weights
+from .weights import view_weights
 
 
 @dataclass
@@ -151,9 +150,6 @@ class Tracker:
                                         in zip(backgrounds, self.cameras)]
         self.templates = None
         self.frames_seen = 0
-        self._step_pyramids = None
-        self._evaluations = 0
-        self._fg_cache = None  # (pyramids, foreground points) of the current frame
 
     @property
     def dof_names(self) -> tuple[str, ...]:
@@ -171,26 +167,17 @@ class Tracker:
                              f"calibration says {cam.width}x{cam.height}")
         return img
 
-    def _pyramids(self, images) -> list[Pyramid]:
-        if len(images) != len(self.cameras):
-            raise InputError(f"got {len(images)} images for {len(self.cameras)} cameras")
-        return [Pyramid(self._checked(img, cam, "frame")) for img, cam in zip(images, self.cameras)]
-
     # -- tracking ---------------------------------------------------------------
     def step(self, images) -> FrameEstimate:
         """Consume one synchronised set of images (one per camera, in camera order)."""
         t0 = time.perf_counter()
-        pyramids = self._pyramids(images)
+        frames = self.frames(images)
         if self.frames_seen == 0:
-            self._start(pyramids)
+            self._start(frames)
             est = self.filter.estimate(self.config.top_k)
         else:
-            self._step_pyramids = pyramids
-            self._evaluations = 0
-            try:
-                est = self.filter.step(self.log_likelihood, self.config.top_k)
-            finally:
-                self._step_pyramids = None
+            est = self.filter.step(lambda states, layer: self.log_likelihood(states, frames, layer),
+                                   self.config.top_k)
         self.frames_seen += 1
         state = est.mean if self.config.estimate == "mean" else est.best
         w = self.filter.weights
@@ -202,71 +189,49 @@ class Tracker:
             mappings={m: (g.mu, g.sigma) for m, g in self.mappings.items()},
         )
 
-    def _start(self, pyramids) -> None:
+    def frames(self, images) -> list[CameraFrame]:
+        """One :class:`CameraFrame` per camera for a synchronised set of images."""
+        if len(images) != len(self.cameras):
+            raise InputError(f"got {len(images)} images for {len(self.cameras)} cameras")
+        bgs = self.background_pyramids or [None] * len(self.cameras)
+        return [CameraFrame(Pyramid(self._checked(img, cam, "frame")), bg, self.config.background_threshold)
+                for img, cam, bg in zip(images, self.cameras, bgs)]
+
+    def _start(self, frames) -> None:
         self.filter.initialise(self.initial_state)
         if "template" in self.config.measurements:
             geom = self.model.limb_geometry(self.initial_state[None])
-            self.templates = [Template.capture(p, project_limbs(cam, geom)) for p, cam
-                              in zip(pyramids, self.cameras)]
+            self.templates = [Template.capture(f, project_limbs(cam, geom)) for f, cam
+                              in zip(frames, self.cameras)]
 
-    def measure(self, states: np.ndarray, pyramids) -> dict:
+    def measure(self, states: np.ndarray, frames) -> dict:
         """Raw measurements: name -> (values (C, N, L), visible (C, N, L), weights (C, N, L))."""
         cfg = self.config
         geom = self.model.limb_geometry(states)
         n_limbs = len(self.model.limbs)
         static = self.model.static_weights if cfg.static_weights else np.ones(n_limbs)
-        mid = 0.5 * (geom.start + geom.end)
         out = {m: ([], [], []) for m in cfg.measurements}
-        need_area = any(m in cfg.measurements for m in ("ridge", "background", "template"))
-        if "coverage" in out:
-            fg = self._foreground(pyramids)
-        for c, (cam, pyr) in enumerate(zip(self.cameras, pyramids)):
+        for c, (cam, frame) in enumerate(zip(self.cameras, frames)):
             proj = project_limbs(cam, geom)
             if cfg.view_weights:
-                e = limb_weights(static, geom.axis, cam.view_vectors(mid))
+                e = view_weights(static, proj.view_cosine)
             else:
                 e = np.broadcast_to(n_limbs * static / static.sum(), (states.shape[0], n_limbs))
-            edges = place(proj, edge_layout(proj, cfg.sampling), cfg.occlusion) if "edge" in out else None
-            area = place(proj, area_layout(proj, cfg.sampling), cfg.occlusion) if need_area else None
-            for m in cfg.measurements:
-                if m == "edge":
-                    v, vis = edge(pyr, edges, n_limbs)
-                elif m == "ridge":
-                    levels = ridge_levels(np.nanmean(proj.width_px, axis=0), LEVELS)
-                    v, vis = ridge(pyr, area, n_limbs, levels)
-                elif m == "background":
-                    v, vis = background(pyr, self.background_pyramids[c], area, n_limbs,
-                                        cfg.background_threshold)
-                elif m == "coverage":  # one value per particle, weighted like all limbs together
-                    v, vis = coverage(fg[c], proj)
-                    out[m][0].append(v)
-                    out[m][1].append(vis)
-                    out[m][2].append(np.full(v.shape, float(n_limbs)))
-                    continue
-                else:
-                    v, vis = template(pyr, self.templates[c], area, n_limbs)
+            got = measure(frame, proj, cfg.measurements, cfg.sampling, cfg.occlusion,
+                          self.templates[c] if self.templates else None)
+            for m, (v, vis) in got.items():
                 out[m][0].append(v)
                 out[m][1].append(vis)
-                out[m][2].append(e)
+                # a per-particle measurement weighs as much as all limbs together
+                out[m][2].append(e if TABLE[m].per_limb else np.full(v.shape, float(n_limbs)))
         return {m: tuple(np.stack(x) for x in parts) for m, parts in out.items()}
 
-    def _foreground(self, pyramids) -> list:
-        """Foreground points per camera, found once per frame (annealing layers re-use them)."""
-        if self._fg_cache is None or self._fg_cache[0] is not pyramids:
-            pts = [foreground_points(p, b, self.config.background_threshold)
-                   for p, b in zip(pyramids, self.background_pyramids)]
-            self._fg_cache = (pyramids, pts)
-        return self._fg_cache[1]
-
-    def log_likelihood(self, states: np.ndarray) -> np.ndarray:
-        """Merged, normalised log weights (N,) of ``states`` on the current frame."""
-        if self._step_pyramids is None:
-            raise RuntimeError("log_likelihood is evaluated inside step()")
+    def log_likelihood(self, states: np.ndarray, frames, layer: int = 0) -> np.ndarray:
+        """Merged, normalised log weights (N,) of ``states`` on one frame.  Annealing
+        layers after the first (``layer`` > 0) re-use the frame's first mapping."""
         per_measure = []
-        learn = self._evaluations == 0  # annealing layers re-use the frame's first mapping
-        self._evaluations += 1
-        for m, (values, visible, e) in self.measure(states, self._step_pyramids).items():
-            ll = self.mappings[m].observe(values, visible, learn=learn)  # (C, N, L)
+        for m, (values, visible, e) in self.measure(states, frames).items():
+            ll = self.mappings[m].observe(values, visible, learn=layer == 0)  # (C, N, L)
             per_measure.append(np.sum(e * ll, axis=(0, 2)))
         return merge(per_measure)
 

@@ -28,9 +28,14 @@ import numpy as np
 
 def limb_weights(static: np.ndarray, axes: np.ndarray, to_camera: np.ndarray) -> np.ndarray:
     """(N, L) exponents from static weights (L,), limb axes and view vectors (N, L, 3)."""
+    return view_weights(static, np.abs(np.sum(axes * to_camera, axis=-1)))
+
+
+def view_weights(static: np.ndarray, cosine: np.ndarray) -> np.ndarray:
+    """(N, L) exponents from static weights (L,) and |v_i . v_c| (N, L)."""
     static = np.asarray(static, dtype=float)
     k = static.size
-    view = 1.0 - np.abs(np.sum(axes * to_camera, axis=-1))
+    view = 1.0 - cosine
     raw = static * np.clip(view, 0.0, 1.0)
     total = raw.sum(axis=-1, keepdims=True)
     fallback = np.broadcast_to(static, raw.shape)

@@ -19,7 +19,7 @@ def _track(seed, steps=40, particles=500, layers=1, **prior):
         truth[0] += 0.02 * t  # walks along x at 2 cm per frame
         truth[model.dof_index("pitch")] = 0.3 * np.sin(t / 6)
 
-        def loglik(states):
+        def loglik(states, layer):
             return -0.5 * np.sum(((states - truth) / 0.02) ** 2, axis=1)
 
         est = pf.step(loglik)
@@ -60,9 +60,9 @@ def test_ess_threshold_skips_resampling_when_weights_are_even():
     model = build_model("single_limb")
     pf = ParticleFilter(TemporalPrior(model), 100, np.random.default_rng(0), ess_threshold=0.5)
     pf.initialise(model.neutral_state())
-    pf.step(lambda s: np.zeros(len(s)))
+    pf.step(lambda s, layer: np.zeros(len(s)))
     before = pf.states.copy()
-    pf.step(lambda s: np.zeros(len(s)))
+    pf.step(lambda s, layer: np.zeros(len(s)))
     # not resampled: every particle moved on from itself (by at most a few sigma)
     assert np.all(np.abs(pf.states - before)[:, :3] < 0.2)
 

@@ -16,8 +16,8 @@ from body_tracker.body import JOINT_NAMES
 from body_tracker.camera import OpenCVCamera
 from body_tracker.errors import InputError
 from body_tracker.fitting import fit_body
-from body_tracker.measurements import edge
-from body_tracker.projection import Sampling, edge_layout, place, project_limbs
+from body_tracker.measurements import CameraFrame, measure
+from body_tracker.projection import project_limbs
 from body_tracker.pyramid import Pyramid
 from body_tracker.tracker import Tracker, TrackerConfig
 
@@ -128,7 +128,7 @@ def test_edges_prefer_the_person_to_the_person_shifted_aside(cameras, keypoints)
             states[1, :3] += 0.12 * aside
             states[2, :3] -= 0.12 * aside
             proj = project_limbs(cam, model.limb_geometry(states))
-            v, vis = edge(pyr, place(proj, edge_layout(proj, Sampling())), len(model.limbs))
+            v, vis = measure(CameraFrame(pyr), proj, ["edge"])["edge"]
             score = np.where(vis, v, 0.0).mean(axis=1)
             wins += int(score[0] > score[1]) + int(score[0] > score[2])
             total += 2

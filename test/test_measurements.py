@@ -46,16 +46,10 @@ def scene():
 def _sweep(scene, name):
     cam, model = scene["cam"], scene["model"]
     proj = project_limbs(cam, model.limb_geometry(scene["states"]))
-    pyr = Pyramid(scene["img"])
-    if name == "edge":
-        return M.edge(pyr, place(proj, edge_layout(proj, Sampling())), 1)[0][:, 0]
-    area = place(proj, area_layout(proj, Sampling()))
-    if name == "ridge":
-        return M.ridge(pyr, area, 1, M.ridge_levels(np.mean(proj.width_px, 0), 4))[0][:, 0]
-    if name == "background":
-        return M.background(pyr, Pyramid(scene["bg"]), area, 1, 0.1)[0][:, 0]
-    t0 = M.Template.capture(pyr, project_limbs(cam, model.limb_geometry(scene["truth"][None])))
-    return M.template(pyr, t0, area, 1)[0][:, 0]
+    frame = M.CameraFrame(Pyramid(scene["img"]), Pyramid(scene["bg"]), 0.1)
+    t0 = M.Template.capture(M.CameraFrame(Pyramid(scene["img"])),
+                            project_limbs(cam, model.limb_geometry(scene["truth"][None])))
+    return M.measure(frame, proj, [name], Sampling(), template=t0)[name][0][:, 0]
 
 
 @pytest.mark.parametrize("name", M.MEASUREMENTS)
@@ -63,11 +57,12 @@ def test_measurement_peaks_at_the_true_limb(scene, name):
     v = _sweep(scene, name)
     centre = np.argmin(np.abs(scene["offsets"]))
     assert np.all((v >= 0) & (v <= 1))
-    # the true position attains the maximum (background subtraction has a plateau)
-    assert v[centre] >= v.max() - 0.02
+    # the true position attains the maximum (background subtraction has a plateau; coverage
+    # counts foreground found on a 4-pixel grid)
+    assert v[centre] >= v.max() - (0.05 if name == "coverage" else 0.02)
     far = np.abs(scene["offsets"]) > 0.15
     assert v[centre] > np.percentile(v[far], 90) + 0.02
-    if name != "background":  # the others must have a sharp peak: best within 1.5 cm
+    if name not in ("background", "coverage"):  # the others must have a sharp peak: best within 1.5 cm
         assert abs(scene["offsets"][np.argmax(v)]) <= 0.015
 
 
@@ -98,39 +93,24 @@ def test_far_leg_hides_behind_the_near_one():
     # the right leg is nearer (camera at -y); the hanging right hand covers the top of its thigh
     assert frac["right_calf"] > 0.95 and frac["right_thigh"] > 0.8
     assert frac["left_thigh"] < 0.2 and frac["left_calf"] < 0.2
-    edges = place(proj, edge_layout(proj, Sampling()))
-    _, visible = M.edge(Pyramid(np.zeros((486, 640, 3), np.uint8)), edges, len(model.limbs))
+    _, visible = M.measure(M.CameraFrame(Pyramid(np.zeros((486, 640, 3), np.uint8))), proj, ["edge"])["edge"]
     assert not visible[0, model.limb_names.index("left_upper_arm")]  # wholly behind the torso
     assert visible[0, model.limb_names.index("right_upper_arm")]
     off = place(proj, area_layout(proj, Sampling()), occlusion=False)
     assert off.valid.all()
 
 
-def test_per_limb_mean_ignores_hidden_samples():
-    from body_tracker.projection import Layout, Samples
-    lay = Layout(limb=np.array([0, 0, 1, 1, 1]), t=np.zeros(5), s=np.zeros(5))
-    valid = np.array([[True, False, True, True, False], [False, False, True, True, True]])
-    s = Samples(lay, np.zeros((2, 5), np.float32), np.zeros((2, 5), np.float32), valid, np.zeros((2, 5, 2)))
-    values = np.array([[1.0, 9.0, 2.0, 4.0, 9.0], [9.0, 9.0, 1.0, 1.0, 4.0]])
-    mean, visible = M.per_limb_mean(values, s, 2)
-    np.testing.assert_allclose(mean, [[1.0, 3.0], [0.0, 2.0]])
-    np.testing.assert_array_equal(visible, [[True, True], [False, True]])
-
-
 def test_coverage_counts_the_foreground_inside_the_limbs():
-    from body_tracker.measurements import coverage
-    from body_tracker.projection import LimbProjection
+    from body_tracker import kernels
 
     # one particle, two horizontal limbs of half-width 5 px; a second particle misses the lower one
     start = np.array([[[10.0, 20.0], [10.0, 60.0]], [[10.0, 20.0], [10.0, 200.0]]])
     end = start + np.array([100.0, 0.0])
-    half = np.full((2, 2), 5.0)
-    proj = LimbProjection(camera=None, geometry=None, start_px=start, end_px=end, half0=half, half1=half,
-                          depth0=half, depth1=half, radius0=half, radius1=half,
-                          normal=np.zeros((2, 2, 2)), silhouette_dir=np.zeros((2, 2, 3)))
+    params = np.zeros((2, 2, kernels.N_PARAMS))
+    params[..., [kernels.P0X, kernels.P0Y]] = start
+    params[..., [kernels.C1X, kernels.C1Y]] = end - start  # straight axes
+    params[..., [kernels.P2X, kernels.P2Y]] = end
+    params[..., kernels.H0] = 5.0
     pts = np.array([[50.0, 20.0], [50.0, 24.0], [50.0, 60.0], [50.0, 63.0], [300.0, 20.0]], np.float32)
-    v, vis = coverage(pts, proj)
-    np.testing.assert_allclose(v[:, 0], [4 / 5, 2 / 5])
-    assert vis.all()
-    v, vis = coverage(np.zeros((0, 2), np.float32), proj)
-    assert not vis.any()
+    v = kernels.coverage(params, np.ascontiguousarray(pts[:, 0]), np.ascontiguousarray(pts[:, 1]), 1.0)
+    np.testing.assert_allclose(v, [4 / 5, 2 / 5])

@@ -1,6 +1,7 @@
 import numpy as np
+import pytest
 
-from body_tracker.pyramid import EDGE_KAPPA, RIDGE_KAPPA, Pyramid, sample
+from body_tracker.pyramid import EDGE_KAPPA, RIDGE_KAPPA, Pyramid, level_window, upsample
 
 
 def test_four_levels_halving(rng):
@@ -23,13 +24,21 @@ def test_level_coordinates_follow_pyrdown():
         assert abs(x - ex) <= 0.5 and abs(y - ey) <= 0.5
 
 
-def test_sample_is_bilinear():
-    img = np.add.outer(np.arange(50.0) * 2.0, np.arange(60.0) * 0.5).astype(np.float32)  # 2y + 0.5x
-    x = np.array([[3.25, 10.5], [40.0, 0.0]])
-    y = np.array([[7.5, 0.25], [20.75, 49.0]])
-    np.testing.assert_allclose(sample(img, x, y)[..., 0], 2 * y + 0.5 * x, atol=0.05)
-    big = np.full(70000, 5.0)
-    assert sample(img, big, big).shape == (70000, 1)  # beyond remap's 32767 limit
+@pytest.mark.parametrize("level", [1, 2, 3])
+def test_upsample_reads_each_level_bilinearly_at_p_over_2_to_the_level(level):
+    rng = np.random.default_rng(level)
+    img = rng.random((61, 83, 3)).astype(np.float32)
+    box = (37, 21, min(190, (83 << level) - 1), min(170, (61 << level) - 1))  # level-0 pixels, inclusive
+    x0, y0, x1, y1 = level_window((61 << level, 83 << level), level, box)
+    up = upsample(img[y0:y1, x0:x1], (x0, y0), level, box)
+    ys, xs = np.mgrid[box[1]:box[3] + 1, box[0]:box[2] + 1]
+    fx, fy = xs / 2 ** level, ys / 2 ** level
+    i, j = np.floor(fx).astype(int), np.floor(fy).astype(int)
+    i1, j1 = np.minimum(i + 1, 82), np.minimum(j + 1, 60)
+    a, b = (fx - i)[..., None], (fy - j)[..., None]
+    expected = ((1 - a) * (1 - b) * img[j, i] + a * (1 - b) * img[j, i1] + (1 - a) * b * img[j1, i]
+                + a * b * img[j1, i1])
+    np.testing.assert_allclose(up, expected, atol=1e-6)
 
 
 def test_derivatives_of_a_ramp_and_their_bounds():

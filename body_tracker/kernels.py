@@ -1,0 +1,529 @@
+"""Compiled inner loops of the projection and the measurements.
+
+The tracker's cost is set by its samples: every particle reads a few hundred image
+positions per camera and layer.  In numpy each step over (particles x samples) is a
+pass over a large temporary array, and placement, visibility, occlusion and sampling
+need dozens of such passes per sample; compiled, each sample is placed, tested and
+read in registers once.  These loops are compiled by numba on first use (cached on
+disk afterwards) and run over particles in parallel.
+
+Every function here reads the per-particle, per-limb parameter array of
+:class:`body_tracker.projection.LimbProjection` (columns below) and a sample layout
+(limb, t, s); what each computes is defined in projection.py (positions, depth,
+occlusion) and measurements.py (the measurements and their maps).  The tests hold a
+plain reference implementation of the same definitions and assert equality.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+from numba import njit, prange
+
+# Columns of LimbProjection.params.
+P0X, P0Y, C1X, C1Y, C2X, C2Y, H0, DH, NX, NY, Z0, ZC1, ZC2, R0, DR, P2X, P2Y, Z2, VIEW = range(19)
+N_PARAMS = 19
+
+
+@njit(cache=True)
+def _boxes(pn, boxes):
+    """Image bounding box (x0, y0, x1, y1) of every limb of one particle; empty if not finite."""
+    for m in range(pn.shape[0]):
+        p = pn[m]
+        reach = max(abs(p[H0]), abs(p[H0] + p[DH])) + 1.0
+        bx = p[P0X] + 0.5 * p[C1X]
+        by = p[P0Y] + 0.5 * p[C1Y]
+        x0 = min(p[P0X], min(bx, p[P2X])) - reach
+        x1 = max(p[P0X], max(bx, p[P2X])) + reach
+        y0 = min(p[P0Y], min(by, p[P2Y])) - reach
+        y1 = max(p[P0Y], max(by, p[P2Y])) + reach
+        if math.isfinite(x0) and math.isfinite(x1) and math.isfinite(y0) and math.isfinite(y1):
+            boxes[m, 0] = x0
+            boxes[m, 1] = y0
+            boxes[m, 2] = x1
+            boxes[m, 3] = y1
+        else:
+            boxes[m, 0] = np.inf
+            boxes[m, 1] = np.inf
+            boxes[m, 2] = -np.inf
+            boxes[m, 3] = -np.inf
+
+
+@njit(cache=True, inline="always")
+def _point_segment(px, py, ax, ay, bx, by):
+    dx, dy = bx - ax, by - ay
+    d2 = dx * dx + dy * dy
+    u = 0.0 if d2 <= 0.0 else min(max(((px - ax) * dx + (py - ay) * dy) / d2, 0.0), 1.0)
+    ex, ey = ax + u * dx - px, ay + u * dy - py
+    return math.sqrt(ex * ex + ey * ey)
+
+
+@njit(cache=True, inline="always")
+def _orient(ax, ay, bx, by, cx, cy):
+    return (bx - ax) * (cy - ay) - (by - ay) * (cx - ax)
+
+
+@njit(cache=True, inline="always")
+def _segment_distance(ax, ay, bx, by, cx, cy, dx, dy):
+    """Distance between the 2D segments a-b and c-d."""
+    o1 = _orient(ax, ay, bx, by, cx, cy)
+    o2 = _orient(ax, ay, bx, by, dx, dy)
+    o3 = _orient(cx, cy, dx, dy, ax, ay)
+    o4 = _orient(cx, cy, dx, dy, bx, by)
+    if o1 * o2 < 0.0 and o3 * o4 < 0.0:
+        return 0.0
+    return min(min(_point_segment(ax, ay, cx, cy, dx, dy), _point_segment(bx, by, cx, cy, dx, dy)),
+               min(_point_segment(cx, cy, ax, ay, bx, by), _point_segment(dx, dy, ax, ay, bx, by)))
+
+
+@njit(cache=True, parallel=True)
+def occluders(params):
+    """Per particle: every limb's image box (N, L, 4: x0, y0, x1, y1); for every limb k
+    the other limbs that can hide part of it (cand (N, L, L), n_cand (N, L)); and each
+    limb's straight band as occluder (N, L, 4: dx, dy of the chord, 1 / length,
+    1 / length^2).
+
+    Limb m can hide part of limb k only if their boxes overlap, m's nearest surface is
+    nearer the camera than k's farthest axis point, and their bands come within reach
+    of each other (chord distance at most the sum of the larger half-widths and the
+    axes' bulge off their chords)."""
+    n_part, n_limbs = params.shape[0], params.shape[1]
+    boxes = np.empty((n_part, n_limbs, 4))
+    cand = np.zeros((n_part, n_limbs, n_limbs), np.int64)
+    n_cand = np.zeros((n_part, n_limbs), np.int64)
+    band = np.empty((n_part, n_limbs, 4))
+    scratch = np.empty((n_part, n_limbs, 3))  # reach, nearest surface, farthest axis depth
+    for n in prange(n_part):
+        pn = params[n]
+        bx = boxes[n]
+        sc = scratch[n]
+        _boxes(pn, bx)
+        for k in range(n_limbs):
+            p = pn[k]
+            bulge = 0.25 * math.sqrt(p[C2X] * p[C2X] + p[C2Y] * p[C2Y])
+            sc[k, 0] = max(abs(p[H0]), abs(p[H0] + p[DH])) + bulge + 1.0
+            zb = p[Z0] + 0.5 * p[ZC1]  # the depth curve lies within its control values
+            sc[k, 1] = min(p[Z0], min(zb, p[Z2])) - max(abs(p[R0]), abs(p[R0] + p[DR]))
+            sc[k, 2] = max(p[Z0], max(zb, p[Z2]))
+            dx = p[P2X] - p[P0X]
+            dy = p[P2Y] - p[P0Y]
+            length = max(math.sqrt(dx * dx + dy * dy), 1e-6)
+            band[n, k, 0] = dx
+            band[n, k, 1] = dy
+            band[n, k, 2] = 1.0 / length
+            band[n, k, 3] = 1.0 / (length * length)
+        for k in range(n_limbs):
+            c = 0
+            pk = pn[k]
+            for m in range(n_limbs):
+                if k == m or not (bx[k, 0] <= bx[m, 2] and bx[m, 0] <= bx[k, 2]
+                                  and bx[k, 1] <= bx[m, 3] and bx[m, 1] <= bx[k, 3]):
+                    continue
+                if sc[m, 1] >= sc[k, 2]:
+                    continue
+                pm = pn[m]
+                if _segment_distance(pk[P0X], pk[P0Y], pk[P2X], pk[P2Y],
+                                     pm[P0X], pm[P0Y], pm[P2X], pm[P2Y]) > sc[k, 0] + sc[m, 0]:
+                    continue
+                cand[n, k, c] = m
+                c += 1
+            n_cand[n, k] = c
+    return boxes, cand, n_cand, band
+
+
+@njit(cache=True, inline="always")
+def _hidden(pn, cand, count, x, y, depth, boxes, band):
+    """True if one of the ``count`` candidate limbs covers (x, y) with its straight band
+    and its front surface there is nearer the camera than ``depth``.  (Indexes 2D arrays
+    directly: a sliced view in this loop costs more than the test.)"""
+    for i in range(count):
+        m = cand[i]
+        if x < boxes[m, 0] or x > boxes[m, 2] or y < boxes[m, 1] or y > boxes[m, 3]:
+            continue
+        dx, dy = band[m, 0], band[m, 1]
+        rx = x - pn[m, P0X]
+        ry = y - pn[m, P0Y]
+        u = (rx * dx + ry * dy) * band[m, 3]
+        if u < 0.0 or u > 1.0:
+            continue
+        v = abs(rx * dy - ry * dx) * band[m, 2]
+        half = pn[m, H0] + u * pn[m, DH]
+        if not v < half:
+            continue
+        ratio = v / max(half, 1e-6)
+        front = (pn[m, Z0] + u * (pn[m, Z2] - pn[m, Z0])
+                 - (pn[m, R0] + u * pn[m, DR]) * math.sqrt(max(0.0, 1.0 - ratio * ratio)))
+        if front < depth:
+            return True
+    return False
+
+
+@njit(cache=True, inline="always")
+def _pixel(x, y, x0, y0, rw, rh):
+    """Index of the region pixel nearest (x, y) (x, y >= 0 here: truncation rounds)."""
+    ix = min(max(int(x + 0.5) - x0, 0), rw - 1)
+    iy = min(max(int(y + 0.5) - y0, 0), rh - 1)
+    return iy * rw + ix
+
+
+@njit(cache=True, inline="always")
+def _orientation_bin(nx, ny, bins):
+    """Nearest of ``bins`` orientations k pi / bins (mod pi) to the direction (nx, ny)."""
+    if not math.isfinite(nx + ny):
+        return 0
+    a = math.atan2(ny, nx)
+    if a < 0.0:
+        a += math.pi
+    return int(math.floor(a * bins / math.pi + 0.5)) % bins
+
+
+TSAI, OPENCV = 0, 1  # camera model codes of Camera.kernel_model()
+
+
+@njit(cache=True, inline="always")
+def _project(cam, kind, px, py, pz):
+    """Pixel (u, v), local scale (pixels per metre) and depth of a world point; the
+    numbers of camera.py's exact projection (NaN pixels behind the camera)."""
+    xc = cam[0] * px + cam[1] * py + cam[2] * pz + cam[9]
+    yc = cam[3] * px + cam[4] * py + cam[5] * pz + cam[10]
+    zc = cam[6] * px + cam[7] * py + cam[8] * pz + cam[11]
+    if not zc > 1e-9:
+        return np.nan, np.nan, np.nan, zc
+    x = xc / zc
+    y = yc / zc
+    if kind == TSAI:
+        f, k, sx, dpx, dpy, cx, cy = cam[12], cam[13], cam[14], cam[15], cam[16], cam[17], cam[18]
+        ru = math.sqrt(x * x + y * y) * f
+        factor = 1.0
+        if k != 0.0 and ru > 1e-12:  # Ru = Rd (1 + k Rd^2) solved as in camera.distort_radius
+            a = 1.0 / math.sqrt(3.0 * abs(k))
+            b = 1.5 * ru * math.sqrt(3.0 * abs(k))
+            if k > 0.0:
+                rd = 2.0 * a * math.sinh(math.asinh(b) / 3.0)
+            elif b <= 1.0:
+                rd = 2.0 * a * math.sin(math.asin(b) / 3.0)
+            else:
+                rd = np.nan
+            factor = rd / ru
+        u = sx * f * x * factor / dpx + cx
+        v = f * y * factor / dpy + cy
+        return u, v, f / dpy * factor / zc, zc
+    fx, skew, cx, fy, cy = cam[12], cam[13], cam[14], cam[15], cam[16]
+    k1, k2, p1, p2, k3, k4, k5, k6 = cam[17], cam[18], cam[19], cam[20], cam[21], cam[22], cam[23], cam[24]
+    r2 = x * x + y * y
+    radial = (1.0 + r2 * (k1 + r2 * (k2 + r2 * k3))) / (1.0 + r2 * (k4 + r2 * (k5 + r2 * k6)))
+    xd = x * radial + 2.0 * p1 * x * y + p2 * (r2 + 2.0 * x * x)
+    yd = y * radial + p1 * (r2 + 2.0 * y * y) + 2.0 * p2 * x * y
+    return fx * xd + skew * yd + cx, fy * yd + cy, fy * radial / zc, zc
+
+
+@njit(cache=True, parallel=True)
+def limb_params(start, end, cross1, cross2, radii0, radii1, center, cam, kind):
+    """LimbProjection.params (N, L, N_PARAMS) of every limb of every particle (see
+    projection.py for what each column means)."""
+    n_part, n_limbs = start.shape[0], start.shape[1]
+    out = np.empty((n_part, n_limbs, N_PARAMS))
+    for n in prange(n_part):
+        for k in range(n_limbs):
+            sx, sy, sz = start[n, k, 0], start[n, k, 1], start[n, k, 2]
+            ex, ey, ez = end[n, k, 0], end[n, k, 1], end[n, k, 2]
+            ax, ay, az = ex - sx, ey - sy, ez - sz
+            an = math.sqrt(ax * ax + ay * ay + az * az)
+            ax, ay, az = ax / an, ay / an, az / an
+            mx, my, mz = 0.5 * (sx + ex), 0.5 * (sy + ey), 0.5 * (sz + ez)
+            tx, ty, tz = center[0] - mx, center[1] - my, center[2] - mz
+            wx, wy, wz = ay * tz - az * ty, az * tx - ax * tz, ax * ty - ay * tx
+            wn = math.sqrt(wx * wx + wy * wy + wz * wz)
+            if wn > 1e-12:  # the silhouette direction; seen exactly end-on, any normal
+                wx, wy, wz = wx / wn, wy / wn, wz / wn
+            else:
+                wx, wy, wz = cross1[n, k, 0], cross1[n, k, 1], cross1[n, k, 2]
+            c1 = cross1[n, k, 0] * wx + cross1[n, k, 1] * wy + cross1[n, k, 2] * wz
+            c2 = cross2[n, k, 0] * wx + cross2[n, k, 1] * wy + cross2[n, k, 2] * wz
+            r0 = math.sqrt((radii0[k, 0] * c1) ** 2 + (radii0[k, 1] * c2) ** 2)
+            r1 = math.sqrt((radii1[k, 0] * c1) ** 2 + (radii1[k, 1] * c2) ** 2)
+            u0, v0, k0, z0 = _project(cam, kind, sx, sy, sz)
+            u1, v1, _, z1 = _project(cam, kind, mx, my, mz)
+            u2, v2, k2, z2 = _project(cam, kind, ex, ey, ez)
+            dx, dy = u2 - u0, v2 - v0
+            dn = math.sqrt(dx * dx + dy * dy)
+            if dn > 1e-9:
+                dx, dy = dx / dn, dy / dn
+            else:
+                dx, dy = 1.0, 0.0
+            o = out[n, k]
+            o[P0X], o[P0Y] = u0, v0
+            o[C1X], o[C1Y] = 4.0 * u1 - 3.0 * u0 - u2, 4.0 * v1 - 3.0 * v0 - v2
+            o[C2X], o[C2Y] = 2.0 * (u0 + u2) - 4.0 * u1, 2.0 * (v0 + v2) - 4.0 * v1
+            o[H0] = r0 * k0
+            o[DH] = r1 * k2 - r0 * k0
+            o[NX], o[NY] = -dy, dx
+            o[Z0] = z0
+            o[ZC1] = 4.0 * z1 - 3.0 * z0 - z2
+            o[ZC2] = 2.0 * (z0 + z2) - 4.0 * z1
+            o[R0] = r0
+            o[DR] = r1 - r0
+            o[P2X], o[P2Y] = u2, v2
+            o[Z2] = z2
+            tn = math.sqrt(tx * tx + ty * ty + tz * tz)
+            o[VIEW] = abs(ax * tx + ay * ty + az * tz) / tn  # |cos| of axis and line of sight
+    return out
+
+
+@njit(cache=True)
+def extents(params, width, height, pad):
+    """Mean image length and width (L,) of every limb over the particles where they are
+    finite, and the level-0 pixel box (x0, y0, x1, y1), inclusive and clipped to the
+    image, holding every sample of every particle: each limb's control polygon (the
+    quadratic axis lies in the hull of p0, p0 + c1 / 2 and p2) widened by its larger
+    half-width and ``pad``."""
+    n_part, n_limbs = params.shape[0], params.shape[1]
+    length = np.zeros(n_limbs)
+    wide = np.zeros(n_limbs)
+    n_len = np.zeros(n_limbs)
+    n_wide = np.zeros(n_limbs)
+    lo_x, lo_y, hi_x, hi_y = np.inf, np.inf, -np.inf, -np.inf
+    for n in range(n_part):
+        for k in range(n_limbs):
+            p = params[n, k]
+            ln = math.hypot(p[P2X] - p[P0X], p[P2Y] - p[P0Y])
+            if math.isfinite(ln):
+                length[k] += ln
+                n_len[k] += 1
+            wd = 2.0 * p[H0] + p[DH]
+            if math.isfinite(wd):
+                wide[k] += wd
+                n_wide[k] += 1
+            reach = max(abs(p[H0]), abs(p[H0] + p[DH])) + pad
+            bx = p[P0X] + 0.5 * p[C1X]
+            by = p[P0Y] + 0.5 * p[C1Y]
+            x0 = min(p[P0X], min(bx, p[P2X])) - reach
+            x1 = max(p[P0X], max(bx, p[P2X])) + reach
+            y0 = min(p[P0Y], min(by, p[P2Y])) - reach
+            y1 = max(p[P0Y], max(by, p[P2Y])) + reach
+            if math.isfinite(x0 + x1 + y0 + y1):
+                lo_x, hi_x = min(lo_x, x0), max(hi_x, x1)
+                lo_y, hi_y = min(lo_y, y0), max(hi_y, y1)
+    for k in range(n_limbs):
+        length[k] = length[k] / n_len[k] if n_len[k] > 0 else 0.0
+        wide[k] = wide[k] / n_wide[k] if n_wide[k] > 0 else 0.0
+    box = np.zeros(4, np.int64)
+    if math.isfinite(lo_x + hi_x + lo_y + hi_y):
+        box[0] = min(max(int(math.floor(lo_x)), 0), width - 1)
+        box[1] = min(max(int(math.floor(lo_y)), 0), height - 1)
+        box[2] = max(min(max(int(math.ceil(hi_x)), 0), width - 1), box[0])
+        box[3] = max(min(max(int(math.ceil(hi_y)), 0), height - 1), box[1])
+    return length, wide, box
+
+
+# The kernels below share one loop, written out in each (numba compiles no closures
+# over arrays).  Per particle n and limb k, for each sample j of k:
+#     x, y = axis(t_j) + s_j h(t_j) normal_k            (projection.py)
+#     skip unless margin <= x <= W - 1 - margin, and the same for y
+#     skip if occlusion is on and _hidden(...)
+#     read the maps at the nearest region pixel          (measurements.py)
+
+
+@njit(cache=True, parallel=True)
+def place(params, starts, t, s, occlusion, w, h, margin, boxes, cand, n_cand, band):
+    """Positions (N, S) x, y and visibility of a layout for every particle."""
+    n_part, n_limbs = params.shape[0], params.shape[1]
+    n_s = t.size
+    xs = np.zeros((n_part, n_s))
+    ys = np.zeros((n_part, n_s))
+    valid = np.zeros((n_part, n_s), np.bool_)
+    xmax, ymax = w - 1.0 - margin, h - 1.0 - margin
+    for n in prange(n_part):
+        pn = params[n]
+        bxn, bdn = boxes[n], band[n]
+        for k in range(n_limbs):
+            p = pn[k]
+            ax, bx, cx, ay, by, cy = p[P0X], p[C1X], p[C2X], p[P0Y], p[C1Y], p[C2Y]
+            h0, dh, nx, ny = p[H0], p[DH], p[NX], p[NY]
+            z0, zc1, zc2, r0, dr = p[Z0], p[ZC1], p[ZC2], p[R0], p[DR]
+            cand_k, count = cand[n, k], n_cand[n, k]
+            test = occlusion and count > 0
+            for j in range(starts[k], starts[k + 1]):
+                tj, sj = t[j], s[j]
+                hw = sj * (h0 + dh * tj)
+                x = ax + tj * (bx + tj * cx) + hw * nx
+                y = ay + tj * (by + tj * cy) + hw * ny
+                ok = x >= margin and x <= xmax and y >= margin and y <= ymax
+                if ok and test:
+                    depth = z0 + tj * (zc1 + tj * zc2) - (r0 + dr * tj) * math.sqrt(max(0.0, 1.0 - sj * sj))
+                    ok = not _hidden(pn, cand_k, count, x, y, depth, bxn, bdn)
+                if math.isfinite(x) and math.isfinite(y):
+                    xs[n, j] = x
+                    ys[n, j] = y
+                valid[n, j] = ok
+    return xs, ys, valid
+
+
+@njit(cache=True, parallel=True)
+def edge_sums(params, starts, t, s, occlusion, w, h, margin, boxes, cand, n_cand, band,
+              x0, y0, rw, rh, edge_map, bins):
+    """Per-limb sums and counts of the edge map over each particle's visible silhouette
+    samples, read at the orientation of each silhouette line's normal (``edge_map`` is
+    (region pixels, bins) flattened)."""
+    n_part, n_limbs = params.shape[0], params.shape[1]
+    sums = np.zeros((n_part, n_limbs))
+    counts = np.zeros((n_part, n_limbs), np.int64)
+    xmax, ymax = w - 1.0 - margin, h - 1.0 - margin
+    for n in prange(n_part):
+        pn = params[n]
+        bxn, bdn = boxes[n], band[n]
+        for k in range(n_limbs):
+            p = pn[k]
+            ax, bx, cx, ay, by, cy = p[P0X], p[C1X], p[C2X], p[P0Y], p[C1Y], p[C2Y]
+            h0, dh, nx, ny = p[H0], p[DH], p[NX], p[NY]
+            z0, zc1, zc2, r0, dr = p[Z0], p[ZC1], p[ZC2], p[R0], p[DR]
+            taper = dh / max(math.hypot(p[P2X] - ax, p[P2Y] - ay), 1e-6)  # the silhouette lines converge
+            bin_pos = _orientation_bin(nx - taper * ny, ny + taper * nx, bins)
+            bin_neg = _orientation_bin(nx + taper * ny, ny - taper * nx, bins)
+            cand_k, count = cand[n, k], n_cand[n, k]
+            test = occlusion and count > 0
+            acc = 0.0
+            cnt = 0
+            for j in range(starts[k], starts[k + 1]):
+                tj, sj = t[j], s[j]
+                hw = sj * (h0 + dh * tj)
+                x = ax + tj * (bx + tj * cx) + hw * nx
+                y = ay + tj * (by + tj * cy) + hw * ny
+                if not (x >= margin and x <= xmax and y >= margin and y <= ymax):
+                    continue
+                if test:
+                    depth = z0 + tj * (zc1 + tj * zc2) - (r0 + dr * tj) * math.sqrt(max(0.0, 1.0 - sj * sj))
+                    if _hidden(pn, cand_k, count, x, y, depth, bxn, bdn):
+                        continue
+                acc += edge_map[_pixel(x, y, x0, y0, rw, rh) * bins + (bin_pos if sj > 0.0 else bin_neg)]
+                cnt += 1
+            sums[n, k] = acc
+            counts[n, k] = cnt
+    return sums, counts
+
+
+@njit(cache=True, parallel=True)
+def area_sums(params, starts, t, s, occlusion, w, h, margin, boxes, cand, n_cand, band, x0, y0, rw, rh,
+              foreground, ridge_maps, ridge_level, bins, colours, channels, reference, reference_ok):
+    """Per-limb sums over each particle's visible interior samples of: the foreground
+    map (if given), the ridge map of the limb's level at the limb normal's orientation
+    (if given) and template agreement 1 - mean |colour - reference| (if given; counted
+    only where the reference was visible)."""
+    n_part, n_limbs = params.shape[0], params.shape[1]
+    use_fg = foreground.size > 0
+    use_ridge = ridge_maps.size > 0
+    use_tpl = colours.size > 0
+    plane = rw * rh
+    counts = np.zeros((n_part, n_limbs), np.int64)
+    fg_sums = np.zeros((n_part, n_limbs))
+    ridge_sums = np.zeros((n_part, n_limbs))
+    tpl_sums = np.zeros((n_part, n_limbs))
+    tpl_counts = np.zeros((n_part, n_limbs), np.int64)
+    xmax, ymax = w - 1.0 - margin, h - 1.0 - margin
+    for n in prange(n_part):
+        pn = params[n]
+        bxn, bdn = boxes[n], band[n]
+        for k in range(n_limbs):
+            p = pn[k]
+            ax, bx, cx, ay, by, cy = p[P0X], p[C1X], p[C2X], p[P0Y], p[C1Y], p[C2Y]
+            h0, dh, nx, ny = p[H0], p[DH], p[NX], p[NY]
+            z0, zc1, zc2, r0, dr = p[Z0], p[ZC1], p[ZC2], p[R0], p[DR]
+            ridge_off = (ridge_level[k] * plane * bins + _orientation_bin(nx, ny, bins)) if use_ridge else 0
+            cand_k, count = cand[n, k], n_cand[n, k]
+            test = occlusion and count > 0
+            cnt = 0
+            fg_acc = 0.0
+            ridge_acc = 0.0
+            tpl_acc = 0.0
+            tpl_cnt = 0
+            for j in range(starts[k], starts[k + 1]):
+                tj, sj = t[j], s[j]
+                hw = sj * (h0 + dh * tj)
+                x = ax + tj * (bx + tj * cx) + hw * nx
+                y = ay + tj * (by + tj * cy) + hw * ny
+                if not (x >= margin and x <= xmax and y >= margin and y <= ymax):
+                    continue
+                if test:
+                    depth = z0 + tj * (zc1 + tj * zc2) - (r0 + dr * tj) * math.sqrt(max(0.0, 1.0 - sj * sj))
+                    if _hidden(pn, cand_k, count, x, y, depth, bxn, bdn):
+                        continue
+                q = _pixel(x, y, x0, y0, rw, rh)
+                cnt += 1
+                if use_fg:
+                    fg_acc += foreground[q]
+                if use_ridge:
+                    ridge_acc += ridge_maps[ridge_off + q * bins]
+                if use_tpl and reference_ok[j]:
+                    d = 0.0
+                    for c in range(channels):
+                        d += abs(colours[q * channels + c] - reference[j * channels + c])
+                    tpl_acc += 1.0 - d / channels
+                    tpl_cnt += 1
+            counts[n, k] = cnt
+            fg_sums[n, k] = fg_acc
+            ridge_sums[n, k] = ridge_acc
+            tpl_sums[n, k] = tpl_acc
+            tpl_counts[n, k] = tpl_cnt
+    return counts, fg_sums, ridge_sums, tpl_sums, tpl_counts
+
+
+@njit(cache=True, parallel=True)
+def coverage(params, px, py, margin):
+    """Fraction (N,) of the points (px, py) inside some limb's straight band (+ margin)."""
+    n_part, n_limbs = params.shape[0], params.shape[1]
+    n_pts = px.size
+    out = np.zeros(n_part)
+    all_boxes = np.empty((n_part, n_limbs, 4))
+    for n in prange(n_part):
+        pn = params[n]
+        boxes = all_boxes[n]
+        _boxes(pn, boxes)
+        covered = 0
+        for q in range(n_pts):
+            x, y = px[q], py[q]
+            for m in range(n_limbs):
+                if (x < boxes[m, 0] - margin or x > boxes[m, 2] + margin
+                        or y < boxes[m, 1] - margin or y > boxes[m, 3] + margin):
+                    continue
+                dx = pn[m, P2X] - pn[m, P0X]
+                dy = pn[m, P2Y] - pn[m, P0Y]
+                length = max(math.sqrt(dx * dx + dy * dy), 1e-6)
+                rx = x - pn[m, P0X]
+                ry = y - pn[m, P0Y]
+                u = (rx * dx + ry * dy) / (length * length)
+                if u < 0.0 or u > 1.0:
+                    continue
+                if abs(rx * dy - ry * dx) / length <= pn[m, H0] + u * pn[m, DH] + margin:
+                    covered += 1
+                    break
+        out[n] = covered / n_pts if n_pts else 0.0
+    return out
+
+
+@njit(cache=True, parallel=True, fastmath=True)
+def steer_max(deriv, weights, scale):
+    """Steered responses of per-pixel derivatives of a 3-channel image, max over channels:
+    out[y, x, b] = max_c |sum_d weights[d, b] deriv[y, x, 3 d + c]| * scale, for 2 (first
+    derivatives Ix, Iy) or 3 (second derivatives Ixx, Iyy, Ixy) terms d."""
+    h, w = deriv.shape[0], deriv.shape[1]
+    n_d, bins = weights.shape
+    out = np.empty((h, w, bins), np.float32)
+    w0 = weights[0].copy()
+    w1 = weights[1].copy()
+    w2 = weights[2].copy() if n_d > 2 else np.zeros(bins, np.float32)
+    for y in prange(h):
+        for x in range(w):
+            g = deriv[y, x]
+            a0, a1, a2 = g[0], g[1], g[2]
+            b0, b1, b2 = g[3], g[4], g[5]
+            c0 = g[6] if n_d > 2 else np.float32(0.0)
+            c1 = g[7] if n_d > 2 else np.float32(0.0)
+            c2 = g[8] if n_d > 2 else np.float32(0.0)
+            o = out[y, x]
+            for b in range(bins):
+                r0 = abs(w0[b] * a0 + w1[b] * b0 + w2[b] * c0)
+                r1 = abs(w0[b] * a1 + w1[b] * b1 + w2[b] * c1)
+                r2 = abs(w0[b] * a2 + w1[b] * b2 + w2[b] * c2)
+                o[b] = max(r0, max(r1, r2)) * scale
+    return out

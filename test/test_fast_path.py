@@ -1,0 +1,147 @@
+"""The compiled fast path equals the plain reference (test/reference.py) per limb.
+
+Random particles around a walking pose, three Tsai cameras with radial distortion of
+both signs and an OpenCV camera with radial and tangential distortion, legs and arms
+that hide each other, particles partly or wholly outside the image, and textured
+images, so that every branch of the fast path (occluder culling, map regions, the
+orientation bins, nearest-pixel reads) meets a case the reference computes plainly.
+"""
+
+import cv2
+import numpy as np
+import pytest
+
+import reference as ref
+from body_tracker import measurements as M
+from body_tracker.body import build_model
+from body_tracker.camera import OpenCVCamera, look_at
+from body_tracker.projection import Sampling, area_layout, edge_layout, fixed_layout, place, project_limbs
+from body_tracker.pyramid import Pyramid
+
+from conftest import tsai_camera
+
+TOL = 1e-4
+
+
+def _opencv_camera():
+    rot, t = look_at(np.array([0.5, -4.5, 1.4]), np.array([0.0, 0.0, 0.9]))
+    k = np.array([[610.0, 0.4, 318.0], [0.0, 605.0, 247.0], [0.0, 0.0, 1.0]])
+    return OpenCVCamera("cv", 640, 486, k, [-0.21, 0.08, 0.0012, -0.0009, -0.01],
+                        cv2.Rodrigues(rot)[0].ravel(), t)
+
+
+CAMERAS = [tsai_camera("side", (0.3, -4.5, 1.0), kappa1=4e-4), tsai_camera("oblique", (3.5, -3.0, 1.8), kappa1=-3e-4),
+           tsai_camera("front", (4.2, 0.4, 1.3), kappa1=6e-4), _opencv_camera()]
+
+
+@pytest.fixture(scope="module")
+def scene():
+    rng = np.random.default_rng(7)
+    model = build_model("walking")
+    base = model.neutral_state()
+    base[:3] = [0.0, 0.0, 0.95]
+    for name, angle in (("right_hip", 0.45), ("left_hip", -0.35), ("right_knee", 0.6), ("left_knee", 0.2),
+                        ("right_shoulder", -0.4), ("left_shoulder", 0.5), ("right_elbow", 0.7)):
+        base[model.dof_index(name + "_flexion")] = angle
+    states = np.repeat(base[None], 9, axis=0)
+    states[1:] += rng.normal(0, 1, states[1:].shape) * np.where(model.is_angle, 0.25, 0.06)
+    states[-2, :3] = [0.0, -1.6, 0.95]  # partly outside the images of the cameras
+    states[-1, :3] = [8.0, 9.0, 0.95]  # far outside some views
+    states = model.clip(states)
+    texture = cv2.GaussianBlur((rng.random((486, 640, 3)) * 255).astype(np.uint8), (0, 0), 2.0)
+    cv2.rectangle(texture, (250, 80), (380, 420), (30, 60, 200), -1)
+    bg = cv2.GaussianBlur((rng.random((486, 640, 3)) * 255).astype(np.uint8), (0, 0), 3.0)
+    return dict(model=model, states=states, image=texture, background=bg)
+
+
+@pytest.mark.parametrize("cam", CAMERAS, ids=lambda c: c.name)
+def test_limb_parameters_follow_the_camera_model(scene, cam):
+    geom = scene["model"].limb_geometry(scene["states"])
+    proj = project_limbs(cam, geom)
+    lb = ref.limbs(cam, geom)
+    np.testing.assert_allclose(proj.start_px, lb["px"][0], atol=1e-9)
+    np.testing.assert_allclose(proj.end_px, lb["px"][2], atol=1e-9)
+    whole = np.isfinite(lb["px"]).all(axis=(0, 3))  # a limb with a point beyond the lens's fold is unusable
+    np.testing.assert_allclose(proj.mid_px[whole], lb["px"][1][whole], atol=1e-9)
+    np.testing.assert_allclose(proj.half0, lb["h0"], atol=1e-9)
+    np.testing.assert_allclose(proj.half1[whole], lb["h1"][whole], atol=1e-9)
+    np.testing.assert_allclose(proj.view_cosine, lb["view"], atol=1e-9)
+
+
+@pytest.mark.parametrize("occlusion", [True, False])
+@pytest.mark.parametrize("cam", CAMERAS, ids=lambda c: c.name)
+def test_positions_and_visibility_equal_the_reference(scene, cam, occlusion):
+    geom = scene["model"].limb_geometry(scene["states"])
+    proj = project_limbs(cam, geom)
+    lb = ref.limbs(cam, geom)
+    hidden = 0
+    for layout in (edge_layout(proj, Sampling()), area_layout(proj, Sampling())):
+        samples = place(proj, layout, occlusion=occlusion)
+        for n in range(len(scene["states"])):
+            x, y, depth = ref.positions(lb, n, layout)
+            ok = ref.visible(lb, n, layout, x, y, depth, cam.width, cam.height, occlusion)
+            fin = np.isfinite(x)
+            np.testing.assert_allclose(samples.x[n][fin], x[fin], atol=1e-7)
+            np.testing.assert_allclose(samples.y[n][fin], y[fin], atol=1e-7)
+            np.testing.assert_array_equal(samples.valid[n], ok)
+            inside = (x >= 1) & (x <= cam.width - 2) & (y >= 1) & (y <= cam.height - 2)
+            hidden += int((inside & ~ok).sum())
+    if occlusion:
+        assert hidden > 50  # the scene does exercise occlusion
+    else:
+        assert hidden == 0
+
+
+@pytest.mark.parametrize("cam", CAMERAS, ids=lambda c: c.name)
+def test_measurements_equal_the_reference(scene, cam):
+    model, states = scene["model"], scene["states"]
+    pyr, bg = Pyramid(scene["image"]), Pyramid(scene["background"])
+    geom = model.limb_geometry(states)
+    proj = project_limbs(cam, geom)
+    start = project_limbs(cam, model.limb_geometry(states[:1]))
+    template = M.Template.capture(M.CameraFrame(Pyramid(scene["image"])), start)
+    frame = M.CameraFrame(pyr, bg, 0.12)
+    names = ("edge", "ridge", "background", "template")
+    fast = M.measure(frame, proj, names, Sampling(), True, template)
+    slow = ref.measure(cam, geom, pyr, bg, names, edge_layout(proj, Sampling()), area_layout(proj, Sampling()),
+                       0.12, template)
+    for name in names:
+        np.testing.assert_array_equal(fast[name][1], slow[name][1], err_msg=name)
+        np.testing.assert_allclose(fast[name][0], slow[name][0], atol=TOL, err_msg=name)
+    assert fast["edge"][1][:-1].any() and not fast["edge"][1].all()  # seen and unseen limbs both occur
+
+
+def test_template_capture_reads_the_first_frame(scene):
+    cam, model = CAMERAS[0], scene["model"]
+    pyr = Pyramid(scene["image"])
+    proj = project_limbs(cam, model.limb_geometry(scene["states"][:1]))
+    tpl = M.Template.capture(M.CameraFrame(pyr), proj)
+    lay = fixed_layout(len(model.limbs), 24, 8)
+    x, y, _ = ref.positions(ref.limbs(cam, proj.geometry), 0, lay)
+    expected = ref.colours(pyr, np.floor(x + 0.5), np.floor(y + 0.5))
+    np.testing.assert_allclose(tpl.values.reshape(-1, expected.shape[1]), expected, atol=1e-5)
+
+
+def test_coverage_equals_the_reference(scene):
+    cam, model = CAMERAS[1], scene["model"]
+    frame = M.CameraFrame(Pyramid(scene["image"]), Pyramid(scene["background"]), 0.12)
+    geom = model.limb_geometry(scene["states"])
+    proj = project_limbs(cam, geom)
+    fast = M.measure(frame, proj, ["coverage"])["coverage"][0][:, 0]
+    np.testing.assert_allclose(fast, ref.coverage(cam, geom, frame.foreground_points()), atol=1e-12)
+    assert 0 < fast.max() < 1
+
+
+def test_maps_grow_with_the_particles_and_keep_their_values(scene):
+    """A later layer's particles beyond the region rebuild the maps over the union."""
+    cam, model = CAMERAS[0], scene["model"]
+    frame = M.CameraFrame(Pyramid(scene["image"]), Pyramid(scene["background"]), 0.12)
+    near = project_limbs(cam, model.limb_geometry(scene["states"][:3]))
+    far = project_limbs(cam, model.limb_geometry(scene["states"][-2:]))
+    first = M.measure(frame, near, ["edge", "background"])
+    box = frame.box
+    M.measure(frame, far, ["edge"])
+    assert frame.box != box and all(min(a, b) == a for a, b in zip(frame.box[:2], box[:2]))
+    again = M.measure(frame, near, ["edge", "background"])
+    for name in first:
+        np.testing.assert_allclose(again[name][0], first[name][0], atol=1e-6)
