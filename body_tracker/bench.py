@@ -1,9 +1,19 @@
-"""``body-tracker bench``: milliseconds per frame for a few particle counts and models.
+"""``body-tracker bench``: what one tracker step costs, in CPU time per unit of work.
 
-Renders a short synthetic sequence (seed 1) into a temporary directory, then times
-tracker steps on it.  Figures are medians over the frames after the first (the first
-frame only captures templates).  Timings on a shared machine are noisy: compare
-ratios measured in one run, not absolute figures across runs.
+Renders a short synthetic sequence (seed 1, three 640x486 cameras) into a temporary
+directory, then times tracker steps on it.  For every case and thread count it steps
+the tracker at two or more particle counts and reports, per particle count, the
+median over the frames after the first (which only captures templates) of
+
+- ``median_ms``: wall time of a step, and ``cpu_ms``: its CPU time (all threads);
+- ``cpu_us_per_particle_layer_camera``: the slope of CPU time against particles
+  between the case's smallest and largest counts, divided by layers and cameras,
+  so per-frame fixed costs (pyramids, maps) are excluded; ``fixed_ms_per_frame`` is
+  the CPU time left at zero particles;
+- ``peak_rss_mb``: the process's peak resident memory so far (cases run from small
+  to large, so a row's figure bounds what that row needed).
+
+Machines are shared and noisy: compare ratios measured in one run.
 """
 
 from __future__ import annotations
@@ -11,19 +21,42 @@ from __future__ import annotations
 import json
 import os
 import platform
+import resource
 import tempfile
+import time
 
 import numpy as np
 
 from .calibration import load_calibration
 from .joints import read_joints
-from .measurements import MEASUREMENTS
+from .measurements import THESIS_MEASUREMENTS
 from .mobo import MoboSequence
 from .tracker import Tracker, TrackerConfig
 
+EDGE_BACKGROUND = ("edge", "background")
+# (name, model, measurements, layers, particle counts)
+CASES = (
+    ("walking edge+background, 1 layer", "walking", EDGE_BACKGROUND, 1, (250, 1000)),
+    ("walking, four thesis measurements, 3 layers", "walking", THESIS_MEASUREMENTS, 3, (250, 2000)),
+    ("lower_body edge+background, 3 layers", "lower_body", EDGE_BACKGROUND, 3, (250, 1000)),
+    ("walking edge+background, 1 layer, up to the thesis's 12000", "walking", EDGE_BACKGROUND, 1,
+     (250, 1000, 4000, 12000)),
+)
 
-def run_bench(particles=("250", "1000", "2000"), models=("lower_body", "walking"), frames: int = 5,
-              as_json: bool = False, seed: int = 1) -> list[dict]:
+
+def _step_times(tracker: Tracker, images) -> tuple[float, float]:
+    wall, cpu = [], []
+    for k, img in enumerate(images):
+        c0, w0 = time.process_time(), time.perf_counter()
+        tracker.step(img)
+        if k:  # the first frame only captures templates
+            wall.append(time.perf_counter() - w0)
+            cpu.append(time.process_time() - c0)
+    return float(np.median(wall)), float(np.median(cpu))
+
+
+def run_bench(frames: int = 4, threads=(1, 2), cases=CASES, as_json: bool = False, seed: int = 1,
+              quick: bool = False) -> list[dict]:
     from .synth import synthesize
     rows = []
     with tempfile.TemporaryDirectory(prefix="body-tracker-bench-") as tmp:
@@ -34,23 +67,46 @@ def run_bench(particles=("250", "1000", "2000"), models=("lower_body", "walking"
         images = [seq.frame(k) for k in range(len(seq))]
         backgrounds = [seq.background(c) for c in syn.cameras]
         init = read_joints(syn.truth_path).positions[0]
-        for model in models:
-            measurements = MEASUREMENTS if model in ("walking", "full") else ("edge", "background")
-            for n in (int(p) for p in particles):
-                cfg = TrackerConfig(model=model, particles=n, measurements=tuple(measurements), seed=seed)
-                tracker = Tracker(cfg, cams, init, backgrounds)
-                times = [tracker.step(img).seconds for img in images][1:]
-                rows.append({"model": model, "dof": tracker.model.dim, "particles": n, "layers": cfg.layers,
-                             "measurements": list(measurements), "cameras": len(cams), "frames": len(times),
-                             "median_ms": 1000 * float(np.median(times)), "min_ms": 1000 * float(np.min(times)),
-                             "ms_per_1000_particles": 1000 * float(np.median(times)) * 1000 / n})
+        # compile the sample loops outside the timings (numba caches them on disk after the first run)
+        c0, w0 = time.process_time(), time.perf_counter()
+        warm = Tracker(TrackerConfig(model="walking", particles=8, measurements=THESIS_MEASUREMENTS + ("coverage",),
+                                     layers=1), cams, init, backgrounds)
+        for img in images[:2]:
+            warm.step(img)
+        start_up = {"wall_s": time.perf_counter() - w0, "cpu_s": time.process_time() - c0}
+        for name, model, measurements, layers, counts in cases:
+            if quick:
+                counts = counts[:1] + counts[-1:] if counts[-1] <= 2000 else (counts[0], 1000)
+            for n_threads in threads:
+                per_count = []
+                for n in counts:
+                    cfg = TrackerConfig(model=model, particles=n, measurements=tuple(measurements), layers=layers,
+                                        seed=seed, threads=n_threads)
+                    wall, cpu = _step_times(Tracker(cfg, cams, init, backgrounds), images)
+                    per_count.append((n, wall, cpu))
+                (n0, _, c0), (n1, _, c1) = per_count[0], per_count[-1]
+                slope = (c1 - c0) / (n1 - n0) / layers / len(cams)
+                fixed = c0 - slope * n0 * layers * len(cams)
+                for n, wall, cpu in per_count:
+                    rows.append({
+                        "case": name, "model": model, "measurements": list(measurements), "layers": layers,
+                        "cameras": len(cams), "threads": n_threads, "particles": n, "frames": len(images) - 1,
+                        "median_ms": 1000 * wall, "cpu_ms": 1000 * cpu,
+                        "cpu_us_per_particle_layer_camera": 1e6 * slope, "fixed_ms_per_frame": 1000 * fixed,
+                        "peak_rss_mb": resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0,
+                    })
+                    if not as_json:
+                        r = rows[-1]
+                        print(f"{name:58s} {n_threads:2d} {n:6d} {r['median_ms']:9.1f} {r['cpu_ms']:9.1f} "
+                              f"{r['cpu_us_per_particle_layer_camera']:7.2f} {r['fixed_ms_per_frame']:7.1f} "
+                              f"{r['peak_rss_mb']:7.0f}", flush=True)
     if as_json:
         print(json.dumps({"machine": {"python": platform.python_version(), "cpus": os.cpu_count(),
-                                      "processor": platform.machine()}, "results": rows}, indent=2))
+                                      "processor": platform.machine()},
+                          "start_up": start_up, "results": rows}, indent=2))
     else:
-        print(f"{'model':12s} {'dof':>3s} {'particles':>9s} {'layers':>6s} {'median ms':>10s} {'min ms':>8s} "
-              f"{'ms/1000 p':>10s}")
-        for r in rows:
-            print(f"{r['model']:12s} {r['dof']:3d} {r['particles']:9d} {r['layers']:6d} {r['median_ms']:10.1f} "
-                  f"{r['min_ms']:8.1f} {r['ms_per_1000_particles']:10.1f}")
+        print(f"start-up (compile or load the sample loops, first two frames): {start_up['wall_s']:.1f} s wall, "
+              f"{start_up['cpu_s']:.1f} s CPU")
+        print("columns: case, threads, particles, median ms, CPU ms, CPU us per particle-layer-camera, "
+              "fixed CPU ms per frame, peak RSS MB")
     return rows

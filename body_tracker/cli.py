@@ -5,7 +5,7 @@
                        --init JOINTS.csv --out RESULT.csv [--model M] [--particles N]
                        [--measurements edge,ridge,background,template] [--frames N] [--seed S]
     body-tracker eval RESULT.csv TRUTH.csv [--json]
-    body-tracker bench [--json]
+    body-tracker bench [--threads 1,2] [--frames 4] [--quick] [--json]
 
 Bad input ends with one line on stderr naming the file or option, and exit status 2.
 """
@@ -75,6 +75,7 @@ def add_tracker_options(p: argparse.ArgumentParser) -> None:
                    help="e.g. edge=0.9,background=0.45 (defaults " +
                         ",".join(f"{k}={v}" for k, v in DEFAULT_LAMBDAS.items()) + ")")
     g.add_argument("--seed", type=int, default=0)
+    g.add_argument("--threads", type=int, default=d.threads, help="threads of the sample loops (0: one per core)")
     g.add_argument("--window", type=_positive_int, default=d.window, help="frames behind each likelihood")
     g.add_argument("--outlier-z", type=float, default=d.outlier_z,
                    help="robust likelihood: no limb costs more than this many sigmas (inf: the thesis)")
@@ -111,7 +112,7 @@ def tracker_config(args) -> TrackerConfig:
                           velocity=args.velocity),
         layers=args.layers, resampling=args.resampling, estimate=args.estimate, top_k=args.top_k, seed=args.seed,
         occlusion=not args.no_occlusion, view_weights=not args.no_view_weights,
-        static_weights=args.static_weights,
+        static_weights=args.static_weights, threads=args.threads,
     )
 
 
@@ -154,7 +155,7 @@ def _cmd_eval(args) -> int:
 
 def _cmd_bench(args) -> int:
     from .bench import run_bench
-    run_bench(particles=args.particles, models=args.models, frames=args.frames, as_json=args.json)
+    run_bench(frames=args.frames, threads=tuple(args.threads), as_json=args.json, quick=args.quick)
     return 0
 
 
@@ -241,10 +242,11 @@ def build_parser() -> argparse.ArgumentParser:
     mb.add_argument("--overwrite", action="store_true")
     mb.set_defaults(func=_cmd_mobo2bag)
 
-    b = sub.add_parser("bench", help="milliseconds per frame for a few particle counts and models")
-    b.add_argument("--particles", type=_csv_list, default=["250", "1000", "2000"])
-    b.add_argument("--models", type=_csv_list, default=["lower_body", "walking"])
-    b.add_argument("--frames", type=_positive_int, default=5)
+    b = sub.add_parser("bench", help="CPU time per particle, layer and camera, and per frame, for the main cases")
+    b.add_argument("--threads", type=lambda t: [_positive_int(v) for v in _csv_list(t)], default=[1, 2],
+                   help="thread counts to compare (default 1,2)")
+    b.add_argument("--frames", type=_positive_int, default=4, help="timed frames per row")
+    b.add_argument("--quick", action="store_true", help="two particle counts per case, none above 2000")
     b.add_argument("--json", action="store_true")
     b.set_defaults(func=_cmd_bench)
     return p

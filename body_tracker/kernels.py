@@ -18,8 +18,16 @@ from __future__ import annotations
 
 import math
 
+import numba
 import numpy as np
 from numba import njit, prange
+
+
+def set_threads(count: int = 0) -> int:
+    """Threads the parallel loops use (0: one per core, as numba starts with); returns it."""
+    count = numba.config.NUMBA_NUM_THREADS if count <= 0 else min(int(count), numba.config.NUMBA_NUM_THREADS)
+    numba.set_num_threads(count)
+    return count
 
 # Columns of LimbProjection.params.
 P0X, P0Y, C1X, C1Y, C2X, C2Y, H0, DH, NX, NY, Z0, ZC1, ZC2, R0, DR, P2X, P2Y, Z2, VIEW = range(19)

@@ -38,6 +38,7 @@ from .prior import PriorConfig, TemporalPrior
 from .projection import Sampling, project_limbs
 from .pyramid import Pyramid
 from .resampling import SCHEMES
+from .kernels import set_threads
 from .weights import view_weights
 
 
@@ -65,6 +66,7 @@ class TrackerConfig:
     estimate: str = "mean"  # which state gives the published joints: mean or best
     top_k: int = 10
     seed: int = 0
+    threads: int = 0  # threads of the compiled sample loops (0: one per core); numba's setting is per process
 
     def validate(self) -> None:
         """Refuse bad values with a message naming the setting."""
@@ -101,6 +103,8 @@ class TrackerConfig:
             raise InputError(f"estimate: must be 'mean' or 'best', not {self.estimate!r}")
         if self.top_k < 1:
             raise InputError(f"top_k: must be at least 1, not {self.top_k}")
+        if not isinstance(self.threads, (int, np.integer)) or not 0 <= self.threads <= 1024:
+            raise InputError(f"threads: must be an integer in [0, 1024] (0: one per core), not {self.threads!r}")
         try:
             self.prior.validate()
         except ValueError as e:
@@ -131,6 +135,7 @@ class Tracker:
         config.validate()
         if not cameras:
             raise InputError("no cameras given")
+        set_threads(config.threads)
         self.config = config
         self.cameras = list(cameras)
         self.model, self.initial_state = fit_body(config.model, initial_joints, torso=config.torso,
