@@ -17,7 +17,6 @@
 
 from __future__ import annotations
 
-import hashlib
 import json
 import os
 import signal
@@ -125,8 +124,7 @@ def _wait_for_tracker(procs, result_csv: Path, played: float, deadline: float, i
 def run_pipeline(out: Path, frames: int = 60, seed: int = 1, particles: int = 1000, model: str = "lower_body",
                  measurements=("edge", "background"), layers: int = 3, rate: float = 1.0,
                  timeout: float = 1800.0, idle: float = 60.0, quiet: bool = False) -> PipelineResult:
-    from . import synth as synth_module
-    from .synth import synthesize
+    from .synth import RENDERER_VERSION, synthesize
 
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
@@ -134,8 +132,7 @@ def run_pipeline(out: Path, frames: int = 60, seed: int = 1, particles: int = 10
     stamp_file = data / "synth.json"
     subject, walk = "04002", "slowWalk"
     # the cached sequence is reused only if it was rendered by this very renderer
-    renderer = hashlib.sha256(Path(synth_module.__file__).read_bytes()).hexdigest()[:16]
-    wanted = {"frames": frames, "seed": seed, "subject": subject, "walk": walk, "renderer": renderer}
+    wanted = {"frames": frames, "seed": seed, "subject": subject, "walk": walk, "renderer": RENDERER_VERSION}
     if not (stamp_file.is_file() and json.loads(stamp_file.read_text()) == wanted):
         synthesize(data, frames=frames, seed=seed, subject=subject, walk=walk)
         stamp_file.write_text(json.dumps(wanted))
