@@ -1,6 +1,8 @@
 """``body-tracker``: the offline commands.
 
-    body-tracker synth OUT [--frames N] [--seed S]
+    body-tracker synth OUT [--frames N] [--seed S] [--light-step FRAME:GAIN] [--light-ramp START:END:GAIN]
+                       [--colour-drift AMOUNT] [--occluder CAMERA] [--same-colour legs,arms]
+                       [--stature METRES] [--build slim|heavy] [--elliptical-torso] [--room 1|2]
     body-tracker track --mobo ROOT --subject S --walk W --cameras A,B,C --calib CAL.yaml
                        --init JOINTS.csv --out RESULT.csv [--model M] [--particles N]
                        [--measurements edge,ridge,background,template] [--frames N] [--seed S]
@@ -17,6 +19,7 @@ import json
 import os
 import sys
 from pathlib import Path
+from typing import NoReturn
 
 from .errors import InputError
 from .likelihood import DEFAULT_LAMBDAS
@@ -57,6 +60,13 @@ def _positive_int(text: str) -> int:
     if v < 1:
         raise argparse.ArgumentTypeError(f"must be at least 1, not {v}")
     return v
+
+
+def _one_line_errors(parser: argparse.ArgumentParser) -> None:
+    """Make ``parser`` end a parse error with one line (no usage) and exit status 2."""
+    def error(message: str) -> NoReturn:
+        parser.exit(2, f"{parser.prog}: error: {message}\n")
+    parser.error = error  # type: ignore[method-assign]
 
 
 def add_tracker_options(p: argparse.ArgumentParser) -> None:
@@ -115,10 +125,21 @@ def tracker_config(args) -> TrackerConfig:
     )
 
 
+def synth_stress(args):
+    """The stress options of ``synth`` as a :class:`body_tracker.synth.Stress` (InputError names a bad one)."""
+    from .synth import parse_stress
+    return parse_stress(light_step=args.light_step, light_ramp=args.light_ramp, colour_drift=args.colour_drift,
+                        occluder=args.occluder, same_colour=args.same_colour, stature=args.stature,
+                        build=args.build, elliptical_torso=args.elliptical_torso, room=args.room)
+
+
 def _cmd_synth(args) -> int:
     from .synth import synthesize
-    r = synthesize(args.out, frames=args.frames, seed=args.seed, subject=args.subject, walk=args.walk)
-    print(f"wrote {r.frames} frames x {len(r.cameras)} cameras to {r.root}")
+    stress = synth_stress(args)
+    r = synthesize(args.out, frames=args.frames, seed=args.seed, subject=args.subject, walk=args.walk,
+                   stress=stress)
+    print(f"wrote {r.frames} frames x {len(r.cameras)} cameras to {r.root}"
+          + (f" (stress: {stress.describe()})" if stress.describe() else ""))
     print(f"  calibration: {r.calibration_path}\n  ground truth: {r.truth_path}")
     print(f"  track it: {PROG} track --mobo {r.root} --subject {r.subject} --walk {r.walk} "
           f"--cameras {','.join(r.cameras)} --calib {r.calibration_path} --init {r.truth_path} "
@@ -191,6 +212,26 @@ def build_parser() -> argparse.ArgumentParser:
     s.add_argument("--seed", type=int, default=1)
     s.add_argument("--subject", default="04002")
     s.add_argument("--walk", default="slowWalk")
+    # the stress suite (body_tracker/synth/stress.py): the command parses the values, so a bad
+    # one ends with the usual single line, and so does a missing one (_one_line_errors)
+    g = s.add_argument_group("stress options (combinable; the default sequence has none)")
+    g.add_argument("--light-step", metavar="FRAME:GAIN",
+                   help="from FRAME on the whole image is GAIN times as bright (not the backgrounds)")
+    g.add_argument("--light-ramp", metavar="START:END:GAIN",
+                   help="the image gain goes linearly from 1 at frame START to GAIN at frame END")
+    g.add_argument("--colour-drift", metavar="AMOUNT",
+                   help="white balance drifts over the sequence: red gain to 1+AMOUNT, blue to 1-AMOUNT")
+    g.add_argument("--occluder", metavar="CAMERA",
+                   help="a pole between CAMERA and the walk, in its frames but not its background images")
+    g.add_argument("--same-colour", metavar="legs,arms",
+                   help="one plain fabric over thigh and calf / long sleeves over upper arm and forearm")
+    g.add_argument("--stature", metavar="METRES",
+                   help="the person's stature (default drawn in 1.55-1.95)")
+    g.add_argument("--build", metavar="slim|heavy", help="girths well outside the drawn range")
+    g.add_argument("--elliptical-torso", action="store_true", help="trunk depth half its width (default 0.7)")
+    g.add_argument("--room", metavar="1|2",
+                   help="2: other wall and floor textures, colours and lighting")
+    _one_line_errors(s)
     s.set_defaults(func=_cmd_synth)
 
     t = sub.add_parser("track", help="track a MoBo sequence, write the joints CSV")

@@ -15,6 +15,8 @@ One module per subsystem, each documenting what it draws from the seed and why:
 - :mod:`.render` - image formation in one camera (ray-cast scene, rasterised person,
   exact Tsai distortion, optics and sensor);
 - :mod:`.io` - :func:`synthesize`: the MoBo files written from a plan;
+- :mod:`.stress` - :class:`Stress`: the stress suite (light changes, an occluder,
+  same-colour clothing, body shapes, a second room), each a ``body-tracker synth`` option;
 - :mod:`.texture` - colour and noise helpers shared by clothing and scene.
 """
 
@@ -22,6 +24,7 @@ from __future__ import annotations
 
 from .io import SynthResult, synthesize
 from .plan import PIXEL_MM, SequencePlan, plan_sequence
+from .stress import Stress, parse_stress
 
 # internals the tests reach through ``synth.<name>``
 from .person import _FOOT_SEMI, _person_surface  # noqa: F401
@@ -34,4 +37,5 @@ from .render import _View  # noqa: F401
 # exactly when it is still what this renderer writes.
 RENDERER_VERSION = 1
 
-__all__ = ["PIXEL_MM", "RENDERER_VERSION", "SequencePlan", "SynthResult", "plan_sequence", "synthesize"]
+__all__ = ["PIXEL_MM", "RENDERER_VERSION", "SequencePlan", "Stress", "SynthResult", "parse_stress", "plan_sequence",
+           "synthesize"]

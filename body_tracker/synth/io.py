@@ -21,6 +21,7 @@ from ..mobo import background_path, frame_path, silhouette_path
 from .person import _person_surface
 from .plan import plan_sequence
 from .render import _View
+from .stress import NO_STRESS, Stress
 
 
 @dataclass
@@ -45,16 +46,24 @@ class SynthResult:
     calibration: Calibration
     countertop: np.ndarray  # (8, 3) corners of the countertop box, index = 4ix + 2iy + iz
     person_height_px: dict  # camera -> median projected height of the person
+    stress: Stress = NO_STRESS  # the stress options it was rendered with
+    occluder: np.ndarray | None = None  # (8, 3) corners of the stress option's pole, as countertop
 
 
 def synthesize(out_dir, frames: int = 60, seed: int = 1, subject: str = "04002", walk: str = "slowWalk",
                cameras=("vr03_7", "vr05_7", "vr07_7"), width: int = 640, height: int = 486, fps: float = 30.0,
-               backgrounds: int = 3, silhouettes: bool = True, jpeg_quality: int = 90) -> SynthResult:
-    """Render a synthetic MoBo sequence into ``out_dir`` (see the module docstring)."""
+               backgrounds: int = 3, silhouettes: bool = True, jpeg_quality: int = 90,
+               stress: Stress | None = None) -> SynthResult:
+    """Render a synthetic MoBo sequence into ``out_dir`` (see the module docstring).
+
+    ``stress`` (:mod:`.stress`) renders a scene the tracker was not tuned for; None or
+    the default :class:`Stress` gives the plain sequence.
+    """
     if backgrounds < 1:
         raise ValueError("backgrounds must be at least 1")
     root = Path(out_dir)
-    plan = plan_sequence(frames=frames, seed=seed, cameras=cameras, width=width, height=height, fps=fps)
+    plan = plan_sequence(frames=frames, seed=seed, cameras=cameras, width=width, height=height, fps=fps,
+                         stress=stress)
     sensor_rng = np.random.default_rng(np.random.SeedSequence(seed).spawn(2)[1])
     views = [_View(cam, plan.scene, plan.person.light, sensor_rng) for cam in plan.calibration.cameras.values()]
 
@@ -69,7 +78,8 @@ def synthesize(out_dir, frames: int = 60, seed: int = 1, subject: str = "04002",
         surface = _person_surface(plan.person, plan.states[k:k + 1], centres[k:k + 1], axes[k:k + 1])
         for view in views:
             image, mask = view.render(surface, plan.person)
-            _write_jpeg(frame_path(root, subject, walk, view.cam.name, k), view.expose(image, sensor_rng),
+            exposure = plan.stress.exposure(k, frames) if plan.stress.lighting else None
+            _write_jpeg(frame_path(root, subject, walk, view.cam.name, k), view.expose(image, sensor_rng, exposure),
                         jpeg_quality)
             if silhouettes:
                 _write_pbm(silhouette_path(root, subject, walk, view.cam.name, k), mask)
@@ -86,7 +96,8 @@ def synthesize(out_dir, frames: int = 60, seed: int = 1, subject: str = "04002",
         fps=fps, seed=seed, calibration_path=calibration_path, truth_path=truth_path,
         stature=plan.shape.stature, shape=plan.shape, speed=plan.speed, cadence=plan.cadence, states=plan.states,
         joints=joints, calibration=plan.calibration, countertop=plan.scene.countertop.corners(),
-        person_height_px={name: float(np.median(h)) for name, h in heights.items()},
+        person_height_px={name: float(np.median(h)) for name, h in heights.items()}, stress=plan.stress,
+        occluder=None if plan.scene.occluder is None else plan.scene.occluder.corners(),
     )
 
 

@@ -26,6 +26,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from ..body import BodyModel, BodyShape, build_model
+from .stress import NO_STRESS, Stress
 from .texture import _hsv, _periodic_noise
 
 
@@ -66,9 +67,27 @@ class _Light:
         return level[..., None] * self.colour
 
 
-def _draw_shape(rng) -> BodyShape:
-    """Average proportions varied by a few per cent, rescaled to the drawn stature."""
+# Girth factors of the ``build`` stress option per segment kind, in place of the drawn
+# overall build (0.92-1.12): weight is gained and lost mostly on the trunk and thighs,
+# least on the head.
+BUILD_GIRTH = {
+    "slim": {"torso": 0.80, "pelvis": 0.82, "thigh": 0.82, "upper_arm": 0.82, "calf": 0.86, "forearm": 0.88,
+             "head": 0.97},
+    "heavy": {"torso": 1.30, "pelvis": 1.25, "thigh": 1.22, "upper_arm": 1.18, "calf": 1.12, "forearm": 1.10,
+              "head": 1.05},
+}
+_ELLIPTICAL = 0.5  # trunk depth / width of the ``elliptical_torso`` option (0.7 in BodyShape.from_stature)
+
+
+def _draw_shape(rng, stress: Stress = NO_STRESS) -> BodyShape:
+    """Average proportions varied by a few per cent, rescaled to the drawn stature.
+
+    The stress options replace the drawn stature and overall build, and flatten the
+    trunk; the draws are made all the same, so the rest of the stream does not move.
+    """
     stature = rng.uniform(1.55, 1.95)
+    if stress.stature is not None:
+        stature = float(stress.stature)
     base = BodyShape.from_stature(stature)
     kinds = ("thigh", "calf", "upper_arm", "forearm", "torso", "head", "pelvis")
     length = {k: rng.normal(1.0, 0.03) for k in kinds}
@@ -82,17 +101,47 @@ def _draw_shape(rng) -> BodyShape:
     segments = {}
     for name, (ln, r0, r1) in base.segments.items():
         kind = name.split("_", 1)[1] if name.startswith(("left_", "right_")) else name
-        g = girth[kind] * build
+        g = girth[kind] * (build if stress.build is None else BUILD_GIRTH[stress.build][kind])
         segments[name] = (ln * length[kind] * scale, r0 * g, r1 * g)
     offsets = {}
     for name, off in base.offsets.items():
         off = off * np.array([1.0, breadth, length["torso"] * scale])
         offsets[name] = off
+    if stress.elliptical_torso:
+        for name in ("torso", "pelvis"):
+            ln, r0, r1 = segments[name]
+            segments[name] = (ln, _flattened(r0), _flattened(r1))
+    if stress.build is not None or stress.elliptical_torso:
+        _clear_trunk(segments, offsets, stature)
     return BodyShape(stature=stature, segments=segments, offsets=offsets)
 
 
-def _draw_person(rng) -> _Person:
-    shape = _draw_shape(rng)
+def _flattened(radii: np.ndarray) -> np.ndarray:
+    """Semi-axes (forward, left) of the same area with depth / width = _ELLIPTICAL."""
+    area = radii[0] * radii[1]
+    return np.array([np.sqrt(area * _ELLIPTICAL), np.sqrt(area / _ELLIPTICAL)])
+
+
+def _clear_trunk(segments: dict, offsets: dict, stature: float) -> None:
+    """Move shoulders and hips out where a wider trunk or thicker thighs would swallow the limbs.
+
+    A shoulder joint stays at least 1.2 % of stature outside the torso's top half-width
+    (the arm, abducted a few degrees, then clears the torso), a hip at least 0.3 %
+    outside its thigh's radius (the thighs may touch, not cross).
+    """
+    top = segments["torso"][2][1]
+    for side, sign in (("right", -1.0), ("left", 1.0)):
+        shoulder = offsets[f"{side}_shoulder"].copy()
+        shoulder[1] = sign * max(abs(shoulder[1]), top + 0.012 * stature)
+        offsets[f"{side}_shoulder"] = shoulder
+        hip = offsets[f"{side}_hip"].copy()
+        hip[1] = sign * max(abs(hip[1]), float(np.max(segments[f"{side}_thigh"][1])) + 0.003 * stature)
+        offsets[f"{side}_hip"] = hip
+
+
+def _draw_person(rng, stress: Stress = NO_STRESS, seed: int = 0) -> _Person:
+    """Shape, light, clothes and textures; ``seed`` only seeds the stress options' own streams."""
+    shape = _draw_shape(rng, stress)
     model = build_model("full", shape)
     elevation = rng.uniform(np.radians(50), np.radians(70))
     azimuth = rng.uniform(0, 2 * np.pi)
@@ -104,6 +153,8 @@ def _draw_person(rng) -> _Person:
     tex = []
     for name, length, girth in _part_dimensions(model, shape):
         tex.append(_part_texture(rng, name, clothes, length, girth))
+    if stress.same_colour:
+        _same_colour(tex, clothes, stress.same_colour, stress.rng(seed, "same_colour"))
     return _Person(shape=shape, model=model, atlas=np.concatenate(tex, axis=0).astype(np.float32), light=light)
 
 
@@ -254,6 +305,28 @@ def _part_texture(rng, name: str, clothes: dict, length: float, girth: float) ->
         laces = (np.cos(theta) < -0.8) & (v > 0.45) & (v < 0.75) & ((along / 0.012) % 1.0 < 0.4)
         return np.where(laces[..., None], np.clip(clothes["shoes"] * 0.6 + 0.3, 0, 1), col)
     return _head_texture(clothes, skin, fine, theta, v)
+
+
+_LIMB_GROUPS = {"legs": ("thigh", "knee", "calf"), "arms": ("shoulder", "upper_arm", "elbow", "forearm")}
+
+
+def _same_colour(tex: list, clothes: dict, groups, rng) -> None:
+    """Restyle ``tex`` (textures in _PARTS order): one plain fabric over each limb group in ``groups``.
+
+    Legs wear the trousers' colour, arms long sleeves of the shirt's main colour, with
+    the same low-amplitude weave on every part of the group, no seams, cuffs or hems,
+    so nothing but shading marks the knee or the elbow.
+    """
+    fine, coarse = _periodic_noise(rng, _TEX, _TEX, 0.8), _periodic_noise(rng, _TEX, _TEX, 5.0)
+    weave = 1 + 0.06 * fine[..., None] + 0.06 * coarse[..., None]
+    for group in ("legs", "arms"):
+        if group not in groups:
+            continue
+        plain = (clothes["trousers"] if group == "legs" else clothes["shirt"]) * weave
+        for i, name in enumerate(_PARTS):
+            kind = name.split("_", 1)[1] if name.startswith(("left_", "right_")) else name
+            if kind in _LIMB_GROUPS[group]:
+                tex[i] = plain
 
 
 def _chest_print(rng, col, theta, v, colour):

@@ -26,7 +26,8 @@ from ..calibration import Calibration
 from ..camera import TsaiCamera, angles_zyx, look_at
 from .gait import _draw_gait, _draw_path, _Path, _pelvis_height, _walk
 from .person import _draw_person, _Person, _surface_chunks
-from .scene import _draw_scene, _Scene
+from .scene import _draw_scene, _Scene, _stress_scene
+from .stress import NO_STRESS, Stress
 
 
 PIXEL_MM = 0.0098  # Tsai dx = dy = dpx = dpy: a 640-element, 6.3 mm wide sensor
@@ -52,6 +53,7 @@ class SequencePlan:
     cadence: float
     person: "_Person"
     scene: "_Scene"
+    stress: Stress = NO_STRESS
 
     @property
     def joints(self) -> np.ndarray:
@@ -59,18 +61,23 @@ class SequencePlan:
 
 
 def plan_sequence(frames: int = 60, seed: int = 1, cameras=("vr03_7", "vr05_7", "vr07_7"),
-                  width: int = 640, height: int = 486, fps: float = 30.0) -> SequencePlan:
+                  width: int = 640, height: int = 486, fps: float = 30.0,
+                  stress: Stress | None = None) -> SequencePlan:
     """Draw the person, gait, path, cameras and scene of a sequence without rendering it.
 
     Deterministic in its arguments; :func:`synthesize` renders exactly this plan.
+    ``stress`` (:mod:`.stress`) changes the person and the scene; InputError names an
+    option that does not fit the sequence.
     """
     names = list(cameras)
     if frames < 1:
         raise ValueError("frames must be at least 1")
     if not names or len(set(names)) != len(names):
         raise ValueError(f"cameras must be distinct names, not {names}")
+    stress = NO_STRESS if stress is None else stress
+    stress.check(frames, names)
     rng = np.random.default_rng(np.random.SeedSequence(seed).spawn(2)[0])
-    person = _draw_person(rng)
+    person = _draw_person(rng, stress, seed)
     gait = _draw_gait(rng, person.shape.stature)
     times = np.arange(frames) / float(fps)
     z0 = _pelvis_height(gait, person)
@@ -83,10 +90,11 @@ def plan_sequence(frames: int = 60, seed: int = 1, cameras=("vr03_7", "vr05_7", 
     else:
         raise RuntimeError(f"seed {seed}: no camera placement keeps the person in view")
     scene = _draw_scene(rng, cams, person, states, feet, path)
+    _stress_scene(scene, person, stress, seed, cams, states, feet)
     calibration = Calibration(world_frame="world", cameras={c.name: c for c in cams})
     return SequencePlan(seed=seed, fps=float(fps), width=width, height=height, shape=person.shape,
                         model=person.model, states=states, feet=feet, calibration=calibration,
-                        speed=gait.speed, cadence=gait.cadence, person=person, scene=scene)
+                        speed=gait.speed, cadence=gait.cadence, person=person, scene=scene, stress=stress)
 
 
 def _draw_cameras(rng, names, path: _Path, walk: np.ndarray, stature: float, width: int, height: int):

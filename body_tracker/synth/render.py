@@ -121,11 +121,16 @@ class _View:
         self.w1, self.h1 = int(np.ceil(cu.max())) - self.ox + 5, int(np.ceil(cv_.max())) - self.oy + 5
         self.map_x = (cu - self.ox).astype(np.float32)
         self.map_y = (cv_ - self.oy).astype(np.float32)
-        colour, depth, floor = self._scene(scene)
+        colour, depth, floor = self._scene(scene.room, scene.boxes)
         self.depth = depth  # supersampled
         self.scene = cv2.resize(colour, (self.w1, self.h1), interpolation=cv2.INTER_AREA)
         self.floor = cv2.resize(floor.astype(np.float32), (self.w1, self.h1), interpolation=cv2.INTER_AREA)
-        self.static = self._distort(self.scene)
+        self.static = self._distort(self.scene)  # the background images
+        if scene.occluder is not None and scene.occluder_camera == cam.name:
+            # the frames see the occluder, the background images (``static``) do not
+            colour, self.depth, floor = self._scene(scene.room, scene.boxes + [scene.occluder])
+            self.scene = cv2.resize(colour, (self.w1, self.h1), interpolation=cv2.INTER_AREA)
+            self.floor = cv2.resize(floor.astype(np.float32), (self.w1, self.h1), interpolation=cv2.INTER_AREA)
         lz = light.direction[2]
         self.shadow = 0.7 * light.diffuse * lz / (light.ambient + light.diffuse * lz)
         # sensor: noise level, colour balance, vignetting
@@ -143,8 +148,8 @@ class _View:
         y1 = self.fy * pc[..., 1] / z + self.cy - self.oy
         return np.stack([scale * x1 + (scale - 1) / 2, scale * y1 + (scale - 1) / 2], axis=-1), z
 
-    def _scene(self, scene: _Scene):
-        """Ray-cast the scene into the supersampled canvas: colour, depth, floor flag.
+    def _scene(self, room: _Box, boxes: list):
+        """Ray-cast the room and ``boxes`` into the supersampled canvas: colour, depth, floor flag.
 
         Rays are scaled to unit camera-frame z, so the ray parameter is the depth the
         person's z-buffer compares; each box is tested only inside its projected
@@ -158,11 +163,11 @@ class _View:
         cam_rays[0], cam_rays[1], cam_rays[2] = x[None, :], y[:, None], 1.0
         rays = (self.cam.rotation.T.astype(np.float32) @ cam_rays.reshape(3, -1)).reshape(3, hs, ws)
         origin = self.cam.center
-        t, face, a, b = _cast(scene.room, origin, rays.reshape(3, -1))
+        t, face, a, b = _cast(room, origin, rays.reshape(3, -1))
         depth, face, a, b = (v.reshape(hs, ws) for v in (t, face, a, b))
         owner = np.full((hs, ws), -1)
         blocks = []
-        for k, box in enumerate(scene.boxes):
+        for k, box in enumerate(boxes):
             px, z = self._pixels(box.corners(), ss)
             if (z > 0.05).all():
                 c0, r0 = np.maximum(np.floor(px.min(axis=0)).astype(int) - 1, 0)
@@ -183,7 +188,7 @@ class _View:
                 full[block][closer] = part[closer]
             owner[block][closer] = k
         colour = np.empty((hs, ws, 3), dtype=np.float32)
-        for k, box in enumerate([scene.room] + scene.boxes):
+        for k, box in enumerate([room] + boxes):
             block = blocks[k - 1] if k else (slice(None), slice(None))
             on = owner[block] == k - 1
             if not on.any():
@@ -262,8 +267,16 @@ class _View:
         dim = 1.0 - self.shadow * shade * self.floor[i0:i1, j0:j1]
         canvas[i0:i1, j0:j1] *= dim[..., None]
 
-    def expose(self, image: np.ndarray, rng) -> np.ndarray:
-        """Optics and sensor: slight blur, vignetting, colour balance, gain flicker, noise; uint8 RGB."""
-        out = cv2.GaussianBlur(image, (0, 0), 0.6) * self.vignette * (self.gain * (1 + rng.normal(0, 0.006)))
+    def expose(self, image: np.ndarray, rng, exposure: np.ndarray | None = None) -> np.ndarray:
+        """Optics and sensor: slight blur, vignetting, colour balance, gain flicker, noise; uint8 RGB.
+
+        ``exposure`` (RGB gains) is a change of the scene's light or the camera's auto
+        exposure since the background images were taken: it scales the light reaching
+        the sensor, before its noise and clipping.
+        """
+        gain = self.gain * (1 + rng.normal(0, 0.006))
+        if exposure is not None:
+            gain = gain * exposure
+        out = cv2.GaussianBlur(image, (0, 0), 0.6) * self.vignette * gain
         out = out * 255.0 + rng.standard_normal(out.shape, dtype=np.float32) * self.noise
         return np.clip(np.rint(out), 0, 255).astype(np.uint8)

@@ -19,7 +19,8 @@ import cv2
 import numpy as np
 
 from .gait import _Path
-from .person import _Person, _surface_chunks
+from .person import _Light, _Person, _surface_chunks
+from .stress import Stress
 from .texture import _hsv, _periodic_noise, _sample
 
 
@@ -71,6 +72,8 @@ class _Scene:
     room: _Box
     boxes: list
     countertop: _Box
+    occluder: _Box | None = None  # seen in the frames of occluder_camera only (the stress option)
+    occluder_camera: str | None = None
 
 
 class _Noise:
@@ -527,3 +530,115 @@ def _clutter_item(rng, kind: str, pos, yaw: float, noise: _Noise) -> list:
             leg = pos + np.array([c * lx - s * ly, s * lx + c * ly])
             boxes.append(box(leg, 0.0, [0.02, 0.02, (height - 0.04) / 2], _paint((0.15, 0.15, 0.16), noise)))
     return boxes
+
+
+# ----------------------------------------------------------------------------------
+# stress options (stress.py): the second room and the occluder
+
+def _stress_scene(scene: _Scene, person: _Person, stress: Stress, seed: int, cams, states, feet) -> None:
+    """Apply the scene's stress options to a drawn plan, each from its own stream."""
+    if stress.room == 2:
+        rng = stress.rng(seed, "room")
+        person.light = _room2_light(rng)
+        scene.room.material = _room2_material(rng, _Noise(rng))
+    if stress.occluder is not None:
+        rng = stress.rng(seed, "occluder")
+        cam = next(c for c in cams if c.name == stress.occluder)
+        corridor = np.concatenate([states[:, :2], feet[0][:, 0, :2], feet[0][:, 1, :2]])
+        scene.occluder = _place_occluder(rng, cam, scene, corridor, states[:, :2])
+        scene.occluder_camera = cam.name
+
+
+def _room2_light(rng) -> _Light:
+    """A lower, harder key light (less ambient) of another colour: cool daylight or warm tungsten."""
+    elevation = rng.uniform(np.radians(32), np.radians(45))
+    azimuth = rng.uniform(0, 2 * np.pi)
+    if rng.uniform() < 0.5:
+        colour = np.array([rng.uniform(0.82, 0.9), rng.uniform(0.92, 0.97), 1.0])
+    else:
+        colour = np.array([1.0, rng.uniform(0.8, 0.86), rng.uniform(0.62, 0.7)])
+    return _Light(direction=np.array([np.cos(elevation) * np.cos(azimuth), np.cos(elevation) * np.sin(azimuth),
+                                      np.sin(elevation)]),
+                  colour=colour, ambient=rng.uniform(0.32, 0.42), diffuse=rng.uniform(0.62, 0.75))
+
+
+def _room2_material(rng, noise: _Noise) -> Material:
+    """Brick on two facing walls, striped wallpaper on the others, carpet or a chequered floor."""
+    brick = np.clip(_hsv(rng.uniform(0.0, 0.06), rng.uniform(0.45, 0.7), rng.uniform(0.45, 0.7)), 0, 1)
+    mortar = np.clip(_hsv(rng.uniform(0.08, 0.14), rng.uniform(0.05, 0.2), rng.uniform(0.7, 0.85)), 0, 1)
+    hue = rng.uniform()
+    paper = [np.clip(_hsv(hue, rng.uniform(0.3, 0.6), value), 0, 1) for value in rng.uniform([0.45, 0.7], [0.6, 0.9])]
+    stripe = rng.uniform(0.06, 0.15)  # width of one wallpaper stripe, metres
+    brick_axis = int(rng.integers(2))  # walls 2 axis, 2 axis + 1 are brick
+    table = rng.normal(0, 1, (64, 64)).astype(np.float32)
+    carpet = rng.uniform() < 0.5
+    floor = np.clip(_hsv(rng.uniform(), rng.uniform(0.3, 0.7), rng.uniform(0.25, 0.55)), 0, 1)
+    tile = rng.uniform(0.35, 0.6)
+    dark = np.array([0.1, 0.1, 0.11]) * rng.uniform(0.8, 1.2)
+    light = np.array([0.85, 0.85, 0.82]) * rng.uniform(0.9, 1.05)
+    trim = np.clip(_hsv(rng.uniform(0.05, 0.1), rng.uniform(0.4, 0.7), rng.uniform(0.2, 0.45)), 0, 1)
+    ceiling = np.array([0.88, 0.88, 0.9])
+    panel = rng.uniform(1.2, 2.0)
+    course, length, joint = 0.075, 0.22, 0.01  # brick course height, brick length, mortar joint
+
+    def material(face, a, b):
+        out = np.empty((a.size, 3), dtype=np.float32)
+        for f in range(4):
+            on = face == f
+            if not on.any():
+                continue
+            aa, bb = a[on], b[on]
+            if f // 2 == brick_axis:
+                row = np.floor(bb / course).astype(np.int64)
+                shifted = aa + (row % 2) * (length / 2)
+                col_i = np.floor(shifted / length).astype(np.int64)
+                col = brick * (1 + 0.12 * table[row % 64, col_i % 64] + 0.05 * noise(aa, bb, 0.5))[:, None]
+                gap = (bb % course < joint) | (shifted % length < joint)
+                col = np.where(gap[:, None], mortar * (1 + 0.04 * noise(aa, bb, 0.3))[:, None], col)
+            else:
+                band = (aa / stripe) % 1.0 < 0.5
+                col = np.where(band[:, None], paper[0], paper[1]) * (1 + 0.02 * noise(aa, bb, 0.8))[:, None]
+            out[on] = np.where((bb < 0.12)[:, None], trim, col)
+        on = face == 4
+        aa, bb = a[on], b[on]
+        if carpet:
+            col = floor * (1 + 0.15 * noise(aa, bb, 0.6) + 0.05 * noise(aa, bb, 3.0, coarse=True))[:, None]
+        else:
+            odd = (np.floor(aa / tile) + np.floor(bb / tile)) % 2 == 1
+            col = np.where(odd[:, None], dark, light) * (1 + 0.03 * noise(aa, bb, 0.8))[:, None]
+        out[on] = col
+        on = face == 5
+        aa, bb = a[on], b[on]
+        lamp = (np.abs((aa / panel) % 1.0 - 0.5) < 0.1) & (np.abs((bb / panel) % 1.0 - 0.5) < 0.1)
+        # the ceiling faces away from the key light: its lamps and their bounce light it
+        plaster = 1.5 * ceiling * (1 + 0.02 * noise(aa, bb, 0.8))[:, None]
+        out[on] = np.where(lamp[:, None], np.float32(3.0), plaster)
+        return out
+    return material
+
+
+def _place_occluder(rng, cam, scene: _Scene, corridor: np.ndarray, pelvis: np.ndarray) -> _Box:
+    """A floor-to-ceiling pole on the line from ``cam`` to a point of the walk's middle half.
+
+    It stands at least 0.5 m from the walk (the person passes behind it, never through
+    it), 1 m from the camera and 5 cm from every other object's footprint.
+    """
+    noise = _Noise(rng)
+    colour = np.clip(_hsv(rng.uniform(), rng.uniform(0.2, 0.7), rng.uniform(0.25, 0.85)), 0, 1)
+    room = scene.room
+    height = 2 * room.half[2] - 0.002  # clear of the floor and ceiling planes
+    cam_xy = cam.center[:2]
+    for _ in range(400):
+        target = pelvis[int(round(rng.uniform(0.25, 0.75) * (len(pelvis) - 1)))]
+        side = rng.uniform(0.08, 0.14)
+        pos = cam_xy + rng.uniform(0.25, 0.75) * (target - cam_xy)
+        yaw = float(np.arctan2(*(target - cam_xy)[::-1])) + rng.uniform(-0.3, 0.3)
+        pole = _Box(np.array([pos[0], pos[1], 0.001 + height / 2]), yaw, np.array([side / 2, side / 2, height / 2]),
+                    _paint(colour, noise, 0.04))
+        local = (pole.corners()[:, :2] - room.centre[:2]) @ room.rotation[:2, :2]
+        if np.linalg.norm(pos - cam_xy) < 1.0 or pole.footprint_distance(corridor).min() < 0.5 \
+                or not np.all(np.abs(local) < room.half[:2] - 0.05) \
+                or any(b.footprint_distance(pos[None])[0] < side + 0.05 for b in scene.boxes):
+            continue
+        return pole
+    raise RuntimeError(f"no place for an occluder in front of {cam.name}")
