@@ -1,4 +1,4 @@
-"""Tests of the synthetic MoBo generator (body_tracker/synth.py).
+"""Tests of the synthetic MoBo generator (body_tracker/synth/).
 
 One short sequence is rendered once per module; the motion and parameter-range
 tests use :func:`plan_sequence`, which draws everything without rendering.
