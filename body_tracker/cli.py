@@ -5,6 +5,8 @@
                        --init JOINTS.csv --out RESULT.csv [--model M] [--particles N]
                        [--measurements edge,ridge,background,template] [--frames N] [--seed S]
     body-tracker eval RESULT.csv TRUTH.csv [--json]
+    body-tracker import --videos A.mp4,B.mp4,... --calib Calib.toml --out OUT [--trc T.trc]
+                        [--subject S] [--walk W] [--offset CAM:DX,DY] [--frames N] [--scale F]
     body-tracker bench [--json]
 
 Bad input ends with one line on stderr naming the file or option, and exit status 2.
@@ -181,6 +183,35 @@ def _cmd_mobo2bag(args) -> int:
     return 0
 
 
+def _positive_float(text: str) -> float:
+    try:
+        v = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"{text!r} is not a number") from None
+    if not v > 0 or v == float("inf"):
+        raise argparse.ArgumentTypeError(f"must be a positive number, not {text}")
+    return v
+
+
+def _cmd_import(args) -> int:
+    from .importer import ImportJob, import_footage, parse_offset
+    offsets = dict(parse_offset(o) for o in args.offset)
+    s = import_footage(ImportJob(videos=args.videos, calib=Path(args.calib), out=Path(args.out),
+                                 trc=Path(args.trc) if args.trc else None, subject=args.subject,
+                                 walk=args.walk, offsets=offsets, frames=args.frames, scale=args.scale,
+                                 overwrite=args.overwrite))
+    w, h = s.size[0]
+    print(f"imported {s.frames} frames x {len(s.cameras)} cameras ({', '.join(s.cameras)}; "
+          f"{w}x{h}, {s.fps:g} fps) to {s.root}")
+    print(f"  calibration: {s.calibration_path}" + (f"\n  joints: {s.joints_path}" if s.joints_path else ""))
+    init = s.joints_path or "JOINTS.csv"
+    print(f"  track it: {PROG} track --mobo {s.root} --subject {s.subject} --walk {s.walk} "
+          f"--cameras {','.join(s.cameras)} --calib {s.calibration_path} --init {init} --out result.csv")
+    print(f"  replay it: --ros-args --params-file {s.calibration_path} -p mobo_root:={s.root} "
+          f"-p subject:={s.subject} -p walk:={s.walk} -p fps:={float(s.fps)}")
+    return 0
+
+
 def build_parser() -> argparse.ArgumentParser:
     p = argparse.ArgumentParser(prog=PROG, description="Multi-camera 3D body tracking (Sigelman 2003).")
     sub = p.add_subparsers(dest="command", required=True)
@@ -216,6 +247,21 @@ def build_parser() -> argparse.ArgumentParser:
     e.add_argument("truth")
     e.add_argument("--json", action="store_true")
     e.set_defaults(func=_cmd_eval)
+
+    im = sub.add_parser("import", help="videos + a Pose2Sim calibration (+ .trc keypoints) as a MoBo sequence")
+    im.add_argument("--videos", required=True, type=_csv_list, help="one video per camera, comma-separated")
+    im.add_argument("--calib", required=True, help="Pose2Sim/OpenCV calibration (.toml)")
+    im.add_argument("--out", required=True, help="directory for the sequence, calibration.yaml, joints.csv")
+    im.add_argument("--trc", default=None, help="Pose2Sim 3D keypoints (.trc) to write as joints.csv")
+    im.add_argument("--subject", default="00001", help="MoBo subject id (five digits)")
+    im.add_argument("--walk", default="trial", help="MoBo walk name")
+    im.add_argument("--offset", action="append", default=[], metavar="CAM:DX,DY",
+                    help="video pixel (0,0) is calibration pixel (DX,DY) for camera CAM (default 0,0)")
+    im.add_argument("--frames", type=_positive_int, default=None, help="import at most N frames")
+    im.add_argument("--scale", type=_positive_float, default=1.0,
+                    help="resize frames by this factor, intrinsics to match (e.g. 0.5)")
+    im.add_argument("--overwrite", action="store_true", help="replace frames imported before")
+    im.set_defaults(func=_cmd_import)
 
     d = sub.add_parser("demo", help="the main job: a synthetic sequence through the three ROS nodes")
     d.add_argument("--out", default="demo-output", help="directory for the sequence, results and logs")
