@@ -5,6 +5,8 @@
                        --init JOINTS.csv --out RESULT.csv [--model M] [--particles N]
                        [--measurements edge,ridge,background,template] [--frames N] [--seed S]
     body-tracker eval RESULT.csv TRUTH.csv [--json]
+    body-tracker background --mobo ROOT --subject S --walk W --cameras A,B --calib CAL.yaml
+                            --joints JOINTS.csv [--out ROOT] [--count N] [--overwrite]
     body-tracker import --videos A.mp4,B.mp4,... --calib Calib.toml --out OUT [--trc T.trc]
                         [--subject S] [--walk W] [--offset CAM:DX,DY] [--frames N] [--scale F]
     body-tracker bench [--json]
@@ -20,6 +22,7 @@ import os
 import sys
 from pathlib import Path
 
+from .background import RADIUS_SCALE
 from .errors import InputError
 from .likelihood import DEFAULT_LAMBDAS
 from .measurements import MEASUREMENTS, THESIS_MEASUREMENTS
@@ -212,6 +215,21 @@ def _cmd_import(args) -> int:
     return 0
 
 
+def _cmd_background(args) -> int:
+    from .background import GHOST_WARNING, write_backgrounds
+    results = write_backgrounds(args.mobo, args.subject, args.walk, args.cameras, args.calib, args.joints,
+                                out=args.out, count=args.count, model_name=args.model,
+                                radius_scale=args.radius_scale, threshold=args.threshold,
+                                overwrite=args.overwrite)
+    for r in results:
+        print(f"{r.camera}: ghost {r.ghost:.2f} (plain median {r.plain_ghost:.2f}), "
+              f"{100 * r.unseen:.1f}% never seen (inpainted); wrote {r.path}")
+        if r.ghost > GHOST_WARNING:
+            print(f"{PROG}: warning: camera {r.camera}: the background still explains {100 * r.ghost:.0f}% "
+                  f"of the person (a ghost, or clothes the colour of the scene)", file=sys.stderr)
+    return 0
+
+
 def build_parser() -> argparse.ArgumentParser:
     p = argparse.ArgumentParser(prog=PROG, description="Multi-camera 3D body tracking (Sigelman 2003).")
     sub = p.add_subparsers(dest="command", required=True)
@@ -247,6 +265,23 @@ def build_parser() -> argparse.ArgumentParser:
     e.add_argument("truth")
     e.add_argument("--json", action="store_true")
     e.set_defaults(func=_cmd_eval)
+
+    bg = sub.add_parser("background", help="background images of a sequence with the person masked out")
+    bg.add_argument("--mobo", required=True, help="MoBo root directory")
+    bg.add_argument("--subject", required=True)
+    bg.add_argument("--walk", required=True)
+    bg.add_argument("--cameras", required=True, type=_csv_list)
+    bg.add_argument("--calib", required=True, help="calibration parameter file (YAML)")
+    bg.add_argument("--joints", required=True,
+                    help="joints CSV of the person: the initial pose (held) or estimates of later frames")
+    bg.add_argument("--out", default=None, help="MoBo root to write bgImage/ into (default: --mobo)")
+    bg.add_argument("--count", type=_positive_int, default=25, help="frames the median is taken over")
+    bg.add_argument("--model", default="full", choices=["full", "walking"], help="body model of the mask")
+    bg.add_argument("--radius-scale", type=_positive_float, default=RADIUS_SCALE, help="mask limbs this much wider")
+    bg.add_argument("--threshold", type=float, default=TrackerConfig().background_threshold,
+                    help="foreground threshold of the ghost estimate (intensities in [0, 1])")
+    bg.add_argument("--overwrite", action="store_true", help="replace background images already there")
+    bg.set_defaults(func=_cmd_background)
 
     im = sub.add_parser("import", help="videos + a Pose2Sim calibration (+ .trc keypoints) as a MoBo sequence")
     im.add_argument("--videos", required=True, type=_csv_list, help="one video per camera, comma-separated")

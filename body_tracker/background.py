@@ -1,0 +1,229 @@
+"""A background image when no frame without the person exists.
+
+The temporal median of a sequence (thesis §5.1, :func:`mobo.temporal_median`) holds a
+ghost of every part of the person that stays in place for more than half the
+frames: on the shared treadmill capture the torso, shorts and stance leg.  Here the
+person is masked out first: each sampled frame's person mask is the body model posed
+at that frame's joints, its radii widened by ``radius_scale`` (the model is narrower
+than a real person: projected width / silhouette width 0.62-0.79 on that capture),
+discs at the free ends of the calves, forearms and head for the feet, hands and hair
+the model lacks, and a dilation of ``margin_px``.  Each pixel's background is the
+median of the frames where it is unmasked; pixels masked in every sampled frame (the
+person never left them) are inpainted from their unmasked surroundings.
+
+The joints come from the caller: the initial pose (held for every frame), or the
+tracker's own estimates of later frames.  They never need to be right to the
+centimetre: the mask is wide.
+
+:attr:`MaskedBackground.ghost` estimates what is left: the share of the model's
+unwidened silhouette (where the person surely is) that the background explains
+(foreground by the tracker's rule: some channel differs by more than ``threshold`` of
+the intensity range), averaged over the sampled frames.  Where the person wears the
+background's colours it is not 0 even for a perfect background, so read it against
+the plain median's figure (:func:`ghost_fraction` of ``temporal_median``).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import cv2
+import numpy as np
+
+from .body import BodyModel
+from .camera import Camera
+from .fitting import fit_body, fit_pose
+from .projection import project_limbs
+
+RADIUS_SCALE = 1.6
+EXTREMITY_M = {"calf": 0.16, "forearm": 0.11, "head": 0.08}  # disc radius at the far end, metres
+GHOST_WARNING = 0.5  # ghost fraction above which a command warns
+
+
+@dataclass
+class MaskedBackground:
+    image: np.ndarray  # (H, W, 3) uint8
+    unseen: float  # fraction of the image masked in every sampled frame (inpainted)
+    ghost: float  # share of the person's core the background explains (see the module docstring)
+    frames: list  # the frame indices used
+
+
+def posed_states(model_name: str, joints: np.ndarray) -> tuple[BodyModel, np.ndarray]:
+    """The body model fitted to the first complete row and posed at every row
+    ((F, 15, 3) -> (model, (F, D) states)); each fit starts from the previous one."""
+    model, state = fit_body(model_name, joints[0])
+    states = [state]
+    for j in joints[1:]:
+        states.append(fit_pose(model, j, states[-1]))
+    return model, np.array(states)
+
+
+def person_masks(model: BodyModel, states: np.ndarray, camera: Camera, radius_scale: float = RADIUS_SCALE,
+                 margin_px: float | None = None, extremities: bool = True) -> np.ndarray:
+    """(F, H, W) bool: where the person may be in each of ``states`` (F, D)."""
+    h, w = camera.height, camera.width
+    if margin_px is None:
+        margin_px = max(2.0, 0.006 * h)
+    geom = model.limb_geometry(np.asarray(states))
+    geom.radii0 = geom.radii0 * radius_scale
+    geom.radii1 = geom.radii1 * radius_scale
+    proj = project_limbs(camera, geom)
+    n = proj.normal
+    a, b = proj.start_px, proj.end_px
+    h0, h1 = proj.half0[..., None], proj.half1[..., None]
+    quads = np.stack([a + h0 * n, b + h1 * n, b - h1 * n, a - h0 * n], axis=2)  # (F, L, 4, 2)
+    ends = []
+    if extremities:
+        for li, limb in enumerate(model.limbs):
+            r = next((m for k, m in EXTREMITY_M.items() if limb.name.endswith(k)), None)
+            if r is not None:
+                ends.append((li, r))
+    # the far end's image scale, for the discs
+    scale = camera.pixels_per_metre(geom.end) if ends else None
+    masks = np.zeros((len(states), h, w), np.uint8)
+    kernel = None
+    if margin_px > 0:
+        k = int(np.ceil(margin_px))
+        kernel = cv2.getStructuringElement(cv2.MORPH_ELLIPSE, (2 * k + 1, 2 * k + 1))
+    for f in range(len(states)):  # one raster per frame, not per particle: not a hot path
+        m = masks[f]
+        for quad in quads[f]:
+            if np.all(np.isfinite(quad)):
+                cv2.fillConvexPoly(m, np.round(quad * 16).astype(np.int32), 1, cv2.LINE_8, shift=4)
+        for li, r in ends:
+            c, s = b[f, li], scale[f, li]
+            if np.all(np.isfinite(c)) and np.isfinite(s):
+                cv2.circle(m, (int(round(c[0] * 16)), int(round(c[1] * 16))), int(round(r * s * 16)), 1, -1,
+                           cv2.LINE_8, shift=4)
+        if kernel is not None:
+            masks[f] = cv2.dilate(m, kernel)
+    return masks.astype(bool)
+
+
+def masked_median(frames: list, masks: np.ndarray, rows_per_chunk: int = 64, min_seen: int = 1):
+    """Per-pixel median over the frames where the pixel is unmasked.
+
+    Returns (image uint8, unseen bool (H, W)): pixels unmasked in fewer than
+    ``min_seen`` frames are inpainted (Telea) from the rest.  Vectorised: masked
+    samples become NaN, a sort puts them last, and the median is taken at each
+    pixel's own count."""
+    n = len(frames)
+    h, w = frames[0].shape[:2]
+    out = np.zeros((h, w, 3), np.float32)
+    count = (~masks).sum(axis=0)
+    for r0 in range(0, h, rows_per_chunk):
+        r1 = min(h, r0 + rows_per_chunk)
+        stack = np.stack([f[r0:r1] for f in frames]).astype(np.float32)  # (n, rows, W, 3)
+        stack[masks[:, r0:r1]] = np.nan
+        stack.sort(axis=0)
+        c = count[r0:r1][None, :, :, None]
+        lo = np.clip((c - 1) // 2, 0, n - 1)
+        hi = np.clip(c // 2, 0, n - 1)
+        med = 0.5 * (np.take_along_axis(stack, np.broadcast_to(lo, (1,) + stack.shape[1:]), 0)
+                     + np.take_along_axis(stack, np.broadcast_to(hi, (1,) + stack.shape[1:]), 0))[0]
+        out[r0:r1] = np.nan_to_num(med)
+    image = np.clip(np.round(out), 0, 255).astype(np.uint8)
+    unseen = count < max(min_seen, 1)
+    if unseen.any():
+        radius = max(3, int(0.01 * max(h, w)))
+        image = cv2.inpaint(image, unseen.astype(np.uint8), radius, cv2.INPAINT_TELEA)
+    return image, unseen
+
+
+def ghost_fraction(background: np.ndarray, frames: list, cores: np.ndarray, threshold: float = 0.12) -> float:
+    """Mean over frames of the share of ``cores`` (F, H, W) the background explains."""
+    shares = []
+    bg = background.astype(np.int16)
+    for img, core in zip(frames, cores):
+        if not core.any():
+            continue
+        diff = np.abs(img.astype(np.int16) - bg).max(axis=2)
+        shares.append(float(np.mean(diff[core] <= threshold * 255)))
+    return float(np.mean(shares)) if shares else float("nan")
+
+
+def sample_frames(total: int, count: int) -> list[int]:
+    return [int(k) for k in np.unique(np.linspace(0, total - 1, min(count, total)).round().astype(int))]
+
+
+def estimate_background(frames: list, camera: Camera, model: BodyModel, states: np.ndarray, *,
+                        radius_scale: float = RADIUS_SCALE, margin_px: float | None = None,
+                        threshold: float = 0.12, min_seen: int = 1, indices=None) -> MaskedBackground:
+    """The background of one camera from ``frames`` (list of (H, W, 3) uint8) with the
+    person posed at ``states`` (one per frame) masked out."""
+    if len(frames) != len(states):
+        raise ValueError("one state per frame")
+    masks = person_masks(model, states, camera, radius_scale, margin_px)
+    image, unseen = masked_median(frames, masks, min_seen=min_seen)
+    cores = person_masks(model, states, camera, 1.0, 0.0, extremities=False)
+    return MaskedBackground(image=image, unseen=float(unseen.mean()),
+                            ghost=ghost_fraction(image, frames, cores, threshold),
+                            frames=list(indices) if indices is not None else list(range(len(frames))))
+
+
+def joints_for_frames(track, indices) -> np.ndarray:
+    """A joints row for every frame index: the frame's own row, else the nearest one
+    before it (the initial pose held), else the first row."""
+    rows = []
+    order = np.argsort(track.frames)
+    frames, positions = track.frames[order], track.positions[order]
+    for k in indices:
+        i = np.searchsorted(frames, k, side="right") - 1
+        rows.append(positions[max(i, 0)])
+    return np.array(rows)
+
+
+@dataclass
+class CameraBackground:
+    camera: str
+    path: object  # the written image
+    ghost: float  # masked median
+    plain_ghost: float  # plain temporal median of the same frames, for comparison
+    unseen: float
+
+
+def write_backgrounds(mobo, subject: str, walk: str, cameras: list, calib, joints_path, out=None,
+                      count: int = 25, model_name: str = "full", radius_scale: float = RADIUS_SCALE,
+                      threshold: float = 0.12, overwrite: bool = False) -> list[CameraBackground]:
+    """The work behind ``body-tracker background``: every camera's masked-median
+    background written where MoBo keeps backgrounds (``<out>/moboJpg/<subject>/bgImage/
+    <camera>/backgroundImage22_00000000.jpg``; ``out`` defaults to the sequence's own
+    root, so ``track`` then uses it)."""
+    from pathlib import Path
+
+    from .calibration import load_calibration
+    from .errors import InputError
+    from .joints import read_joints
+    from .mobo import BACKGROUND_RE, MoboSequence, background_path, read_image
+
+    calibration = load_calibration(calib)
+    cams = calibration.select(cameras)
+    seq = MoboSequence(mobo, subject, walk, cameras)
+    out = Path(out) if out is not None else Path(mobo)
+    for cam in cameras:
+        d = background_path(out, subject, cam, 0).parent
+        if d.is_dir() and any(BACKGROUND_RE.match(p.name) for p in d.iterdir()) and not overwrite:
+            raise InputError(f"{d}: already holds background images (give --overwrite to replace them)")
+    track = read_joints(joints_path)
+    indices = sample_frames(len(seq), count)
+    model, states = posed_states(model_name, joints_for_frames(track, indices))
+    results = []
+    for ci, (name, cam) in enumerate(zip(cameras, cams)):
+        frames = [read_image(seq.frame_files(k)[ci]) for k in indices]
+        if frames[0].shape[:2] != (cam.height, cam.width):
+            raise InputError(f"{seq.frame_files(indices[0])[ci]}: frame is {frames[0].shape[1]}x"
+                             f"{frames[0].shape[0]}, calibration of {name} says {cam.width}x{cam.height}")
+        est = estimate_background(frames, cam, model, states, radius_scale=radius_scale, threshold=threshold,
+                                  indices=indices)
+        cores = person_masks(model, states, cam, 1.0, 0.0, extremities=False)
+        plain = np.median(np.stack(frames), axis=0).astype(np.uint8)
+        path = background_path(out, subject, name, 0)
+        path.parent.mkdir(parents=True, exist_ok=True)
+        for old in path.parent.iterdir():
+            if BACKGROUND_RE.match(old.name):
+                old.unlink()
+        if not cv2.imwrite(str(path), est.image, [cv2.IMWRITE_JPEG_QUALITY, 95]):
+            raise InputError(f"{path}: cannot write background image")
+        results.append(CameraBackground(name, path, est.ghost, ghost_fraction(plain, frames, cores, threshold),
+                                        est.unseen))
+    return results

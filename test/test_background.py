@@ -1,0 +1,103 @@
+"""Backgrounds with the person present: the masked temporal median (body_tracker.background)
+against the plain one, on a synthetic sequence whose true background is known."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from body_tracker.background import (estimate_background, ghost_fraction, joints_for_frames, masked_median,
+                                     person_masks, posed_states, sample_frames)
+from body_tracker.calibration import load_calibration
+from body_tracker.cli import main
+from body_tracker.joints import JointTrack, read_joints
+from body_tracker.mobo import MoboSequence, read_image, silhouette_path
+from body_tracker.synth import synthesize
+
+FRAMES = 16
+
+
+@pytest.fixture(scope="module")
+def synth(tmp_path_factory):
+    return synthesize(tmp_path_factory.mktemp("bg"), frames=FRAMES, seed=1)
+
+
+def test_masked_median_is_the_median_of_the_unmasked_frames(rng):
+    frames = [rng.integers(0, 256, (9, 7, 3), dtype=np.uint8) for _ in range(6)]
+    masks = rng.random((6, 9, 7)) < 0.4
+    masks[:, 4, 3] = True  # never seen: inpainted from its neighbours
+    image, unseen = masked_median(frames, masks, rows_per_chunk=4)
+    stack = np.stack(frames).astype(float)
+    stack[masks] = np.nan
+    with np.errstate(all="ignore"), pytest.warns(RuntimeWarning):
+        expected = np.nanmedian(stack, axis=0)
+    seen = ~unseen
+    assert unseen.sum() == (masks.all(axis=0)).sum() and unseen[4, 3]
+    np.testing.assert_allclose(image[seen], np.round(expected[seen]), atol=0.51)
+    lo, hi = image[seen].min(axis=0), image[seen].max(axis=0)
+    assert np.all(image[4, 3] >= lo) and np.all(image[4, 3] <= hi)
+
+
+def test_masked_median_is_closer_to_the_true_background(synth):
+    """Bounds: inside the region the person ever covers, the masked median's mean
+    error (max over channels, grey levels) is under half the plain median's and under 6;
+    its ghost fraction is within 0.05 of the true background's (the person's own
+    colours that match the scene), and the plain median's is 0.1 above it in some camera."""
+    seq = MoboSequence(synth.root, synth.subject, synth.walk, synth.cameras)
+    cal = load_calibration(synth.calibration_path)
+    truth = read_joints(synth.truth_path)
+    idx = sample_frames(len(seq), FRAMES)
+    model, states = posed_states("full", joints_for_frames(truth, idx))
+    excess = []
+    for ci, name in enumerate(synth.cameras):
+        cam = cal.cameras[name]
+        frames = [seq.frame(k)[ci] for k in idx]
+        true = seq.background(name)
+        sil = np.array([read_image(silhouette_path(synth.root, synth.subject, synth.walk, name, k), 0) > 0
+                        for k in idx])
+        union = sil.any(axis=0)
+        est = estimate_background(frames, cam, model, states)
+        plain = np.median(np.stack(frames), axis=0).astype(np.uint8)
+
+        def err(img):
+            return np.abs(img.astype(float) - true.astype(float)).max(axis=2)[union].mean()
+
+        assert err(est.image) < 0.5 * err(plain) and err(est.image) < 6.0, (name, err(est.image), err(plain))
+        # the widened mask holds the rendered person (feet, hands, hair included)
+        wide = person_masks(model, states, cam)
+        assert np.mean([m[s].mean() for m, s in zip(wide, sil)]) > 0.97
+        cores = person_masks(model, states, cam, 1.0, 0.0, extremities=False)
+        true_ghost = ghost_fraction(true, frames, cores)
+        assert est.ghost < true_ghost + 0.05, (name, est.ghost, true_ghost)
+        excess.append(ghost_fraction(plain, frames, cores) - est.ghost)
+        assert est.unseen < 0.05
+    assert max(excess) > 0.1, excess
+
+
+def test_joints_rows_are_held_until_the_next_one():
+    track = JointTrack(np.array([4, 0]), np.stack([np.full((15, 3), 4.0), np.zeros((15, 3))]))
+    rows = joints_for_frames(track, [0, 2, 4, 9])
+    assert [r[0, 0] for r in rows] == [0.0, 0.0, 4.0, 4.0]
+
+
+def test_background_command_writes_where_track_finds_it(synth, tmp_path, capsys):
+    args = ["background", "--mobo", str(synth.root), "--subject", synth.subject, "--walk", synth.walk,
+            "--cameras", ",".join(synth.cameras), "--calib", str(synth.calibration_path),
+            "--joints", str(synth.truth_path), "--count", "8"]
+    # the synthetic sequence has true backgrounds: not replaced unless asked
+    assert main(args) == 2
+    err = capsys.readouterr().err
+    assert len(err.strip().splitlines()) == 1 and "already holds background images (give --overwrite" in err
+    assert main(args + ["--out", str(tmp_path)]) == 0
+    out = capsys.readouterr().out
+    assert out.count("ghost") == len(synth.cameras)
+    # the output root is a MoBo root whose bgImage the sequence's reader takes
+    for name in synth.cameras:
+        img = read_image(tmp_path / "moboJpg" / synth.subject / "bgImage" / name / "backgroundImage22_00000000.jpg")
+        assert img.shape == seq_shape(synth)
+    assert main(args[:-2] + ["--count", "4", "--out", str(tmp_path)]) == 2  # already there now
+    capsys.readouterr()
+
+
+def seq_shape(synth):
+    return read_image(MoboSequence(synth.root, synth.subject, synth.walk, synth.cameras).frame_files(0)[0]).shape
