@@ -40,7 +40,8 @@ def test_masked_median_is_the_median_of_the_unmasked_frames(rng):
 
 def test_masked_median_is_closer_to_the_true_background(synth):
     """Bounds: inside the region the person ever covers, the masked median's mean
-    error (max over channels, grey levels) is under half the plain median's and under 6;
+    error (max over channels, grey levels) is under 0.45 of the plain median's and under 8
+    (measured 0.21-0.37 and 2.4-5.9: the unmasked floor shadow is most of what is left);
     its ghost fraction is within 0.05 of the true background's (the person's own
     colours that match the scene), and the plain median's is 0.1 above it in some camera."""
     seq = MoboSequence(synth.root, synth.subject, synth.walk, synth.cameras)
@@ -62,7 +63,7 @@ def test_masked_median_is_closer_to_the_true_background(synth):
         def err(img):
             return np.abs(img.astype(float) - true.astype(float)).max(axis=2)[union].mean()
 
-        assert err(est.image) < 0.5 * err(plain) and err(est.image) < 6.0, (name, err(est.image), err(plain))
+        assert err(est.image) < 0.45 * err(plain) and err(est.image) < 8.0, (name, err(est.image), err(plain))
         # the widened mask holds the rendered person (feet, hands, hair included)
         wide = person_masks(model, states, cam)
         assert np.mean([m[s].mean() for m, s in zip(wide, sil)]) > 0.97
