@@ -7,6 +7,10 @@
                        --init JOINTS.csv --out RESULT.csv [--model M] [--particles N]
                        [--measurements edge,ridge,background,template] [--frames N] [--seed S]
     body-tracker eval RESULT.csv TRUTH.csv [--json]
+    body-tracker background --mobo ROOT --subject S --walk W --cameras A,B --calib CAL.yaml
+                            --joints JOINTS.csv [--out ROOT] [--count N] [--overwrite]
+    body-tracker import --videos A.mp4,B.mp4,... --calib Calib.toml --out OUT [--trc T.trc]
+                        [--subject S] [--walk W] [--offset CAM:DX,DY] [--frames N] [--scale F]
     body-tracker bench [--threads 1,2] [--frames 4] [--quick] [--json]
 
 Bad input ends with one line on stderr naming the file or option, and exit status 2.
@@ -21,6 +25,7 @@ import sys
 from pathlib import Path
 from typing import NoReturn
 
+from .background import RADIUS_SCALE
 from .errors import InputError
 from .likelihood import DEFAULT_LAMBDAS
 from .measurements import MEASUREMENTS, THESIS_MEASUREMENTS
@@ -203,6 +208,50 @@ def _cmd_mobo2bag(args) -> int:
     return 0
 
 
+def _positive_float(text: str) -> float:
+    try:
+        v = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"{text!r} is not a number") from None
+    if not v > 0 or v == float("inf"):
+        raise argparse.ArgumentTypeError(f"must be a positive number, not {text}")
+    return v
+
+
+def _cmd_import(args) -> int:
+    from .importer import ImportJob, import_footage, parse_offset
+    offsets = dict(parse_offset(o) for o in args.offset)
+    s = import_footage(ImportJob(videos=args.videos, calib=Path(args.calib), out=Path(args.out),
+                                 trc=Path(args.trc) if args.trc else None, subject=args.subject,
+                                 walk=args.walk, offsets=offsets, frames=args.frames, scale=args.scale,
+                                 overwrite=args.overwrite))
+    w, h = s.size[0]
+    print(f"imported {s.frames} frames x {len(s.cameras)} cameras ({', '.join(s.cameras)}; "
+          f"{w}x{h}, {s.fps:g} fps) to {s.root}")
+    print(f"  calibration: {s.calibration_path}" + (f"\n  joints: {s.joints_path}" if s.joints_path else ""))
+    init = s.joints_path or "JOINTS.csv"
+    print(f"  track it: {PROG} track --mobo {s.root} --subject {s.subject} --walk {s.walk} "
+          f"--cameras {','.join(s.cameras)} --calib {s.calibration_path} --init {init} --out result.csv")
+    print(f"  replay it: --ros-args --params-file {s.calibration_path} -p mobo_root:={s.root} "
+          f"-p subject:={s.subject} -p walk:={s.walk} -p fps:={float(s.fps)}")
+    return 0
+
+
+def _cmd_background(args) -> int:
+    from .background import GHOST_WARNING, write_backgrounds
+    results = write_backgrounds(args.mobo, args.subject, args.walk, args.cameras, args.calib, args.joints,
+                                out=args.out, count=args.count, model_name=args.model,
+                                radius_scale=args.radius_scale, threshold=args.threshold,
+                                overwrite=args.overwrite)
+    for r in results:
+        print(f"{r.camera}: ghost {r.ghost:.2f} (plain median {r.plain_ghost:.2f}), "
+              f"{100 * r.unseen:.1f}% never seen (inpainted); wrote {r.path}")
+        if r.ghost > GHOST_WARNING:
+            print(f"{PROG}: warning: camera {r.camera}: the background still explains {100 * r.ghost:.0f}% "
+                  f"of the person (a ghost, or clothes the colour of the scene)", file=sys.stderr)
+    return 0
+
+
 def build_parser() -> argparse.ArgumentParser:
     p = argparse.ArgumentParser(prog=PROG, description="Multi-camera 3D body tracking (Sigelman 2003).")
     sub = p.add_subparsers(dest="command", required=True)
@@ -258,6 +307,38 @@ def build_parser() -> argparse.ArgumentParser:
     e.add_argument("truth")
     e.add_argument("--json", action="store_true")
     e.set_defaults(func=_cmd_eval)
+
+    bg = sub.add_parser("background", help="background images of a sequence with the person masked out")
+    bg.add_argument("--mobo", required=True, help="MoBo root directory")
+    bg.add_argument("--subject", required=True)
+    bg.add_argument("--walk", required=True)
+    bg.add_argument("--cameras", required=True, type=_csv_list)
+    bg.add_argument("--calib", required=True, help="calibration parameter file (YAML)")
+    bg.add_argument("--joints", required=True,
+                    help="joints CSV of the person: the initial pose (held) or estimates of later frames")
+    bg.add_argument("--out", default=None, help="MoBo root to write bgImage/ into (default: --mobo)")
+    bg.add_argument("--count", type=_positive_int, default=25, help="frames the median is taken over")
+    bg.add_argument("--model", default="full", choices=["full", "walking"], help="body model of the mask")
+    bg.add_argument("--radius-scale", type=_positive_float, default=RADIUS_SCALE, help="mask limbs this much wider")
+    bg.add_argument("--threshold", type=float, default=TrackerConfig().background_threshold,
+                    help="foreground threshold of the ghost estimate (intensities in [0, 1])")
+    bg.add_argument("--overwrite", action="store_true", help="replace background images already there")
+    bg.set_defaults(func=_cmd_background)
+
+    im = sub.add_parser("import", help="videos + a Pose2Sim calibration (+ .trc keypoints) as a MoBo sequence")
+    im.add_argument("--videos", required=True, type=_csv_list, help="one video per camera, comma-separated")
+    im.add_argument("--calib", required=True, help="Pose2Sim/OpenCV calibration (.toml)")
+    im.add_argument("--out", required=True, help="directory for the sequence, calibration.yaml, joints.csv")
+    im.add_argument("--trc", default=None, help="Pose2Sim 3D keypoints (.trc) to write as joints.csv")
+    im.add_argument("--subject", default="00001", help="MoBo subject id (five digits)")
+    im.add_argument("--walk", default="trial", help="MoBo walk name")
+    im.add_argument("--offset", action="append", default=[], metavar="CAM:DX,DY",
+                    help="video pixel (0,0) is calibration pixel (DX,DY) for camera CAM (default 0,0)")
+    im.add_argument("--frames", type=_positive_int, default=None, help="import at most N frames")
+    im.add_argument("--scale", type=_positive_float, default=1.0,
+                    help="resize frames by this factor, intrinsics to match (e.g. 0.5)")
+    im.add_argument("--overwrite", action="store_true", help="replace frames imported before")
+    im.set_defaults(func=_cmd_import)
 
     d = sub.add_parser("demo", help="the main job: a synthetic sequence through the three ROS nodes")
     d.add_argument("--out", default="demo-output", help="directory for the sequence, results and logs")
