@@ -155,6 +155,17 @@ class Tracker:
                                         in zip(backgrounds, self.cameras)]
         self.templates = None
         self.frames_seen = 0
+        self._warm_up()
+
+    def _warm_up(self) -> None:
+        """Load (the first time: compile) the compiled sample loops the configured
+        measurements use, on a blank image, so that the first frame is not slow."""
+        cam = self.cameras[0]
+        blank = Pyramid(np.zeros((cam.height, cam.width, 3), np.uint8))
+        frame = CameraFrame(blank, blank if self.background_pyramids else None, self.config.background_threshold)
+        proj = project_limbs(cam, self.model.limb_geometry(self.initial_state[None]))
+        template = Template.capture(frame, proj) if "template" in self.config.measurements else None
+        measure(frame, proj, self.config.measurements, self.config.sampling, self.config.occlusion, template)
 
     @property
     def dof_names(self) -> tuple[str, ...]:
