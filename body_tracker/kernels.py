@@ -23,6 +23,12 @@ import numpy as np
 from numba import njit, prange
 
 
+# The per-sample loops: no Python division checks, and floating-point contraction and
+# reassociation allowed (not "no NaNs": NaN positions of limbs behind a camera must fail
+# the in-image tests).
+_FAST = dict(cache=True, parallel=True, error_model="numpy", fastmath={"nsz", "arcp", "contract", "reassoc"})
+
+
 def set_threads(count: int = 0) -> int:
     """Threads the parallel loops use (0: one per core, as numba starts with); returns it."""
     count = numba.config.NUMBA_NUM_THREADS if count <= 0 else min(int(count), numba.config.NUMBA_NUM_THREADS)
@@ -85,7 +91,7 @@ def _segment_distance(ax, ay, bx, by, cx, cy, dx, dy):
                min(_point_segment(cx, cy, ax, ay, bx, by), _point_segment(dx, dy, ax, ay, bx, by)))
 
 
-@njit(cache=True, parallel=True)
+@njit(**_FAST)
 def occluders(params):
     """Per particle: every limb's image box (N, L, 4: x0, y0, x1, y1); for every limb k
     the other limbs that can hide part of it (cand (N, L, L), n_cand (N, L)); and each
@@ -226,7 +232,7 @@ def _project(cam, kind, px, py, pz):
     return fx * xd + skew * yd + cx, fy * yd + cy, fy * radial / zc, zc
 
 
-@njit(cache=True, parallel=True)
+@njit(**_FAST)
 def limb_params(start, end, cross1, cross2, radii0, radii1, center, cam, kind):
     """LimbProjection.params (N, L, N_PARAMS) of every limb of every particle (see
     projection.py for what each column means)."""
@@ -333,7 +339,7 @@ def extents(params, width, height, pad):
 #     read the maps at the nearest region pixel          (measurements.py)
 
 
-@njit(cache=True, parallel=True)
+@njit(**_FAST)
 def place(params, starts, t, s, occlusion, w, h, margin, boxes, cand, n_cand, band):
     """Positions (N, S) x, y and visibility of a layout for every particle."""
     n_part, n_limbs = params.shape[0], params.shape[1]
@@ -368,7 +374,7 @@ def place(params, starts, t, s, occlusion, w, h, margin, boxes, cand, n_cand, ba
     return xs, ys, valid
 
 
-@njit(cache=True, parallel=True)
+@njit(**_FAST)
 def edge_sums(params, starts, t, s, occlusion, w, h, margin, boxes, cand, n_cand, band,
               x0, y0, rw, rh, edge_map, bins):
     """Per-limb sums and counts of the edge map over each particle's visible silhouette
@@ -411,7 +417,7 @@ def edge_sums(params, starts, t, s, occlusion, w, h, margin, boxes, cand, n_cand
     return sums, counts
 
 
-@njit(cache=True, parallel=True)
+@njit(**_FAST)
 def area_sums(params, starts, t, s, occlusion, w, h, margin, boxes, cand, n_cand, band, x0, y0, rw, rh,
               foreground, ridge_maps, ridge_level, bins, colours, channels, reference, reference_ok):
     """Per-limb sums over each particle's visible interior samples of: the foreground
@@ -476,7 +482,7 @@ def area_sums(params, starts, t, s, occlusion, w, h, margin, boxes, cand, n_cand
     return counts, fg_sums, ridge_sums, tpl_sums, tpl_counts
 
 
-@njit(cache=True, parallel=True)
+@njit(**_FAST)
 def coverage(params, px, py, margin):
     """Fraction (N,) of the points (px, py) inside some limb's straight band (+ margin)."""
     n_part, n_limbs = params.shape[0], params.shape[1]
