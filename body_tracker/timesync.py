@@ -341,3 +341,92 @@ class ApproximateTimeSync:
         if self._instant_anchor is None or abs(stamp - self._instant_anchor) > self.slop_ns:
             self._instant_anchor = stamp
             self._stats.incomplete_instants += 1
+
+
+# -- time going back ------------------------------------------------------------------
+
+@dataclass
+class JumpVerdict:
+    """What :meth:`TimeJumpWatch.offer` decided about one message.
+
+    ``kind`` is ``"ok"`` (in order: use ``released``, this message), ``"held"`` (older
+    than its stream's last: kept aside until it proves a time jump or a stray) or
+    ``"jump"`` (time went back: start afresh, then use ``released``, every held message
+    of every stream in stamp order).  ``back_ns`` is how far back the stamp went and
+    ``discarded`` how many held messages this verdict threw away as strays."""
+
+    kind: str
+    released: list  # (stream, stamp_ns, payload)
+    back_ns: int = 0
+    discarded: int = 0
+
+
+class TimeJumpWatch:
+    """Tells time going back (a looping replay, a restarted bag or camera, a burst of
+    far-future stamps followed by normal ones) from a stray old message.
+
+    The rule, per stream: a message not later than the stream's last accepted one is
+    held.  ``confirm`` held messages in a row, each later than the one before, mean
+    the source's time went back (a loop of any length, even one shorter than
+    ``reset_after_ns``); so does one message more than ``reset_after_ns`` older than
+    the last (when given).  A message in order on that stream instead proves the
+    held ones were strays: they are discarded.  Holding is bounded by ``hold`` per
+    stream (the oldest goes first), so a stream that keeps going back and forth never
+    grows memory.  After a jump every stream starts afresh.
+    """
+
+    def __init__(self, num_streams: int, confirm: int = 2, reset_after_ns: int | None = None, hold: int = 10):
+        if not isinstance(confirm, int) or confirm < 1:
+            raise ValueError(f"confirm must be an integer >= 1, not {confirm!r}")
+        if not isinstance(hold, int) or hold < confirm:
+            raise ValueError(f"hold must be an integer >= confirm ({confirm}), not {hold!r}")
+        self.num_streams = num_streams
+        self.confirm = confirm
+        self.reset_after_ns = reset_after_ns
+        self.hold = hold
+        self.last: list[int | None] = [None] * num_streams
+        self._held: list[list] = [[] for _ in range(num_streams)]
+        self.jumps = 0
+        self.strays = 0
+        self.hold_overflow = 0
+
+    @property
+    def held(self) -> int:
+        return sum(len(h) for h in self._held)
+
+    def offer(self, stream: int, stamp_ns: int, payload=None) -> JumpVerdict:
+        stamp = int(stamp_ns)
+        last = self.last[stream]
+        held = self._held[stream]
+        if last is None or stamp > last:
+            discarded = len(held)
+            self.strays += discarded
+            held.clear()
+            self.last[stream] = stamp
+            return JumpVerdict("ok", [(stream, stamp, payload)], discarded=discarded)
+        discarded = 0
+        if held and stamp <= held[-1][0]:  # not a new time line either: the held ones were strays
+            discarded = len(held)
+            self.strays += discarded
+            held.clear()
+        held.append((stamp, payload))
+        if len(held) > self.hold:
+            held.pop(0)
+            self.hold_overflow += 1
+        back = last - stamp
+        if len(held) >= self.confirm or (self.reset_after_ns is not None and back > self.reset_after_ns):
+            released = sorted(((s, t, p) for s, h in enumerate(self._held) for t, p in h),
+                              key=lambda m: (m[1], m[0]))
+            self.jumps += 1
+            self.last = [None] * self.num_streams
+            for h in self._held:
+                h.clear()
+            for s, t, _ in released:
+                self.last[s] = t if self.last[s] is None else max(self.last[s], t)
+            return JumpVerdict("jump", released, back_ns=back, discarded=discarded)
+        return JumpVerdict("held", [], back_ns=back, discarded=discarded)
+
+    def reset(self) -> None:
+        self.last = [None] * self.num_streams
+        for h in self._held:
+            h.clear()

@@ -413,3 +413,61 @@ def test_bad_images_are_logged_once_and_skipped(sequence, nodes, listener):
     assert sum(("truncated" in line or "bytes" in line) and topic in line for line in warnings) == 1, log
     assert sum("older" in line for line in warnings) >= 1, log
     assert all(topic in line or "camera_info" in line or "older" in line for line in warnings), log
+
+
+# -- time going back: a looping replay -----------------------------------------------
+
+LOOP_FRAMES = 20  # 0.67 s at 30 fps: shorter than the synchronizer's reset_after (1 s)
+
+
+@pytest.fixture(scope="module")
+def loop_sequence(tmp_path_factory):
+    return synthesize(tmp_path_factory.mktemp("loop_seq"), frames=LOOP_FRAMES, seed=2, subject=SUBJECT, walk=WALK)
+
+
+def _epochs(box) -> list[list[int]]:
+    """Stamps of the messages in ``box`` split where time goes back."""
+    out: list[list[int]] = []
+    for _, m in box:
+        t = stamp_to_ns(m.header.stamp)
+        if not out or t < out[-1][-1]:
+            out.append([])
+        out[-1].append(t)
+    return out
+
+
+@pytest.mark.parametrize("on_jump", ["initial_pose", "keep"])
+def test_a_looping_replay_gives_outputs_on_every_loop(loop_sequence, nodes, listener, on_jump):
+    seq = loop_sequence
+    cams = list(seq.cameras)
+    joints = listener.record(JointState, "/joint_states", depth=1000)
+    synced = listener.record(Image, f"/synchronized/{cams[0]}/image_raw", depth=1000)
+    procs = [
+        nodes.start("synchronizer", ros_param("cameras", cams)),
+        nodes.start("tracker", ["--params-file", str(seq.calibration_path)]
+                    + ros_param("initial_pose", seq.truth_path) + ros_param("model", "lower_body")
+                    + ros_param("particles", 30) + ros_param("layers", 1) + ros_param("measurements", ["edge"])
+                    + ros_param("on_time_jump", on_jump)),
+        nodes.start("replay", replay_args(seq, loop=True, start_paused=True, wait_for_subscribers=1,
+                                          publish_clock=False)),
+    ]
+    listener.wait_subscribed(image_topics(seq) + image_topics(seq, "/synchronized"), procs=procs)
+    listener.wait_for(lambda: listener.node.count_publishers("/joint_states") > 0, 30, "the tracker", procs)
+    assert listener.call("/replay/resume").success
+    # five loops with estimates: the tracker neither stalls nor goes dead after time went back
+    listener.wait_for(lambda: len(_epochs(joints)) >= 5, 120, "estimates on five loops", procs)
+    nodes.stop()
+    est, loops = _epochs(joints), _epochs(synced)
+    # no loop without estimates (the tracker may be a loop behind the synchronizer when stopped)
+    assert len(est) >= len(loops) - 1, ([len(e) for e in est], [len(e) for e in loops])
+    # the synchronizer formed (nearly) every set of every loop it saw whole
+    assert all(len(e) >= LOOP_FRAMES - 2 for e in loops[1:-1]), [len(e) for e in loops]
+    sync_log, track_log = nodes.log("synchronizer"), nodes.log("tracker")
+    assert "not after the last" not in sync_log
+    assert "Traceback" not in sync_log + track_log
+    # said once per reset, then rate-limited: at most three lines in the first minute plus the note
+    jumps = [line for line in track_log.splitlines() if "time went back" in line]
+    assert 1 <= len(jumps) <= 3, track_log
+    wanted = "re-initialising from the initial pose" if on_jump == "initial_pose" else "keeping the last estimate"
+    assert all(wanted in line for line in jumps)
+    assert len([line for line in sync_log.splitlines() if "time went back" in line]) <= 3, sync_log

@@ -361,3 +361,54 @@ def test_random_scenarios_keep_every_invariant():
             assert all(len({p[2] for p in s.payloads}) == 1 for s in sets)
             assert silent or sum(sync.stats.overflow) == 0
     assert promised > 100
+
+
+# -- time going back ------------------------------------------------------------------
+
+from body_tracker.timesync import TimeJumpWatch  # noqa: E402
+
+
+def test_a_short_loop_is_a_time_jump_and_nothing_is_lost():
+    w = TimeJumpWatch(2, confirm=2, reset_after_ns=10**9)
+    for k in range(20):  # 0.67 s: shorter than reset_after
+        for s in range(2):
+            assert w.offer(s, k * PERIOD, (s, k)).kind == "ok"
+    assert w.offer(0, 0, "a0").kind == "held"
+    assert w.offer(1, 0, "b0").kind == "held"
+    v = w.offer(0, PERIOD, "a1")
+    assert v.kind == "jump" and v.back_ns == 19 * PERIOD - PERIOD
+    assert v.released == [(0, 0, "a0"), (1, 0, "b0"), (0, PERIOD, "a1")]
+    assert w.offer(1, PERIOD, "b1").kind == "ok" and w.jumps == 1
+
+
+def test_one_stray_old_message_is_dropped_not_a_jump():
+    w = TimeJumpWatch(1, confirm=2, reset_after_ns=None)
+    for k in range(5):
+        w.offer(0, k * PERIOD)
+    assert w.offer(0, PERIOD, "stray").kind == "held"
+    v = w.offer(0, 5 * PERIOD, "next")
+    assert v.kind == "ok" and v.discarded == 1 and w.strays == 1 and w.jumps == 0
+    # two old ones that do not increase are strays too
+    assert w.offer(0, 2 * PERIOD).kind == "held"
+    assert w.offer(0, PERIOD).kind == "held"
+    assert w.jumps == 0 and w.strays == 2
+
+
+def test_far_future_stamps_then_normal_ones_reset_at_once_with_reset_after():
+    w = TimeJumpWatch(1, confirm=5, reset_after_ns=10**9)
+    w.offer(0, 10 * PERIOD)
+    w.offer(0, 10**18)  # a clock gone wild
+    v = w.offer(0, 11 * PERIOD)
+    assert v.kind == "jump" and v.released == [(0, 11 * PERIOD, None)]
+
+
+def test_held_messages_are_bounded():
+    w = TimeJumpWatch(2, confirm=3, hold=3)
+    w.offer(0, 10**12)
+    for k in range(100):  # stream 0 goes back and forth forever
+        w.offer(0, 10 * PERIOD - k)
+        assert w.held <= 3
+    with pytest.raises(ValueError):
+        TimeJumpWatch(1, confirm=0)
+    with pytest.raises(ValueError):
+        TimeJumpWatch(1, confirm=3, hold=2)

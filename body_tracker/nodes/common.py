@@ -8,8 +8,13 @@ once per topic and kind, counted, and skipped.
 
 from __future__ import annotations
 
+import os
+import re
+import signal
 import sys
+import tempfile
 import threading
+import time
 
 import rclpy
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
@@ -19,6 +24,7 @@ from rclpy.exceptions import (InvalidParameterTypeException, InvalidParameterVal
 from rclpy.executors import ExternalShutdownException, MultiThreadedExecutor, SingleThreadedExecutor
 from rclpy.node import Node
 from rclpy.parameter import Parameter
+from rclpy.signals import SignalHandlerOptions
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 
 from ..calibration import Calibration, calibration_from_parameters
@@ -155,6 +161,41 @@ class OnceLog:
         return sum(self.counts.values())
 
 
+class RateLimitedLog:
+    """For events that may repeat without end (time jumps of a looping replay): the
+    first ``burst`` are logged, then at most one every ``period`` seconds, saying how
+    many were not logged in between.  ``count`` counts them all (for diagnostics)."""
+
+    def __init__(self, node: Node, level: str = "info", burst: int = 3, period: float = 60.0):
+        self.node = node
+        self.level = level
+        self.burst = burst
+        self.period = period
+        self.count = 0
+        self._logged = 0
+        self._quiet = 0
+        self._last = -float("inf")
+        self._lock = threading.Lock()
+
+    def __call__(self, message: str) -> bool:
+        """Log ``message`` unless rate-limited; True when it was logged."""
+        now = time.monotonic()
+        with self._lock:
+            self.count += 1
+            if self._logged >= self.burst and now - self._last < self.period:
+                self._quiet += 1
+                return False
+            quiet, self._quiet = self._quiet, 0
+            self._logged += 1
+            self._last = now
+        if quiet:
+            message += f" ({quiet} more like this in the last {self.period:g} s not logged)"
+        elif self._logged == self.burst:
+            message += f" (from now on at most one such line every {self.period:g} s)"
+        getattr(self.node.get_logger(), self.level)(message)
+        return True
+
+
 def diagnostic(node: Node, name: str, level: int, message: str, values: dict) -> DiagnosticArray:
     arr = DiagnosticArray()
     arr.header.stamp = node.get_clock().now().to_msg()
@@ -169,22 +210,35 @@ OK, WARN, ERROR = DiagnosticStatus.OK[0], DiagnosticStatus.WARN[0], DiagnosticSt
 
 
 def run(factory, args=None, threads: int = 2) -> int:
-    """Start a node, spin it until Ctrl-C or shutdown, clean up; exit status.
+    """Start a node, spin it until Ctrl-C, SIGTERM or its own end, clean up; exit status.
 
-    An InputError while the node starts (a bad parameter, a missing bag) is one line
-    on stderr and status 2.
+    An InputError while the node starts (a bad parameter, a missing bag) and arguments
+    rcl cannot parse (a broken params file) are one line on stderr and status 2.
+
+    Shutdown order matters: rclpy's own signal handler would invalidate the context
+    while the node's threads (the replay's player, the tracker's worker) still publish
+    ("publisher's context is invalid").  So SIGINT and SIGTERM become a
+    KeyboardInterrupt here, the node's ``close()`` stops and joins its threads, and only
+    then are the node and the context destroyed.  A node ends itself by setting
+    ``done`` (``exit_at_end``, ``exit_after``), never by shutting the context down from
+    another thread while the executor waits on it.
     """
-    rclpy.init(args=args)
+    try:
+        _init(args)
+    except InputError as e:
+        print(f"{_name(factory)}: error: {e}", file=sys.stderr)
+        return 2
+    previous = signal.signal(signal.SIGTERM, _interrupt) if threading.current_thread() is threading.main_thread() \
+        else None
     node = None
+    executor = None
     code = 0
     try:
         node = factory()
         executor = MultiThreadedExecutor(num_threads=threads) if threads > 1 else SingleThreadedExecutor()
         executor.add_node(node)
-        try:
-            executor.spin()
-        finally:
-            executor.shutdown()
+        while rclpy.ok() and not getattr(node, "done", False):
+            executor.spin_once(timeout_sec=0.1)
         code = getattr(node, "exit_code", 0)
     except InputError as e:
         print(f"{_name(factory)}: error: {e}", file=sys.stderr)
@@ -192,13 +246,56 @@ def run(factory, args=None, threads: int = 2) -> int:
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
     finally:
-        if node is not None:
-            close = getattr(node, "close", None)
-            if close is not None:
-                close()
-            node.destroy_node()
+        try:
+            if node is not None:
+                close = getattr(node, "close", None)
+                if close is not None:
+                    close()
+            if executor is not None:
+                executor.shutdown(timeout_sec=5.0)
+            if node is not None:
+                node.destroy_node()
+        except KeyboardInterrupt:  # a second Ctrl-C while closing: go
+            pass
         rclpy.try_shutdown()
+        if previous is not None:
+            signal.signal(signal.SIGTERM, previous)
     return code
+
+
+def _interrupt(signum, frame):
+    raise KeyboardInterrupt
+
+
+_RCL_PARAMS = re.compile(r"Couldn't parse params file: '--params-file (.*?)'\. Error: (.*?)(?:, at /|$)")
+
+
+def _init(args) -> None:
+    """rclpy.init without rclpy's signal handlers; what rcl says about arguments it
+    cannot parse (rcl also logs it to stderr: that is held back) becomes an InputError."""
+    with tempfile.TemporaryFile() as held:
+        sys.stderr.flush()
+        saved = os.dup(2)
+        os.dup2(held.fileno(), 2)
+        failure = None
+        try:
+            rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)
+        except Exception as e:  # RCLError: bad --ros-args
+            failure = e
+        finally:
+            os.dup2(saved, 2)
+            os.close(saved)
+        if failure is None:
+            held.seek(0)
+            text = held.read()
+            if text:  # not ours to swallow
+                os.write(2, text)
+            return
+    text = str(failure)
+    m = _RCL_PARAMS.search(text)
+    if m:
+        raise InputError(f"params file {m.group(1)}: cannot be parsed ({m.group(2)})")
+    raise InputError(f"bad --ros-args ({text.splitlines()[0] if text else type(failure).__name__})")
 
 
 def _name(factory) -> str:

@@ -50,6 +50,7 @@ class ReplayNode(Node):
     def __init__(self):
         super().__init__(self.node_name)
         self.exit_code = 0
+        self.done = False
         p = Parameters(self)
         bag = p.declare("bag", "", "rosbag2 bag to play")
         root = p.declare("mobo_root", "", "MoBo root directory to play (instead of a bag)")
@@ -213,8 +214,13 @@ class ReplayNode(Node):
         except InputError as e:
             self.get_logger().error(str(e))
             self.exit_code = 1
+        except Exception as e:  # publishing while the node shuts down, or a bug: one line, no traceback
+            if not self._running:
+                return
+            self.get_logger().error(f"playback stopped: {type(e).__name__}: {e}")
+            self.exit_code = 1
         if self.exit_at_end and self._running:
-            self.context.try_shutdown()
+            self.done = True  # common.run stops spinning and closes the node
 
     def close(self) -> None:
         with self._cond:

@@ -8,9 +8,17 @@ every set on ``<output_prefix>/<camera>/image_raw`` with one common stamp, so th
 tracker can join them exactly.  ``/diagnostics`` reports sets, drops per camera,
 incomplete instants and cameras that have gone silent.
 
-A stamp older than the last on its topic by more than ``reset_after`` seconds (a
-replay that loops, a camera that restarts) resets the matcher instead of being
-dropped as out of order.
+Time going back (a replay that loops, a bag or camera that restarts) restarts the
+matching (:class:`body_tracker.timesync.TimeJumpWatch`): one stamp older than its
+topic's last by more than ``reset_after`` seconds, or ``time_jump_images`` images in a
+row older than the last (each newer than the one before), so loops of any length
+work; a single stray old image is dropped instead.  The restart is logged at INFO,
+the first three times and then at most once a minute; ``/diagnostics`` counts them.
+
+Memory is bounded: ``queue_size`` images per camera in the matcher (the oldest
+overflow first, warned once per camera with the likely cause), ``queue_size``
+formed sets held for subscribers (``wait_for_subscribers``), ``queue_size`` held-back
+images per camera while a time jump is being confirmed.
 """
 
 from __future__ import annotations
@@ -25,8 +33,8 @@ from sensor_msgs.msg import Image
 
 from ..bag import ns_to_stamp, stamp_to_ns
 from ..errors import InputError
-from ..timesync import ApproximateTimeSync
-from .common import OK, WARN, OnceLog, Parameters, diagnostic, reliable_qos, run, sensor_qos
+from ..timesync import ApproximateTimeSync, TimeJumpWatch
+from .common import OK, WARN, OnceLog, Parameters, RateLimitedLog, diagnostic, reliable_qos, run, sensor_qos
 
 
 def _topic(prefix: str, camera: str) -> str:
@@ -52,6 +60,9 @@ class SynchronizerNode(Node):
                            low=0.0, high=1.0)
         self.reset_after = p.declare("reset_after", 1.0, "a stamp this many seconds older than its topic's "
                                      "last resets the matcher", low=0.0, high=1e6)
+        jump_images = p.declare("time_jump_images", 2, "this many images in a row on one topic, each older "
+                                "than the topic's last but newer than the one before, mean time went back "
+                                "(a loop shorter than reset_after): the matching restarts", low=1, high=1000)
         self.silent_after = p.declare("silent_after", 2.0, "seconds without images before a camera is "
                                       "reported silent", low=0.1, high=1e6)
         self.wait_for = p.declare("wait_for_subscribers", 0, "hold sets (up to queue_size) until every output "
@@ -66,9 +77,13 @@ class SynchronizerNode(Node):
         self.pub_diag = self.create_publisher(DiagnosticArray, "/diagnostics", reliable_qos(10))
         self.problems = OnceLog(self)
         self._lock = threading.Lock()
-        self._last_stamp = [None] * len(self.cameras)
+        self.watch = TimeJumpWatch(len(self.cameras), confirm=jump_images, reset_after_ns=round(self.reset_after * 1e9),
+                                   hold=max(queue, jump_images))
+        self.jump_log = RateLimitedLog(self, "info")
+        self._overflow_told: set = set()
+        self._silent_told: set = set()
         self._last_seen = [None] * len(self.cameras)
-        self.resets = 0
+        self._started = self.get_clock().now().nanoseconds
         self._pending: collections.deque = collections.deque()
         self._queue = queue
         self.held_dropped = 0
@@ -89,24 +104,46 @@ class SynchronizerNode(Node):
             return
         with self._lock:
             self._last_seen[i] = now
-            last = self._last_stamp[i]
-            if last is not None and last - stamp > self.reset_after * 1e9:
-                self.get_logger().info(f"{self.inputs[i]}: time jumped back by {(last - stamp) / 1e9:.2f} s; "
-                                       "starting the matching afresh")
+            verdict = self.watch.offer(i, stamp, msg)
+            if verdict.discarded:
+                self.problems(self.inputs[i], "order", "stamp not after the last one on this topic (a stray "
+                              "image: the ones after it were in order)")
+            if verdict.kind == "held":
+                return
+            if verdict.kind == "jump":
                 self.sync.reset()
-                self._last_stamp = [None] * len(self.cameras)
-                self.resets += 1
-                last = None
-            elif last is not None and stamp <= last:
-                self.problems(self.inputs[i], "order", f"stamp {stamp / 1e9:.6f} s is not after the last one")
-            self._last_stamp[i] = stamp if last is None else max(last, stamp)
-            sets = self.sync.add(i, stamp, msg)
-            for s in sets:
-                if len(self._pending) >= self._queue:
-                    self._pending.popleft()
-                    self.held_dropped += 1
-                self._pending.append(s)
+                self.jump_log(f"{self.inputs[i]}: time went back by {verdict.back_ns / 1e9:.3f} s (a looping "
+                              f"or restarted source); matching afresh (reset {self.watch.jumps})")
+            for k, t, m in verdict.released:
+                self._add(k, t, m)
+            self._check_overflow()
         self._flush()
+
+    def _add(self, i: int, stamp: int, msg: Image) -> None:
+        for s in self.sync.add(i, stamp, msg):
+            if len(self._pending) >= self._queue:
+                self._pending.popleft()
+                self.held_dropped += 1
+                if self.held_dropped == 1:
+                    self.get_logger().warning(
+                        f"{self.held_dropped} set dropped while holding sets for subscribers "
+                        f"(wait_for_subscribers {self.wait_for}, queue_size {self._queue}): no tracker "
+                        "subscribed in time; further drops are counted in /diagnostics (held_dropped)")
+            self._pending.append(s)
+
+    def _check_overflow(self) -> None:
+        """Warn once per camera when its queue overflows: its partners' images do not come."""
+        st = self.sync.stats
+        for k, n in enumerate(st.overflow):
+            if n and k not in self._overflow_told:
+                self._overflow_told.add(k)
+                quiet = [t for t, q in zip(self.inputs, self.sync.queued) if q == 0]
+                cause = (f"no images are waiting on {', '.join(quiet)}" if quiet
+                         else "the cameras' stamps never come within slop of each other")
+                self.get_logger().warning(
+                    f"{self.inputs[k]}: {self.sync.queue_size} images waiting without a set, dropping the oldest "
+                    f"(likely cause: {cause}; check the cameras and 'slop' {self.sync.slop_ns / 1e9:g} s); "
+                    "further overflow is counted in /diagnostics")
 
     def _flush(self) -> None:
         """Publish the sets formed so far (once the outputs have their subscribers)."""
@@ -127,14 +164,29 @@ class SynchronizerNode(Node):
         with self._lock:
             st = self.sync.stats
             seen = list(self._last_seen)
+            queued = self.sync.queued
+            jumps, strays, held = self.watch.jumps, self.watch.strays, self.watch.held
         never = [topic for topic, t in zip(self.inputs, seen) if t is None]
         quiet = [topic for topic, t in zip(self.inputs, seen) if t is not None and now - t > self.silent_after * 1e9]
-        values = {"sets": st.emitted, "incomplete_instants": st.incomplete_instants, "resets": self.resets,
-                  "held_dropped": self.held_dropped,
+        values = {"sets": st.emitted, "incomplete_instants": st.incomplete_instants, "resets": jumps,
+                  "held_dropped": self.held_dropped, "sets_waiting": len(self._pending),
+                  "images_held_back": held, "stray_images": strays,
                   "problems": self.problems.total()}
-        for cam, rec, drop in zip(self.cameras, st.received, st.dropped):
+        for cam, rec, drop, over, q in zip(self.cameras, st.received, st.dropped, st.overflow, queued):
             values[f"{cam}.received"] = rec
             values[f"{cam}.dropped"] = drop
+            values[f"{cam}.overflow"] = over
+            values[f"{cam}.queued"] = q
+        for topic, t in zip(self.inputs, seen):
+            if t is not None and topic not in quiet:
+                self._silent_told.discard(topic)  # heard again: a later silence is told again
+        started_long_ago = now - self._started > self.silent_after * 1e9
+        for topic in (never if started_long_ago else []) + quiet:
+            if topic not in self._silent_told:
+                self._silent_told.add(topic)
+                what = "no images yet" if topic in never else f"no images for over {self.silent_after:g} s"
+                self.get_logger().warning(f"{topic}: {what}; no sets can be formed without it (told once per "
+                                          "camera; /diagnostics keeps reporting it)")
         level, message = OK, f"{st.emitted} sets"
         if never or quiet:
             parts = (["no images yet on " + ", ".join(never)] if never else []) + \

@@ -44,8 +44,10 @@ from ..mobo import read_image
 from ..overlay import draw_pose
 from ..prior import PriorConfig
 from ..resampling import SCHEMES
+from ..timesync import TimeJumpWatch
 from ..tracker import Tracker, TrackerConfig
-from .common import OK, WARN, OnceLog, Parameters, calibration_from_node, diagnostic, reliable_qos, run
+from .common import (OK, WARN, OnceLog, Parameters, RateLimitedLog, calibration_from_node, diagnostic,
+                     reliable_qos, run)
 
 
 def _quaternion(r: np.ndarray) -> tuple[float, float, float, float]:
@@ -80,6 +82,7 @@ class TrackerNode(Node):
     def __init__(self):
         super().__init__(self.node_name)
         self.exit_code = 0
+        self.done = False
         p = Parameters(self)
         d, pr = TrackerConfig(), PriorConfig()
         self.calibration = calibration_from_node(p)
@@ -128,7 +131,22 @@ class TrackerNode(Node):
                                 kind=Parameter.Type.STRING_ARRAY)
         needs_bg = any(m in NEEDS_BACKGROUND for m in config.measurements)
         bg_images = self._backgrounds(backgrounds, cams) if needs_bg else None
-        self.tracker = Tracker(config, cams, joints0, bg_images, init_source=where)
+
+        def new_tracker():
+            return Tracker(config, cams, joints0, bg_images, init_source=where)
+
+        self._new_tracker = new_tracker
+        self.tracker = new_tracker()
+        self.on_time_jump = p.declare("on_time_jump", "initial_pose", "when time goes back (a looping replay, a "
+                                      "restarted bag or camera): re-initialise from the initial pose, or keep "
+                                      "tracking from the last estimate", choices=("initial_pose", "keep"))
+        jump_images = p.declare("time_jump_images", 2, "this many images in a row on one topic, each older than "
+                                "the topic's last but newer than the one before, mean time went back (one "
+                                "old image alone is a stray and is dropped)", low=1, high=1000)
+        self.max_waiting = p.declare("max_waiting_sets", 10, "stamps whose sets are still incomplete kept at "
+                                     "most (the oldest is dropped first)", low=1, high=10000)
+        self.max_queued = p.declare("max_queued_sets", 200, "complete sets waiting for a step kept at most "
+                                    "with process_every_set (the oldest is dropped first)", low=1, high=100000)
         self.process_every_set = p.declare("process_every_set", False,
                                            "queue every set (replay) instead of keeping only the newest")
         self.publish_overlays = p.declare("publish_overlays", False, "publish overlay/<camera>/image_raw")
@@ -152,17 +170,25 @@ class TrackerNode(Node):
         self.pub_diag = self.create_publisher(DiagnosticArray, "/diagnostics", qos)
         self.pub_overlays = [self.create_publisher(Image, f"overlay/{c}/image_raw", qos) for c in self.cameras] \
             if self.publish_overlays else []
-        depth = 200 if self.process_every_set else 10  # replaying at any rate must not drop sets
+        # replaying at any rate must not drop sets: the reader keeps up to max_queued_sets
+        depth = min(self.max_queued, 1000) if self.process_every_set else 10
         for i, topic in enumerate(self.topics):
             self.create_subscription(Image, topic, lambda m, i=i: self._on_image(i, m), reliable_qos(depth))
             self.create_subscription(CameraInfo, f"{self.cameras[i]}/camera_info",
                                      lambda m, i=i: self._on_camera_info(i, m), reliable_qos(5))
 
         self._lock = threading.Condition()
-        self._partial: dict = {}  # stamp -> {camera index: Image}
-        self._ready: collections.deque = collections.deque()
+        self._partial: dict = {}  # stamp -> {camera index: Image}, at most max_waiting_sets stamps
+        self._ready: collections.deque = collections.deque()  # (epoch, stamp, images)
         self._last_joined = -1
-        self.stats = {"sets": 0, "skipped": 0, "incomplete": 0, "rejected": 0, "late": 0}
+        self.watch = TimeJumpWatch(len(self.topics), confirm=jump_images, hold=max(jump_images, self.max_waiting))
+        self.jump_log = RateLimitedLog(self, "info")
+        self._epoch = 0  # time jumps seen by the reader; the worker re-initialises when it sees a newer one
+        self._worker_epoch = 0
+        self._received = [0] * len(self.topics)
+        self._incomplete_cause = ""
+        self.stats = {"sets": 0, "skipped": 0, "incomplete": 0, "rejected": 0, "late": 0, "resets": 0,
+                      "waiting_dropped": 0, "queue_dropped": 0}
         self._last_estimate = None
         self._running = True
         self._csv = open(self.output_csv, "w") if self.output_csv else None
@@ -210,25 +236,78 @@ class TrackerNode(Node):
     def _on_image(self, i: int, msg: Image) -> None:
         stamp = stamp_to_ns(msg.header.stamp)
         with self._lock:
-            if stamp <= self._last_joined:
-                self.stats["late"] += 1
-                self.problems(self.topics[i], "order", "image older than the last set joined")
+            self._received[i] += 1
+            verdict = self.watch.offer(i, stamp, msg)
+            self.stats["late"] += verdict.discarded
+            if verdict.kind == "held":
+                self.problems(self.topics[i], "order", "image older than the last one on this topic (held back: "
+                              "if more such images follow, the source restarted and so does tracking)")
                 return
-            entry = self._partial.setdefault(stamp, {})
-            entry[i] = msg
-            if len(entry) < len(self.topics):
-                return
-            del self._partial[stamp]
-            stale = [s for s in self._partial if s < stamp]
-            for s in stale:
-                del self._partial[s]
-            self.stats["incomplete"] += len(stale)
-            self._last_joined = stamp
-            if not self.process_every_set and self._ready:
-                self.stats["skipped"] += len(self._ready)
-                self._ready.clear()
-            self._ready.append((stamp, [entry[k] for k in range(len(self.topics))]))
-            self._lock.notify()
+            if verdict.kind == "jump":
+                self._time_jump(i, verdict.back_ns)
+            for k, t, m in verdict.released:
+                self._join(k, t, m)
+
+    def _time_jump(self, i: int, back_ns: int) -> None:
+        """Time went back on topic i: forget waiting images, restart (in the worker, in order)."""
+        self.stats["incomplete"] += len(self._partial)
+        self._partial.clear()
+        self._last_joined = -1
+        self._epoch += 1
+        self.stats["resets"] += 1
+        what = ("re-initialising from the initial pose" if self.on_time_jump == "initial_pose"
+                else "keeping the last estimate")
+        self.jump_log(f"{self.topics[i]}: time went back by {back_ns / 1e9:.3f} s (a looping or restarted "
+                      f"source); {what} (reset {self.stats['resets']})")
+
+    def _join(self, i: int, stamp: int, msg: Image) -> None:
+        if stamp <= self._last_joined:
+            self.stats["late"] += 1
+            self.problems(self.topics[i], "late", "image older than the last set joined (its set is gone)")
+            return
+        entry = self._partial.setdefault(stamp, {})
+        entry[i] = msg
+        if len(entry) < len(self.topics):
+            if len(self._partial) > self.max_waiting:
+                self._drop_oldest_waiting()
+            return
+        del self._partial[stamp]
+        stale = [s for s in self._partial if s < stamp]
+        for s in stale:
+            del self._partial[s]
+        self.stats["incomplete"] += len(stale)
+        self._last_joined = stamp
+        if not self.process_every_set and self._ready:
+            self.stats["skipped"] += len(self._ready)
+            self._ready.clear()
+        if len(self._ready) >= self.max_queued:
+            self._ready.popleft()
+            self.stats["queue_dropped"] += 1
+            if self.stats["queue_dropped"] == 1:
+                self.get_logger().warning(
+                    f"{self.max_queued} complete sets wait for a step (max_queued_sets): the tracker falls behind "
+                    "its input, dropping the oldest (lower the replay rate or the particles, or set "
+                    "process_every_set false); further drops are counted in /diagnostics (queue_dropped)")
+        self._ready.append((self._epoch, stamp, [entry[k] for k in range(len(self.topics))]))
+        self._lock.notify()
+
+    def _drop_oldest_waiting(self) -> None:
+        oldest = min(self._partial)
+        have = self._partial.pop(oldest)
+        self.stats["waiting_dropped"] += 1
+        missing = [t for k, t in enumerate(self.topics) if k not in have]
+        silent = [t for k, t in enumerate(self.topics) if not self._received[k]]
+        if silent:
+            cause = (f"nothing ever arrived on {', '.join(silent)}: the synchronizer's cameras probably differ "
+                     f"from the calibration's ({', '.join(self.cameras)}), or its output_prefix from input_prefix")
+        else:
+            cause = (f"sets miss {', '.join(missing)}: images of one set must carry one common stamp (feed the "
+                     "tracker from the synchronizer)")
+        self._incomplete_cause = cause
+        if self.stats["waiting_dropped"] == 1:
+            self.get_logger().warning(
+                f"{self.max_waiting} incomplete sets waiting (max_waiting_sets), dropping the oldest: {cause}; "
+                "further drops are counted in /diagnostics (waiting_dropped)")
 
     # -- the work -------------------------------------------------------------------
     def _work(self) -> None:
@@ -238,8 +317,13 @@ class TrackerNode(Node):
                     self._lock.wait(0.5)
                 if not self._running:
                     return
-                stamp, msgs = self._ready.popleft()
+                epoch, stamp, msgs = self._ready.popleft()
             try:
+                if epoch != self._worker_epoch:
+                    self._worker_epoch = epoch
+                    self._t0_stamp = None
+                    if self.on_time_jump == "initial_pose":
+                        self.tracker = self._new_tracker()
                 self._process(stamp, msgs)
             except Exception as e:  # a bug must not silently stop tracking: report it, go on
                 self.stats["rejected"] += 1
@@ -267,7 +351,7 @@ class TrackerNode(Node):
             self.get_logger().info(f"processed {self.stats['sets']} sets; exiting (exit_after)")
             self._publish_diagnostics()
             self._running = False
-            self.context.try_shutdown()
+            self.done = True  # common.run stops spinning and closes the node
 
     def _topic_named(self, text: str) -> str:
         for cam, topic in zip(self.cameras, self.topics):
@@ -340,7 +424,11 @@ class TrackerNode(Node):
 
     def _publish_diagnostics(self, est=None) -> None:
         est = est or self._last_estimate
-        values = dict(self.stats)
+        with self._lock:
+            values = dict(self.stats)
+            values.update(waiting_sets=len(self._partial), queued_sets=len(self._ready), held_back=self.watch.held,
+                          max_waiting_sets=self.max_waiting)
+            cause = self._incomplete_cause
         values["problems"] = self.problems.total()
         level, message = OK, "tracking"
         if est is not None:
@@ -351,6 +439,8 @@ class TrackerNode(Node):
         if self.problems.total():
             level = max(level, WARN)
             message += f"; {self.problems.total()} bad messages skipped"
+        if values["waiting_dropped"]:
+            level, message = max(level, WARN), message + f"; incomplete sets dropped: {cause}"
         if est is not None and est.ess < 2.0:
             level, message = max(level, WARN), message + "; particle set collapsed (ESS < 2)"
         self.pub_diag.publish(diagnostic(self, "filter", level, message, values))
