@@ -16,7 +16,17 @@ publishes, stamped with the set's stamp, in the calibration's world frame:
 
 A set that arrives while a step runs waits; only the newest waiting set is kept
 (``process_every_set: false``, for live cameras) and the skipped ones are counted, or
-every set is queued (``true``, for replaying a recording at any rate).
+every set is queued (``true``, for replaying a recording at any rate) up to
+``max_queued_sets``.  Images of sets not yet complete are kept for at most
+``max_waiting_sets`` stamps: sets that never complete (the synchronizer publishes
+other cameras than the calibration names) cost bounded memory, and the first drop is
+warned about with the topics that never deliver; /diagnostics counts every drop.
+
+Time going back (a looping replay, a restarted bag, camera or synchronizer; far-future
+stamps followed by normal ones): ``time_jump_images`` images in a row older than their
+topic's last (each newer than the one before) restart tracking; ``on_time_jump``
+chooses between re-initialising from the initial pose and keeping the last estimate.
+Each restart is logged, the first three and then at most one a minute.
 """
 
 from __future__ import annotations
