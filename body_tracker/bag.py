@@ -34,6 +34,7 @@ from the definitions stored in the bag, else from rosbags' ROS 2 Kilted store.
 from __future__ import annotations
 
 import math
+import os
 import re
 import shutil
 import struct
@@ -42,6 +43,7 @@ from functools import lru_cache
 from pathlib import Path
 
 import numpy as np
+import yaml
 from rosbags.highlevel import AnyReader
 from rosbags.interfaces import Qos, QosDurability, QosHistory, QosLiveliness, QosReliability, QosTime
 from rosbags.rosbag2 import StoragePlugin, Writer
@@ -193,14 +195,52 @@ def _frame_indices(frames, count: int, where: str) -> list[int]:
     return picked
 
 
+_BAG_FILE_SUFFIXES = (".db3", ".db3-shm", ".db3-wal", ".db3-journal", ".mcap")
+
+
+def _bag_files(out: Path) -> list[Path]:
+    """The files of the rosbag2 bag directory ``out``: metadata.yaml, the storage files it
+    lists and any .db3 / .mcap file (what rosbag2 or :func:`write_mobo_bag` writes).
+    InputError when the directory holds anything else: that is not ours to delete."""
+    listed = set()
+    try:
+        meta = yaml.safe_load((out / "metadata.yaml").read_text())
+        listed = {str(p) for p in meta["rosbag2_bagfile_information"]["relative_file_paths"]}
+    except Exception:  # an unreadable metadata.yaml: only the suffix rule below applies
+        pass
+    ours, others = [], []
+    for p in sorted(out.iterdir()):
+        if p.is_file() and not p.is_symlink() and (p.name == "metadata.yaml" or p.name in listed
+                                                   or p.name.endswith(_BAG_FILE_SUFFIXES)):
+            ours.append(p)
+        else:
+            others.append(p.name)
+    if others:
+        raise InputError(f"{out}: holds files that are not the bag's ({', '.join(others[:3])}"
+                         f"{', ...' if len(others) > 3 else ''}); not replacing it")
+    return ours
+
+
 def _prepare_output(out: Path, overwrite: bool) -> None:
+    """Make way for a new bag at ``out``: nothing there, or (``overwrite``) a bag
+    directory of which only the bag's own files are removed."""
     if not (out.exists() or out.is_symlink()):
+        parent = out.parent if str(out.parent) else Path(".")
+        if not parent.is_dir():
+            raise InputError(f"{out}: directory {parent} does not exist")
+        if not os.access(parent, os.W_OK | os.X_OK):
+            raise InputError(f"{out}: directory {parent} is not writable")
         return
     if not overwrite:
         raise InputError(f"{out}: already exists (pass overwrite to replace a bag)")
     if out.is_symlink() or not out.is_dir() or not (out / "metadata.yaml").is_file():
         raise InputError(f"{out}: exists and is not a rosbag2 bag directory; not replacing it")
-    shutil.rmtree(out)
+    files = _bag_files(out)
+    if not os.access(out, os.W_OK | os.X_OK):
+        raise InputError(f"{out}: directory is not writable")
+    for p in files:
+        p.unlink()
+    out.rmdir()
 
 
 def _check_sequence_args(seq: MoboSequence, fps, start_ns, frames) -> tuple[list[int], list[int]]:

@@ -116,7 +116,25 @@ def tracker_config(args) -> TrackerConfig:
 
 
 def _cmd_synth(args) -> int:
+    from .mobo import remove_sequence, sequence_files
+    from .paths import check_output_dir
     from .synth import synthesize
+    out = Path(args.out)
+    if out.exists() and not out.is_dir():
+        raise InputError(f"{out}: exists and is not a directory")
+    if out.is_dir() and any(out.iterdir()):
+        # a shorter sequence written over a longer one would leave a mixture that track accepts
+        if not args.overwrite:
+            raise InputError(f"{out}: directory is not empty (pass --overwrite to replace a sequence "
+                             "written there before)")
+        _, others = sequence_files(out)
+        if others:
+            raise InputError(f"{out}: holds files that are not a synthetic sequence's ({', '.join(others[:3])}"
+                             f"{', ...' if len(others) > 3 else ''}); not replacing it")
+        check_output_dir(out, "OUT", create=False)
+        remove_sequence(out)
+    else:
+        check_output_dir(out, "OUT")
     r = synthesize(args.out, frames=args.frames, seed=args.seed, subject=args.subject, walk=args.walk)
     print(f"wrote {r.frames} frames x {len(r.cameras)} cameras to {r.root}")
     print(f"  calibration: {r.calibration_path}\n  ground truth: {r.truth_path}")
@@ -191,6 +209,8 @@ def build_parser() -> argparse.ArgumentParser:
     s.add_argument("--seed", type=int, default=1)
     s.add_argument("--subject", default="04002")
     s.add_argument("--walk", default="slowWalk")
+    s.add_argument("--overwrite", action="store_true",
+                   help="replace a sequence written into OUT before (only its files are removed)")
     s.set_defaults(func=_cmd_synth)
 
     t = sub.add_parser("track", help="track a MoBo sequence, write the joints CSV")

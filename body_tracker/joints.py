@@ -83,3 +83,44 @@ def write_joints(path, frames, positions) -> None:
         w.writerow(HEADER)
         for f, p in zip(frames, positions):
             w.writerow([int(f)] + ["" if not np.isfinite(v) else f"{v:.6f}" for v in p.reshape(-1)])
+
+
+class JointsAppender:
+    """Appends rows to a joints CSV, as the tracker node's ``output_csv`` does.
+
+    A new or empty file gets the header first.  An existing file is appended to only
+    if its first line is this format's header (a results file of an earlier run); any
+    other file is refused with an InputError, never truncated.
+    """
+
+    def __init__(self, path):
+        self.path = Path(path)
+        header = ",".join(HEADER)
+        existing = ""
+        if self.path.exists():
+            try:
+                with self.path.open(newline="") as fh:
+                    existing = fh.readline().strip()
+            except (OSError, UnicodeDecodeError) as e:
+                raise InputError(f"{self.path}: cannot read it to append ({e})") from None
+            if existing != header and self.path.stat().st_size:
+                raise InputError(f"{self.path}: exists and is not a joints CSV (its first line is not the "
+                                 "header of formats.md §3); refusing to append to it")
+        try:
+            self._fh = self.path.open("a", newline="")
+        except OSError as e:
+            raise InputError(f"{self.path}: cannot open for appending ({e.strerror or e})") from None
+        self.appended = bool(existing)
+        if not existing:
+            self._fh.write(header + "\n")
+            self._fh.flush()
+
+    def write(self, frame: int, positions) -> None:
+        p = np.asarray(positions, dtype=float).reshape(-1)
+        self._fh.write(",".join([str(int(frame))] + ["" if not np.isfinite(v) else f"{v:.6f}" for v in p]) + "\n")
+        self._fh.flush()
+
+    def close(self) -> None:
+        if self._fh is not None:
+            self._fh.close()
+            self._fh = None

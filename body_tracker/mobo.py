@@ -128,3 +128,41 @@ def temporal_median(frames, count: int = 25) -> np.ndarray:
     picks = np.unique(np.linspace(0, n - 1, min(count, n)).round().astype(int))
     stack = np.stack([frames[int(k)] for k in picks])
     return np.median(stack, axis=0).astype(np.uint8)
+
+
+def sequence_files(root) -> tuple[list[Path], list[str]]:
+    """What a MoBo writer (``body-tracker synth``) leaves under ``root``, and what else is there.
+
+    Ours: frames, background images and silhouettes named as formats.md §1 names them,
+    in their places (``moboJpg/<subject>/<walk>/<camera>/``,
+    ``moboJpg/<subject>/bgImage/<camera>/``, ``moboBgSub/<subject>/<walk>/<camera>/``),
+    and ``calibration.yaml``, ``ground_truth.csv``, ``synth.json`` at the top.  Every
+    other entry is returned by name in the second list.
+    """
+    root = Path(root)
+    ours, others = [], []
+    for p in sorted(root.rglob("*")):
+        if p.is_dir() and not p.is_symlink():
+            continue
+        rel = p.relative_to(root).parts
+        mine = p.is_file() and not p.is_symlink() and (
+            (len(rel) == 1 and rel[0] in ("calibration.yaml", "ground_truth.csv", "synth.json"))
+            or (len(rel) == 5 and rel[0] == "moboJpg" and rel[2] != "bgImage" and FRAME_RE.match(rel[4]))
+            or (len(rel) == 5 and rel[0] == "moboJpg" and rel[2] == "bgImage" and BACKGROUND_RE.match(rel[4]))
+            or (len(rel) == 5 and rel[0] == "moboBgSub" and SILHOUETTE_RE.match(rel[4])))
+        (ours if mine else others).append(p if mine else str(p.relative_to(root)))
+    return ours, others
+
+
+def remove_sequence(root) -> int:
+    """Delete what :func:`sequence_files` calls ours, then the directories left empty;
+    everything else under ``root`` stays.  Returns the number of files removed."""
+    root = Path(root)
+    ours, _ = sequence_files(root)
+    for p in ours:
+        p.unlink()
+    for d in sorted((d for d in root.rglob("*") if d.is_dir() and not d.is_symlink()),
+                    key=lambda d: len(d.parts), reverse=True):
+        if not any(d.iterdir()):
+            d.rmdir()
+    return len(ours)

@@ -22,6 +22,7 @@ from .errors import InputError
 from .joints import read_joints, write_joints
 from .mobo import MoboSequence, temporal_median
 from .overlay import draw_pose, eccentricity_plot
+from .paths import check_distinct_outputs, check_output_dir, check_output_file
 from .measurements import NEEDS_BACKGROUND
 from .tracker import FrameEstimate, Tracker, TrackerConfig
 
@@ -90,7 +91,21 @@ class _CameraFrames:
         return read_image(self.seq.frame_files(k)[self.ci])
 
 
+def check_job_outputs(job: TrackJob) -> None:
+    """Refuse, before any work, outputs that would overwrite an input or cannot be written."""
+    inputs = {"--init": job.init, "--calib": job.calib}
+    sequence = {"the MoBo sequence": Path(job.mobo) / "moboJpg", "the MoBo silhouettes": Path(job.mobo) / "moboBgSub"}
+    check_output_file(job.out, "--out", inputs, protected_dirs=sequence)
+    if job.diagnostics is not None:
+        check_output_file(job.diagnostics, "--diagnostics", inputs, protected_dirs=sequence)
+    check_distinct_outputs({"--out": job.out, "--diagnostics": job.diagnostics})
+    for what, d in (("--overlays", job.overlays), ("--plots", job.plots)):
+        if d is not None:
+            check_output_dir(d, what, protected_dirs=sequence)
+
+
 def track(job: TrackJob) -> TrackSummary:
+    check_job_outputs(job)
     calib = load_calibration(job.calib)
     cameras = calib.select(job.cameras)
     seq = MoboSequence(job.mobo, job.subject, job.walk, job.cameras)

@@ -31,7 +31,7 @@ from .calibration import load_calibration
 from .errors import InputError
 from .evaluation import evaluate
 from .joints import read_joints
-from .mobo import MoboSequence
+from .mobo import MoboSequence, remove_sequence, sequence_files
 from .rosenv import loopback_environment
 
 NODES = ("synchronizer", "tracker", "replay")
@@ -137,6 +137,12 @@ def run_pipeline(out: Path, frames: int = 60, seed: int = 1, particles: int = 10
     renderer = hashlib.sha256(Path(synth_module.__file__).read_bytes()).hexdigest()[:16]
     wanted = {"frames": frames, "seed": seed, "subject": subject, "walk": walk, "renderer": renderer}
     if not (stamp_file.is_file() and json.loads(stamp_file.read_text()) == wanted):
+        if data.is_dir():  # a shorter sequence over a longer one would leave a mixture
+            _, others = sequence_files(data)
+            if others:
+                raise InputError(f"{data}: holds files that are not the demo's sequence ({', '.join(others[:3])}); "
+                                 "move them away or choose another --out")
+            remove_sequence(data)
         synthesize(data, frames=frames, seed=seed, subject=subject, walk=walk)
         stamp_file.write_text(json.dumps(wanted))
     calib_path = data / "calibration.yaml"
@@ -145,6 +151,8 @@ def run_pipeline(out: Path, frames: int = 60, seed: int = 1, particles: int = 10
     seq = MoboSequence(data, subject, walk, cameras)
     backgrounds = [str(seq.background_files(c)[0]) for c in cameras]
     result_csv = out / "result.csv"
+    if result_csv.exists():  # the tracker appends to its output_csv: start this run's afresh
+        result_csv.unlink()
     overlays = out / "overlays"
     overlays.mkdir(exist_ok=True)
     logs = out / "logs"

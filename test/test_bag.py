@@ -294,3 +294,35 @@ def test_image_of_the_wrong_size_leaves_no_partial_bag(mobo, tmp_path):
                                          f"calibrated for 64x48"):
         write_mobo_bag(seq, cal, tmp_path / "bag")
     assert not (tmp_path / "bag").exists()
+
+
+@pytest.mark.parametrize("storage", ["sqlite3", "mcap"])
+def test_overwrite_removes_only_the_bags_files(mobo, tmp_path, storage):
+    seq, cal = mobo
+    out = tmp_path / "bag"
+    write_mobo_bag(seq, cal, out, frames=[0], storage=storage)
+    notes = out / "notes.txt"
+    notes.write_text("my notes\n")
+    before = {p.name: p.read_bytes() for p in out.iterdir()}
+    with pytest.raises(InputError, match=r"bag: holds files that are not the bag's \(notes.txt\); not replacing it"):
+        write_mobo_bag(seq, cal, out, overwrite=True, storage=storage)
+    assert {p.name: p.read_bytes() for p in out.iterdir()} == before  # nothing touched
+    notes.unlink()
+    assert write_mobo_bag(seq, cal, out, overwrite=True, storage=storage).frames == FRAMES
+
+
+def test_a_directory_with_only_a_metadata_yaml_and_other_files_is_left_alone(mobo, tmp_path):
+    seq, cal = mobo
+    d = tmp_path / "work"
+    d.mkdir()
+    (d / "metadata.yaml").write_text("mine: true\n")
+    (d / "thesis.tex").write_text("chapter 1\n")
+    with pytest.raises(InputError, match="thesis.tex"):
+        write_mobo_bag(seq, cal, d, overwrite=True)
+    assert (d / "thesis.tex").read_text() == "chapter 1\n" and (d / "metadata.yaml").read_text() == "mine: true\n"
+
+
+def test_a_bag_in_a_missing_directory_is_refused_at_start(mobo, tmp_path):
+    seq, cal = mobo
+    with pytest.raises(InputError, match="does not exist"):
+        write_mobo_bag(seq, cal, tmp_path / "no" / "such" / "bag")

@@ -127,3 +127,83 @@ def test_bad_tracker_settings_name_the_setting(seq, tmp_path, option, value, nee
     r = cli(*track_args(seq, tmp_path / "r.csv", extra=[option, value, "--model", "lower_body"]))
     assert r.returncode == 2 and "Traceback" not in r.stderr
     assert needle in r.stderr.strip().splitlines()[-1], r.stderr
+
+
+# -- outputs never destroy inputs -------------------------------------------------------
+
+def _copy_inputs(seq, tmp_path):
+    init, calib = tmp_path / "init.csv", tmp_path / "cal.yaml"
+    shutil.copy(seq.truth_path, init)
+    shutil.copy(seq.calibration_path, calib)
+    return init, calib
+
+
+@pytest.mark.parametrize("which", ["--init", "--calib", "--init via ..", "--diagnostics = --init",
+                                   "--out = --diagnostics", "--out in the frames"])
+def test_an_output_equal_to_an_input_is_refused_and_the_input_unchanged(seq, tmp_path, which):
+    init, calib = _copy_inputs(seq, tmp_path)
+    before = {p: p.read_bytes() for p in (init, calib)}
+    root = _copy(seq, tmp_path)
+    frame = sorted(_frames_dir(root, seq.cameras[0]).iterdir())[0]
+    frame_bytes = frame.read_bytes()
+    out, extra, needle = tmp_path / "r.csv", [], "refusing"
+    if which == "--init":
+        out = init
+    elif which == "--calib":
+        out = calib
+    elif which == "--init via ..":
+        (tmp_path / "sub").mkdir()
+        out = tmp_path / "sub" / ".." / "init.csv"
+    elif which == "--diagnostics = --init":
+        extra = ["--diagnostics", init]
+    elif which == "--out = --diagnostics":
+        extra, needle = ["--diagnostics", out], "both name"
+    else:
+        out = frame
+    r = cli(*track_args(seq, out, root=root, calib=calib, init=init,
+                        extra=["--model", "lower_body", "--particles", "10", *extra]))
+    one_line_error(r, needle)
+    assert {p: p.read_bytes() for p in (init, calib)} == before
+    assert frame.read_bytes() == frame_bytes
+
+
+def test_an_output_under_a_file_is_refused_before_tracking(seq, tmp_path):
+    blocker = tmp_path / "file"
+    blocker.write_text("x")
+    r = cli(*track_args(seq, tmp_path / "r.csv", extra=["--overlays", blocker / "ov", "--model", "lower_body"]))
+    one_line_error(r, "--overlays", blocker)
+    assert not (tmp_path / "r.csv").exists()
+
+
+def test_synth_into_a_non_empty_directory_needs_overwrite_and_replaces_only_its_own_files(tmp_path):
+    out = tmp_path / "seq"
+    assert cli("synth", out, "--frames", "4", "--seed", "3").returncode == 0
+    frames = _frames_dir(out, "vr03_7")
+    assert len(list(frames.iterdir())) == 4
+    one_line_error(cli("synth", out, "--frames", "2", "--seed", "3"), out, "--overwrite")
+    assert len(list(frames.iterdir())) == 4  # untouched
+    r = cli("synth", out, "--frames", "2", "--seed", "3", "--overwrite")
+    assert r.returncode == 0, r.stderr
+    assert sorted(p.name for p in frames.iterdir()) == ["im22_00000000.jpg", "im22_00000001.jpg"]
+    assert len(read_truth := (out / "ground_truth.csv").read_text().splitlines()) == 3, read_truth
+    # a file that is not the sequence's: --overwrite refuses and deletes nothing
+    (out / "notes.txt").write_text("mine\n")
+    one_line_error(cli("synth", out, "--frames", "2", "--overwrite"), "notes.txt")
+    assert (out / "notes.txt").read_text() == "mine\n" and len(list(frames.iterdir())) == 2
+
+
+def test_synth_into_a_file_is_refused(tmp_path):
+    f = tmp_path / "f.txt"
+    f.write_text("keep\n")
+    one_line_error(cli("synth", f, "--frames", "2"), f)
+    assert f.read_text() == "keep\n"
+
+
+def test_mobo2bag_overwrite_keeps_foreign_files(seq, tmp_path):
+    out = tmp_path / "bag"
+    base = ["mobo2bag", "--mobo", seq.root, "--subject", SUBJECT, "--walk", WALK, "--cameras",
+            ",".join(seq.cameras), "--calib", seq.calibration_path, "--out", out]
+    assert cli(*base).returncode == 0
+    (out / "notes.txt").write_text("mine\n")
+    one_line_error(cli(*base, "--overwrite"), "notes.txt")
+    assert (out / "notes.txt").read_text() == "mine\n" and (out / "metadata.yaml").is_file()

@@ -527,3 +527,45 @@ def test_a_tracker_facing_a_two_camera_synchronizer_stays_bounded_and_names_the_
     nodes.stop()
     warnings = [line for line in nodes.log("tracker").splitlines() if "max_waiting_sets" in line]
     assert len(warnings) == 1 and missing in warnings[0], nodes.log("tracker")
+
+
+# -- start-up refusals: one line, exit 2, inputs unchanged ----------------------------------
+
+def _refused(node: str, args: list[str], *needles, timeout=60) -> str:
+    r = subprocess.run(node_command(node, args), capture_output=True, text=True, timeout=timeout)
+    assert r.returncode == 2, (r.returncode, r.stdout, r.stderr)
+    assert "Traceback" not in r.stderr + r.stdout, r.stderr
+    lines = [line for line in r.stderr.splitlines() if line.strip()]
+    assert len(lines) == 1, r.stderr
+    for n in needles:
+        assert str(n) in lines[0], lines[0]
+    return lines[0]
+
+
+def _tracker_args(seq, **params) -> list[str]:
+    args = ["--params-file", str(seq.calibration_path)] + ros_param("model", "lower_body") \
+        + ros_param("particles", 10) + ros_param("measurements", ["edge"])
+    params.setdefault("initial_pose", seq.truth_path)
+    for k, v in params.items():
+        args += ros_param(k, v)
+    return args
+
+
+@pytest.mark.parametrize("case", ["output_csv = initial_pose", "output_csv in a missing directory",
+                                  "output_csv not a joints CSV", "overlay_dir missing"])
+def test_tracker_output_paths_are_checked_at_start(sequence, tmp_path, case):
+    init = tmp_path / "init.csv"
+    init.write_bytes(Path(sequence.truth_path).read_bytes())
+    notes = tmp_path / "notes.txt"
+    notes.write_text("not joints\n")
+    before = {p: p.read_bytes() for p in (init, notes)}
+    if case == "output_csv = initial_pose":
+        params, needles = {"output_csv": init}, ("output_csv", "same file as parameter 'initial_pose'")
+    elif case == "output_csv in a missing directory":
+        params, needles = {"output_csv": tmp_path / "nope" / "r.csv"}, ("output_csv", "does not exist")
+    elif case == "output_csv not a joints CSV":
+        params, needles = {"output_csv": notes}, ("notes.txt", "refusing to append")
+    else:
+        params, needles = {"overlay_dir": tmp_path / "no_such_dir"}, ("overlay_dir", "does not exist")
+    _refused("tracker", _tracker_args(sequence, initial_pose=init, **params), *needles)
+    assert {p: p.read_bytes() for p in (init, notes)} == before

@@ -47,11 +47,12 @@ from ..bag import stamp_to_ns
 from ..body import JOINT_NAMES, MODEL_NAMES
 from ..errors import InputError
 from ..imagemsg import ImageError, bgr_to_image_fields, image_to_bgr
-from ..joints import HEADER, read_joints
+from ..joints import JointsAppender, read_joints
 from ..likelihood import DEFAULT_LAMBDAS
 from ..measurements import MEASUREMENTS, NEEDS_BACKGROUND, THESIS_MEASUREMENTS
 from ..mobo import read_image
 from ..overlay import draw_pose
+from ..paths import check_output_dir, check_output_file
 from ..prior import PriorConfig
 from ..resampling import SCHEMES
 from ..timesync import TimeJumpWatch
@@ -161,8 +162,16 @@ class TrackerNode(Node):
                                            "queue every set (replay) instead of keeping only the newest")
         self.publish_overlays = p.declare("publish_overlays", False, "publish overlay/<camera>/image_raw")
         self.overlay_particles = p.declare("overlay_particles", 10, "particles drawn on overlays", low=0, high=1000)
-        self.output_csv = p.declare("output_csv", "", "also append the estimated joints to this CSV")
-        self.overlay_dir = p.declare("overlay_dir", "", "also write overlay PNGs here")
+        self.output_csv = p.declare("output_csv", "", "also append the estimated joints to this CSV (a new file "
+                                    "gets the header; an existing joints CSV is appended to; any other file "
+                                    "is refused)")
+        self.overlay_dir = p.declare("overlay_dir", "", "also write overlay PNGs into this existing directory")
+        if self.output_csv:
+            check_output_file(self.output_csv, "parameter 'output_csv':", {
+                "parameter 'initial_pose'": init_file or None,
+                **{f"background {k}": b for k, b in enumerate(backgrounds)}}, create_parents=False)
+        if self.overlay_dir:
+            check_output_dir(self.overlay_dir, "parameter 'overlay_dir':", create=False)
         self.fps = p.declare("fps", 30.0, "frame rate for CSV frame numbers (0: count sets)", low=0.0, high=10000.0)
         self.initial_frame = init_frame
         self.exit_after = p.declare("exit_after", 0, "stop after this many sets (0: never)", low=0, high=10**9)
@@ -201,9 +210,7 @@ class TrackerNode(Node):
                       "waiting_dropped": 0, "queue_dropped": 0}
         self._last_estimate = None
         self._running = True
-        self._csv = open(self.output_csv, "w") if self.output_csv else None
-        if self._csv:
-            self._csv.write(",".join(HEADER) + "\n")
+        self._csv = JointsAppender(self.output_csv) if self.output_csv else None
         self._t0_stamp = None
         self._worker = threading.Thread(target=self._work, name="tracker-steps", daemon=True)
         self._worker.start()
@@ -396,9 +403,7 @@ class TrackerNode(Node):
                 self._t0_stamp = stamp
             frame = self.initial_frame + (round((stamp - self._t0_stamp) * self.fps / 1e9) if self.fps > 0
                                           else est.index)
-            vals = ["" if not np.isfinite(v) else f"{v:.6f}" for v in est.joints.ravel()]
-            self._csv.write(",".join([str(frame)] + vals) + "\n")
-            self._csv.flush()
+            self._csv.write(frame, est.joints)
         if self.pub_overlays or self.overlay_dir:
             others = est.top_states[: self.overlay_particles]
             tiles = [draw_pose(img, model, cam, est.state, others, cam.name)
@@ -407,7 +412,9 @@ class TrackerNode(Node):
                 msg = Image(header=js.header, **bgr_to_image_fields(tile))
                 pub.publish(msg)
             if self.overlay_dir:
-                cv2.imwrite(f"{self.overlay_dir}/overlay_{est.index:05d}.png", np.hstack(tiles))
+                path = f"{self.overlay_dir}/overlay_{est.index:05d}.png"
+                if not cv2.imwrite(path, np.hstack(tiles)):
+                    self.problems(self.overlay_dir, "write", f"cannot write {path}")
         self._publish_diagnostics(est)
 
     def _markers(self, state, header) -> MarkerArray:
