@@ -484,3 +484,27 @@ class BagReader:
         """Whether ``msgtype``'s first field is a std_msgs/Header."""
         fields = self._reader.typestore.fielddefs.get(msgtype, ((), ()))[1]
         return bool(fields) and fields[0][0] == "header" and fields[0][1][1] == "std_msgs/msg/Header"
+
+
+# -- what a bag must hold to feed the tracker -----------------------------------------
+
+def check_camera_topics(reader: "BagReader", cameras=None, topic_prefix: str = "") -> None:
+    """Refuse (InputError naming the topic) a bag that cannot feed these cameras.
+
+    Any topic named ``.../image_raw`` must carry sensor_msgs/msg/Image and any
+    ``.../camera_info`` sensor_msgs/msg/CameraInfo (the names promise it; a consumer
+    would choke on anything else).  With ``cameras`` (the calibration's names), each
+    camera's image topic must be in the bag.
+    """
+    for name, topic in sorted(reader.topics.items()):
+        leaf = name.rstrip("/").rsplit("/", 1)[-1]
+        wanted = {"image_raw": IMAGE, "camera_info": CAMERA_INFO}.get(leaf)
+        if wanted is not None and topic.msgtype != wanted:
+            raise InputError(f"{reader.path}: topic {name} carries {topic.msgtype}, expected {wanted}")
+    if cameras:
+        images = sorted(n for n, t in reader.topics.items() if t.msgtype == IMAGE)
+        for cam in cameras:
+            image_topic, _ = camera_topics(cam, topic_prefix)
+            if image_topic not in reader.topics:
+                raise InputError(f"{reader.path}: no topic {image_topic} for camera '{cam}' of the calibration "
+                                 f"(image topics in the bag: {', '.join(images) or 'none'}; remap or set topic_prefix)")

@@ -77,13 +77,67 @@ def _vector(where: str, table: dict, key: str, sizes) -> np.ndarray:
     return np.array(out)
 
 
+# Sanity bounds: values outside them are typing or unit slips, not cameras.
+MAX_IMAGE_SIDE = 100_000  # pixels
+MAX_FOCAL_PIXELS = 1e6  # a 1 m telescope lens on 1 um pixels
+MAX_ROTATION = 100.0  # radians: a rotation vector or Euler angle beyond this is no angle
+MAX_CAMERA_DISTANCE = 1e4  # metres from the world origin
+#: The scene's origin region (metres, z up): the world origin and the corners of a 2 m
+#: x 2 m x 2 m box standing on it.  A camera must see at least one of them in front of it.
+SCENE_POINTS = np.array([[0.0, 0.0, 0.0]] + [[x, y, z] for x in (-1.0, 1.0) for y in (-1.0, 1.0)
+                                             for z in (0.0, 2.0)])
+
+
+def _image_size(where: str, table: dict, key: str) -> int:
+    value = _number(where, table, key, positive=True)
+    if value != int(value) or value > MAX_IMAGE_SIDE:
+        raise InputError(f"{where}: '{key}' must be a whole number of pixels (1..{MAX_IMAGE_SIDE}), not {value:g}")
+    return int(value)
+
+
+def _check_principal_point(where: str, cx: float, cy: float, width: int, height: int, what: str) -> None:
+    if not (-width <= cx <= 2 * width and -height <= cy <= 2 * height):
+        raise InputError(f"{where}: principal point {what} ({cx:g}, {cy:g}) lies far outside the "
+                         f"{width}x{height} image")
+
+
+def _check_rotation(where: str, values, keys: str) -> None:
+    if np.linalg.norm(values) > MAX_ROTATION:
+        raise InputError(f"{where}: {keys} is not a rotation in radians (norm "
+                         f"{np.linalg.norm(values):.3g} > {MAX_ROTATION:g})")
+
+
+def check_camera_pose(cam: Camera, where: str) -> None:
+    """The camera stands within MAX_CAMERA_DISTANCE of the world origin and looks at
+    the scene: some point of SCENE_POINTS lies in front of it (a camera behind the scene,
+    or a world -> camera transform given inverted, sees none of them)."""
+    centre = np.asarray(cam.center, dtype=float)
+    if not np.all(np.isfinite(centre)) or np.linalg.norm(centre) > MAX_CAMERA_DISTANCE:
+        raise InputError(f"{where}: the camera stands {np.linalg.norm(centre):.3g} m from the world origin "
+                         f"(more than {MAX_CAMERA_DISTANCE:g} m: translation in the wrong unit?)")
+    if not np.any(cam.depth(SCENE_POINTS) > 0):
+        raise InputError(f"{where}: the camera faces away from the scene (the world origin and the 2 m box "
+                         "around it are all behind it: rotation or translation inverted?)")
+
+
 def camera_from_parameters(name: str, table, where: str) -> Camera:
-    """One camera from its parameter mapping (as in the file, or from node parameters)."""
+    """One camera from its parameter mapping (as in the file, or from node parameters).
+
+    Besides presence, type and finiteness of every key: whole-number image sizes,
+    positive and plausible focal lengths, a principal point near the image, rotations
+    in radians, and a camera near the world origin that faces it
+    (:func:`check_camera_pose`)."""
     if not isinstance(table, dict):
         raise InputError(f"{where}: camera '{name}' has no parameters")
     where = f"{where}: camera '{name}'"
-    width = int(_number(where, table, "image_width", positive=True))
-    height = int(_number(where, table, "image_height", positive=True))
+    width = _image_size(where, table, "image_width")
+    height = _image_size(where, table, "image_height")
+    cam = _camera(name, table, where, width, height)
+    check_camera_pose(cam, where)
+    return cam
+
+
+def _camera(name: str, table: dict, where: str, width: int, height: int) -> Camera:
     model = table.get("model")
     if model == "tsai":
         t = table.get("tsai")
@@ -92,6 +146,11 @@ def camera_from_parameters(name: str, table, where: str) -> Camera:
         sub = f"{where} tsai"
         positive = {"f", "dx", "dy", "dpx", "dpy", "sx", "ncx", "nfx"}
         p = {k: _number(sub, t, k, positive=k in positive) for k in TsaiCamera.PARAMS}
+        focal = p["f"] / p["dpx"] * p["sx"]
+        if focal > MAX_FOCAL_PIXELS:
+            raise InputError(f"{sub}: f / dpx = {focal:.3g} pixels is not a plausible focal length")
+        _check_principal_point(sub, p["cx"], p["cy"], width, height, "cx, cy")
+        _check_rotation(sub, [p["rx"], p["ry"], p["rz"]], "rx, ry, rz")
         return TsaiCamera(name, width, height, **p)
     if model == "opencv":
         o = table.get("opencv")
@@ -101,18 +160,37 @@ def camera_from_parameters(name: str, table, where: str) -> Camera:
         k = _vector(sub, o, "k", (9,))
         if k[0] <= 0 or k[4] <= 0:
             raise InputError(f"{sub}: focal lengths k[0], k[4] must be positive")
+        if max(k[0], k[4]) > MAX_FOCAL_PIXELS:
+            raise InputError(f"{sub}: focal lengths k[0], k[4] ({k[0]:.3g}, {k[4]:.3g}) are not plausible pixels")
+        if k[3] != 0 or k[6] != 0 or k[7] != 0 or k[8] != 1:
+            raise InputError(f"{sub}: 'k' is not a camera matrix (row-major [fx, s, cx, 0, fy, cy, 0, 0, 1])")
+        _check_principal_point(sub, k[2], k[5], width, height, "k[2], k[5]")
         d = _vector(sub, o, "d", (4, 5, 8))
-        return OpenCVCamera(name, width, height, k.reshape(3, 3), d,
-                            _vector(sub, o, "rvec", (3,)), _vector(sub, o, "tvec", (3,)))
+        rvec = _vector(sub, o, "rvec", (3,))
+        _check_rotation(sub, rvec, "'rvec'")
+        return OpenCVCamera(name, width, height, k.reshape(3, 3), d, rvec, _vector(sub, o, "tvec", (3,)))
     if model is None:
         raise InputError(f"{where}: missing key 'model'")
     raise InputError(f"{where}: unknown model {model!r} (expected tsai or opencv)")
+
+
+def check_camera_names(names, where: str) -> None:
+    """Distinct names, each usable as a ROS parameter and topic name part."""
+    seen = set()
+    for n in names:
+        if n in seen:
+            raise InputError(f"{where}: 'cameras' names {n!r} twice; camera names must be distinct")
+        seen.add(n)
+        if not n or not all(ch.isalnum() or ch == "_" for ch in n) or n[0].isdigit():
+            raise InputError(f"{where}: camera name {n!r} must be letters, digits and '_' (not starting "
+                             "with a digit): it names parameters and topics")
 
 
 def calibration_from_parameters(params: dict, where: str) -> Calibration:
     names = params.get("cameras")
     if not isinstance(names, list) or not names or not all(isinstance(n, str) for n in names):
         raise InputError(f"{where}: 'cameras' must be a non-empty list of camera names")
+    check_camera_names(names, where)
     cams = {n: camera_from_parameters(n, params.get(n), where) for n in names}
     frame = params.get("world_frame", "world")
     if not isinstance(frame, str) or not frame:

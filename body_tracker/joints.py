@@ -124,3 +124,23 @@ class JointsAppender:
         if self._fh is not None:
             self._fh.close()
             self._fh = None
+
+
+#: No joint of a person in a calibrated scene is this far (metres) from the world origin.
+MAX_COORDINATE = 1e4
+
+
+def check_pose(positions, where: str) -> np.ndarray:
+    """An initial pose (15, 3) that the body fit can use: every known value finite and
+    within MAX_COORDINATE metres (1e300 is a typing slip; the fit would fail on it)."""
+    p = np.asarray(positions, dtype=float)
+    if p.shape != (len(JOINT_NAMES), 3):
+        raise InputError(f"{where}: needs {len(JOINT_NAMES)} joints x 3 values, not shape {p.shape}")
+    if np.isinf(p).any():
+        raise InputError(f"{where}: holds an infinite value")
+    bad = np.argwhere(np.abs(np.nan_to_num(p)) > MAX_COORDINATE)
+    if bad.size:
+        j, a = bad[0]
+        raise InputError(f"{where}: {JOINT_NAMES[j]}_{'xyz'[a]} = {p[j, a]:.3g} m is not a plausible position "
+                         f"(more than {MAX_COORDINATE:g} m from the origin)")
+    return p

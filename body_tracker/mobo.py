@@ -37,13 +37,23 @@ def silhouette_path(root, subject, walk, camera, index: int) -> Path:
     return Path(root) / "moboBgSub" / subject / walk / camera / f"sil1{index:04d}.pbm"
 
 
-def _listing(directory: Path, pattern: re.Pattern) -> list[Path]:
+def _numbered(directory: Path, pattern: re.Pattern) -> list[tuple[int, Path]]:
     found = []
     for p in directory.iterdir():
         m = pattern.match(p.name)
         if m and p.is_file():
             found.append((int(m.group(1)), p))
-    return [p for _, p in sorted(found)]
+    return sorted(found)
+
+
+def _listing(directory: Path, pattern: re.Pattern) -> list[Path]:
+    return [p for _, p in _numbered(directory, pattern)]
+
+
+def _frame_list(numbers) -> str:
+    numbers = sorted(numbers)
+    text = ", ".join(str(n) for n in numbers[:5])
+    return text + (f" and {len(numbers) - 5} more" if len(numbers) > 5 else "")
 
 
 def read_image(path, flags=cv2.IMREAD_COLOR) -> np.ndarray:
@@ -77,19 +87,26 @@ class MoboSequence:
         if not (base / walk).is_dir():
             raise InputError(f"{base / walk}: no such subject/walk directory")
         self.files: dict[str, list[Path]] = {}
+        numbers: dict[str, list[int]] = {}
         for cam in self.cameras:
             d = base / walk / cam
             if not d.is_dir():
                 raise InputError(f"{d}: camera directory does not exist")
-            files = _listing(d, FRAME_RE)
-            if not files:
+            found = _numbered(d, FRAME_RE)
+            if not found:
                 raise InputError(f"{d}: no frames (im22_<8 digits>.jpg)")
-            self.files[cam] = files
-        counts = {cam: len(f) for cam, f in self.files.items()}
-        if len(set(counts.values())) != 1:
-            detail = ", ".join(f"{c}: {n}" for c, n in counts.items())
-            raise InputError(f"{base / walk}: cameras have different frame counts ({detail})")
-        self.num_frames = next(iter(counts.values()))
+            numbers[cam] = [n for n, _ in found]
+            self.files[cam] = [p for _, p in found]
+        # Frames are paired by their number, never by position: a camera that lost a
+        # frame would otherwise pair every later frame with the wrong instant.
+        every = set().union(*map(set, numbers.values()))
+        lacking = {cam: every - set(n) for cam, n in numbers.items() if len(n) != len(every)}
+        if lacking:
+            counts = ", ".join(f"{c}: {len(n)}" for c, n in numbers.items())
+            detail = "; ".join(f"{c} lacks frame {_frame_list(m)}" for c, m in lacking.items())
+            raise InputError(f"{base / walk}: cameras have different frames ({detail}; frame counts {counts})")
+        self.frame_numbers = numbers[self.cameras[0]]
+        self.num_frames = len(self.frame_numbers)
 
     def __len__(self) -> int:
         return self.num_frames

@@ -19,7 +19,7 @@ import numpy as np
 
 from .calibration import load_calibration
 from .errors import InputError
-from .joints import read_joints, write_joints
+from .joints import check_pose, read_joints, write_joints
 from .mobo import MoboSequence, temporal_median
 from .overlay import draw_pose, eccentricity_plot
 from .paths import check_distinct_outputs, check_output_dir, check_output_file
@@ -59,9 +59,10 @@ class TrackSummary:
 def _initial_row(path: Path, start: int) -> tuple[np.ndarray, str]:
     track = read_joints(path)
     try:
-        return track.row(start), f"{path} frame {start}"
+        row, where = track.row(start), f"{path} frame {start}"
     except KeyError:
-        return track.positions[0], f"{path} frame {int(track.frames[0])}"
+        row, where = track.positions[0], f"{path} frame {int(track.frames[0])}"
+    return check_pose(row, where), where
 
 
 def _backgrounds(seq: MoboSequence) -> tuple[list, dict]:
@@ -116,7 +117,10 @@ def track(job: TrackJob) -> TrackSummary:
     backgrounds, source = (None, {})
     if any(m in NEEDS_BACKGROUND for m in job.config.measurements):
         backgrounds, source = _backgrounds(seq)
-    tracker = Tracker(job.config, cameras, joints0, backgrounds, init_source=where)
+    try:
+        tracker = Tracker(job.config, cameras, joints0, backgrounds, init_source=where)
+    except ValueError as e:  # the body fit on a pose it cannot use
+        raise InputError(f"{where}: cannot fit the body model to it ({e})") from None
     for d in (job.overlays, job.plots):
         if d is not None:
             Path(d).mkdir(parents=True, exist_ok=True)

@@ -326,3 +326,24 @@ def test_a_bag_in_a_missing_directory_is_refused_at_start(mobo, tmp_path):
     seq, cal = mobo
     with pytest.raises(InputError, match="does not exist"):
         write_mobo_bag(seq, cal, tmp_path / "no" / "such" / "bag")
+
+
+def test_bags_that_cannot_feed_the_cameras_are_refused_naming_the_topic(mobo, tmp_path):
+    from body_tracker.bag import check_camera_topics
+    seq, cal = mobo
+    write_mobo_bag(seq, cal, tmp_path / "bag", frames=[0])
+    with BagReader(tmp_path / "bag") as bag:
+        check_camera_topics(bag, CAMERAS)
+        check_camera_topics(bag)
+        with pytest.raises(InputError, match=r"no topic /left/image_raw for camera 'left'.*/vr03_7/image_raw"):
+            check_camera_topics(bag, ["left"])
+        with pytest.raises(InputError, match="no topic /robot/vr03_7/image_raw"):
+            check_camera_topics(bag, CAMERAS, "robot")
+    store = typestore()
+    with Writer(tmp_path / "wrong", version=9, storage_plugin=StoragePlugin.SQLITE3) as w:
+        c = w.add_connection("/vr03_7/image_raw", "std_msgs/msg/String", typestore=store)
+        w.write(c, 1, store.serialize_cdr(store.types["std_msgs/msg/String"](data="hi"), "std_msgs/msg/String"))
+    with BagReader(tmp_path / "wrong") as bag:
+        with pytest.raises(InputError, match="topic /vr03_7/image_raw carries std_msgs/msg/String, expected "
+                                             "sensor_msgs/msg/Image"):
+            check_camera_topics(bag)

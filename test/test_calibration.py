@@ -114,3 +114,41 @@ def test_select_names_unknown_cameras(tmp_path):
     cal = load_calibration(_write(tmp_path, EXAMPLE))
     with pytest.raises(InputError, match="no camera vr16_7"):
         cal.select(["vr03_7", "vr16_7"])
+
+
+def _example_with(**changes):
+    doc = yaml.safe_load(EXAMPLE)
+    params = doc["/**"]["ros__parameters"]
+    for path, value in changes.items():
+        table = params
+        keys = path.split("__")
+        for k in keys[:-1]:
+            table = table[k]
+        table[keys[-1]] = value
+    return yaml.safe_dump(doc)
+
+
+@pytest.mark.parametrize("changes, needle", [
+    ({"vr03_7__image_width": 640.7}, "'image_width' must be a whole number of pixels"),
+    ({"vr05_7__image_height": 1e9}, "'image_height' must be a whole number of pixels"),
+    ({"vr05_7__opencv__rvec": [1e308, 0.0, 0.0]}, "'rvec' is not a rotation in radians"),
+    ({"vr05_7__opencv__tvec": [0.0, 0.0, 1e308]}, "m from the world origin"),
+    ({"vr03_7__tsai__tz": 1e12}, "m from the world origin"),
+    ({"vr03_7__tsai__rx": 1e300}, "rx, ry, rz is not a rotation in radians"),
+    ({"vr05_7__opencv__tvec": [0.0, 0.0, -4.0]}, "faces away from the scene"),  # the scene behind it
+    ({"vr03_7__tsai__tz": -4000.0}, "faces away from the scene"),  # the world -> camera sign slipped
+    ({"vr05_7__opencv__k": [800.0, 0.0, 320.0, 0.0, 8e7, 243.0, 0.0, 0.0, 1.0]}, "not plausible"),
+    ({"vr05_7__opencv__k": [800.0, 0.0, 320.0, 0.0, 800.0, 243.0, 0.0, 0.0, 0.0]}, "not a camera matrix"),
+    ({"vr05_7__opencv__k": [800.0, 0.0, 32000.0, 0.0, 800.0, 243.0, 0.0, 0.0, 1.0]}, "principal point"),
+    ({"vr03_7__tsai__cx": -5000.0}, "principal point"),
+    ({"cameras": ["vr03_7", "vr03_7"]}, "names 'vr03_7' twice"),
+    ({"cameras": ["vr03_7", "2d"]}, "camera name '2d'"),
+])
+def test_implausible_calibrations_are_refused_by_name(tmp_path, changes, needle):
+    path = _write(tmp_path, _example_with(**changes))
+    with pytest.raises(InputError, match=".*".join([str(path).replace(".", r"\.")])) as e:
+        load_calibration(path)
+    assert needle in str(e.value), str(e.value)
+    camera = [c for c in ("vr03_7", "vr05_7") if any(k.startswith(c) for k in changes)]
+    if camera:
+        assert f"camera '{camera[0]}'" in str(e.value)

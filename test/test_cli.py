@@ -207,3 +207,25 @@ def test_mobo2bag_overwrite_keeps_foreign_files(seq, tmp_path):
     (out / "notes.txt").write_text("mine\n")
     one_line_error(cli(*base, "--overwrite"), "notes.txt")
     assert (out / "notes.txt").read_text() == "mine\n" and (out / "metadata.yaml").is_file()
+
+
+def test_cameras_missing_different_frames_are_refused_naming_the_frames(seq, tmp_path):
+    root = _copy(seq, tmp_path)
+    a, b = seq.cameras[0], seq.cameras[1]
+    (_frames_dir(root, a) / "im22_00000002.jpg").unlink()  # same counts, different frames:
+    (_frames_dir(root, b) / "im22_00000004.jpg").unlink()  # pairing by position would be wrong
+    for cam in seq.cameras[2:]:
+        (_frames_dir(root, cam) / "im22_00000005.jpg").unlink()
+    line = one_line_error(cli(*track_args(seq, tmp_path / "r.csv", root=root)), f"{a} lacks frame 2;",
+                          f"{b} lacks frame 4;")
+    assert "different frames" in line
+
+
+def test_an_absurd_initial_pose_is_refused_before_the_fit(seq, tmp_path):
+    lines = Path(seq.truth_path).read_text().splitlines()
+    cells = lines[1].split(",")
+    cells[1] = "1e300"  # pelvis_x
+    init = tmp_path / "init.csv"
+    init.write_text("\n".join([lines[0], ",".join(cells)] + lines[2:]) + "\n")
+    one_line_error(cli(*track_args(seq, tmp_path / "r.csv", init=init, extra=["--model", "lower_body"])),
+                   init, "pelvis_x", "not a plausible position")

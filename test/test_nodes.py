@@ -569,3 +569,71 @@ def test_tracker_output_paths_are_checked_at_start(sequence, tmp_path, case):
         params, needles = {"overlay_dir": tmp_path / "no_such_dir"}, ("overlay_dir", "does not exist")
     _refused("tracker", _tracker_args(sequence, initial_pose=init, **params), *needles)
     assert {p: p.read_bytes() for p in (init, notes)} == before
+
+
+def test_a_params_file_rcl_cannot_parse_is_one_line(sequence, tmp_path):
+    bad = tmp_path / "bad.yaml"
+    bad.write_text("/**:\n  ros__parameters:\n    cameras: [a, 1.5\n")
+    for node in ("tracker", "synchronizer", "replay"):
+        _refused(node, ["--params-file", str(bad)], "params file", bad)
+
+
+def test_duplicate_camera_names_are_one_line(sequence, tmp_path):
+    cal = tmp_path / "cal.yaml"
+    text = Path(sequence.calibration_path).read_text()
+    cams = sequence.cameras
+    cal.write_text(text.replace(f"cameras: [{', '.join(cams)}]", f"cameras: [{cams[0]}, {cams[0]}]"))
+    assert f"[{cams[0]}, {cams[0]}]" in cal.read_text()
+    args = ["--params-file", str(cal)] + ros_param("initial_pose", sequence.truth_path)
+    _refused("tracker", args, "twice")
+    _refused("replay", ["--params-file", str(cal)] + ros_param("mobo_root", sequence.root), "twice")
+
+
+def test_an_absurd_initial_pose_is_one_line(sequence):
+    values = "[" + ", ".join(["1.0e300"] + ["0.0"] * 44) + "]"
+    line = _refused("tracker", _tracker_args(sequence, initial_pose="") + ["-p", f"initial_joints:={values}"],
+                    "initial_joints")
+    assert "not a plausible position" in line
+
+
+def test_a_bag_that_does_not_match_the_cameras_is_one_line(sequence, tmp_path):
+    from body_tracker.bag import write_mobo_bag
+    cal = load_calibration(sequence.calibration_path)
+    seq = MoboSequence(sequence.root, SUBJECT, WALK, list(sequence.cameras))
+    bag = tmp_path / "bag"
+    write_mobo_bag(seq, cal, bag, frames=[0, 1], topic_prefix="robot")
+    args = ["--params-file", str(sequence.calibration_path)] + ros_param("bag", bag)
+    _refused("replay", args, f"/{sequence.cameras[0]}/image_raw", "topic_prefix")
+
+
+def test_message_types_without_a_package_are_skipped_not_a_crash():
+    from body_tracker.nodes.replay import _message_class
+    assert _message_class("sensor_msgs/msg/Image") is Image
+    for bad in ("Image", "sensor_msgs/Image", "", None, "a/b/c/d", "no_such_pkg/msg/X"):
+        assert _message_class(bad) is None
+
+
+def test_exit_at_end_on_a_short_bag_shuts_down_cleanly(sequence, tmp_path):
+    from body_tracker.bag import write_mobo_bag
+    cal = load_calibration(sequence.calibration_path)
+    seq = MoboSequence(sequence.root, SUBJECT, WALK, list(sequence.cameras))
+    bag = tmp_path / "bag"
+    write_mobo_bag(seq, cal, bag, frames=[0])
+    for _ in range(4):  # the guard-condition race showed in 7 of 12 runs
+        r = subprocess.run(node_command("replay", ros_param("bag", bag) + ros_param("exit_at_end", True)),
+                           capture_output=True, text=True, timeout=60)
+        out = r.stdout + r.stderr
+        assert r.returncode == 0, out
+        assert "guard_condition" not in out and "Traceback" not in out and "context" not in out, out
+        assert "playback finished" in out
+
+
+def test_ctrl_c_on_a_playing_replay_shuts_down_cleanly(sequence, nodes, listener):
+    topic = f"/{sequence.cameras[0]}/image_raw"
+    box = listener.record(Image, topic, depth=50, best_effort=True)
+    p = nodes.start("replay", replay_args(sequence, loop=True, rate=2.0))
+    listener.wait_for(lambda: len(box) >= 3, 60, "images from the replay", [p])
+    p.send_signal(signal.SIGINT)
+    assert p.wait(timeout=20) == 0
+    log = nodes.log("replay")
+    assert "Traceback" not in log and "context is invalid" not in log and "Destroyable" not in log, log

@@ -27,7 +27,7 @@ from rclpy.parameter import Parameter
 from rclpy.signals import SignalHandlerOptions
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 
-from ..calibration import Calibration, calibration_from_parameters
+from ..calibration import Calibration, calibration_from_parameters, check_camera_names
 from ..camera import TsaiCamera
 from ..errors import InputError
 
@@ -118,6 +118,9 @@ def calibration_from_node(params: Parameters, cameras_default=None) -> Calibrati
     if not isinstance(table["cameras"], list) or not table["cameras"]:
         raise InputError("parameter 'cameras': give the camera names (load the calibration with "
                          "--ros-args --params-file calibration.yaml)")
+    if not all(isinstance(n, str) for n in table["cameras"]):
+        raise InputError("parameter 'cameras': must be a list of strings")
+    check_camera_names(table["cameras"], "parameter 'cameras'")  # before declaring '<camera>.*' twice
     for cam in table["cameras"]:
         entry = {}
         for key in ("model", "image_width", "image_height"):

@@ -29,15 +29,20 @@ from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPo
 from rosgraph_msgs.msg import Clock
 from std_srvs.srv import Trigger
 
-from ..bag import CAMERA_INFO, IMAGE, BagReader, camera_topics, mobo_messages, ns_to_stamp, write_mobo_bag
+from ..bag import (CAMERA_INFO, IMAGE, BagReader, camera_topics, check_camera_topics, mobo_messages, ns_to_stamp,
+                   write_mobo_bag)
 from ..errors import InputError
 from ..mobo import MoboSequence
 from .common import Parameters, calibration_from_node, reliable_qos, run
 
 
-def _message_class(msgtype: str):
-    """rclpy's class for 'pkg/msg/Name', or None when that package is not installed."""
-    pkg, _, name = msgtype.split("/")
+def _message_class(msgtype: str | None):
+    """rclpy's class for 'pkg/msg/Name', or None when that package is not installed or
+    the name is not of that form (a recording's type without its package part)."""
+    parts = (msgtype or "").split("/")
+    if len(parts) != 3 or parts[1] != "msg" or not all(part.isidentifier() for part in parts):
+        return None
+    pkg, _, name = parts
     try:
         return getattr(importlib.import_module(f"{pkg}.msg"), name)
     except (ImportError, AttributeError):
@@ -95,11 +100,17 @@ class ReplayNode(Node):
                     self._types[info_topic] = (CAMERA_INFO, reliable_qos(10))
                 self._start_ns, self._end_ns = 0, round((len(seq) - 1) * 1e9 / fps)
         if bag:
+            cameras = None if root else p.any_value("cameras", "calibration's camera names: each must have "
+                                                   "its image topic in the bag")
+            if cameras is not None and (not isinstance(cameras, list) or not all(isinstance(c, str) for c in cameras)):
+                raise InputError("parameter 'cameras': must be a list of camera names")
             self.reader = BagReader(bag)
+            check_camera_topics(self.reader, cameras, prefix)
             self._types = {}
             for name, topic in self.reader.topics.items():
-                if topic.msgtype is None or _message_class(topic.msgtype) is None:
-                    self.get_logger().warning(f"{bag}: not replaying {name} ({topic.msgtype}: type not installed)")
+                if _message_class(topic.msgtype) is None:
+                    self.get_logger().warning(f"{bag}: not replaying {name} ({topic.msgtype}: type not installed "
+                                              "or not a 'package/msg/Name')")
                     continue
                 q = topic.playback_qos()
                 self._types[name] = (topic.msgtype, QoSProfile(

@@ -47,7 +47,7 @@ from ..bag import stamp_to_ns
 from ..body import JOINT_NAMES, MODEL_NAMES
 from ..errors import InputError
 from ..imagemsg import ImageError, bgr_to_image_fields, image_to_bgr
-from ..joints import JointsAppender, read_joints
+from ..joints import JointsAppender, check_pose, read_joints
 from ..likelihood import DEFAULT_LAMBDAS
 from ..measurements import MEASUREMENTS, NEEDS_BACKGROUND, THESIS_MEASUREMENTS
 from ..mobo import read_image
@@ -144,7 +144,10 @@ class TrackerNode(Node):
         bg_images = self._backgrounds(backgrounds, cams) if needs_bg else None
 
         def new_tracker():
-            return Tracker(config, cams, joints0, bg_images, init_source=where)
+            try:
+                return Tracker(config, cams, joints0, bg_images, init_source=where)
+            except ValueError as e:  # the body fit on a pose it cannot use
+                raise InputError(f"{where}: cannot fit the body model to it ({e})") from None
 
         self._new_tracker = new_tracker
         self.tracker = new_tracker()
@@ -226,14 +229,17 @@ class TrackerNode(Node):
         if path:
             track = read_joints(path)
             try:
-                return track.row(frame), f"parameter 'initial_pose' ({path} frame {frame})"
+                row = track.row(frame)
             except KeyError:
                 raise InputError(f"parameter 'initial_frame': {path} has no row for frame {frame}") from None
+            where = f"parameter 'initial_pose' ({path} frame {frame})"
+            return check_pose(row, where), where
         if values:
             if len(values) != 3 * len(JOINT_NAMES):
                 raise InputError(f"parameter 'initial_joints': needs {3 * len(JOINT_NAMES)} values "
                                  f"(15 joints x, y, z; NaN for unknown), not {len(values)}")
-            return np.asarray(values, float).reshape(-1, 3), "parameter 'initial_joints'"
+            return check_pose(np.asarray(values, float).reshape(-1, 3), "parameter 'initial_joints'"), \
+                "parameter 'initial_joints'"
         raise InputError("parameter 'initial_pose' (a joints CSV) or 'initial_joints' is required")
 
     @staticmethod
