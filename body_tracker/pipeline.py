@@ -166,7 +166,8 @@ def run_pipeline(out: Path, frames: int = 60, seed: int = 1, particles: int = 10
         "tracker": ["--params-file", str(calib_path)] + ros_param("initial_pose", truth_path)
         + ros_param("model", model) + ros_param("particles", particles) + ros_param("measurements", list(measurements))
         + ros_param("layers", layers) + ros_param("backgrounds", backgrounds)
-        + ros_param("process_every_set", True) + ros_param("exit_after", frames)
+        + ros_param("process_every_set", True) + ros_param("max_queued_sets", frames + 10)
+        + ros_param("exit_after", frames)
         + ros_param("output_csv", result_csv) + ros_param("overlay_dir", overlays) + ros_param("seed", seed),
         "replay": ["--params-file", str(calib_path)] + ros_param("mobo_root", data) + ros_param("subject", subject)
         + ros_param("walk", walk) + ros_param("rate", rate) + ros_param("start_paused", True)

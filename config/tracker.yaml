@@ -3,10 +3,12 @@
 #       --params-file config/tracker.yaml -p initial_pose:=/path/to/init.csv
 /**:
   ros__parameters:
-    model: lower_body          # walking (16 DOF, Table 1.1), lower_body, full (24 DOF), single_limb
+    model: walking             # the node's default: walking (16 DOF, Table 1.1); lower_body, full (24 DOF), single_limb
     legs_only: false           # lower_body without torso and head
     particles: 1000
-    measurements: [edge, background]   # subset of edge, ridge, background, template, coverage
+    measurements: []           # empty: the model's default set (walking: edge, ridge, background, template),
+                               # without background (and coverage) while 'backgrounds' is empty;
+                               # or name a subset of edge, ridge, background, template, coverage
     lambda_edge: 0.9           # dynamic likelihood lambdas (thesis §3.1.3, §4.2)
     lambda_ridge: 0.9
     lambda_background: 0.45
@@ -26,7 +28,8 @@
     estimate: mean             # published state: weighted mean or best particle
     top_k: 10                  # particles in top_particles
     seed: 0
-    backgrounds: []            # one background image per camera, in the calibration's camera order
+    backgrounds: []            # one background image (empty scene) per camera, in the calibration's camera
+                               # order; empty: no background measurement (the node has no temporal median)
     process_every_set: false   # true: never skip a set (offline replay)
     publish_overlays: false
     world_frame: world

@@ -454,9 +454,10 @@ def test_a_looping_replay_gives_outputs_on_every_loop(loop_sequence, nodes, list
         nodes.start("synchronizer", ros_param("cameras", cams)),
         nodes.start("tracker", ["--params-file", str(seq.calibration_path)]
                     + ros_param("initial_pose", seq.truth_path) + ros_param("model", "lower_body")
-                    + ros_param("particles", 30) + ros_param("layers", 1) + ros_param("measurements", ["edge"])
+                    + ros_param("particles", 20) + ros_param("layers", 1) + ros_param("measurements", ["edge"])
                     + ros_param("on_time_jump", on_jump)),
-        nodes.start("replay", replay_args(seq, loop=True, start_paused=True, wait_for_subscribers=1,
+        # half speed: the stamps still go back by 0.63 s a loop, the tracker gets 1.3 s of wall time per loop
+        nodes.start("replay", replay_args(seq, loop=True, rate=0.5, start_paused=True, wait_for_subscribers=1,
                                           publish_clock=False)),
     ]
     listener.wait_subscribed(image_topics(seq) + image_topics(seq, "/synchronized"), procs=procs)
@@ -637,3 +638,32 @@ def test_ctrl_c_on_a_playing_replay_shuts_down_cleanly(sequence, nodes, listener
     assert p.wait(timeout=20) == 0
     log = nodes.log("replay")
     assert "Traceback" not in log and "context is invalid" not in log and "Destroyable" not in log, log
+
+
+# -- the README's hand-start recipe ----------------------------------------------------------
+
+def test_the_readme_recipe_works_as_written(sequence, nodes, listener, tmp_path):
+    """config/tracker.yaml as shipped (the node's default model, no backgrounds), a bag
+    made with body-tracker mobo2bag, the replay started last and waiting for subscribers."""
+    repo = Path(__file__).resolve().parents[1]
+    bag = tmp_path / "seq_bag"
+    r = subprocess.run([sys.executable, "-m", "body_tracker.cli", "mobo2bag", "--mobo", str(sequence.root),
+                        "--subject", SUBJECT, "--walk", WALK, "--cameras", ",".join(sequence.cameras),
+                        "--calib", str(sequence.calibration_path), "--out", str(bag)],
+                       capture_output=True, text=True, timeout=120)
+    assert r.returncode == 0, r.stderr
+    joints = listener.record(JointState, "/joint_states")
+    cal = str(sequence.calibration_path)
+    procs = [
+        nodes.start("synchronizer", ros_param("cameras", list(sequence.cameras)) + ros_param("wait_for_subscribers", 1)),
+        nodes.start("tracker", ["--params-file", cal, "--params-file", str(repo / "config" / "tracker.yaml")]
+                    + ros_param("initial_pose", sequence.truth_path) + ros_param("particles", 100)
+                    + ros_param("progress_period", 1.0)),
+        nodes.start("replay", ros_param("bag", bag) + ros_param("wait_for_subscribers", 1)),
+    ]
+    listener.wait_for(lambda: len(joints) >= 2, 120, "estimates from the recipe", procs)
+    nodes.stop()
+    log = nodes.log("tracker")
+    assert "tracking walking" in log and "background left out: no 'backgrounds' given" in log, log
+    assert "sets processed" in log  # progress
+    assert "Traceback" not in log + nodes.log("replay") + nodes.log("synchronizer")

@@ -51,6 +51,7 @@ def _message_class(msgtype: str | None):
 
 class ReplayNode(Node):
     node_name = "replay"
+    SETTLE = 0.5  # seconds between the subscribers appearing and the first frame
 
     def __init__(self):
         super().__init__(self.node_name)
@@ -200,6 +201,10 @@ class ReplayNode(Node):
                 self.get_logger().info(f"waiting for {self.wait_for} subscriber(s) on every image topic")
                 told = True
             time.sleep(0.05)
+        if self.wait_for and self._running:
+            # the subscribers' side matches this publisher a little after this side matched
+            # them; a best-effort reader drops what comes before (the first frames)
+            time.sleep(self.SETTLE)
         return self._running
 
     def _play(self) -> None:

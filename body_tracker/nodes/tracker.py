@@ -100,9 +100,23 @@ class TrackerNode(Node):
         model = p.declare("model", "walking", "body model", choices=MODEL_NAMES)
         legs_only = p.declare("legs_only", False, "lower_body without torso and head")
         measurements = p.declare("measurements", [], "subset of " + ", ".join(MEASUREMENTS) +
-                                 " (empty: the thesis's four for walking and full, else edge and background)",
-                                 kind=Parameter.Type.STRING_ARRAY) or (
-            list(THESIS_MEASUREMENTS) if model in ("walking", "full") else ["edge", "background"])
+                                 " (empty: the thesis's four for walking and full, else edge and background; "
+                                 "without backgrounds, those of them that need none)",
+                                 kind=Parameter.Type.STRING_ARRAY)
+        backgrounds = p.declare("backgrounds", [], "one background image file per camera, in camera order "
+                                "(an empty scene); needed by the background and coverage measurements",
+                                kind=Parameter.Type.STRING_ARRAY)
+        self._measurement_note = ""
+        if not measurements:
+            measurements = list(THESIS_MEASUREMENTS) if model in ("walking", "full") else ["edge", "background"]
+            if not backgrounds:
+                # The default set must run as configured out of the box: no background image, no
+                # background measurement (a node sees frames one at a time, and a temporal median of
+                # the first frames would hold the person; body-tracker track has the whole sequence).
+                dropped = [m for m in measurements if m in NEEDS_BACKGROUND]
+                measurements = [m for m in measurements if m not in NEEDS_BACKGROUND]
+                self._measurement_note = (f" ({', '.join(dropped)} left out: no 'backgrounds' given)"
+                                          if dropped else "")
         lambdas = {m: p.declare(f"lambda_{m}", DEFAULT_LAMBDAS[m], f"lambda of the {m} likelihood (§3.1.3)",
                                 low=0.01, high=0.99) for m in MEASUREMENTS}
         config = TrackerConfig(
@@ -138,8 +152,6 @@ class TrackerNode(Node):
         init_values = p.declare("initial_joints", [], "45 doubles: the 15 joints x, y, z (alternative to "
                                 "initial_pose)", kind=Parameter.Type.DOUBLE_ARRAY)
         joints0, where = self._initial_joints(init_file, init_frame, init_values)
-        backgrounds = p.declare("backgrounds", [], "one background image file per camera, in camera order",
-                                kind=Parameter.Type.STRING_ARRAY)
         needs_bg = any(m in NEEDS_BACKGROUND for m in config.measurements)
         bg_images = self._backgrounds(backgrounds, cams) if needs_bg else None
 
@@ -218,9 +230,13 @@ class TrackerNode(Node):
         self._worker = threading.Thread(target=self._work, name="tracker-steps", daemon=True)
         self._worker.start()
         self.create_timer(1.0, self._publish_diagnostics)
+        progress = p.declare("progress_period", 10.0, "seconds between progress lines in the log (0: none)",
+                             low=0.0, high=1e6)
+        if progress > 0:
+            self.create_timer(progress, self._log_progress)
         self.get_logger().info(
             f"tracking {self.tracker.model.name} ({self.tracker.model.dim} DOF) with {config.particles} particles, "
-            f"measurements {', '.join(config.measurements)}, cameras {', '.join(self.cameras)}; "
+            f"measurements {', '.join(config.measurements)}{self._measurement_note}, cameras {', '.join(self.cameras)}; "
             f"listening on {', '.join(self.topics)}")
 
     # -- start-up helpers ---------------------------------------------------------
@@ -467,6 +483,18 @@ class TrackerNode(Node):
         if est is not None and est.ess < 2.0:
             level, message = max(level, WARN), message + "; particle set collapsed (ESS < 2)"
         self.pub_diag.publish(diagnostic(self, "filter", level, message, values))
+
+    def _log_progress(self) -> None:
+        with self._lock:
+            st = dict(self.stats)
+            waiting = len(self._partial)
+        est = self._last_estimate
+        if not st["sets"] and not waiting:
+            self.get_logger().info(f"no complete set yet on {', '.join(self.topics)}")
+            return
+        tail = f", ESS {est.ess:.0f}, last step {est.seconds * 1000:.0f} ms" if est is not None else ""
+        self.get_logger().info(f"{st['sets']} sets processed, {st['skipped']} skipped (newest kept), "
+                               f"{st['incomplete'] + st['waiting_dropped']} incomplete, {st['resets']} resets{tail}")
 
     def close(self) -> None:
         with self._lock:
