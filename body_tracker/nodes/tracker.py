@@ -58,7 +58,7 @@ from ..resampling import SCHEMES
 from ..timesync import TimeJumpWatch
 from ..tracker import Tracker, TrackerConfig
 from .common import (OK, WARN, OnceLog, Parameters, RateLimitedLog, calibration_from_node, diagnostic,
-                     reliable_qos, run)
+                     reliable_qos, run, sensor_qos)
 
 
 def _quaternion(r: np.ndarray) -> tuple[float, float, float, float]:
@@ -209,7 +209,7 @@ class TrackerNode(Node):
         for i, topic in enumerate(self.topics):
             self.create_subscription(Image, topic, lambda m, i=i: self._on_image(i, m), reliable_qos(depth))
             self.create_subscription(CameraInfo, f"{self.cameras[i]}/camera_info",
-                                     lambda m, i=i: self._on_camera_info(i, m), reliable_qos(5))
+                                     lambda m, i=i: self._on_camera_info(i, m), sensor_qos(5))
 
         self._lock = threading.Condition()
         self._partial: dict = {}  # stamp -> {camera index: Image}, at most max_waiting_sets stamps
