@@ -6,6 +6,7 @@
                        [--measurements edge,ridge,background,template] [--frames N] [--seed S]
     body-tracker eval RESULT.csv TRUTH.csv [--json]
     body-tracker bench [--json]
+    body-tracker urdf [--model M] [--init JOINTS.csv] [--out FILE]
 
 Bad input ends with one line on stderr naming the file or option, and exit status 2.
 """
@@ -187,6 +188,36 @@ def _cmd_demo(args) -> int:
     return 0
 
 
+def _cmd_urdf(args) -> int:
+    from .body import build_model
+    from .urdf import model_urdf
+    if args.init:
+        from .fitting import fit_body
+        from .joints import check_pose, read_joints
+        track = read_joints(args.init)
+        try:
+            row = track.row(args.frame)
+        except KeyError:
+            raise InputError(f"--frame {args.frame}: {args.init} has no row for it") from None
+        where = f"{args.init} frame {args.frame}"
+        try:
+            model, _ = fit_body(args.model, check_pose(row, where), torso=not args.legs_only, where=where)
+        except ValueError as e:
+            raise InputError(f"{where}: cannot fit the body model to it ({e})") from None
+    else:
+        model = build_model(args.model, torso=not args.legs_only)
+    text = model_urdf(model, name=args.name)
+    if args.out:
+        from .paths import check_output_file
+        check_output_file(args.out, "--out", {"--init": args.init})
+        Path(args.out).parent.mkdir(parents=True, exist_ok=True)
+        Path(args.out).write_text(text)
+        print(f"wrote the URDF of model {model.name} ({len(model.limbs)} limbs) to {args.out}")
+    else:
+        sys.stdout.write(text)
+    return 0
+
+
 def _cmd_mobo2bag(args) -> int:
     from .bag import write_mobo_bag
     from .calibration import load_calibration
@@ -260,6 +291,15 @@ def build_parser() -> argparse.ArgumentParser:
     mb.add_argument("--prefix", default="", help="topic namespace")
     mb.add_argument("--overwrite", action="store_true")
     mb.set_defaults(func=_cmd_mobo2bag)
+
+    u = sub.add_parser("urdf", help="the URDF of a body model (for RViz / robot_state_publisher)")
+    u.add_argument("--model", default="walking", choices=["walking", "lower_body", "full", "single_limb"])
+    u.add_argument("--legs-only", action="store_true", help="lower_body without torso and head")
+    u.add_argument("--init", default=None, help="joints CSV: fit the limb lengths to this pose (else average)")
+    u.add_argument("--frame", type=int, default=0, help="row (frame) of --init")
+    u.add_argument("--name", default="body", help="the robot's name")
+    u.add_argument("--out", default=None, help="file to write (default: stdout)")
+    u.set_defaults(func=_cmd_urdf)
 
     b = sub.add_parser("bench", help="milliseconds per frame for a few particle counts and models")
     b.add_argument("--particles", type=_csv_list, default=["250", "1000", "2000"])

@@ -37,6 +37,7 @@ def test_executables_are_where_ros2_run_looks(install):
             / "body_tracker").is_file()
     assert (install / "body_tracker" / "share" / "body_tracker" / "package.xml").is_file()
     assert (install / "body_tracker" / "share" / "body_tracker" / "config" / "tracker.yaml").is_file()
+    assert (install / "body_tracker" / "share" / "body_tracker" / "launch" / "body_tracker.launch.py").is_file()
 
 
 def test_synchronizer_starts_and_stops_cleanly(install):

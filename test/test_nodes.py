@@ -21,11 +21,12 @@ import pytest
 rclpy = pytest.importorskip("rclpy")
 
 from diagnostic_msgs.msg import DiagnosticArray  # noqa: E402
-from geometry_msgs.msg import PoseArray  # noqa: E402
+from geometry_msgs.msg import PoseArray, PoseStamped  # noqa: E402
 from rclpy.executors import SingleThreadedExecutor  # noqa: E402
-from rclpy.qos import QoSProfile, ReliabilityPolicy  # noqa: E402
+from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy  # noqa: E402
 from rosgraph_msgs.msg import Clock  # noqa: E402
 from sensor_msgs.msg import CameraInfo, Image, JointState  # noqa: E402
+from std_msgs.msg import String  # noqa: E402
 from std_srvs.srv import Trigger  # noqa: E402
 
 from body_tracker.bag import stamp_to_ns  # noqa: E402
@@ -97,11 +98,14 @@ class Listener:
         self._thread = threading.Thread(target=self.executor.spin, daemon=True)
         self._thread.start()
 
-    def record(self, msg_type, topic: str, depth: int = 100, best_effort: bool = False) -> list:
+    def record(self, msg_type, topic: str, depth: int = 100, best_effort: bool = False,
+               transient_local: bool = False) -> list:
         box = self.received.setdefault(topic, [])
         qos = QoSProfile(depth=depth)
         if best_effort:
             qos.reliability = ReliabilityPolicy.BEST_EFFORT
+        if transient_local:
+            qos.durability = DurabilityPolicy.TRANSIENT_LOCAL
 
         def keep(msg):
             with self.lock:
@@ -172,6 +176,8 @@ def test_replay_synchronizer_tracker_publish_stamped_poses(sequence, nodes, list
     joints = listener.record(JointState, "/joint_states")
     particles = listener.record(PoseArray, "/top_particles")
     body = listener.record(PoseArray, "/body_joints")
+    root = listener.record(PoseStamped, "/body_pose")
+    overlay = listener.record(Image, f"/overlay/{cams[1]}/image_raw")
     procs = [
         nodes.start("synchronizer", ros_param("cameras", cams) + ros_param("queue_size", 30)
                     + ros_param("wait_for_subscribers", 1)),
@@ -180,28 +186,44 @@ def test_replay_synchronizer_tracker_publish_stamped_poses(sequence, nodes, list
                     + ros_param("particles", 600) + ros_param("layers", 3)
                     + ros_param("measurements", ["edge", "background"])
                     + ros_param("backgrounds", backgrounds) + ros_param("process_every_set", True)
-                    + ros_param("top_k", 5) + ros_param("output_csv", result_csv) + ros_param("seed", 3)),
+                    + ros_param("top_k", 5) + ros_param("output_csv", result_csv) + ros_param("seed", 3)
+                    + ros_param("publish_overlays", True)),
         nodes.start("replay", replay_args(seq, start_paused=True, rate=1.0, wait_for_subscribers=1)),
     ]
     listener.wait_subscribed(image_topics(seq) + image_topics(seq, "/synchronized"), procs=procs)
     listener.wait_for(lambda: listener.node.count_publishers("/joint_states") > 0, 30, "the tracker", procs)
     assert listener.call("/replay/resume").success
-    listener.wait_for(lambda: len(joints) >= FRAMES and len(particles) >= FRAMES and len(body) >= FRAMES,
-                      240, f"{FRAMES} JointState and PoseArray messages", procs)
+    listener.wait_for(lambda: len(joints) >= FRAMES and len(particles) >= FRAMES and len(body) >= FRAMES
+                      and len(root) >= FRAMES, 240, f"{FRAMES} JointState and PoseArray messages", procs)
 
     expected = [round(k * 1e9 / FPS) for k in range(FRAMES)]
     got = [stamp_to_ns(m.header.stamp) for _, m in joints[:FRAMES]]
     assert got == expected
     assert [stamp_to_ns(m.header.stamp) for _, m in particles[:FRAMES]] == expected
+    assert [stamp_to_ns(m.header.stamp) for _, m in root[:FRAMES]] == expected
     js = joints[-1][1]
     assert js.header.frame_id == "world"
-    assert "right_knee_flexion" in js.name and len(js.name) == len(js.position)
-    assert np.all(np.isfinite(js.position))
+    # joint angles only, named as the URDF's joints; the root pose is body_pose
+    assert js.name == ["right_hip_flexion", "right_knee_flexion", "left_hip_flexion", "left_knee_flexion",
+                       "neck_flexion", "neck_lateral"], js.name
+    assert len(js.name) == len(js.position) and np.all(np.isfinite(js.position))
     pa = particles[-1][1]
     assert len(pa.poses) == 5 and pa.header.frame_id == "world"
-    # the best particle's root is where the published state says the body is
-    x, y, z = js.position[:3]
-    assert abs(pa.poses[0].position.x - x) < 0.2 and abs(pa.poses[0].position.z - z) < 0.2
+    # the best particle's root is where the published root pose says the body is
+    rp = root[-1][1]
+    assert rp.header.frame_id == "world"
+    assert abs(pa.poses[0].position.x - rp.pose.position.x) < 0.2 and abs(pa.poses[0].position.z - rp.pose.position.z) < 0.2
+    q = rp.pose.orientation
+    assert abs(q.x ** 2 + q.y ** 2 + q.z ** 2 + q.w ** 2 - 1) < 1e-6
+    # lower_body has 9 of the 15 joints: no NaN poses for the arms
+    assert len(body[-1][1].poses) == 9
+    assert overlay and overlay[-1][1].header.frame_id == f"{cams[1]}_optical_frame"
+    # the URDF of the tracked body, latched for late subscribers
+    desc = listener.record(String, "/robot_description", depth=1, transient_local=True)
+    listener.wait_for(lambda: len(desc) >= 1, 20, "robot_description")
+    import xml.etree.ElementTree as ET
+    urdf = ET.fromstring(desc[0][1].data)
+    assert sorted(j.get("name") for j in urdf.findall("joint") if j.get("type") != "fixed") == sorted(js.name)
 
     # the tracker closes its CSV on shutdown: stop it, then compare with the truth
     nodes.stop()
@@ -455,7 +477,8 @@ def test_a_looping_replay_gives_outputs_on_every_loop(loop_sequence, nodes, list
         nodes.start("tracker", ["--params-file", str(seq.calibration_path)]
                     + ros_param("initial_pose", seq.truth_path) + ros_param("model", "lower_body")
                     + ros_param("particles", 20) + ros_param("layers", 1) + ros_param("measurements", ["edge"])
-                    + ros_param("on_time_jump", on_jump)),
+                    + ros_param("on_time_jump", on_jump)
+                    + ros_param("joint_state_layout", "full" if on_jump == "keep" else "angles")),
         # half speed: the stamps still go back by 0.63 s a loop, the tracker gets 1.3 s of wall time per loop
         nodes.start("replay", replay_args(seq, loop=True, rate=0.5, start_paused=True, wait_for_subscribers=1,
                                           publish_clock=False)),
@@ -471,6 +494,8 @@ def test_a_looping_replay_gives_outputs_on_every_loop(loop_sequence, nodes, list
     assert len(est) >= len(loops) - 1, ([len(e) for e in est], [len(e) for e in loops])
     # the synchronizer formed sets all through every loop it saw whole (a busy machine loses a few images)
     assert all(len(e) >= LOOP_FRAMES // 2 for e in loops[1:-1]), [len(e) for e in loops]
+    names = joints[-1][1].name
+    assert (names[:6] == ["x", "y", "z", "yaw", "pitch", "roll"]) == (on_jump == "keep"), names
     sync_log, track_log = nodes.log("synchronizer"), nodes.log("tracker")
     assert "not after the last" not in sync_log
     assert "Traceback" not in sync_log + track_log
@@ -667,3 +692,20 @@ def test_the_readme_recipe_works_as_written(sequence, nodes, listener, tmp_path)
     assert "tracking walking" in log and "background left out: no 'backgrounds' given" in log, log
     assert "sets processed" in log  # progress
     assert "Traceback" not in log + nodes.log("replay") + nodes.log("synchronizer")
+
+
+def test_tf_is_optional_and_camera_frames_are_the_calibrations(sequence):
+    import importlib.util
+
+    from body_tracker.nodes import tracker as tracker_node
+    if importlib.util.find_spec("tf2_msgs") is None:
+        assert tracker_node.TFMessage is None  # guarded import: the node runs without it (tests above)
+    cal = load_calibration(sequence.calibration_path)
+    for cam in cal.cameras.values():
+        pos, (x, y, z, w) = tracker_node.camera_pose(cam)
+        # the optical frame's pose maps camera coordinates back to the world
+        r = np.array([[1 - 2 * (y * y + z * z), 2 * (x * y - z * w), 2 * (x * z + y * w)],
+                      [2 * (x * y + z * w), 1 - 2 * (x * x + z * z), 2 * (y * z - x * w)],
+                      [2 * (x * z - y * w), 2 * (y * z + x * w), 1 - 2 * (x * x + y * y)]])
+        world = np.array([0.3, -0.2, 1.1])
+        np.testing.assert_allclose(r @ cam.to_camera(world) + pos, world, atol=1e-9)

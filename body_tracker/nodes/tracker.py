@@ -4,14 +4,21 @@ Subscribes ``<input_prefix>/<camera>/image_raw`` for every calibrated camera (th
 synchronizer's output: one common stamp per set, so sets are joined exactly) and
 publishes, stamped with the set's stamp, in the calibration's world frame:
 
-- ``joint_states`` (sensor_msgs/JointState): the model's degrees of freedom, radians
-  and metres, of the estimate;
+- ``body_pose`` (geometry_msgs/PoseStamped): the root (pelvis) pose, i.e. the pose of
+  ``body_frame`` (the URDF's base link); also on ``/tf`` when tf2_msgs is installed,
+  with each camera's ``<camera>_optical_frame`` on ``/tf_static``;
+- ``joint_states`` (sensor_msgs/JointState): the joint angles in radians, named as the
+  URDF's joints (``joint_state_layout: full``: every degree of freedom, root position
+  and Euler angles first, as before);
+- ``robot_description`` (std_msgs/String, latched): the URDF of the tracked body;
 - ``top_particles`` (geometry_msgs/PoseArray): root poses of the top-K particles,
   heaviest first;
-- ``body_joints`` (geometry_msgs/PoseArray): the 15 joints of the joint-positions CSV
-  in its order (formats.md §3), NaN where the model has no such joint;
+- ``body_joints`` (geometry_msgs/PoseArray): the joints of the joint-positions CSV the
+  model has, in formats.md §3's order (lower_body: pelvis, thorax, head, hips, knees,
+  ankles; walking and full: all 15; joints the model lacks are left out, not NaN);
 - ``body_markers`` (visualization_msgs/MarkerArray): the estimated body as cylinders;
-- ``overlay/<camera>/image_raw`` (optional): the estimate drawn on each image;
+- ``overlay/<camera>/image_raw`` (optional): the estimate drawn on each image, in the
+  camera's optical frame ``<camera>_optical_frame``;
 - ``/diagnostics``: ESS, step time, sets processed, skipped and rejected.
 
 A set that arrives while a step runs waits; only the newest waiting set is kept
@@ -37,13 +44,20 @@ import threading
 import cv2
 import numpy as np
 from diagnostic_msgs.msg import DiagnosticArray
-from geometry_msgs.msg import Pose, PoseArray
+from geometry_msgs.msg import Pose, PoseArray, PoseStamped, TransformStamped
 from rclpy.node import Node
 from rclpy.parameter import Parameter
+from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 from sensor_msgs.msg import CameraInfo, Image, JointState
+from std_msgs.msg import String
 from visualization_msgs.msg import Marker, MarkerArray
 
-from ..bag import stamp_to_ns
+try:  # TF only where tf2_msgs is installed (a ROS install; not among PyPI's ros-* wheels here)
+    from tf2_msgs.msg import TFMessage
+except ImportError:
+    TFMessage = None
+
+from ..bag import optical_frame, stamp_to_ns
 from ..body import JOINT_NAMES, MODEL_NAMES
 from ..errors import InputError
 from ..imagemsg import ImageError, bgr_to_image_fields, image_to_bgr
@@ -57,6 +71,7 @@ from ..prior import PriorConfig
 from ..resampling import SCHEMES
 from ..timesync import TimeJumpWatch
 from ..tracker import Tracker, TrackerConfig
+from ..urdf import angle_dofs, model_urdf
 from .common import (OK, WARN, OnceLog, Parameters, RateLimitedLog, calibration_from_node, diagnostic,
                      reliable_qos, run, sensor_qos)
 
@@ -77,6 +92,26 @@ def _quaternion(r: np.ndarray) -> tuple[float, float, float, float]:
         q[k] = (r[k, i] + r[i, k]) / s
         q[3] = (r[k, j] - r[j, k]) / s
     return tuple(float(v) for v in q)
+
+
+def camera_pose(cam) -> tuple[np.ndarray, tuple]:
+    """The camera's optical frame in the world: (position, quaternion x, y, z, w).
+
+    The calibration maps world -> camera (p_cam = R p_world + t, REP-103's optical
+    frame: z forward, x right, y down); the frame's pose is the inverse: at the centre,
+    rotated by R^T."""
+    return np.asarray(cam.center, dtype=float), _quaternion(np.asarray(cam.rotation).T)
+
+
+def _transform(parent: str, child: str, position, quaternion, stamp) -> TransformStamped:
+    t = TransformStamped()
+    t.header.stamp = stamp
+    t.header.frame_id = parent
+    t.child_frame_id = child
+    t.transform.translation.x, t.transform.translation.y, t.transform.translation.z = (float(v) for v in position)
+    r = t.transform.rotation
+    r.x, r.y, r.z, r.w = (float(v) for v in quaternion)
+    return t
 
 
 def _pose(position, rotation=None) -> Pose:
@@ -196,7 +231,30 @@ class TrackerNode(Node):
         self.topics = [f"{prefix.strip('/')}/{c}/image_raw" if prefix.strip("/") else f"{c}/image_raw"
                        for c in self.cameras]
         self.problems = OnceLog(self)
+        self.joint_state_layout = p.declare("joint_state_layout", "angles", "joint_states holds the joint angles "
+                                            "only (the URDF's joints; the root pose is body_pose), or 'full': "
+                                            "every degree of freedom, root position and Euler angles first",
+                                            choices=("angles", "full"))
+        self.body_frame = p.declare("body_frame", "base_link", "frame of the body root (pelvis) in body_pose, TF "
+                                    "and the URDF")
+        model = self.tracker.model
+        self._js_index = list(range(model.dim)) if self.joint_state_layout == "full" else angle_dofs(model)
+        self._known = [i for i, known in enumerate(model.known_joints()) if known]
+        self.robot_description = model_urdf(model, base_link=self.body_frame)
         qos = reliable_qos(10)
+        latched = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1, reliability=ReliabilityPolicy.RELIABLE,
+                             durability=DurabilityPolicy.TRANSIENT_LOCAL)
+        self.pub_description = self.create_publisher(String, "robot_description", latched)
+        self.pub_description.publish(String(data=self.robot_description))
+        self.pub_pose = self.create_publisher(PoseStamped, "body_pose", qos)
+        self.pub_tf = self.create_publisher(TFMessage, "/tf", reliable_qos(100)) if TFMessage else None
+        if TFMessage is not None:
+            self.pub_tf_static = self.create_publisher(TFMessage, "/tf_static", QoSProfile(
+                history=HistoryPolicy.KEEP_LAST, depth=1, reliability=ReliabilityPolicy.RELIABLE,
+                durability=DurabilityPolicy.TRANSIENT_LOCAL))
+            self.pub_tf_static.publish(TFMessage(transforms=[
+                _transform(self.world_frame, optical_frame(c.name), *camera_pose(c), self.get_clock().now().to_msg())
+                for c in cams]))
         self.pub_joints = self.create_publisher(JointState, "joint_states", qos)
         self.pub_particles = self.create_publisher(PoseArray, "top_particles", qos)
         self.pub_body = self.create_publisher(PoseArray, "body_joints", qos)
@@ -237,7 +295,8 @@ class TrackerNode(Node):
         self.get_logger().info(
             f"tracking {self.tracker.model.name} ({self.tracker.model.dim} DOF) with {config.particles} particles, "
             f"measurements {', '.join(config.measurements)}{self._measurement_note}, cameras {', '.join(self.cameras)}; "
-            f"listening on {', '.join(self.topics)}")
+            f"listening on {', '.join(self.topics)}"
+            + ("" if TFMessage is not None else "; no TF (tf2_msgs not installed): the root pose is on body_pose"))
 
     # -- start-up helpers ---------------------------------------------------------
     @staticmethod
@@ -404,9 +463,18 @@ class TrackerNode(Node):
         js = JointState()
         js.header.stamp = header_stamp
         js.header.frame_id = self.world_frame
-        js.name = list(model.dof_names)
-        js.position = [float(v) for v in est.state]
+        js.name = [model.dof_names[k] for k in self._js_index]
+        js.position = [float(est.state[k]) for k in self._js_index]
         self.pub_joints.publish(js)
+
+        rot0, pos0 = model.forward(est.state[None])
+        root = PoseStamped()
+        root.header = js.header
+        root.pose = _pose(pos0[0, 0], rot0[0, 0])
+        self.pub_pose.publish(root)
+        if self.pub_tf is not None:
+            self.pub_tf.publish(TFMessage(transforms=[_transform(self.world_frame, self.body_frame, pos0[0, 0],
+                                                                 _quaternion(rot0[0, 0]), header_stamp)]))
 
         rot, pos = model.forward(est.top_states)
         pa = PoseArray()
@@ -416,7 +484,7 @@ class TrackerNode(Node):
 
         bj = PoseArray()
         bj.header = js.header
-        bj.poses = [_pose(p) for p in est.joints]
+        bj.poses = [_pose(est.joints[i]) for i in self._known]  # the joints the model has, in formats.md order
         self.pub_body.publish(bj)
         self.pub_markers.publish(self._markers(est.state, js.header))
 
@@ -430,8 +498,10 @@ class TrackerNode(Node):
             others = est.top_states[: self.overlay_particles]
             tiles = [draw_pose(img, model, cam, est.state, others, cam.name)
                      for img, cam in zip(images, self.tracker.cameras)]
-            for pub, tile in zip(self.pub_overlays, tiles):
-                msg = Image(header=js.header, **bgr_to_image_fields(tile))
+            for pub, tile, cam in zip(self.pub_overlays, tiles, self.cameras):
+                msg = Image(**bgr_to_image_fields(tile))
+                msg.header.stamp = header_stamp
+                msg.header.frame_id = optical_frame(cam)  # an image lives in its camera's optical frame
                 pub.publish(msg)
             if self.overlay_dir:
                 path = f"{self.overlay_dir}/overlay_{est.index:05d}.png"
