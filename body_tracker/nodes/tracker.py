@@ -399,8 +399,8 @@ class TrackerNode(Node):
             cause = (f"nothing ever arrived on {', '.join(silent)}: the synchronizer's cameras probably differ "
                      f"from the calibration's ({', '.join(self.cameras)}), or its output_prefix from input_prefix")
         else:
-            cause = (f"sets miss {', '.join(missing)}: images of one set must carry one common stamp (feed the "
-                     "tracker from the synchronizer)")
+            cause = (f"sets miss {', '.join(missing)}: its images came late or not at all (one set's images "
+                     "must carry one common stamp: feed the tracker from the synchronizer)")
         self._incomplete_cause = cause
         if self.stats["waiting_dropped"] == 1:
             self.get_logger().warning(
