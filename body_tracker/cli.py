@@ -12,6 +12,7 @@
     body-tracker import --videos A.mp4,B.mp4,... --calib Calib.toml --out OUT [--trc T.trc]
                         [--subject S] [--walk W] [--offset CAM:DX,DY] [--frames N] [--scale F]
     body-tracker bench [--threads 1,2] [--frames 4] [--quick] [--json]
+    body-tracker urdf [--model M] [--init JOINTS.csv] [--out FILE]
 
 Bad input ends with one line on stderr naming the file or option, and exit status 2.
 """
@@ -140,8 +141,26 @@ def synth_stress(args):
 
 
 def _cmd_synth(args) -> int:
+    from .mobo import remove_sequence, sequence_files
+    from .paths import check_output_dir
     from .synth import synthesize
-    stress = synth_stress(args)
+    stress = synth_stress(args)  # a bad option is refused before anything is removed
+    out = Path(args.out)
+    if out.exists() and not out.is_dir():
+        raise InputError(f"{out}: exists and is not a directory")
+    if out.is_dir() and any(out.iterdir()):
+        # a shorter sequence written over a longer one would leave a mixture that track accepts
+        if not args.overwrite:
+            raise InputError(f"{out}: directory is not empty (pass --overwrite to replace a sequence "
+                             "written there before)")
+        _, others = sequence_files(out)
+        if others:
+            raise InputError(f"{out}: holds files that are not a synthetic sequence's ({', '.join(others[:3])}"
+                             f"{', ...' if len(others) > 3 else ''}); not replacing it")
+        check_output_dir(out, "OUT", create=False)
+        remove_sequence(out)
+    else:
+        check_output_dir(out, "OUT")
     r = synthesize(args.out, frames=args.frames, seed=args.seed, subject=args.subject, walk=args.walk,
                    stress=stress)
     print(f"wrote {r.frames} frames x {len(r.cameras)} cameras to {r.root}"
@@ -193,6 +212,36 @@ def _cmd_demo(args) -> int:
           f"{r.fps:.2f} frames/s ({r.seconds:.1f} s)")
     print(f"accuracy: mean {r.mean_mm:.1f} mm, worst frame {r.max_frame_mm:.1f} mm (HumanEva, vs ground truth)")
     print(f"  joints: {r.result_csv}\n  overlays: {r.overlays}/\n  node logs: {r.logs}/")
+    return 0
+
+
+def _cmd_urdf(args) -> int:
+    from .body import build_model
+    from .urdf import model_urdf
+    if args.init:
+        from .fitting import fit_body
+        from .joints import check_pose, read_joints
+        track = read_joints(args.init)
+        try:
+            row = track.row(args.frame)
+        except KeyError:
+            raise InputError(f"--frame {args.frame}: {args.init} has no row for it") from None
+        where = f"{args.init} frame {args.frame}"
+        try:
+            model, _ = fit_body(args.model, check_pose(row, where), torso=not args.legs_only, where=where)
+        except ValueError as e:
+            raise InputError(f"{where}: cannot fit the body model to it ({e})") from None
+    else:
+        model = build_model(args.model, torso=not args.legs_only)
+    text = model_urdf(model, name=args.name)
+    if args.out:
+        from .paths import check_output_file
+        check_output_file(args.out, "--out", {"--init": args.init})
+        Path(args.out).parent.mkdir(parents=True, exist_ok=True)
+        Path(args.out).write_text(text)
+        print(f"wrote the URDF of model {model.name} ({len(model.limbs)} limbs) to {args.out}")
+    else:
+        sys.stdout.write(text)
     return 0
 
 
@@ -262,6 +311,8 @@ def build_parser() -> argparse.ArgumentParser:
     s.add_argument("--seed", type=int, default=1)
     s.add_argument("--subject", default="04002")
     s.add_argument("--walk", default="slowWalk")
+    s.add_argument("--overwrite", action="store_true",
+                   help="replace a sequence written into OUT before (only its files are removed)")
     # the stress suite (body_tracker/synth/stress.py): the command parses the values, so a bad
     # one ends with the usual single line, and so does a missing one (_one_line_errors)
     g = s.add_argument_group("stress options (combinable; the default sequence has none)")
@@ -363,6 +414,15 @@ def build_parser() -> argparse.ArgumentParser:
     mb.add_argument("--prefix", default="", help="topic namespace")
     mb.add_argument("--overwrite", action="store_true")
     mb.set_defaults(func=_cmd_mobo2bag)
+
+    u = sub.add_parser("urdf", help="the URDF of a body model (for RViz / robot_state_publisher)")
+    u.add_argument("--model", default="walking", choices=["walking", "lower_body", "full", "single_limb"])
+    u.add_argument("--legs-only", action="store_true", help="lower_body without torso and head")
+    u.add_argument("--init", default=None, help="joints CSV: fit the limb lengths to this pose (else average)")
+    u.add_argument("--frame", type=int, default=0, help="row (frame) of --init")
+    u.add_argument("--name", default="body", help="the robot's name")
+    u.add_argument("--out", default=None, help="file to write (default: stdout)")
+    u.set_defaults(func=_cmd_urdf)
 
     b = sub.add_parser("bench", help="CPU time per particle, layer and camera, and per frame, for the main cases")
     b.add_argument("--threads", type=lambda t: [_positive_int(v) for v in _csv_list(t)], default=[1, 2],

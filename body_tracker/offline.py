@@ -19,9 +19,10 @@ import numpy as np
 
 from .calibration import load_calibration
 from .errors import InputError
-from .joints import read_joints, write_joints
+from .joints import check_pose, read_joints, write_joints
 from .mobo import MoboSequence, temporal_median
 from .overlay import draw_pose, eccentricity_plot
+from .paths import check_distinct_outputs, check_output_dir, check_output_file
 from .measurements import NEEDS_BACKGROUND
 from .tracker import FrameEstimate, Tracker, TrackerConfig
 
@@ -58,9 +59,10 @@ class TrackSummary:
 def _initial_row(path: Path, start: int) -> tuple[np.ndarray, str]:
     track = read_joints(path)
     try:
-        return track.row(start), f"{path} frame {start}"
+        row, where = track.row(start), f"{path} frame {start}"
     except KeyError:
-        return track.positions[0], f"{path} frame {int(track.frames[0])}"
+        row, where = track.positions[0], f"{path} frame {int(track.frames[0])}"
+    return check_pose(row, where), where
 
 
 def _backgrounds(seq: MoboSequence) -> tuple[list, dict]:
@@ -90,7 +92,21 @@ class _CameraFrames:
         return read_image(self.seq.frame_files(k)[self.ci])
 
 
+def check_job_outputs(job: TrackJob) -> None:
+    """Refuse, before any work, outputs that would overwrite an input or cannot be written."""
+    inputs = {"--init": job.init, "--calib": job.calib}
+    sequence = {"the MoBo sequence": Path(job.mobo) / "moboJpg", "the MoBo silhouettes": Path(job.mobo) / "moboBgSub"}
+    check_output_file(job.out, "--out", inputs, protected_dirs=sequence)
+    if job.diagnostics is not None:
+        check_output_file(job.diagnostics, "--diagnostics", inputs, protected_dirs=sequence)
+    check_distinct_outputs({"--out": job.out, "--diagnostics": job.diagnostics})
+    for what, d in (("--overlays", job.overlays), ("--plots", job.plots)):
+        if d is not None:
+            check_output_dir(d, what, protected_dirs=sequence)
+
+
 def track(job: TrackJob) -> TrackSummary:
+    check_job_outputs(job)
     calib = load_calibration(job.calib)
     cameras = calib.select(job.cameras)
     seq = MoboSequence(job.mobo, job.subject, job.walk, job.cameras)
@@ -101,7 +117,10 @@ def track(job: TrackJob) -> TrackSummary:
     backgrounds, source = (None, {})
     if any(m in NEEDS_BACKGROUND for m in job.config.measurements):
         backgrounds, source = _backgrounds(seq)
-    tracker = Tracker(job.config, cameras, joints0, backgrounds, init_source=where)
+    try:
+        tracker = Tracker(job.config, cameras, joints0, backgrounds, init_source=where)
+    except ValueError as e:  # the body fit on a pose it cannot use
+        raise InputError(f"{where}: cannot fit the body model to it ({e})") from None
     for d in (job.overlays, job.plots):
         if d is not None:
             Path(d).mkdir(parents=True, exist_ok=True)

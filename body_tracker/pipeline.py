@@ -30,7 +30,7 @@ from .calibration import load_calibration
 from .errors import InputError
 from .evaluation import evaluate
 from .joints import read_joints
-from .mobo import MoboSequence
+from .mobo import MoboSequence, remove_sequence, sequence_files
 from .rosenv import loopback_environment
 
 NODES = ("synchronizer", "tracker", "replay")
@@ -134,6 +134,12 @@ def run_pipeline(out: Path, frames: int = 60, seed: int = 1, particles: int = 10
     # the cached sequence is reused only if it was rendered by this very renderer
     wanted = {"frames": frames, "seed": seed, "subject": subject, "walk": walk, "renderer": RENDERER_VERSION}
     if not (stamp_file.is_file() and json.loads(stamp_file.read_text()) == wanted):
+        if data.is_dir():  # a shorter sequence over a longer one would leave a mixture
+            _, others = sequence_files(data)
+            if others:
+                raise InputError(f"{data}: holds files that are not the demo's sequence ({', '.join(others[:3])}); "
+                                 "move them away or choose another --out")
+            remove_sequence(data)
         synthesize(data, frames=frames, seed=seed, subject=subject, walk=walk)
         stamp_file.write_text(json.dumps(wanted))
     calib_path = data / "calibration.yaml"
@@ -142,6 +148,8 @@ def run_pipeline(out: Path, frames: int = 60, seed: int = 1, particles: int = 10
     seq = MoboSequence(data, subject, walk, cameras)
     backgrounds = [str(seq.background_files(c)[0]) for c in cameras]
     result_csv = out / "result.csv"
+    if result_csv.exists():  # the tracker appends to its output_csv: start this run's afresh
+        result_csv.unlink()
     overlays = out / "overlays"
     overlays.mkdir(exist_ok=True)
     logs = out / "logs"
@@ -155,7 +163,8 @@ def run_pipeline(out: Path, frames: int = 60, seed: int = 1, particles: int = 10
         "tracker": ["--params-file", str(calib_path)] + ros_param("initial_pose", truth_path)
         + ros_param("model", model) + ros_param("particles", particles) + ros_param("measurements", list(measurements))
         + ros_param("layers", layers) + ros_param("backgrounds", backgrounds)
-        + ros_param("process_every_set", True) + ros_param("exit_after", frames)
+        + ros_param("process_every_set", True) + ros_param("max_queued_sets", frames + 10)
+        + ros_param("exit_after", frames)
         + ros_param("output_csv", result_csv) + ros_param("overlay_dir", overlays) + ros_param("seed", seed),
         "replay": ["--params-file", str(calib_path)] + ros_param("mobo_root", data) + ros_param("subject", subject)
         + ros_param("walk", walk) + ros_param("rate", rate) + ros_param("start_paused", True)

@@ -21,11 +21,12 @@ import pytest
 rclpy = pytest.importorskip("rclpy")
 
 from diagnostic_msgs.msg import DiagnosticArray  # noqa: E402
-from geometry_msgs.msg import PoseArray  # noqa: E402
+from geometry_msgs.msg import PoseArray, PoseStamped  # noqa: E402
 from rclpy.executors import SingleThreadedExecutor  # noqa: E402
-from rclpy.qos import QoSProfile, ReliabilityPolicy  # noqa: E402
+from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy  # noqa: E402
 from rosgraph_msgs.msg import Clock  # noqa: E402
 from sensor_msgs.msg import CameraInfo, Image, JointState  # noqa: E402
+from std_msgs.msg import String  # noqa: E402
 from std_srvs.srv import Trigger  # noqa: E402
 
 from body_tracker.bag import stamp_to_ns  # noqa: E402
@@ -97,11 +98,14 @@ class Listener:
         self._thread = threading.Thread(target=self.executor.spin, daemon=True)
         self._thread.start()
 
-    def record(self, msg_type, topic: str, depth: int = 100, best_effort: bool = False) -> list:
+    def record(self, msg_type, topic: str, depth: int = 100, best_effort: bool = False,
+               transient_local: bool = False) -> list:
         box = self.received.setdefault(topic, [])
         qos = QoSProfile(depth=depth)
         if best_effort:
             qos.reliability = ReliabilityPolicy.BEST_EFFORT
+        if transient_local:
+            qos.durability = DurabilityPolicy.TRANSIENT_LOCAL
 
         def keep(msg):
             with self.lock:
@@ -172,6 +176,8 @@ def test_replay_synchronizer_tracker_publish_stamped_poses(sequence, nodes, list
     joints = listener.record(JointState, "/joint_states")
     particles = listener.record(PoseArray, "/top_particles")
     body = listener.record(PoseArray, "/body_joints")
+    root = listener.record(PoseStamped, "/body_pose")
+    overlay = listener.record(Image, f"/overlay/{cams[1]}/image_raw")
     procs = [
         nodes.start("synchronizer", ros_param("cameras", cams) + ros_param("queue_size", 30)
                     + ros_param("wait_for_subscribers", 1)),
@@ -180,28 +186,44 @@ def test_replay_synchronizer_tracker_publish_stamped_poses(sequence, nodes, list
                     + ros_param("particles", 600) + ros_param("layers", 3)
                     + ros_param("measurements", ["edge", "background"])
                     + ros_param("backgrounds", backgrounds) + ros_param("process_every_set", True)
-                    + ros_param("top_k", 5) + ros_param("output_csv", result_csv) + ros_param("seed", 3)),
+                    + ros_param("top_k", 5) + ros_param("output_csv", result_csv) + ros_param("seed", 3)
+                    + ros_param("publish_overlays", True)),
         nodes.start("replay", replay_args(seq, start_paused=True, rate=1.0, wait_for_subscribers=1)),
     ]
     listener.wait_subscribed(image_topics(seq) + image_topics(seq, "/synchronized"), procs=procs)
     listener.wait_for(lambda: listener.node.count_publishers("/joint_states") > 0, 30, "the tracker", procs)
     assert listener.call("/replay/resume").success
-    listener.wait_for(lambda: len(joints) >= FRAMES and len(particles) >= FRAMES and len(body) >= FRAMES,
-                      240, f"{FRAMES} JointState and PoseArray messages", procs)
+    listener.wait_for(lambda: len(joints) >= FRAMES and len(particles) >= FRAMES and len(body) >= FRAMES
+                      and len(root) >= FRAMES, 240, f"{FRAMES} JointState and PoseArray messages", procs)
 
     expected = [round(k * 1e9 / FPS) for k in range(FRAMES)]
     got = [stamp_to_ns(m.header.stamp) for _, m in joints[:FRAMES]]
     assert got == expected
     assert [stamp_to_ns(m.header.stamp) for _, m in particles[:FRAMES]] == expected
+    assert [stamp_to_ns(m.header.stamp) for _, m in root[:FRAMES]] == expected
     js = joints[-1][1]
     assert js.header.frame_id == "world"
-    assert "right_knee_flexion" in js.name and len(js.name) == len(js.position)
-    assert np.all(np.isfinite(js.position))
+    # joint angles only, named as the URDF's joints; the root pose is body_pose
+    assert js.name == ["right_hip_flexion", "right_knee_flexion", "left_hip_flexion", "left_knee_flexion",
+                       "neck_flexion", "neck_lateral"], js.name
+    assert len(js.name) == len(js.position) and np.all(np.isfinite(js.position))
     pa = particles[-1][1]
     assert len(pa.poses) == 5 and pa.header.frame_id == "world"
-    # the best particle's root is where the published state says the body is
-    x, y, z = js.position[:3]
-    assert abs(pa.poses[0].position.x - x) < 0.2 and abs(pa.poses[0].position.z - z) < 0.2
+    # the best particle's root is where the published root pose says the body is
+    rp = root[-1][1]
+    assert rp.header.frame_id == "world"
+    assert abs(pa.poses[0].position.x - rp.pose.position.x) < 0.2 and abs(pa.poses[0].position.z - rp.pose.position.z) < 0.2
+    q = rp.pose.orientation
+    assert abs(q.x ** 2 + q.y ** 2 + q.z ** 2 + q.w ** 2 - 1) < 1e-6
+    # lower_body has 9 of the 15 joints: no NaN poses for the arms
+    assert len(body[-1][1].poses) == 9
+    assert overlay and overlay[-1][1].header.frame_id == f"{cams[1]}_optical_frame"
+    # the URDF of the tracked body, latched for late subscribers
+    desc = listener.record(String, "/robot_description", depth=1, transient_local=True)
+    listener.wait_for(lambda: len(desc) >= 1, 20, "robot_description")
+    import xml.etree.ElementTree as ET
+    urdf = ET.fromstring(desc[0][1].data)
+    assert sorted(j.get("name") for j in urdf.findall("joint") if j.get("type") != "fixed") == sorted(js.name)
 
     # the tracker closes its CSV on shutdown: stop it, then compare with the truth
     nodes.stop()
@@ -348,6 +370,14 @@ def test_a_silent_camera_gives_no_sets_and_a_diagnostic(nodes, listener):
     listener.wait_for(silent_reported, 15, "a diagnostic naming the silent camera", [p])
     assert not sets
     assert p.poll() is None
+    nodes.stop()
+    log = nodes.log("synchronizer")
+    # the queues overflowed (40 images, queue_size 10): told once per camera, with the likely cause
+    overflow = [line for line in log.splitlines() if "images waiting without a set" in line]
+    assert len(overflow) == 2 and all("WARN" in line and "no images are waiting on c/image_raw" in line
+                                      for line in overflow), log
+    # the silent camera: one WARN line, however long it stays silent
+    assert sum("c/image_raw: no images yet" in line for line in log.splitlines()) == 1, log
 
 
 def test_bad_images_are_logged_once_and_skipped(sequence, nodes, listener):
@@ -413,3 +443,269 @@ def test_bad_images_are_logged_once_and_skipped(sequence, nodes, listener):
     assert sum(("truncated" in line or "bytes" in line) and topic in line for line in warnings) == 1, log
     assert sum("older" in line for line in warnings) >= 1, log
     assert all(topic in line or "camera_info" in line or "older" in line for line in warnings), log
+
+
+# -- time going back: a looping replay -----------------------------------------------
+
+LOOP_FRAMES = 20  # 0.67 s at 30 fps: shorter than the synchronizer's reset_after (1 s)
+
+
+@pytest.fixture(scope="module")
+def loop_sequence(tmp_path_factory):
+    return synthesize(tmp_path_factory.mktemp("loop_seq"), frames=LOOP_FRAMES, seed=2, subject=SUBJECT, walk=WALK)
+
+
+def _epochs(box) -> list[list[int]]:
+    """Stamps of the messages in ``box`` split where time goes back."""
+    out: list[list[int]] = []
+    for _, m in box:
+        t = stamp_to_ns(m.header.stamp)
+        if not out or t < out[-1][-1]:
+            out.append([])
+        out[-1].append(t)
+    return out
+
+
+@pytest.mark.parametrize("on_jump", ["initial_pose", "keep"])
+def test_a_looping_replay_gives_outputs_on_every_loop(loop_sequence, nodes, listener, on_jump):
+    seq = loop_sequence
+    cams = list(seq.cameras)
+    joints = listener.record(JointState, "/joint_states", depth=1000)
+    synced = listener.record(Image, f"/synchronized/{cams[0]}/image_raw", depth=1000)
+    procs = [
+        nodes.start("synchronizer", ros_param("cameras", cams)),
+        nodes.start("tracker", ["--params-file", str(seq.calibration_path)]
+                    + ros_param("initial_pose", seq.truth_path) + ros_param("model", "lower_body")
+                    + ros_param("particles", 20) + ros_param("layers", 1) + ros_param("measurements", ["edge"])
+                    + ros_param("on_time_jump", on_jump)
+                    + ros_param("joint_state_layout", "full" if on_jump == "keep" else "angles")),
+        # half speed: the stamps still go back by 0.63 s a loop, the tracker gets 1.3 s of wall time per loop
+        nodes.start("replay", replay_args(seq, loop=True, rate=0.5, start_paused=True, wait_for_subscribers=1,
+                                          publish_clock=False)),
+    ]
+    listener.wait_subscribed(image_topics(seq) + image_topics(seq, "/synchronized"), procs=procs)
+    listener.wait_for(lambda: listener.node.count_publishers("/joint_states") > 0, 30, "the tracker", procs)
+    assert listener.call("/replay/resume").success
+    # five loops with estimates: the tracker neither stalls nor goes dead after time went back
+    listener.wait_for(lambda: len(_epochs(joints)) >= 5, 120, "estimates on five loops", procs)
+    nodes.stop()
+    est, loops = _epochs(joints), _epochs(synced)
+    # no loop without estimates (the tracker may be a loop behind the synchronizer when stopped)
+    assert len(est) >= len(loops) - 1, ([len(e) for e in est], [len(e) for e in loops])
+    # the synchronizer formed sets all through every loop it saw whole (a busy machine loses a few images)
+    assert all(len(e) >= LOOP_FRAMES // 2 for e in loops[1:-1]), [len(e) for e in loops]
+    names = joints[-1][1].name
+    assert (names[:6] == ["x", "y", "z", "yaw", "pitch", "roll"]) == (on_jump == "keep"), names
+    sync_log, track_log = nodes.log("synchronizer"), nodes.log("tracker")
+    assert "not after the last" not in sync_log
+    assert "Traceback" not in sync_log + track_log
+    # said once per reset, then rate-limited: at most three lines in the first minute plus the note
+    jumps = [line for line in track_log.splitlines() if "time went back" in line]
+    assert 1 <= len(jumps) <= 3, track_log
+    wanted = "re-initialising from the initial pose" if on_jump == "initial_pose" else "keeping the last estimate"
+    assert all(wanted in line for line in jumps)
+    assert len([line for line in sync_log.splitlines() if "time went back" in line]) <= 3, sync_log
+
+
+# -- bounded memory -------------------------------------------------------------------
+
+def _values(status) -> dict:
+    return {kv.key: kv.value for kv in status.values}
+
+
+def test_a_tracker_facing_a_two_camera_synchronizer_stays_bounded_and_names_the_cause(sequence, nodes, listener):
+    seq = sequence
+    cams = list(seq.cameras)
+    diags = listener.record(DiagnosticArray, "/diagnostics", depth=1000)
+    procs = [
+        nodes.start("synchronizer", ros_param("cameras", cams[:2])),  # the third camera forgotten
+        nodes.start("tracker", ["--params-file", str(seq.calibration_path)]
+                    + ros_param("initial_pose", seq.truth_path) + ros_param("model", "lower_body")
+                    + ros_param("particles", 20) + ros_param("measurements", ["edge"])
+                    + ros_param("max_waiting_sets", 5)),
+    ]
+    pubs = [listener.node.create_publisher(Image, f"/{c}/image_raw", 10) for c in cams[:2]]
+    listener.wait_subscribed([f"/{c}/image_raw" for c in cams[:2]]
+                             + [f"/synchronized/{c}/image_raw" for c in cams], procs=procs)
+    time.sleep(0.5)
+    for k in range(40):
+        for pub in pubs:
+            pub.publish(_image(k * 33_333_333))
+        time.sleep(0.02)
+
+    def tracker_status():
+        for _, arr in reversed(diags):
+            for st in arr.status:
+                if st.name.startswith("tracker") and int(_values(st).get("waiting_dropped", 0)) >= 30:
+                    return st
+        return None
+
+    listener.wait_for(lambda: tracker_status() is not None, 20, "the tracker's diagnostics of dropped sets", procs)
+    st = tracker_status()
+    v = _values(st)
+    assert int(v["waiting_sets"]) <= 5 and int(v["max_waiting_sets"]) == 5
+    missing = f"synchronized/{cams[2]}/image_raw"
+    assert missing in st.message and "cameras" in st.message, st.message
+    assert st.level != b"\x00"
+    # every waiting set seen in the diagnostics stayed within the bound
+    seen = [int(_values(s)["waiting_sets"]) for _, a in diags for s in a.status if s.name.startswith("tracker")]
+    assert max(seen) <= 5
+    nodes.stop()
+    warnings = [line for line in nodes.log("tracker").splitlines() if "max_waiting_sets" in line]
+    assert len(warnings) == 1 and missing in warnings[0], nodes.log("tracker")
+
+
+# -- start-up refusals: one line, exit 2, inputs unchanged ----------------------------------
+
+def _refused(node: str, args: list[str], *needles, timeout=60) -> str:
+    r = subprocess.run(node_command(node, args), capture_output=True, text=True, timeout=timeout)
+    assert r.returncode == 2, (r.returncode, r.stdout, r.stderr)
+    assert "Traceback" not in r.stderr + r.stdout, r.stderr
+    lines = [line for line in r.stderr.splitlines() if line.strip()]
+    assert len(lines) == 1, r.stderr
+    for n in needles:
+        assert str(n) in lines[0], lines[0]
+    return lines[0]
+
+
+def _tracker_args(seq, **params) -> list[str]:
+    args = ["--params-file", str(seq.calibration_path)] + ros_param("model", "lower_body") \
+        + ros_param("particles", 10) + ros_param("measurements", ["edge"])
+    params.setdefault("initial_pose", seq.truth_path)
+    for k, v in params.items():
+        args += ros_param(k, v)
+    return args
+
+
+@pytest.mark.parametrize("case", ["output_csv = initial_pose", "output_csv in a missing directory",
+                                  "output_csv not a joints CSV", "overlay_dir missing"])
+def test_tracker_output_paths_are_checked_at_start(sequence, tmp_path, case):
+    init = tmp_path / "init.csv"
+    init.write_bytes(Path(sequence.truth_path).read_bytes())
+    notes = tmp_path / "notes.txt"
+    notes.write_text("not joints\n")
+    before = {p: p.read_bytes() for p in (init, notes)}
+    if case == "output_csv = initial_pose":
+        params, needles = {"output_csv": init}, ("output_csv", "same file as parameter 'initial_pose'")
+    elif case == "output_csv in a missing directory":
+        params, needles = {"output_csv": tmp_path / "nope" / "r.csv"}, ("output_csv", "does not exist")
+    elif case == "output_csv not a joints CSV":
+        params, needles = {"output_csv": notes}, ("notes.txt", "refusing to append")
+    else:
+        params, needles = {"overlay_dir": tmp_path / "no_such_dir"}, ("overlay_dir", "does not exist")
+    _refused("tracker", _tracker_args(sequence, initial_pose=init, **params), *needles)
+    assert {p: p.read_bytes() for p in (init, notes)} == before
+
+
+def test_a_params_file_rcl_cannot_parse_is_one_line(sequence, tmp_path):
+    bad = tmp_path / "bad.yaml"
+    bad.write_text("/**:\n  ros__parameters:\n    cameras: [a, 1.5\n")
+    for node in ("tracker", "synchronizer", "replay"):
+        _refused(node, ["--params-file", str(bad)], "params file", bad)
+
+
+def test_duplicate_camera_names_are_one_line(sequence, tmp_path):
+    cal = tmp_path / "cal.yaml"
+    text = Path(sequence.calibration_path).read_text()
+    cams = sequence.cameras
+    cal.write_text(text.replace(f"cameras: [{', '.join(cams)}]", f"cameras: [{cams[0]}, {cams[0]}]"))
+    assert f"[{cams[0]}, {cams[0]}]" in cal.read_text()
+    args = ["--params-file", str(cal)] + ros_param("initial_pose", sequence.truth_path)
+    _refused("tracker", args, "twice")
+    _refused("replay", ["--params-file", str(cal)] + ros_param("mobo_root", sequence.root), "twice")
+
+
+def test_an_absurd_initial_pose_is_one_line(sequence):
+    values = "[" + ", ".join(["1.0e300"] + ["0.0"] * 44) + "]"
+    line = _refused("tracker", _tracker_args(sequence, initial_pose="") + ["-p", f"initial_joints:={values}"],
+                    "initial_joints")
+    assert "not a plausible position" in line
+
+
+def test_a_bag_that_does_not_match_the_cameras_is_one_line(sequence, tmp_path):
+    from body_tracker.bag import write_mobo_bag
+    cal = load_calibration(sequence.calibration_path)
+    seq = MoboSequence(sequence.root, SUBJECT, WALK, list(sequence.cameras))
+    bag = tmp_path / "bag"
+    write_mobo_bag(seq, cal, bag, frames=[0, 1], topic_prefix="robot")
+    args = ["--params-file", str(sequence.calibration_path)] + ros_param("bag", bag)
+    _refused("replay", args, f"/{sequence.cameras[0]}/image_raw", "topic_prefix")
+
+
+def test_message_types_without_a_package_are_skipped_not_a_crash():
+    from body_tracker.nodes.replay import _message_class
+    assert _message_class("sensor_msgs/msg/Image") is Image
+    for bad in ("Image", "sensor_msgs/Image", "", None, "a/b/c/d", "no_such_pkg/msg/X"):
+        assert _message_class(bad) is None
+
+
+def test_exit_at_end_on_a_short_bag_shuts_down_cleanly(sequence, tmp_path):
+    from body_tracker.bag import write_mobo_bag
+    cal = load_calibration(sequence.calibration_path)
+    seq = MoboSequence(sequence.root, SUBJECT, WALK, list(sequence.cameras))
+    bag = tmp_path / "bag"
+    write_mobo_bag(seq, cal, bag, frames=[0])
+    for _ in range(4):  # the guard-condition race showed in 7 of 12 runs
+        r = subprocess.run(node_command("replay", ros_param("bag", bag) + ros_param("exit_at_end", True)),
+                           capture_output=True, text=True, timeout=60)
+        out = r.stdout + r.stderr
+        assert r.returncode == 0, out
+        assert "guard_condition" not in out and "Traceback" not in out and "context" not in out, out
+        assert "playback finished" in out
+
+
+def test_ctrl_c_on_a_playing_replay_shuts_down_cleanly(sequence, nodes, listener):
+    topic = f"/{sequence.cameras[0]}/image_raw"
+    box = listener.record(Image, topic, depth=50, best_effort=True)
+    p = nodes.start("replay", replay_args(sequence, loop=True, rate=2.0))
+    listener.wait_for(lambda: len(box) >= 3, 60, "images from the replay", [p])
+    p.send_signal(signal.SIGINT)
+    assert p.wait(timeout=20) == 0
+    log = nodes.log("replay")
+    assert "Traceback" not in log and "context is invalid" not in log and "Destroyable" not in log, log
+
+
+# -- the README's hand-start recipe ----------------------------------------------------------
+
+def test_the_readme_recipe_works_as_written(sequence, nodes, listener, tmp_path):
+    """config/tracker.yaml as shipped (the node's default model, no backgrounds), a bag
+    made with body-tracker mobo2bag, the replay started last and waiting for subscribers."""
+    repo = Path(__file__).resolve().parents[1]
+    bag = tmp_path / "seq_bag"
+    r = subprocess.run([sys.executable, "-m", "body_tracker.cli", "mobo2bag", "--mobo", str(sequence.root),
+                        "--subject", SUBJECT, "--walk", WALK, "--cameras", ",".join(sequence.cameras),
+                        "--calib", str(sequence.calibration_path), "--out", str(bag)],
+                       capture_output=True, text=True, timeout=120)
+    assert r.returncode == 0, r.stderr
+    joints = listener.record(JointState, "/joint_states")
+    cal = str(sequence.calibration_path)
+    procs = [
+        nodes.start("synchronizer", ros_param("cameras", list(sequence.cameras)) + ros_param("wait_for_subscribers", 1)),
+        nodes.start("tracker", ["--params-file", cal, "--params-file", str(repo / "config" / "tracker.yaml")]
+                    + ros_param("initial_pose", sequence.truth_path) + ros_param("particles", 100)
+                    + ros_param("progress_period", 1.0)),
+        nodes.start("replay", ros_param("bag", bag) + ros_param("wait_for_subscribers", 1)),
+    ]
+    listener.wait_for(lambda: len(joints) >= 2, 120, "estimates from the recipe", procs)
+    nodes.stop()
+    log = nodes.log("tracker")
+    assert "tracking walking" in log and "background left out: no 'backgrounds' given" in log, log
+    assert "sets processed" in log  # progress
+    assert "Traceback" not in log + nodes.log("replay") + nodes.log("synchronizer")
+
+
+def test_tf_is_optional_and_camera_frames_are_the_calibrations(sequence):
+    import importlib.util
+
+    from body_tracker.nodes import tracker as tracker_node
+    if importlib.util.find_spec("tf2_msgs") is None:
+        assert tracker_node.TFMessage is None  # guarded import: the node runs without it (tests above)
+    cal = load_calibration(sequence.calibration_path)
+    for cam in cal.cameras.values():
+        pos, (x, y, z, w) = tracker_node.camera_pose(cam)
+        # the optical frame's pose maps camera coordinates back to the world
+        r = np.array([[1 - 2 * (y * y + z * z), 2 * (x * y - z * w), 2 * (x * z + y * w)],
+                      [2 * (x * y + z * w), 1 - 2 * (x * x + z * z), 2 * (y * z - x * w)],
+                      [2 * (x * z - y * w), 2 * (y * z + x * w), 1 - 2 * (x * x + y * y)]])
+        world = np.array([0.3, -0.2, 1.1])
+        np.testing.assert_allclose(r @ cam.to_camera(world) + pos, world, atol=1e-9)

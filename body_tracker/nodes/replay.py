@@ -29,15 +29,20 @@ from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPo
 from rosgraph_msgs.msg import Clock
 from std_srvs.srv import Trigger
 
-from ..bag import CAMERA_INFO, IMAGE, BagReader, camera_topics, mobo_messages, ns_to_stamp, write_mobo_bag
+from ..bag import (CAMERA_INFO, IMAGE, BagReader, camera_topics, check_camera_topics, mobo_messages, ns_to_stamp,
+                   write_mobo_bag)
 from ..errors import InputError
 from ..mobo import MoboSequence
 from .common import Parameters, calibration_from_node, reliable_qos, run
 
 
-def _message_class(msgtype: str):
-    """rclpy's class for 'pkg/msg/Name', or None when that package is not installed."""
-    pkg, _, name = msgtype.split("/")
+def _message_class(msgtype: str | None):
+    """rclpy's class for 'pkg/msg/Name', or None when that package is not installed or
+    the name is not of that form (a recording's type without its package part)."""
+    parts = (msgtype or "").split("/")
+    if len(parts) != 3 or parts[1] != "msg" or not all(part.isidentifier() for part in parts):
+        return None
+    pkg, _, name = parts
     try:
         return getattr(importlib.import_module(f"{pkg}.msg"), name)
     except (ImportError, AttributeError):
@@ -46,10 +51,12 @@ def _message_class(msgtype: str):
 
 class ReplayNode(Node):
     node_name = "replay"
+    SETTLE = 0.5  # seconds between the subscribers appearing and the first frame
 
     def __init__(self):
         super().__init__(self.node_name)
         self.exit_code = 0
+        self.done = False
         p = Parameters(self)
         bag = p.declare("bag", "", "rosbag2 bag to play")
         root = p.declare("mobo_root", "", "MoBo root directory to play (instead of a bag)")
@@ -94,11 +101,17 @@ class ReplayNode(Node):
                     self._types[info_topic] = (CAMERA_INFO, reliable_qos(10))
                 self._start_ns, self._end_ns = 0, round((len(seq) - 1) * 1e9 / fps)
         if bag:
+            cameras = None if root else p.any_value("cameras", "calibration's camera names: each must have "
+                                                   "its image topic in the bag")
+            if cameras is not None and (not isinstance(cameras, list) or not all(isinstance(c, str) for c in cameras)):
+                raise InputError("parameter 'cameras': must be a list of camera names")
             self.reader = BagReader(bag)
+            check_camera_topics(self.reader, cameras, prefix)
             self._types = {}
             for name, topic in self.reader.topics.items():
-                if topic.msgtype is None or _message_class(topic.msgtype) is None:
-                    self.get_logger().warning(f"{bag}: not replaying {name} ({topic.msgtype}: type not installed)")
+                if _message_class(topic.msgtype) is None:
+                    self.get_logger().warning(f"{bag}: not replaying {name} ({topic.msgtype}: type not installed "
+                                              "or not a 'package/msg/Name')")
                     continue
                 q = topic.playback_qos()
                 self._types[name] = (topic.msgtype, QoSProfile(
@@ -188,6 +201,10 @@ class ReplayNode(Node):
                 self.get_logger().info(f"waiting for {self.wait_for} subscriber(s) on every image topic")
                 told = True
             time.sleep(0.05)
+        if self.wait_for and self._running:
+            # the subscribers' side matches this publisher a little after this side matched
+            # them; a best-effort reader drops what comes before (the first frames)
+            time.sleep(self.SETTLE)
         return self._running
 
     def _play(self) -> None:
@@ -213,8 +230,13 @@ class ReplayNode(Node):
         except InputError as e:
             self.get_logger().error(str(e))
             self.exit_code = 1
+        except Exception as e:  # publishing while the node shuts down, or a bug: one line, no traceback
+            if not self._running:
+                return
+            self.get_logger().error(f"playback stopped: {type(e).__name__}: {e}")
+            self.exit_code = 1
         if self.exit_at_end and self._running:
-            self.context.try_shutdown()
+            self.done = True  # common.run stops spinning and closes the node
 
     def close(self) -> None:
         with self._cond:

@@ -4,19 +4,36 @@ Subscribes ``<input_prefix>/<camera>/image_raw`` for every calibrated camera (th
 synchronizer's output: one common stamp per set, so sets are joined exactly) and
 publishes, stamped with the set's stamp, in the calibration's world frame:
 
-- ``joint_states`` (sensor_msgs/JointState): the model's degrees of freedom, radians
-  and metres, of the estimate;
+- ``body_pose`` (geometry_msgs/PoseStamped): the root (pelvis) pose, i.e. the pose of
+  ``body_frame`` (the URDF's base link); also on ``/tf`` when tf2_msgs is installed,
+  with each camera's ``<camera>_optical_frame`` on ``/tf_static``;
+- ``joint_states`` (sensor_msgs/JointState): the joint angles in radians, named as the
+  URDF's joints (``joint_state_layout: full``: every degree of freedom, root position
+  and Euler angles first, as before);
+- ``robot_description`` (std_msgs/String, latched): the URDF of the tracked body;
 - ``top_particles`` (geometry_msgs/PoseArray): root poses of the top-K particles,
   heaviest first;
-- ``body_joints`` (geometry_msgs/PoseArray): the 15 joints of the joint-positions CSV
-  in its order (formats.md §3), NaN where the model has no such joint;
+- ``body_joints`` (geometry_msgs/PoseArray): the joints of the joint-positions CSV the
+  model has, in formats.md §3's order (lower_body: pelvis, thorax, head, hips, knees,
+  ankles; walking and full: all 15; joints the model lacks are left out, not NaN);
 - ``body_markers`` (visualization_msgs/MarkerArray): the estimated body as cylinders;
-- ``overlay/<camera>/image_raw`` (optional): the estimate drawn on each image;
+- ``overlay/<camera>/image_raw`` (optional): the estimate drawn on each image, in the
+  camera's optical frame ``<camera>_optical_frame``;
 - ``/diagnostics``: ESS, step time, sets processed, skipped and rejected.
 
 A set that arrives while a step runs waits; only the newest waiting set is kept
 (``process_every_set: false``, for live cameras) and the skipped ones are counted, or
-every set is queued (``true``, for replaying a recording at any rate).
+every set is queued (``true``, for replaying a recording at any rate) up to
+``max_queued_sets``.  Images of sets not yet complete are kept for at most
+``max_waiting_sets`` stamps: sets that never complete (the synchronizer publishes
+other cameras than the calibration names) cost bounded memory, and the first drop is
+warned about with the topics that never deliver; /diagnostics counts every drop.
+
+Time going back (a looping replay, a restarted bag, camera or synchronizer; far-future
+stamps followed by normal ones): ``time_jump_images`` images in a row older than their
+topic's last (each newer than the one before) restart tracking; ``on_time_jump``
+chooses between re-initialising from the initial pose and keeping the last estimate.
+Each restart is logged, the first three and then at most one a minute.
 """
 
 from __future__ import annotations
@@ -27,25 +44,36 @@ import threading
 import cv2
 import numpy as np
 from diagnostic_msgs.msg import DiagnosticArray
-from geometry_msgs.msg import Pose, PoseArray
+from geometry_msgs.msg import Pose, PoseArray, PoseStamped, TransformStamped
 from rclpy.node import Node
 from rclpy.parameter import Parameter
+from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 from sensor_msgs.msg import CameraInfo, Image, JointState
+from std_msgs.msg import String
 from visualization_msgs.msg import Marker, MarkerArray
 
-from ..bag import stamp_to_ns
+try:  # TF only where tf2_msgs is installed (a ROS install; not among PyPI's ros-* wheels here)
+    from tf2_msgs.msg import TFMessage
+except ImportError:
+    TFMessage = None
+
+from ..bag import optical_frame, stamp_to_ns
 from ..body import JOINT_NAMES, MODEL_NAMES
 from ..errors import InputError
 from ..imagemsg import ImageError, bgr_to_image_fields, image_to_bgr
-from ..joints import HEADER, read_joints
+from ..joints import JointsAppender, check_pose, read_joints
 from ..likelihood import DEFAULT_LAMBDAS
 from ..measurements import MEASUREMENTS, NEEDS_BACKGROUND, THESIS_MEASUREMENTS
 from ..mobo import read_image
 from ..overlay import draw_pose
+from ..paths import check_output_dir, check_output_file
 from ..prior import PriorConfig
 from ..resampling import SCHEMES
+from ..timesync import TimeJumpWatch
 from ..tracker import Tracker, TrackerConfig
-from .common import OK, WARN, OnceLog, Parameters, calibration_from_node, diagnostic, reliable_qos, run
+from ..urdf import angle_dofs, model_urdf
+from .common import (OK, WARN, OnceLog, Parameters, RateLimitedLog, calibration_from_node, diagnostic,
+                     reliable_qos, run, sensor_qos)
 
 
 def _quaternion(r: np.ndarray) -> tuple[float, float, float, float]:
@@ -66,6 +94,26 @@ def _quaternion(r: np.ndarray) -> tuple[float, float, float, float]:
     return tuple(float(v) for v in q)
 
 
+def camera_pose(cam) -> tuple[np.ndarray, tuple]:
+    """The camera's optical frame in the world: (position, quaternion x, y, z, w).
+
+    The calibration maps world -> camera (p_cam = R p_world + t, REP-103's optical
+    frame: z forward, x right, y down); the frame's pose is the inverse: at the centre,
+    rotated by R^T."""
+    return np.asarray(cam.center, dtype=float), _quaternion(np.asarray(cam.rotation).T)
+
+
+def _transform(parent: str, child: str, position, quaternion, stamp) -> TransformStamped:
+    t = TransformStamped()
+    t.header.stamp = stamp
+    t.header.frame_id = parent
+    t.child_frame_id = child
+    t.transform.translation.x, t.transform.translation.y, t.transform.translation.z = (float(v) for v in position)
+    r = t.transform.rotation
+    r.x, r.y, r.z, r.w = (float(v) for v in quaternion)
+    return t
+
+
 def _pose(position, rotation=None) -> Pose:
     p = Pose()
     p.position.x, p.position.y, p.position.z = (float(v) for v in position)
@@ -80,15 +128,30 @@ class TrackerNode(Node):
     def __init__(self):
         super().__init__(self.node_name)
         self.exit_code = 0
+        self.done = False
         p = Parameters(self)
         d, pr = TrackerConfig(), PriorConfig()
         self.calibration = calibration_from_node(p)
         model = p.declare("model", "walking", "body model", choices=MODEL_NAMES)
         legs_only = p.declare("legs_only", False, "lower_body without torso and head")
         measurements = p.declare("measurements", [], "subset of " + ", ".join(MEASUREMENTS) +
-                                 " (empty: the thesis's four for walking and full, else edge and background)",
-                                 kind=Parameter.Type.STRING_ARRAY) or (
-            list(THESIS_MEASUREMENTS) if model in ("walking", "full") else ["edge", "background"])
+                                 " (empty: the thesis's four for walking and full, else edge and background; "
+                                 "without backgrounds, those of them that need none)",
+                                 kind=Parameter.Type.STRING_ARRAY)
+        backgrounds = p.declare("backgrounds", [], "one background image file per camera, in camera order "
+                                "(an empty scene); needed by the background and coverage measurements",
+                                kind=Parameter.Type.STRING_ARRAY)
+        self._measurement_note = ""
+        if not measurements:
+            measurements = list(THESIS_MEASUREMENTS) if model in ("walking", "full") else ["edge", "background"]
+            if not backgrounds:
+                # The default set must run as configured out of the box: no background image, no
+                # background measurement (a node sees frames one at a time, and a temporal median of
+                # the first frames would hold the person; body-tracker track has the whole sequence).
+                dropped = [m for m in measurements if m in NEEDS_BACKGROUND]
+                measurements = [m for m in measurements if m not in NEEDS_BACKGROUND]
+                self._measurement_note = (f" ({', '.join(dropped)} left out: no 'backgrounds' given)"
+                                          if dropped else "")
         lambdas = {m: p.declare(f"lambda_{m}", DEFAULT_LAMBDAS[m], f"lambda of the {m} likelihood (§3.1.3)",
                                 low=0.01, high=0.99) for m in MEASUREMENTS}
         config = TrackerConfig(
@@ -124,17 +187,41 @@ class TrackerNode(Node):
         init_values = p.declare("initial_joints", [], "45 doubles: the 15 joints x, y, z (alternative to "
                                 "initial_pose)", kind=Parameter.Type.DOUBLE_ARRAY)
         joints0, where = self._initial_joints(init_file, init_frame, init_values)
-        backgrounds = p.declare("backgrounds", [], "one background image file per camera, in camera order",
-                                kind=Parameter.Type.STRING_ARRAY)
         needs_bg = any(m in NEEDS_BACKGROUND for m in config.measurements)
         bg_images = self._backgrounds(backgrounds, cams) if needs_bg else None
-        self.tracker = Tracker(config, cams, joints0, bg_images, init_source=where)
+
+        def new_tracker():
+            try:
+                return Tracker(config, cams, joints0, bg_images, init_source=where)
+            except ValueError as e:  # the body fit on a pose it cannot use
+                raise InputError(f"{where}: cannot fit the body model to it ({e})") from None
+
+        self._new_tracker = new_tracker
+        self.tracker = new_tracker()
+        self.on_time_jump = p.declare("on_time_jump", "initial_pose", "when time goes back (a looping replay, a "
+                                      "restarted bag or camera): re-initialise from the initial pose, or keep "
+                                      "tracking from the last estimate", choices=("initial_pose", "keep"))
+        jump_images = p.declare("time_jump_images", 2, "this many images in a row on one topic, each older than "
+                                "the topic's last but newer than the one before, mean time went back (one "
+                                "old image alone is a stray and is dropped)", low=1, high=1000)
+        self.max_waiting = p.declare("max_waiting_sets", 10, "stamps whose sets are still incomplete kept at "
+                                     "most (the oldest is dropped first)", low=1, high=10000)
+        self.max_queued = p.declare("max_queued_sets", 200, "complete sets waiting for a step kept at most "
+                                    "with process_every_set (the oldest is dropped first)", low=1, high=100000)
         self.process_every_set = p.declare("process_every_set", False,
                                            "queue every set (replay) instead of keeping only the newest")
         self.publish_overlays = p.declare("publish_overlays", False, "publish overlay/<camera>/image_raw")
         self.overlay_particles = p.declare("overlay_particles", 10, "particles drawn on overlays", low=0, high=1000)
-        self.output_csv = p.declare("output_csv", "", "also append the estimated joints to this CSV")
-        self.overlay_dir = p.declare("overlay_dir", "", "also write overlay PNGs here")
+        self.output_csv = p.declare("output_csv", "", "also append the estimated joints to this CSV (a new file "
+                                    "gets the header; an existing joints CSV is appended to; any other file "
+                                    "is refused)")
+        self.overlay_dir = p.declare("overlay_dir", "", "also write overlay PNGs into this existing directory")
+        if self.output_csv:
+            check_output_file(self.output_csv, "parameter 'output_csv':", {
+                "parameter 'initial_pose'": init_file or None,
+                **{f"background {k}": b for k, b in enumerate(backgrounds)}}, create_parents=False)
+        if self.overlay_dir:
+            check_output_dir(self.overlay_dir, "parameter 'overlay_dir':", create=False)
         self.fps = p.declare("fps", 30.0, "frame rate for CSV frame numbers (0: count sets)", low=0.0, high=10000.0)
         self.initial_frame = init_frame
         self.exit_after = p.declare("exit_after", 0, "stop after this many sets (0: never)", low=0, high=10**9)
@@ -144,7 +231,30 @@ class TrackerNode(Node):
         self.topics = [f"{prefix.strip('/')}/{c}/image_raw" if prefix.strip("/") else f"{c}/image_raw"
                        for c in self.cameras]
         self.problems = OnceLog(self)
+        self.joint_state_layout = p.declare("joint_state_layout", "angles", "joint_states holds the joint angles "
+                                            "only (the URDF's joints; the root pose is body_pose), or 'full': "
+                                            "every degree of freedom, root position and Euler angles first",
+                                            choices=("angles", "full"))
+        self.body_frame = p.declare("body_frame", "base_link", "frame of the body root (pelvis) in body_pose, TF "
+                                    "and the URDF")
+        model = self.tracker.model
+        self._js_index = list(range(model.dim)) if self.joint_state_layout == "full" else angle_dofs(model)
+        self._known = [i for i, known in enumerate(model.known_joints()) if known]
+        self.robot_description = model_urdf(model, base_link=self.body_frame)
         qos = reliable_qos(10)
+        latched = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1, reliability=ReliabilityPolicy.RELIABLE,
+                             durability=DurabilityPolicy.TRANSIENT_LOCAL)
+        self.pub_description = self.create_publisher(String, "robot_description", latched)
+        self.pub_description.publish(String(data=self.robot_description))
+        self.pub_pose = self.create_publisher(PoseStamped, "body_pose", qos)
+        self.pub_tf = self.create_publisher(TFMessage, "/tf", reliable_qos(100)) if TFMessage else None
+        if TFMessage is not None:
+            self.pub_tf_static = self.create_publisher(TFMessage, "/tf_static", QoSProfile(
+                history=HistoryPolicy.KEEP_LAST, depth=1, reliability=ReliabilityPolicy.RELIABLE,
+                durability=DurabilityPolicy.TRANSIENT_LOCAL))
+            self.pub_tf_static.publish(TFMessage(transforms=[
+                _transform(self.world_frame, optical_frame(c.name), *camera_pose(c), self.get_clock().now().to_msg())
+                for c in cams]))
         self.pub_joints = self.create_publisher(JointState, "joint_states", qos)
         self.pub_particles = self.create_publisher(PoseArray, "top_particles", qos)
         self.pub_body = self.create_publisher(PoseArray, "body_joints", qos)
@@ -152,30 +262,41 @@ class TrackerNode(Node):
         self.pub_diag = self.create_publisher(DiagnosticArray, "/diagnostics", qos)
         self.pub_overlays = [self.create_publisher(Image, f"overlay/{c}/image_raw", qos) for c in self.cameras] \
             if self.publish_overlays else []
-        depth = 200 if self.process_every_set else 10  # replaying at any rate must not drop sets
+        # replaying at any rate must not drop sets: the reader keeps up to max_queued_sets
+        depth = min(self.max_queued, 1000) if self.process_every_set else 10
         for i, topic in enumerate(self.topics):
             self.create_subscription(Image, topic, lambda m, i=i: self._on_image(i, m), reliable_qos(depth))
             self.create_subscription(CameraInfo, f"{self.cameras[i]}/camera_info",
-                                     lambda m, i=i: self._on_camera_info(i, m), reliable_qos(5))
+                                     lambda m, i=i: self._on_camera_info(i, m), sensor_qos(5))
 
         self._lock = threading.Condition()
-        self._partial: dict = {}  # stamp -> {camera index: Image}
-        self._ready: collections.deque = collections.deque()
+        self._partial: dict = {}  # stamp -> {camera index: Image}, at most max_waiting_sets stamps
+        self._ready: collections.deque = collections.deque()  # (epoch, stamp, images)
         self._last_joined = -1
-        self.stats = {"sets": 0, "skipped": 0, "incomplete": 0, "rejected": 0, "late": 0}
+        self.watch = TimeJumpWatch(len(self.topics), confirm=jump_images, hold=max(jump_images, self.max_waiting))
+        self.jump_log = RateLimitedLog(self, "info")
+        self._epoch = 0  # time jumps seen by the reader; the worker re-initialises when it sees a newer one
+        self._worker_epoch = 0
+        self._received = [0] * len(self.topics)
+        self._incomplete_cause = ""
+        self.stats = {"sets": 0, "skipped": 0, "incomplete": 0, "rejected": 0, "late": 0, "resets": 0,
+                      "waiting_dropped": 0, "queue_dropped": 0}
         self._last_estimate = None
         self._running = True
-        self._csv = open(self.output_csv, "w") if self.output_csv else None
-        if self._csv:
-            self._csv.write(",".join(HEADER) + "\n")
+        self._csv = JointsAppender(self.output_csv) if self.output_csv else None
         self._t0_stamp = None
         self._worker = threading.Thread(target=self._work, name="tracker-steps", daemon=True)
         self._worker.start()
         self.create_timer(1.0, self._publish_diagnostics)
+        progress = p.declare("progress_period", 10.0, "seconds between progress lines in the log (0: none)",
+                             low=0.0, high=1e6)
+        if progress > 0:
+            self.create_timer(progress, self._log_progress)
         self.get_logger().info(
             f"tracking {self.tracker.model.name} ({self.tracker.model.dim} DOF) with {config.particles} particles, "
-            f"measurements {', '.join(config.measurements)}, cameras {', '.join(self.cameras)}; "
-            f"listening on {', '.join(self.topics)}")
+            f"measurements {', '.join(config.measurements)}{self._measurement_note}, cameras {', '.join(self.cameras)}; "
+            f"listening on {', '.join(self.topics)}"
+            + ("" if TFMessage is not None else "; no TF (tf2_msgs not installed): the root pose is on body_pose"))
 
     # -- start-up helpers ---------------------------------------------------------
     @staticmethod
@@ -183,14 +304,17 @@ class TrackerNode(Node):
         if path:
             track = read_joints(path)
             try:
-                return track.row(frame), f"parameter 'initial_pose' ({path} frame {frame})"
+                row = track.row(frame)
             except KeyError:
                 raise InputError(f"parameter 'initial_frame': {path} has no row for frame {frame}") from None
+            where = f"parameter 'initial_pose' ({path} frame {frame})"
+            return check_pose(row, where), where
         if values:
             if len(values) != 3 * len(JOINT_NAMES):
                 raise InputError(f"parameter 'initial_joints': needs {3 * len(JOINT_NAMES)} values "
                                  f"(15 joints x, y, z; NaN for unknown), not {len(values)}")
-            return np.asarray(values, float).reshape(-1, 3), "parameter 'initial_joints'"
+            return check_pose(np.asarray(values, float).reshape(-1, 3), "parameter 'initial_joints'"), \
+                "parameter 'initial_joints'"
         raise InputError("parameter 'initial_pose' (a joints CSV) or 'initial_joints' is required")
 
     @staticmethod
@@ -210,25 +334,78 @@ class TrackerNode(Node):
     def _on_image(self, i: int, msg: Image) -> None:
         stamp = stamp_to_ns(msg.header.stamp)
         with self._lock:
-            if stamp <= self._last_joined:
-                self.stats["late"] += 1
-                self.problems(self.topics[i], "order", "image older than the last set joined")
+            self._received[i] += 1
+            verdict = self.watch.offer(i, stamp, msg)
+            self.stats["late"] += verdict.discarded
+            if verdict.kind == "held":
+                self.problems(self.topics[i], "order", "image older than the last one on this topic (held back: "
+                              "if more such images follow, the source restarted and so does tracking)")
                 return
-            entry = self._partial.setdefault(stamp, {})
-            entry[i] = msg
-            if len(entry) < len(self.topics):
-                return
-            del self._partial[stamp]
-            stale = [s for s in self._partial if s < stamp]
-            for s in stale:
-                del self._partial[s]
-            self.stats["incomplete"] += len(stale)
-            self._last_joined = stamp
-            if not self.process_every_set and self._ready:
-                self.stats["skipped"] += len(self._ready)
-                self._ready.clear()
-            self._ready.append((stamp, [entry[k] for k in range(len(self.topics))]))
-            self._lock.notify()
+            if verdict.kind == "jump":
+                self._time_jump(i, verdict.back_ns)
+            for k, t, m in verdict.released:
+                self._join(k, t, m)
+
+    def _time_jump(self, i: int, back_ns: int) -> None:
+        """Time went back on topic i: forget waiting images, restart (in the worker, in order)."""
+        self.stats["incomplete"] += len(self._partial)
+        self._partial.clear()
+        self._last_joined = -1
+        self._epoch += 1
+        self.stats["resets"] += 1
+        what = ("re-initialising from the initial pose" if self.on_time_jump == "initial_pose"
+                else "keeping the last estimate")
+        self.jump_log(f"{self.topics[i]}: time went back by {back_ns / 1e9:.3f} s (a looping or restarted "
+                      f"source); {what} (reset {self.stats['resets']})")
+
+    def _join(self, i: int, stamp: int, msg: Image) -> None:
+        if stamp <= self._last_joined:
+            self.stats["late"] += 1
+            self.problems(self.topics[i], "late", "image older than the last set joined (its set is gone)")
+            return
+        entry = self._partial.setdefault(stamp, {})
+        entry[i] = msg
+        if len(entry) < len(self.topics):
+            if len(self._partial) > self.max_waiting:
+                self._drop_oldest_waiting()
+            return
+        del self._partial[stamp]
+        stale = [s for s in self._partial if s < stamp]
+        for s in stale:
+            del self._partial[s]
+        self.stats["incomplete"] += len(stale)
+        self._last_joined = stamp
+        if not self.process_every_set and self._ready:
+            self.stats["skipped"] += len(self._ready)
+            self._ready.clear()
+        if len(self._ready) >= self.max_queued:
+            self._ready.popleft()
+            self.stats["queue_dropped"] += 1
+            if self.stats["queue_dropped"] == 1:
+                self.get_logger().warning(
+                    f"{self.max_queued} complete sets wait for a step (max_queued_sets): the tracker falls behind "
+                    "its input, dropping the oldest (lower the replay rate or the particles, or set "
+                    "process_every_set false); further drops are counted in /diagnostics (queue_dropped)")
+        self._ready.append((self._epoch, stamp, [entry[k] for k in range(len(self.topics))]))
+        self._lock.notify()
+
+    def _drop_oldest_waiting(self) -> None:
+        oldest = min(self._partial)
+        have = self._partial.pop(oldest)
+        self.stats["waiting_dropped"] += 1
+        missing = [t for k, t in enumerate(self.topics) if k not in have]
+        silent = [t for k, t in enumerate(self.topics) if not self._received[k]]
+        if silent:
+            cause = (f"nothing ever arrived on {', '.join(silent)}: the synchronizer's cameras probably differ "
+                     f"from the calibration's ({', '.join(self.cameras)}), or its output_prefix from input_prefix")
+        else:
+            cause = (f"sets miss {', '.join(missing)}: its images came late or not at all (one set's images "
+                     "must carry one common stamp: feed the tracker from the synchronizer)")
+        self._incomplete_cause = cause
+        if self.stats["waiting_dropped"] == 1:
+            self.get_logger().warning(
+                f"{self.max_waiting} incomplete sets waiting (max_waiting_sets), dropping the oldest: {cause}; "
+                "further drops are counted in /diagnostics (waiting_dropped)")
 
     # -- the work -------------------------------------------------------------------
     def _work(self) -> None:
@@ -238,8 +415,13 @@ class TrackerNode(Node):
                     self._lock.wait(0.5)
                 if not self._running:
                     return
-                stamp, msgs = self._ready.popleft()
+                epoch, stamp, msgs = self._ready.popleft()
             try:
+                if epoch != self._worker_epoch:
+                    self._worker_epoch = epoch
+                    self._t0_stamp = None
+                    if self.on_time_jump == "initial_pose":
+                        self.tracker = self._new_tracker()
                 self._process(stamp, msgs)
             except Exception as e:  # a bug must not silently stop tracking: report it, go on
                 self.stats["rejected"] += 1
@@ -267,7 +449,7 @@ class TrackerNode(Node):
             self.get_logger().info(f"processed {self.stats['sets']} sets; exiting (exit_after)")
             self._publish_diagnostics()
             self._running = False
-            self.context.try_shutdown()
+            self.done = True  # common.run stops spinning and closes the node
 
     def _topic_named(self, text: str) -> str:
         for cam, topic in zip(self.cameras, self.topics):
@@ -281,9 +463,18 @@ class TrackerNode(Node):
         js = JointState()
         js.header.stamp = header_stamp
         js.header.frame_id = self.world_frame
-        js.name = list(model.dof_names)
-        js.position = [float(v) for v in est.state]
+        js.name = [model.dof_names[k] for k in self._js_index]
+        js.position = [float(est.state[k]) for k in self._js_index]
         self.pub_joints.publish(js)
+
+        rot0, pos0 = model.forward(est.state[None])
+        root = PoseStamped()
+        root.header = js.header
+        root.pose = _pose(pos0[0, 0], rot0[0, 0])
+        self.pub_pose.publish(root)
+        if self.pub_tf is not None:
+            self.pub_tf.publish(TFMessage(transforms=[_transform(self.world_frame, self.body_frame, pos0[0, 0],
+                                                                 _quaternion(rot0[0, 0]), header_stamp)]))
 
         rot, pos = model.forward(est.top_states)
         pa = PoseArray()
@@ -293,7 +484,7 @@ class TrackerNode(Node):
 
         bj = PoseArray()
         bj.header = js.header
-        bj.poses = [_pose(p) for p in est.joints]
+        bj.poses = [_pose(est.joints[i]) for i in self._known]  # the joints the model has, in formats.md order
         self.pub_body.publish(bj)
         self.pub_markers.publish(self._markers(est.state, js.header))
 
@@ -302,18 +493,20 @@ class TrackerNode(Node):
                 self._t0_stamp = stamp
             frame = self.initial_frame + (round((stamp - self._t0_stamp) * self.fps / 1e9) if self.fps > 0
                                           else est.index)
-            vals = ["" if not np.isfinite(v) else f"{v:.6f}" for v in est.joints.ravel()]
-            self._csv.write(",".join([str(frame)] + vals) + "\n")
-            self._csv.flush()
+            self._csv.write(frame, est.joints)
         if self.pub_overlays or self.overlay_dir:
             others = est.top_states[: self.overlay_particles]
             tiles = [draw_pose(img, model, cam, est.state, others, cam.name)
                      for img, cam in zip(images, self.tracker.cameras)]
-            for pub, tile in zip(self.pub_overlays, tiles):
-                msg = Image(header=js.header, **bgr_to_image_fields(tile))
+            for pub, tile, cam in zip(self.pub_overlays, tiles, self.cameras):
+                msg = Image(**bgr_to_image_fields(tile))
+                msg.header.stamp = header_stamp
+                msg.header.frame_id = optical_frame(cam)  # an image lives in its camera's optical frame
                 pub.publish(msg)
             if self.overlay_dir:
-                cv2.imwrite(f"{self.overlay_dir}/overlay_{est.index:05d}.png", np.hstack(tiles))
+                path = f"{self.overlay_dir}/overlay_{est.index:05d}.png"
+                if not cv2.imwrite(path, np.hstack(tiles)):
+                    self.problems(self.overlay_dir, "write", f"cannot write {path}")
         self._publish_diagnostics(est)
 
     def _markers(self, state, header) -> MarkerArray:
@@ -340,7 +533,11 @@ class TrackerNode(Node):
 
     def _publish_diagnostics(self, est=None) -> None:
         est = est or self._last_estimate
-        values = dict(self.stats)
+        with self._lock:
+            values = dict(self.stats)
+            values.update(waiting_sets=len(self._partial), queued_sets=len(self._ready), held_back=self.watch.held,
+                          max_waiting_sets=self.max_waiting)
+            cause = self._incomplete_cause
         values["problems"] = self.problems.total()
         level, message = OK, "tracking"
         if est is not None:
@@ -351,9 +548,23 @@ class TrackerNode(Node):
         if self.problems.total():
             level = max(level, WARN)
             message += f"; {self.problems.total()} bad messages skipped"
+        if values["waiting_dropped"]:
+            level, message = max(level, WARN), message + f"; incomplete sets dropped: {cause}"
         if est is not None and est.ess < 2.0:
             level, message = max(level, WARN), message + "; particle set collapsed (ESS < 2)"
         self.pub_diag.publish(diagnostic(self, "filter", level, message, values))
+
+    def _log_progress(self) -> None:
+        with self._lock:
+            st = dict(self.stats)
+            waiting = len(self._partial)
+        est = self._last_estimate
+        if not st["sets"] and not waiting:
+            self.get_logger().info(f"no complete set yet on {', '.join(self.topics)}")
+            return
+        tail = f", ESS {est.ess:.0f}, last step {est.seconds * 1000:.0f} ms" if est is not None else ""
+        self.get_logger().info(f"{st['sets']} sets processed, {st['skipped']} skipped (newest kept), "
+                               f"{st['incomplete'] + st['waiting_dropped']} incomplete, {st['resets']} resets{tail}")
 
     def close(self) -> None:
         with self._lock:
