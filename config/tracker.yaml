@@ -28,6 +28,7 @@
     estimate: mean             # published state: weighted mean or best particle
     top_k: 10                  # particles in top_particles
     seed: 0
+    threads: 0                 # threads of the compiled sample loops (0: one per core)
     backgrounds: []            # one background image (empty scene) per camera, in the calibration's camera
                                # order; empty: no background measurement (the node has no temporal median)
     process_every_set: false   # true: never skip a set (offline replay)

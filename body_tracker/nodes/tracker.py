@@ -179,6 +179,8 @@ class TrackerNode(Node):
             estimate=p.declare("estimate", d.estimate, "published state", choices=("mean", "best")),
             top_k=p.declare("top_k", d.top_k, "particles in top_particles", low=1, high=10000),
             seed=p.declare("seed", d.seed, "random seed", low=0, high=2**31 - 1),
+            threads=p.declare("threads", d.threads, "threads of the compiled sample loops (0: one per core)",
+                              low=0, high=1024),
         )
         self.world_frame = self.calibration.world_frame
         cams = self.calibration.select(list(self.calibration.cameras))
