@@ -688,6 +688,7 @@ def test_the_readme_recipe_works_as_written(sequence, nodes, listener, tmp_path)
         nodes.start("replay", ros_param("bag", bag) + ros_param("wait_for_subscribers", 1)),
     ]
     listener.wait_for(lambda: len(joints) >= 2, 120, "estimates from the recipe", procs)
+    listener.wait_for(lambda: "sets processed" in nodes.log("tracker"), 30, "the tracker's progress line", procs)
     nodes.stop()
     log = nodes.log("tracker")
     assert "tracking walking" in log and "background left out: no 'backgrounds' given" in log, log
