@@ -39,6 +39,7 @@ Each restart is logged, the first three and then at most one a minute.
 from __future__ import annotations
 
 import collections
+import queue
 import threading
 
 import cv2
@@ -289,6 +290,9 @@ class TrackerNode(Node):
         self._t0_stamp = None
         self._worker = threading.Thread(target=self._work, name="tracker-steps", daemon=True)
         self._worker.start()
+        self._overlay_files: queue.Queue = queue.Queue(maxsize=8)  # bounded: the steps wait if writing lags
+        self._writer = threading.Thread(target=self._write_overlays, name="tracker-overlays", daemon=True)
+        self._writer.start()
         self.create_timer(1.0, self._publish_diagnostics)
         progress = p.declare("progress_period", 10.0, "seconds between progress lines in the log (0: none)",
                              low=0.0, high=1e6)
@@ -505,10 +509,8 @@ class TrackerNode(Node):
                 msg.header.stamp = header_stamp
                 msg.header.frame_id = optical_frame(cam)  # an image lives in its camera's optical frame
                 pub.publish(msg)
-            if self.overlay_dir:
-                path = f"{self.overlay_dir}/overlay_{est.index:05d}.png"
-                if not cv2.imwrite(path, np.hstack(tiles)):
-                    self.problems(self.overlay_dir, "write", f"cannot write {path}")
+            if self.overlay_dir:  # PNG encoding takes about as long as a step: another thread does it
+                self._overlay_files.put((f"{self.overlay_dir}/overlay_{est.index:05d}.png", np.hstack(tiles)))
         self._publish_diagnostics(est)
 
     def _markers(self, state, header) -> MarkerArray:
@@ -568,12 +570,24 @@ class TrackerNode(Node):
         self.get_logger().info(f"{st['sets']} sets processed, {st['skipped']} skipped (newest kept), "
                                f"{st['incomplete'] + st['waiting_dropped']} incomplete, {st['resets']} resets{tail}")
 
+    def _write_overlays(self) -> None:
+        while True:
+            item = self._overlay_files.get()
+            if item is None:
+                return
+            path, image = item
+            if not cv2.imwrite(path, image):
+                self.problems(self.overlay_dir, "write", f"cannot write {path}")
+
     def close(self) -> None:
         with self._lock:
             self._running = False
             self._lock.notify_all()
         if self._worker.is_alive() and threading.current_thread() is not self._worker:
             self._worker.join(timeout=30)
+        if self._writer.is_alive():
+            self._overlay_files.put(None)  # after the worker: every overlay it queued is written
+            self._writer.join(timeout=30)
         if self._csv:
             self._csv.close()
             self._csv = None
