@@ -17,11 +17,18 @@ plain reference implementation of the same definitions and assert equality.
 from __future__ import annotations
 
 import math
+import os
 
 import numba
 import numpy as np
 from numba import njit, prange
 
+
+# numba's own thread pool, not OpenMP's: OpenMP threads spin at each loop's end, which on a
+# machine whose cores other processes also use (the replay and synchronizer nodes, say)
+# made a step several times slower, not faster.  NUMBA_THREADING_LAYER still decides.
+if "NUMBA_THREADING_LAYER" not in os.environ:
+    numba.config.THREADING_LAYER = "workqueue"
 
 # The per-sample loops: no Python division checks, and floating-point contraction and
 # reassociation allowed (not "no NaNs": NaN positions of limbs behind a camera must fail
