@@ -33,7 +33,9 @@ if "NUMBA_THREADING_LAYER" not in os.environ:
 # The per-sample loops: no Python division checks, and floating-point contraction and
 # reassociation allowed (not "no NaNs": NaN positions of limbs behind a camera must fail
 # the in-image tests).
-_FAST = dict(cache=True, parallel=True, error_model="numpy", fastmath={"nsz", "arcp", "contract", "reassoc"})
+# They also release the GIL, so a node's message callbacks run while a step computes.
+_FAST = dict(cache=True, parallel=True, nogil=True, error_model="numpy",
+             fastmath={"nsz", "arcp", "contract", "reassoc"})
 
 
 def set_threads(count: int = 0) -> int:
@@ -292,7 +294,7 @@ def limb_params(start, end, cross1, cross2, radii0, radii1, center, cam, kind):
     return out
 
 
-@njit(cache=True)
+@njit(cache=True, nogil=True)
 def extents(params, width, height, pad):
     """Mean image length and width (L,) of every limb over the particles where they are
     finite, and the level-0 pixel box (x0, y0, x1, y1), inclusive and clipped to the
@@ -522,7 +524,7 @@ def coverage(params, px, py, margin):
     return out
 
 
-@njit(cache=True, parallel=True, fastmath=True)
+@njit(cache=True, parallel=True, nogil=True, fastmath=True)
 def steer_max(deriv, weights, scale):
     """Steered responses of per-pixel derivatives of a 3-channel image, max over channels:
     out[y, x, b] = max_c |sum_d weights[d, b] deriv[y, x, 3 d + c]| * scale, for 2 (first

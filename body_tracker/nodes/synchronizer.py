@@ -87,6 +87,7 @@ class SynchronizerNode(Node):
         self._pending: collections.deque = collections.deque()
         self._queue = queue
         self.held_dropped = 0
+        self._subscribed_since = None
         if self.wait_for:
             self.create_timer(0.05, self._flush)
         for i, topic in enumerate(self.inputs):
@@ -145,10 +146,20 @@ class SynchronizerNode(Node):
                     f"(likely cause: {cause}; check the cameras and 'slop' {self.sync.slop_ns / 1e9:g} s); "
                     "further overflow is counted in /diagnostics")
 
+    SETTLE_NS = 500_000_000  # the graph lists a subscriber before DDS has matched it to our writer
+
     def _flush(self) -> None:
-        """Publish the sets formed so far (once the outputs have their subscribers)."""
-        if self.wait_for and min(pub.get_subscription_count() for pub in self.outputs) < self.wait_for:
-            return
+        """Publish the sets formed so far (once the outputs have had their subscribers for
+        SETTLE_NS: sets published before the match would never reach them)."""
+        if self.wait_for:
+            if min(pub.get_subscription_count() for pub in self.outputs) < self.wait_for:
+                self._subscribed_since = None
+                return
+            now = self.get_clock().now().nanoseconds
+            if self._subscribed_since is None:
+                self._subscribed_since = now
+            if now - self._subscribed_since < self.SETTLE_NS:
+                return
         while True:
             with self._lock:
                 if not self._pending:
