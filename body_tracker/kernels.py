@@ -110,9 +110,11 @@ def occluders(params):
     Limb m can hide part of limb k only if their boxes overlap, m's nearest surface is
     nearer the camera than k's farthest axis point, and their bands come within reach
     of each other (chord distance at most the sum of the larger half-widths and the
-    axes' bulge off their chords)."""
+    axes' bulge off their chords).  ``span`` (N, L, L, 2) holds, per candidate, the range
+    of k's t outside which none of k's samples can fall in m's box."""
     n_part, n_limbs = params.shape[0], params.shape[1]
     boxes = np.empty((n_part, n_limbs, 4))
+    span = np.zeros((n_part, n_limbs, n_limbs, 2))
     cand = np.zeros((n_part, n_limbs, n_limbs), np.int64)
     n_cand = np.zeros((n_part, n_limbs), np.int64)
     band = np.empty((n_part, n_limbs, 4))
@@ -149,18 +151,38 @@ def occluders(params):
                 if _segment_distance(pk[P0X], pk[P0Y], pk[P2X], pk[P2Y],
                                      pm[P0X], pm[P0Y], pm[P2X], pm[P2Y]) > sc[k, 0] + sc[m, 0]:
                     continue
+                # k's samples lie within reach of its chord p0 + t (p2 - p0): the t where the
+                # chord comes within that reach of m's box
+                lo, hi = 0.0, 1.0
+                for ax in range(2):
+                    a0 = pk[P0X] if ax == 0 else pk[P0Y]
+                    d = (pk[P2X] if ax == 0 else pk[P2Y]) - a0
+                    b0, b1 = bx[m, ax] - sc[k, 0] - a0, bx[m, ax + 2] + sc[k, 0] - a0
+                    if abs(d) < 1e-9:
+                        if b0 > 0.0 or b1 < 0.0:
+                            hi = -1.0
+                    elif d > 0.0:
+                        lo, hi = max(lo, b0 / d), min(hi, b1 / d)
+                    else:
+                        lo, hi = max(lo, b1 / d), min(hi, b0 / d)
+                if not lo <= hi:
+                    continue
                 cand[n, k, c] = m
+                span[n, k, c, 0] = lo
+                span[n, k, c, 1] = hi
                 c += 1
             n_cand[n, k] = c
-    return boxes, cand, n_cand, band
+    return boxes, cand, n_cand, band, span
 
 
 @njit(cache=True, inline="always")
-def _hidden(pn, cand, count, x, y, depth, boxes, band):
+def _hidden(pn, cand, count, x, y, t, depth, boxes, band, span):
     """True if one of the ``count`` candidate limbs covers (x, y) with its straight band
     and its front surface there is nearer the camera than ``depth``.  (Indexes 2D arrays
     directly: a sliced view in this loop costs more than the test.)"""
     for i in range(count):
+        if t < span[i, 0] or t > span[i, 1]:
+            continue
         m = cand[i]
         if x < boxes[m, 0] or x > boxes[m, 2] or y < boxes[m, 1] or y > boxes[m, 3]:
             continue
@@ -349,7 +371,7 @@ def extents(params, width, height, pad):
 
 
 @njit(**_FAST)
-def place(params, starts, t, s, occlusion, w, h, margin, boxes, cand, n_cand, band):
+def place(params, starts, t, s, occlusion, w, h, margin, boxes, cand, n_cand, band, span):
     """Positions (N, S) x, y and visibility of a layout for every particle."""
     n_part, n_limbs = params.shape[0], params.shape[1]
     n_s = t.size
@@ -365,7 +387,7 @@ def place(params, starts, t, s, occlusion, w, h, margin, boxes, cand, n_cand, ba
             ax, bx, cx, ay, by, cy = p[P0X], p[C1X], p[C2X], p[P0Y], p[C1Y], p[C2Y]
             h0, dh, nx, ny = p[H0], p[DH], p[NX], p[NY]
             z0, zc1, zc2, r0, dr = p[Z0], p[ZC1], p[ZC2], p[R0], p[DR]
-            cand_k, count = cand[n, k], n_cand[n, k]
+            cand_k, count, span_k = cand[n, k], n_cand[n, k], span[n, k]
             test = occlusion and count > 0
             for j in range(starts[k], starts[k + 1]):
                 tj, sj = t[j], s[j]
@@ -375,7 +397,7 @@ def place(params, starts, t, s, occlusion, w, h, margin, boxes, cand, n_cand, ba
                 ok = x >= margin and x <= xmax and y >= margin and y <= ymax
                 if ok and test:
                     depth = z0 + tj * (zc1 + tj * zc2) - (r0 + dr * tj) * math.sqrt(max(0.0, 1.0 - sj * sj))
-                    ok = not _hidden(pn, cand_k, count, x, y, depth, bxn, bdn)
+                    ok = not _hidden(pn, cand_k, count, x, y, tj, depth, bxn, bdn, span_k)
                 if math.isfinite(x) and math.isfinite(y):
                     xs[n, j] = x
                     ys[n, j] = y
@@ -384,7 +406,7 @@ def place(params, starts, t, s, occlusion, w, h, margin, boxes, cand, n_cand, ba
 
 
 @njit(**_FAST)
-def edge_sums(params, starts, t, s, occlusion, w, h, margin, boxes, cand, n_cand, band,
+def edge_sums(params, starts, t, s, occlusion, w, h, margin, boxes, cand, n_cand, band, span,
               x0, y0, rw, rh, edge_map, bins):
     """Per-limb sums and counts of the edge map over each particle's visible silhouette
     samples, read at the orientation of each silhouette line's normal (``edge_map`` is
@@ -404,7 +426,7 @@ def edge_sums(params, starts, t, s, occlusion, w, h, margin, boxes, cand, n_cand
             taper = dh / max(math.hypot(p[P2X] - ax, p[P2Y] - ay), 1e-6)  # the silhouette lines converge
             bin_pos = _orientation_bin(nx - taper * ny, ny + taper * nx, bins)
             bin_neg = _orientation_bin(nx + taper * ny, ny - taper * nx, bins)
-            cand_k, count = cand[n, k], n_cand[n, k]
+            cand_k, count, span_k = cand[n, k], n_cand[n, k], span[n, k]
             test = occlusion and count > 0
             acc = 0.0
             cnt = 0
@@ -417,7 +439,7 @@ def edge_sums(params, starts, t, s, occlusion, w, h, margin, boxes, cand, n_cand
                     continue
                 if test:
                     depth = z0 + tj * (zc1 + tj * zc2) - (r0 + dr * tj) * math.sqrt(max(0.0, 1.0 - sj * sj))
-                    if _hidden(pn, cand_k, count, x, y, depth, bxn, bdn):
+                    if _hidden(pn, cand_k, count, x, y, tj, depth, bxn, bdn, span_k):
                         continue
                 acc += edge_map[_pixel(x, y, x0, y0, rw, rh) * bins + (bin_pos if sj > 0.0 else bin_neg)]
                 cnt += 1
@@ -427,7 +449,7 @@ def edge_sums(params, starts, t, s, occlusion, w, h, margin, boxes, cand, n_cand
 
 
 @njit(**_FAST)
-def area_sums(params, starts, t, s, occlusion, w, h, margin, boxes, cand, n_cand, band, x0, y0, rw, rh,
+def area_sums(params, starts, t, s, occlusion, w, h, margin, boxes, cand, n_cand, band, span, x0, y0, rw, rh,
               foreground, ridge_maps, ridge_level, bins, colours, channels, reference, reference_ok):
     """Per-limb sums over each particle's visible interior samples of: the foreground
     map (if given), the ridge map of the limb's level at the limb normal's orientation
@@ -453,7 +475,7 @@ def area_sums(params, starts, t, s, occlusion, w, h, margin, boxes, cand, n_cand
             h0, dh, nx, ny = p[H0], p[DH], p[NX], p[NY]
             z0, zc1, zc2, r0, dr = p[Z0], p[ZC1], p[ZC2], p[R0], p[DR]
             ridge_off = (ridge_level[k] * plane * bins + _orientation_bin(nx, ny, bins)) if use_ridge else 0
-            cand_k, count = cand[n, k], n_cand[n, k]
+            cand_k, count, span_k = cand[n, k], n_cand[n, k], span[n, k]
             test = occlusion and count > 0
             cnt = 0
             fg_acc = 0.0
@@ -469,7 +491,7 @@ def area_sums(params, starts, t, s, occlusion, w, h, margin, boxes, cand, n_cand
                     continue
                 if test:
                     depth = z0 + tj * (zc1 + tj * zc2) - (r0 + dr * tj) * math.sqrt(max(0.0, 1.0 - sj * sj))
-                    if _hidden(pn, cand_k, count, x, y, depth, bxn, bdn):
+                    if _hidden(pn, cand_k, count, x, y, tj, depth, bxn, bdn, span_k):
                         continue
                 q = _pixel(x, y, x0, y0, rw, rh)
                 cnt += 1
