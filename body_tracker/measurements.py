@@ -319,3 +319,17 @@ def measure(frame: CameraFrame, proj: LimbProjection, names, sampling: Sampling 
             frac = kernels.coverage(params, np.ascontiguousarray(pts[:, 0]), np.ascontiguousarray(pts[:, 1]), 1.0)
             out["coverage"] = (frac[:, None], np.ones((n, 1), bool))
     return {m: out[m] for m in names}
+
+
+def warm_up(camera, geometry, names=MEASUREMENTS, sampling: Sampling | None = None, occlusion: bool = True,
+            threshold: float = 0.12) -> None:
+    """Load (the first time on a machine: compile, then cache on disk) the compiled loops
+    that ``names`` use, by measuring ``geometry`` (one state's limbs) on a blank image of
+    ``camera``'s size."""
+    from .projection import project_limbs
+    blank = Pyramid(np.zeros((camera.height, camera.width, 3), np.uint8))
+    needs_bg = any(TABLE[m].needs_background for m in names)
+    frame = CameraFrame(blank, blank if needs_bg else None, threshold)
+    proj = project_limbs(camera, geometry)
+    template = Template.capture(frame, proj) if "template" in names else None
+    measure(frame, proj, names, sampling, occlusion, template)

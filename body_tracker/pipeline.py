@@ -121,6 +121,15 @@ def _wait_for_tracker(procs, result_csv: Path, played: float, deadline: float, i
         time.sleep(0.5)
 
 
+def _compile_sample_loops(cameras, joints, model: str, measurements) -> None:
+    """Compile (the first time on a machine) the tracker's sample loops here, so that the
+    tracker node starts from numba's on-disk cache instead of compiling while the graph waits."""
+    from .fitting import fit_body
+    from .measurements import warm_up
+    body, state = fit_body(model, joints)
+    warm_up(cameras[0], body.limb_geometry(state[None]), tuple(measurements))
+
+
 def run_pipeline(out: Path, frames: int = 60, seed: int = 1, particles: int = 1000, model: str = "lower_body",
                  measurements=("edge", "background"), layers: int = 3, rate: float = 1.0,
                  timeout: float = 1800.0, idle: float = 60.0, quiet: bool = False) -> PipelineResult:
@@ -147,6 +156,8 @@ def run_pipeline(out: Path, frames: int = 60, seed: int = 1, particles: int = 10
     cameras = list(load_calibration(calib_path).cameras)
     seq = MoboSequence(data, subject, walk, cameras)
     backgrounds = [str(seq.background_files(c)[0]) for c in cameras]
+    _compile_sample_loops(load_calibration(calib_path).select(cameras), read_joints(truth_path).positions[0], model,
+                          measurements)
     result_csv = out / "result.csv"
     if result_csv.exists():  # the tracker appends to its output_csv: start this run's afresh
         result_csv.unlink()

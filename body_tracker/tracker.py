@@ -33,7 +33,7 @@ from .errors import InputError
 from .filter import ParticleFilter
 from .fitting import fit_body
 from .likelihood import DEFAULT_LAMBDAS, DynamicGaussian, merge
-from .measurements import MEASUREMENTS, NEEDS_BACKGROUND, TABLE, CameraFrame, Template, measure
+from .measurements import MEASUREMENTS, NEEDS_BACKGROUND, TABLE, CameraFrame, Template, measure, warm_up
 from .prior import PriorConfig, TemporalPrior
 from .projection import Sampling, project_limbs
 from .pyramid import Pyramid
@@ -158,14 +158,10 @@ class Tracker:
         self._warm_up()
 
     def _warm_up(self) -> None:
-        """Load (the first time: compile) the compiled sample loops the configured
-        measurements use, on a blank image, so that the first frame is not slow."""
-        cam = self.cameras[0]
-        blank = Pyramid(np.zeros((cam.height, cam.width, 3), np.uint8))
-        frame = CameraFrame(blank, blank if self.background_pyramids else None, self.config.background_threshold)
-        proj = project_limbs(cam, self.model.limb_geometry(self.initial_state[None]))
-        template = Template.capture(frame, proj) if "template" in self.config.measurements else None
-        measure(frame, proj, self.config.measurements, self.config.sampling, self.config.occlusion, template)
+        """Load the compiled sample loops now, so that the first frame is not slow."""
+        cfg = self.config
+        warm_up(self.cameras[0], self.model.limb_geometry(self.initial_state[None]), cfg.measurements,
+                cfg.sampling, cfg.occlusion, cfg.background_threshold)
 
     @property
     def dof_names(self) -> tuple[str, ...]:

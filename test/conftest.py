@@ -26,6 +26,18 @@ def tsai_camera(name="cam", center=(0.0, -4.0, 1.0), target=(0.0, 0.0, 0.9), kap
                       tx=t[0] * 1000, ty=t[1] * 1000, tz=t[2] * 1000, rx=rx, ry=ry, rz=rz)
 
 
+def pytest_sessionstart(session):
+    """Compile the tracker's sample loops once, before any test starts a node: the node
+    processes then load them from numba's on-disk cache instead of each compiling them."""
+    from body_tracker.body import build_model
+    from body_tracker.measurements import warm_up
+
+    model = build_model("walking")
+    state = model.neutral_state()
+    state[2] = 0.95
+    warm_up(tsai_camera(), model.limb_geometry(state[None]))
+
+
 @pytest.fixture
 def camera():
     return tsai_camera()
