@@ -110,20 +110,43 @@ def _rest_from_pose(model: BodyModel, state: np.ndarray) -> dict:
     return rest
 
 
+def determined_dofs(model: BodyModel, known: np.ndarray, x0: np.ndarray) -> np.ndarray:
+    """(D,) True for the degrees of freedom that move some known joint, at ``x0`` or at a
+    bent pose near it (a twist that moves nothing while a limb is straight still counts)."""
+    eps = 1e-3
+    probes = [x0, model.clip(x0 + np.where(model.is_angle, 0.3, 0.0))]
+    moves = np.zeros(model.dim, bool)
+    for x in probes:
+        base = model.joint_positions(x[None])[0][known]
+        moved = model.joint_positions(x[None] + eps * np.eye(model.dim))[:, known]
+        moves |= np.abs(moved - base).max(axis=(1, 2)) > 1e-9
+    return moves
+
+
 def fit_pose(model: BodyModel, joints: np.ndarray, x0: np.ndarray | None = None) -> np.ndarray:
-    """Least-squares state whose joints best match ``joints`` (15, 3; NaN = unknown)."""
+    """Least-squares state whose joints best match ``joints`` (15, 3; NaN = unknown).
+
+    Degrees of freedom that move no known joint keep their value in ``x0`` (the neutral
+    angle by default): optimised, they would only stall the solver on a flat residual."""
     known = model.known_joints() & np.all(np.isfinite(joints), axis=1)
     target = joints[known]
     x0 = model.neutral_state() if x0 is None else np.asarray(x0, float)
     x0 = np.clip(x0, model.low + 1e-6, model.high - 1e-6)
+    free = determined_dofs(model, known, x0)
+    if not free.any():
+        return model.clip(x0)
 
-    def residual(x):
+    def residual(xf):
+        x = x0.copy()
+        x[free] = xf
         return (model.joint_positions(x[None])[0][known] - target).ravel()
 
-    lo = np.where(np.isfinite(model.low), model.low, -np.inf)
-    hi = np.where(np.isfinite(model.high), model.high, np.inf)
-    sol = least_squares(residual, x0, bounds=(lo, hi), x_scale=1.0, xtol=1e-10, ftol=1e-12, gtol=1e-12)
-    return model.clip(sol.x)
+    lo = np.where(np.isfinite(model.low), model.low, -np.inf)[free]
+    hi = np.where(np.isfinite(model.high), model.high, np.inf)[free]
+    sol = least_squares(residual, x0[free], bounds=(lo, hi), x_scale=1.0, xtol=1e-10, ftol=1e-12, gtol=1e-12)
+    x = x0.copy()
+    x[free] = sol.x
+    return model.clip(x)
 
 
 def _initial_guess(model: BodyModel, j: np.ndarray) -> np.ndarray:

@@ -48,3 +48,27 @@ def test_missing_joints_are_named(rng):
     legs[JOINT_NAMES.index("left_wrist")] = np.nan
     m, _ = fit_body("lower_body", legs)  # the lower body does not need wrists
     assert m.name == "lower_body"
+
+
+@pytest.mark.parametrize("drop", [("left_wrist", "right_wrist"), ("left_wrist", "right_wrist", "left_elbow",
+                                                                  "right_elbow", "left_shoulder", "right_shoulder")])
+def test_joints_the_pose_leaves_free_take_their_neutral_angle_at_once(rng, drop):
+    """A lower_body pose without wrists (or arms): the full-model fit behind it must not
+    spend its evaluation budget on arm angles nothing determines (it ran for a minute)."""
+    from body_tracker.fitting import determined_dofs
+
+    joints = _walker_joints(rng)
+    for name in drop:
+        joints[JOINT_NAMES.index(name)] = np.nan
+    full = build_model("full", BodyShape.from_stature(1.83))
+    known = full.known_joints() & np.all(np.isfinite(joints), axis=1)
+    free = determined_dofs(full, known, full.neutral_state())
+    names = np.array(full.dof_names)
+    assert not any(n.startswith(("left_elbow", "right_elbow")) for n in names[free])
+    if "left_elbow" in drop:
+        assert not any(n.startswith(("left_shoulder", "right_shoulder")) for n in names[free])
+    assert all(free[full.dof_index(n)] for n in ("x", "yaw", "right_knee_flexion", "left_hip_flexion"))
+    m, state = fit_body("lower_body", joints)
+    got = m.joint_positions(state[None])[0]
+    known = m.known_joints()
+    assert np.max(np.linalg.norm(got[known] - joints[known], axis=1)) < 1e-4
