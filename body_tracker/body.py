@@ -119,20 +119,6 @@ class LimbGeometry:
         d = self.end - self.start
         return d / np.linalg.norm(d, axis=-1, keepdims=True)
 
-    def radius_towards(self, direction: np.ndarray, t: np.ndarray | float) -> np.ndarray:
-        """Half-width of the cross-section at fraction ``t`` seen along ``direction``.
-
-        ``direction`` (..., N, L, 3) is a unit vector orthogonal to the axis (the
-        silhouette normal in 3D).  For an elliptical cross-section with semi-axes
-        a, b along cross1, cross2 the support half-width is sqrt((a c1.w)^2 + (b c2.w)^2).
-        """
-        t = np.asarray(t, dtype=float)
-        radii = self.radii0 + t[..., None] * (self.radii1 - self.radii0) if t.ndim else (
-            self.radii0 + float(t) * (self.radii1 - self.radii0))
-        c1 = np.sum(self.cross1 * direction, axis=-1)
-        c2 = np.sum(self.cross2 * direction, axis=-1)
-        return np.sqrt((radii[..., 0] * c1) ** 2 + (radii[..., 1] * c2) ** 2)
-
 
 @dataclass
 class BodyShape:
@@ -171,10 +157,6 @@ class BodyShape:
             "left_shoulder": np.array([0.0, 0.112, 0.275]) * h,
         }
         return cls(stature=h, segments=seg, offsets=offsets)
-
-    def scaled_radii(self, factor: float) -> "BodyShape":
-        seg = {k: (v[0], v[1] * factor, v[2] * factor) for k, v in self.segments.items()}
-        return replace(self, segments=seg)
 
 
 def rotation_about(axis: np.ndarray, angle: np.ndarray) -> np.ndarray:

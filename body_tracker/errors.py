@@ -6,4 +6,11 @@ once and keep running.  Its message always names the file, topic or parameter.
 
 
 class InputError(Exception):
-    """Bad user input: a file, directory, topic or parameter that cannot be used."""
+    """Bad user input: a file, directory, topic or parameter that cannot be used.
+
+    ``camera`` names the camera whose input it was, when there is one, so that a node
+    can tell which topic to blame without reading the message."""
+
+    def __init__(self, message: str, *, camera: str | None = None):
+        super().__init__(message)
+        self.camera = camera

@@ -102,13 +102,3 @@ def bgr_to_image_fields(image: np.ndarray, encoding: str = "bgr8") -> dict:
         "step": width * channels,
         "data": np.ascontiguousarray(out).tobytes(),
     }
-
-
-def compressed_to_bgr(msg) -> np.ndarray:
-    """A sensor_msgs/CompressedImage (JPEG, PNG, ...: any object with ``format`` and
-    ``data``) decoded to a BGR uint8 image."""
-    data = _bytes_of(msg.data)
-    image = cv2.imdecode(data, cv2.IMREAD_COLOR) if data.size else None
-    if image is None:
-        raise ValueError(f"compressed image ({msg.format!r}, {data.size} bytes) cannot be decoded")
-    return image

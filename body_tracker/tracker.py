@@ -173,10 +173,11 @@ class Tracker:
         if img.ndim == 2:
             img = cv2.cvtColor(img, cv2.COLOR_GRAY2BGR)
         if img.ndim != 3 or img.shape[2] != 3:
-            raise InputError(f"camera {cam.name}: {what} image has shape {img.shape}, expected HxWx3")
+            raise InputError(f"camera {cam.name}: {what} image has shape {img.shape}, expected HxWx3",
+                             camera=cam.name)
         if img.shape[:2] != (cam.height, cam.width):
             raise InputError(f"camera {cam.name}: {what} image is {img.shape[1]}x{img.shape[0]}, "
-                             f"calibration says {cam.width}x{cam.height}")
+                             f"calibration says {cam.width}x{cam.height}", camera=cam.name)
         return img
 
     # -- tracking ---------------------------------------------------------------

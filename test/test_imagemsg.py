@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 from rosbags.typesys import Stores, get_typestore
 
-from body_tracker.imagemsg import ENCODINGS, bgr_to_image_fields, compressed_to_bgr, image_to_bgr
+from body_tracker.imagemsg import ENCODINGS, bgr_to_image_fields, image_to_bgr
 
 
 @pytest.fixture
@@ -93,11 +93,3 @@ def test_bad_images_are_refused(bgr):
             bgr_to_image_fields(image)
     with pytest.raises(ValueError, match="unsupported image encoding 'jpeg'"):
         bgr_to_image_fields(bgr, "jpeg")
-
-
-def test_compressed_images(bgr):
-    ok, png = cv2.imencode(".png", bgr)
-    assert ok
-    np.testing.assert_array_equal(compressed_to_bgr(message(format="png", data=png.tobytes())), bgr)
-    with pytest.raises(ValueError, match="'jpeg', 5 bytes\\) cannot be decoded"):
-        compressed_to_bgr(message(format="jpeg", data=b"xxxxx"))

@@ -446,7 +446,8 @@ class TrackerNode(Node):
             est = self.tracker.step(images)
         except InputError as e:
             self.stats["rejected"] += 1
-            self.problems(self._topic_named(str(e)), "size", str(e))
+            topic = self.topics[self.cameras.index(e.camera)] if e.camera in self.cameras else self.topics[0]
+            self.problems(topic, "size", str(e))
             return
         self.stats["sets"] += 1
         self._last_estimate = est
@@ -456,12 +457,6 @@ class TrackerNode(Node):
             self._publish_diagnostics()
             self._running = False
             self.done = True  # common.run stops spinning and closes the node
-
-    def _topic_named(self, text: str) -> str:
-        for cam, topic in zip(self.cameras, self.topics):
-            if f"camera {cam}:" in text:
-                return topic
-        return self.topics[0]
 
     # -- output ---------------------------------------------------------------------
     def _publish(self, stamp: int, est, images, header_stamp) -> None:
