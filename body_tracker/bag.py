@@ -54,6 +54,7 @@ from .camera import Camera
 from .errors import InputError
 from .imagemsg import bgr_to_image_fields
 from .mobo import MoboSequence
+from .topics import camera_topic
 
 IMAGE = "sensor_msgs/msg/Image"
 COMPRESSED_IMAGE = "sensor_msgs/msg/CompressedImage"
@@ -113,8 +114,9 @@ def camera_topics(camera: str, topic_prefix: str = "") -> tuple[str, str]:
     if not _NAME_TOKEN.match(camera):
         raise InputError(f"camera {camera!r}: not usable in a ROS topic name (letters, digits "
                          f"and '_', not starting with a digit)")
-    base = f"{_prefix(topic_prefix)}/{camera}"
-    return f"{base}/image_raw", f"{base}/camera_info"
+    prefix = _prefix(topic_prefix)
+    return (camera_topic(camera, "image_raw", prefix, absolute=True),
+            camera_topic(camera, "camera_info", prefix, absolute=True))
 
 
 def ns_to_stamp(ns: int) -> tuple[int, int]:

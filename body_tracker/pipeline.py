@@ -32,6 +32,7 @@ from .evaluation import evaluate
 from .joints import read_joints
 from .mobo import MoboSequence, remove_sequence, sequence_files
 from .rosenv import loopback_environment
+from .topics import SYNCHRONIZED, camera_topic
 
 NODES = ("synchronizer", "tracker", "replay")
 FPS = 30.0  # MoBo's frame rate, at which the replay stamps and plays the sequence
@@ -77,7 +78,8 @@ def _wait_for_graph(cameras, domain_id: int, timeout: float, procs) -> None:
     try:
         deadline = time.monotonic() + timeout
         client = node.create_client(Trigger, "/replay/resume")
-        wanted = [f"/{c}/image_raw" for c in cameras] + [f"/synchronized/{c}/image_raw" for c in cameras]
+        wanted = ([camera_topic(c, absolute=True) for c in cameras]
+                  + [camera_topic(c, prefix=SYNCHRONIZED, absolute=True) for c in cameras])
         while True:
             for name, p in procs.items():
                 if p.poll() is not None:

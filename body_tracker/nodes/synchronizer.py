@@ -34,12 +34,12 @@ from sensor_msgs.msg import Image
 from ..bag import ns_to_stamp, stamp_to_ns
 from ..errors import InputError
 from ..timesync import ApproximateTimeSync, TimeJumpWatch
+from ..topics import SYNCHRONIZED, camera_topic
 from .common import OK, WARN, OnceLog, Parameters, RateLimitedLog, diagnostic, reliable_qos, run, sensor_qos
 
 
 def _topic(prefix: str, camera: str) -> str:
-    prefix = prefix.strip("/")
-    return f"{prefix}/{camera}/image_raw" if prefix else f"{camera}/image_raw"
+    return camera_topic(camera, "image_raw", prefix)
 
 
 class SynchronizerNode(Node):
@@ -68,7 +68,7 @@ class SynchronizerNode(Node):
         self.wait_for = p.declare("wait_for_subscribers", 0, "hold sets (up to queue_size) until every output "
                                   "topic has this many subscribers", low=0, high=1000)
         in_prefix = p.declare("input_prefix", "", "namespace of the camera image topics")
-        out_prefix = p.declare("output_prefix", "synchronized", "namespace of the synchronized topics")
+        out_prefix = p.declare("output_prefix", SYNCHRONIZED, "namespace of the synchronized topics")
         period = int(max(0.0, 1e9 / fps - 2e9 * jitter)) if fps > 0 else 0
         self.sync = ApproximateTimeSync(len(self.cameras), round(slop * 1e9), queue, min_period_ns=period)
         self.inputs = [_topic(in_prefix, c) for c in self.cameras]

@@ -73,6 +73,7 @@ from ..resampling import SCHEMES
 from ..timesync import TimeJumpWatch
 from ..tracker import Tracker, TrackerConfig
 from ..urdf import angle_dofs, model_urdf
+from ..topics import OVERLAY, SYNCHRONIZED, camera_topic
 from .common import (OK, WARN, OnceLog, Parameters, RateLimitedLog, calibration_from_node, diagnostic,
                      reliable_qos, run, sensor_qos)
 
@@ -228,10 +229,10 @@ class TrackerNode(Node):
         self.fps = p.declare("fps", 30.0, "frame rate for CSV frame numbers (0: count sets)", low=0.0, high=10000.0)
         self.initial_frame = init_frame
         self.exit_after = p.declare("exit_after", 0, "stop after this many sets (0: never)", low=0, high=10**9)
-        prefix = p.declare("input_prefix", "synchronized", "namespace of the synchronized image topics")
+        prefix = p.declare("input_prefix", SYNCHRONIZED, "namespace of the synchronized image topics")
 
         self.cameras = [c.name for c in cams]
-        self.topics = [f"{prefix.strip('/')}/{c}/image_raw" if prefix.strip("/") else f"{c}/image_raw"
+        self.topics = [camera_topic(c, "image_raw", prefix)
                        for c in self.cameras]
         self.problems = OnceLog(self)
         self.joint_state_layout = p.declare("joint_state_layout", "angles", "joint_states holds the joint angles "
@@ -263,13 +264,13 @@ class TrackerNode(Node):
         self.pub_body = self.create_publisher(PoseArray, "body_joints", qos)
         self.pub_markers = self.create_publisher(MarkerArray, "body_markers", qos)
         self.pub_diag = self.create_publisher(DiagnosticArray, "/diagnostics", qos)
-        self.pub_overlays = [self.create_publisher(Image, f"overlay/{c}/image_raw", qos) for c in self.cameras] \
+        self.pub_overlays = [self.create_publisher(Image, camera_topic(c, "image_raw", OVERLAY), qos) for c in self.cameras] \
             if self.publish_overlays else []
         # replaying at any rate must not drop sets: the reader keeps up to max_queued_sets
         depth = min(self.max_queued, 1000) if self.process_every_set else 10
         for i, topic in enumerate(self.topics):
             self.create_subscription(Image, topic, lambda m, i=i: self._on_image(i, m), reliable_qos(depth))
-            self.create_subscription(CameraInfo, f"{self.cameras[i]}/camera_info",
+            self.create_subscription(CameraInfo, camera_topic(self.cameras[i], "camera_info"),
                                      lambda m, i=i: self._on_camera_info(i, m), sensor_qos(5))
 
         self._lock = threading.Condition()
@@ -334,7 +335,7 @@ class TrackerNode(Node):
     def _on_camera_info(self, i: int, msg: CameraInfo) -> None:
         cam = self.tracker.cameras[i]
         if (msg.width, msg.height) != (cam.width, cam.height):
-            self.problems(f"{self.cameras[i]}/camera_info", "size",
+            self.problems(camera_topic(self.cameras[i], "camera_info"), "size",
                           f"CameraInfo is {msg.width}x{msg.height}, the calibration says {cam.width}x{cam.height}")
 
     def _on_image(self, i: int, msg: Image) -> None:
