@@ -279,11 +279,10 @@ def test_rate_two_takes_half_the_time_and_clock_is_published(sequence, nodes, li
     slow_clock = [stamp_to_ns(m.clock) for _, m in clock]
     t2 = _arrivals(listener, nodes, sequence, "fast", f"/fast/{cam}/image_raw", fps=5.0, rate=2.0,
                    topic_prefix="fast")
-    span1 = t1[FRAMES - 1] - t1[2]
-    assert 0.8 < span1 < 1.4, span1
-    # the median gap between frames: one arrival delayed by a busy machine moves a span,
-    # not the median
+    # the median gap between frames: one arrival delayed by a busy machine moves a span
+    # (and the arrivals after it bunch up), not the median
     gap1, gap2 = np.median(np.diff(t1[2:FRAMES])), np.median(np.diff(t2[2:FRAMES]))
+    assert 0.16 < gap1 < 0.28, gap1  # 5 frames/s of bag time at rate 1
     assert 0.35 < gap2 / gap1 < 0.65, (gap1, gap2)
     # /clock carried the bag time while the slow replay played, monotonic, within the bag
     assert len(slow_clock) >= 10
