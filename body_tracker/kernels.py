@@ -362,12 +362,31 @@ def extents(params, width, height, pad):
     return length, wide, box
 
 
-# The kernels below share one loop, written out in each (numba compiles no closures
-# over arrays).  Per particle n and limb k, for each sample j of k:
-#     x, y = axis(t_j) + s_j h(t_j) normal_k            (projection.py)
-#     skip unless margin <= x <= W - 1 - margin, and the same for y
-#     skip if occlusion is on and _hidden(...)
-#     read the maps at the nearest region pixel          (measurements.py)
+@njit(cache=True, inline="always")
+def _limb(pn, k):
+    """The columns of limb k that place its samples, read once per limb."""
+    return (pn[k, P0X], pn[k, C1X], pn[k, C2X], pn[k, P0Y], pn[k, C1Y], pn[k, C2Y], pn[k, H0], pn[k, DH],
+            pn[k, NX], pn[k, NY], pn[k, Z0], pn[k, ZC1], pn[k, ZC2], pn[k, R0], pn[k, DR])
+
+
+@njit(cache=True, inline="always")
+def _visible_sample(pn, lk, tj, sj, test, cand_k, count, boxes, band, span_k, margin, xmax, ymax):
+    """Image position of the sample (t, s) of a limb (``lk`` from _limb) and whether it
+    counts: inside the image by ``margin`` and, if ``test``, hidden by no candidate."""
+    ax, bx, cx, ay, by, cy, h0, dh, nx, ny, z0, zc1, zc2, r0, dr = lk
+    hw = sj * (h0 + dh * tj)
+    x = ax + tj * (bx + tj * cx) + hw * nx
+    y = ay + tj * (by + tj * cy) + hw * ny
+    ok = x >= margin and x <= xmax and y >= margin and y <= ymax
+    if ok and test:
+        depth = z0 + tj * (zc1 + tj * zc2) - (r0 + dr * tj) * math.sqrt(max(0.0, 1.0 - sj * sj))
+        ok = not _hidden(pn, cand_k, count, x, y, tj, depth, boxes, band, span_k)
+    return x, y, ok
+
+
+# The kernels below share one loop: per particle n and limb k, for each sample j of k,
+# _visible_sample places it (projection.py) and decides whether it counts; the kernel
+# then reads its maps at the nearest region pixel (measurements.py).
 
 
 @njit(**_FAST)
@@ -383,21 +402,12 @@ def place(params, starts, t, s, occlusion, w, h, margin, boxes, cand, n_cand, ba
         pn = params[n]
         bxn, bdn = boxes[n], band[n]
         for k in range(n_limbs):
-            p = pn[k]
-            ax, bx, cx, ay, by, cy = p[P0X], p[C1X], p[C2X], p[P0Y], p[C1Y], p[C2Y]
-            h0, dh, nx, ny = p[H0], p[DH], p[NX], p[NY]
-            z0, zc1, zc2, r0, dr = p[Z0], p[ZC1], p[ZC2], p[R0], p[DR]
+            lk = _limb(pn, k)
             cand_k, count, span_k = cand[n, k], n_cand[n, k], span[n, k]
             test = occlusion and count > 0
             for j in range(starts[k], starts[k + 1]):
-                tj, sj = t[j], s[j]
-                hw = sj * (h0 + dh * tj)
-                x = ax + tj * (bx + tj * cx) + hw * nx
-                y = ay + tj * (by + tj * cy) + hw * ny
-                ok = x >= margin and x <= xmax and y >= margin and y <= ymax
-                if ok and test:
-                    depth = z0 + tj * (zc1 + tj * zc2) - (r0 + dr * tj) * math.sqrt(max(0.0, 1.0 - sj * sj))
-                    ok = not _hidden(pn, cand_k, count, x, y, tj, depth, bxn, bdn, span_k)
+                x, y, ok = _visible_sample(pn, lk, t[j], s[j], test, cand_k, count, bxn, bdn, span_k,
+                                           margin, xmax, ymax)
                 if math.isfinite(x) and math.isfinite(y):
                     xs[n, j] = x
                     ys[n, j] = y
@@ -419,29 +429,21 @@ def edge_sums(params, starts, t, s, occlusion, w, h, margin, boxes, cand, n_cand
         pn = params[n]
         bxn, bdn = boxes[n], band[n]
         for k in range(n_limbs):
-            p = pn[k]
-            ax, bx, cx, ay, by, cy = p[P0X], p[C1X], p[C2X], p[P0Y], p[C1Y], p[C2Y]
-            h0, dh, nx, ny = p[H0], p[DH], p[NX], p[NY]
-            z0, zc1, zc2, r0, dr = p[Z0], p[ZC1], p[ZC2], p[R0], p[DR]
-            taper = dh / max(math.hypot(p[P2X] - ax, p[P2Y] - ay), 1e-6)  # the silhouette lines converge
-            bin_pos = _orientation_bin(nx - taper * ny, ny + taper * nx, bins)
+            lk = _limb(pn, k)
+            nx, ny = pn[k, NX], pn[k, NY]
+            taper = pn[k, DH] / max(math.hypot(pn[k, P2X] - pn[k, P0X], pn[k, P2Y] - pn[k, P0Y]), 1e-6)
+            bin_pos = _orientation_bin(nx - taper * ny, ny + taper * nx, bins)  # the silhouette lines converge
             bin_neg = _orientation_bin(nx + taper * ny, ny - taper * nx, bins)
             cand_k, count, span_k = cand[n, k], n_cand[n, k], span[n, k]
             test = occlusion and count > 0
             acc = 0.0
             cnt = 0
             for j in range(starts[k], starts[k + 1]):
-                tj, sj = t[j], s[j]
-                hw = sj * (h0 + dh * tj)
-                x = ax + tj * (bx + tj * cx) + hw * nx
-                y = ay + tj * (by + tj * cy) + hw * ny
-                if not (x >= margin and x <= xmax and y >= margin and y <= ymax):
+                x, y, ok = _visible_sample(pn, lk, t[j], s[j], test, cand_k, count, bxn, bdn, span_k,
+                                           margin, xmax, ymax)
+                if not ok:
                     continue
-                if test:
-                    depth = z0 + tj * (zc1 + tj * zc2) - (r0 + dr * tj) * math.sqrt(max(0.0, 1.0 - sj * sj))
-                    if _hidden(pn, cand_k, count, x, y, tj, depth, bxn, bdn, span_k):
-                        continue
-                acc += edge_map[_pixel(x, y, x0, y0, rw, rh) * bins + (bin_pos if sj > 0.0 else bin_neg)]
+                acc += edge_map[_pixel(x, y, x0, y0, rw, rh) * bins + (bin_pos if s[j] > 0.0 else bin_neg)]
                 cnt += 1
             sums[n, k] = acc
             counts[n, k] = cnt
@@ -470,11 +472,9 @@ def area_sums(params, starts, t, s, occlusion, w, h, margin, boxes, cand, n_cand
         pn = params[n]
         bxn, bdn = boxes[n], band[n]
         for k in range(n_limbs):
-            p = pn[k]
-            ax, bx, cx, ay, by, cy = p[P0X], p[C1X], p[C2X], p[P0Y], p[C1Y], p[C2Y]
-            h0, dh, nx, ny = p[H0], p[DH], p[NX], p[NY]
-            z0, zc1, zc2, r0, dr = p[Z0], p[ZC1], p[ZC2], p[R0], p[DR]
-            ridge_off = (ridge_level[k] * plane * bins + _orientation_bin(nx, ny, bins)) if use_ridge else 0
+            lk = _limb(pn, k)
+            ridge_off = ((ridge_level[k] * plane * bins + _orientation_bin(pn[k, NX], pn[k, NY], bins))
+                         if use_ridge else 0)
             cand_k, count, span_k = cand[n, k], n_cand[n, k], span[n, k]
             test = occlusion and count > 0
             cnt = 0
@@ -483,16 +483,10 @@ def area_sums(params, starts, t, s, occlusion, w, h, margin, boxes, cand, n_cand
             tpl_acc = 0.0
             tpl_cnt = 0
             for j in range(starts[k], starts[k + 1]):
-                tj, sj = t[j], s[j]
-                hw = sj * (h0 + dh * tj)
-                x = ax + tj * (bx + tj * cx) + hw * nx
-                y = ay + tj * (by + tj * cy) + hw * ny
-                if not (x >= margin and x <= xmax and y >= margin and y <= ymax):
+                x, y, ok = _visible_sample(pn, lk, t[j], s[j], test, cand_k, count, bxn, bdn, span_k,
+                                           margin, xmax, ymax)
+                if not ok:
                     continue
-                if test:
-                    depth = z0 + tj * (zc1 + tj * zc2) - (r0 + dr * tj) * math.sqrt(max(0.0, 1.0 - sj * sj))
-                    if _hidden(pn, cand_k, count, x, y, tj, depth, bxn, bdn, span_k):
-                        continue
                 q = _pixel(x, y, x0, y0, rw, rh)
                 cnt += 1
                 if use_fg:
