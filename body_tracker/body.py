@@ -25,7 +25,7 @@ shape (N, D) and loops only over the (few) joints.
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field, replace
+from dataclasses import dataclass, field
 
 import numpy as np
 

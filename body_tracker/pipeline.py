@@ -123,6 +123,20 @@ def _wait_for_tracker(procs, result_csv: Path, played: float, deadline: float, i
         time.sleep(0.5)
 
 
+def stop_nodes(procs, timeout: float = 10.0) -> None:
+    """Ctrl-C every node process still running (they shut down cleanly), then wait;
+    kill what has not ended after ``timeout`` seconds."""
+    procs = list(procs)
+    for p in procs:
+        if p.poll() is None:
+            p.send_signal(signal.SIGINT)
+    for p in procs:
+        try:
+            p.wait(timeout=timeout)
+        except subprocess.TimeoutExpired:
+            p.kill()
+
+
 def _compile_sample_loops(cameras, joints, model: str, measurements) -> None:
     """Compile (the first time on a machine) the tracker's sample loops here, so that the
     tracker node starts from numba's on-disk cache instead of compiling while the graph waits."""
@@ -199,14 +213,7 @@ def run_pipeline(out: Path, frames: int = 60, seed: int = 1, particles: int = 10
         if code not in (0, None):
             raise InputError(f"the tracker node failed (status {code}); see {logs / 'tracker.log'}")
     finally:
-        for p in procs.values():
-            if p.poll() is None:
-                p.send_signal(signal.SIGINT)
-        for p in procs.values():
-            try:
-                p.wait(timeout=10)
-            except subprocess.TimeoutExpired:
-                p.kill()
+        stop_nodes(procs.values())
     result = read_joints(result_csv)
     ev = evaluate(result, read_joints(truth_path))
     return PipelineResult(frames=len(result), seconds=seconds, fps=len(result) / seconds, mean_mm=ev.mean_mm,

@@ -26,7 +26,7 @@ from dataclasses import dataclass, field
 import cv2
 import numpy as np
 
-from .body import JOINT_NAMES, MODEL_NAMES
+from .body import MODEL_NAMES
 from .camera import Camera
 from .diagnostics import eccentricity_area, effective_sample_size
 from .errors import InputError

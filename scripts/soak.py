@@ -15,8 +15,6 @@ well above the start one.
 from __future__ import annotations
 
 import argparse
-import os
-import signal
 import subprocess
 import sys
 import tempfile
@@ -26,7 +24,7 @@ from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
-from body_tracker.pipeline import node_command, ros_param  # noqa: E402
+from body_tracker.pipeline import node_command, ros_param, stop_nodes  # noqa: E402
 from body_tracker.rosenv import confine_this_process, loopback_environment  # noqa: E402
 
 
@@ -122,14 +120,7 @@ def main() -> int:
         last = snapshot()
         minutes = (time.monotonic() - t0) / 60.0
     finally:
-        for p in procs.values():
-            if p.poll() is None:
-                p.send_signal(signal.SIGINT)
-        for p in procs.values():
-            try:
-                p.wait(timeout=30)
-            except subprocess.TimeoutExpired:
-                p.kill()
+        stop_nodes(procs.values(), timeout=30)
         stop.set()
         spinner.join(timeout=2)
         node.destroy_node()
