@@ -28,7 +28,7 @@ from typing import NoReturn
 from .background import RADIUS_SCALE
 from .errors import InputError
 from .likelihood import DEFAULT_LAMBDAS
-from .measurements import MEASUREMENTS, THESIS_MEASUREMENTS
+from .measurements import EXPOSURES, MEASUREMENTS, THESIS_MEASUREMENTS
 from .prior import PriorConfig
 from .projection import Sampling
 from .resampling import SCHEMES
@@ -94,6 +94,9 @@ def add_tracker_options(p: argparse.ArgumentParser) -> None:
     g.add_argument("--window", type=_positive_int, default=d.window, help="frames behind each likelihood")
     g.add_argument("--outlier-z", type=float, default=d.outlier_z,
                    help="robust likelihood: no limb costs more than this many sigmas (inf: the thesis)")
+    g.add_argument("--exposure", default=d.exposure, choices=EXPOSURES,
+                   help="gain: bring each frame to the background's (or first frame's) exposure before measuring; "
+                        "thesis: measure frames as they are")
     g.add_argument("--threshold", type=float, default=d.background_threshold,
                    help="background subtraction threshold on intensities in [0, 1]")
     g.add_argument("--position-sigma", type=float, default=pr.position_sigma, help="metres per frame")
@@ -121,7 +124,7 @@ def tracker_config(args) -> TrackerConfig:
     return TrackerConfig(
         model=args.model, torso=not args.legs_only, particles=args.particles,
         measurements=tuple(measurements), lambdas=lambdas, window=args.window, outlier_z=args.outlier_z,
-        background_threshold=args.threshold, sampling=Sampling(),
+        background_threshold=args.threshold, exposure=args.exposure, sampling=Sampling(),
         prior=PriorConfig(position_sigma=args.position_sigma, angle_sigma=args.angle_sigma,
                           root_angle_sigma=args.root_angle_sigma, neck_sigma=args.neck_sigma,
                           velocity=args.velocity),

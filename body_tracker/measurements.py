@@ -45,6 +45,27 @@ what lies behind them; ridges, that a limb is lighter or darker than both its si
 background and coverage, a background image of the empty scene taken under the same
 light; template, that a limb looks as it did in the first frame.
 
+Exposure (beyond the thesis; ``exposure="gain"``).  Real cameras change their gain
+(auto exposure, clouds, a lamp) and their white balance while they run; the thesis's
+background test then finds foreground everywhere and its template and edge values
+shift.  With ``exposure="gain"`` every frame is brought back to the exposure of a
+*reference* image of the same camera (its background image, or the first frame when
+there is none) before the maps are built:
+
+- colours (background, coverage, template) are divided by per-channel gains
+  g_c = median of I_c / R_c over the pixels that are neither dark nor saturated in
+  either image, re-estimated once over the pixels that then match the reference
+  (the person, an occluder and other changed pixels are left out);
+- gradients and second derivatives (edge, ridge) are divided by per-channel contrast
+  ratios, the 90th percentile of the frame's gradient magnitude over that of the
+  reference, on the whole image.
+
+Assumed: the light changes the whole image by one gain per channel (exposure and white
+balance; not a shadow or a lamp lighting one side), the changed pixels (person,
+occluders) are less than half of the usable ones, and the static scene's texture, not
+the person, makes most of the image's gradients.  A global gain then leaves every map,
+and so every measurement, unchanged.  ``exposure="thesis"`` uses the frame as it is.
+
 Notes on the thesis text:
 
 - §2.2.3's prose says the count grows when image and background lie *within* the
@@ -70,6 +91,10 @@ from .pyramid import EDGE_KAPPA, LEVELS, RIDGE_KAPPA, Pyramid, gradient, hessian
 MEASUREMENTS = ("edge", "ridge", "background", "template", "coverage")
 THESIS_MEASUREMENTS = MEASUREMENTS[:4]
 ORIENTATIONS = 16
+EXPOSURES = ("gain", "thesis")
+EXPOSURE_LEVEL = 2  # pyramid level the gains and contrasts are estimated on
+_DARK, _BRIGHT = 0.06, 0.97  # reference intensities usable for a gain (noise, saturation)
+_MIN_PIXELS = 200
 
 
 @dataclass(frozen=True)
@@ -116,18 +141,91 @@ def ridge_levels(width_px: np.ndarray, levels: int) -> np.ndarray:
     return np.clip(np.round(lv), 0, levels - 1).astype(int)
 
 
+@dataclass(frozen=True)
+class Exposure:
+    """How a frame's exposure relates to its camera's reference image, per channel."""
+
+    gain: np.ndarray  # (C,) frame / reference intensity
+    contrast: np.ndarray  # (C,) frame / reference gradient scale
+
+    @classmethod
+    def identity(cls, channels: int) -> "Exposure":
+        return cls(np.ones(channels, np.float32), np.ones(channels, np.float32))
+
+
+def _gradient_scale(img: np.ndarray) -> np.ndarray:
+    g = gradient(img)
+    c = img.shape[2]
+    mag = np.abs(g[..., :c]) + np.abs(g[..., c:])
+    return np.percentile(mag.reshape(-1, c), 90, axis=0)
+
+
+def estimate_exposure(frame: Pyramid, reference: Pyramid, threshold: float = 0.12,
+                      level: int = EXPOSURE_LEVEL) -> Exposure:
+    """Per-channel gain and contrast of ``frame`` relative to ``reference`` (see the module
+    docstring); a channel without enough usable pixels keeps gain 1."""
+    lv = min(level, len(frame) - 1, len(reference) - 1)
+    img, ref = frame.levels[lv], reference.levels[lv]
+    usable = (ref > _DARK) & (ref < _BRIGHT) & (img < _BRIGHT)
+    ratio = img / np.maximum(ref, _DARK)
+    gain = np.ones(img.shape[2], np.float32)
+
+    def medians(mask):
+        for c in range(img.shape[2]):
+            m = mask[..., c]
+            if np.count_nonzero(m) >= _MIN_PIXELS:
+                gain[c] = np.median(ratio[..., c][m])
+
+    medians(usable)
+    # once more over the pixels that match the reference at that gain: the person,
+    # occluders and other changed pixels no longer pull the median
+    same = _channel_max(np.abs(img / gain - ref)) <= threshold
+    medians(usable & same[..., None])
+    s_img, s_ref = _gradient_scale(img), _gradient_scale(ref)
+    contrast = np.where(s_ref > 1e-6, s_img / np.maximum(s_ref, 1e-6), 1.0)
+    contrast = np.where(contrast > 1e-3, contrast, 1.0)
+    return Exposure(gain.astype(np.float32), contrast.astype(np.float32))
+
+
 class CameraFrame:
     """One camera's image of one frame as the measurements read it: its pyramid, the
     background's, and maps over a region of level-0 pixels, built on first use and
-    rebuilt over a larger region when particles reach beyond it."""
+    rebuilt over a larger region when particles reach beyond it.
 
-    def __init__(self, pyramid: Pyramid, background: Pyramid | None = None, threshold: float = 0.12):
+    ``exposure`` "gain" brings the frame to the exposure of ``reference`` (default: the
+    background; none: the frame itself) before any map is built; "thesis" uses it as it is.
+    """
+
+    def __init__(self, pyramid: Pyramid, background: Pyramid | None = None, threshold: float = 0.12,
+                 exposure: str = "thesis", reference: Pyramid | None = None):
+        if exposure not in EXPOSURES:
+            raise ValueError(f"unknown exposure {exposure!r}; expected one of {', '.join(EXPOSURES)}")
         self.pyramid = pyramid
         self.background = background
         self.threshold = float(threshold)
+        self.exposure_mode = exposure
+        self.reference = reference if reference is not None else background
+        self._exposure: Exposure | None = None
         self.box: tuple | None = None  # (x0, y0, x1, y1) inclusive
         self._maps: dict = {}
         self._points = None
+
+    @property
+    def exposure(self) -> Exposure:
+        """The frame's gain and contrast against the reference (identity for "thesis")."""
+        if self._exposure is None:
+            if self.exposure_mode == "thesis" or self.reference is None:
+                self._exposure = Exposure.identity(self.pyramid.channels)
+            else:
+                self._exposure = estimate_exposure(self.pyramid, self.reference, self.threshold)
+        return self._exposure
+
+    def _inverse(self, what: str):
+        """Per-channel factors (C,) that undo the frame's gain or contrast, or None."""
+        if self.exposure_mode == "thesis":
+            return None
+        v = getattr(self.exposure, what)
+        return None if np.all(v == 1.0) else (1.0 / v).astype(np.float32)
 
     @property
     def shape(self) -> tuple[int, int]:
@@ -154,19 +252,22 @@ class CameraFrame:
             self._maps[key] = np.ascontiguousarray(_BUILDERS[name](self, level), np.float32)
         return self._maps[key]
 
-    def _levels(self, pyramid: Pyramid, op=None, levels=None):
-        """Per level: (window origin, op(window of the level)) for the current box."""
+    def _levels(self, pyramid: Pyramid, op=None, levels=None, scale=None):
+        """Per level: (window origin, op(window of the level, times ``scale`` per channel))
+        for the current box."""
         for lv in range(len(pyramid)) if levels is None else levels:
             img = pyramid.levels[lv]
             x0, y0, x1, y1 = level_window(img.shape, lv, self.box)
             part = img[y0:y1, x0:x1]
+            if scale is not None:
+                part = part * scale
             yield lv, (x0, y0), (part if op is None else op(part))
 
     def _edge(self, _level):
         steer = _steering(second=False)
         scale = np.float32(1.0 / (EDGE_KAPPA * len(self.pyramid)))
         total = None
-        for lv, origin, g in self._levels(self.pyramid, gradient):
+        for lv, origin, g in self._levels(self.pyramid, gradient, scale=self._inverse("contrast")):
             up = upsample(kernels.steer_max(g, steer, scale), origin, lv, self.box)
             if total is None:
                 total = up.copy()
@@ -176,14 +277,15 @@ class CameraFrame:
 
     def _ridge(self, level):
         steer = _steering(second=True)
-        for lv, origin, hs in self._levels(self.pyramid, hessian, levels=[level]):
+        for lv, origin, hs in self._levels(self.pyramid, hessian, levels=[level], scale=self._inverse("contrast")):
             return upsample(kernels.steer_max(hs, steer, np.float32(1.0 / RIDGE_KAPPA)), origin, lv, self.box)
 
     def _foreground(self, _level):
         if self.background is None:
             raise ValueError("the background measurement needs a background image")
         total = None
-        for (lv, origin, img), (_, _, bg) in zip(self._levels(self.pyramid), self._levels(self.background)):
+        frame_levels = self._levels(self.pyramid, scale=self._inverse("gain"))
+        for (lv, origin, img), (_, _, bg) in zip(frame_levels, self._levels(self.background)):
             diff = _channel_max(np.abs(upsample(img - bg, origin, lv, self.box)))
             fg = (diff > self.threshold).astype(np.float32)
             total = fg if total is None else total + fg
@@ -191,7 +293,7 @@ class CameraFrame:
 
     def _colours(self, _level):
         return np.concatenate([upsample(img, origin, lv, self.box) for lv, origin, img
-                               in self._levels(self.pyramid)], axis=2)
+                               in self._levels(self.pyramid, scale=self._inverse("gain"))], axis=2)
 
     def foreground_points(self, level: int = 2, max_points: int = 400) -> np.ndarray:
         """Level-0 pixel positions (P, 2) of up to ``max_points`` foreground pixels.
@@ -201,18 +303,28 @@ class CameraFrame:
         even subsample keeps the count bounded whatever the person's size in the image.
         """
         if self._points is None:
-            pyr, bg = self.pyramid, self.background
-            level = min(level, len(pyr) - 1)
-            diff = _channel_max(np.abs(pyr.levels[level] - bg.levels[level]))
-            ys, xs = np.nonzero(diff > self.threshold)
+            ys, xs = np.nonzero(self.foreground_mask(level))
             if xs.size > max_points:
                 pick = np.linspace(0, xs.size - 1, max_points).round().astype(int)
                 xs, ys = xs[pick], ys[pick]
-            scale = float(2 ** level)
+            scale = float(2 ** min(level, len(self.pyramid) - 1))
             # the centre of a level-k pixel in level-0 pixel coordinates
             self._points = np.stack([(xs + 0.5) * scale - 0.5, (ys + 0.5) * scale - 0.5],
                                     axis=1).astype(np.float32)
         return self._points
+
+    def foreground_mask(self, level: int = 2) -> np.ndarray:
+        """(H_level, W_level) bool: where the whole frame at pyramid ``level`` differs from
+        the background by more than the threshold (max over channels)."""
+        pyr, bg = self.pyramid, self.background
+        if bg is None:
+            raise ValueError("the foreground needs a background image")
+        level = min(level, len(pyr) - 1)
+        img = pyr.levels[level]
+        inv = self._inverse("gain")
+        if inv is not None:
+            img = img * inv
+        return _channel_max(np.abs(img - bg.levels[level])) > self.threshold
 
 
 _BUILDERS = {"edge": CameraFrame._edge, "ridge": CameraFrame._ridge, "foreground": CameraFrame._foreground,

@@ -33,7 +33,7 @@ from .errors import InputError
 from .filter import ParticleFilter
 from .fitting import fit_body
 from .likelihood import DEFAULT_LAMBDAS, DynamicGaussian, merge
-from .measurements import MEASUREMENTS, NEEDS_BACKGROUND, TABLE, CameraFrame, Template, measure
+from .measurements import EXPOSURES, MEASUREMENTS, NEEDS_BACKGROUND, TABLE, CameraFrame, Template, measure
 from .prior import PriorConfig, TemporalPrior
 from .projection import Sampling, project_limbs
 from .pyramid import Pyramid
@@ -53,6 +53,7 @@ class TrackerConfig:
     refit_every: int = 1  # frames between refits of mu and sigma
     outlier_z: float = 2.0  # robust mapping: no term costs more than this many sigmas (inf: the thesis)
     background_threshold: float = 0.12  # nu of §2.2.3, on intensities in [0, 1]
+    exposure: str = "gain"  # "gain": frames brought to the reference's exposure (measurements.py); "thesis": as they are
     sampling: Sampling = field(default_factory=Sampling)
     prior: PriorConfig = field(default_factory=PriorConfig)
     resampling: str = "systematic"
@@ -89,6 +90,8 @@ class TrackerConfig:
             raise InputError("window and refit_every must be at least 1")
         if not (isinstance(self.outlier_z, (int, float)) and self.outlier_z > 0):
             raise InputError(f"outlier_z: must be a positive number (inf: the thesis's mapping), not {self.outlier_z!r}")
+        if self.exposure not in EXPOSURES:
+            raise InputError(f"exposure: expected one of {', '.join(EXPOSURES)}, not {self.exposure!r}")
         if not 0.0 < self.background_threshold < 1.0:
             raise InputError(f"background_threshold: must lie in (0, 1), not {self.background_threshold}")
         if self.resampling not in SCHEMES:
@@ -154,6 +157,7 @@ class Tracker:
             self.background_pyramids = [Pyramid(self._checked(b, cam, "background")) for b, cam
                                         in zip(backgrounds, self.cameras)]
         self.templates = None
+        self.references = None  # per camera: the image whose exposure frames are brought to
         self.frames_seen = 0
         self._warm_up()
 
@@ -210,8 +214,12 @@ class Tracker:
         if len(images) != len(self.cameras):
             raise InputError(f"got {len(images)} images for {len(self.cameras)} cameras")
         bgs = self.background_pyramids or [None] * len(self.cameras)
-        return [CameraFrame(Pyramid(self._checked(img, cam, "frame")), bg, self.config.background_threshold)
-                for img, cam, bg in zip(images, self.cameras, bgs)]
+        pyramids = [Pyramid(self._checked(img, cam, "frame")) for img, cam in zip(images, self.cameras)]
+        if self.references is None:
+            # the background where there is one, else the first frame: its exposure is the reference
+            self.references = [bg if bg is not None else p for bg, p in zip(bgs, pyramids)]
+        return [CameraFrame(p, bg, self.config.background_threshold, self.config.exposure, ref)
+                for p, bg, ref in zip(pyramids, bgs, self.references)]
 
     def _start(self, frames) -> None:
         self.filter.initialise(self.initial_state)

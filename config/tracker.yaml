@@ -16,6 +16,7 @@
     outlier_z: 2.0             # robust likelihood: no limb costs more than 2 sigmas (.inf = the thesis)
     static_weights: false      # true: the thesis's static limb weights (Tables 3.2, 3.3)
     background_threshold: 0.12 # on intensities in [0, 1]
+    exposure: gain             # frames brought to the background's exposure (light changes); thesis = as they are
     layers: 3                  # annealing layers per frame; 1 = the thesis's CONDENSATION
     position_sigma: 0.02       # prior: metres per frame
     angle_sigma: 0.08          # prior: radians per frame, joints

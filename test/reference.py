@@ -104,39 +104,52 @@ def _bin(nx, ny):
     return int(np.floor(a / (np.pi / ORIENTATIONS) + 0.5)) % ORIENTATIONS
 
 
-def edge_value(pyr, ix, iy, b):
+def _per_channel(values, inverse, parts):
+    """values (H, W, parts x C) with each channel divided by its factor (``inverse`` = 1 / factor)."""
+    return values if inverse is None else values * np.tile(inverse, parts)
+
+
+def edge_value(pyr, ix, iy, b, contrast=None):
     c, s = _angle(b)
     total = np.zeros(ix.size)
+    inv = None if contrast is None else 1.0 / np.asarray(contrast, float)
     for lv, g in enumerate(pyr.gradients):
+        g = _per_channel(g, inv, 2)
         ch = g.shape[2] // 2
         steered = np.abs(c * g[..., :ch] + s * g[..., ch:]).max(axis=2)[..., None] / EDGE_KAPPA
         total += bilinear(steered, ix / 2 ** lv, iy / 2 ** lv)[:, 0]
     return total / len(pyr)
 
 
-def ridge_value(pyr, ix, iy, b, level):
+def ridge_value(pyr, ix, iy, b, level, contrast=None):
     c, s = _angle(b)
-    hs = pyr.hessians[level]
+    hs = _per_channel(pyr.hessians[level], None if contrast is None else 1.0 / np.asarray(contrast, float), 3)
     ch = hs.shape[2] // 3
     steered = np.abs(c * c * hs[..., :ch] + s * s * hs[..., ch:2 * ch] + 2 * c * s * hs[..., 2 * ch:])
     return bilinear(steered.max(axis=2)[..., None] / RIDGE_KAPPA, ix / 2 ** level, iy / 2 ** level)[:, 0]
 
 
-def foreground_value(pyr, bg, ix, iy, threshold):
+def foreground_value(pyr, bg, ix, iy, threshold, gain=None):
     total = np.zeros(ix.size)
+    inv = None if gain is None else 1.0 / np.asarray(gain, float)
     for lv in range(len(pyr)):
-        diff = bilinear(pyr.levels[lv] - bg.levels[lv], ix / 2 ** lv, iy / 2 ** lv)
+        diff = bilinear(_per_channel(pyr.levels[lv], inv, 1) - bg.levels[lv], ix / 2 ** lv, iy / 2 ** lv)
         total += np.abs(diff).max(axis=1) > threshold
     return total / len(pyr)
 
 
-def colours(pyr, ix, iy):
-    return np.concatenate([bilinear(pyr.levels[lv], ix / 2 ** lv, iy / 2 ** lv) for lv in range(len(pyr))], axis=1)
+def colours(pyr, ix, iy, gain=None):
+    inv = None if gain is None else 1.0 / np.asarray(gain, float)
+    return np.concatenate([bilinear(_per_channel(pyr.levels[lv], inv, 1), ix / 2 ** lv, iy / 2 ** lv)
+                           for lv in range(len(pyr))], axis=1)
 
 
 def measure(camera, geom, pyr, bg, names, edge_layout, area_layout, threshold=0.12, template=None,
-            occlusion=True):
-    """name -> (values (N, L), visible (N, L)), computed sample by sample."""
+            occlusion=True, exposure=None):
+    """name -> (values (N, L), visible (N, L)), computed sample by sample.  ``exposure``
+    (gain, contrast per channel): the frame's colours are divided by the gains, its
+    derivatives by the contrasts."""
+    gain, contrast = (None, None) if exposure is None else (exposure.gain, exposure.contrast)
     lb = limbs(camera, geom)
     n_part, n_limbs = lb["h0"].shape
     out = {m: (np.zeros((n_part, n_limbs)), np.zeros((n_part, n_limbs), bool)) for m in names}
@@ -157,18 +170,18 @@ def measure(camera, geom, pyr, bg, names, edge_layout, area_layout, threshold=0.
                     for side in (1.0, -1.0):
                         pick = layout.s[sel] * side > 0
                         b = _bin(nx - taper * side * ny, ny + taper * side * nx)
-                        vals[pick] = edge_value(pyr, ix[sel][pick], iy[sel][pick], b)
+                        vals[pick] = edge_value(pyr, ix[sel][pick], iy[sel][pick], b, contrast)
                     _put(out, "edge", n, k, vals)
                 if kind == "area":
                     if "background" in names:
-                        _put(out, "background", n, k, foreground_value(pyr, bg, ix[sel], iy[sel], threshold))
+                        _put(out, "background", n, k, foreground_value(pyr, bg, ix[sel], iy[sel], threshold, gain))
                     if "ridge" in names:
                         b = _bin(*lb["normal"][n, k])
-                        _put(out, "ridge", n, k, ridge_value(pyr, ix[sel], iy[sel], b, levels[k]))
+                        _put(out, "ridge", n, k, ridge_value(pyr, ix[sel], iy[sel], b, levels[k], contrast))
                     if "template" in names:
                         ref, ref_ok = template.lookup(layout)
                         use = sel & ref_ok
-                        diff = np.abs(colours(pyr, ix[use], iy[use]) - ref[use]).mean(axis=1)
+                        diff = np.abs(colours(pyr, ix[use], iy[use], gain) - ref[use]).mean(axis=1)
                         _put(out, "template", n, k, 1.0 - diff)
     return out
 

@@ -92,19 +92,25 @@ def test_positions_and_visibility_equal_the_reference(scene, cam, occlusion):
         assert hidden == 0
 
 
+@pytest.mark.parametrize("exposure", M.EXPOSURES)
 @pytest.mark.parametrize("cam", CAMERAS, ids=lambda c: c.name)
-def test_measurements_equal_the_reference(scene, cam):
+def test_measurements_equal_the_reference(scene, cam, exposure):
     model, states = scene["model"], scene["states"]
-    pyr, bg = Pyramid(scene["image"]), Pyramid(scene["background"])
+    image = scene["image"]
+    if exposure == "gain":  # a darker, bluer frame than the background's: gains and contrasts differ from 1
+        image = np.clip(image * np.array([1.3, 0.8, 0.6]), 0, 255).astype(np.uint8)
+    pyr, bg = Pyramid(image), Pyramid(scene["background"])
     geom = model.limb_geometry(states)
     proj = project_limbs(cam, geom)
     start = project_limbs(cam, model.limb_geometry(states[:1]))
     template = M.Template.capture(M.CameraFrame(Pyramid(scene["image"])), start)
-    frame = M.CameraFrame(pyr, bg, 0.12)
+    frame = M.CameraFrame(pyr, bg, 0.12, exposure)
+    if exposure == "gain":
+        assert np.ptp(frame.exposure.gain) > 0.2 and np.ptp(frame.exposure.contrast) > 0.2
     names = ("edge", "ridge", "background", "template")
     fast = M.measure(frame, proj, names, Sampling(), True, template)
     slow = ref.measure(cam, geom, pyr, bg, names, edge_layout(proj, Sampling()), area_layout(proj, Sampling()),
-                       0.12, template)
+                       0.12, template, exposure=frame.exposure if exposure == "gain" else None)
     for name in names:
         np.testing.assert_array_equal(fast[name][1], slow[name][1], err_msg=name)
         np.testing.assert_allclose(fast[name][0], slow[name][0], atol=TOL, err_msg=name)

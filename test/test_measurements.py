@@ -114,3 +114,43 @@ def test_coverage_counts_the_foreground_inside_the_limbs():
     pts = np.array([[50.0, 20.0], [50.0, 24.0], [50.0, 60.0], [50.0, 63.0], [300.0, 20.0]], np.float32)
     v = kernels.coverage(params, np.ascontiguousarray(pts[:, 0]), np.ascontiguousarray(pts[:, 1]), 1.0)
     np.testing.assert_allclose(v, [4 / 5, 2 / 5])
+
+
+def _halved(img):
+    """An image with even values and the same image at exactly half its brightness."""
+    even = (img & 0xFE).astype(np.uint8)
+    return even, even // 2
+
+
+@pytest.mark.parametrize("name", ["background", "coverage", "edge", "ridge", "template"])
+def test_gain_exposure_is_invariant_to_half_brightness(scene, name):
+    """exposure="gain": a frame at half brightness (the background unchanged) gives the same
+    values as the frame itself; the thesis's measurements change."""
+    cam, model = scene["cam"], scene["model"]
+    full, half = _halved(scene["img"])
+    bg = Pyramid(scene["bg"])
+    proj = project_limbs(cam, model.limb_geometry(scene["states"]))
+    start = project_limbs(cam, model.limb_geometry(scene["truth"][None]))
+    values = {}
+    for mode in M.EXPOSURES:
+        for key, img in (("full", full), ("half", half)):
+            frame = M.CameraFrame(Pyramid(img), bg, 0.1, mode)
+            # the template is taken from the full-brightness first frame, as a tracker would
+            t0 = M.Template.capture(M.CameraFrame(Pyramid(full), bg, 0.1, mode), start)
+            values[mode, key] = M.measure(frame, proj, [name], Sampling(), template=t0)[name][0]
+    np.testing.assert_allclose(values["gain", "half"], values["gain", "full"], atol=1e-5)
+    assert np.abs(values["thesis", "half"] - values["thesis", "full"]).max() > 0.02
+    frame = M.CameraFrame(Pyramid(half), bg, 0.1, "gain")
+    np.testing.assert_allclose(frame.exposure.gain, 0.5 * M.CameraFrame(Pyramid(full), bg, 0.1, "gain").exposure.gain,
+                               rtol=1e-6)
+
+
+def test_exposure_finds_per_channel_gains_despite_the_person(scene):
+    """A white-balance drift (red up, blue down) and a large foreground object: the gains
+    are the drift's, because the changed pixels are left out of the second median."""
+    img = scene["img"].astype(np.float32)
+    cv2.rectangle(img, (100, 60), (260, 420), (250, 20, 200), -1)  # an occluder the background lacks
+    drift = np.array([0.8, 1.0, 1.2], np.float32)  # BGR: blue down, red up
+    frame = np.clip(img * drift, 0, 255).astype(np.uint8)
+    exp = M.estimate_exposure(Pyramid(frame), Pyramid(scene["bg"]), 0.1)
+    np.testing.assert_allclose(exp.gain, drift, atol=0.02)

@@ -39,7 +39,7 @@ from ..errors import InputError
 from ..imagemsg import ImageError, bgr_to_image_fields, image_to_bgr
 from ..joints import HEADER, read_joints
 from ..likelihood import DEFAULT_LAMBDAS
-from ..measurements import MEASUREMENTS, NEEDS_BACKGROUND, THESIS_MEASUREMENTS
+from ..measurements import EXPOSURES, MEASUREMENTS, NEEDS_BACKGROUND, THESIS_MEASUREMENTS
 from ..mobo import read_image
 from ..overlay import draw_pose
 from ..prior import PriorConfig
@@ -98,6 +98,8 @@ class TrackerNode(Node):
             window=p.declare("window", d.window, "frames of measurements behind each likelihood", low=1, high=1000),
             outlier_z=p.declare("outlier_z", d.outlier_z, "robust likelihood: no limb costs more than this many "
                                 "sigmas (.inf: the thesis's mapping)"),
+            exposure=p.declare("exposure", d.exposure, "gain: frames brought to the background's (or first "
+                               "frame's) exposure before measuring; thesis: as they are", choices=EXPOSURES),
             background_threshold=p.declare("background_threshold", d.background_threshold,
                                            "background subtraction threshold, intensities in [0, 1]",
                                            low=0.001, high=0.999),
