@@ -331,7 +331,13 @@ def wrap_angle(a):
 # ----------------------------------------------------------------------------------
 # model construction
 
+JOINT_LIMITS = ("anatomical", "thesis")
+
+# The thesis's ranges (and pitch, roll of the root within +-pi/2): wide enough for any
+# motion, so nothing but the image stops a leg folding as no knee can.
 _LIMITS = {
+    "pitch": (-np.pi / 2, np.pi / 2),
+    "roll": (-np.pi / 2, np.pi / 2),
     "hip_flexion": (-0.8, 1.8),
     "hip_abduction": (-0.5, 0.9),
     "hip_rotation": (-0.8, 0.8),
@@ -344,10 +350,37 @@ _LIMITS = {
     "neck_lateral": (-0.6, 0.6),
 }
 
+# Ranges a person obeys.  ``full`` (any motion): the active ranges of motion of the
+# clinical literature (e.g. AAOS tables: hip extension 30 deg, knee 135, elbow 145),
+# a little wider, and never wider than the thesis's.  The gait models (``walking``,
+# ``lower_body``) are for walking, whose joints stay far inside those (Perry's gait
+# data: hip -20..+35 deg, knee 0..70 deg, arm swing +-30 deg, elbow 10..45 deg, the
+# trunk within a few degrees of upright): their ranges keep about twice that margin, so
+# a knee cannot fold up behind its thigh where one fabric hides the knee (knee 1.6 rad
+# instead of 2.5) and the body cannot tip over.
+_ANATOMICAL = {
+    "full": dict(_LIMITS, hip_flexion=(-0.5, 1.8), hip_abduction=(-0.5, 0.8), hip_rotation=(-0.7, 0.7),
+                 knee_flexion=(-0.05, 2.4), shoulder_flexion=(-1.0, 2.8), elbow_flexion=(-0.05, 2.5)),
+    "gait": dict(_LIMITS, pitch=(-0.5, 0.5), roll=(-0.5, 0.5), hip_flexion=(-0.6, 1.3),
+                 hip_abduction=(-0.4, 0.5), hip_rotation=(-0.5, 0.5), knee_flexion=(-0.05, 1.6),
+                 shoulder_flexion=(-1.0, 1.5), shoulder_abduction=(-0.3, 1.2), elbow_flexion=(-0.05, 1.6),
+                 neck_flexion=(-0.5, 0.7), neck_lateral=(-0.4, 0.4)),
+}
+
+
+def joint_limits(model: str, kind: str = "thesis") -> dict:
+    """DOF kind ("knee_flexion", "pitch", ...) -> (low, high) radians for one model."""
+    if kind not in JOINT_LIMITS:
+        raise ValueError(f"unknown joint limits {kind!r}; expected one of {', '.join(JOINT_LIMITS)}")
+    if kind == "thesis" or model == "single_limb":
+        return dict(_LIMITS)
+    return dict(_ANATOMICAL["gait" if model in ("walking", "lower_body") else "full"])
+
 
 class _Builder:
-    def __init__(self, shape: BodyShape):
+    def __init__(self, shape: BodyShape, limits: dict | None = None):
         self.shape = shape
+        self.limits = dict(_LIMITS) if limits is None else limits
         self.dofs: list[Dof] = []
         self.joints: list[Joint] = []
         self.limbs: list[Limb] = []
@@ -383,21 +416,21 @@ def _root(b: _Builder, rotation_axes=("yaw", "pitch", "roll")):
     tx, ty, tz = b.dof("x", "position"), b.dof("y", "position"), b.dof("z", "position")
     axes = []
     for name in rotation_axes:
-        lim = None if name == "yaw" else (-np.pi / 2, np.pi / 2)
+        lim = None if name == "yaw" else b.limits[name]
         axes.append(({"yaw": _Z, "pitch": _Y, "roll": _X}[name], b.dof(name, "angle", lim)))
     return b.joint("root", None, np.zeros(3), axes, translation=(tx, ty, tz))
 
 
 def _legs(b: _Builder, root: int, hip_dofs: int):
     for side, sign in (("right", -1.0), ("left", 1.0)):
-        axes = [(-_Y, b.dof(f"{side}_hip_flexion", limits=_LIMITS["hip_flexion"]))]
+        axes = [(-_Y, b.dof(f"{side}_hip_flexion", limits=b.limits["hip_flexion"]))]
         if hip_dofs == 3:
-            axes.append((sign * _X, b.dof(f"{side}_hip_abduction", limits=_LIMITS["hip_abduction"])))
-            axes.append((sign * _Z, b.dof(f"{side}_hip_rotation", limits=_LIMITS["hip_rotation"])))
+            axes.append((sign * _X, b.dof(f"{side}_hip_abduction", limits=b.limits["hip_abduction"])))
+            axes.append((sign * _Z, b.dof(f"{side}_hip_rotation", limits=b.limits["hip_rotation"])))
         hip = b.joint(f"{side}_hip", "root", b.shape.offsets[f"{side}_hip"], axes)
         thigh = b.shape.segments[f"{side}_thigh"][0]
         knee = b.joint(f"{side}_knee", f"{side}_hip", [0.0, 0.0, -thigh],
-                       [(_Y, b.dof(f"{side}_knee_flexion", limits=_LIMITS["knee_flexion"]))])
+                       [(_Y, b.dof(f"{side}_knee_flexion", limits=b.limits["knee_flexion"]))])
         b.limb(f"{side}_thigh", "thigh", hip, -_Z)
         b.limb(f"{side}_calf", "calf", knee, -_Z)
         b.key(f"{side}_hip", hip)
@@ -414,8 +447,8 @@ def _torso_and_head(b: _Builder, root: int):
     tlen = b.shape.segments["torso"][0]
     b.limb("torso", "torso", root, tdir)
     neck = b.joint("neck", "root", tdir * tlen,
-                   [(_Y, b.dof("neck_flexion", limits=_LIMITS["neck_flexion"])),
-                    (-_X, b.dof("neck_lateral", limits=_LIMITS["neck_lateral"]))])
+                   [(_Y, b.dof("neck_flexion", limits=b.limits["neck_flexion"])),
+                    (-_X, b.dof("neck_lateral", limits=b.limits["neck_lateral"]))])
     # The head's segment runs from the base of the neck to the crown; its cylinder is
     # the head itself: above the neck (its lowest quarter) and short of the rounded
     # crown, narrowing towards it.  A cylinder over the whole segment is wider than
@@ -430,16 +463,16 @@ def _torso_and_head(b: _Builder, root: int):
 
 def _arms(b: _Builder, root: int, shoulder_dofs: int):
     for side, sign in (("right", -1.0), ("left", 1.0)):
-        axes = [(-_Y, b.dof(f"{side}_shoulder_flexion", limits=_LIMITS["shoulder_flexion"]))]
+        axes = [(-_Y, b.dof(f"{side}_shoulder_flexion", limits=b.limits["shoulder_flexion"]))]
         if shoulder_dofs == 3:
             axes.append((sign * _X, b.dof(f"{side}_shoulder_abduction",
-                                            limits=_LIMITS["shoulder_abduction"])))
+                                            limits=b.limits["shoulder_abduction"])))
             axes.append((sign * _Z, b.dof(f"{side}_shoulder_rotation",
-                                           limits=_LIMITS["shoulder_rotation"])))
+                                           limits=b.limits["shoulder_rotation"])))
         sh = b.joint(f"{side}_shoulder", "root", b.shape.offsets[f"{side}_shoulder"], axes)
         upper = b.shape.segments[f"{side}_upper_arm"][0]
         el = b.joint(f"{side}_elbow", f"{side}_shoulder", [0.0, 0.0, -upper],
-                     [(-_Y, b.dof(f"{side}_elbow_flexion", limits=_LIMITS["elbow_flexion"]))])
+                     [(-_Y, b.dof(f"{side}_elbow_flexion", limits=b.limits["elbow_flexion"]))])
         b.limb(f"{side}_upper_arm", "upper_arm", sh, -_Z)
         b.limb(f"{side}_forearm", "forearm", el, -_Z)
         b.key(f"{side}_shoulder", sh)
@@ -447,10 +480,12 @@ def _arms(b: _Builder, root: int, shoulder_dofs: int):
         b.key(f"{side}_wrist", el, [0.0, 0.0, -b.shape.segments[f"{side}_forearm"][0]])
 
 
-def build_model(name: str = "walking", shape: BodyShape | None = None, *, torso: bool = True) -> BodyModel:
-    """Build one of MODEL_NAMES over ``shape`` (average proportions if omitted)."""
+def build_model(name: str = "walking", shape: BodyShape | None = None, *, torso: bool = True,
+                limits: str = "thesis") -> BodyModel:
+    """Build one of MODEL_NAMES over ``shape`` (average proportions if omitted) with the
+    joint ranges ``limits`` (JOINT_LIMITS, see :func:`joint_limits`)."""
     shape = shape or BodyShape.from_stature()
-    b = _Builder(shape)
+    b = _Builder(shape, joint_limits(name, limits))
     if name == "single_limb":
         # §4.1: one calf, its root the knee: position 3, direction 2 (the roll of a
         # round limb about its own axis is unobservable).

@@ -26,6 +26,7 @@ from pathlib import Path
 from typing import NoReturn
 
 from .background import RADIUS_SCALE
+from .body import JOINT_LIMITS
 from .errors import InputError
 from .likelihood import DEFAULT_LAMBDAS
 from .measurements import EXPOSURES, MEASUREMENTS, THESIS_MEASUREMENTS
@@ -111,6 +112,10 @@ def add_tracker_options(p: argparse.ArgumentParser) -> None:
     g.add_argument("--top-k", type=_positive_int, default=d.top_k)
     g.add_argument("--no-occlusion", action="store_true", help="ignore self-occlusion")
     g.add_argument("--no-view-weights", action="store_true", help="static limb weights only")
+    g.add_argument("--joint-limits", default=d.joint_limits, choices=JOINT_LIMITS,
+                   help="anatomical: ranges a person obeys (a walking knee to 1.6 rad); thesis: the thesis's")
+    g.add_argument("--ground-sigma", type=float, default=d.ground_sigma,
+                   help="metres: the lower ankle stays near its height above the floor z = 0 (0 or inf: off)")
     g.add_argument("--static-weights", action="store_true",
                    help="the thesis's static limb weights (Tables 3.2, 3.3); default: every limb alike")
 
@@ -130,7 +135,8 @@ def tracker_config(args) -> TrackerConfig:
                           velocity=args.velocity),
         layers=args.layers, resampling=args.resampling, estimate=args.estimate, top_k=args.top_k, seed=args.seed,
         occlusion=not args.no_occlusion, view_weights=not args.no_view_weights,
-        static_weights=args.static_weights, threads=args.threads,
+        static_weights=args.static_weights, threads=args.threads, joint_limits=args.joint_limits,
+        ground_sigma=args.ground_sigma,
     )
 
 

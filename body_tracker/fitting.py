@@ -143,10 +143,13 @@ def _initial_guess(model: BodyModel, j: np.ndarray) -> np.ndarray:
     return x
 
 
-def fit_body(model_name: str, joints: np.ndarray, *, torso: bool = True, where: str = "initial pose"):
+def fit_body(model_name: str, joints: np.ndarray, *, torso: bool = True, where: str = "initial pose",
+             limits: str = "thesis"):
     """(BodyModel, state) fitted to one row of the joints CSV.
 
-    ``where`` names the source in error messages (e.g. "init.csv frame 0").
+    ``where`` names the source in error messages (e.g. "init.csv frame 0"); ``limits``
+    the model's joint ranges (body.JOINT_LIMITS).  The full-model fit that gives a
+    1-DOF model its hips' and shoulders' rest rotations keeps the thesis's wide ranges.
     """
     joints = np.asarray(joints, dtype=float)
     missing = [n for n in required_joints(model_name, torso) if not _have(joints, n)]
@@ -162,6 +165,6 @@ def fit_body(model_name: str, joints: np.ndarray, *, torso: bool = True, where: 
         full_state = fit_pose(full, joints, _initial_guess(full, joints))
         rest = _rest_from_pose(full, full_state)
         shape.rest.update({k: v for k, v in rest.items() if k.endswith("_hip")})
-    model = build_model(model_name, shape, torso=torso)
+    model = build_model(model_name, shape, torso=torso, limits=limits)
     state = fit_pose(model, joints, _initial_guess(model, joints))
     return model, state

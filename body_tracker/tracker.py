@@ -26,7 +26,7 @@ from dataclasses import dataclass, field
 import cv2
 import numpy as np
 
-from .body import JOINT_NAMES, MODEL_NAMES
+from .body import JOINT_LIMITS, JOINT_NAMES, MODEL_NAMES
 from .camera import Camera
 from .diagnostics import eccentricity_area, effective_sample_size
 from .errors import InputError
@@ -62,6 +62,8 @@ class TrackerConfig:
     survival: float = 0.5  # annealing: fraction of particles effectively kept per layer
     anneal_scale: float = 0.5  # annealing: prior noise scale per layer
     static_weights: bool = False  # True: the thesis's Tables 3.2/3.3; False: every limb alike
+    joint_limits: str = "anatomical"  # body.JOINT_LIMITS: ranges a person obeys, or the thesis's
+    ground_sigma: float = 0.05  # metres: the lowest ankle near its height above the floor z = 0 (0 or inf: off)
     view_weights: bool = True
     occlusion: bool = True
     estimate: str = "mean"  # which state gives the published joints: mean or best
@@ -102,6 +104,11 @@ class TrackerConfig:
             raise InputError("survival and anneal_scale: must lie in (0, 1]")
         if not 0.0 <= self.ess_threshold <= 1.0:
             raise InputError(f"ess_threshold: must lie in [0, 1], not {self.ess_threshold}")
+        if self.joint_limits not in JOINT_LIMITS:
+            raise InputError(f"joint_limits: expected one of {', '.join(JOINT_LIMITS)}, not {self.joint_limits!r}")
+        if not (isinstance(self.ground_sigma, (int, float)) and self.ground_sigma >= 0):
+            raise InputError(f"ground_sigma: must be a non-negative number of metres (0 or inf: off), "
+                             f"not {self.ground_sigma!r}")
         if self.estimate not in ("mean", "best"):
             raise InputError(f"estimate: must be 'mean' or 'best', not {self.estimate!r}")
         if self.top_k < 1:
@@ -142,7 +149,8 @@ class Tracker:
         self.config = config
         self.cameras = list(cameras)
         self.model, self.initial_state = fit_body(config.model, initial_joints, torso=config.torso,
-                                                  where=init_source)
+                                                  where=init_source, limits=config.joint_limits)
+        self.ground = GroundContact.of(self.model, config.ground_sigma)
         self.rng = np.random.default_rng(config.seed)
         self.filter = ParticleFilter(TemporalPrior(self.model, config.prior), config.particles, self.rng,
                                      resampling=config.resampling, ess_threshold=config.ess_threshold,
@@ -228,10 +236,10 @@ class Tracker:
             self.templates = [Template.capture(f, project_limbs(cam, geom)) for f, cam
                               in zip(frames, self.cameras)]
 
-    def measure(self, states: np.ndarray, frames) -> dict:
+    def measure(self, states: np.ndarray, frames, geom=None) -> dict:
         """Raw measurements: name -> (values (C, N, L), visible (C, N, L), weights (C, N, L))."""
         cfg = self.config
-        geom = self.model.limb_geometry(states)
+        geom = self.model.limb_geometry(states) if geom is None else geom
         n_limbs = len(self.model.limbs)
         static = self.model.static_weights if cfg.static_weights else np.ones(n_limbs)
         out = {m: ([], [], []) for m in cfg.measurements}
@@ -253,9 +261,43 @@ class Tracker:
     def log_likelihood(self, states: np.ndarray, frames, layer: int = 0) -> np.ndarray:
         """Merged, normalised log weights (N,) of ``states`` on one frame.  Annealing
         layers after the first (``layer`` > 0) re-use the frame's first mapping."""
+        geom = self.model.limb_geometry(states)
         per_measure = []
-        for m, (values, visible, e) in self.measure(states, frames).items():
+        for m, (values, visible, e) in self.measure(states, frames, geom).items():
             ll = self.mappings[m].observe(values, visible, learn=layer == 0)  # (C, N, L)
             per_measure.append(np.sum(e * ll, axis=(0, 2)))
-        return merge(per_measure)
+        merged = merge(per_measure)
+        if self.ground is not None:
+            merged = merged + self.ground.log_prior(geom)
+        return merged
+
+
+@dataclass(frozen=True)
+class GroundContact:
+    """A walking person stands on the floor: the lower ankle stays at its height above
+    the floor z = 0 of the calibration's world frame (0.039 of stature, Winter's
+    anthropometry: the ankle joint's height over the sole).  The log-prior of a state is
+    -(z_ankle - h)^2 / (2 sigma^2) for the lower of the two ankles (the calves' far ends).
+
+    Assumed: the world frame's z = 0 is the floor, and one foot is on it (walking,
+    standing; not a jump, stairs or a person lying down)."""
+
+    calves: tuple  # limb indices of the two calves
+    height: float  # metres above the floor
+    sigma: float
+
+    @classmethod
+    def of(cls, model, sigma: float):
+        calves = tuple(i for i, n in enumerate(model.limb_names) if n.endswith("_calf"))
+        if not (0 < sigma < np.inf) or len(calves) != 2 or "z" not in model.dof_names:
+            return None
+        return cls(calves, ANKLE_HEIGHT * model.shape.stature, float(sigma))
+
+    def log_prior(self, geom) -> np.ndarray:
+        low = np.min(geom.end[:, list(self.calves), 2], axis=1)
+        z = (low - self.height) / self.sigma
+        return -0.5 * z * z
+
+
+ANKLE_HEIGHT = 0.039  # of stature
 

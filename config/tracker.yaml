@@ -17,6 +17,8 @@
     static_weights: false      # true: the thesis's static limb weights (Tables 3.2, 3.3)
     background_threshold: 0.12 # on intensities in [0, 1]
     exposure: gain             # frames brought to the background's exposure (light changes); thesis = as they are
+    joint_limits: anatomical   # ranges a person obeys (walking knee to 1.6 rad); thesis = the thesis's ranges
+    ground_sigma: 0.05         # metres: lower ankle near its height above the floor z = 0; 0 = off
     layers: 3                  # annealing layers per frame; 1 = the thesis's CONDENSATION
     position_sigma: 0.02       # prior: metres per frame
     angle_sigma: 0.08          # prior: radians per frame, joints

@@ -116,3 +116,28 @@ def test_the_head_cylinder_is_the_head_not_the_neck_or_the_crown():
     np.testing.assert_allclose(cyl.start[:, others], whole.start[:, others])
     np.testing.assert_allclose(cyl.end[:, others], whole.end[:, others])
     np.testing.assert_allclose(m.joint_positions(s)[0, JOINT_NAMES.index("head")], crown, atol=1e-12)
+
+
+def test_anatomical_limits_are_narrower_and_keep_a_walk():
+    """A walking knee flexes to 1.6 rad, not the thesis's 2.5; the full model keeps ranges
+    for any motion; every anatomical range lies inside the thesis's."""
+    from body_tracker.body import JOINT_LIMITS, joint_limits
+    assert JOINT_LIMITS == ("anatomical", "thesis")
+    for name in ("walking", "lower_body", "full"):
+        thesis = build_model(name, limits="thesis")
+        anat = build_model(name, limits="anatomical")
+        assert np.all(anat.low >= thesis.low) and np.all(anat.high <= thesis.high)
+        assert np.any(anat.high < thesis.high)
+    walk = build_model("walking", limits="anatomical")
+    k = walk.dof_index("right_knee_flexion")
+    assert walk.high[k] == 1.6 and build_model("walking").high[k] == 2.5
+    full = build_model("full", limits="anatomical")
+    assert full.high[full.dof_index("right_knee_flexion")] > 2.0  # a squat is allowed there
+    # the gait of the generator (hip -12..+35 deg, knee 5..57 deg) lies well inside
+    s = walk.neutral_state()
+    s[[walk.dof_index(n) for n in ("right_hip_flexion", "right_knee_flexion")]] = [0.61, 1.0]
+    np.testing.assert_array_equal(walk.clip(s[None])[0], s)
+    s[k] = 2.2  # a calf folded up behind the thigh is reflected back below the limit
+    assert walk.clip(s[None])[0, k] <= 1.6
+    with pytest.raises(ValueError, match="joint limits"):
+        joint_limits("walking", "loose")

@@ -34,7 +34,7 @@ from sensor_msgs.msg import CameraInfo, Image, JointState
 from visualization_msgs.msg import Marker, MarkerArray
 
 from ..bag import stamp_to_ns
-from ..body import JOINT_NAMES, MODEL_NAMES
+from ..body import JOINT_LIMITS, JOINT_NAMES, MODEL_NAMES
 from ..errors import InputError
 from ..imagemsg import ImageError, bgr_to_image_fields, image_to_bgr
 from ..joints import HEADER, read_joints
@@ -112,6 +112,10 @@ class TrackerNode(Node):
                 velocity=p.declare("velocity", pr.velocity, "constant-velocity factor", low=0.0, high=1.0)),
             static_weights=p.declare("static_weights", d.static_weights,
                                      "the thesis's static limb weights (Tables 3.2, 3.3); false: all limbs alike"),
+            joint_limits=p.declare("joint_limits", d.joint_limits, "anatomical: ranges a person obeys; thesis: "
+                                   "the thesis's", choices=JOINT_LIMITS),
+            ground_sigma=p.declare("ground_sigma", d.ground_sigma, "metres: the lower ankle stays near its height "
+                                   "above the floor z = 0 (0: off)", low=0.0, high=100.0),
             layers=p.declare("layers", d.layers, "annealing layers per frame (1: plain CONDENSATION)",
                              low=1, high=20),
             resampling=p.declare("resampling", d.resampling, "resampling scheme", choices=SCHEMES),
