@@ -32,6 +32,7 @@ from .likelihood import DEFAULT_LAMBDAS
 from .measurements import EXPOSURES, MEASUREMENTS, THESIS_MEASUREMENTS
 from .prior import PriorConfig
 from .projection import Sampling
+from .recovery import RecoveryConfig
 from .resampling import SCHEMES
 from .tracker import TrackerConfig
 
@@ -116,6 +117,10 @@ def add_tracker_options(p: argparse.ArgumentParser) -> None:
                    help="anatomical: ranges a person obeys (a walking knee to 1.6 rad); thesis: the thesis's")
     g.add_argument("--ground-sigma", type=float, default=d.ground_sigma,
                    help="metres: the lower ankle stays near its height above the floor z = 0 (0 or inf: off)")
+    g.add_argument("--recovery", default="on" if d.recovery.enabled else "off", choices=["on", "off"],
+                   help="detect a lost person (body off the foreground in most views) and search again")
+    g.add_argument("--loss-support", type=float, default=d.recovery.loss_support,
+                   help="foreground support below which a view has lost the body, in (0, 1)")
     g.add_argument("--static-weights", action="store_true",
                    help="the thesis's static limb weights (Tables 3.2, 3.3); default: every limb alike")
 
@@ -137,6 +142,7 @@ def tracker_config(args) -> TrackerConfig:
         occlusion=not args.no_occlusion, view_weights=not args.no_view_weights,
         static_weights=args.static_weights, threads=args.threads, joint_limits=args.joint_limits,
         ground_sigma=args.ground_sigma,
+        recovery=RecoveryConfig(enabled=args.recovery == "on", loss_support=args.loss_support),
     )
 
 

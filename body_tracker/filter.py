@@ -101,7 +101,7 @@ class ParticleFilter:
             pick = resample(self.resampling, w, self.n, self.rng)
             parents = parents[pick]
             scale = self.anneal_scale ** layer
-            moved = self.model.clip(moved[pick] + self.rng.standard_normal(moved.shape) * self.prior.sigma * scale)
+            moved = self.model.clip(moved[pick] + self.rng.standard_normal(moved.shape) * self.prior.noise_sigma * scale)
             carried = np.full(self.n, -np.log(self.n))
             ll = self._evaluate(log_likelihood, moved, layer)
         self.log_weights = normalise_log(carried + ll)

@@ -123,8 +123,8 @@ def track(job: TrackJob) -> TrackSummary:
             if job.plots is not None and est.index:
                 img = eccentricity_plot({f"frame {k}": est.weights})
                 cv2.imwrite(str(Path(job.plots) / f"eccentricity_{k:05d}.png"), img)
-            if job.progress and (est.index % 10 == 0 or k == stop - 1):
-                print(f"frame {k}: ESS {est.ess:7.1f}  {est.seconds * 1000:7.1f} ms", file=sys.stderr)
+            if job.progress and (est.index % 10 == 0 or k == stop - 1 or est.event or est.respread):
+                print(f"frame {k}: ESS {est.ess:7.1f}  {est.seconds * 1000:7.1f} ms" + _watch_note(est), file=sys.stderr)
     finally:
         if diag:
             diag.close()
@@ -135,9 +135,23 @@ def track(job: TrackJob) -> TrackSummary:
                         mean_ess=float(np.mean(ess)) if ess else float("nan"), backgrounds=source)
 
 
+def _watch_note(est: FrameEstimate) -> str:
+    """The loss/recovery part of a progress line ('' when there is nothing to say)."""
+    parts = []
+    if est.event == "lost":
+        parts.append("LOST the person (foreground support " + " ".join(f"{v:.2f}" for v in est.support) + ")")
+    elif est.event == "recovered":
+        parts.append("recovered the person")
+    if est.respread:
+        parts.append("particles re-spread around the foreground")
+    return ("  " + "; ".join(parts)) if parts else ""
+
+
 def _diagnostics(k: int, est: FrameEstimate) -> dict:
     return {"frame": k, "ess": est.ess, "eccentricity": est.eccentricity, "ms": est.seconds * 1000,
-            "mappings": {m: {"mu": mu, "sigma": s} for m, (mu, s) in est.mappings.items()}}
+            "mappings": {m: {"mu": mu, "sigma": s} for m, (mu, s) in est.mappings.items()},
+            "status": est.status, "event": est.event, "respread": est.respread,
+            "support": [None if not np.isfinite(v) else float(v) for v in est.support]}
 
 
 def _write_overlays(job: TrackJob, tracker: Tracker, est: FrameEstimate, images, k: int) -> None:

@@ -52,6 +52,12 @@ class TemporalPrior:
                 raise ValueError(f"prior sigma for unknown DOF {name!r}")
             sig[model.dof_index(name)] = float(value)
         self.sigma = sig
+        self.scale = 1.0  # widens the noise for a while after a loss (recovery.py)
+
+    @property
+    def noise_sigma(self) -> np.ndarray:
+        """Per-DOF noise of one step: sigma times the current scale."""
+        return self.sigma * self.scale if self.scale != 1.0 else self.sigma
 
     def step_of(self, states: np.ndarray, previous: np.ndarray) -> np.ndarray:
         d = states - previous
@@ -61,5 +67,5 @@ class TemporalPrior:
 
     def propagate(self, states: np.ndarray, previous: np.ndarray, rng: np.random.Generator) -> np.ndarray:
         drift = self.config.velocity * self.step_of(states, previous) if self.config.velocity else 0.0
-        noise = rng.standard_normal(states.shape) * self.sigma
+        noise = rng.standard_normal(states.shape) * self.noise_sigma
         return self.model.clip(states + drift + noise)

@@ -35,6 +35,7 @@ from .fitting import fit_body
 from .likelihood import DEFAULT_LAMBDAS, DynamicGaussian, merge
 from .measurements import EXPOSURES, MEASUREMENTS, NEEDS_BACKGROUND, TABLE, CameraFrame, Template, measure
 from .prior import PriorConfig, TemporalPrior
+from .recovery import LossMonitor, RecoveryConfig, foreground_support, respread, triangulate_foreground
 from .projection import Sampling, project_limbs
 from .pyramid import Pyramid
 from .resampling import SCHEMES
@@ -63,7 +64,8 @@ class TrackerConfig:
     anneal_scale: float = 0.5  # annealing: prior noise scale per layer
     static_weights: bool = False  # True: the thesis's Tables 3.2/3.3; False: every limb alike
     joint_limits: str = "anatomical"  # body.JOINT_LIMITS: ranges a person obeys, or the thesis's
-    ground_sigma: float = 0.05  # metres: the lowest ankle near its height above the floor z = 0 (0 or inf: off)
+    ground_sigma: float = 0.05  # metres: the lower ankle near its height above the floor z = 0 (0 or inf: off)
+    recovery: RecoveryConfig = field(default_factory=RecoveryConfig)  # loss detection and recovery (recovery.py)
     view_weights: bool = True
     occlusion: bool = True
     estimate: str = "mean"  # which state gives the published joints: mean or best
@@ -119,6 +121,10 @@ class TrackerConfig:
             self.prior.validate()
         except ValueError as e:
             raise InputError(f"prior: {e}") from None
+        try:
+            self.recovery.validate()
+        except ValueError as e:
+            raise InputError(f"recovery: {e}") from None
 
 
 @dataclass
@@ -137,6 +143,10 @@ class FrameEstimate:
     eccentricity: float  # area under the sorted cumulative weight curve (0.5 = even)
     seconds: float  # wall time of the step
     mappings: dict  # measurement -> (mu, sigma)
+    status: str = "tracking"  # "tracking" or "lost" (recovery.py)
+    event: str = ""  # "lost" when the person was lost at this frame, "recovered" when found again
+    support: np.ndarray = field(default_factory=lambda: np.zeros(0))  # (C,) foreground support per camera
+    respread: bool = False  # particles were re-spread around the foreground at this frame
 
 
 class Tracker:
@@ -164,6 +174,9 @@ class Tracker:
                 raise InputError("the background and coverage measurements need a background image for every camera")
             self.background_pyramids = [Pyramid(self._checked(b, cam, "background")) for b, cam
                                         in zip(backgrounds, self.cameras)]
+        self.monitor = LossMonitor(config.recovery) if (config.recovery.enabled and
+                                                         self.background_pyramids is not None) else None
+        self._learn = True
         self.templates = None
         self.references = None  # per camera: the image whose exposure frames are brought to
         self.frames_seen = 0
@@ -200,22 +213,58 @@ class Tracker:
         """Consume one synchronised set of images (one per camera, in camera order)."""
         t0 = time.perf_counter()
         frames = self.frames(images)
+        watch = {}
         if self.frames_seen == 0:
             self._start(frames)
             est = self.filter.estimate(self.config.top_k)
         else:
-            est = self.filter.step(lambda states, layer: self.log_likelihood(states, frames, layer),
-                                   self.config.top_k)
+            est = self._step(frames)
+            if self.monitor is not None:
+                est, watch = self._watch(frames, est)
         self.frames_seen += 1
-        state = est.mean if self.config.estimate == "mean" else est.best
+        state = self._published(est)
         w = self.filter.weights
         return FrameEstimate(
             index=self.frames_seen - 1, state=state, joints=self.model.joint_positions(state[None])[0],
             mean=est.mean, best=est.best, top_states=est.top_states, top_weights=est.top_weights,
             weights=w, ess=effective_sample_size(w), eccentricity=eccentricity_area(w),
             seconds=time.perf_counter() - t0,
-            mappings={m: (g.mu, g.sigma) for m, g in self.mappings.items()},
+            mappings={m: (g.mu, g.sigma) for m, g in self.mappings.items()}, **watch,
         )
+
+    def _published(self, est):
+        return est.mean if self.config.estimate == "mean" else est.best
+
+    def _step(self, frames):
+        return self.filter.step(lambda states, layer: self.log_likelihood(states, frames, layer), self.config.top_k)
+
+    def _watch(self, frames, est):
+        """Loss detection and recovery after a frame's step (recovery.py)."""
+        mon, rc, prior = self.monitor, self.config.recovery, self.filter.prior
+        if mon.boost_left > 0:
+            mon.boost_left -= 1
+            if mon.boost_left == 0:
+                prior.scale = 1.0
+        support = foreground_support(self.model, self.cameras, frames, self._published(est), self.config.sampling)
+        event = mon.update(self.frames_seen, support)
+        spread = False
+        if mon.due():
+            target = triangulate_foreground(self.cameras, frames)
+            if target is not None:
+                state = self._published(est).copy()
+                if "z" in self.dof_names:  # the height the person stands at, not the lost one
+                    state[self.model.dof_index("z")] = self.initial_state[self.model.dof_index("z")]
+                respread(self.filter, self.model, state, target, rc, self.rng)
+                prior.scale, mon.boost_left = rc.noise, rc.frames
+                self._learn = False  # search the same frame again; its measurements are in the windows
+                try:
+                    est = self._step(frames)
+                finally:
+                    self._learn = True
+                spread = True
+        if mon.status == "lost":
+            mon.since_spread += 1
+        return est, dict(status=mon.status, event=event, support=support, respread=spread)
 
     def frames(self, images) -> list[CameraFrame]:
         """One :class:`CameraFrame` per camera for a synchronised set of images."""
@@ -264,7 +313,7 @@ class Tracker:
         geom = self.model.limb_geometry(states)
         per_measure = []
         for m, (values, visible, e) in self.measure(states, frames, geom).items():
-            ll = self.mappings[m].observe(values, visible, learn=layer == 0)  # (C, N, L)
+            ll = self.mappings[m].observe(values, visible, learn=self._learn and layer == 0)  # (C, N, L)
             per_measure.append(np.sum(e * ll, axis=(0, 2)))
         merged = merge(per_measure)
         if self.ground is not None:

@@ -28,3 +28,69 @@ def test_ground_contact_penalises_a_floating_or_sinking_body():
         TrackerConfig(ground_sigma=-1.0).validate()
     with pytest.raises(InputError, match="joint_limits"):
         TrackerConfig(joint_limits="loose").validate()
+
+
+def test_loss_rule_counts_views():
+    from body_tracker.recovery import LossMonitor, RecoveryConfig
+    mon = LossMonitor(RecoveryConfig(loss_support=0.4))
+    assert not mon.lost_views(np.array([0.9, 0.1, 0.8]))  # one view off (an occluder): not lost
+    assert mon.lost_views(np.array([0.0, 0.9, np.nan]))  # a view that sees no limb counts as off
+    assert mon.update(3, np.array([0.1, 0.2, 0.9])) == "lost" and mon.due()
+    mon.since_spread += 1
+    assert mon.update(4, np.array([0.1, 0.2, 0.9])) == "" and not mon.due()
+    assert mon.update(5, np.array([0.8, 0.7, 0.9])) == "recovered" and mon.status == "tracking"
+    assert (mon.losses, mon.recoveries) == (1, 1)
+    with pytest.raises(InputError, match="recovery"):
+        TrackerConfig(recovery=RecoveryConfig(loss_support=1.5)).validate()
+
+
+FORCED_AT, RECOVER_WITHIN, FRAMES = 4, 2, 10
+
+
+@pytest.fixture(scope="module")
+def walk(tmp_path_factory):
+    from body_tracker.synth import synthesize
+    return synthesize(tmp_path_factory.mktemp("loss"), frames=FRAMES, seed=1, backgrounds=1)
+
+
+def _track(walk, recovery: bool):
+    """lower_body on a short walk; at frame FORCED_AT every particle is moved 1 m away."""
+    from body_tracker.calibration import load_calibration
+    from body_tracker.evaluation import evaluate
+    from body_tracker.joints import JointTrack, read_joints
+    from body_tracker.mobo import MoboSequence
+    from body_tracker.recovery import RecoveryConfig
+    from body_tracker.tracker import Tracker
+
+    seq = MoboSequence(walk.root, walk.subject, walk.walk, walk.cameras)
+    truth = read_joints(walk.truth_path)
+    cfg = TrackerConfig(model="lower_body", particles=250, measurements=("edge", "background"), seed=0,
+                        recovery=RecoveryConfig(enabled=recovery))
+    tracker = Tracker(cfg, load_calibration(walk.calibration_path).select(walk.cameras), truth.positions[0],
+                      [seq.background(c) for c in walk.cameras])
+    estimates, errors = [], []
+    for k in range(FRAMES):
+        if k == FORCED_AT:
+            tracker.filter.states[:, 0] += 1.0
+            tracker.filter.previous[:, 0] += 1.0
+        est = tracker.step(seq.frame(k))
+        estimates.append(est)
+        ev = evaluate(JointTrack(np.array([k]), est.joints[None]), truth)
+        errors.append(ev.mean_mm)
+    return estimates, np.array(errors)
+
+
+def test_a_forced_loss_is_detected_and_recovered(walk):
+    """Particles moved 1 m away are seen off the foreground at once, re-spread around the
+    triangulated foreground, and the person is tracked again within RECOVER_WITHIN frames."""
+    est, err = _track(walk, recovery=True)
+    assert all(e.status == "tracking" and e.event == "" for e in est[1:FORCED_AT])
+    assert est[FORCED_AT].event == "lost" and est[FORCED_AT].respread
+    assert min(est[FORCED_AT].support[0], est[FORCED_AT].support[2]) < 0.1  # the side views see it
+    back = [k for k in range(FORCED_AT + 1, FRAMES) if est[k].event == "recovered"]
+    assert back and back[0] <= FORCED_AT + RECOVER_WITHIN
+    assert all(e.status == "tracking" for e in est[back[0]:])
+    assert err[FORCED_AT + RECOVER_WITHIN:].max() < 100.0, err
+    # without recovery the filter stays lost: the test above can fail
+    est_off, err_off = _track(walk, recovery=False)
+    assert err_off[FORCED_AT:].min() > 500.0 and all(e.event == "" for e in est_off)

@@ -43,6 +43,7 @@ from ..measurements import EXPOSURES, MEASUREMENTS, NEEDS_BACKGROUND, THESIS_MEA
 from ..mobo import read_image
 from ..overlay import draw_pose
 from ..prior import PriorConfig
+from ..recovery import RecoveryConfig
 from ..resampling import SCHEMES
 from ..tracker import Tracker, TrackerConfig
 from .common import OK, WARN, OnceLog, Parameters, calibration_from_node, diagnostic, reliable_qos, run
@@ -116,6 +117,11 @@ class TrackerNode(Node):
                                    "the thesis's", choices=JOINT_LIMITS),
             ground_sigma=p.declare("ground_sigma", d.ground_sigma, "metres: the lower ankle stays near its height "
                                    "above the floor z = 0 (0: off)", low=0.0, high=100.0),
+            recovery=RecoveryConfig(
+                enabled=p.declare("recovery", d.recovery.enabled, "detect a lost person (body off the foreground "
+                                  "in most views) and search again around the foreground"),
+                loss_support=p.declare("loss_support", d.recovery.loss_support, "foreground support below which "
+                                       "a view has lost the body", low=0.01, high=0.99)),
             layers=p.declare("layers", d.layers, "annealing layers per frame (1: plain CONDENSATION)",
                              low=1, high=20),
             resampling=p.declare("resampling", d.resampling, "resampling scheme", choices=SCHEMES),
@@ -268,6 +274,11 @@ class TrackerNode(Node):
             return
         self.stats["sets"] += 1
         self._last_estimate = est
+        if est.event == "lost":
+            self.get_logger().warning(f"set {est.index}: lost the person (foreground support "
+                                      + " ".join(f"{v:.2f}" for v in est.support) + "); searching again")
+        elif est.event == "recovered":
+            self.get_logger().info(f"set {est.index}: recovered the person")
         self._publish(stamp, est, images, msgs[0].header.stamp)
         if self.exit_after and self.stats["sets"] >= self.exit_after:
             self.get_logger().info(f"processed {self.stats['sets']} sets; exiting (exit_after)")
@@ -351,7 +362,13 @@ class TrackerNode(Node):
         level, message = OK, "tracking"
         if est is not None:
             values.update(ess=f"{est.ess:.1f}", step_ms=f"{est.seconds * 1000:.1f}",
-                          eccentricity=f"{est.eccentricity:.3f}")
+                          eccentricity=f"{est.eccentricity:.3f}", status=est.status,
+                          support=" ".join(f"{v:.2f}" for v in est.support))
+            mon = self.tracker.monitor
+            if mon is not None:
+                values.update(losses=mon.losses, recoveries=mon.recoveries)
+            if est.status == "lost":
+                level, message = WARN, "lost the person: searching around the foreground"
         else:
             level, message = WARN, "waiting for synchronized image sets"
         if self.problems.total():
