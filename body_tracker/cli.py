@@ -117,6 +117,8 @@ def add_tracker_options(p: argparse.ArgumentParser) -> None:
                    help="anatomical: ranges a person obeys (a walking knee to 1.6 rad); thesis: the thesis's")
     g.add_argument("--ground-sigma", type=float, default=d.ground_sigma,
                    help="metres: the lower ankle stays near its height above the floor z = 0 (0 or inf: off)")
+    g.add_argument("--arm-sigma", type=float, default=d.arm_sigma,
+                   help="radians: the arms swing about their initial pose (walking; 0 or inf: off)")
     g.add_argument("--recovery", default="on" if d.recovery.enabled else "off", choices=["on", "off"],
                    help="detect a lost person (body off the foreground in most views) and search again")
     g.add_argument("--loss-support", type=float, default=d.recovery.loss_support,
@@ -141,7 +143,7 @@ def tracker_config(args) -> TrackerConfig:
         layers=args.layers, resampling=args.resampling, estimate=args.estimate, top_k=args.top_k, seed=args.seed,
         occlusion=not args.no_occlusion, view_weights=not args.no_view_weights,
         static_weights=args.static_weights, threads=args.threads, joint_limits=args.joint_limits,
-        ground_sigma=args.ground_sigma,
+        ground_sigma=args.ground_sigma, arm_sigma=args.arm_sigma,
         recovery=RecoveryConfig(enabled=args.recovery == "on", loss_support=args.loss_support),
     )
 

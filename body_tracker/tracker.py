@@ -65,6 +65,7 @@ class TrackerConfig:
     static_weights: bool = False  # True: the thesis's Tables 3.2/3.3; False: every limb alike
     joint_limits: str = "anatomical"  # body.JOINT_LIMITS: ranges a person obeys, or the thesis's
     ground_sigma: float = 0.05  # metres: the lower ankle near its height above the floor z = 0 (0 or inf: off)
+    arm_sigma: float = 0.35  # radians: the arms swing about their initial pose (0 or inf: off)
     recovery: RecoveryConfig = field(default_factory=RecoveryConfig)  # loss detection and recovery (recovery.py)
     view_weights: bool = True
     occlusion: bool = True
@@ -111,6 +112,9 @@ class TrackerConfig:
         if not (isinstance(self.ground_sigma, (int, float)) and self.ground_sigma >= 0):
             raise InputError(f"ground_sigma: must be a non-negative number of metres (0 or inf: off), "
                              f"not {self.ground_sigma!r}")
+        if not (isinstance(self.arm_sigma, (int, float)) and self.arm_sigma >= 0):
+            raise InputError(f"arm_sigma: must be a non-negative number of radians (0 or inf: off), "
+                             f"not {self.arm_sigma!r}")
         if self.estimate not in ("mean", "best"):
             raise InputError(f"estimate: must be 'mean' or 'best', not {self.estimate!r}")
         if self.top_k < 1:
@@ -161,6 +165,7 @@ class Tracker:
         self.model, self.initial_state = fit_body(config.model, initial_joints, torso=config.torso,
                                                   where=init_source, limits=config.joint_limits)
         self.ground = GroundContact.of(self.model, config.ground_sigma)
+        self.arms = ArmPosture.of(self.model, self.initial_state, config.arm_sigma)
         self.rng = np.random.default_rng(config.seed)
         self.filter = ParticleFilter(TemporalPrior(self.model, config.prior), config.particles, self.rng,
                                      resampling=config.resampling, ess_threshold=config.ess_threshold,
@@ -318,6 +323,8 @@ class Tracker:
         merged = merge(per_measure)
         if self.ground is not None:
             merged = merged + self.ground.log_prior(geom)
+        if self.arms is not None:
+            merged = merged + self.arms.log_prior(states)
         return merged
 
 
@@ -349,4 +356,33 @@ class GroundContact:
 
 
 ANKLE_HEIGHT = 0.039  # of stature
+
+
+@dataclass(frozen=True)
+class ArmPosture:
+    """A walking person's arms swing about the pose they hang in: the log-prior of a
+    state is -sum (phi - phi_0)^2 / (2 sigma^2) over the shoulder and elbow angles, phi_0
+    the initial pose's.  Without it an arm that the images barely constrain (one seen
+    against the torso, one fabric over upper arm and forearm) drifts as the prior's
+    random walk takes it, and a forearm folds up to the elbow's limit (measured: the
+    right wrist 170-320 mm mean on the stress suite's walking sequences).
+
+    Assumed: the arms do not reach, wave or carry (walking); a sigma of a third of a
+    radian costs an arm swinging 0.3 rad about its initial angle 0.4 log units."""
+
+    dofs: np.ndarray  # indices of the arm angles
+    centre: np.ndarray
+    sigma: float
+
+    @classmethod
+    def of(cls, model, initial_state: np.ndarray, sigma: float):
+        dofs = np.array([i for i, n in enumerate(model.dof_names)
+                         if n.startswith(("right_shoulder", "left_shoulder", "right_elbow", "left_elbow"))], int)
+        if not (0 < sigma < np.inf) or dofs.size == 0:
+            return None
+        return cls(dofs, np.asarray(initial_state, float)[dofs], float(sigma))
+
+    def log_prior(self, states: np.ndarray) -> np.ndarray:
+        z = (states[:, self.dofs] - self.centre) / self.sigma
+        return -0.5 * np.sum(z * z, axis=1)
 
