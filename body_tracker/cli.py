@@ -118,7 +118,7 @@ def add_tracker_options(p: argparse.ArgumentParser) -> None:
     g.add_argument("--ground-sigma", type=float, default=d.ground_sigma,
                    help="metres: the lower ankle stays near its height above the floor z = 0 (0 or inf: off)")
     g.add_argument("--arm-sigma", type=float, default=d.arm_sigma,
-                   help="radians: the arms swing about their initial pose (walking; 0 or inf: off)")
+                   help="radians: the arms swing in opposition about their initial pose (walking; 0 or inf: off)")
     g.add_argument("--recovery", default="on" if d.recovery.enabled else "off", choices=["on", "off"],
                    help="detect a lost person (body off the foreground in most views) and search again")
     g.add_argument("--loss-support", type=float, default=d.recovery.loss_support,

@@ -65,7 +65,7 @@ class TrackerConfig:
     static_weights: bool = False  # True: the thesis's Tables 3.2/3.3; False: every limb alike
     joint_limits: str = "anatomical"  # body.JOINT_LIMITS: ranges a person obeys, or the thesis's
     ground_sigma: float = 0.05  # metres: the lower ankle near its height above the floor z = 0 (0 or inf: off)
-    arm_sigma: float = 0.35  # radians: the arms swing about their initial pose (0 or inf: off)
+    arm_sigma: float = 0.3  # radians: the arms swing in opposition about their initial pose (0 or inf: off)
     recovery: RecoveryConfig = field(default_factory=RecoveryConfig)  # loss detection and recovery (recovery.py)
     view_weights: bool = True
     occlusion: bool = True
@@ -360,29 +360,47 @@ ANKLE_HEIGHT = 0.039  # of stature
 
 @dataclass(frozen=True)
 class ArmPosture:
-    """A walking person's arms swing about the pose they hang in: the log-prior of a
-    state is -sum (phi - phi_0)^2 / (2 sigma^2) over the shoulder and elbow angles, phi_0
-    the initial pose's.  Without it an arm that the images barely constrain (one seen
-    against the torso, one fabric over upper arm and forearm) drifts as the prior's
-    random walk takes it, and a forearm folds up to the elbow's limit (measured: the
+    """A walking person's arms swing in opposition about the pose they hang in.
+
+    The log-prior of a state is -sum_k (w_k . phi - c_k)^2 / (2 sigma_k^2) over terms k:
+    each arm angle about its initial value (the two shoulders' flexions about their
+    initial mean, the arms' common swing centre), sigma = ``arm_sigma``; and the sum of
+    the two shoulders' flexions about its initial value, sigma = ``arm_sigma`` / 2 (as
+    one arm swings forward the other swings back).  Without it an arm that the images
+    barely constrain (one seen against the torso or towards an occluder, one fabric over
+    upper arm and forearm) drifts as the prior's random walk takes it, swings forward
+    where it swings back, or folds its forearm up to the elbow's limit (measured: the
     right wrist 170-320 mm mean on the stress suite's walking sequences).
 
-    Assumed: the arms do not reach, wave or carry (walking); a sigma of a third of a
-    radian costs an arm swinging 0.3 rad about its initial angle 0.4 log units."""
+    Assumed: walking, arms hanging and swinging (not reaching, waving or carrying)."""
 
-    dofs: np.ndarray  # indices of the arm angles
-    centre: np.ndarray
-    sigma: float
+    weights: np.ndarray  # (K, D)
+    centre: np.ndarray  # (K,)
+    sigma: np.ndarray  # (K,)
 
     @classmethod
     def of(cls, model, initial_state: np.ndarray, sigma: float):
-        dofs = np.array([i for i, n in enumerate(model.dof_names)
-                         if n.startswith(("right_shoulder", "left_shoulder", "right_elbow", "left_elbow"))], int)
-        if not (0 < sigma < np.inf) or dofs.size == 0:
+        names = model.dof_names
+        arm = [i for i, n in enumerate(names)
+               if n.startswith(("right_shoulder", "left_shoulder", "right_elbow", "left_elbow"))]
+        if not (0 < sigma < np.inf) or not arm:
             return None
-        return cls(dofs, np.asarray(initial_state, float)[dofs], float(sigma))
+        s0 = np.asarray(initial_state, float)
+        flex = [names.index(f"{side}_shoulder_flexion") for side in ("right", "left")]
+        rows, centre, sig = [], [], []
+        for i in arm:
+            w = np.zeros(model.dim)
+            w[i] = 1.0
+            rows.append(w)
+            centre.append(s0[flex].mean() if i in flex else s0[i])
+            sig.append(sigma)
+        w = np.zeros(model.dim)
+        w[flex] = 1.0
+        rows.append(w)
+        centre.append(s0[flex].sum())
+        sig.append(sigma / 2)
+        return cls(np.array(rows), np.array(centre), np.array(sig))
 
     def log_prior(self, states: np.ndarray) -> np.ndarray:
-        z = (states[:, self.dofs] - self.centre) / self.sigma
+        z = (states @ self.weights.T - self.centre) / self.sigma
         return -0.5 * np.sum(z * z, axis=1)
-
