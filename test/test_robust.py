@@ -94,3 +94,24 @@ def test_a_forced_loss_is_detected_and_recovered(walk):
     # without recovery the filter stays lost: the test above can fail
     est_off, err_off = _track(walk, recovery=False)
     assert err_off[FORCED_AT:].min() > 500.0 and all(e.event == "" for e in est_off)
+
+
+def test_arms_swing_in_opposition():
+    """The arm posture prior prefers the arms swinging in opposition about their initial
+    pose: a swing flipped forward-for-back, or a forearm folded up, costs more than the walk."""
+    from body_tracker.tracker import ArmPosture
+    model = build_model("walking", limits="anatomical")
+    rs, ls, re = (model.dof_index(n) for n in ("right_shoulder_flexion", "left_shoulder_flexion",
+                                                "right_elbow_flexion"))
+    s0 = model.neutral_state()
+    s0[[rs, ls, re]] = [0.3, -0.3, 0.3]
+    prior = ArmPosture.of(model, s0, 0.3)
+    states = np.repeat(s0[None], 4, axis=0)
+    states[1, [rs, ls]] = [-0.3, 0.3]  # half a stride later: both arms swung through
+    states[2, rs] = -0.3  # the right arm flipped back while the left is back too
+    states[3, re] = 1.5  # the forearm folded up
+    lp = prior.log_prior(states)
+    assert lp[1] == pytest.approx(lp[0])
+    assert lp[2] < lp[0] - 5 and lp[3] < lp[0] - 5
+    assert ArmPosture.of(model, s0, 0.0) is None and ArmPosture.of(model, s0, np.inf) is None
+    assert ArmPosture.of(build_model("lower_body"), np.zeros(12), 0.3) is None

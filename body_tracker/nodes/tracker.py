@@ -117,6 +117,8 @@ class TrackerNode(Node):
                                    "the thesis's", choices=JOINT_LIMITS),
             ground_sigma=p.declare("ground_sigma", d.ground_sigma, "metres: the lower ankle stays near its height "
                                    "above the floor z = 0 (0: off)", low=0.0, high=100.0),
+            arm_sigma=p.declare("arm_sigma", d.arm_sigma, "radians: the arms swing in opposition about their "
+                                "initial pose (walking; 0: off)", low=0.0, high=100.0),
             recovery=RecoveryConfig(
                 enabled=p.declare("recovery", d.recovery.enabled, "detect a lost person (body off the foreground "
                                   "in most views) and search again around the foreground"),
