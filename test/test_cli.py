@@ -122,7 +122,10 @@ def test_unwritable_output(seq, tmp_path):
 
 @pytest.mark.parametrize("option, value, needle", [
     ("--outlier-z", "0", "outlier_z"), ("--outlier-z", "-1", "outlier_z"),
-    ("--neck-sigma", "-0.1", "neck_sigma"), ("--layers", "0", "--layers")])
+    ("--neck-sigma", "-0.1", "neck_sigma"), ("--layers", "0", "--layers"),
+    ("--ground-sigma", "-1", "ground_sigma"), ("--arm-sigma", "-1", "arm_sigma"),
+    ("--loss-support", "1.5", "loss_support"), ("--exposure", "auto", "--exposure"),
+    ("--joint-limits", "loose", "--joint-limits")])
 def test_bad_tracker_settings_name_the_setting(seq, tmp_path, option, value, needle):
     r = cli(*track_args(seq, tmp_path / "r.csv", extra=[option, value, "--model", "lower_body"]))
     assert r.returncode == 2 and "Traceback" not in r.stderr

@@ -91,6 +91,13 @@ def test_a_forced_loss_is_detected_and_recovered(walk):
     assert back and back[0] <= FORCED_AT + RECOVER_WITHIN
     assert all(e.status == "tracking" for e in est[back[0]:])
     assert err[FORCED_AT + RECOVER_WITHIN:].max() < 100.0, err
+    # the offline log and its --diagnostics JSON report the loss and the recovery
+    import json
+    from body_tracker.offline import _diagnostics, _watch_note
+    row = json.loads(json.dumps(_diagnostics(FORCED_AT, est[FORCED_AT])))
+    assert row["event"] == "lost" and row["status"] == "lost" and row["respread"] and len(row["support"]) == 3
+    assert "LOST" in _watch_note(est[FORCED_AT]) and "recovered" in _watch_note(est[back[0]])
+    assert _watch_note(est[1]) == ""
     # without recovery the filter stays lost: the test above can fail
     est_off, err_off = _track(walk, recovery=False)
     assert err_off[FORCED_AT:].min() > 500.0 and all(e.event == "" for e in est_off)
