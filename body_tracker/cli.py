@@ -122,7 +122,7 @@ def add_tracker_options(p: argparse.ArgumentParser) -> None:
     g.add_argument("--recovery", default="on" if d.recovery.enabled else "off", choices=["on", "off"],
                    help="detect a lost person (body off the foreground in most views) and search again")
     g.add_argument("--loss-support", type=float, default=d.recovery.loss_support,
-                   help="foreground support below which a view has lost the body, in (0, 1)")
+                   help="a view has lost the body when its foreground support falls below this fraction of its recent median")
     g.add_argument("--static-weights", action="store_true",
                    help="the thesis's static limb weights (Tables 3.2, 3.3); default: every limb alike")
 

@@ -9,7 +9,12 @@ background measurement of §2.2.3 of that one state, on the frame's own map, ave
 over its visible limbs).  A tracked person scores near 1 in every view; a body beside
 the person near 0.
 
-- **Loss**: the support is below ``loss_support`` in more than half of the views.
+- **Loss**: in more than half of the views the support is below ``loss_support`` times
+  that view's *reference*, the median of its support over the last ``history`` frames
+  tracked (from the first frame on, where the pose is known).  A relative test: where
+  the person's clothes match the scene the support stays low all along (measured on
+  the stress suite's second room, seed 2: 0.1-0.3 in two views from the first frame),
+  which is no loss; a drop to a fraction of it is.
 - **Recovery**: the foreground's 3D position is triangulated from all views (per view
   the centroid of the largest foreground blob; the rays' least-squares meeting point,
   dropping one view whose ray passes far from the others', e.g. an occluder's blob);
@@ -18,17 +23,21 @@ the person near 0.
   false alarm costs little), the same frame is searched again, and the prior's noise
   is widened by ``noise`` for the next ``frames`` frames.  While still lost, the
   particles are re-spread again every ``frames`` frames.
-- **Recovered**: the support is back above ``loss_support`` in more than half of the views.
+- **Recovered**: the support is back above ``loss_support`` times the reference in at
+  least half of the views.
 
 Each loss and recovery is reported in the frame's estimate (``status``, ``event``,
 ``support``), and from there in the offline log and the node's diagnostics.
 
 Assumed: background images of the empty scene (without them there is no foreground and
-detection is off), one person in the foreground, and a floor the person walks on.
+detection is off), one person in the foreground, and a floor the person walks on.  A
+drift slower than ``history`` frames lowers the reference with it and is not seen.
 """
 
 from __future__ import annotations
 
+import warnings
+from collections import deque
 from dataclasses import dataclass
 
 import cv2
@@ -46,7 +55,8 @@ OUTLIER_RAY = 0.3  # metres: a view whose ray passes further from the others' po
 @dataclass
 class RecoveryConfig:
     enabled: bool = True
-    loss_support: float = 0.4  # foreground support below which a view has lost the body
+    loss_support: float = 0.4  # a view has lost the body below this fraction of its reference support
+    history: int = 30  # frames tracked behind the reference support
     frames: int = 5  # frames of widened noise after a re-spread; re-spread period while lost
     noise: float = 2.0  # prior noise factor during those frames
     spread_fraction: float = 0.5  # particles re-spread around the foreground
@@ -56,6 +66,8 @@ class RecoveryConfig:
     def validate(self) -> None:
         if not 0.0 < self.loss_support < 1.0:
             raise ValueError(f"loss_support must lie in (0, 1), not {self.loss_support}")
+        if not isinstance(self.history, (int, np.integer)) or self.history < 1:
+            raise ValueError(f"recovery history must be a positive integer, not {self.history!r}")
         if not isinstance(self.frames, (int, np.integer)) or self.frames < 1:
             raise ValueError(f"recovery frames must be a positive integer, not {self.frames!r}")
         if not 1.0 <= self.noise <= 10.0:
@@ -150,21 +162,43 @@ class LossMonitor:
         self.boost_left = 0  # frames of widened prior noise still to come
         self.losses = 0
         self.recoveries = 0
+        self.history: deque = deque(maxlen=config.history)
 
-    def lost_views(self, support: np.ndarray) -> bool:
-        """More than half of the views see the body off the foreground (a view that sees
-        no limb counts as lost)."""
+    def remember(self, support: np.ndarray) -> None:
+        """Add a tracked frame's support (the first frame's: the known pose's) to the reference."""
+        self.history.append(np.asarray(support, float))
+
+    @property
+    def reference(self) -> np.ndarray | None:
+        if not self.history:
+            return None
+        with warnings.catch_warnings():  # a view without any visible limb so far: NaN, no warning
+            warnings.simplefilter("ignore", RuntimeWarning)
+            return np.nanmedian(np.array(self.history), axis=0)
+
+    def lost_views(self, support: np.ndarray) -> np.ndarray:
+        """(C,) bool: the views whose support is below loss_support times their reference
+        (a view that sees no limb counts as lost; one without a reference never does)."""
+        ref = self.reference
         s = np.nan_to_num(np.asarray(support, float), nan=0.0)
-        return int(np.sum(s < self.config.loss_support)) * 2 > len(s)
+        if ref is None:
+            return np.zeros(s.shape, bool)
+        return np.isfinite(ref) & (ref > 0) & (s < self.config.loss_support * np.nan_to_num(ref))
 
     def update(self, frame_index: int, support: np.ndarray) -> str:
         """The event of this frame ("lost", "recovered" or ""), updating the status."""
-        lost = self.lost_views(support)
+        views = self.lost_views(support)
+        ref = self.reference
+        n = int(np.sum(np.isfinite(ref) & (ref > 0))) if ref is not None else 0
+        lost = n > 0 and int(views.sum()) * 2 > n
+        found = n > 0 and int(views.sum()) * 2 <= n
+        if self.status == "tracking" and not lost:
+            self.remember(support)
         if self.status == "tracking" and lost:
             self.status, self.lost_at, self.since_spread = "lost", frame_index, 0
             self.losses += 1
             return "lost"
-        if self.status == "lost" and not lost:
+        if self.status == "lost" and found:
             self.status = "tracking"
             self.recoveries += 1
             return "recovered"

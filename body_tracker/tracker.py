@@ -222,6 +222,11 @@ class Tracker:
         if self.frames_seen == 0:
             self._start(frames)
             est = self.filter.estimate(self.config.top_k)
+            if self.monitor is not None:  # the known pose's support: the first reference
+                support = foreground_support(self.model, self.cameras, frames, self.initial_state,
+                                             self.config.sampling)
+                self.monitor.remember(support)
+                watch = dict(support=support)
         else:
             est = self._step(frames)
             if self.monitor is not None:

@@ -33,12 +33,17 @@ def test_ground_contact_penalises_a_floating_or_sinking_body():
 def test_loss_rule_counts_views():
     from body_tracker.recovery import LossMonitor, RecoveryConfig
     mon = LossMonitor(RecoveryConfig(loss_support=0.4))
-    assert not mon.lost_views(np.array([0.9, 0.1, 0.8]))  # one view off (an occluder): not lost
-    assert mon.lost_views(np.array([0.0, 0.9, np.nan]))  # a view that sees no limb counts as off
-    assert mon.update(3, np.array([0.1, 0.2, 0.9])) == "lost" and mon.due()
+    assert mon.update(1, np.array([0.1, 0.1, 0.1])) == ""  # no reference yet: never lost
+    mon = LossMonitor(RecoveryConfig(loss_support=0.4))
+    mon.remember(np.array([0.9, 0.25, 0.8]))  # the first frame: one view's support is low all along
+    assert mon.update(1, np.array([0.85, 0.2, 0.8])) == ""  # low, but as low as ever: not lost
+    assert mon.update(2, np.array([0.9, 0.05, 0.8])) == ""  # one view off (an occluder): not lost
+    np.testing.assert_array_equal(mon.lost_views(np.array([0.0, 0.2, np.nan])), [True, False, True])
+    assert mon.update(3, np.array([0.1, 0.2, 0.05])) == "lost" and mon.due()
     mon.since_spread += 1
-    assert mon.update(4, np.array([0.1, 0.2, 0.9])) == "" and not mon.due()
-    assert mon.update(5, np.array([0.8, 0.7, 0.9])) == "recovered" and mon.status == "tracking"
+    assert mon.update(4, np.array([0.1, 0.2, 0.05])) == "" and not mon.due()
+    assert len(mon.history) == 3  # lost frames do not lower the reference
+    assert mon.update(5, np.array([0.8, 0.2, 0.7])) == "recovered" and mon.status == "tracking"
     assert (mon.losses, mon.recoveries) == (1, 1)
     with pytest.raises(InputError, match="recovery"):
         TrackerConfig(recovery=RecoveryConfig(loss_support=1.5)).validate()

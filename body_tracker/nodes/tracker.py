@@ -122,8 +122,8 @@ class TrackerNode(Node):
             recovery=RecoveryConfig(
                 enabled=p.declare("recovery", d.recovery.enabled, "detect a lost person (body off the foreground "
                                   "in most views) and search again around the foreground"),
-                loss_support=p.declare("loss_support", d.recovery.loss_support, "foreground support below which "
-                                       "a view has lost the body", low=0.01, high=0.99)),
+                loss_support=p.declare("loss_support", d.recovery.loss_support, "a view has lost the body below "
+                                       "this fraction of its recent foreground support", low=0.01, high=0.99)),
             layers=p.declare("layers", d.layers, "annealing layers per frame (1: plain CONDENSATION)",
                              low=1, high=20),
             resampling=p.declare("resampling", d.resampling, "resampling scheme", choices=SCHEMES),
