@@ -12,7 +12,10 @@ CONDENSATION step:
    measurements (§2.2) on the frame's image pyramids;
 3. map each measurement to a log-likelihood with its dynamic Gaussian (§3.1),
    weigh the limbs per camera (§3.2.1) and sum over limbs and cameras;
-4. normalise per measurement and merge (§3.2.2) into the particle weights.
+4. normalise per measurement and merge (§3.2.2) into the particle weights, and add
+   the log-priors a person obeys beyond the joint ranges (:class:`GroundContact`,
+   :class:`ArmPosture`; beyond the thesis);
+5. watch for a lost person and search again (:mod:`body_tracker.recovery`).
 
 The ROS tracker node and the offline ``body-tracker track`` command both drive this
 class; it imports nothing from ROS.
