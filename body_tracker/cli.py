@@ -27,11 +27,13 @@ from pathlib import Path
 from typing import NoReturn
 
 from .background import RADIUS_SCALE
+from .body import JOINT_LIMITS
 from .errors import InputError
 from .likelihood import DEFAULT_LAMBDAS
-from .measurements import MEASUREMENTS, THESIS_MEASUREMENTS
+from .measurements import EXPOSURES, MEASUREMENTS, THESIS_MEASUREMENTS
 from .prior import PriorConfig
 from .projection import Sampling
+from .recovery import RecoveryConfig
 from .resampling import SCHEMES
 from .tracker import TrackerConfig
 
@@ -95,6 +97,9 @@ def add_tracker_options(p: argparse.ArgumentParser) -> None:
     g.add_argument("--window", type=_positive_int, default=d.window, help="frames behind each likelihood")
     g.add_argument("--outlier-z", type=float, default=d.outlier_z,
                    help="robust likelihood: no limb costs more than this many sigmas (inf: the thesis)")
+    g.add_argument("--exposure", default=d.exposure, choices=EXPOSURES,
+                   help="gain: bring each frame to the background's (or first frame's) exposure before measuring; "
+                        "thesis: measure frames as they are")
     g.add_argument("--threshold", type=float, default=d.background_threshold,
                    help="background subtraction threshold on intensities in [0, 1]")
     g.add_argument("--position-sigma", type=float, default=pr.position_sigma, help="metres per frame")
@@ -109,6 +114,16 @@ def add_tracker_options(p: argparse.ArgumentParser) -> None:
     g.add_argument("--top-k", type=_positive_int, default=d.top_k)
     g.add_argument("--no-occlusion", action="store_true", help="ignore self-occlusion")
     g.add_argument("--no-view-weights", action="store_true", help="static limb weights only")
+    g.add_argument("--joint-limits", default=d.joint_limits, choices=JOINT_LIMITS,
+                   help="anatomical: ranges a person obeys (a walking knee to 1.6 rad); thesis: the thesis's")
+    g.add_argument("--ground-sigma", type=float, default=d.ground_sigma,
+                   help="metres: the lower ankle stays near its height above the floor z = 0 (0 or inf: off)")
+    g.add_argument("--arm-sigma", type=float, default=d.arm_sigma,
+                   help="radians: the arms swing in opposition about their initial pose (walking; 0 or inf: off)")
+    g.add_argument("--recovery", default="on" if d.recovery.enabled else "off", choices=["on", "off"],
+                   help="detect a lost person (body off the foreground in most views) and search again")
+    g.add_argument("--loss-support", type=float, default=d.recovery.loss_support,
+                   help="a view has lost the body when its foreground support falls below this fraction of its recent median")
     g.add_argument("--static-weights", action="store_true",
                    help="the thesis's static limb weights (Tables 3.2, 3.3); default: every limb alike")
 
@@ -122,13 +137,15 @@ def tracker_config(args) -> TrackerConfig:
     return TrackerConfig(
         model=args.model, torso=not args.legs_only, particles=args.particles,
         measurements=tuple(measurements), lambdas=lambdas, window=args.window, outlier_z=args.outlier_z,
-        background_threshold=args.threshold, sampling=Sampling(),
+        background_threshold=args.threshold, exposure=args.exposure, sampling=Sampling(),
         prior=PriorConfig(position_sigma=args.position_sigma, angle_sigma=args.angle_sigma,
                           root_angle_sigma=args.root_angle_sigma, neck_sigma=args.neck_sigma,
                           velocity=args.velocity),
         layers=args.layers, resampling=args.resampling, estimate=args.estimate, top_k=args.top_k, seed=args.seed,
         occlusion=not args.no_occlusion, view_weights=not args.no_view_weights,
-        static_weights=args.static_weights, threads=args.threads,
+        static_weights=args.static_weights, threads=args.threads, joint_limits=args.joint_limits,
+        ground_sigma=args.ground_sigma, arm_sigma=args.arm_sigma,
+        recovery=RecoveryConfig(enabled=args.recovery == "on", loss_support=args.loss_support),
     )
 
 

@@ -12,7 +12,10 @@ CONDENSATION step:
    measurements (§2.2) on the frame's image pyramids;
 3. map each measurement to a log-likelihood with its dynamic Gaussian (§3.1),
    weigh the limbs per camera (§3.2.1) and sum over limbs and cameras;
-4. normalise per measurement and merge (§3.2.2) into the particle weights.
+4. normalise per measurement and merge (§3.2.2) into the particle weights, and add
+   the log-priors a person obeys beyond the joint ranges (:class:`GroundContact`,
+   :class:`ArmPosture`; beyond the thesis);
+5. watch for a lost person and search again (:mod:`body_tracker.recovery`).
 
 The ROS tracker node and the offline ``body-tracker track`` command both drive this
 class; it imports nothing from ROS.
@@ -26,15 +29,16 @@ from dataclasses import dataclass, field
 import cv2
 import numpy as np
 
-from .body import MODEL_NAMES
+from .body import JOINT_LIMITS, MODEL_NAMES
 from .camera import Camera
 from .diagnostics import eccentricity_area, effective_sample_size
 from .errors import InputError
 from .filter import ParticleFilter
 from .fitting import fit_body
 from .likelihood import DEFAULT_LAMBDAS, DynamicGaussian, merge
-from .measurements import MEASUREMENTS, NEEDS_BACKGROUND, TABLE, CameraFrame, Template, measure, warm_up
+from .measurements import EXPOSURES, MEASUREMENTS, NEEDS_BACKGROUND, TABLE, CameraFrame, Template, measure, warm_up
 from .prior import PriorConfig, TemporalPrior
+from .recovery import LossMonitor, RecoveryConfig, foreground_support, respread, triangulate_foreground
 from .projection import Sampling, project_limbs
 from .pyramid import Pyramid
 from .resampling import SCHEMES
@@ -53,6 +57,7 @@ class TrackerConfig:
     refit_every: int = 1  # frames between refits of mu and sigma
     outlier_z: float = 2.0  # robust mapping: no term costs more than this many sigmas (inf: the thesis)
     background_threshold: float = 0.12  # nu of §2.2.3, on intensities in [0, 1]
+    exposure: str = "gain"  # "gain": frames brought to the reference's exposure (measurements.py); "thesis": as they are
     sampling: Sampling = field(default_factory=Sampling)
     prior: PriorConfig = field(default_factory=PriorConfig)
     resampling: str = "systematic"
@@ -61,6 +66,10 @@ class TrackerConfig:
     survival: float = 0.5  # annealing: fraction of particles effectively kept per layer
     anneal_scale: float = 0.5  # annealing: prior noise scale per layer
     static_weights: bool = False  # True: the thesis's Tables 3.2/3.3; False: every limb alike
+    joint_limits: str = "anatomical"  # body.JOINT_LIMITS: ranges a person obeys, or the thesis's
+    ground_sigma: float = 0.05  # metres: the lower ankle near its height above the floor z = 0 (0 or inf: off)
+    arm_sigma: float = 0.3  # radians: the arms swing in opposition about their initial pose (0 or inf: off)
+    recovery: RecoveryConfig = field(default_factory=RecoveryConfig)  # loss detection and recovery (recovery.py)
     view_weights: bool = True
     occlusion: bool = True
     estimate: str = "mean"  # which state gives the published joints: mean or best
@@ -89,6 +98,8 @@ class TrackerConfig:
             raise InputError("window and refit_every must be at least 1")
         if not (isinstance(self.outlier_z, (int, float)) and self.outlier_z > 0):
             raise InputError(f"outlier_z: must be a positive number (inf: the thesis's mapping), not {self.outlier_z!r}")
+        if self.exposure not in EXPOSURES:
+            raise InputError(f"exposure: expected one of {', '.join(EXPOSURES)}, not {self.exposure!r}")
         if not 0.0 < self.background_threshold < 1.0:
             raise InputError(f"background_threshold: must lie in (0, 1), not {self.background_threshold}")
         if self.resampling not in SCHEMES:
@@ -99,6 +110,14 @@ class TrackerConfig:
             raise InputError("survival and anneal_scale: must lie in (0, 1]")
         if not 0.0 <= self.ess_threshold <= 1.0:
             raise InputError(f"ess_threshold: must lie in [0, 1], not {self.ess_threshold}")
+        if self.joint_limits not in JOINT_LIMITS:
+            raise InputError(f"joint_limits: expected one of {', '.join(JOINT_LIMITS)}, not {self.joint_limits!r}")
+        if not (isinstance(self.ground_sigma, (int, float)) and self.ground_sigma >= 0):
+            raise InputError(f"ground_sigma: must be a non-negative number of metres (0 or inf: off), "
+                             f"not {self.ground_sigma!r}")
+        if not (isinstance(self.arm_sigma, (int, float)) and self.arm_sigma >= 0):
+            raise InputError(f"arm_sigma: must be a non-negative number of radians (0 or inf: off), "
+                             f"not {self.arm_sigma!r}")
         if self.estimate not in ("mean", "best"):
             raise InputError(f"estimate: must be 'mean' or 'best', not {self.estimate!r}")
         if self.top_k < 1:
@@ -109,6 +128,10 @@ class TrackerConfig:
             self.prior.validate()
         except ValueError as e:
             raise InputError(f"prior: {e}") from None
+        try:
+            self.recovery.validate()
+        except ValueError as e:
+            raise InputError(f"recovery: {e}") from None
 
 
 @dataclass
@@ -127,6 +150,10 @@ class FrameEstimate:
     eccentricity: float  # area under the sorted cumulative weight curve (0.5 = even)
     seconds: float  # wall time of the step
     mappings: dict  # measurement -> (mu, sigma)
+    status: str = "tracking"  # "tracking" or "lost" (recovery.py)
+    event: str = ""  # "lost" when the person was lost at this frame, "recovered" when found again
+    support: np.ndarray = field(default_factory=lambda: np.zeros(0))  # (C,) foreground support per camera
+    respread: bool = False  # particles were re-spread around the foreground at this frame
 
 
 class Tracker:
@@ -139,7 +166,9 @@ class Tracker:
         self.config = config
         self.cameras = list(cameras)
         self.model, self.initial_state = fit_body(config.model, initial_joints, torso=config.torso,
-                                                  where=init_source)
+                                                  where=init_source, limits=config.joint_limits)
+        self.ground = GroundContact.of(self.model, config.ground_sigma)
+        self.arms = ArmPosture.of(self.model, self.initial_state, config.arm_sigma)
         self.rng = np.random.default_rng(config.seed)
         self.filter = ParticleFilter(TemporalPrior(self.model, config.prior), config.particles, self.rng,
                                      resampling=config.resampling, ess_threshold=config.ess_threshold,
@@ -153,7 +182,11 @@ class Tracker:
                 raise InputError("the background and coverage measurements need a background image for every camera")
             self.background_pyramids = [Pyramid(self._checked(b, cam, "background")) for b, cam
                                         in zip(backgrounds, self.cameras)]
+        self.monitor = LossMonitor(config.recovery) if (config.recovery.enabled and
+                                                         self.background_pyramids is not None) else None
+        self._learn = True
         self.templates = None
+        self.references = None  # per camera: the image whose exposure frames are brought to
         self.frames_seen = 0
         self._warm_up()
 
@@ -185,30 +218,75 @@ class Tracker:
         """Consume one synchronised set of images (one per camera, in camera order)."""
         t0 = time.perf_counter()
         frames = self.frames(images)
+        watch = {}
         if self.frames_seen == 0:
             self._start(frames)
             est = self.filter.estimate(self.config.top_k)
+            if self.monitor is not None:  # the known pose's support: the first reference
+                support = foreground_support(self.model, self.cameras, frames, self.initial_state,
+                                             self.config.sampling)
+                self.monitor.remember(support)
+                watch = dict(support=support)
         else:
-            est = self.filter.step(lambda states, layer: self.log_likelihood(states, frames, layer),
-                                   self.config.top_k)
+            est = self._step(frames)
+            if self.monitor is not None:
+                est, watch = self._watch(frames, est)
         self.frames_seen += 1
-        state = est.mean if self.config.estimate == "mean" else est.best
+        state = self._published(est)
         w = self.filter.weights
         return FrameEstimate(
             index=self.frames_seen - 1, state=state, joints=self.model.joint_positions(state[None])[0],
             mean=est.mean, best=est.best, top_states=est.top_states, top_weights=est.top_weights,
             weights=w, ess=effective_sample_size(w), eccentricity=eccentricity_area(w),
             seconds=time.perf_counter() - t0,
-            mappings={m: (g.mu, g.sigma) for m, g in self.mappings.items()},
+            mappings={m: (g.mu, g.sigma) for m, g in self.mappings.items()}, **watch,
         )
+
+    def _published(self, est):
+        return est.mean if self.config.estimate == "mean" else est.best
+
+    def _step(self, frames):
+        return self.filter.step(lambda states, layer: self.log_likelihood(states, frames, layer), self.config.top_k)
+
+    def _watch(self, frames, est):
+        """Loss detection and recovery after a frame's step (recovery.py)."""
+        mon, rc, prior = self.monitor, self.config.recovery, self.filter.prior
+        if mon.boost_left > 0:
+            mon.boost_left -= 1
+            if mon.boost_left == 0:
+                prior.scale = 1.0
+        support = foreground_support(self.model, self.cameras, frames, self._published(est), self.config.sampling)
+        event = mon.update(self.frames_seen, support)
+        spread = False
+        if mon.due():
+            target = triangulate_foreground(self.cameras, frames)
+            if target is not None:
+                state = self._published(est).copy()
+                if "z" in self.dof_names:  # the height the person stands at, not the lost one
+                    state[self.model.dof_index("z")] = self.initial_state[self.model.dof_index("z")]
+                respread(self.filter, self.model, state, target, rc, self.rng)
+                prior.scale, mon.boost_left = rc.noise, rc.frames
+                self._learn = False  # search the same frame again; its measurements are in the windows
+                try:
+                    est = self._step(frames)
+                finally:
+                    self._learn = True
+                spread = True
+        if mon.status == "lost":
+            mon.since_spread += 1
+        return est, dict(status=mon.status, event=event, support=support, respread=spread)
 
     def frames(self, images) -> list[CameraFrame]:
         """One :class:`CameraFrame` per camera for a synchronised set of images."""
         if len(images) != len(self.cameras):
             raise InputError(f"got {len(images)} images for {len(self.cameras)} cameras")
         bgs = self.background_pyramids or [None] * len(self.cameras)
-        return [CameraFrame(Pyramid(self._checked(img, cam, "frame")), bg, self.config.background_threshold)
-                for img, cam, bg in zip(images, self.cameras, bgs)]
+        pyramids = [Pyramid(self._checked(img, cam, "frame")) for img, cam in zip(images, self.cameras)]
+        if self.references is None:
+            # the background where there is one, else the first frame: its exposure is the reference
+            self.references = [bg if bg is not None else p for bg, p in zip(bgs, pyramids)]
+        return [CameraFrame(p, bg, self.config.background_threshold, self.config.exposure, ref)
+                for p, bg, ref in zip(pyramids, bgs, self.references)]
 
     def _start(self, frames) -> None:
         self.filter.initialise(self.initial_state)
@@ -217,10 +295,10 @@ class Tracker:
             self.templates = [Template.capture(f, project_limbs(cam, geom)) for f, cam
                               in zip(frames, self.cameras)]
 
-    def measure(self, states: np.ndarray, frames) -> dict:
+    def measure(self, states: np.ndarray, frames, geom=None) -> dict:
         """Raw measurements: name -> (values (C, N, L), visible (C, N, L), weights (C, N, L))."""
         cfg = self.config
-        geom = self.model.limb_geometry(states)
+        geom = self.model.limb_geometry(states) if geom is None else geom
         n_limbs = len(self.model.limbs)
         static = self.model.static_weights if cfg.static_weights else np.ones(n_limbs)
         out = {m: ([], [], []) for m in cfg.measurements}
@@ -242,9 +320,92 @@ class Tracker:
     def log_likelihood(self, states: np.ndarray, frames, layer: int = 0) -> np.ndarray:
         """Merged, normalised log weights (N,) of ``states`` on one frame.  Annealing
         layers after the first (``layer`` > 0) re-use the frame's first mapping."""
+        geom = self.model.limb_geometry(states)
         per_measure = []
-        for m, (values, visible, e) in self.measure(states, frames).items():
-            ll = self.mappings[m].observe(values, visible, learn=layer == 0)  # (C, N, L)
+        for m, (values, visible, e) in self.measure(states, frames, geom).items():
+            ll = self.mappings[m].observe(values, visible, learn=self._learn and layer == 0)  # (C, N, L)
             per_measure.append(np.sum(e * ll, axis=(0, 2)))
-        return merge(per_measure)
+        merged = merge(per_measure)
+        if self.ground is not None:
+            merged = merged + self.ground.log_prior(geom)
+        if self.arms is not None:
+            merged = merged + self.arms.log_prior(states)
+        return merged
 
+
+@dataclass(frozen=True)
+class GroundContact:
+    """A walking person stands on the floor: the lower ankle stays at its height above
+    the floor z = 0 of the calibration's world frame (0.039 of stature, Winter's
+    anthropometry: the ankle joint's height over the sole).  The log-prior of a state is
+    -(z_ankle - h)^2 / (2 sigma^2) for the lower of the two ankles (the calves' far ends).
+
+    Assumed: the world frame's z = 0 is the floor, and one foot is on it (walking,
+    standing; not a jump, stairs or a person lying down)."""
+
+    calves: tuple  # limb indices of the two calves
+    height: float  # metres above the floor
+    sigma: float
+
+    @classmethod
+    def of(cls, model, sigma: float):
+        calves = tuple(i for i, n in enumerate(model.limb_names) if n.endswith("_calf"))
+        if not (0 < sigma < np.inf) or len(calves) != 2 or "z" not in model.dof_names:
+            return None
+        return cls(calves, ANKLE_HEIGHT * model.shape.stature, float(sigma))
+
+    def log_prior(self, geom) -> np.ndarray:
+        low = np.min(geom.end[:, list(self.calves), 2], axis=1)
+        z = (low - self.height) / self.sigma
+        return -0.5 * z * z
+
+
+ANKLE_HEIGHT = 0.039  # of stature
+
+
+@dataclass(frozen=True)
+class ArmPosture:
+    """A walking person's arms swing in opposition about the pose they hang in.
+
+    The log-prior of a state is -sum_k (w_k . phi - c_k)^2 / (2 sigma_k^2) over terms k:
+    each arm angle about its initial value (the two shoulders' flexions about their
+    initial mean, the arms' common swing centre), sigma = ``arm_sigma``; and the sum of
+    the two shoulders' flexions about its initial value, sigma = ``arm_sigma`` / 2 (as
+    one arm swings forward the other swings back).  Without it an arm that the images
+    barely constrain (one seen against the torso or towards an occluder, one fabric over
+    upper arm and forearm) drifts as the prior's random walk takes it, swings forward
+    where it swings back, or folds its forearm up to the elbow's limit (measured: the
+    right wrist 170-320 mm mean on the stress suite's walking sequences).
+
+    Assumed: walking, arms hanging and swinging (not reaching, waving or carrying)."""
+
+    weights: np.ndarray  # (K, D)
+    centre: np.ndarray  # (K,)
+    sigma: np.ndarray  # (K,)
+
+    @classmethod
+    def of(cls, model, initial_state: np.ndarray, sigma: float):
+        names = model.dof_names
+        arm = [i for i, n in enumerate(names)
+               if n.startswith(("right_shoulder", "left_shoulder", "right_elbow", "left_elbow"))]
+        if not (0 < sigma < np.inf) or not arm:
+            return None
+        s0 = np.asarray(initial_state, float)
+        flex = [names.index(f"{side}_shoulder_flexion") for side in ("right", "left")]
+        rows, centre, sig = [], [], []
+        for i in arm:
+            w = np.zeros(model.dim)
+            w[i] = 1.0
+            rows.append(w)
+            centre.append(s0[flex].mean() if i in flex else s0[i])
+            sig.append(sigma)
+        w = np.zeros(model.dim)
+        w[flex] = 1.0
+        rows.append(w)
+        centre.append(s0[flex].sum())
+        sig.append(sigma / 2)
+        return cls(np.array(rows), np.array(centre), np.array(sig))
+
+    def log_prior(self, states: np.ndarray) -> np.ndarray:
+        z = (states @ self.weights.T - self.centre) / self.sigma
+        return -0.5 * np.sum(z * z, axis=1)

@@ -18,6 +18,12 @@
     outlier_z: 2.0             # robust likelihood: no limb costs more than 2 sigmas (.inf = the thesis)
     static_weights: false      # true: the thesis's static limb weights (Tables 3.2, 3.3)
     background_threshold: 0.12 # on intensities in [0, 1]
+    exposure: gain             # frames brought to the background's exposure (light changes); thesis = as they are
+    joint_limits: anatomical   # ranges a person obeys (walking knee to 1.6 rad); thesis = the thesis's ranges
+    ground_sigma: 0.05         # metres: lower ankle near its height above the floor z = 0; 0 = off
+    arm_sigma: 0.3             # radians: arms swing in opposition about their initial pose (walking); 0 = off
+    recovery: true             # detect a lost person (body off the foreground in most views) and search again
+    loss_support: 0.4          # a view has lost the body below this fraction of its recent foreground support
     layers: 3                  # annealing layers per frame; 1 = the thesis's CONDENSATION
     position_sigma: 0.02       # prior: metres per frame
     angle_sigma: 0.08          # prior: radians per frame, joints

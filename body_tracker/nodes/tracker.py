@@ -59,16 +59,17 @@ except ImportError:
     TFMessage = None
 
 from ..bag import optical_frame, stamp_to_ns
-from ..body import JOINT_NAMES, MODEL_NAMES
+from ..body import JOINT_LIMITS, JOINT_NAMES, MODEL_NAMES
 from ..errors import InputError
 from ..imagemsg import ImageError, bgr_to_image_fields, image_to_bgr
 from ..joints import JointsAppender, check_pose, read_joints
 from ..likelihood import DEFAULT_LAMBDAS
-from ..measurements import MEASUREMENTS, NEEDS_BACKGROUND, THESIS_MEASUREMENTS
+from ..measurements import EXPOSURES, MEASUREMENTS, NEEDS_BACKGROUND, THESIS_MEASUREMENTS
 from ..mobo import read_image
 from ..overlay import draw_pose
 from ..paths import check_output_dir, check_output_file
 from ..prior import PriorConfig
+from ..recovery import RecoveryConfig
 from ..resampling import SCHEMES
 from ..timesync import TimeJumpWatch
 from ..tracker import Tracker, TrackerConfig
@@ -163,6 +164,8 @@ class TrackerNode(Node):
             window=p.declare("window", d.window, "frames of measurements behind each likelihood", low=1, high=1000),
             outlier_z=p.declare("outlier_z", d.outlier_z, "robust likelihood: no limb costs more than this many "
                                 "sigmas (.inf: the thesis's mapping)"),
+            exposure=p.declare("exposure", d.exposure, "gain: frames brought to the background's (or first "
+                               "frame's) exposure before measuring; thesis: as they are", choices=EXPOSURES),
             background_threshold=p.declare("background_threshold", d.background_threshold,
                                            "background subtraction threshold, intensities in [0, 1]",
                                            low=0.001, high=0.999),
@@ -175,6 +178,17 @@ class TrackerNode(Node):
                 velocity=p.declare("velocity", pr.velocity, "constant-velocity factor", low=0.0, high=1.0)),
             static_weights=p.declare("static_weights", d.static_weights,
                                      "the thesis's static limb weights (Tables 3.2, 3.3); false: all limbs alike"),
+            joint_limits=p.declare("joint_limits", d.joint_limits, "anatomical: ranges a person obeys; thesis: "
+                                   "the thesis's", choices=JOINT_LIMITS),
+            ground_sigma=p.declare("ground_sigma", d.ground_sigma, "metres: the lower ankle stays near its height "
+                                   "above the floor z = 0 (0: off)", low=0.0, high=100.0),
+            arm_sigma=p.declare("arm_sigma", d.arm_sigma, "radians: the arms swing in opposition about their "
+                                "initial pose (walking; 0: off)", low=0.0, high=100.0),
+            recovery=RecoveryConfig(
+                enabled=p.declare("recovery", d.recovery.enabled, "detect a lost person (body off the foreground "
+                                  "in most views) and search again around the foreground"),
+                loss_support=p.declare("loss_support", d.recovery.loss_support, "a view has lost the body below "
+                                       "this fraction of its recent foreground support", low=0.01, high=0.99)),
             layers=p.declare("layers", d.layers, "annealing layers per frame (1: plain CONDENSATION)",
                              low=1, high=20),
             resampling=p.declare("resampling", d.resampling, "resampling scheme", choices=SCHEMES),
@@ -452,6 +466,11 @@ class TrackerNode(Node):
             return
         self.stats["sets"] += 1
         self._last_estimate = est
+        if est.event == "lost":
+            self.get_logger().warning(f"set {est.index}: lost the person (foreground support "
+                                      + " ".join(f"{v:.2f}" for v in est.support) + "); searching again")
+        elif est.event == "recovered":
+            self.get_logger().info(f"set {est.index}: recovered the person")
         self._publish(stamp, est, images, msgs[0].header.stamp)
         if self.exit_after and self.stats["sets"] >= self.exit_after:
             self.get_logger().info(f"processed {self.stats['sets']} sets; exiting (exit_after)")
@@ -542,7 +561,13 @@ class TrackerNode(Node):
         level, message = OK, "tracking"
         if est is not None:
             values.update(ess=f"{est.ess:.1f}", step_ms=f"{est.seconds * 1000:.1f}",
-                          eccentricity=f"{est.eccentricity:.3f}")
+                          eccentricity=f"{est.eccentricity:.3f}", status=est.status,
+                          support=" ".join(f"{v:.2f}" for v in est.support))
+            mon = self.tracker.monitor
+            if mon is not None:
+                values.update(losses=mon.losses, recoveries=mon.recoveries)
+            if est.status == "lost":
+                level, message = WARN, "lost the person: searching around the foreground"
         else:
             level, message = WARN, "waiting for synchronized image sets"
         if self.problems.total():

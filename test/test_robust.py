@@ -1,0 +1,129 @@
+"""Priors a person obeys (the ground) and loss detection with recovery (issue 8)."""
+
+import numpy as np
+import pytest
+
+from body_tracker.body import build_model
+from body_tracker.errors import InputError
+from body_tracker.tracker import ANKLE_HEIGHT, GroundContact, TrackerConfig
+
+
+def test_ground_contact_penalises_a_floating_or_sinking_body():
+    model = build_model("walking", limits="anatomical")
+    g = GroundContact.of(model, 0.05)
+    s = model.neutral_state()  # the ankles at 0.039 of stature above the floor
+    states = np.repeat(s[None], 4, axis=0)
+    states[1, 2] += 0.33  # floated up, as on the light-step sequence
+    states[2, 2] -= 0.1  # sunk into the floor
+    states[3, model.dof_index("right_knee_flexion")] = 1.0  # one foot lifted: the other still stands
+    lp = g.log_prior(model.limb_geometry(states))
+    assert lp[0] > -0.01 and lp[3] > -0.01
+    np.testing.assert_allclose(lp[1], -0.5 * (0.33 / 0.05) ** 2, rtol=1e-3)
+    np.testing.assert_allclose(lp[2], -0.5 * (0.1 / 0.05) ** 2, rtol=1e-3)
+    assert g.height == pytest.approx(ANKLE_HEIGHT * model.shape.stature)
+    for off in (0.0, np.inf):
+        assert GroundContact.of(model, off) is None
+    assert GroundContact.of(build_model("single_limb"), 0.05) is None
+    with pytest.raises(InputError, match="ground_sigma"):
+        TrackerConfig(ground_sigma=-1.0).validate()
+    with pytest.raises(InputError, match="joint_limits"):
+        TrackerConfig(joint_limits="loose").validate()
+
+
+def test_loss_rule_counts_views():
+    from body_tracker.recovery import LossMonitor, RecoveryConfig
+    mon = LossMonitor(RecoveryConfig(loss_support=0.4))
+    assert mon.update(1, np.array([0.1, 0.1, 0.1])) == ""  # no reference yet: never lost
+    mon = LossMonitor(RecoveryConfig(loss_support=0.4))
+    mon.remember(np.array([0.9, 0.25, 0.8]))  # the first frame: one view's support is low all along
+    assert mon.update(1, np.array([0.85, 0.2, 0.8])) == ""  # low, but as low as ever: not lost
+    assert mon.update(2, np.array([0.9, 0.05, 0.8])) == ""  # one view off (an occluder): not lost
+    np.testing.assert_array_equal(mon.lost_views(np.array([0.0, 0.2, np.nan])), [True, False, True])
+    assert mon.update(3, np.array([0.1, 0.2, 0.05])) == "lost" and mon.due()
+    mon.since_spread += 1
+    assert mon.update(4, np.array([0.1, 0.2, 0.05])) == "" and not mon.due()
+    assert len(mon.history) == 3  # lost frames do not lower the reference
+    assert mon.update(5, np.array([0.8, 0.2, 0.7])) == "recovered" and mon.status == "tracking"
+    assert (mon.losses, mon.recoveries) == (1, 1)
+    with pytest.raises(InputError, match="recovery"):
+        TrackerConfig(recovery=RecoveryConfig(loss_support=1.5)).validate()
+
+
+FORCED_AT, RECOVER_WITHIN, FRAMES = 4, 2, 10
+
+
+@pytest.fixture(scope="module")
+def walk(tmp_path_factory):
+    from body_tracker.synth import synthesize
+    return synthesize(tmp_path_factory.mktemp("loss"), frames=FRAMES, seed=1, backgrounds=1)
+
+
+def _track(walk, recovery: bool):
+    """lower_body on a short walk; at frame FORCED_AT every particle is moved 1 m away."""
+    from body_tracker.calibration import load_calibration
+    from body_tracker.evaluation import evaluate
+    from body_tracker.joints import JointTrack, read_joints
+    from body_tracker.mobo import MoboSequence
+    from body_tracker.recovery import RecoveryConfig
+    from body_tracker.tracker import Tracker
+
+    seq = MoboSequence(walk.root, walk.subject, walk.walk, walk.cameras)
+    truth = read_joints(walk.truth_path)
+    cfg = TrackerConfig(model="lower_body", particles=250, measurements=("edge", "background"), seed=0,
+                        recovery=RecoveryConfig(enabled=recovery))
+    tracker = Tracker(cfg, load_calibration(walk.calibration_path).select(walk.cameras), truth.positions[0],
+                      [seq.background(c) for c in walk.cameras])
+    estimates, errors = [], []
+    for k in range(FRAMES):
+        if k == FORCED_AT:
+            tracker.filter.states[:, 0] += 1.0
+            tracker.filter.previous[:, 0] += 1.0
+        est = tracker.step(seq.frame(k))
+        estimates.append(est)
+        ev = evaluate(JointTrack(np.array([k]), est.joints[None]), truth)
+        errors.append(ev.mean_mm)
+    return estimates, np.array(errors)
+
+
+def test_a_forced_loss_is_detected_and_recovered(walk):
+    """Particles moved 1 m away are seen off the foreground at once, re-spread around the
+    triangulated foreground, and the person is tracked again within RECOVER_WITHIN frames."""
+    est, err = _track(walk, recovery=True)
+    assert all(e.status == "tracking" and e.event == "" for e in est[1:FORCED_AT])
+    assert est[FORCED_AT].event == "lost" and est[FORCED_AT].respread
+    assert min(est[FORCED_AT].support[0], est[FORCED_AT].support[2]) < 0.1  # the side views see it
+    back = [k for k in range(FORCED_AT + 1, FRAMES) if est[k].event == "recovered"]
+    assert back and back[0] <= FORCED_AT + RECOVER_WITHIN
+    assert all(e.status == "tracking" for e in est[back[0]:])
+    assert err[FORCED_AT + RECOVER_WITHIN:].max() < 100.0, err
+    # the offline log and its --diagnostics JSON report the loss and the recovery
+    import json
+    from body_tracker.offline import _diagnostics, _watch_note
+    row = json.loads(json.dumps(_diagnostics(FORCED_AT, est[FORCED_AT])))
+    assert row["event"] == "lost" and row["status"] == "lost" and row["respread"] and len(row["support"]) == 3
+    assert "LOST" in _watch_note(est[FORCED_AT]) and "recovered" in _watch_note(est[back[0]])
+    assert _watch_note(est[1]) == ""
+    # without recovery the filter stays lost: the test above can fail
+    est_off, err_off = _track(walk, recovery=False)
+    assert err_off[FORCED_AT:].min() > 500.0 and all(e.event == "" for e in est_off)
+
+
+def test_arms_swing_in_opposition():
+    """The arm posture prior prefers the arms swinging in opposition about their initial
+    pose: a swing flipped forward-for-back, or a forearm folded up, costs more than the walk."""
+    from body_tracker.tracker import ArmPosture
+    model = build_model("walking", limits="anatomical")
+    rs, ls, re = (model.dof_index(n) for n in ("right_shoulder_flexion", "left_shoulder_flexion",
+                                                "right_elbow_flexion"))
+    s0 = model.neutral_state()
+    s0[[rs, ls, re]] = [0.3, -0.3, 0.3]
+    prior = ArmPosture.of(model, s0, 0.3)
+    states = np.repeat(s0[None], 4, axis=0)
+    states[1, [rs, ls]] = [-0.3, 0.3]  # half a stride later: both arms swung through
+    states[2, rs] = -0.3  # the right arm flipped back while the left is back too
+    states[3, re] = 1.5  # the forearm folded up
+    lp = prior.log_prior(states)
+    assert lp[1] == pytest.approx(lp[0])
+    assert lp[2] < lp[0] - 5 and lp[3] < lp[0] - 5
+    assert ArmPosture.of(model, s0, 0.0) is None and ArmPosture.of(model, s0, np.inf) is None
+    assert ArmPosture.of(build_model("lower_body"), np.zeros(12), 0.3) is None
