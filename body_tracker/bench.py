@@ -6,10 +6,12 @@ the tracker at two or more particle counts and reports, per particle count, the
 median over the frames after the first (which only captures templates) of
 
 - ``median_ms``: wall time of a step, and ``cpu_ms``: its CPU time (all threads);
-- ``cpu_us_per_particle_layer_camera``: the slope of CPU time against particles
-  between the case's smallest and largest counts, divided by layers and cameras,
-  so per-frame fixed costs (pyramids, maps) are excluded; ``fixed_ms_per_frame`` is
-  the CPU time left at zero particles;
+- ``cpu_us_per_particle_layer_camera``: the CPU time of one likelihood evaluation
+  (projection, placement, occlusion, measurements, mapping, merge) per particle and
+  camera: the slope between the case's smallest and largest counts, on the same
+  particles (the first N of a tracked particle set) and the same frame, whose maps are
+  built already, best of five; ``fixed_ms_per_frame`` is a step's median CPU time at
+  the largest count less its layers' evaluations (pyramids, maps, the filter);
 - ``peak_rss_mb``: the process's peak resident memory so far (cases run from small
   to large, so a row's figure bounds what that row needed).
 
@@ -55,6 +57,15 @@ def _step_times(tracker: Tracker, images) -> tuple[float, float]:
     return float(np.median(wall)), float(np.median(cpu))
 
 
+def _evaluation_cpu(tracker: Tracker, frames, states, repeat: int = 5) -> float:
+    best = np.inf
+    for _ in range(repeat):
+        c0 = time.process_time()
+        tracker.log_likelihood(states, frames, 1)  # layer 1: the frame's mapping is not refitted
+        best = min(best, time.process_time() - c0)
+    return best
+
+
 def run_bench(frames: int = 4, threads=(1, 2), cases=CASES, as_json: bool = False, seed: int = 1,
               quick: bool = False) -> list[dict]:
     from .synth import synthesize
@@ -82,11 +93,17 @@ def run_bench(frames: int = 4, threads=(1, 2), cases=CASES, as_json: bool = Fals
                 for n in counts:
                     cfg = TrackerConfig(model=model, particles=n, measurements=tuple(measurements), layers=layers,
                                         seed=seed, threads=n_threads)
-                    wall, cpu = _step_times(Tracker(cfg, cams, init, backgrounds), images)
+                    tracker = Tracker(cfg, cams, init, backgrounds)
+                    wall, cpu = _step_times(tracker, images)
                     per_count.append((n, wall, cpu))
-                (n0, _, c0), (n1, _, c1) = per_count[0], per_count[-1]
-                slope = (c1 - c0) / (n1 - n0) / layers / len(cams)
-                fixed = c0 - slope * n0 * layers * len(cams)
+                # the per-particle cost on one particle set and one frame (tracker: the largest count)
+                frames = tracker.frames(images[-1])
+                states = tracker.filter.states
+                tracker.log_likelihood(states, frames, 1)  # builds the frame's maps
+                e0 = _evaluation_cpu(tracker, frames, states[:counts[0]])
+                e1 = _evaluation_cpu(tracker, frames, states)
+                slope = (e1 - e0) / (counts[-1] - counts[0]) / len(cams)
+                fixed = per_count[-1][2] - slope * counts[-1] * layers * len(cams)
                 for n, wall, cpu in per_count:
                     rows.append({
                         "case": name, "model": model, "measurements": list(measurements), "layers": layers,
