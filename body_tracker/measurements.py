@@ -86,7 +86,7 @@ import numpy as np
 
 from . import kernels
 from .projection import LimbProjection, Sampling, area_layout, edge_layout, fixed_layout, place, region
-from .pyramid import EDGE_KAPPA, LEVELS, RIDGE_KAPPA, Pyramid, gradient, hessian, level_window, upsample
+from .pyramid import EDGE_KAPPA, LEVELS, RIDGE_KAPPA, Pyramid, gradient, hessian, level_window, upsample, upsample_onto
 
 MEASUREMENTS = ("edge", "ridge", "background", "template", "coverage")
 THESIS_MEASUREMENTS = MEASUREMENTS[:4]
@@ -181,7 +181,8 @@ def estimate_exposure(frame: Pyramid, reference: Pyramid, threshold: float = 0.1
     # occluders and other changed pixels no longer pull the median
     same = _channel_max(np.abs(img / gain - ref)) <= threshold
     medians(usable & same[..., None])
-    s_img, s_ref = _gradient_scale(img), _gradient_scale(ref)
+    s_img = _gradient_scale(img)
+    s_ref = reference.memo(("gradient_scale", lv), lambda: _gradient_scale(ref))  # the reference stays
     contrast = np.where(s_ref > 1e-6, s_img / np.maximum(s_ref, 1e-6), 1.0)
     contrast = np.where(contrast > 1e-3, contrast, 1.0)
     return Exposure(gain.astype(np.float32), contrast.astype(np.float32))
@@ -231,14 +232,19 @@ class CameraFrame:
     def shape(self) -> tuple[int, int]:
         return self.pyramid.shape
 
+    PAD = 16  # level-0 pixels added around a region: a later annealing layer rarely reaches beyond
+
     def cover(self, box: tuple) -> None:
-        """Make the maps hold ``box``; keep them if they already do."""
+        """Make the maps hold ``box``; keep them if they already do, else rebuild them over
+        the union with the old region, widened by PAD."""
         if self.box is not None:
             x0, y0, x1, y1 = self.box
             if box[0] >= x0 and box[1] >= y0 and box[2] <= x1 and box[3] <= y1:
                 return
             box = (min(box[0], x0), min(box[1], y0), max(box[2], x1), max(box[3], y1))
-        self.box = tuple(int(v) for v in box)
+        h, w = self.pyramid.shape
+        self.box = (max(int(box[0]) - self.PAD, 0), max(int(box[1]) - self.PAD, 0),
+                    min(int(box[2]) + self.PAD, w - 1), min(int(box[3]) + self.PAD, h - 1))
         self._maps.clear()
 
     @property
@@ -266,13 +272,21 @@ class CameraFrame:
     def _edge(self, _level):
         steer = _steering(second=False)
         scale = np.float32(1.0 / (EDGE_KAPPA * len(self.pyramid)))
-        total = None
-        for lv, origin, g in self._levels(self.pyramid, gradient, scale=self._inverse("contrast")):
-            up = upsample(kernels.steer_max(g, steer, scale), origin, lv, self.box)
-            if total is None:
-                total = up.copy()
+        levels = list(self._levels(self.pyramid, gradient, scale=self._inverse("contrast")))
+        # coarse to fine: each level's steered map plus the coarser ones brought to its grid
+        total, origin = None, None
+        for lv, org, g in reversed(levels):
+            steered = kernels.steer_max(g, steer, scale)
+            if lv == 0:
+                bx0, by0, bx1, by1 = self.box
+                here = steered[by0 - org[1]:by1 - org[1] + 1, bx0 - org[0]:bx1 - org[0] + 1]
+                target = (bx0, by0, bx1 - bx0 + 1, by1 - by0 + 1)
             else:
-                total += up
+                here = steered
+                target = (org[0], org[1], steered.shape[1], steered.shape[0])
+            if total is not None:
+                here = here + upsample_onto(total, origin, target)
+            total, origin = here, org
         return total
 
     def _ridge(self, level):
