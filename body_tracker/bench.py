@@ -11,7 +11,8 @@ median over the frames after the first (which only captures templates) of
   camera: the slope between the case's smallest and largest counts, on the same
   particles (the first N of a tracked particle set) and the same frame, whose maps are
   built already, best of five; ``fixed_ms_per_frame`` is a step's median CPU time at
-  the largest count less its layers' evaluations (pyramids, maps, the filter);
+  the smallest count less its layers' evaluations (pyramids, maps, the filter, the
+  loss watch);
 - ``peak_rss_mb``: the process's peak resident memory so far (cases run from small
   to large, so a row's figure bounds what that row needed).
 
@@ -103,7 +104,7 @@ def run_bench(frames: int = 4, threads=(1, 2), cases=CASES, as_json: bool = Fals
                 e0 = _evaluation_cpu(tracker, frames, states[:counts[0]])
                 e1 = _evaluation_cpu(tracker, frames, states)
                 slope = (e1 - e0) / (counts[-1] - counts[0]) / len(cams)
-                fixed = per_count[-1][2] - slope * counts[-1] * layers * len(cams)
+                fixed = per_count[0][2] - slope * counts[0] * layers * len(cams)
                 for n, wall, cpu in per_count:
                     rows.append({
                         "case": name, "model": model, "measurements": list(measurements), "layers": layers,
