@@ -68,7 +68,7 @@ class TrackerConfig:
     static_weights: bool = False  # True: the thesis's Tables 3.2/3.3; False: every limb alike
     joint_limits: str = "anatomical"  # body.JOINT_LIMITS: ranges a person obeys, or the thesis's
     ground_sigma: float = 0.05  # metres: the lower ankle near its height above the floor z = 0 (0 or inf: off)
-    arm_sigma: float = 0.3  # radians: the arms swing in opposition about their initial pose (0 or inf: off)
+    arm_sigma: float = 0.3  # radians, walking model: the arms swing in opposition about their initial pose (0 or inf: off)
     recovery: RecoveryConfig = field(default_factory=RecoveryConfig)  # loss detection and recovery (recovery.py)
     view_weights: bool = True
     occlusion: bool = True
@@ -168,7 +168,10 @@ class Tracker:
         self.model, self.initial_state = fit_body(config.model, initial_joints, torso=config.torso,
                                                   where=init_source, limits=config.joint_limits)
         self.ground = GroundContact.of(self.model, config.ground_sigma)
-        self.arms = ArmPosture.of(self.model, self.initial_state, config.arm_sigma)
+        # the arm posture prior assumes walking arms: the walking model's (the full model is
+        # for other motion, where arms reach and wave)
+        self.arms = (ArmPosture.of(self.model, self.initial_state, config.arm_sigma)
+                     if self.model.name == "walking" else None)
         self.rng = np.random.default_rng(config.seed)
         self.filter = ParticleFilter(TemporalPrior(self.model, config.prior), config.particles, self.rng,
                                      resampling=config.resampling, ess_threshold=config.ess_threshold,

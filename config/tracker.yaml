@@ -21,7 +21,7 @@
     exposure: gain             # frames brought to the background's exposure (light changes); thesis = as they are
     joint_limits: anatomical   # ranges a person obeys (walking knee to 1.6 rad); thesis = the thesis's ranges
     ground_sigma: 0.05         # metres: lower ankle near its height above the floor z = 0; 0 = off
-    arm_sigma: 0.3             # radians: arms swing in opposition about their initial pose (walking); 0 = off
+    arm_sigma: 0.3             # radians, walking model only: arms swing in opposition about their initial pose; 0 = off
     recovery: true             # detect a lost person (body off the foreground in most views) and search again
     loss_support: 0.4          # a view has lost the body below this fraction of its recent foreground support
     layers: 3                  # annealing layers per frame; 1 = the thesis's CONDENSATION
