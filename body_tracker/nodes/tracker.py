@@ -222,7 +222,10 @@ class TrackerNode(Node):
         jump_images = p.declare("time_jump_images", 2, "this many images in a row on one topic, each older than "
                                 "the topic's last but newer than the one before, mean time went back (one "
                                 "old image alone is a stray and is dropped)", low=1, high=1000)
-        self.max_waiting = p.declare("max_waiting_sets", 10, "stamps whose sets are still incomplete kept at "
+        # 60: two seconds at 30 frames/s. The executor takes one topic's backlog before
+        # another's, so while a step runs one camera's images may lead the others' by many
+        # sets; 10 dropped sets in the demo on a fresh machine.
+        self.max_waiting = p.declare("max_waiting_sets", 60, "stamps whose sets are still incomplete kept at "
                                      "most (the oldest is dropped first)", low=1, high=10000)
         self.max_queued = p.declare("max_queued_sets", 200, "complete sets waiting for a step kept at most "
                                     "with process_every_set (the oldest is dropped first)", low=1, high=100000)
