@@ -38,6 +38,7 @@ def test_masked_median_is_the_median_of_the_unmasked_frames(rng):
     assert np.all(image[4, 3] >= lo) and np.all(image[4, 3] <= hi)
 
 
+@pytest.mark.slow
 def test_masked_median_is_closer_to_the_true_background(synth):
     """Bounds: inside the region the person ever covers, the masked median's mean
     error (max over channels, grey levels) is under 0.45 of the plain median's and under 8

@@ -39,6 +39,7 @@ def one_line_error(r, *needles):
     return lines[0]
 
 
+@pytest.mark.slow
 def test_track_then_eval(seq, tmp_path):
     out = tmp_path / "result.csv"
     r = cli(*track_args(seq, out, extra=["--model", "lower_body", "--particles", "500", "--layers", "2",
@@ -178,6 +179,7 @@ def test_an_output_under_a_file_is_refused_before_tracking(seq, tmp_path):
     assert not (tmp_path / "r.csv").exists()
 
 
+@pytest.mark.slow
 def test_synth_into_a_non_empty_directory_needs_overwrite_and_replaces_only_its_own_files(tmp_path):
     out = tmp_path / "seq"
     assert cli("synth", out, "--frames", "4", "--seed", "3").returncode == 0

@@ -20,6 +20,8 @@ from body_tracker.pyramid import Pyramid
 
 from conftest import tsai_camera
 
+pytestmark = pytest.mark.slow
+
 TOL = 1e-4
 
 

@@ -109,6 +109,7 @@ def test_a_video_narrower_than_its_calibration_is_refused_by_name(cameras, keypo
         tracker.step([_frame(key, 0) for key, _, _ in cameras])
 
 
+@pytest.mark.slow
 def test_edges_prefer_the_person_to_the_person_shifted_aside(cameras, keypoints):
     """Figure 2.3's experiment on real images: the edge measurement of the legs posed at
     the peer's keypoints against the same legs moved 12 cm to either side of each view.

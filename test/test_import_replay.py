@@ -10,6 +10,8 @@ import subprocess
 import numpy as np
 import pytest
 
+pytestmark = pytest.mark.ros
+
 pytest.importorskip("rclpy")
 
 from body_tracker.bag import BagReader  # noqa: E402

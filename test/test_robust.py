@@ -85,6 +85,7 @@ def _track(walk, recovery: bool):
     return estimates, np.array(errors)
 
 
+@pytest.mark.slow
 def test_a_forced_loss_is_detected_and_recovered(walk):
     """Particles moved 1 m away are seen off the foreground at once, re-spread around the
     triangulated foreground, and the person is tracked again within RECOVER_WITHIN frames."""

@@ -54,6 +54,7 @@ def all_files(root: Path):
 
 # -- layout -----------------------------------------------------------------------------
 
+@pytest.mark.slow
 def test_layout_is_exactly_the_mobo_format(seq):
     expected = ["calibration.yaml", "ground_truth.csv"]
     for cam in CAMERAS:
@@ -225,6 +226,7 @@ def test_frames_are_textured_and_shaded(seq):
 
 # -- determinism -------------------------------------------------------------------------
 
+@pytest.mark.slow
 def test_same_seed_gives_identical_files_and_other_seeds_differ(seq, tmp_path):
     again = synth.synthesize(tmp_path / "again", frames=FRAMES, seed=SEED, backgrounds=BACKGROUNDS)
     files = all_files(seq.root)
@@ -300,6 +302,7 @@ def test_seeds_vary_person_path_and_cameras():
     assert min(kappas) < 0 < max(kappas)
 
 
+@pytest.mark.slow
 def test_long_sequences_stay_in_view():
     plan = synth.plan_sequence(frames=300, seed=4)
     assert synth._fits(list(plan.calibration.cameras.values()), plan.person, plan.states, plan.feet, 640, 486)

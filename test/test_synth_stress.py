@@ -17,6 +17,8 @@ from body_tracker.joints import read_joints
 from body_tracker.synth import Stress, parse_stress, plan_sequence, synthesize
 from body_tracker.synth.person import _PARTS, _TEX, BUILD_GIRTH
 
+pytestmark = pytest.mark.slow
+
 SEED, FRAMES = 3, 2
 CAMERAS = ["vr03_7", "vr05_7", "vr07_7"]
 OCCLUDED = "vr05_7"

@@ -86,6 +86,7 @@ def test_rotation_helpers(rng):
     np.testing.assert_allclose(z_to(np.array([0, 0, -1.0])) @ [0, 0, 1], [0, 0, -1], atol=1e-12)
 
 
+@pytest.mark.slow
 def test_the_urdf_command(tmp_path):
     import subprocess
     import sys
