@@ -74,50 +74,48 @@ def _boxes(pn, boxes):
 
 
 @njit(cache=True, inline="always")
-def _point_segment(px, py, ax, ay, bx, by):
-    dx, dy = bx - ax, by - ay
-    d2 = dx * dx + dy * dy
-    u = 0.0 if d2 <= 0.0 else min(max(((px - ax) * dx + (py - ay) * dy) / d2, 0.0), 1.0)
-    ex, ey = ax + u * dx - px, ay + u * dy - py
-    return math.sqrt(ex * ex + ey * ey)
+def _clip(lo, hi, a, b, low, high):
+    """[lo, hi] intersected with the t where low <= a + b t <= high."""
+    if abs(b) < 1e-12:
+        return (lo, hi) if low <= a <= high else (1.0, 0.0)
+    inv = 1.0 / b
+    t0, t1 = (low - a) * inv, (high - a) * inv
+    if t0 > t1:
+        t0, t1 = t1, t0
+    return max(lo, t0), min(hi, t1)
 
 
 @njit(cache=True, inline="always")
-def _orient(ax, ay, bx, by, cx, cy):
-    return (bx - ax) * (cy - ay) - (by - ay) * (cx - ax)
-
-
-@njit(cache=True, inline="always")
-def _segment_distance(ax, ay, bx, by, cx, cy, dx, dy):
-    """Distance between the 2D segments a-b and c-d."""
-    o1 = _orient(ax, ay, bx, by, cx, cy)
-    o2 = _orient(ax, ay, bx, by, dx, dy)
-    o3 = _orient(cx, cy, dx, dy, ax, ay)
-    o4 = _orient(cx, cy, dx, dy, bx, by)
-    if o1 * o2 < 0.0 and o3 * o4 < 0.0:
-        return 0.0
-    return min(min(_point_segment(ax, ay, cx, cy, dx, dy), _point_segment(bx, by, cx, cy, dx, dy)),
-               min(_point_segment(cx, cy, ax, ay, bx, by), _point_segment(dx, dy, ax, ay, bx, by)))
+def _slab(lo, hi, qx, qy, ex, ey, pm, band_m, reach, half_m):
+    """[lo, hi] intersected with the t at which the point q + t e lies within ``reach``
+    of limb m's straight band: in m's chord frame (u along, v across, as _covers
+    measures them) the band lies in 0 <= u <= length, |v| <= half_m."""
+    dx, dy, inv = band_m[0], band_m[1], band_m[2]
+    rx, ry = qx - pm[P0X], qy - pm[P0Y]
+    length = 1.0 / inv
+    lo, hi = _clip(lo, hi, (rx * dx + ry * dy) * inv, (ex * dx + ey * dy) * inv, -reach, length + reach)
+    return _clip(lo, hi, (rx * dy - ry * dx) * inv, (ex * dy - ey * dx) * inv,
+                 -(half_m + reach), half_m + reach)
 
 
 @njit(**_FAST)
 def occluders(params):
     """Per particle: every limb's image box (N, L, 4: x0, y0, x1, y1); for every limb k
     the other limbs that can hide part of it (cand (N, L, L), n_cand (N, L)); and each
-    limb's straight band as occluder (N, L, 4: dx, dy of the chord, 1 / length,
-    1 / length^2).
+    limb's straight band as occluder (N, L, 6: dx, dy of the chord, 1 / length,
+    1 / length^2, and the least and greatest depth of its front surface).
 
     Limb m can hide part of limb k only if their boxes overlap, m's nearest surface is
-    nearer the camera than k's farthest axis point, and their bands come within reach
-    of each other (chord distance at most the sum of the larger half-widths and the
-    axes' bulge off their chords).  ``span`` (N, L, L, 2) holds, per candidate, the range
-    of k's t outside which none of k's samples can fall in m's box."""
+    nearer the camera than k's farthest axis point, and some sample of k can fall in m's
+    straight band.  ``span`` (N, L, L, 2) holds, per candidate, the range of k's t
+    outside which none of k's samples can fall in m's band (the chord point at t is
+    farther than k's larger half-width and its axis's bulge from it)."""
     n_part, n_limbs = params.shape[0], params.shape[1]
     boxes = np.empty((n_part, n_limbs, 4))
     span = np.zeros((n_part, n_limbs, n_limbs, 2))
     cand = np.zeros((n_part, n_limbs, n_limbs), np.int64)
     n_cand = np.zeros((n_part, n_limbs), np.int64)
-    band = np.empty((n_part, n_limbs, 4))
+    band = np.empty((n_part, n_limbs, 6))
     scratch = np.empty((n_part, n_limbs, 3))  # reach, nearest surface, farthest axis depth
     for n in prange(n_part):
         pn = params[n]
@@ -138,6 +136,10 @@ def occluders(params):
             band[n, k, 1] = dy
             band[n, k, 2] = 1.0 / length
             band[n, k, 3] = 1.0 / (length * length)
+            # bounds of the band's front surface depth as _covers computes it (axis depth linear
+            # between the ends less at most the larger radius)
+            band[n, k, 4] = min(p[Z0], p[Z2]) - max(abs(p[R0]), abs(p[R0] + p[DR]))
+            band[n, k, 5] = max(p[Z0], p[Z2])
         for k in range(n_limbs):
             c = 0
             pk = pn[k]
@@ -148,23 +150,12 @@ def occluders(params):
                 if sc[m, 1] >= sc[k, 2]:
                     continue
                 pm = pn[m]
-                if _segment_distance(pk[P0X], pk[P0Y], pk[P2X], pk[P2Y],
-                                     pm[P0X], pm[P0Y], pm[P2X], pm[P2Y]) > sc[k, 0] + sc[m, 0]:
-                    continue
-                # k's samples lie within reach of its chord p0 + t (p2 - p0): the t where the
-                # chord comes within that reach of m's box
-                lo, hi = 0.0, 1.0
-                for ax in range(2):
-                    a0 = pk[P0X] if ax == 0 else pk[P0Y]
-                    d = (pk[P2X] if ax == 0 else pk[P2Y]) - a0
-                    b0, b1 = bx[m, ax] - sc[k, 0] - a0, bx[m, ax + 2] + sc[k, 0] - a0
-                    if abs(d) < 1e-9:
-                        if b0 > 0.0 or b1 < 0.0:
-                            hi = -1.0
-                    elif d > 0.0:
-                        lo, hi = max(lo, b0 / d), min(hi, b1 / d)
-                    else:
-                        lo, hi = max(lo, b1 / d), min(hi, b0 / d)
+                # k's samples lie within reach of its chord p0 + t (p2 - p0): the t where that
+                # chord point comes within reach of m's band, tested in m's own frame (its
+                # band lies in 0 <= u <= length, |v| <= the larger half-width there)
+                half_m = max(abs(pm[H0]), abs(pm[H0] + pm[DH]))
+                ex, ey = pk[P2X] - pk[P0X], pk[P2Y] - pk[P0Y]
+                lo, hi = _slab(0.0, 1.0, pk[P0X], pk[P0Y], ex, ey, pm, band[n, m], sc[k, 0], half_m)
                 if not lo <= hi:
                     continue
                 cand[n, k, c] = m
@@ -176,32 +167,26 @@ def occluders(params):
 
 
 @njit(cache=True, inline="always")
-def _hidden(pn, cand, count, x, y, t, depth, boxes, band, span):
-    """True if one of the ``count`` candidate limbs covers (x, y) with its straight band
-    and its front surface there is nearer the camera than ``depth``.  (Indexes 2D arrays
-    directly: a sliced view in this loop costs more than the test.)"""
-    for i in range(count):
-        if t < span[i, 0] or t > span[i, 1]:
-            continue
-        m = cand[i]
-        if x < boxes[m, 0] or x > boxes[m, 2] or y < boxes[m, 1] or y > boxes[m, 3]:
-            continue
-        dx, dy = band[m, 0], band[m, 1]
-        rx = x - pn[m, P0X]
-        ry = y - pn[m, P0Y]
-        u = (rx * dx + ry * dy) * band[m, 3]
-        if u < 0.0 or u > 1.0:
-            continue
-        v = abs(rx * dy - ry * dx) * band[m, 2]
-        half = pn[m, H0] + u * pn[m, DH]
-        if not v < half:
-            continue
-        ratio = v / max(half, 1e-6)
-        front = (pn[m, Z0] + u * (pn[m, Z2] - pn[m, Z0])
-                 - (pn[m, R0] + u * pn[m, DR]) * math.sqrt(max(0.0, 1.0 - ratio * ratio)))
-        if front < depth:
-            return True
-    return False
+def _covers(pn, band_m, m, x, y, depth):
+    """True if limb m (its band row ``band_m``) covers (x, y) with its straight band and
+    its front surface there is nearer the camera than ``depth``."""
+    if depth <= band_m[4]:  # nearer than all of m's front surface
+        return False
+    rx = x - pn[m, P0X]
+    ry = y - pn[m, P0Y]
+    u = (rx * band_m[0] + ry * band_m[1]) * band_m[3]
+    if u < 0.0 or u > 1.0:
+        return False
+    v = abs(rx * band_m[1] - ry * band_m[0]) * band_m[2]
+    half = pn[m, H0] + u * pn[m, DH]
+    if not v < half:
+        return False
+    if depth > band_m[5]:  # farther than all of it
+        return True
+    ratio = v / max(half, 1e-6)
+    front = (pn[m, Z0] + u * (pn[m, Z2] - pn[m, Z0])
+             - (pn[m, R0] + u * pn[m, DR]) * math.sqrt(max(0.0, 1.0 - ratio * ratio)))
+    return front < depth
 
 
 @njit(cache=True, inline="always")
@@ -212,15 +197,28 @@ def _pixel(x, y, x0, y0, rw, rh):
     return iy * rw + ix
 
 
+def orientation_bounds(bins: int) -> np.ndarray:
+    """(bins, 2) unit vectors at the angles (b + 1/2) pi / bins: the boundaries between
+    the orientations k pi / bins that _orientation_bin tells apart."""
+    a = (np.arange(bins) + 0.5) * np.pi / bins
+    return np.ascontiguousarray(np.stack([np.cos(a), np.sin(a)], axis=1))
+
+
 @njit(cache=True, inline="always")
-def _orientation_bin(nx, ny, bins):
-    """Nearest of ``bins`` orientations k pi / bins (mod pi) to the direction (nx, ny)."""
+def _orientation_bin(nx, ny, bounds):
+    """Nearest of the orientations k pi / bins (mod pi) to the direction (nx, ny): the
+    number of boundaries (``bounds``) its angle in [0, pi) exceeds, found by the sign of
+    cross products (an arctangent per limb cost more than its samples' reads)."""
+    bins = bounds.shape[0]
     if not math.isfinite(nx + ny):
         return 0
-    a = math.atan2(ny, nx)
-    if a < 0.0:
-        a += math.pi
-    return int(math.floor(a * bins / math.pi + 0.5)) % bins
+    if ny < 0.0:
+        nx, ny = -nx, -ny
+    count = 0
+    for b in range(bins):
+        if bounds[b, 0] * ny - bounds[b, 1] * nx > 0.0:
+            count += 1
+    return count % bins
 
 
 TSAI, OPENCV = 0, 1  # camera model codes of Camera.kernel_model()
@@ -370,27 +368,74 @@ def _limb(pn, k):
 
 
 @njit(cache=True, inline="always")
-def _visible_sample(pn, lk, tj, sj, test, cand_k, count, boxes, band, span_k, margin, xmax, ymax):
-    """Image position of the sample (t, s) of a limb (``lk`` from _limb) and whether it
-    counts: inside the image by ``margin`` and, if ``test``, hidden by no candidate."""
-    ax, bx, cx, ay, by, cy, h0, dh, nx, ny, z0, zc1, zc2, r0, dr = lk
+def _position(lk, tj, sj):
+    """Image position of the sample (t, s) of a limb (``lk`` from _limb)."""
+    ax, bx, cx, ay, by, cy, h0, dh, nx, ny = lk[0], lk[1], lk[2], lk[3], lk[4], lk[5], lk[6], lk[7], lk[8], lk[9]
     hw = sj * (h0 + dh * tj)
-    x = ax + tj * (bx + tj * cx) + hw * nx
-    y = ay + tj * (by + tj * cy) + hw * ny
-    ok = x >= margin and x <= xmax and y >= margin and y <= ymax
-    if ok and test:
-        depth = z0 + tj * (zc1 + tj * zc2) - (r0 + dr * tj) * math.sqrt(max(0.0, 1.0 - sj * sj))
-        ok = not _hidden(pn, cand_k, count, x, y, tj, depth, boxes, band, span_k)
-    return x, y, ok
+    return ax + tj * (bx + tj * cx) + hw * nx, ay + tj * (by + tj * cy) + hw * ny
 
 
-# The kernels below share one loop: per particle n and limb k, for each sample j of k,
-# _visible_sample places it (projection.py) and decides whether it counts; the kernel
-# then reads its maps at the nearest region pixel (measurements.py).
+@njit(cache=True, inline="always")
+def _search(t, j0, j1, value, right):
+    """First j in [j0, j1) with t[j] >= value (``right``: > value); t ascends there."""
+    lo, hi = j0, j1
+    while lo < hi:
+        mid = (lo + hi) >> 1
+        if t[mid] < value or (right and t[mid] == value):
+            lo = mid + 1
+        else:
+            hi = mid
+    return lo
+
+
+@njit(cache=True, inline="always")
+def _mark_hidden(pn, lk, n, k, count, t, s, j0, j1, cand, band, span, hidden):
+    """hidden[j - j0] for the samples j of one run [j0, j1) of limb k (one s, t
+    ascending): True where a candidate limb hides it.
+
+    The run's samples lie within the axis's bulge of the straight line
+    p0 + s h0 n + t (p2 - p0 + s dh n); each candidate is tested only on the samples whose
+    point of that line comes within reach of its band (and within its span), found by
+    bisection, so a sample is visited once per candidate that can reach it."""
+    if count == 0 or j1 <= j0:
+        for j in range(j0, j1):
+            hidden[j - j0] = False
+        return
+    sr = s[j0]
+    ax, cx, ay, cy, h0, dh, nx, ny = lk[0], lk[2], lk[3], lk[5], lk[6], lk[7], lk[8], lk[9]
+    z0, zc1, zc2, r0, dr = lk[10], lk[11], lk[12], lk[13], lk[14]
+    qx, qy = ax + sr * h0 * nx, ay + sr * h0 * ny
+    ex = pn[k, P2X] - ax + sr * dh * nx
+    ey = pn[k, P2Y] - ay + sr * dh * ny
+    reach = 0.25 * math.sqrt(cx * cx + cy * cy) + 1.0
+    for j in range(j0, j1):
+        hidden[j - j0] = False
+    for i in range(count):
+        m = cand[n, k, i]
+        band_m = band[n, m]
+        lo, hi = _slab(span[n, k, i, 0], span[n, k, i, 1], qx, qy, ex, ey, pn[m], band_m, reach,
+                       max(abs(pn[m, H0]), abs(pn[m, H0] + pn[m, DH])))
+        if not lo <= hi:
+            continue
+        for j in range(_search(t, j0, j1, lo, False), _search(t, j0, j1, hi, True)):
+            if hidden[j - j0]:
+                continue
+            tj = t[j]
+            x, y = _position(lk, tj, sr)
+            depth = z0 + tj * (zc1 + tj * zc2) - (r0 + dr * tj) * math.sqrt(max(0.0, 1.0 - sr * sr))
+            hidden[j - j0] = _covers(pn, band_m, m, x, y, depth)
+
+
+# The kernels below share one loop: per particle n, limb k and run r of k's samples,
+# _mark_hidden decides which samples another limb hides; then each sample j is placed
+# (projection.py) and, if inside the image by ``margin`` and not hidden, read at the
+# nearest region pixel of the kernel's maps (measurements.py).  A layout's runs: see
+# projection.Layout.
 
 
 @njit(**_FAST)
-def place(params, starts, t, s, occlusion, w, h, margin, boxes, cand, n_cand, band, span):
+def place(params, runs, limb_runs, longest, t, s, occlusion, w, h, margin, boxes, cand, n_cand,
+          band, span):
     """Positions (N, S) x, y and visibility of a layout for every particle."""
     n_part, n_limbs = params.shape[0], params.shape[1]
     n_s = t.size
@@ -400,59 +445,63 @@ def place(params, starts, t, s, occlusion, w, h, margin, boxes, cand, n_cand, ba
     xmax, ymax = w - 1.0 - margin, h - 1.0 - margin
     for n in prange(n_part):
         pn = params[n]
-        bxn, bdn = boxes[n], band[n]
+        hidden = np.zeros(longest, np.bool_)
         for k in range(n_limbs):
             lk = _limb(pn, k)
-            cand_k, count, span_k = cand[n, k], n_cand[n, k], span[n, k]
-            test = occlusion and count > 0
-            for j in range(starts[k], starts[k + 1]):
-                x, y, ok = _visible_sample(pn, lk, t[j], s[j], test, cand_k, count, bxn, bdn, span_k,
-                                           margin, xmax, ymax)
-                if math.isfinite(x) and math.isfinite(y):
-                    xs[n, j] = x
-                    ys[n, j] = y
-                valid[n, j] = ok
+            count = n_cand[n, k] if occlusion else 0
+            for r in range(limb_runs[k], limb_runs[k + 1]):
+                j0, j1 = runs[r], runs[r + 1]
+                _mark_hidden(pn, lk, n, k, count, t, s, j0, j1, cand, band, span, hidden)
+                for j in range(j0, j1):
+                    x, y = _position(lk, t[j], s[j])
+                    if math.isfinite(x) and math.isfinite(y):
+                        xs[n, j] = x
+                        ys[n, j] = y
+                    valid[n, j] = x >= margin and x <= xmax and y >= margin and y <= ymax and not hidden[j - j0]
     return xs, ys, valid
 
 
 @njit(**_FAST)
-def edge_sums(params, starts, t, s, occlusion, w, h, margin, boxes, cand, n_cand, band, span,
-              x0, y0, rw, rh, edge_map, bins):
+def edge_sums(params, runs, limb_runs, longest, t, s, occlusion, w, h, margin, boxes, cand, n_cand,
+              band, span, x0, y0, rw, rh, edge_map, bounds):
     """Per-limb sums and counts of the edge map over each particle's visible silhouette
     samples, read at the orientation of each silhouette line's normal (``edge_map`` is
     (region pixels, bins) flattened)."""
     n_part, n_limbs = params.shape[0], params.shape[1]
+    bins = bounds.shape[0]
     sums = np.zeros((n_part, n_limbs))
     counts = np.zeros((n_part, n_limbs), np.int64)
     xmax, ymax = w - 1.0 - margin, h - 1.0 - margin
     for n in prange(n_part):
         pn = params[n]
-        bxn, bdn = boxes[n], band[n]
+        hidden = np.zeros(longest, np.bool_)
         for k in range(n_limbs):
             lk = _limb(pn, k)
             nx, ny = pn[k, NX], pn[k, NY]
             taper = pn[k, DH] / max(math.hypot(pn[k, P2X] - pn[k, P0X], pn[k, P2Y] - pn[k, P0Y]), 1e-6)
-            bin_pos = _orientation_bin(nx - taper * ny, ny + taper * nx, bins)  # the silhouette lines converge
-            bin_neg = _orientation_bin(nx + taper * ny, ny - taper * nx, bins)
-            cand_k, count, span_k = cand[n, k], n_cand[n, k], span[n, k]
-            test = occlusion and count > 0
+            bin_pos = _orientation_bin(nx - taper * ny, ny + taper * nx, bounds)  # the silhouette lines converge
+            bin_neg = _orientation_bin(nx + taper * ny, ny - taper * nx, bounds)
+            count = n_cand[n, k] if occlusion else 0
             acc = 0.0
             cnt = 0
-            for j in range(starts[k], starts[k + 1]):
-                x, y, ok = _visible_sample(pn, lk, t[j], s[j], test, cand_k, count, bxn, bdn, span_k,
-                                           margin, xmax, ymax)
-                if not ok:
-                    continue
-                acc += edge_map[_pixel(x, y, x0, y0, rw, rh) * bins + (bin_pos if s[j] > 0.0 else bin_neg)]
-                cnt += 1
+            for r in range(limb_runs[k], limb_runs[k + 1]):
+                j0, j1 = runs[r], runs[r + 1]
+                _mark_hidden(pn, lk, n, k, count, t, s, j0, j1, cand, band, span, hidden)
+                for j in range(j0, j1):
+                    x, y = _position(lk, t[j], s[j])
+                    if not (x >= margin and x <= xmax and y >= margin and y <= ymax) or hidden[j - j0]:
+                        continue
+                    acc += edge_map[_pixel(x, y, x0, y0, rw, rh) * bins + (bin_pos if s[j] > 0.0 else bin_neg)]
+                    cnt += 1
             sums[n, k] = acc
             counts[n, k] = cnt
     return sums, counts
 
 
 @njit(**_FAST)
-def area_sums(params, starts, t, s, occlusion, w, h, margin, boxes, cand, n_cand, band, span, x0, y0, rw, rh,
-              foreground, ridge_maps, ridge_level, bins, colours, channels, reference, reference_ok):
+def area_sums(params, runs, limb_runs, longest, t, s, occlusion, w, h, margin, boxes, cand, n_cand,
+              band, span, x0, y0, rw, rh, foreground, ridge_maps, ridge_level, bounds, colours, channels,
+              reference, reference_ok):
     """Per-limb sums over each particle's visible interior samples of: the foreground
     map (if given), the ridge map of the limb's level at the limb normal's orientation
     (if given) and template agreement 1 - mean |colour - reference| (if given; counted
@@ -462,6 +511,7 @@ def area_sums(params, starts, t, s, occlusion, w, h, margin, boxes, cand, n_cand
     use_ridge = ridge_maps.size > 0
     use_tpl = colours.size > 0
     plane = rw * rh
+    bins = bounds.shape[0]
     counts = np.zeros((n_part, n_limbs), np.int64)
     fg_sums = np.zeros((n_part, n_limbs))
     ridge_sums = np.zeros((n_part, n_limbs))
@@ -470,35 +520,36 @@ def area_sums(params, starts, t, s, occlusion, w, h, margin, boxes, cand, n_cand
     xmax, ymax = w - 1.0 - margin, h - 1.0 - margin
     for n in prange(n_part):
         pn = params[n]
-        bxn, bdn = boxes[n], band[n]
+        hidden = np.zeros(longest, np.bool_)
         for k in range(n_limbs):
             lk = _limb(pn, k)
-            ridge_off = ((ridge_level[k] * plane * bins + _orientation_bin(pn[k, NX], pn[k, NY], bins))
+            ridge_off = ((ridge_level[k] * plane * bins + _orientation_bin(pn[k, NX], pn[k, NY], bounds))
                          if use_ridge else 0)
-            cand_k, count, span_k = cand[n, k], n_cand[n, k], span[n, k]
-            test = occlusion and count > 0
+            count = n_cand[n, k] if occlusion else 0
             cnt = 0
             fg_acc = 0.0
             ridge_acc = 0.0
             tpl_acc = 0.0
             tpl_cnt = 0
-            for j in range(starts[k], starts[k + 1]):
-                x, y, ok = _visible_sample(pn, lk, t[j], s[j], test, cand_k, count, bxn, bdn, span_k,
-                                           margin, xmax, ymax)
-                if not ok:
-                    continue
-                q = _pixel(x, y, x0, y0, rw, rh)
-                cnt += 1
-                if use_fg:
-                    fg_acc += foreground[q]
-                if use_ridge:
-                    ridge_acc += ridge_maps[ridge_off + q * bins]
-                if use_tpl and reference_ok[j]:
-                    d = 0.0
-                    for c in range(channels):
-                        d += abs(colours[q * channels + c] - reference[j * channels + c])
-                    tpl_acc += 1.0 - d / channels
-                    tpl_cnt += 1
+            for r in range(limb_runs[k], limb_runs[k + 1]):
+                j0, j1 = runs[r], runs[r + 1]
+                _mark_hidden(pn, lk, n, k, count, t, s, j0, j1, cand, band, span, hidden)
+                for j in range(j0, j1):
+                    x, y = _position(lk, t[j], s[j])
+                    if not (x >= margin and x <= xmax and y >= margin and y <= ymax) or hidden[j - j0]:
+                        continue
+                    q = _pixel(x, y, x0, y0, rw, rh)
+                    cnt += 1
+                    if use_fg:
+                        fg_acc += foreground[q]
+                    if use_ridge:
+                        ridge_acc += ridge_maps[ridge_off + q * bins]
+                    if use_tpl and reference_ok[j]:
+                        d = 0.0
+                        for c in range(channels):
+                            d += abs(colours[q * channels + c] - reference[j * channels + c])
+                        tpl_acc += 1.0 - d / channels
+                        tpl_cnt += 1
             counts[n, k] = cnt
             fg_sums[n, k] = fg_acc
             ridge_sums[n, k] = ridge_acc

@@ -382,6 +382,7 @@ class Template:
 
 
 _EMPTY = np.zeros(0, np.float32)
+_BOUNDS = kernels.orientation_bounds(ORIENTATIONS)
 
 
 def _mean(sums: np.ndarray, counts: np.ndarray):
@@ -409,8 +410,8 @@ def measure(frame: CameraFrame, proj: LimbProjection, names, sampling: Sampling 
         rw, rh = frame.region_size
     if "edge" in wanted:
         lay = edge_layout(proj, sampling)
-        sums, counts = kernels.edge_sums(params, lay.starts, lay.t, lay.s, *geometry, x0, y0, rw, rh,
-                                         frame.map("edge").ravel(), ORIENTATIONS)
+        sums, counts = kernels.edge_sums(params, *lay.runs_args, lay.t, lay.s, *geometry, x0, y0, rw, rh,
+                                         frame.map("edge").ravel(), _BOUNDS)
         out["edge"] = _mean(sums, counts)
     if "area" in wanted:
         lay = area_layout(proj, sampling)
@@ -430,8 +431,8 @@ def measure(frame: CameraFrame, proj: LimbProjection, names, sampling: Sampling 
             ref, ref_ok = template.lookup(lay)
             ref = np.ascontiguousarray(ref).ravel()
         counts, fg_s, ridge_s, tpl_s, tpl_n = kernels.area_sums(
-            params, lay.starts, lay.t, lay.s, *geometry, x0, y0, rw, rh, fg, ridge_maps, levels,
-            ORIENTATIONS, colours, channels, ref, ref_ok)
+            params, *lay.runs_args, lay.t, lay.s, *geometry, x0, y0, rw, rh, fg, ridge_maps, levels,
+            _BOUNDS, colours, channels, ref, ref_ok)
         for name, sums, n in (("background", fg_s, counts), ("ridge", ridge_s, counts),
                               ("template", tpl_s, tpl_n)):
             if name in names:

@@ -80,6 +80,21 @@ class Layout:
         self.starts = np.searchsorted(self.limb, np.arange(n_limbs + 1)).astype(np.int64)
         if np.any(np.diff(self.limb) < 0):
             raise ValueError("layout samples must be ordered by limb")
+        # Runs: maximal stretches of one limb's samples with one s and t ascending (the
+        # compiled loops find the samples another limb can hide by bisection in t, along
+        # the line the run's s gives).
+        new_run = np.ones(self.size, bool)
+        new_run[1:] = ((self.limb[1:] != self.limb[:-1]) | (self.t[1:] < self.t[:-1])
+                       | (self.s[1:] != self.s[:-1]))
+        first = np.flatnonzero(new_run)
+        self.runs = np.append(first, self.size).astype(np.int64)
+        self.limb_runs = np.searchsorted(first, self.starts).astype(np.int64)
+        self.longest = int(np.diff(self.runs).max()) if self.size else 0
+
+    @property
+    def runs_args(self) -> tuple:
+        """What the compiled loops take of the layout before t and s."""
+        return self.runs, self.limb_runs, self.longest
 
     @property
     def size(self) -> int:
@@ -200,7 +215,8 @@ def area_layout(proj: LimbProjection, sampling: Sampling) -> Layout:
     nb = _counts(width, sampling.area_spacing, sampling.min_across, sampling.max_across)
     limb, t, s = [], [], []
     for li, (ka, kb) in enumerate(zip(na, nb)):
-        ta, sb = np.meshgrid((np.arange(ka) + 0.5) / ka, (np.arange(kb) + 0.5) / kb * 2 - 1, indexing="ij")
+        # s-major: each of the kb lines across the limb is one run along it (see Layout)
+        ta, sb = np.meshgrid((np.arange(ka) + 0.5) / ka, (np.arange(kb) + 0.5) / kb * 2 - 1, indexing="xy")
         limb.append(np.full(ka * kb, li))
         t.append(ta.ravel())
         s.append(sb.ravel())
@@ -218,7 +234,7 @@ def fixed_layout(n_limbs: int, along: int, across: int) -> Layout:
 def place(proj: LimbProjection, layout: Layout, occlusion: bool = True, margin: float = 1.0) -> Samples:
     """Image positions of ``layout`` for every particle, with visibility."""
     cam = proj.camera
-    x, y, valid = kernels.place(proj.params, layout.starts, layout.t, layout.s, bool(occlusion),
+    x, y, valid = kernels.place(proj.params, *layout.runs_args, layout.t, layout.s, bool(occlusion),
                                 float(cam.width), float(cam.height), float(margin), *proj.occluders)
     return Samples(layout, x, y, valid)
 
