@@ -6,6 +6,7 @@
     body-tracker track --mobo ROOT --subject S --walk W --cameras A,B,C --calib CAL.yaml
                        --init JOINTS.csv --out RESULT.csv [--model M] [--particles N]
                        [--measurements edge,ridge,background,template] [--frames N] [--seed S]
+                       [tracker settings: python -m body_tracker.settings --markdown]
     body-tracker eval RESULT.csv TRUTH.csv [--json]
     body-tracker background --mobo ROOT --subject S --walk W --cameras A,B --calib CAL.yaml
                             --joints JOINTS.csv [--out ROOT] [--count N] [--overwrite]
@@ -27,14 +28,9 @@ from pathlib import Path
 from typing import NoReturn
 
 from .background import RADIUS_SCALE
-from .body import JOINT_LIMITS
+from .body import MODEL_NAMES
 from .errors import InputError
-from .likelihood import DEFAULT_LAMBDAS
-from .measurements import EXPOSURES, MEASUREMENTS, THESIS_MEASUREMENTS
-from .prior import PriorConfig
-from .projection import Sampling
-from .recovery import RecoveryConfig
-from .resampling import SCHEMES
+from .settings import TRACKER_SETTINGS, Setting, config_from, default
 from .tracker import TrackerConfig
 
 PROG = "body-tracker"
@@ -45,19 +41,6 @@ def _csv_list(text: str) -> list[str]:
     if not items:
         raise argparse.ArgumentTypeError("expected a comma-separated list")
     return items
-
-
-def _lambdas(text: str) -> dict:
-    out = {}
-    for item in _csv_list(text):
-        name, _, value = item.partition("=")
-        if name not in MEASUREMENTS or not value:
-            raise argparse.ArgumentTypeError(f"expected NAME=VALUE with NAME in {', '.join(MEASUREMENTS)}")
-        try:
-            out[name] = float(value)
-        except ValueError:
-            raise argparse.ArgumentTypeError(f"{value!r} is not a number") from None
-    return out
 
 
 def _positive_int(text: str) -> int:
@@ -77,76 +60,49 @@ def _one_line_errors(parser: argparse.ArgumentParser) -> None:
     parser.error = error  # type: ignore[method-assign]
 
 
+def _on_off(text: str) -> bool:
+    if text not in ("on", "off"):
+        raise argparse.ArgumentTypeError(f"expected on or off, not {text!r}")
+    return text == "on"
+
+
+def _option_help(s: Setting) -> str:
+    d = default(s.name)
+    if s.type is bool:
+        shown = ("on" if d else "off") if s.bool_style == "onoff" else None
+    elif s.type is list:
+        shown = ",".join(map(str, d)) or None
+    else:
+        shown = str(d)
+    allowed = f"; {s.range_text()}" if s.has_range else ""
+    if s.type is bool and s.bool_style == "negated":
+        return f"turn {s.name} off ({s.description})".replace("%", "%%")
+    return s.description.replace("%", "%%") + allowed + (f" (default {shown})" if shown is not None else "")
+
+
 def add_tracker_options(p: argparse.ArgumentParser) -> None:
-    """Options that make a TrackerConfig (shared by track and the pipeline)."""
-    d = TrackerConfig()
-    pr = PriorConfig()
-    g = p.add_argument_group("tracker")
-    g.add_argument("--model", default="walking", choices=["walking", "lower_body", "full", "single_limb"])
-    g.add_argument("--legs-only", action="store_true",
-                   help="lower_body without torso and head (pelvis, thighs, calves)")
-    g.add_argument("--particles", type=_positive_int, default=d.particles)
-    g.add_argument("--measurements", type=_csv_list, default=None,
-                   help="comma-separated subset of " + ",".join(MEASUREMENTS) +
-                        " (default edge,background; the thesis's four for walking and full)")
-    g.add_argument("--lambda", dest="lambdas", type=_lambdas, default={},
-                   help="e.g. edge=0.9,background=0.45 (defaults " +
-                        ",".join(f"{k}={v}" for k, v in DEFAULT_LAMBDAS.items()) + ")")
-    g.add_argument("--seed", type=int, default=0)
-    g.add_argument("--threads", type=int, default=d.threads, help="threads of the sample loops (0: one per core)")
-    g.add_argument("--window", type=_positive_int, default=d.window, help="frames behind each likelihood")
-    g.add_argument("--outlier-z", type=float, default=d.outlier_z,
-                   help="robust likelihood: no limb costs more than this many sigmas (inf: the thesis)")
-    g.add_argument("--exposure", default=d.exposure, choices=EXPOSURES,
-                   help="gain: bring each frame to the background's (or first frame's) exposure before measuring; "
-                        "thesis: measure frames as they are")
-    g.add_argument("--threshold", type=float, default=d.background_threshold,
-                   help="background subtraction threshold on intensities in [0, 1]")
-    g.add_argument("--position-sigma", type=float, default=pr.position_sigma, help="metres per frame")
-    g.add_argument("--angle-sigma", type=float, default=pr.angle_sigma, help="radians per frame")
-    g.add_argument("--root-angle-sigma", type=float, default=pr.root_angle_sigma, help="radians per frame")
-    g.add_argument("--neck-sigma", type=float, default=pr.neck_sigma, help="radians per frame, neck joints")
-    g.add_argument("--velocity", type=float, default=pr.velocity, help="constant-velocity factor in [0, 1]")
-    g.add_argument("--layers", type=_positive_int, default=d.layers,
-                   help="annealing layers per frame (1: plain CONDENSATION, as in the thesis)")
-    g.add_argument("--resampling", default=d.resampling, choices=SCHEMES)
-    g.add_argument("--estimate", default=d.estimate, choices=["mean", "best"])
-    g.add_argument("--top-k", type=_positive_int, default=d.top_k)
-    g.add_argument("--no-occlusion", action="store_true", help="ignore self-occlusion")
-    g.add_argument("--no-view-weights", action="store_true", help="static limb weights only")
-    g.add_argument("--joint-limits", default=d.joint_limits, choices=JOINT_LIMITS,
-                   help="anatomical: ranges a person obeys (a walking knee to 1.6 rad); thesis: the thesis's")
-    g.add_argument("--ground-sigma", type=float, default=d.ground_sigma,
-                   help="metres: the lower ankle stays near its height above the floor z = 0 (0 or inf: off)")
-    g.add_argument("--arm-sigma", type=float, default=d.arm_sigma,
-                   help="radians: the arms swing in opposition about their initial pose (walking; 0 or inf: off)")
-    g.add_argument("--recovery", default="on" if d.recovery.enabled else "off", choices=["on", "off"],
-                   help="detect a lost person (body off the foreground in most views) and search again")
-    g.add_argument("--loss-support", type=float, default=d.recovery.loss_support,
-                   help="a view has lost the body when its foreground support falls below this fraction of its recent median")
-    g.add_argument("--static-weights", action="store_true",
-                   help="the thesis's static limb weights (Tables 3.2, 3.3); default: every limb alike")
+    """One option per tracker setting (body_tracker.settings), each also a node parameter.
+
+    Options not given are left out of the namespace, so that the defaults come from the
+    schema alone (:func:`tracker_config`)."""
+    g = p.add_argument_group("tracker settings (each also a tracker node parameter)")
+    for s in TRACKER_SETTINGS:
+        flags = [s.flag, *s.cli_aliases]
+        common = dict(dest=s.name, default=argparse.SUPPRESS, help=_option_help(s))
+        if s.type is bool and s.bool_style == "flag":
+            g.add_argument(*flags, action="store_true", **common)
+        elif s.type is bool and s.bool_style == "negated":
+            g.add_argument(*flags, action="store_false", **common)
+        elif s.type is bool:
+            g.add_argument(*flags, type=_on_off, metavar="on|off", **common)
+        else:
+            metavar = "|".join(s.choices) if s.choices and s.type is not list else None
+            g.add_argument(*flags, type=s.parse, metavar=metavar, **common)
 
 
 def tracker_config(args) -> TrackerConfig:
-    measurements = args.measurements
-    if measurements is None:
-        measurements = list(THESIS_MEASUREMENTS) if args.model in ("walking", "full") else ["edge", "background"]
-    lambdas = dict(DEFAULT_LAMBDAS)
-    lambdas.update(args.lambdas)
-    return TrackerConfig(
-        model=args.model, torso=not args.legs_only, particles=args.particles,
-        measurements=tuple(measurements), lambdas=lambdas, window=args.window, outlier_z=args.outlier_z,
-        background_threshold=args.threshold, exposure=args.exposure, sampling=Sampling(),
-        prior=PriorConfig(position_sigma=args.position_sigma, angle_sigma=args.angle_sigma,
-                          root_angle_sigma=args.root_angle_sigma, neck_sigma=args.neck_sigma,
-                          velocity=args.velocity),
-        layers=args.layers, resampling=args.resampling, estimate=args.estimate, top_k=args.top_k, seed=args.seed,
-        occlusion=not args.no_occlusion, view_weights=not args.no_view_weights,
-        static_weights=args.static_weights, threads=args.threads, joint_limits=args.joint_limits,
-        ground_sigma=args.ground_sigma, arm_sigma=args.arm_sigma,
-        recovery=RecoveryConfig(enabled=args.recovery == "on", loss_support=args.loss_support),
-    )
+    """The TrackerConfig of the options given (the schema's defaults for the rest)."""
+    return config_from({s.name: getattr(args, s.name) for s in TRACKER_SETTINGS if hasattr(args, s.name)})
 
 
 def synth_stress(args):
@@ -368,6 +324,7 @@ def build_parser() -> argparse.ArgumentParser:
     t.add_argument("--diagnostics", default=None, help="JSON-lines file of per-frame diagnostics")
     t.add_argument("--quiet", action="store_true")
     add_tracker_options(t)
+    _one_line_errors(t)
     t.set_defaults(func=_cmd_track)
 
     e = sub.add_parser("eval", help="HumanEva error of a result against a ground truth")
@@ -388,7 +345,7 @@ def build_parser() -> argparse.ArgumentParser:
     bg.add_argument("--count", type=_positive_int, default=25, help="frames the median is taken over")
     bg.add_argument("--model", default="full", choices=["full", "walking"], help="body model of the mask")
     bg.add_argument("--radius-scale", type=_positive_float, default=RADIUS_SCALE, help="mask limbs this much wider")
-    bg.add_argument("--threshold", type=float, default=TrackerConfig().background_threshold,
+    bg.add_argument("--threshold", type=float, default=default("background_threshold"),
                     help="foreground threshold of the ghost estimate (intensities in [0, 1])")
     bg.add_argument("--overwrite", action="store_true", help="replace background images already there")
     bg.set_defaults(func=_cmd_background)
@@ -433,7 +390,7 @@ def build_parser() -> argparse.ArgumentParser:
     mb.set_defaults(func=_cmd_mobo2bag)
 
     u = sub.add_parser("urdf", help="the URDF of a body model (for RViz / robot_state_publisher)")
-    u.add_argument("--model", default="walking", choices=["walking", "lower_body", "full", "single_limb"])
+    u.add_argument("--model", default=default("model"), choices=MODEL_NAMES)
     u.add_argument("--legs-only", action="store_true", help="lower_body without torso and head")
     u.add_argument("--init", default=None, help="joints CSV: fit the limb lengths to this pose (else average)")
     u.add_argument("--frame", type=int, default=0, help="row (frame) of --init")

@@ -15,24 +15,26 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from .body import BodyModel, wrap_angle
+from .errors import InputError
+from .settings import check_config, default
 
 
 @dataclass
 class PriorConfig:
-    position_sigma: float = 0.02  # metres per frame, world position
-    angle_sigma: float = 0.08  # radians per frame, joint angles
-    root_angle_sigma: float = 0.03  # radians per frame, world rotation
-    neck_sigma: float = 0.03  # radians per frame, the neck's joints (the head rides the torso)
-    velocity: float = 0.5  # 0: pure diffusion (the thesis); 1: full constant velocity
-    sigmas: dict = field(default_factory=dict)  # per-DOF overrides by name
+    """The prior's settings; defaults and ranges in :mod:`body_tracker.settings`."""
+
+    position_sigma: float = default("position_sigma")  # metres per frame, world position
+    angle_sigma: float = default("angle_sigma")  # radians per frame, joint angles
+    root_angle_sigma: float = default("root_angle_sigma")  # radians per frame, world rotation
+    neck_sigma: float = default("neck_sigma")  # radians per frame, the neck's joints
+    velocity: float = default("velocity")  # 0: pure diffusion (the thesis); 1: full constant velocity
+    sigmas: dict = field(default_factory=dict)  # per-DOF overrides by name (code-only: settings.py)
 
     def validate(self) -> None:
-        for name in ("position_sigma", "angle_sigma", "root_angle_sigma", "neck_sigma"):
-            v = getattr(self, name)
-            if not np.isfinite(v) or v < 0:
-                raise ValueError(f"{name} must be a non-negative number, not {v}")
-        if not 0.0 <= self.velocity <= 1.0:
-            raise ValueError(f"velocity must lie in [0, 1], not {self.velocity}")
+        try:
+            check_config(self, "prior")
+        except InputError as e:
+            raise ValueError(str(e)) from None
 
 
 class TemporalPrior:

@@ -43,8 +43,10 @@ from dataclasses import dataclass
 import cv2
 import numpy as np
 
+from .errors import InputError
 from .measurements import CameraFrame, measure
 from .projection import Sampling, project_limbs
+from .settings import check_config, default
 
 STATUSES = ("tracking", "lost")
 FOREGROUND_LEVEL = 2  # pyramid level of the foreground blobs
@@ -54,28 +56,22 @@ OUTLIER_RAY = 0.3  # metres: a view whose ray passes further from the others' po
 
 @dataclass
 class RecoveryConfig:
-    enabled: bool = True
-    loss_support: float = 0.4  # a view has lost the body below this fraction of its reference support
-    history: int = 30  # frames tracked behind the reference support
-    frames: int = 5  # frames of widened noise after a re-spread; re-spread period while lost
-    noise: float = 2.0  # prior noise factor during those frames
-    spread_fraction: float = 0.5  # particles re-spread around the foreground
-    spread_position: float = 0.15  # metres, root x and y
-    spread_angle: float = 0.2  # radians, joints and yaw
+    """Loss detection and recovery settings; defaults and ranges in :mod:`body_tracker.settings`."""
+
+    enabled: bool = default("recovery")
+    loss_support: float = default("loss_support")  # a view has lost the body below this fraction of its reference
+    history: int = default("recovery_history")  # frames tracked behind the reference support
+    frames: int = default("recovery_frames")  # frames of widened noise after a re-spread; period while lost
+    noise: float = default("recovery_noise")  # prior noise factor during those frames
+    spread_fraction: float = default("spread_fraction")  # particles re-spread around the foreground
+    spread_position: float = default("spread_position")  # metres, root x and y
+    spread_angle: float = default("spread_angle")  # radians, joints and yaw
 
     def validate(self) -> None:
-        if not 0.0 < self.loss_support < 1.0:
-            raise ValueError(f"loss_support must lie in (0, 1), not {self.loss_support}")
-        if not isinstance(self.history, (int, np.integer)) or self.history < 1:
-            raise ValueError(f"recovery history must be a positive integer, not {self.history!r}")
-        if not isinstance(self.frames, (int, np.integer)) or self.frames < 1:
-            raise ValueError(f"recovery frames must be a positive integer, not {self.frames!r}")
-        if not 1.0 <= self.noise <= 10.0:
-            raise ValueError(f"recovery noise must lie in [1, 10], not {self.noise}")
-        if not 0.0 < self.spread_fraction <= 1.0:
-            raise ValueError(f"spread_fraction must lie in (0, 1], not {self.spread_fraction}")
-        if self.spread_position < 0 or self.spread_angle < 0:
-            raise ValueError("spread_position and spread_angle must be non-negative")
+        try:
+            check_config(self, "recovery")
+        except InputError as e:
+            raise ValueError(str(e)) from None
 
 
 def foreground_support(model, cameras, frames: list[CameraFrame], state: np.ndarray,

@@ -29,109 +29,65 @@ from dataclasses import dataclass, field
 import cv2
 import numpy as np
 
-from .body import JOINT_LIMITS, MODEL_NAMES
 from .camera import Camera
 from .diagnostics import eccentricity_area, effective_sample_size
 from .errors import InputError
 from .filter import ParticleFilter
 from .fitting import fit_body
 from .likelihood import DEFAULT_LAMBDAS, DynamicGaussian, merge
-from .measurements import EXPOSURES, MEASUREMENTS, NEEDS_BACKGROUND, TABLE, CameraFrame, Template, measure, warm_up
+from .measurements import MEASUREMENTS, NEEDS_BACKGROUND, TABLE, CameraFrame, Template, measure, warm_up
 from .prior import PriorConfig, TemporalPrior
 from .recovery import LossMonitor, RecoveryConfig, foreground_support, respread, triangulate_foreground
 from .projection import Sampling, project_limbs
 from .pyramid import Pyramid
-from .resampling import SCHEMES
+from .settings import check_config, default, default_measurements, section_defaults
 from .kernels import set_threads
 from .weights import view_weights
 
 
 @dataclass
 class TrackerConfig:
-    model: str = "walking"
-    torso: bool = True  # lower_body only: include torso and head (§4.5.1)
-    particles: int = 1000
-    measurements: tuple = ("edge", "background")
-    lambdas: dict = field(default_factory=lambda: dict(DEFAULT_LAMBDAS))
-    window: int = 3  # frames of measurements behind each likelihood mapping
-    refit_every: int = 1  # frames between refits of mu and sigma
-    outlier_z: float = 2.0  # robust mapping: no term costs more than this many sigmas (inf: the thesis)
-    background_threshold: float = 0.12  # nu of §2.2.3, on intensities in [0, 1]
-    exposure: str = "gain"  # "gain": frames brought to the reference's exposure (measurements.py); "thesis": as they are
-    sampling: Sampling = field(default_factory=Sampling)
+    """The tracker's settings; each default and range is declared once, in :mod:`body_tracker.settings`."""
+
+    model: str = default("model")
+    legs_only: bool = default("legs_only")  # lower_body without torso and head (§4.5.1)
+    particles: int = default("particles")
+    measurements: tuple = default("measurements")  # empty: the model's default set (settings.default_measurements)
+    lambdas: dict = field(default_factory=lambda: section_defaults("lambdas"))
+    window: int = default("window")
+    refit_every: int = default("refit_every")
+    outlier_z: float = default("outlier_z")
+    background_threshold: float = default("background_threshold")
+    exposure: str = default("exposure")
+    sampling: Sampling = field(default_factory=Sampling)  # code-only (settings.py says why)
     prior: PriorConfig = field(default_factory=PriorConfig)
-    resampling: str = "systematic"
-    ess_threshold: float = 1.0  # resample when ESS < this fraction of N (1: always)
-    layers: int = 3  # annealing layers per frame (1: the thesis's CONDENSATION)
-    survival: float = 0.5  # annealing: fraction of particles effectively kept per layer
-    anneal_scale: float = 0.5  # annealing: prior noise scale per layer
-    static_weights: bool = False  # True: the thesis's Tables 3.2/3.3; False: every limb alike
-    joint_limits: str = "anatomical"  # body.JOINT_LIMITS: ranges a person obeys, or the thesis's
-    ground_sigma: float = 0.05  # metres: the lower ankle near its height above the floor z = 0 (0 or inf: off)
-    arm_sigma: float = 0.3  # radians, walking model: the arms swing in opposition about their initial pose (0 or inf: off)
-    recovery: RecoveryConfig = field(default_factory=RecoveryConfig)  # loss detection and recovery (recovery.py)
-    view_weights: bool = True
-    occlusion: bool = True
-    estimate: str = "mean"  # which state gives the published joints: mean or best
-    top_k: int = 10
-    seed: int = 0
-    threads: int = 0  # threads of the compiled sample loops (0: one per core); numba's setting is per process
+    resampling: str = default("resampling")
+    ess_threshold: float = default("ess_threshold")
+    layers: int = default("layers")
+    survival: float = default("survival")
+    anneal_scale: float = default("anneal_scale")
+    static_weights: bool = default("static_weights")
+    joint_limits: str = default("joint_limits")
+    ground_sigma: float = default("ground_sigma")
+    arm_sigma: float = default("arm_sigma")
+    recovery: RecoveryConfig = field(default_factory=RecoveryConfig)
+    view_weights: bool = default("view_weights")
+    occlusion: bool = default("occlusion")
+    estimate: str = default("estimate")
+    top_k: int = default("top_k")
+    seed: int = default("seed")
+    threads: int = default("threads")
+
+    def __post_init__(self) -> None:
+        self.measurements = tuple(self.measurements) or default_measurements(self.model)
 
     def validate(self) -> None:
         """Refuse bad values with a message naming the setting."""
-        if self.model not in MODEL_NAMES:
-            raise InputError(f"model: unknown body model {self.model!r} (expected {', '.join(MODEL_NAMES)})")
-        if not isinstance(self.particles, (int, np.integer)) or self.particles < 1:
-            raise InputError(f"particles: must be a positive integer, not {self.particles!r}")
-        if not self.measurements:
-            raise InputError("measurements: name at least one of " + ", ".join(MEASUREMENTS))
-        bad = [m for m in self.measurements if m not in MEASUREMENTS]
-        if bad:
-            raise InputError(f"measurements: unknown {', '.join(bad)} (expected {', '.join(MEASUREMENTS)})")
-        if len(set(self.measurements)) != len(self.measurements):
-            raise InputError("measurements: each measurement may be named once")
-        for m in self.measurements:
-            lam = self.lambdas.get(m, DEFAULT_LAMBDAS[m])
-            if not (isinstance(lam, (int, float)) and 0.0 < lam < 1.0):
-                raise InputError(f"lambda for {m}: must lie strictly between 0 and 1, not {lam!r}")
-        if self.window < 1 or self.refit_every < 1:
-            raise InputError("window and refit_every must be at least 1")
-        if not (isinstance(self.outlier_z, (int, float)) and self.outlier_z > 0):
-            raise InputError(f"outlier_z: must be a positive number (inf: the thesis's mapping), not {self.outlier_z!r}")
-        if self.exposure not in EXPOSURES:
-            raise InputError(f"exposure: expected one of {', '.join(EXPOSURES)}, not {self.exposure!r}")
-        if not 0.0 < self.background_threshold < 1.0:
-            raise InputError(f"background_threshold: must lie in (0, 1), not {self.background_threshold}")
-        if self.resampling not in SCHEMES:
-            raise InputError(f"resampling: unknown scheme {self.resampling!r} (expected {', '.join(SCHEMES)})")
-        if not isinstance(self.layers, (int, np.integer)) or not 1 <= self.layers <= 20:
-            raise InputError(f"layers: must be an integer in [1, 20], not {self.layers!r}")
-        if not 0.0 < self.survival <= 1.0 or not 0.0 < self.anneal_scale <= 1.0:
-            raise InputError("survival and anneal_scale: must lie in (0, 1]")
-        if not 0.0 <= self.ess_threshold <= 1.0:
-            raise InputError(f"ess_threshold: must lie in [0, 1], not {self.ess_threshold}")
-        if self.joint_limits not in JOINT_LIMITS:
-            raise InputError(f"joint_limits: expected one of {', '.join(JOINT_LIMITS)}, not {self.joint_limits!r}")
-        if not (isinstance(self.ground_sigma, (int, float)) and self.ground_sigma >= 0):
-            raise InputError(f"ground_sigma: must be a non-negative number of metres (0 or inf: off), "
-                             f"not {self.ground_sigma!r}")
-        if not (isinstance(self.arm_sigma, (int, float)) and self.arm_sigma >= 0):
-            raise InputError(f"arm_sigma: must be a non-negative number of radians (0 or inf: off), "
-                             f"not {self.arm_sigma!r}")
-        if self.estimate not in ("mean", "best"):
-            raise InputError(f"estimate: must be 'mean' or 'best', not {self.estimate!r}")
-        if self.top_k < 1:
-            raise InputError(f"top_k: must be at least 1, not {self.top_k}")
-        if not isinstance(self.threads, (int, np.integer)) or not 0 <= self.threads <= 1024:
-            raise InputError(f"threads: must be an integer in [0, 1024] (0: one per core), not {self.threads!r}")
-        try:
-            self.prior.validate()
-        except ValueError as e:
-            raise InputError(f"prior: {e}") from None
-        try:
-            self.recovery.validate()
-        except ValueError as e:
-            raise InputError(f"recovery: {e}") from None
+        check_config(self)
+        unknown = [m for m in self.lambdas if m not in MEASUREMENTS]
+        if unknown:
+            raise InputError(f"lambdas: unknown measurement {', '.join(map(repr, unknown))} "
+                             f"(expected {', '.join(MEASUREMENTS)})")
 
 
 @dataclass
@@ -165,7 +121,7 @@ class Tracker:
         set_threads(config.threads)
         self.config = config
         self.cameras = list(cameras)
-        self.model, self.initial_state = fit_body(config.model, initial_joints, torso=config.torso,
+        self.model, self.initial_state = fit_body(config.model, initial_joints, torso=not config.legs_only,
                                                   where=init_source, limits=config.joint_limits)
         self.ground = GroundContact.of(self.model, config.ground_sigma)
         # the arm posture prior assumes walking arms: the walking model's (the full model is

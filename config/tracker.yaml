@@ -1,42 +1,159 @@
-# Parameters of the tracker node (an example; load it after the calibration file):
+# Parameters of the tracker node, every one at its default.  Generated from
+# body_tracker/settings.py by `python -m body_tracker.settings --yaml > config/tracker.yaml`;
+# test/test_settings.py fails when this file and the schema differ.  Load it after the
+# calibration file:
 #   ros2 run body_tracker tracker --ros-args --params-file calibration.yaml \
 #       --params-file config/tracker.yaml -p initial_pose:=/path/to/init.csv
 /**:
   ros__parameters:
-    model: walking             # the node's default: walking (16 DOF, Table 1.1); lower_body, full (24 DOF), single_limb
-    legs_only: false           # lower_body without torso and head
+
+    # the filter (also body-tracker track's options)
+    # model: body model: walking (16 DOF, Table 1.1), lower_body, full (24 DOF), single_limb (one of
+    # walking, lower_body, single_limb, full)
+    model: walking
+    # legs_only: lower_body without torso and head (pelvis, thighs, calves)
+    legs_only: false
+    # joint_limits: anatomical: ranges a person obeys (a walking knee to 1.6 rad); thesis: the thesis's (one
+    # of anatomical, thesis)
+    joint_limits: anatomical
+    # particles: number of particles [1, 1000000]
     particles: 1000
-    measurements: []           # empty: the model's default set (walking: edge, ridge, background, template),
-                               # without background (and coverage) while 'backgrounds' is empty;
-                               # or name a subset of edge, ridge, background, template, coverage
-    lambda_edge: 0.9           # dynamic likelihood lambdas (thesis §3.1.3, §4.2)
-    lambda_ridge: 0.9
-    lambda_background: 0.45
-    lambda_template: 0.45
-    lambda_coverage: 0.45
-    window: 3                  # frames of measurements behind each likelihood mapping
-    outlier_z: 2.0             # robust likelihood: no limb costs more than 2 sigmas (.inf = the thesis)
-    static_weights: false      # true: the thesis's static limb weights (Tables 3.2, 3.3)
-    background_threshold: 0.12 # on intensities in [0, 1]
-    exposure: gain             # frames brought to the background's exposure (light changes); thesis = as they are
-    joint_limits: anatomical   # ranges a person obeys (walking knee to 1.6 rad); thesis = the thesis's ranges
-    ground_sigma: 0.05         # metres: lower ankle near its height above the floor z = 0; 0 = off
-    arm_sigma: 0.3             # radians, walking model only: arms swing in opposition about their initial pose; 0 = off
-    recovery: true             # detect a lost person (body off the foreground in most views) and search again
-    loss_support: 0.4          # a view has lost the body below this fraction of its recent foreground support
-    layers: 3                  # annealing layers per frame; 1 = the thesis's CONDENSATION
-    position_sigma: 0.02       # prior: metres per frame
-    angle_sigma: 0.08          # prior: radians per frame, joints
-    root_angle_sigma: 0.03     # prior: radians per frame, world rotation
-    neck_sigma: 0.03           # prior: radians per frame, neck joints
-    velocity: 0.5              # damped constant velocity, 0 = pure diffusion
-    resampling: systematic     # systematic, multinomial, stratified, residual
-    estimate: mean             # published state: weighted mean or best particle
-    top_k: 10                  # particles in top_particles
+    # layers: annealing layers per frame (1: plain CONDENSATION, as in the thesis) [1, 20]
+    layers: 3
+    # survival: annealing: fraction of particles effectively kept per layer (0, 1]
+    survival: 0.5
+    # anneal_scale: annealing: prior noise scale per layer (0, 1]
+    anneal_scale: 0.5
+    # resampling: resampling scheme (one of systematic, multinomial, stratified, residual)
+    resampling: systematic
+    # ess_threshold: resample when the effective sample size is below this fraction of the particles (1:
+    # always) [0, 1]
+    ess_threshold: 1.0
+    # estimate: published state: weighted mean or best particle (one of mean, best)
+    estimate: mean
+    # top_k: particles in top_particles (and the estimate's top states) [1, 10000]
+    top_k: 10
+    # seed: random seed of the filter [0, 2147483647]
     seed: 0
-    threads: 0                 # threads of the compiled sample loops (0: one per core)
-    backgrounds: []            # one background image (empty scene) per camera, in the calibration's camera
-                               # order; empty: no background measurement (the node has no temporal median)
-    process_every_set: false   # true: never skip a set (offline replay)
+    # threads: threads of the compiled sample loops (0: one per core); numba's setting is per process
+    # [0, 1024]
+    threads: 0
+    # position_sigma: prior: metres per frame, world position [0, 10]
+    position_sigma: 0.02
+    # angle_sigma: prior: radians per frame, joint angles [0, 3.2]
+    angle_sigma: 0.08
+    # root_angle_sigma: prior: radians per frame, world rotation [0, 3.2]
+    root_angle_sigma: 0.03
+    # neck_sigma: prior: radians per frame, the neck's joints (the head rides the torso) [0, 3.2]
+    neck_sigma: 0.03
+    # velocity: prior: damped constant velocity (0: pure diffusion, the thesis; 1: full constant
+    # velocity) [0, 1]
+    velocity: 0.5
+    # measurements: subset of edge, ridge, background, template, coverage (empty: the thesis's four for
+    # walking and full, else edge and background; the node leaves out background and coverage
+    # while 'backgrounds' is empty)
+    measurements: []
+    # lambda_edge: lambda of the edge likelihood (§3.1.3) (0, 1)
+    lambda_edge: 0.9
+    # lambda_ridge: lambda of the ridge likelihood (§3.1.3) (0, 1)
+    lambda_ridge: 0.9
+    # lambda_background: lambda of the background likelihood (§3.1.3) (0, 1)
+    lambda_background: 0.45
+    # lambda_template: lambda of the template likelihood (§3.1.3) (0, 1)
+    lambda_template: 0.45
+    # lambda_coverage: lambda of the coverage likelihood (§3.1.3) (0, 1)
+    lambda_coverage: 0.45
+    # window: frames of measurements behind each likelihood mapping [1, 1000]
+    window: 3
+    # refit_every: frames between refits of each likelihood's mu and sigma [1, 1000]
+    refit_every: 1
+    # outlier_z: robust likelihood: no limb costs more than this many sigmas (inf: the thesis's mapping)
+    # (0, inf]
+    outlier_z: 2.0
+    # background_threshold: background subtraction threshold (nu of §2.2.3) on intensities in [0, 1] (0, 1)
+    background_threshold: 0.12
+    # exposure: gain: frames brought to the background's (or first frame's) exposure before measuring;
+    # thesis: measured as they are (one of gain, thesis)
+    exposure: gain
+    # static_weights: the thesis's static limb weights (Tables 3.2, 3.3); false: every limb alike
+    static_weights: false
+    # view_weights: weigh each limb per camera by how well it is seen (§3.2.1); false: static limb weights
+    # only
+    view_weights: true
+    # occlusion: test samples for self-occlusion; false: ignore it
+    occlusion: true
+    # ground_sigma: metres: the lower ankle stays near its height above the floor z = 0 (0 or inf: off) [0,
+    # inf]
+    ground_sigma: 0.05
+    # arm_sigma: radians: the arms swing in opposition about their initial pose (walking model; 0 or inf:
+    # off) [0, inf]
+    arm_sigma: 0.3
+    # recovery: detect a lost person (body off the foreground in most views) and search again around the
+    # foreground
+    recovery: true
+    # loss_support: a view has lost the body below this fraction of its recent median foreground support (0,
+    # 1)
+    loss_support: 0.4
+    # recovery_history: frames tracked behind each view's reference (median) support [1, 100000]
+    recovery_history: 30
+    # recovery_frames: frames of widened prior noise after a re-spread; the re-spread period while lost [1,
+    # 100000]
+    recovery_frames: 5
+    # recovery_noise: prior noise factor during those frames [1, 10]
+    recovery_noise: 2.0
+    # spread_fraction: fraction of the particles re-spread around the foreground (0, 1]
+    spread_fraction: 0.5
+    # spread_position: metres: the re-spread's noise on the root's x and y [0, inf]
+    spread_position: 0.15
+    # spread_angle: radians: the re-spread's noise on the joints and yaw [0, inf]
+    spread_angle: 0.2
+
+    # the node's own
+    # initial_pose: joints CSV holding the initial pose (or give initial_joints)
+    initial_pose: ""
+    # initial_frame: row (frame) of initial_pose to start from [0, 1000000000]
+    initial_frame: 0
+    # initial_joints: 45 doubles: the 15 joints x, y, z (alternative to initial_pose)
+    initial_joints: []
+    # backgrounds: one background image file per camera, in the calibration's camera order (an empty
+    # scene); needed by the background and coverage measurements (the node has no temporal
+    # median)
+    backgrounds: []
+    # output_csv: also append the estimated joints to this CSV (a new file gets the header; an existing
+    # joints CSV is appended to; any other file is refused)
+    output_csv: ""
+    # overlay_dir: also write overlay PNGs into this existing directory
+    overlay_dir: ""
+    # publish_overlays: publish overlay/<camera>/image_raw
     publish_overlays: false
-    world_frame: world
+    # overlay_particles: particles drawn on overlays [0, 1000]
+    overlay_particles: 10
+    # input_prefix: namespace of the synchronized image topics
+    input_prefix: synchronized
+    # body_frame: frame of the body root (pelvis) in body_pose, TF and the URDF
+    body_frame: base_link
+    # joint_state_layout: joint_states holds the joint angles only (the URDF's joints; the root pose is
+    # body_pose), or 'full': every degree of freedom, root position and Euler angles first
+    # (one of angles, full)
+    joint_state_layout: angles
+    # process_every_set: queue every set (replay) instead of keeping only the newest
+    process_every_set: false
+    # max_queued_sets: complete sets waiting for a step kept at most with process_every_set (the oldest is
+    # dropped first) [1, 100000]
+    max_queued_sets: 200
+    # max_waiting_sets: stamps whose sets are still incomplete kept at most (the oldest is dropped first) [1,
+    # 10000]
+    max_waiting_sets: 60
+    # time_jump_images: this many images in a row on one topic, each older than the topic's last but newer than
+    # the one before, mean time went back (one old image alone is a stray and is dropped) [1,
+    # 1000]
+    time_jump_images: 2
+    # on_time_jump: when time goes back (a looping replay, a restarted bag or camera): re-initialise from
+    # the initial pose, or keep tracking from the last estimate (one of initial_pose, keep)
+    on_time_jump: initial_pose
+    # fps: frame rate for CSV frame numbers (0: count sets) [0, 10000]
+    fps: 30.0
+    # exit_after: stop after this many sets (0: never) [0, 1000000000]
+    exit_after: 0
+    # progress_period: seconds between progress lines in the log (0: none) [0, 1e+06]
+    progress_period: 10.0

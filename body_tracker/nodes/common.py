@@ -18,7 +18,7 @@ import time
 
 import rclpy
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
-from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescriptor, ParameterType
+from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescriptor
 from rclpy.exceptions import (InvalidParameterTypeException, InvalidParameterValueException,
                               ParameterUninitializedException)
 from rclpy.executors import ExternalShutdownException, MultiThreadedExecutor, SingleThreadedExecutor
@@ -30,6 +30,7 @@ from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPo
 from ..calibration import Calibration, calibration_from_parameters, check_camera_names
 from ..camera import TsaiCamera
 from ..errors import InputError
+from ..settings import Setting
 
 _TYPE_NAMES = {
     Parameter.Type.BOOL: "a boolean", Parameter.Type.INTEGER: "an integer", Parameter.Type.DOUBLE: "a double",
@@ -57,11 +58,13 @@ class Parameters:
         self.node = node
 
     def declare(self, name: str, default, description: str, *, low=None, high=None, choices=None,
-                read_only: bool = True, kind: Parameter.Type | None = None):
+                read_only: bool = True, kind: Parameter.Type | None = None, constraints: str = ""):
         kind = kind or _parameter_type(default)
         desc = ParameterDescriptor(name=name, type=kind.value, description=description, read_only=read_only)
         if choices:
             desc.additional_constraints = "one of: " + ", ".join(choices)
+        elif constraints:
+            desc.additional_constraints = constraints
         if low is not None or high is not None:
             if kind == Parameter.Type.INTEGER:
                 desc.integer_range = [IntegerRange(from_value=int(low), to_value=int(high), step=0)]
@@ -94,6 +97,27 @@ class Parameters:
             return self.node.declare_parameter(name, None, desc).value
         except ParameterUninitializedException:
             return None
+
+
+_KINDS = {bool: Parameter.Type.BOOL, int: Parameter.Type.INTEGER, float: Parameter.Type.DOUBLE,
+          str: Parameter.Type.STRING}
+_ARRAY_KINDS = {str: Parameter.Type.STRING_ARRAY, float: Parameter.Type.DOUBLE_ARRAY,
+                int: Parameter.Type.INTEGER_ARRAY}
+
+
+def declare_setting(params: Parameters, s: Setting):
+    """Declare the parameter of schema setting ``s`` (body_tracker.settings) and check its value.
+
+    The descriptor carries the schema's description, choices and (where a ROS range can
+    state it: closed and finite) range; the schema checks the value either way."""
+    is_list = s.type is list
+    kind = _ARRAY_KINDS[s.item] if is_list else _KINDS[s.type]
+    default = list(s.default) if is_list else s.default
+    rng = s.closed_finite_range()
+    value = params.declare(s.name, default, s.description, low=rng[0] if rng else None,
+                           high=rng[1] if rng else None, choices=None if is_list else s.choices or None,
+                           kind=kind, constraints=f"in {s.range_text()}" if s.has_range else "")
+    return s.check(value, f"parameter '{s.name}'")
 
 
 def _parameter_type(default) -> Parameter.Type:

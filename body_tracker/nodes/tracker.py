@@ -47,7 +47,6 @@ import numpy as np
 from diagnostic_msgs.msg import DiagnosticArray
 from geometry_msgs.msg import Pose, PoseArray, PoseStamped, TransformStamped
 from rclpy.node import Node
-from rclpy.parameter import Parameter
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 from sensor_msgs.msg import CameraInfo, Image, JointState
 from std_msgs.msg import String
@@ -59,24 +58,21 @@ except ImportError:
     TFMessage = None
 
 from ..bag import optical_frame, stamp_to_ns
-from ..body import JOINT_LIMITS, JOINT_NAMES, MODEL_NAMES
+from ..body import JOINT_NAMES
 from ..errors import InputError
 from ..imagemsg import ImageError, bgr_to_image_fields, image_to_bgr
 from ..joints import JointsAppender, check_pose, read_joints
-from ..likelihood import DEFAULT_LAMBDAS
-from ..measurements import EXPOSURES, MEASUREMENTS, NEEDS_BACKGROUND, THESIS_MEASUREMENTS
+from ..measurements import NEEDS_BACKGROUND
 from ..mobo import read_image
 from ..overlay import draw_pose
 from ..paths import check_output_dir, check_output_file
-from ..prior import PriorConfig
-from ..recovery import RecoveryConfig
-from ..resampling import SCHEMES
 from ..timesync import TimeJumpWatch
-from ..tracker import Tracker, TrackerConfig
+from ..settings import SETTINGS, TRACKER_SETTINGS, config_from, default_measurements
+from ..tracker import Tracker
 from ..urdf import angle_dofs, model_urdf
-from ..topics import OVERLAY, SYNCHRONIZED, camera_topic
-from .common import (OK, WARN, OnceLog, Parameters, RateLimitedLog, calibration_from_node, diagnostic,
-                     reliable_qos, run, sensor_qos)
+from ..topics import OVERLAY, camera_topic
+from .common import (OK, WARN, OnceLog, Parameters, RateLimitedLog, calibration_from_node, declare_setting,
+                     diagnostic, reliable_qos, run, sensor_qos)
 
 
 def _quaternion(r: np.ndarray) -> tuple[float, float, float, float]:
@@ -133,78 +129,28 @@ class TrackerNode(Node):
         self.exit_code = 0
         self.done = False
         p = Parameters(self)
-        d, pr = TrackerConfig(), PriorConfig()
         self.calibration = calibration_from_node(p)
-        model = p.declare("model", "walking", "body model", choices=MODEL_NAMES)
-        legs_only = p.declare("legs_only", False, "lower_body without torso and head")
-        measurements = p.declare("measurements", [], "subset of " + ", ".join(MEASUREMENTS) +
-                                 " (empty: the thesis's four for walking and full, else edge and background; "
-                                 "without backgrounds, those of them that need none)",
-                                 kind=Parameter.Type.STRING_ARRAY)
-        backgrounds = p.declare("backgrounds", [], "one background image file per camera, in camera order "
-                                "(an empty scene); needed by the background and coverage measurements",
-                                kind=Parameter.Type.STRING_ARRAY)
+        # every setting of the schema (body_tracker.settings), declared and checked in one place
+        v = {s.name: declare_setting(p, s) for s in SETTINGS}
+        self.settings = v
+        model, backgrounds = v["model"], list(v["backgrounds"])
+        measurements = v["measurements"]
         self._measurement_note = ""
         if not measurements:
-            measurements = list(THESIS_MEASUREMENTS) if model in ("walking", "full") else ["edge", "background"]
+            measurements = default_measurements(model)
             if not backgrounds:
                 # The default set must run as configured out of the box: no background image, no
                 # background measurement (a node sees frames one at a time, and a temporal median of
                 # the first frames would hold the person; body-tracker track has the whole sequence).
                 dropped = [m for m in measurements if m in NEEDS_BACKGROUND]
-                measurements = [m for m in measurements if m not in NEEDS_BACKGROUND]
+                measurements = tuple(m for m in measurements if m not in NEEDS_BACKGROUND)
                 self._measurement_note = (f" ({', '.join(dropped)} left out: no 'backgrounds' given)"
                                           if dropped else "")
-        lambdas = {m: p.declare(f"lambda_{m}", DEFAULT_LAMBDAS[m], f"lambda of the {m} likelihood (§3.1.3)",
-                                low=0.01, high=0.99) for m in MEASUREMENTS}
-        config = TrackerConfig(
-            model=model, torso=not legs_only,
-            particles=p.declare("particles", d.particles, "number of particles", low=1, high=1_000_000),
-            measurements=tuple(measurements), lambdas=lambdas,
-            window=p.declare("window", d.window, "frames of measurements behind each likelihood", low=1, high=1000),
-            outlier_z=p.declare("outlier_z", d.outlier_z, "robust likelihood: no limb costs more than this many "
-                                "sigmas (.inf: the thesis's mapping)"),
-            exposure=p.declare("exposure", d.exposure, "gain: frames brought to the background's (or first "
-                               "frame's) exposure before measuring; thesis: as they are", choices=EXPOSURES),
-            background_threshold=p.declare("background_threshold", d.background_threshold,
-                                           "background subtraction threshold, intensities in [0, 1]",
-                                           low=0.001, high=0.999),
-            prior=PriorConfig(
-                position_sigma=p.declare("position_sigma", pr.position_sigma, "metres per frame", low=0.0, high=10.0),
-                angle_sigma=p.declare("angle_sigma", pr.angle_sigma, "radians per frame", low=0.0, high=3.2),
-                root_angle_sigma=p.declare("root_angle_sigma", pr.root_angle_sigma, "radians per frame",
-                                           low=0.0, high=3.2),
-                neck_sigma=p.declare("neck_sigma", pr.neck_sigma, "radians per frame, neck joints", low=0.0, high=3.2),
-                velocity=p.declare("velocity", pr.velocity, "constant-velocity factor", low=0.0, high=1.0)),
-            static_weights=p.declare("static_weights", d.static_weights,
-                                     "the thesis's static limb weights (Tables 3.2, 3.3); false: all limbs alike"),
-            joint_limits=p.declare("joint_limits", d.joint_limits, "anatomical: ranges a person obeys; thesis: "
-                                   "the thesis's", choices=JOINT_LIMITS),
-            ground_sigma=p.declare("ground_sigma", d.ground_sigma, "metres: the lower ankle stays near its height "
-                                   "above the floor z = 0 (0: off)", low=0.0, high=100.0),
-            arm_sigma=p.declare("arm_sigma", d.arm_sigma, "radians: the arms swing in opposition about their "
-                                "initial pose (walking; 0: off)", low=0.0, high=100.0),
-            recovery=RecoveryConfig(
-                enabled=p.declare("recovery", d.recovery.enabled, "detect a lost person (body off the foreground "
-                                  "in most views) and search again around the foreground"),
-                loss_support=p.declare("loss_support", d.recovery.loss_support, "a view has lost the body below "
-                                       "this fraction of its recent foreground support", low=0.01, high=0.99)),
-            layers=p.declare("layers", d.layers, "annealing layers per frame (1: plain CONDENSATION)",
-                             low=1, high=20),
-            resampling=p.declare("resampling", d.resampling, "resampling scheme", choices=SCHEMES),
-            estimate=p.declare("estimate", d.estimate, "published state", choices=("mean", "best")),
-            top_k=p.declare("top_k", d.top_k, "particles in top_particles", low=1, high=10000),
-            seed=p.declare("seed", d.seed, "random seed", low=0, high=2**31 - 1),
-            threads=p.declare("threads", d.threads, "threads of the compiled sample loops (0: one per core)",
-                              low=0, high=1024),
-        )
+        config = config_from({**{s.name: v[s.name] for s in TRACKER_SETTINGS}, "measurements": measurements})
         self.world_frame = self.calibration.world_frame
         cams = self.calibration.select(list(self.calibration.cameras))
-        init_file = p.declare("initial_pose", "", "joints CSV holding the initial pose")
-        init_frame = p.declare("initial_frame", 0, "row (frame) of initial_pose to start from", low=0, high=10**9)
-        init_values = p.declare("initial_joints", [], "45 doubles: the 15 joints x, y, z (alternative to "
-                                "initial_pose)", kind=Parameter.Type.DOUBLE_ARRAY)
-        joints0, where = self._initial_joints(init_file, init_frame, init_values)
+        init_file, init_frame = v["initial_pose"], v["initial_frame"]
+        joints0, where = self._initial_joints(init_file, init_frame, v["initial_joints"])
         needs_bg = any(m in NEEDS_BACKGROUND for m in config.measurements)
         bg_images = self._backgrounds(backgrounds, cams) if needs_bg else None
 
@@ -216,48 +162,32 @@ class TrackerNode(Node):
 
         self._new_tracker = new_tracker
         self.tracker = new_tracker()
-        self.on_time_jump = p.declare("on_time_jump", "initial_pose", "when time goes back (a looping replay, a "
-                                      "restarted bag or camera): re-initialise from the initial pose, or keep "
-                                      "tracking from the last estimate", choices=("initial_pose", "keep"))
-        jump_images = p.declare("time_jump_images", 2, "this many images in a row on one topic, each older than "
-                                "the topic's last but newer than the one before, mean time went back (one "
-                                "old image alone is a stray and is dropped)", low=1, high=1000)
-        # 60: two seconds at 30 frames/s. The executor takes one topic's backlog before
-        # another's, so while a step runs one camera's images may lead the others' by many
-        # sets; 10 dropped sets in the demo on a fresh machine.
-        self.max_waiting = p.declare("max_waiting_sets", 60, "stamps whose sets are still incomplete kept at "
-                                     "most (the oldest is dropped first)", low=1, high=10000)
-        self.max_queued = p.declare("max_queued_sets", 200, "complete sets waiting for a step kept at most "
-                                    "with process_every_set (the oldest is dropped first)", low=1, high=100000)
-        self.process_every_set = p.declare("process_every_set", False,
-                                           "queue every set (replay) instead of keeping only the newest")
-        self.publish_overlays = p.declare("publish_overlays", False, "publish overlay/<camera>/image_raw")
-        self.overlay_particles = p.declare("overlay_particles", 10, "particles drawn on overlays", low=0, high=1000)
-        self.output_csv = p.declare("output_csv", "", "also append the estimated joints to this CSV (a new file "
-                                    "gets the header; an existing joints CSV is appended to; any other file "
-                                    "is refused)")
-        self.overlay_dir = p.declare("overlay_dir", "", "also write overlay PNGs into this existing directory")
+        self.on_time_jump = v["on_time_jump"]
+        jump_images = v["time_jump_images"]
+        self.max_waiting = v["max_waiting_sets"]
+        self.max_queued = v["max_queued_sets"]
+        self.process_every_set = v["process_every_set"]
+        self.publish_overlays = v["publish_overlays"]
+        self.overlay_particles = v["overlay_particles"]
+        self.output_csv = v["output_csv"]
+        self.overlay_dir = v["overlay_dir"]
         if self.output_csv:
             check_output_file(self.output_csv, "parameter 'output_csv':", {
                 "parameter 'initial_pose'": init_file or None,
                 **{f"background {k}": b for k, b in enumerate(backgrounds)}}, create_parents=False)
         if self.overlay_dir:
             check_output_dir(self.overlay_dir, "parameter 'overlay_dir':", create=False)
-        self.fps = p.declare("fps", 30.0, "frame rate for CSV frame numbers (0: count sets)", low=0.0, high=10000.0)
+        self.fps = v["fps"]
         self.initial_frame = init_frame
-        self.exit_after = p.declare("exit_after", 0, "stop after this many sets (0: never)", low=0, high=10**9)
-        prefix = p.declare("input_prefix", SYNCHRONIZED, "namespace of the synchronized image topics")
+        self.exit_after = v["exit_after"]
+        prefix = v["input_prefix"]
 
         self.cameras = [c.name for c in cams]
         self.topics = [camera_topic(c, "image_raw", prefix)
                        for c in self.cameras]
         self.problems = OnceLog(self)
-        self.joint_state_layout = p.declare("joint_state_layout", "angles", "joint_states holds the joint angles "
-                                            "only (the URDF's joints; the root pose is body_pose), or 'full': "
-                                            "every degree of freedom, root position and Euler angles first",
-                                            choices=("angles", "full"))
-        self.body_frame = p.declare("body_frame", "base_link", "frame of the body root (pelvis) in body_pose, TF "
-                                    "and the URDF")
+        self.joint_state_layout = v["joint_state_layout"]
+        self.body_frame = v["body_frame"]
         model = self.tracker.model
         self._js_index = list(range(model.dim)) if self.joint_state_layout == "full" else angle_dofs(model)
         self._known = [i for i, known in enumerate(model.known_joints()) if known]
@@ -312,8 +242,7 @@ class TrackerNode(Node):
         self._writer = threading.Thread(target=self._write_overlays, name="tracker-overlays", daemon=True)
         self._writer.start()
         self.create_timer(1.0, self._publish_diagnostics)
-        progress = p.declare("progress_period", 10.0, "seconds between progress lines in the log (0: none)",
-                             low=0.0, high=1e6)
+        progress = v["progress_period"]
         if progress > 0:
             self.create_timer(progress, self._log_progress)
         self.get_logger().info(

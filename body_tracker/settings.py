@@ -1,0 +1,501 @@
+# SPDX-License-Identifier: BSD-3-Clause
+"""Every tracker setting, declared once.
+
+Each :class:`Setting` holds a setting's name, type, default, range or choices,
+description, ``body-tracker track`` flag and tracker node parameter.  Everything else
+is made from this table:
+
+- :class:`~body_tracker.tracker.TrackerConfig` and its sub-configs
+  (:class:`~body_tracker.prior.PriorConfig`, :class:`~body_tracker.recovery.RecoveryConfig`)
+  take their defaults from it (:func:`default`) and are built by :func:`config_from`;
+- ``body-tracker track``'s options (:func:`body_tracker.cli.add_tracker_options`);
+- the tracker node's parameter declarations (:mod:`body_tracker.nodes.tracker`);
+- validation (:meth:`Setting.check`: one line naming the setting);
+- ``config/tracker.yaml`` and the README's parameter table, written by
+  ``python -m body_tracker.settings --yaml`` / ``--markdown`` and compared with the
+  committed files by ``test/test_settings.py``.
+
+The settings of group ``tracker`` are the filter's: each is a ``track`` option, a node
+parameter and a ``config/tracker.yaml`` entry.  Those of group ``node`` are the node's
+own (its inputs, outputs, queues and time handling; the offline command gets the same
+from its job options such as ``--init`` and ``--out``), so they have no flag; ``reason``
+says why.  The calibration's parameters (``cameras``, ``world_frame``, ``<camera>.*``)
+come from the calibration file (formats.md §2) and are not settings.
+
+Not settings (code-only, with the reason): the sample densities
+(:class:`~body_tracker.projection.Sampling`: part of the measurements' definitions) and
+per-degree-of-freedom prior sigmas (``PriorConfig.sigmas``: named by a model's degrees of
+freedom, so they have no model-independent default).
+"""
+
+from __future__ import annotations
+
+import argparse
+import math
+import sys
+from collections.abc import Mapping
+from dataclasses import dataclass
+from typing import TYPE_CHECKING, Any
+
+import numpy as np
+
+from .body import JOINT_LIMITS, MODEL_NAMES
+from .errors import InputError
+from .likelihood import DEFAULT_LAMBDAS
+from .measurements import EXPOSURES, MEASUREMENTS, THESIS_MEASUREMENTS
+from .resampling import SCHEMES
+from .topics import SYNCHRONIZED
+
+if TYPE_CHECKING:
+    from .tracker import TrackerConfig
+
+GROUPS = ("tracker", "node")
+BOOL_STYLES = ("flag", "negated", "onoff")
+ESTIMATES = ("mean", "best")
+SEED_MAX = 2**31 - 1
+
+
+@dataclass(frozen=True)
+class Setting:
+    """One setting: what it is, where it lives and how it is spelled everywhere."""
+
+    name: str  # the node parameter and the config file key
+    type: type  # bool, int, float, str or list (of str or float, see ``item``)
+    default: Any
+    description: str
+    target: str = ""  # attribute of TrackerConfig, "prior.x" / "recovery.x" / "lambdas.x"; "": node only
+    low: float | None = None
+    high: float | None = None
+    open_low: bool = False  # the range excludes ``low``
+    open_high: bool = False  # the range excludes ``high``
+    choices: tuple = ()  # allowed values (of each item for a list)
+    item: type = str  # a list's item type
+    group: str = "tracker"
+    cli: str | None = ""  # "": derived from the name; None: no flag (then ``reason`` says why)
+    cli_aliases: tuple = ()
+    bool_style: str = "flag"  # bools on the command line: --x (flag), --no-x (negated), --x on|off (onoff)
+    reason: str = ""  # why the setting is node-only
+
+    @property
+    def flag(self) -> str | None:
+        """The ``body-tracker track`` option, or None for a node-only setting."""
+        if self.cli is None:
+            return None
+        if self.cli:
+            return self.cli
+        base = "--" + self.name.replace("_", "-")
+        return "--no-" + base[2:] if self.type is bool and self.bool_style == "negated" else base
+
+    def range_text(self) -> str:
+        """The range as an interval, e.g. ``(0, 1]``."""
+        lo = "-inf" if self.low is None else _number(self.low)
+        hi = "inf" if self.high is None else _number(self.high)
+        return f"{'(' if self.open_low or self.low is None else '['}{lo}, {hi}{')' if self.open_high else ']'}"
+
+    @property
+    def has_range(self) -> bool:
+        return self.low is not None or self.high is not None
+
+    def closed_finite_range(self) -> tuple[float, float] | None:
+        """(low, high) when a ROS descriptor can state the range exactly, else None."""
+        if self.low is None or self.high is None or self.open_low or self.open_high:
+            return None
+        if not (math.isfinite(self.low) and math.isfinite(self.high)):
+            return None
+        return self.low, self.high
+
+    def check(self, value: Any, where: str | None = None) -> Any:
+        """Return ``value`` if this setting accepts it, else raise InputError naming ``where``."""
+        where = where or self.name
+        if self.type is list:
+            if not isinstance(value, (list, tuple)):
+                raise InputError(f"{where}: must be a list, not {value!r}")
+            items = [self._check_scalar(self.item, v, where) for v in value]
+            if self.choices:
+                bad = [v for v in items if v not in self.choices]
+                if bad:
+                    raise InputError(f"{where}: unknown {', '.join(map(str, bad))} "
+                                     f"(expected {', '.join(self.choices)})")
+                if len(set(items)) != len(items):
+                    raise InputError(f"{where}: each item may be named once")
+            return tuple(items)
+        value = self._check_scalar(self.type, value, where)
+        if self.choices and value not in self.choices:
+            raise InputError(f"{where}: {value!r} is not one of {', '.join(map(str, self.choices))}")
+        return value
+
+    def _check_scalar(self, kind: type, value: Any, where: str) -> Any:
+        if kind is bool:
+            if not isinstance(value, bool):
+                raise InputError(f"{where}: must be true or false, not {value!r}")
+            return value
+        if kind is int:
+            if isinstance(value, np.integer):
+                value = int(value)
+            if isinstance(value, bool) or not isinstance(value, int):
+                raise InputError(f"{where}: must be an integer, not {value!r}")
+        elif kind is float:
+            if isinstance(value, bool) or not isinstance(value, (int, float)):
+                raise InputError(f"{where}: must be a number, not {value!r}")
+            value = float(value)
+            if math.isnan(value):
+                raise InputError(f"{where}: must be a number, not NaN")
+        elif kind is str:
+            if not isinstance(value, str):
+                raise InputError(f"{where}: must be a string, not {value!r}")
+            return value
+        if self.has_range and not self._in_range(value):
+            raise InputError(f"{where}: must lie in {self.range_text()}, not {_number(value)}")
+        return value
+
+    def _in_range(self, v: float) -> bool:
+        if self.low is not None and (v < self.low or (self.open_low and v == self.low)):
+            return False
+        return not (self.high is not None and (v > self.high or (self.open_high and v == self.high)))
+
+    def parse(self, text: str) -> Any:
+        """A command-line value of this setting (argparse's ``type``), checked."""
+        try:
+            if self.type is list:
+                items = [t.strip() for t in text.split(",") if t.strip()]
+                if not items:
+                    raise argparse.ArgumentTypeError("expected a comma-separated list")
+                value: Any = [self.item(t) for t in items]
+            elif self.type is int:
+                value = int(text)
+            elif self.type is float:
+                value = float(text)
+            else:
+                value = text
+        except ValueError:
+            raise argparse.ArgumentTypeError(f"{text!r} is not {_A[self.type if self.type is not list else self.item]}"
+                                             ) from None
+        try:
+            return self.check(value, self.flag)
+        except InputError as e:
+            # argparse prefixes "argument --flag:"; drop our own copy of the name
+            raise argparse.ArgumentTypeError(str(e).split(": ", 1)[1]) from None
+
+
+_A = {int: "an integer", float: "a number", str: "a string", bool: "a boolean"}
+
+
+def _number(v: float) -> str:
+    if isinstance(v, float) and math.isinf(v):
+        return "inf" if v > 0 else "-inf"
+    return f"{v:g}" if isinstance(v, float) else str(v)
+
+
+def default_measurements(model: str) -> tuple[str, ...]:
+    """The measurements used when none are named: the thesis's four for walking and full."""
+    return tuple(THESIS_MEASUREMENTS) if model in ("walking", "full") else ("edge", "background")
+
+
+_NODE = "the node's own input, output or timing (offline: the job's options)"
+
+SETTINGS: tuple[Setting, ...] = (
+    # -- the body model ---------------------------------------------------------------
+    Setting("model", str, "walking", "body model: walking (16 DOF, Table 1.1), lower_body, full (24 DOF), "
+            "single_limb", "model", choices=MODEL_NAMES),
+    Setting("legs_only", bool, False, "lower_body without torso and head (pelvis, thighs, calves)", "legs_only"),
+    Setting("joint_limits", str, "anatomical", "anatomical: ranges a person obeys (a walking knee to 1.6 rad); "
+            "thesis: the thesis's", "joint_limits", choices=JOINT_LIMITS),
+    # -- the filter -------------------------------------------------------------------
+    Setting("particles", int, 1000, "number of particles", "particles", low=1, high=1_000_000),
+    Setting("layers", int, 3, "annealing layers per frame (1: plain CONDENSATION, as in the thesis)", "layers",
+            low=1, high=20),
+    Setting("survival", float, 0.5, "annealing: fraction of particles effectively kept per layer", "survival",
+            low=0.0, high=1.0, open_low=True),
+    Setting("anneal_scale", float, 0.5, "annealing: prior noise scale per layer", "anneal_scale",
+            low=0.0, high=1.0, open_low=True),
+    Setting("resampling", str, "systematic", "resampling scheme", "resampling", choices=SCHEMES),
+    Setting("ess_threshold", float, 1.0, "resample when the effective sample size is below this fraction of "
+            "the particles (1: always)", "ess_threshold", low=0.0, high=1.0),
+    Setting("estimate", str, "mean", "published state: weighted mean or best particle", "estimate",
+            choices=ESTIMATES),
+    Setting("top_k", int, 10, "particles in top_particles (and the estimate's top states)", "top_k",
+            low=1, high=10_000),
+    Setting("seed", int, 0, "random seed of the filter", "seed", low=0, high=SEED_MAX),
+    Setting("threads", int, 0, "threads of the compiled sample loops (0: one per core); numba's setting is "
+            "per process", "threads", low=0, high=1024),
+    # -- the temporal prior -------------------------------------------------------------
+    Setting("position_sigma", float, 0.02, "prior: metres per frame, world position", "prior.position_sigma",
+            low=0.0, high=10.0),
+    Setting("angle_sigma", float, 0.08, "prior: radians per frame, joint angles", "prior.angle_sigma",
+            low=0.0, high=3.2),
+    Setting("root_angle_sigma", float, 0.03, "prior: radians per frame, world rotation",
+            "prior.root_angle_sigma", low=0.0, high=3.2),
+    Setting("neck_sigma", float, 0.03, "prior: radians per frame, the neck's joints (the head rides the torso)",
+            "prior.neck_sigma", low=0.0, high=3.2),
+    Setting("velocity", float, 0.5, "prior: damped constant velocity (0: pure diffusion, the thesis; 1: full "
+            "constant velocity)", "prior.velocity", low=0.0, high=1.0),
+    # -- measurements and likelihoods ----------------------------------------------------
+    Setting("measurements", list, (), "subset of " + ", ".join(MEASUREMENTS) + " (empty: the thesis's four "
+            "for walking and full, else edge and background; the node leaves out background and coverage "
+            "while 'backgrounds' is empty)", "measurements", choices=MEASUREMENTS),
+    *(Setting(f"lambda_{m}", float, DEFAULT_LAMBDAS[m], f"lambda of the {m} likelihood (§3.1.3)",
+              f"lambdas.{m}", low=0.0, high=1.0, open_low=True, open_high=True) for m in MEASUREMENTS),
+    Setting("window", int, 3, "frames of measurements behind each likelihood mapping", "window",
+            low=1, high=1000),
+    Setting("refit_every", int, 1, "frames between refits of each likelihood's mu and sigma", "refit_every",
+            low=1, high=1000),
+    Setting("outlier_z", float, 2.0, "robust likelihood: no limb costs more than this many sigmas (inf: the "
+            "thesis's mapping)", "outlier_z", low=0.0, high=math.inf, open_low=True),
+    Setting("background_threshold", float, 0.12, "background subtraction threshold (nu of §2.2.3) on "
+            "intensities in [0, 1]", "background_threshold", low=0.0, high=1.0, open_low=True,
+            open_high=True, cli_aliases=("--threshold",)),
+    Setting("exposure", str, "gain", "gain: frames brought to the background's (or first frame's) exposure "
+            "before measuring; thesis: measured as they are", "exposure", choices=EXPOSURES),
+    Setting("static_weights", bool, False, "the thesis's static limb weights (Tables 3.2, 3.3); false: every "
+            "limb alike", "static_weights"),
+    Setting("view_weights", bool, True, "weigh each limb per camera by how well it is seen (§3.2.1); false: "
+            "static limb weights only", "view_weights", bool_style="negated"),
+    Setting("occlusion", bool, True, "test samples for self-occlusion; false: ignore it", "occlusion",
+            bool_style="negated"),
+    # -- priors a person obeys --------------------------------------------------------------
+    Setting("ground_sigma", float, 0.05, "metres: the lower ankle stays near its height above the floor z = 0 "
+            "(0 or inf: off)", "ground_sigma", low=0.0, high=math.inf),
+    Setting("arm_sigma", float, 0.3, "radians: the arms swing in opposition about their initial pose "
+            "(walking model; 0 or inf: off)", "arm_sigma", low=0.0, high=math.inf),
+    # -- loss detection and recovery (recovery.py) ------------------------------------------
+    Setting("recovery", bool, True, "detect a lost person (body off the foreground in most views) and search "
+            "again around the foreground", "recovery.enabled", bool_style="onoff"),
+    Setting("loss_support", float, 0.4, "a view has lost the body below this fraction of its recent median "
+            "foreground support", "recovery.loss_support", low=0.0, high=1.0, open_low=True, open_high=True),
+    Setting("recovery_history", int, 30, "frames tracked behind each view's reference (median) support",
+            "recovery.history", low=1, high=100_000),
+    Setting("recovery_frames", int, 5, "frames of widened prior noise after a re-spread; the re-spread period "
+            "while lost", "recovery.frames", low=1, high=100_000),
+    Setting("recovery_noise", float, 2.0, "prior noise factor during those frames", "recovery.noise",
+            low=1.0, high=10.0),
+    Setting("spread_fraction", float, 0.5, "fraction of the particles re-spread around the foreground",
+            "recovery.spread_fraction", low=0.0, high=1.0, open_low=True),
+    Setting("spread_position", float, 0.15, "metres: the re-spread's noise on the root's x and y",
+            "recovery.spread_position", low=0.0, high=math.inf),
+    Setting("spread_angle", float, 0.2, "radians: the re-spread's noise on the joints and yaw",
+            "recovery.spread_angle", low=0.0, high=math.inf),
+    # -- the node's own ---------------------------------------------------------------------
+    Setting("initial_pose", str, "", "joints CSV holding the initial pose (or give initial_joints)",
+            group="node", cli=None, reason=_NODE),
+    Setting("initial_frame", int, 0, "row (frame) of initial_pose to start from", low=0, high=10**9,
+            group="node", cli=None, reason=_NODE),
+    Setting("initial_joints", list, (), "45 doubles: the 15 joints x, y, z (alternative to initial_pose)",
+            item=float, group="node", cli=None, reason=_NODE),
+    Setting("backgrounds", list, (), "one background image file per camera, in the calibration's camera "
+            "order (an empty scene); needed by the background and coverage measurements (the node has no "
+            "temporal median)", group="node", cli=None, reason=_NODE),
+    Setting("output_csv", str, "", "also append the estimated joints to this CSV (a new file gets the "
+            "header; an existing joints CSV is appended to; any other file is refused)",
+            group="node", cli=None, reason=_NODE),
+    Setting("overlay_dir", str, "", "also write overlay PNGs into this existing directory",
+            group="node", cli=None, reason=_NODE),
+    Setting("publish_overlays", bool, False, "publish overlay/<camera>/image_raw", group="node", cli=None,
+            reason="a topic"),
+    Setting("overlay_particles", int, 10, "particles drawn on overlays", low=0, high=1000, group="node",
+            cli=None, reason=_NODE),
+    Setting("input_prefix", str, SYNCHRONIZED, "namespace of the synchronized image topics", group="node",
+            cli=None, reason="a topic"),
+    Setting("body_frame", str, "base_link", "frame of the body root (pelvis) in body_pose, TF and the URDF",
+            group="node", cli=None, reason="a TF frame"),
+    Setting("joint_state_layout", str, "angles", "joint_states holds the joint angles only (the URDF's "
+            "joints; the root pose is body_pose), or 'full': every degree of freedom, root position and "
+            "Euler angles first", choices=("angles", "full"), group="node", cli=None, reason="a topic's layout"),
+    Setting("process_every_set", bool, False, "queue every set (replay) instead of keeping only the newest",
+            group="node", cli=None, reason="the node's queueing (offline reads every frame)"),
+    Setting("max_queued_sets", int, 200, "complete sets waiting for a step kept at most with "
+            "process_every_set (the oldest is dropped first)", low=1, high=100_000, group="node", cli=None,
+            reason="the node's queueing"),
+    # two seconds at 30 frames/s: the executor takes one topic's backlog before another's, so
+    # while a step runs one camera's images may lead the others' by many sets
+    Setting("max_waiting_sets", int, 60, "stamps whose sets are still incomplete kept at most (the oldest is "
+            "dropped first)", low=1, high=10_000, group="node", cli=None, reason="the node's queueing"),
+    Setting("time_jump_images", int, 2, "this many images in a row on one topic, each older than the topic's "
+            "last but newer than the one before, mean time went back (one old image alone is a stray and is "
+            "dropped)", low=1, high=1000, group="node", cli=None, reason="stamps of live topics"),
+    Setting("on_time_jump", str, "initial_pose", "when time goes back (a looping replay, a restarted bag or "
+            "camera): re-initialise from the initial pose, or keep tracking from the last estimate",
+            choices=("initial_pose", "keep"), group="node", cli=None, reason="stamps of live topics"),
+    Setting("fps", float, 30.0, "frame rate for CSV frame numbers (0: count sets)", low=0.0, high=10_000.0,
+            group="node", cli=None, reason="stamps of live topics (offline: frame numbers)"),
+    Setting("exit_after", int, 0, "stop after this many sets (0: never)", low=0, high=10**9, group="node",
+            cli=None, reason=_NODE),
+    Setting("progress_period", float, 10.0, "seconds between progress lines in the log (0: none)", low=0.0,
+            high=1e6, group="node", cli=None, reason="the node's log"),
+)
+
+BY_NAME: dict[str, Setting] = {s.name: s for s in SETTINGS}
+TRACKER_SETTINGS = tuple(s for s in SETTINGS if s.group == "tracker")
+NODE_SETTINGS = tuple(s for s in SETTINGS if s.group == "node")
+SECTIONS = ("prior", "recovery", "lambdas")  # TrackerConfig attributes that hold settings of their own
+
+
+def setting(name: str) -> Setting:
+    return BY_NAME[name]
+
+
+def default(name: str) -> Any:
+    """The default of setting ``name`` (lists as tuples)."""
+    d = BY_NAME[name].default
+    return tuple(d) if isinstance(d, list) else d
+
+
+def section_defaults(section: str) -> dict[str, Any]:
+    """Attribute -> default of the settings whose target is ``section.<attribute>``."""
+    return {s.target.split(".", 1)[1]: default(s.name) for s in TRACKER_SETTINGS
+            if s.target.startswith(section + ".")}
+
+
+_MISSING = object()
+
+
+def _get(config: Any, target: str) -> Any:
+    head, _, tail = target.partition(".")
+    if not tail:
+        return getattr(config, head)
+    part = getattr(config, head)
+    return part.get(tail, _MISSING) if isinstance(part, Mapping) else getattr(part, tail)
+
+
+def check_config(config: Any, section: str = "") -> None:
+    """Check every setting held by ``config`` (TrackerConfig, or its ``section``'s sub-config).
+
+    Raises InputError naming the setting by its place in TrackerConfig (``prior.velocity``).
+    """
+    for s in TRACKER_SETTINGS:
+        if section:
+            if not s.target.startswith(section + "."):
+                continue
+            value = _get(config, s.target.split(".", 1)[1])
+        else:
+            value = _get(config, s.target)
+        if value is not _MISSING:  # a lambdas dict may name some measurements only
+            s.check(value, s.target)
+
+
+def config_from(values: Mapping[str, Any]) -> TrackerConfig:
+    """A TrackerConfig from setting name -> value; settings not given keep their defaults."""
+    from .prior import PriorConfig
+    from .recovery import RecoveryConfig
+    from .tracker import TrackerConfig
+    unknown = [k for k in values if k not in BY_NAME or BY_NAME[k].group != "tracker"]
+    if unknown:
+        raise InputError(f"unknown tracker setting {', '.join(unknown)}")
+    top: dict[str, Any] = {}
+    parts: dict[str, dict[str, Any]] = {s: section_defaults(s) for s in SECTIONS}
+    for name, value in values.items():
+        head, _, tail = BY_NAME[name].target.partition(".")
+        if tail:
+            parts[head][tail] = value
+        else:
+            top[head] = tuple(value) if isinstance(value, list) else value
+    return TrackerConfig(**top, prior=PriorConfig(**parts["prior"]), recovery=RecoveryConfig(**parts["recovery"]),
+                         lambdas=parts["lambdas"])
+
+
+# -- the generated files ----------------------------------------------------------------------
+
+def _yaml_value(v: Any) -> str:
+    if isinstance(v, bool):
+        return "true" if v else "false"
+    if isinstance(v, float):
+        return ".inf" if v == math.inf else repr(v)
+    if isinstance(v, (list, tuple)):
+        return "[" + ", ".join(_yaml_value(x) for x in v) + "]"
+    if isinstance(v, str):
+        return '""' if v == "" else v
+    return str(v)
+
+
+def _wrap(text: str, width: int) -> list[str]:
+    import textwrap
+    return textwrap.wrap(text, width) or [""]
+
+
+def yaml_text() -> str:
+    """config/tracker.yaml: every setting at its default, with its description."""
+    lines = [
+        "# Parameters of the tracker node, every one at its default.  Generated from",
+        "# body_tracker/settings.py by `python -m body_tracker.settings --yaml > config/tracker.yaml`;",
+        "# test/test_settings.py fails when this file and the schema differ.  Load it after the",
+        "# calibration file:",
+        "#   ros2 run body_tracker tracker --ros-args --params-file calibration.yaml \\",
+        "#       --params-file config/tracker.yaml -p initial_pose:=/path/to/init.csv",
+        "/**:",
+        "  ros__parameters:",
+    ]
+    for group in GROUPS:
+        lines.append("")
+        lines.append("    # the filter (also body-tracker track's options)" if group == "tracker"
+                     else "    # the node's own")
+        for s in SETTINGS:
+            if s.group != group:
+                continue
+            extra = f" {s.range_text()}" if s.has_range else ""
+            extra += f" (one of {', '.join(s.choices)})" if s.choices and s.type is not list else ""
+            for k, text in enumerate(_wrap(s.description + extra, 88)):
+                lines.append(f"    # {text}" if k else f"    # {s.name}: {text}")
+            lines.append(f"    {s.name}: {_yaml_value(default(s.name))}")
+    return "\n".join(lines) + "\n"
+
+
+def _md_default(s: Setting) -> str:
+    v = default(s.name)
+    if s.type is list:
+        return "[]" if not v else "[" + ", ".join(map(str, v)) + "]"
+    if s.type is str:
+        return f'"{v}"' if v == "" else str(v)
+    return _yaml_value(v)
+
+
+def markdown_table() -> str:
+    """The README's parameter table of the tracker node."""
+    rows = ["| parameter | `track` option | default | range or choices | meaning |", "|---|---|---|---|---|"]
+    for s in SETTINGS:
+        option = f"`{s.flag}`" + (" on\\|off" if s.type is bool and s.bool_style == "onoff" else "") \
+            if s.flag else f"- ({s.reason})"
+        allowed = s.range_text() if s.has_range else ", ".join(s.choices)
+        meaning = s.description.replace("|", "\\|")
+        rows.append(f"| `{s.name}` | {option} | {_md_default(s)} | {allowed} | {meaning} |")
+    return "\n".join(rows) + "\n"
+
+
+README_BEGIN = "<!-- tracker parameters: generated by python -m body_tracker.settings --markdown -->"
+README_END = "<!-- end of tracker parameters -->"
+
+
+def readme_section(text: str) -> str:
+    """The generated table as it stands in README.md (between the two markers), or "" if absent."""
+    start, end = text.find(README_BEGIN), text.find(README_END)
+    if start < 0 or end < start:
+        return ""
+    return text[start + len(README_BEGIN):end].strip("\n") + "\n"
+
+
+def replace_readme_section(text: str) -> str:
+    start, end = text.find(README_BEGIN), text.find(README_END)
+    if start < 0 or end < start:
+        raise InputError(f"README: the markers {README_BEGIN!r} and {README_END!r} are missing")
+    return text[:start + len(README_BEGIN)] + "\n" + markdown_table() + text[end:]
+
+
+def main(argv: list[str] | None = None) -> int:
+    p = argparse.ArgumentParser(prog="python -m body_tracker.settings",
+                                description="Write the files made from the settings schema.")
+    g = p.add_mutually_exclusive_group(required=True)
+    g.add_argument("--yaml", action="store_true", help="config/tracker.yaml, on stdout")
+    g.add_argument("--markdown", action="store_true", help="the README's parameter table, on stdout")
+    g.add_argument("--readme", metavar="README.md", help="rewrite the table in this README in place")
+    args = p.parse_args(argv)
+    if args.yaml:
+        sys.stdout.write(yaml_text())
+    elif args.markdown:
+        sys.stdout.write(markdown_table())
+    else:
+        from pathlib import Path
+        path = Path(args.readme)
+        path.write_text(replace_readme_section(path.read_text()))
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
