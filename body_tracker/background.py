@@ -50,7 +50,8 @@ class MaskedBackground:
 
 def posed_states(model_name: str, joints: np.ndarray) -> tuple[BodyModel, np.ndarray]:
     """The body model fitted to the first complete row and posed at every row
-    ((F, 15, 3) -> (model, (F, D) states)); each fit starts from the previous one."""
+    ((F, 15, 3) -> (model, (F, D) states)); each fit starts from the previous one.
+    """
     model, state = fit_body(model_name, joints[0])
     states = [state]
     for j in joints[1:]:
@@ -106,7 +107,8 @@ def masked_median(frames: list, masks: np.ndarray, rows_per_chunk: int = 64, min
     Returns (image uint8, unseen bool (H, W)): pixels unmasked in fewer than
     ``min_seen`` frames are inpainted (Telea) from the rest.  Vectorised: masked
     samples become NaN, a sort puts them last, and the median is taken at each
-    pixel's own count."""
+    pixel's own count.
+    """
     n = len(frames)
     h, w = frames[0].shape[:2]
     out = np.zeros((h, w, 3), np.float32)
@@ -150,7 +152,8 @@ def estimate_background(frames: list, camera: Camera, model: BodyModel, states: 
                         radius_scale: float = RADIUS_SCALE, margin_px: float | None = None,
                         threshold: float = 0.12, min_seen: int = 1, indices=None) -> MaskedBackground:
     """The background of one camera from ``frames`` (list of (H, W, 3) uint8) with the
-    person posed at ``states`` (one per frame) masked out."""
+    person posed at ``states`` (one per frame) masked out.
+    """
     if len(frames) != len(states):
         raise ValueError("one state per frame")
     masks = person_masks(model, states, camera, radius_scale, margin_px)
@@ -163,7 +166,8 @@ def estimate_background(frames: list, camera: Camera, model: BodyModel, states: 
 
 def joints_for_frames(track, indices) -> np.ndarray:
     """A joints row for every frame index: the frame's own row, else the nearest one
-    before it (the initial pose held), else the first row."""
+    before it (the initial pose held), else the first row.
+    """
     rows = []
     order = np.argsort(track.frames)
     frames, positions = track.frames[order], track.positions[order]
@@ -188,7 +192,8 @@ def write_backgrounds(mobo, subject: str, walk: str, cameras: list, calib, joint
     """The work behind ``body-tracker background``: every camera's masked-median
     background written where MoBo keeps backgrounds (``<out>/moboJpg/<subject>/bgImage/
     <camera>/backgroundImage22_00000000.jpg``; ``out`` defaults to the sequence's own
-    root, so ``track`` then uses it)."""
+    root, so ``track`` then uses it).
+    """
     from pathlib import Path
 
     from .calibration import load_calibration

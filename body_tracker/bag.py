@@ -33,21 +33,21 @@ from the definitions stored in the bag, else from rosbags' ROS 2 Kilted store.
 
 from __future__ import annotations
 
+from dataclasses import dataclass, field
+from functools import lru_cache
 import math
 import os
+from pathlib import Path
 import re
 import shutil
 import struct
-from dataclasses import dataclass, field
-from functools import lru_cache
-from pathlib import Path
 
 import numpy as np
-import yaml
 from rosbags.highlevel import AnyReader
 from rosbags.interfaces import Qos, QosDurability, QosHistory, QosLiveliness, QosReliability, QosTime
 from rosbags.rosbag2 import StoragePlugin, Writer
 from rosbags.typesys import Stores, get_typestore
+import yaml
 
 from .calibration import Calibration
 from .camera import Camera
@@ -82,8 +82,9 @@ _MAX_SEC = 2**31 - 1  # builtin_interfaces/Time.sec is an int32
 
 @lru_cache(maxsize=1)
 def typestore():
-    """rosbags' message types for the ROS 2 release our wheels are (Kilted), or the
-    newest one an older rosbags knows."""
+    """The rosbags message types for the ROS 2 release our wheels are (Kilted), or the
+    newest one an older rosbags knows.
+    """
     for name in ("ROS2_KILTED", "ROS2_JAZZY", "ROS2_HUMBLE"):
         if hasattr(Stores, name):
             return get_typestore(getattr(Stores, name))
@@ -110,7 +111,8 @@ def _prefix(topic_prefix: str) -> str:
 
 def camera_topics(camera: str, topic_prefix: str = "") -> tuple[str, str]:
     """(image topic, camera_info topic) of ``camera``: ``<prefix>/<camera>/image_raw``
-    and ``<prefix>/<camera>/camera_info``."""
+    and ``<prefix>/<camera>/camera_info``.
+    """
     if not _NAME_TOKEN.match(camera):
         raise InputError(f"camera {camera!r}: not usable in a ROS topic name (letters, digits "
                          f"and '_', not starting with a digit)")
@@ -126,14 +128,16 @@ def ns_to_stamp(ns: int) -> tuple[int, int]:
 
 def stamp_to_ns(stamp) -> int:
     """Nanoseconds of a builtin_interfaces/Time (rclpy's, rosbags' or any with
-    ``sec`` and ``nanosec``)."""
+    ``sec`` and ``nanosec``).
+    """
     return int(stamp.sec) * 10**9 + int(stamp.nanosec)
 
 
 def header_stamp_ns(raw: bytes) -> int:
     """The header stamp of a serialized message whose first field is a std_msgs/Header
     (Image, CompressedImage, CameraInfo and most sensor messages), read from the CDR
-    bytes without deserializing the rest (an image's pixels)."""
+    bytes without deserializing the rest (an image's pixels).
+    """
     if len(raw) < 12:
         raise ValueError(f"{len(raw)} bytes is too short for a CDR message with a header")
     endian = "<" if raw[1] & 1 else ">"  # CDR encapsulation: 0x0001 little, 0x0000 big endian
@@ -203,7 +207,8 @@ _BAG_FILE_SUFFIXES = (".db3", ".db3-shm", ".db3-wal", ".db3-journal", ".mcap")
 def _bag_files(out: Path) -> list[Path]:
     """The files of the rosbag2 bag directory ``out``: metadata.yaml, the storage files it
     lists and any .db3 / .mcap file (what rosbag2 or :func:`write_mobo_bag` writes).
-    InputError when the directory holds anything else: that is not ours to delete."""
+    InputError when the directory holds anything else: that is not ours to delete.
+    """
     listed = set()
     try:
         meta = yaml.safe_load((out / "metadata.yaml").read_text())
@@ -225,7 +230,8 @@ def _bag_files(out: Path) -> list[Path]:
 
 def _prepare_output(out: Path, overwrite: bool) -> None:
     """Make way for a new bag at ``out``: nothing there, or (``overwrite``) a bag
-    directory of which only the bag's own files are removed."""
+    directory of which only the bag's own files are removed.
+    """
     if not (out.exists() or out.is_symlink()):
         parent = out.parent if str(out.parent) else Path(".")
         if not parent.is_dir():
@@ -340,7 +346,8 @@ def write_mobo_bag(seq: MoboSequence, calibration: Calibration, out_path, fps: f
 class PlaybackQos:
     """The QoS to republish a topic with, ROS-free: reliability ``'reliable'`` or
     ``'best_effort'``, durability ``'volatile'`` or ``'transient_local'``, keep-last
-    ``depth``."""
+    ``depth``.
+    """
 
     reliability: str
     durability: str
@@ -358,7 +365,8 @@ class BagTopic:
         """rosbag2 play's rule: reliable only if every recorded publisher offered
         reliable, transient_local only if every one offered it.  Real recordings store
         history 'unknown', depth 0 (DDS does not report them), so the depth is the
-        largest keep-last depth recorded, else ``default_depth``."""
+        largest keep-last depth recorded, else ``default_depth``.
+        """
         offers = self.offered_qos
         reliable = all(q.reliability == QosReliability.RELIABLE for q in offers)
         latched = bool(offers) and all(q.durability == QosDurability.TRANSIENT_LOCAL for q in offers)
@@ -460,7 +468,8 @@ class BagReader:
     def messages(self, topics=None, start_ns: int | None = None, stop_ns: int | None = None):
         """An iterator of :class:`BagMessage` in bag-time order, of ``topics`` (all if
         None), with ``start_ns <= log_time_ns < stop_ns`` where given.  An unknown topic
-        raises InputError here, not when iterating."""
+        raises InputError here, not when iterating.
+        """
         if topics is None:
             return self._iterate(self._connections, start_ns, stop_ns)
         wanted = set(topics)

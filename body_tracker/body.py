@@ -465,7 +465,8 @@ def _arms(b: _Builder, root: int, shoulder_dofs: int):
 def build_model(name: str = "walking", shape: BodyShape | None = None, *, torso: bool = True,
                 limits: str = "thesis") -> BodyModel:
     """Build one of MODEL_NAMES over ``shape`` (average proportions if omitted) with the
-    joint ranges ``limits`` (JOINT_LIMITS, see :func:`joint_limits`)."""
+    joint ranges ``limits`` (JOINT_LIMITS, see :func:`joint_limits`).
+    """
     shape = shape or BodyShape.from_stature()
     b = _Builder(shape, joint_limits(name, limits))
     if name == "single_limb":

@@ -8,8 +8,8 @@ the key, never later inside the tracker.
 
 from __future__ import annotations
 
-import math
 from dataclasses import dataclass
+import math
 from pathlib import Path
 
 import numpy as np
@@ -110,7 +110,8 @@ def _check_rotation(where: str, values, keys: str) -> None:
 def check_camera_pose(cam: Camera, where: str) -> None:
     """The camera stands within MAX_CAMERA_DISTANCE of the world origin and looks at
     the scene: some point of SCENE_POINTS lies in front of it (a camera behind the scene,
-    or a world -> camera transform given inverted, sees none of them)."""
+    or a world -> camera transform given inverted, sees none of them).
+    """
     centre = np.asarray(cam.center, dtype=float)
     if not np.all(np.isfinite(centre)) or np.linalg.norm(centre) > MAX_CAMERA_DISTANCE:
         raise InputError(f"{where}: the camera stands {np.linalg.norm(centre):.3g} m from the world origin "
@@ -126,7 +127,8 @@ def camera_from_parameters(name: str, table, where: str) -> Camera:
     Besides presence, type and finiteness of every key: whole-number image sizes,
     positive and plausible focal lengths, a principal point near the image, rotations
     in radians, and a camera near the world origin that faces it
-    (:func:`check_camera_pose`)."""
+    (:func:`check_camera_pose`).
+    """
     if not isinstance(table, dict):
         raise InputError(f"{where}: camera '{name}' has no parameters")
     where = f"{where}: camera '{name}'"

@@ -19,8 +19,8 @@ everything here takes and returns metres.
 
 from __future__ import annotations
 
-import numpy as np
 import cv2
+import numpy as np
 
 _MM = 1000.0
 
@@ -139,7 +139,8 @@ class Camera:
     def kernel_model(self) -> tuple[int, np.ndarray]:
         """(model code, parameters) for the compiled projection of kernels.py: the
         rotation (9, row-major) and translation (3) of world -> camera, then the model's
-        own numbers."""
+        own numbers.
+        """
         return self._kernel_code, np.concatenate([self.rotation.ravel(), self.translation, self._kernel_params()])
 
     def in_image(self, pixels: np.ndarray, margin: float = 0.0) -> np.ndarray:

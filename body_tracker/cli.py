@@ -23,8 +23,8 @@ from __future__ import annotations
 import argparse
 import json
 import os
-import sys
 from pathlib import Path
+import sys
 from typing import NoReturn
 
 from .background import RADIUS_SCALE
@@ -84,7 +84,8 @@ def add_tracker_options(p: argparse.ArgumentParser) -> None:
     """One option per tracker setting (body_tracker.settings), each also a node parameter.
 
     Options not given are left out of the namespace, so that the defaults come from the
-    schema alone (:func:`tracker_config`)."""
+    schema alone (:func:`tracker_config`).
+    """
     g = p.add_argument_group("tracker settings (each also a tracker node parameter)")
     for s in TRACKER_SETTINGS:
         flags = [s.flag, *s.cli_aliases]

@@ -9,7 +9,8 @@ class InputError(Exception):
     """Bad user input: a file, directory, topic or parameter that cannot be used.
 
     ``camera`` names the camera whose input it was, when there is one, so that a node
-    can tell which topic to blame without reading the message."""
+    can tell which topic to blame without reading the message.
+    """
 
     def __init__(self, message: str, *, camera: str | None = None):
         super().__init__(message)

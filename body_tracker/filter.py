@@ -82,7 +82,8 @@ class ParticleFilter:
 
     def step(self, log_likelihood, top_k: int = 10) -> Estimate:
         """One frame.  ``log_likelihood(states (N, D), layer)`` returns log weights (N,);
-        ``layer`` counts the annealing layers of this frame from 0."""
+        ``layer`` counts the annealing layers of this frame from 0.
+        """
         if self.states is None:
             raise RuntimeError("initialise the filter before stepping it")
         w = self.weights
@@ -101,7 +102,8 @@ class ParticleFilter:
             pick = resample(self.resampling, w, self.n, self.rng)
             parents = parents[pick]
             scale = self.anneal_scale ** layer
-            moved = self.model.clip(moved[pick] + self.rng.standard_normal(moved.shape) * self.prior.noise_sigma * scale)
+            noise = self.rng.standard_normal(moved.shape) * self.prior.noise_sigma * scale
+            moved = self.model.clip(moved[pick] + noise)
             carried = np.full(self.n, -np.log(self.n))
             ll = self._evaluate(log_likelihood, moved, layer)
         self.log_weights = normalise_log(carried + ll)
@@ -128,7 +130,8 @@ class ParticleFilter:
 
 def annealing_exponent(carried: np.ndarray, ll: np.ndarray, target_ess: float, iterations: int = 40) -> float:
     """The largest beta in (0, 1] whose weights exp(carried + beta * ll) keep an effective
-    sample size of at least ``target_ess`` (bisection: the ESS falls as beta grows)."""
+    sample size of at least ``target_ess`` (bisection: the ESS falls as beta grows).
+    """
     def ess(beta):
         return effective_sample_size(np.exp(normalise_log(carried + beta * ll)))
     if ess(1.0) >= target_ess:

@@ -98,11 +98,12 @@ def shape_from_joints(j: np.ndarray, model: str = "walking") -> BodyShape:
 
 def _rest_from_pose(model: BodyModel, state: np.ndarray) -> dict:
     """Static rotations that give 1-DOF hips and shoulders the abduction and twist
-    of a full-model pose: the full joint rotation minus its flexion."""
+    of a full-model pose: the full joint rotation minus its flexion.
+    """
     rest = {}
     for joint in model.joints:
         if joint.name.endswith(("_hip", "_shoulder")) and len(joint.axes) == 3:
-            (fa, fk), rem = joint.axes[0], joint.axes[1:]
+            rem = joint.axes[1:]  # the first axis is the flexion
             r = np.eye(3)
             for axis, k in rem:
                 r = r @ rotation_about(axis, state[k])
@@ -112,7 +113,8 @@ def _rest_from_pose(model: BodyModel, state: np.ndarray) -> dict:
 
 def determined_dofs(model: BodyModel, known: np.ndarray, x0: np.ndarray) -> np.ndarray:
     """(D,) True for the degrees of freedom that move some known joint, at ``x0`` or at a
-    bent pose near it (a twist that moves nothing while a limb is straight still counts)."""
+    bent pose near it (a twist that moves nothing while a limb is straight still counts).
+    """
     eps = 1e-3
     probes = [x0, model.clip(x0 + np.where(model.is_angle, 0.3, 0.0))]
     moves = np.zeros(model.dim, bool)
@@ -127,7 +129,8 @@ def fit_pose(model: BodyModel, joints: np.ndarray, x0: np.ndarray | None = None)
     """Least-squares state whose joints best match ``joints`` (15, 3; NaN = unknown).
 
     Degrees of freedom that move no known joint keep their value in ``x0`` (the neutral
-    angle by default): optimised, they would only stall the solver on a flat residual."""
+    angle by default): optimised, they would only stall the solver on a flat residual.
+    """
     known = model.known_joints() & np.all(np.isfinite(joints), axis=1)
     target = joints[known]
     x0 = model.neutral_state() if x0 is None else np.asarray(x0, float)

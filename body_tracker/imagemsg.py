@@ -39,7 +39,8 @@ def _supported() -> str:
 
 class ImageError(ValueError):
     """An Image message that cannot be decoded; ``kind`` says what is wrong with it
-    (encoding, layout or data), so a node can report each kind once per topic."""
+    (encoding, layout or data), so a node can report each kind once per topic.
+    """
 
     def __init__(self, kind: str, message: str):
         super().__init__(message)

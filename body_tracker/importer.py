@@ -45,12 +45,12 @@ Rules:
 
 from __future__ import annotations
 
+from dataclasses import dataclass, field
+from pathlib import Path
 import re
 import shutil
 import sys
 import tomllib
-from dataclasses import dataclass, field
-from pathlib import Path
 
 import cv2
 import numpy as np
@@ -267,7 +267,8 @@ class _Video:
 
 def read_trc(path) -> tuple[list[str], np.ndarray]:
     """Marker names and positions (rows, markers, 3) in metres, in the .trc's own axes
-    (NaN where a cell is empty)."""
+    (NaN where a cell is empty).
+    """
     path = Path(path)
     try:
         lines = path.read_text().splitlines()
@@ -410,7 +411,8 @@ def import_footage(job: ImportJob) -> ImportSummary:
 
 def _check_keypoints(cameras, joints, trc_path, notice) -> None:
     """A notice when the keypoints do not land in the views: the wrong .trc, or a .trc
-    in other axes than Pose2Sim's."""
+    in other axes than Pose2Sim's.
+    """
     pts = joints.reshape(-1, 3)
     pts = pts[np.all(np.isfinite(pts), axis=1)]
     if not len(pts):

@@ -7,8 +7,8 @@ Unknown values are empty fields (NaN here); extra columns after these are ignore
 from __future__ import annotations
 
 import csv
-import math
 from dataclasses import dataclass
+import math
 from pathlib import Path
 
 import numpy as np
@@ -132,7 +132,8 @@ MAX_COORDINATE = 1e4
 
 def check_pose(positions, where: str) -> np.ndarray:
     """An initial pose (15, 3) that the body fit can use: every known value finite and
-    within MAX_COORDINATE metres (1e300 is a typing slip; the fit would fail on it)."""
+    within MAX_COORDINATE metres (1e300 is a typing slip; the fit would fail on it).
+    """
     p = np.asarray(positions, dtype=float)
     if p.shape != (len(JOINT_NAMES), 3):
         raise InputError(f"{where}: needs {len(JOINT_NAMES)} joints x 3 values, not shape {p.shape}")

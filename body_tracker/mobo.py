@@ -12,8 +12,8 @@ ignored.  Several background images of one camera are combined by their median.
 
 from __future__ import annotations
 
-import re
 from pathlib import Path
+import re
 
 import cv2
 import numpy as np
@@ -140,7 +140,8 @@ class MoboSequence:
 def temporal_median(frames, count: int = 25) -> np.ndarray:
     """A background estimated as the per-pixel median of ``count`` frames spread over
     the sequence (the thesis's future work, §2.2.3 and §5.1).  ``frames`` is a sequence
-    of images or a callable ``k -> image`` with ``len``."""
+    of images or a callable ``k -> image`` with ``len``.
+    """
     n = len(frames)
     picks = np.unique(np.linspace(0, n - 1, min(count, n)).round().astype(int))
     stack = np.stack([frames[int(k)] for k in picks])
@@ -173,7 +174,8 @@ def sequence_files(root) -> tuple[list[Path], list[str]]:
 
 def remove_sequence(root) -> int:
     """Delete what :func:`sequence_files` calls ours, then the directories left empty;
-    everything else under ``root`` stays.  Returns the number of files removed."""
+    everything else under ``root`` stays.  Returns the number of files removed.
+    """
     root = Path(root)
     ours, _ = sequence_files(root)
     for p in ours:

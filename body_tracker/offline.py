@@ -9,10 +9,10 @@ its frames (the thesis's future work, §5.1).
 
 from __future__ import annotations
 
-import json
-import sys
 from dataclasses import dataclass, field
+import json
 from pathlib import Path
+import sys
 
 import cv2
 import numpy as np
@@ -20,10 +20,10 @@ import numpy as np
 from .calibration import load_calibration
 from .errors import InputError
 from .joints import check_pose, read_joints, write_joints
+from .measurements import NEEDS_BACKGROUND
 from .mobo import MoboSequence, temporal_median
 from .overlay import draw_pose, eccentricity_plot
 from .paths import check_distinct_outputs, check_output_dir, check_output_file
-from .measurements import NEEDS_BACKGROUND
 from .tracker import FrameEstimate, Tracker, TrackerConfig
 
 
@@ -143,7 +143,8 @@ def track(job: TrackJob) -> TrackSummary:
                 img = eccentricity_plot({f"frame {k}": est.weights})
                 cv2.imwrite(str(Path(job.plots) / f"eccentricity_{k:05d}.png"), img)
             if job.progress and (est.index % 10 == 0 or k == stop - 1 or est.event or est.respread):
-                print(f"frame {k}: ESS {est.ess:7.1f}  {est.seconds * 1000:7.1f} ms" + _watch_note(est), file=sys.stderr)
+                print(f"frame {k}: ESS {est.ess:7.1f}  {est.seconds * 1000:7.1f} ms" + _watch_note(est),
+                      file=sys.stderr)
     finally:
         if diag:
             diag.close()

@@ -64,7 +64,8 @@ def check_output_file(path, what: str, inputs: dict | None = None, *, create_par
                       protected_dirs: dict | None = None) -> Path:
     """Refuse ``path`` (named ``what`` in messages, e.g. "--out") unless it can be written
     without touching any of ``inputs`` (label -> path or None) or anything inside
-    ``protected_dirs`` (label -> directory)."""
+    ``protected_dirs`` (label -> directory).
+    """
     path = Path(path)
     for label, other in (inputs or {}).items():
         if other is not None and str(other) and same_file(path, other):

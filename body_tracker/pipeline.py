@@ -17,14 +17,14 @@
 
 from __future__ import annotations
 
+from dataclasses import dataclass
 import json
 import os
+from pathlib import Path
 import signal
 import subprocess
 import sys
 import time
-from dataclasses import dataclass
-from pathlib import Path
 
 from .calibration import load_calibration
 from .errors import InputError
@@ -68,7 +68,8 @@ def ros_param(name: str, value) -> list[str]:
 
 def _wait_for_graph(cameras, domain_id: int, timeout: float, procs) -> None:
     """Block until every image topic has the synchronizer and every synchronized topic
-    the tracker as subscriber, then resume the replay."""
+    the tracker as subscriber, then resume the replay.
+    """
     os.environ.update(loopback_environment(domain_id))
     import rclpy
     from std_srvs.srv import Trigger
@@ -102,7 +103,8 @@ def _wait_for_tracker(procs, result_csv: Path, played: float, deadline: float, i
                       quiet: bool):
     """The tracker's exit status once it has done ``exit_after`` frames, or None when
     playback has ended (at monotonic time ``played``) and the tracker's output has not
-    grown for ``idle`` seconds."""
+    grown for ``idle`` seconds.
+    """
     size, changed = -1, time.monotonic()
     while True:
         code = procs["tracker"].poll()
@@ -125,7 +127,8 @@ def _wait_for_tracker(procs, result_csv: Path, played: float, deadline: float, i
 
 def stop_nodes(procs, timeout: float = 10.0) -> None:
     """Ctrl-C every node process still running (they shut down cleanly), then wait;
-    kill what has not ended after ``timeout`` seconds."""
+    kill what has not ended after ``timeout`` seconds.
+    """
     procs = list(procs)
     for p in procs:
         if p.poll() is None:
@@ -139,7 +142,8 @@ def stop_nodes(procs, timeout: float = 10.0) -> None:
 
 def _compile_sample_loops(cameras, joints, model: str, measurements) -> None:
     """Compile (the first time on a machine) the tracker's sample loops here, so that the
-    tracker node starts from numba's on-disk cache instead of compiling while the graph waits."""
+    tracker node starts from numba's on-disk cache instead of compiling while the graph waits.
+    """
     from .fitting import fit_body
     from .measurements import warm_up
     body, state = fit_body(model, joints)

@@ -36,9 +36,9 @@ drift slower than ``history`` frames lowers the reference with it and is not see
 
 from __future__ import annotations
 
-import warnings
 from collections import deque
 from dataclasses import dataclass
+import warnings
 
 import cv2
 import numpy as np
@@ -77,7 +77,8 @@ class RecoveryConfig:
 def foreground_support(model, cameras, frames: list[CameraFrame], state: np.ndarray,
                        sampling: Sampling | None = None) -> np.ndarray:
     """(C,) per camera: the fraction of ``state``'s interior samples on the foreground
-    (the mean of its visible limbs' background measurements; NaN where none is visible)."""
+    (the mean of its visible limbs' background measurements; NaN where none is visible).
+    """
     geom = model.limb_geometry(np.asarray(state, float)[None])
     out = np.full(len(cameras), np.nan)
     for c, (cam, frame) in enumerate(zip(cameras, frames)):
@@ -121,7 +122,8 @@ def triangulate_foreground(cameras, frames: list[CameraFrame]) -> np.ndarray | N
     """World point (3,) where the views' foreground centroids' rays meet, or None when
     fewer than two views see a blob.  With three or more rays, the one that passes
     furthest from the others' meeting point is dropped if it misses it by more than
-    OUTLIER_RAY (an occluder or a second person in one view)."""
+    OUTLIER_RAY (an occluder or a second person in one view).
+    """
     origins, dirs = [], []
     for cam, frame in zip(cameras, frames):
         px = blob_centroid(frame)
@@ -147,7 +149,8 @@ def triangulate_foreground(cameras, frames: list[CameraFrame]) -> np.ndarray | N
 
 class LossMonitor:
     """Per-frame loss state of one tracker: decides, from the support, whether the
-    person is lost, and when to re-spread."""
+    person is lost, and when to re-spread.
+    """
 
     def __init__(self, config: RecoveryConfig):
         config.validate()
@@ -174,7 +177,8 @@ class LossMonitor:
 
     def lost_views(self, support: np.ndarray) -> np.ndarray:
         """(C,) bool: the views whose support is below loss_support times their reference
-        (a view that sees no limb counts as lost; one without a reference never does)."""
+        (a view that sees no limb counts as lost; one without a reference never does).
+        """
         ref = self.reference
         s = np.nan_to_num(np.asarray(support, float), nan=0.0)
         if ref is None:
@@ -209,7 +213,8 @@ def respread(filter_, model, state: np.ndarray, target: np.ndarray, config: Reco
              rng: np.random.Generator) -> np.ndarray:
     """Move a random ``spread_fraction`` of ``filter_``'s particles around ``target`` (root x,
     y), keeping ``state``'s height, rotation and joints with wide noise; their velocity
-    is zero.  Returns the indices moved."""
+    is zero.  Returns the indices moved.
+    """
     n = filter_.n
     k = max(1, int(round(config.spread_fraction * n)))
     idx = rng.choice(n, size=k, replace=False)

@@ -31,10 +31,10 @@ freedom, so they have no model-independent default).
 from __future__ import annotations
 
 import argparse
-import math
-import sys
 from collections.abc import Mapping
 from dataclasses import dataclass
+import math
+import sys
 from typing import TYPE_CHECKING, Any
 
 import numpy as np

@@ -96,7 +96,8 @@ class SyncedSet:
 class SyncStats:
     """Counters, per stream where a list.  Every received message ends up in exactly
     one of: an emitted set, ``overflow``, ``superseded``, ``out_of_order``, or still
-    queued (:attr:`ApproximateTimeSync.queued`)."""
+    queued (:attr:`ApproximateTimeSync.queued`).
+    """
 
     received: list[int]
     overflow: list[int]
@@ -353,7 +354,8 @@ class JumpVerdict:
     than its stream's last: kept aside until it proves a time jump or a stray) or
     ``"jump"`` (time went back: start afresh, then use ``released``, every held message
     of every stream in stamp order).  ``back_ns`` is how far back the stamp went and
-    ``discarded`` how many held messages this verdict threw away as strays."""
+    ``discarded`` how many held messages this verdict threw away as strays.
+    """
 
     kind: str
     released: list  # (stream, stamp_ns, payload)

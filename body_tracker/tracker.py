@@ -23,8 +23,8 @@ class; it imports nothing from ROS.
 
 from __future__ import annotations
 
-import time
 from dataclasses import dataclass, field
+import time
 
 import cv2
 import numpy as np
@@ -34,14 +34,14 @@ from .diagnostics import eccentricity_area, effective_sample_size
 from .errors import InputError
 from .filter import ParticleFilter
 from .fitting import fit_body
+from .kernels import set_threads
 from .likelihood import DEFAULT_LAMBDAS, DynamicGaussian, merge
 from .measurements import MEASUREMENTS, NEEDS_BACKGROUND, TABLE, CameraFrame, Template, measure, warm_up
 from .prior import PriorConfig, TemporalPrior
-from .recovery import LossMonitor, RecoveryConfig, foreground_support, respread, triangulate_foreground
 from .projection import Sampling, project_limbs
 from .pyramid import Pyramid
+from .recovery import LossMonitor, RecoveryConfig, foreground_support, respread, triangulate_foreground
 from .settings import check_config, default, default_measurements, section_defaults
-from .kernels import set_threads
 from .weights import view_weights
 
 
@@ -278,7 +278,8 @@ class Tracker:
 
     def log_likelihood(self, states: np.ndarray, frames, layer: int = 0) -> np.ndarray:
         """Merged, normalised log weights (N,) of ``states`` on one frame.  Annealing
-        layers after the first (``layer`` > 0) re-use the frame's first mapping."""
+        layers after the first (``layer`` > 0) re-use the frame's first mapping.
+        """
         geom = self.model.limb_geometry(states)
         per_measure = []
         for m, (values, visible, e) in self.measure(states, frames, geom).items():
@@ -300,7 +301,8 @@ class GroundContact:
     -(z_ankle - h)^2 / (2 sigma^2) for the lower of the two ankles (the calves' far ends).
 
     Assumed: the world frame's z = 0 is the floor, and one foot is on it (walking,
-    standing; not a jump, stairs or a person lying down)."""
+    standing; not a jump, stairs or a person lying down).
+    """
 
     calves: tuple  # limb indices of the two calves
     height: float  # metres above the floor
@@ -336,7 +338,8 @@ class ArmPosture:
     where it swings back, or folds its forearm up to the elbow's limit (measured: the
     right wrist 170-320 mm mean on the stress suite's walking sequences).
 
-    Assumed: walking, arms hanging and swinging (not reaching, waving or carrying)."""
+    Assumed: walking, arms hanging and swinging (not reaching, waving or carrying).
+    """
 
     weights: np.ndarray  # (K, D)
     centre: np.ndarray  # (K,)

@@ -99,7 +99,7 @@ def model_urdf(model: BodyModel, name: str = "body", base_link: str = "base_link
 
     def link(lname: str, j: int | None) -> None:
         body = "\n".join(visuals[j]) if j is not None else ""
-        links.append(f'  <link name={quoteattr(lname)}>' + (f"\n{body}\n  " if body else "") + "</link>")
+        links.append(f"  <link name={quoteattr(lname)}>" + (f"\n{body}\n  " if body else "") + "</link>")
 
     link(base_link, 0)
     for j, joint in enumerate(model.joints[1:], start=1):

@@ -15,12 +15,12 @@ well above the start one.
 from __future__ import annotations
 
 import argparse
+from pathlib import Path
 import subprocess
 import sys
 import tempfile
 import threading
 import time
-from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
@@ -76,8 +76,8 @@ def main() -> int:
                                        stderr=subprocess.STDOUT)
 
     confine_this_process(args.domain)
-    import rclpy
     from diagnostic_msgs.msg import DiagnosticArray
+    import rclpy
     rclpy.init()
     node = rclpy.create_node("soak_listener")
     latest: dict = {}

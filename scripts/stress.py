@@ -17,10 +17,10 @@ from __future__ import annotations
 
 import argparse
 import json
+from pathlib import Path
 import shlex
 import sys
 import time
-from pathlib import Path
 
 from body_tracker.errors import InputError
 from body_tracker.synth import RENDERER_VERSION, synthesize

@@ -28,7 +28,8 @@ def tsai_camera(name="cam", center=(0.0, -4.0, 1.0), target=(0.0, 0.0, 0.9), kap
 
 def pytest_sessionstart(session):
     """Compile the tracker's sample loops once, before any test starts a node: the node
-    processes then load them from numba's on-disk cache instead of each compiling them."""
+    processes then load them from numba's on-disk cache instead of each compiling them.
+    """
     from body_tracker.body import build_model
     from body_tracker.measurements import warm_up
 

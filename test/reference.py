@@ -79,7 +79,7 @@ def visible(lb, n, layout, x, y, depth, width, height, occlusion=True, margin=1.
 
 
 def bilinear(img, x, y):
-    """img (H, W, C) at float positions, border replicated."""
+    """Interpolate img (H, W, C) at float positions, border replicated."""
     h, w = img.shape[:2]
     x = np.clip(x, 0, w - 1)
     y = np.clip(y, 0, h - 1)
@@ -105,7 +105,7 @@ def _bin(nx, ny):
 
 
 def _per_channel(values, inverse, parts):
-    """values (H, W, parts x C) with each channel divided by its factor (``inverse`` = 1 / factor)."""
+    """Return values (H, W, parts x C) with each channel divided by its factor (``inverse`` = 1 / factor)."""
     return values if inverse is None else values * np.tile(inverse, parts)
 
 
@@ -146,9 +146,10 @@ def colours(pyr, ix, iy, gain=None):
 
 def measure(camera, geom, pyr, bg, names, edge_layout, area_layout, threshold=0.12, template=None,
             occlusion=True, exposure=None):
-    """name -> (values (N, L), visible (N, L)), computed sample by sample.  ``exposure``
+    """Map name -> (values (N, L), visible (N, L)), computed sample by sample.  ``exposure``
     (gain, contrast per channel): the frame's colours are divided by the gains, its
-    derivatives by the contrasts."""
+    derivatives by the contrasts.
+    """
     gain, contrast = (None, None) if exposure is None else (exposure.gain, exposure.contrast)
     lb = limbs(camera, geom)
     n_part, n_limbs = lb["h0"].shape

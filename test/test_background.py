@@ -1,13 +1,21 @@
 """Backgrounds with the person present: the masked temporal median (body_tracker.background)
-against the plain one, on a synthetic sequence whose true background is known."""
+against the plain one, on a synthetic sequence whose true background is known.
+"""
 
 from __future__ import annotations
 
 import numpy as np
 import pytest
 
-from body_tracker.background import (estimate_background, ghost_fraction, joints_for_frames, masked_median,
-                                     person_masks, posed_states, sample_frames)
+from body_tracker.background import (
+    estimate_background,
+    ghost_fraction,
+    joints_for_frames,
+    masked_median,
+    person_masks,
+    posed_states,
+    sample_frames,
+)
 from body_tracker.calibration import load_calibration
 from body_tracker.cli import main
 from body_tracker.joints import JointTrack, read_joints
@@ -44,7 +52,8 @@ def test_masked_median_is_closer_to_the_true_background(synth):
     error (max over channels, grey levels) is under 0.45 of the plain median's and under 8
     (measured 0.21-0.37 and 2.4-5.9: the unmasked floor shadow is most of what is left);
     its ghost fraction is within 0.05 of the true background's (the person's own
-    colours that match the scene), and the plain median's is 0.1 above it in some camera."""
+    colours that match the scene), and the plain median's is 0.1 above it in some camera.
+    """
     seq = MoboSequence(synth.root, synth.subject, synth.walk, synth.cameras)
     cal = load_calibration(synth.calibration_path)
     truth = read_joints(synth.truth_path)

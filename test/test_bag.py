@@ -3,23 +3,36 @@
 import sqlite3
 import struct
 
+from conftest import tsai_camera
 import cv2
 import numpy as np
 import pytest
-import yaml
 from rosbags.highlevel import AnyReader
 from rosbags.interfaces import Qos, QosDurability, QosHistory, QosLiveliness, QosReliability
 from rosbags.rosbag2 import StoragePlugin, Writer
+import yaml
 
-from body_tracker.bag import (CAMERA_INFO, COMPRESSED_IMAGE, IMAGE, INFINITE, RECORDED_QOS, BagReader,
-                              BagTopic, camera_info_fields, camera_topics, header_stamp_ns, ns_to_stamp,
-                              optical_frame, stamp_to_ns, typestore, write_mobo_bag)
+from body_tracker.bag import (
+    CAMERA_INFO,
+    COMPRESSED_IMAGE,
+    IMAGE,
+    INFINITE,
+    RECORDED_QOS,
+    BagReader,
+    BagTopic,
+    camera_info_fields,
+    camera_topics,
+    header_stamp_ns,
+    ns_to_stamp,
+    optical_frame,
+    stamp_to_ns,
+    typestore,
+    write_mobo_bag,
+)
 from body_tracker.calibration import Calibration, load_calibration, save_calibration
 from body_tracker.camera import OpenCVCamera
 from body_tracker.errors import InputError
 from body_tracker.mobo import MoboSequence, frame_path
-
-from conftest import tsai_camera
 
 CAMERAS = ["vr03_7", "vr05_7", "vr07_7"]
 FRAMES, WIDTH, HEIGHT = 4, 64, 48
@@ -166,7 +179,8 @@ def test_bare_mcap_file_opens(mobo, tmp_path):
 
 def test_a_foreign_recording(tmp_path):
     """A bag as a robot records it: format 8, history unknown / depth 0, compressed
-    images, a best-effort publisher next to a reliable one, a topic without header."""
+    images, a best-effort publisher next to a reliable one, a topic without header.
+    """
     store = typestore()
     T = store.types
     unknown = lambda rel: Qos(QosHistory.UNKNOWN, 0, rel, QosDurability.VOLATILE, INFINITE,  # noqa: E731

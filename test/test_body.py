@@ -1,8 +1,15 @@
 import numpy as np
 import pytest
 
-from body_tracker.body import (HEAD_EXTENT, HEAD_FAR_SCALE, JOINT_NAMES, STATIC_WEIGHTS, BodyShape, build_model,
-                               rotation_about)
+from body_tracker.body import (
+    HEAD_EXTENT,
+    HEAD_FAR_SCALE,
+    JOINT_NAMES,
+    STATIC_WEIGHTS,
+    BodyShape,
+    build_model,
+    rotation_about,
+)
 
 TABLE_1_1 = {"x": 1, "y": 1, "z": 1, "yaw": 1, "pitch": 1, "roll": 1, "right_hip_flexion": 1,
              "left_hip_flexion": 1, "right_knee_flexion": 1, "left_knee_flexion": 1,
@@ -120,7 +127,8 @@ def test_the_head_cylinder_is_the_head_not_the_neck_or_the_crown():
 
 def test_anatomical_limits_are_narrower_and_keep_a_walk():
     """A walking knee flexes to 1.6 rad, not the thesis's 2.5; the full model keeps ranges
-    for any motion; every anatomical range lies inside the thesis's."""
+    for any motion; every anatomical range lies inside the thesis's.
+    """
     from body_tracker.body import JOINT_LIMITS, joint_limits
     assert JOINT_LIMITS == ("anatomical", "thesis")
     for name in ("walking", "lower_body", "full"):

@@ -1,3 +1,4 @@
+from conftest import tsai_camera
 import numpy as np
 import pytest
 import yaml
@@ -5,8 +6,6 @@ import yaml
 from body_tracker.calibration import Calibration, load_calibration, save_calibration
 from body_tracker.camera import OpenCVCamera
 from body_tracker.errors import InputError
-
-from conftest import tsai_camera
 
 EXAMPLE = """
 /**:
@@ -90,7 +89,8 @@ def test_round_trip_keeps_every_value_and_writes_decimal_points(tmp_path):
     (lambda t: t.replace("f: 8.0", "f: 0.0"), "'f' must be positive"),
     (lambda t: t.replace("kappa1: 0.0005", "kappa1: abc"), "'kappa1' must be a number"),
     (lambda t: t.replace("model: opencv", "model: fisheye"), "unknown model 'fisheye'"),
-    (lambda t: t.replace("cameras: [vr03_7, vr05_7]", "cameras: [vr03_7, vr09_7]"), "camera 'vr09_7' has no parameters"),
+    (lambda t: t.replace("cameras: [vr03_7, vr05_7]", "cameras: [vr03_7, vr09_7]"),
+     "camera 'vr09_7' has no parameters"),
     (lambda t: t.replace("k: [800.0, 0.0,", "k: [800.0,"), "'k' must be a list of 9"),
     (lambda t: t.replace("ros__parameters", "parameters"), "no 'ros__parameters'"),
     (lambda t: t + "\n  bad: [unclosed\n", "not valid YAML"),

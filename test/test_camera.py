@@ -1,10 +1,9 @@
+from conftest import tsai_camera
 import cv2
 import numpy as np
 import pytest
 
 from body_tracker.camera import OpenCVCamera, angles_zyx, distort_radius, rotation_zyx
-
-from conftest import tsai_camera
 
 
 @pytest.mark.parametrize("kappa1", [6e-4, -4e-4, 1e-9, -1e-9, 0.0])

@@ -1,10 +1,10 @@
 """The offline commands end to end, and what they say about bad input."""
 
 import json
+from pathlib import Path
 import shutil
 import subprocess
 import sys
-from pathlib import Path
 
 import pytest
 
@@ -121,16 +121,13 @@ def test_unwritable_output(seq, tmp_path):
     one_line_error(r, blocker)
 
 
-@pytest.mark.parametrize("option, value, needle", [
-    ("--outlier-z", "0", "outlier_z"), ("--outlier-z", "-1", "outlier_z"),
-    ("--neck-sigma", "-0.1", "neck_sigma"), ("--layers", "0", "--layers"),
-    ("--ground-sigma", "-1", "ground_sigma"), ("--arm-sigma", "-1", "arm_sigma"),
-    ("--loss-support", "1.5", "loss_support"), ("--exposure", "auto", "--exposure"),
-    ("--joint-limits", "loose", "--joint-limits")])
-def test_bad_tracker_settings_name_the_setting(seq, tmp_path, option, value, needle):
+@pytest.mark.parametrize("option, value", [
+    ("--outlier-z", "0"), ("--outlier-z", "-1"), ("--neck-sigma", "-0.1"), ("--layers", "0"),
+    ("--ground-sigma", "-1"), ("--arm-sigma", "-1"), ("--loss-support", "1.5"), ("--exposure", "auto"),
+    ("--joint-limits", "loose")])
+def test_bad_tracker_settings_name_the_setting(seq, tmp_path, option, value):
     r = cli(*track_args(seq, tmp_path / "r.csv", extra=[option, value, "--model", "lower_body"]))
-    assert r.returncode == 2 and "Traceback" not in r.stderr
-    assert needle in r.stderr.strip().splitlines()[-1], r.stderr
+    one_line_error(r, option)
 
 
 # -- outputs never destroy inputs -------------------------------------------------------

@@ -1,11 +1,11 @@
 """`colcon build` lays the node executables out where `ros2 run` looks, and they start."""
 
+from pathlib import Path
 import shutil
 import signal
 import subprocess
 import sys
 import time
-from pathlib import Path
 
 import pytest
 

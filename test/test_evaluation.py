@@ -1,9 +1,9 @@
 import numpy as np
 import pytest
 
+from body_tracker.errors import InputError
 from body_tracker.evaluation import evaluate
 from body_tracker.joints import JointTrack, read_joints, write_joints
-from body_tracker.errors import InputError
 
 
 def test_humaneva_error_over_common_joints(tmp_path):

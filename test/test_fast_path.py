@@ -7,18 +7,17 @@ images, so that every branch of the fast path (occluder culling, map regions, th
 orientation bins, nearest-pixel reads) meets a case the reference computes plainly.
 """
 
+from conftest import tsai_camera
 import cv2
 import numpy as np
 import pytest
-
 import reference as ref
+
 from body_tracker import measurements as M
 from body_tracker.body import build_model
 from body_tracker.camera import OpenCVCamera, look_at
 from body_tracker.projection import Sampling, area_layout, edge_layout, fixed_layout, place, project_limbs
 from body_tracker.pyramid import Pyramid
-
-from conftest import tsai_camera
 
 pytestmark = pytest.mark.slow
 

@@ -54,7 +54,8 @@ def test_missing_joints_are_named(rng):
                                                                   "right_elbow", "left_shoulder", "right_shoulder")])
 def test_joints_the_pose_leaves_free_take_their_neutral_angle_at_once(rng, drop):
     """A lower_body pose without wrists (or arms): the full-model fit behind it must not
-    spend its evaluation budget on arm angles nothing determines (it ran for a minute)."""
+    spend its evaluation budget on arm angles nothing determines (it ran for a minute).
+    """
     from body_tracker.fitting import determined_dofs
 
     joints = _walker_joints(rng)

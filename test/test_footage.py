@@ -5,8 +5,8 @@ keypoints are a peer method's estimate, not motion capture: they are used where 
 a few centimetres off cannot change the outcome.  Skips cleanly where ../shared is absent.
 """
 
-import tomllib
 from pathlib import Path
+import tomllib
 
 import cv2
 import numpy as np
@@ -96,7 +96,8 @@ def test_our_projection_is_opencvs_on_the_real_calibration(cameras, keypoints):
 def test_a_video_narrower_than_its_calibration_is_refused_by_name(cameras, keypoints):
     """cam01 and cam02 were encoded 1080 wide while the calibration says 1088 (codec
     padding); cam03 and cam04 agree.  The tracker refuses such a frame with one message
-    naming the camera and both sizes rather than tracking on shifted pixels."""
+    naming the camera and both sizes rather than tracking on shifted pixels.
+    """
     sizes = {key: _frame(key, 0).shape for key, _, _ in cameras}
     for key, cam, _ in cameras:
         assert sizes[key][0] == cam.height and sizes[key][2] == 3
@@ -114,7 +115,8 @@ def test_edges_prefer_the_person_to_the_person_shifted_aside(cameras, keypoints)
     """Figure 2.3's experiment on real images: the edge measurement of the legs posed at
     the peer's keypoints against the same legs moved 12 cm to either side of each view.
     One view in clutter can be fooled (cam_01, frame 0: a bystander's edges); over the
-    cameras and frames the person wins."""
+    cameras and frames the person wins.
+    """
     xyz, names = keypoints
     wins, total, margin = 0, 0, []
     for k in (0, 25, 50, 75, 99):

@@ -8,8 +8,8 @@ capture in ../shared/data/pose2sim_balancing and skip where it is absent.
 from __future__ import annotations
 
 import itertools
-import tomllib
 from pathlib import Path
+import tomllib
 
 import cv2
 import numpy as np
@@ -21,8 +21,15 @@ from body_tracker.calibration import load_calibration
 from body_tracker.camera import OpenCVCamera, look_at
 from body_tracker.cli import main
 from body_tracker.errors import InputError
-from body_tracker.importer import (TRC_MARKERS, TRC_TO_WORLD, ImportJob, import_footage, read_toml_calibration,
-                                   read_trc, scaled_camera)
+from body_tracker.importer import (
+    TRC_MARKERS,
+    TRC_TO_WORLD,
+    ImportJob,
+    import_footage,
+    read_toml_calibration,
+    read_trc,
+    scaled_camera,
+)
 from body_tracker.joints import read_joints
 from body_tracker.mobo import MoboSequence, read_image
 from body_tracker.tracker import Tracker, TrackerConfig
@@ -73,7 +80,8 @@ def write_toml(path: Path, cams, sizes=None) -> None:
 def write_video(path: Path, cam: OpenCVCamera, width: int, height: int, frames: int = FRAMES,
                 left: int = 0) -> None:
     """A blob at the projection of :func:`_point` on a textured background; video pixel
-    (0, 0) is calibration pixel (left, 0)."""
+    (0, 0) is calibration pixel (left, 0).
+    """
     out = cv2.VideoWriter(str(path), cv2.VideoWriter_fourcc(*"MJPG"), 60.0, (width, height))
     assert out.isOpened()
     rng = np.random.default_rng(3)
@@ -101,7 +109,8 @@ def write_trc(path: Path, names, xyz_trc: np.ndarray, units: str = "m") -> None:
 
 def _trc_from_world(world: np.ndarray) -> np.ndarray:
     """The inverse of the documented mapping, written here independently: a world point
-    (x, y, z) (z up) is the Y-up .trc point (y, z, x)."""
+    (x, y, z) (z up) is the Y-up .trc point (y, z, x).
+    """
     return world[..., [1, 2, 0]]
 
 
@@ -376,7 +385,8 @@ def test_footage_sizes_names_and_notices(imported):
 def test_footage_reprojection_matches_the_toml(imported):
     """The peer's keypoints through the written (half-size) calibration land where
     cv2.projectPoints puts them with the toml's own numbers, mapped to the half-size
-    grid: within 1e-6 px (the formula is exact; the figure stated is 0.5 px)."""
+    grid: within 1e-6 px (the formula is exact; the figure stated is 0.5 px).
+    """
     s, _ = imported
     toml = tomllib.loads((DATA / "Calib_qualisys.toml").read_text())
     cal = load_calibration(s.calibration_path)
@@ -396,9 +406,10 @@ def test_footage_reprojection_matches_the_toml(imported):
 
 @footage
 def test_footage_axis_mapping_is_the_one_that_fits():
-    """world = trc (Z, X, Y) is z-up like the calibration and, among the 24 right-handed
+    """The world's (x, y, z) = trc (Z, X, Y) is z-up like the calibration and, among the 24 right-handed
     signed axis permutations the only one that puts every keypoint
-    of all 100 frames in front of and inside all four views."""
+    of all 100 frames in front of and inside all four views.
+    """
     cams = read_toml_calibration(DATA / "Calib_qualisys.toml")
     # the calibration's world is z-up: image 'down' points down in every camera, cameras above the floor
     for cam in cams:
@@ -429,7 +440,8 @@ def test_footage_axis_mapping_is_the_one_that_fits():
 @footage
 def test_footage_frames_are_the_videos_padded_on_the_right(imported):
     """The imported cam_01 frame against the video frame padded on the right and on the
-    left, both reduced like the import: the right-padded one matches (JPEG noise)."""
+    left, both reduced like the import: the right-padded one matches (JPEG noise).
+    """
     s, _ = imported
     cap = cv2.VideoCapture(str(DATA / "cam01.mp4"))
     ok, raw = cap.read()

@@ -1,6 +1,7 @@
 """The replay node plays an imported sequence like MoBo: ``mobo_root`` and the
 imported calibration.yaml loaded with ``--params-file`` (a real node process on the
-loopback-only graph that conftest.py set up)."""
+loopback-only graph that conftest.py set up).
+"""
 
 from __future__ import annotations
 
@@ -14,11 +15,11 @@ pytestmark = pytest.mark.ros
 
 pytest.importorskip("rclpy")
 
+from test_import import FRAMES, H, W, _cameras, write_toml, write_video  # noqa: E402
+
 from body_tracker.bag import BagReader  # noqa: E402
 from body_tracker.cli import main  # noqa: E402
 from body_tracker.pipeline import node_command, ros_param  # noqa: E402
-
-from test_import import FRAMES, H, W, _cameras, write_toml, write_video  # noqa: E402
 
 
 def test_replay_node_writes_and_plays_an_imported_sequence(tmp_path, capsys):

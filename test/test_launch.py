@@ -1,6 +1,7 @@
 """launch/body_tracker.launch.py, read with ast (launch and launch_ros are not on PyPI here):
 it compiles, starts executables the package installs, and sets only parameters the
-nodes declare."""
+nodes declare.
+"""
 
 import ast
 from pathlib import Path

@@ -1,6 +1,8 @@
 """The thesis's Figure 2.3 experiment as a test: sweep a limb across the image; each
-measurement must peak where the limb really is.  Plus occlusion and the helpers."""
+measurement must peak where the limb really is.  Plus occlusion and the helpers.
+"""
 
+from conftest import tsai_camera
 import cv2
 import numpy as np
 import pytest
@@ -8,10 +10,8 @@ import pytest
 from body_tracker import measurements as M
 from body_tracker.body import BodyShape, build_model
 from body_tracker.overlay import _polygons
-from body_tracker.projection import Sampling, area_layout, edge_layout, place, project_limbs
+from body_tracker.projection import Sampling, area_layout, place, project_limbs
 from body_tracker.pyramid import Pyramid
-
-from conftest import tsai_camera
 
 
 @pytest.fixture(scope="module")
@@ -125,7 +125,8 @@ def _halved(img):
 @pytest.mark.parametrize("name", ["background", "coverage", "edge", "ridge", "template"])
 def test_gain_exposure_is_invariant_to_half_brightness(scene, name):
     """exposure="gain": a frame at half brightness (the background unchanged) gives the same
-    values as the frame itself; the thesis's measurements change."""
+    values as the frame itself; the thesis's measurements change.
+    """
     cam, model = scene["cam"], scene["model"]
     full, half = _halved(scene["img"])
     bg = Pyramid(scene["bg"])
@@ -147,7 +148,8 @@ def test_gain_exposure_is_invariant_to_half_brightness(scene, name):
 
 def test_exposure_finds_per_channel_gains_despite_the_person(scene):
     """A white-balance drift (red up, blue down) and a large foreground object: the gains
-    are the drift's, because the changed pixels are left out of the second median."""
+    are the drift's, because the changed pixels are left out of the second median.
+    """
     img = scene["img"].astype(np.float32)
     cv2.rectangle(img, (100, 60), (260, 420), (250, 20, 200), -1)  # an occluder the background lacks
     drift = np.array([0.8, 1.0, 1.2], np.float32)  # BGR: blue down, red up

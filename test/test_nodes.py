@@ -8,12 +8,12 @@ what the nodes publish and drives the replay through its services.
 from __future__ import annotations
 
 import os
+from pathlib import Path
 import signal
 import subprocess
 import sys
 import threading
 import time
-from pathlib import Path
 
 import numpy as np
 import pytest
@@ -214,7 +214,8 @@ def test_replay_synchronizer_tracker_publish_stamped_poses(sequence, nodes, list
     # the best particle's root is where the published root pose says the body is
     rp = root[-1][1]
     assert rp.header.frame_id == "world"
-    assert abs(pa.poses[0].position.x - rp.pose.position.x) < 0.2 and abs(pa.poses[0].position.z - rp.pose.position.z) < 0.2
+    assert abs(pa.poses[0].position.x - rp.pose.position.x) < 0.2
+    assert abs(pa.poses[0].position.z - rp.pose.position.z) < 0.2
     q = rp.pose.orientation
     assert abs(q.x ** 2 + q.y ** 2 + q.z ** 2 + q.w ** 2 - 1) < 1e-6
     # lower_body has 9 of the 15 joints: no NaN poses for the arms
@@ -383,7 +384,8 @@ def test_a_silent_camera_gives_no_sets_and_a_diagnostic(nodes, listener):
 
 def test_bad_images_are_logged_once_and_skipped(sequence, nodes, listener):
     """Wrong encoding, wrong size, truncated data, CameraInfo of the wrong size and
-    out-of-order stamps: each logged once with its topic; the tracker keeps going."""
+    out-of-order stamps: each logged once with its topic; the tracker keeps going.
+    """
     seq = sequence
     cams = list(seq.cameras)
     calib = load_calibration(seq.calibration_path)
@@ -671,7 +673,8 @@ def test_ctrl_c_on_a_playing_replay_shuts_down_cleanly(sequence, nodes, listener
 
 def test_the_readme_recipe_works_as_written(sequence, nodes, listener, tmp_path):
     """config/tracker.yaml as shipped (the node's default model, no backgrounds), a bag
-    made with body-tracker mobo2bag, the replay started last and waiting for subscribers."""
+    made with body-tracker mobo2bag, the replay started last and waiting for subscribers.
+    """
     repo = Path(__file__).resolve().parents[1]
     bag = tmp_path / "seq_bag"
     r = subprocess.run([sys.executable, "-m", "body_tracker.cli", "mobo2bag", "--mobo", str(sequence.root),
@@ -682,7 +685,8 @@ def test_the_readme_recipe_works_as_written(sequence, nodes, listener, tmp_path)
     joints = listener.record(JointState, "/joint_states")
     cal = str(sequence.calibration_path)
     procs = [
-        nodes.start("synchronizer", ros_param("cameras", list(sequence.cameras)) + ros_param("wait_for_subscribers", 1)),
+        nodes.start("synchronizer",
+                    ros_param("cameras", list(sequence.cameras)) + ros_param("wait_for_subscribers", 1)),
         nodes.start("tracker", ["--params-file", cal, "--params-file", str(repo / "config" / "tracker.yaml")]
                     + ros_param("initial_pose", sequence.truth_path) + ros_param("particles", 100)
                     + ros_param("progress_period", 1.0)),

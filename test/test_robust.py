@@ -88,7 +88,8 @@ def _track(walk, recovery: bool):
 @pytest.mark.slow
 def test_a_forced_loss_is_detected_and_recovered(walk):
     """Particles moved 1 m away are seen off the foreground at once, re-spread around the
-    triangulated foreground, and the person is tracked again within RECOVER_WITHIN frames."""
+    triangulated foreground, and the person is tracked again within RECOVER_WITHIN frames.
+    """
     est, err = _track(walk, recovery=True)
     assert all(e.status == "tracking" and e.event == "" for e in est[1:FORCED_AT])
     assert est[FORCED_AT].event == "lost" and est[FORCED_AT].respread
@@ -99,6 +100,7 @@ def test_a_forced_loss_is_detected_and_recovered(walk):
     assert err[FORCED_AT + RECOVER_WITHIN:].max() < 100.0, err
     # the offline log and its --diagnostics JSON report the loss and the recovery
     import json
+
     from body_tracker.offline import _diagnostics, _watch_note
     row = json.loads(json.dumps(_diagnostics(FORCED_AT, est[FORCED_AT])))
     assert row["event"] == "lost" and row["status"] == "lost" and row["respread"] and len(row["support"]) == 3
@@ -111,7 +113,8 @@ def test_a_forced_loss_is_detected_and_recovered(walk):
 
 def test_arms_swing_in_opposition():
     """The arm posture prior prefers the arms swinging in opposition about their initial
-    pose: a swing flipped forward-for-back, or a forearm folded up, costs more than the walk."""
+    pose: a swing flipped forward-for-back, or a forearm folded up, costs more than the walk.
+    """
     from body_tracker.tracker import ArmPosture
     model = build_model("walking", limits="anatomical")
     rs, ls, re = (model.dof_index(n) for n in ("right_shoulder_flexion", "left_shoulder_flexion",

@@ -3,9 +3,9 @@
 
 import dataclasses
 import math
+from pathlib import Path
 import subprocess
 import sys
-from pathlib import Path
 
 import pytest
 import yaml

@@ -4,8 +4,8 @@ One short sequence is rendered once per module; the motion and parameter-range
 tests use :func:`plan_sequence`, which draws everything without rendering.
 """
 
-import re
 from pathlib import Path
+import re
 
 import cv2
 import numpy as np

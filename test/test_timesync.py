@@ -1,7 +1,8 @@
 """ApproximateTimeSync: the properties message_filters' ApproximateTime policy is tested
 for (exact sets, approximate sets within slop, shuffled arrival, a silent topic, spread
 under slop, bounded queues, no reuse, monotonic output), plus jitter, dropped frames,
-out-of-order stamps and a randomized property test."""
+out-of-order stamps and a randomized property test.
+"""
 
 import numpy as np
 import pytest
@@ -296,7 +297,8 @@ def _scenario(rng):
     """Random streams with jitter, drops, bogus out-of-order messages, random arrival.
 
     Returns (sync, events, complete instants or None when the scenario does not promise
-    them, number of bogus messages, whether a stream is silent)."""
+    them, number of bogus messages, whether a stream is silent).
+    """
     n = int(rng.integers(1, 6))
     count = int(rng.integers(10, 60))
     period = int(rng.integers(20, 50)) * MS

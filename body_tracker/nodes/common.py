@@ -16,16 +16,19 @@ import tempfile
 import threading
 import time
 
-import rclpy
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescriptor
-from rclpy.exceptions import (InvalidParameterTypeException, InvalidParameterValueException,
-                              ParameterUninitializedException)
+import rclpy
+from rclpy.exceptions import (
+    InvalidParameterTypeException,
+    InvalidParameterValueException,
+    ParameterUninitializedException,
+)
 from rclpy.executors import ExternalShutdownException, MultiThreadedExecutor, SingleThreadedExecutor
 from rclpy.node import Node
 from rclpy.parameter import Parameter
-from rclpy.signals import SignalHandlerOptions
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
+from rclpy.signals import SignalHandlerOptions
 
 from ..calibration import Calibration, calibration_from_parameters, check_camera_names
 from ..camera import TsaiCamera
@@ -109,7 +112,8 @@ def declare_setting(params: Parameters, s: Setting):
     """Declare the parameter of schema setting ``s`` (body_tracker.settings) and check its value.
 
     The descriptor carries the schema's description, choices and (where a ROS range can
-    state it: closed and finite) range; the schema checks the value either way."""
+    state it: closed and finite) range; the schema checks the value either way.
+    """
     is_list = s.type is list
     kind = _ARRAY_KINDS[s.item] if is_list else _KINDS[s.type]
     default = list(s.default) if is_list else s.default
@@ -191,7 +195,8 @@ class OnceLog:
 class RateLimitedLog:
     """For events that may repeat without end (time jumps of a looping replay): the
     first ``burst`` are logged, then at most one every ``period`` seconds, saying how
-    many were not logged in between.  ``count`` counts them all (for diagnostics)."""
+    many were not logged in between.  ``count`` counts them all (for diagnostics).
+    """
 
     def __init__(self, node: Node, level: str = "info", burst: int = 3, period: float = 60.0):
         self.node = node
@@ -299,7 +304,8 @@ _RCL_PARAMS = re.compile(r"Couldn't parse params file: '--params-file (.*?)'\. E
 
 def _init(args) -> None:
     """rclpy.init without rclpy's signal handlers; what rcl says about arguments it
-    cannot parse (rcl also logs it to stderr: that is held back) becomes an InputError."""
+    cannot parse (rcl also logs it to stderr: that is held back) becomes an InputError.
+    """
     with tempfile.TemporaryFile() as held:
         sys.stderr.flush()
         saved = os.dup(2)

@@ -29,16 +29,25 @@ from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPo
 from rosgraph_msgs.msg import Clock
 from std_srvs.srv import Trigger
 
-from ..bag import (CAMERA_INFO, IMAGE, BagReader, camera_topics, check_camera_topics, mobo_messages, ns_to_stamp,
-                   write_mobo_bag)
+from ..bag import (
+    CAMERA_INFO,
+    IMAGE,
+    BagReader,
+    camera_topics,
+    check_camera_topics,
+    mobo_messages,
+    ns_to_stamp,
+    write_mobo_bag,
+)
 from ..errors import InputError
 from ..mobo import MoboSequence
 from .common import Parameters, calibration_from_node, reliable_qos, run
 
 
 def _message_class(msgtype: str | None):
-    """rclpy's class for 'pkg/msg/Name', or None when that package is not installed or
-    the name is not of that form (a recording's type without its package part)."""
+    """The rclpy class for 'pkg/msg/Name', or None when that package is not installed or
+    the name is not of that form (a recording's type without its package part).
+    """
     parts = (msgtype or "").split("/")
     if len(parts) != 3 or parts[1] != "msg" or not all(part.isidentifier() for part in parts):
         return None

@@ -150,7 +150,8 @@ class SynchronizerNode(Node):
 
     def _flush(self) -> None:
         """Publish the sets formed so far (once the outputs have had their subscribers for
-        SETTLE_NS: sets published before the match would never reach them)."""
+        SETTLE_NS: sets published before the match would never reach them).
+        """
         if self.wait_for:
             if min(pub.get_subscription_count() for pub in self.outputs) < self.wait_for:
                 self._subscribed_since = None

@@ -43,9 +43,9 @@ import queue
 import threading
 
 import cv2
-import numpy as np
 from diagnostic_msgs.msg import DiagnosticArray
 from geometry_msgs.msg import Pose, PoseArray, PoseStamped, TransformStamped
+import numpy as np
 from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 from sensor_msgs.msg import CameraInfo, Image, JointState
@@ -66,13 +66,24 @@ from ..measurements import NEEDS_BACKGROUND
 from ..mobo import read_image
 from ..overlay import draw_pose
 from ..paths import check_output_dir, check_output_file
-from ..timesync import TimeJumpWatch
 from ..settings import SETTINGS, TRACKER_SETTINGS, config_from, default_measurements
+from ..timesync import TimeJumpWatch
+from ..topics import OVERLAY, camera_topic
 from ..tracker import Tracker
 from ..urdf import angle_dofs, model_urdf
-from ..topics import OVERLAY, camera_topic
-from .common import (OK, WARN, OnceLog, Parameters, RateLimitedLog, calibration_from_node, declare_setting,
-                     diagnostic, reliable_qos, run, sensor_qos)
+from .common import (
+    OK,
+    WARN,
+    OnceLog,
+    Parameters,
+    RateLimitedLog,
+    calibration_from_node,
+    declare_setting,
+    diagnostic,
+    reliable_qos,
+    run,
+    sensor_qos,
+)
 
 
 def _quaternion(r: np.ndarray) -> tuple[float, float, float, float]:
@@ -98,7 +109,8 @@ def camera_pose(cam) -> tuple[np.ndarray, tuple]:
 
     The calibration maps world -> camera (p_cam = R p_world + t, REP-103's optical
     frame: z forward, x right, y down); the frame's pose is the inverse: at the centre,
-    rotated by R^T."""
+    rotated by R^T.
+    """
     return np.asarray(cam.center, dtype=float), _quaternion(np.asarray(cam.rotation).T)
 
 
@@ -211,7 +223,8 @@ class TrackerNode(Node):
         self.pub_body = self.create_publisher(PoseArray, "body_joints", qos)
         self.pub_markers = self.create_publisher(MarkerArray, "body_markers", qos)
         self.pub_diag = self.create_publisher(DiagnosticArray, "/diagnostics", qos)
-        self.pub_overlays = [self.create_publisher(Image, camera_topic(c, "image_raw", OVERLAY), qos) for c in self.cameras] \
+        self.pub_overlays = [self.create_publisher(Image, camera_topic(c, "image_raw", OVERLAY), qos)
+                             for c in self.cameras] \
             if self.publish_overlays else []
         # replaying at any rate must not drop sets: the reader keeps up to max_queued_sets
         depth = min(self.max_queued, 1000) if self.process_every_set else 10
@@ -247,7 +260,8 @@ class TrackerNode(Node):
             self.create_timer(progress, self._log_progress)
         self.get_logger().info(
             f"tracking {self.tracker.model.name} ({self.tracker.model.dim} DOF) with {config.particles} particles, "
-            f"measurements {', '.join(config.measurements)}{self._measurement_note}, cameras {', '.join(self.cameras)}; "
+            f"measurements {', '.join(config.measurements)}{self._measurement_note}, "
+            f"cameras {', '.join(self.cameras)}; "
             f"listening on {', '.join(self.topics)}"
             + ("" if TFMessage is not None else "; no TF (tf2_msgs not installed): the root pose is on body_pose"))
 

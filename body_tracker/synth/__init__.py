@@ -23,13 +23,17 @@ One module per subsystem, each documenting what it draws from the seed and why:
 from __future__ import annotations
 
 from .io import SynthResult, synthesize
-from .plan import PIXEL_MM, SequencePlan, plan_sequence
-from .stress import Stress, parse_stress
 
 # internals the tests reach through ``synth.<name>``
 from .person import _FOOT_SEMI, _person_surface  # noqa: F401
-from .plan import _fits  # noqa: F401
+from .plan import (
+           PIXEL_MM,
+           SequencePlan,
+           _fits,  # noqa: F401
+           plan_sequence,
+)
 from .render import _View  # noqa: F401
+from .stress import Stress, parse_stress
 
 # The version of the rendered output, the demo's cache key (pipeline.py): bump it with
 # every change that alters the files some seed renders (e.g. a new draw from a stream,

@@ -29,7 +29,6 @@ from ..body import BodyModel, BodyShape, build_model
 from .stress import NO_STRESS, Stress
 from .texture import _hsv, _periodic_noise
 
-
 # Feet, as fractions of stature: ellipsoid semi-axes (height, width, length), the
 # centre's forward offset from the ankle, and the ankle's height above the sole.
 _FOOT_SEMI = np.array([0.024, 0.030, 0.075])

@@ -29,7 +29,6 @@ from .person import _draw_person, _Person, _surface_chunks
 from .scene import _draw_scene, _Scene, _stress_scene
 from .stress import NO_STRESS, Stress
 
-
 PIXEL_MM = 0.0098  # Tsai dx = dy = dpx = dpy: a 640-element, 6.3 mm wide sensor
 VIEW_MARGIN = 10.0  # pixels between the person and every image border
 HEIGHT_PX = (190.0, 370.0)  # allowed projected person heights

@@ -23,7 +23,6 @@ from .person import _Light, _Person, _surface_chunks
 from .stress import Stress
 from .texture import _hsv, _periodic_noise, _sample
 
-
 Material = Callable[[np.ndarray, np.ndarray, np.ndarray], np.ndarray]
 """Albedo (N, 3) of points on a box: face (N,) = 2 * axis + (1 if the + side), and the
 face's own coordinates a, b in metres from the box's low corner along its other two
