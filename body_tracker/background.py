@@ -80,7 +80,7 @@ def person_masks(model: BodyModel, states: np.ndarray, camera: Camera, radius_sc
             if r is not None:
                 ends.append((li, r))
     # the far end's image scale, for the discs
-    scale = camera.pixels_per_metre(geom.end) if ends else None
+    scale = camera.pixels_per_metre(geom.end) if ends else np.empty(0)
     masks = np.zeros((len(states), h, w), np.uint8)
     kernel = None
     if margin_px > 0:
@@ -128,7 +128,7 @@ def masked_median(frames: list, masks: np.ndarray, rows_per_chunk: int = 64, min
     unseen = count < max(min_seen, 1)
     if unseen.any():
         radius = max(3, int(0.01 * max(h, w)))
-        image = cv2.inpaint(image, unseen.astype(np.uint8), radius, cv2.INPAINT_TELEA)
+        image = np.asarray(cv2.inpaint(image, unseen.astype(np.uint8), radius, cv2.INPAINT_TELEA), np.uint8)
     return image, unseen
 
 

@@ -357,7 +357,7 @@ class PlaybackQos:
 @dataclass(frozen=True)
 class BagTopic:
     name: str
-    msgtype: str
+    msgtype: str | None  # None: the bag does not say
     message_count: int
     offered_qos: tuple  # rosbags Qos profiles recorded for the topic (maybe none)
 
@@ -427,7 +427,8 @@ class BagReader:
         self._connections = self._reader.connections
         self.topics: dict[str, BagTopic] = {}
         for name, info in self._reader.topics.items():
-            offers = tuple(q for c in info.connections for q in c.ext.offered_qos_profiles)
+            # rosbag2 connections record their publishers' QoS (rosbag1's have none)
+            offers = tuple(q for c in info.connections for q in getattr(c.ext, "offered_qos_profiles", ()))
             self.topics[name] = BagTopic(name, info.msgtype, info.msgcount, offers)
         self.message_count = self._reader.message_count
         if self.message_count:
@@ -493,7 +494,10 @@ class BagReader:
 
     def has_header(self, msgtype: str) -> bool:
         """Whether ``msgtype``'s first field is a std_msgs/Header."""
-        fields = self._reader.typestore.fielddefs.get(msgtype, ((), ()))[1]
+        definitions = self._reader.typestore.fielddefs
+        if msgtype not in definitions:
+            return False
+        fields = definitions[msgtype][1]
         return bool(fields) and fields[0][0] == "header" and fields[0][1][1] == "std_msgs/msg/Header"
 
 

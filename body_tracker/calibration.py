@@ -11,6 +11,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 import math
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 import yaml
@@ -237,7 +238,7 @@ _Dumper.add_representer(float, _float)
 
 
 def save_calibration(path, calibration: Calibration) -> None:
-    params = {"world_frame": calibration.world_frame, "cameras": list(calibration.cameras)}
+    params: dict[str, Any] = {"world_frame": calibration.world_frame, "cameras": list(calibration.cameras)}
     for name, cam in calibration.cameras.items():
         params[name] = _camera_parameters(cam)
     doc = {"/**": {"ros__parameters": params}}

@@ -89,6 +89,31 @@ class Camera:
     def __repr__(self) -> str:
         return f"{type(self).__name__}({self.name!r}, {self.width}x{self.height})"
 
+    # -- the intrinsic mapping, defined by each model -------------------------------------
+    _kernel_code: int  # kernels.TSAI or kernels.OPENCV
+
+    def focal_pixels(self) -> float:
+        raise NotImplementedError
+
+    def _kernel_params(self) -> np.ndarray:
+        raise NotImplementedError
+
+    def _radial_factor(self, r_normalized):
+        raise NotImplementedError
+
+    def _normalized_to_pixels(self, x, y, detail, factor=None):
+        raise NotImplementedError
+
+    def pixels_to_normalized(self, u, v):
+        raise NotImplementedError
+
+    def intrinsic_matrix(self) -> np.ndarray:
+        raise NotImplementedError
+
+    def plumb_bob(self, samples: int = 40) -> tuple[np.ndarray, np.ndarray, float]:
+        """The closest OpenCV plumb_bob model: (K, D = [k1, k2, 0, 0, k3], rms pixels)."""
+        raise NotImplementedError
+
     def to_camera(self, points: np.ndarray) -> np.ndarray:
         return np.asarray(points, dtype=float) @ self.rotation.T + self.translation
 

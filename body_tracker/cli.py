@@ -68,14 +68,14 @@ def _on_off(text: str) -> bool:
 
 def _option_help(s: Setting) -> str:
     d = default(s.name)
-    if s.type is bool:
+    if s.kind is bool:
         shown = ("on" if d else "off") if s.bool_style == "onoff" else None
-    elif s.type is list:
+    elif s.kind is list:
         shown = ",".join(map(str, d)) or None
     else:
         shown = str(d)
     allowed = f"; {s.range_text()}" if s.has_range else ""
-    if s.type is bool and s.bool_style == "negated":
+    if s.kind is bool and s.bool_style == "negated":
         return f"turn {s.name} off ({s.description})".replace("%", "%%")
     return s.description.replace("%", "%%") + allowed + (f" (default {shown})" if shown is not None else "")
 
@@ -88,17 +88,20 @@ def add_tracker_options(p: argparse.ArgumentParser) -> None:
     """
     g = p.add_argument_group("tracker settings (each also a tracker node parameter)")
     for s in TRACKER_SETTINGS:
+        assert s.flag is not None  # every tracker setting has one (test_settings)
         flags = [s.flag, *s.cli_aliases]
-        common = dict(dest=s.name, default=argparse.SUPPRESS, help=_option_help(s))
-        if s.type is bool and s.bool_style == "flag":
-            g.add_argument(*flags, action="store_true", **common)
-        elif s.type is bool and s.bool_style == "negated":
-            g.add_argument(*flags, action="store_false", **common)
-        elif s.type is bool:
-            g.add_argument(*flags, type=_on_off, metavar="on|off", **common)
+        help_ = _option_help(s)
+        if s.kind is bool and s.bool_style == "flag":
+            g.add_argument(*flags, dest=s.name, default=argparse.SUPPRESS, help=help_, action="store_true")
+        elif s.kind is bool and s.bool_style == "negated":
+            g.add_argument(*flags, dest=s.name, default=argparse.SUPPRESS, help=help_, action="store_false")
+        elif s.kind is bool:
+            g.add_argument(*flags, dest=s.name, default=argparse.SUPPRESS, help=help_, type=_on_off,
+                           metavar="on|off")
         else:
-            metavar = "|".join(s.choices) if s.choices and s.type is not list else None
-            g.add_argument(*flags, type=s.parse, metavar=metavar, **common)
+            metavar = "|".join(s.choices) if s.choices and s.kind is not list else None
+            g.add_argument(*flags, dest=s.name, default=argparse.SUPPRESS, help=help_, type=s.parse,
+                           metavar=metavar)
 
 
 def tracker_config(args) -> TrackerConfig:

@@ -53,7 +53,7 @@ def evaluate(result: JointTrack, truth: JointTrack) -> Evaluation:
         per_joint = {name: float(np.nanmean(d[:, k])) for k, name in enumerate(JOINT_NAMES)
                      if np.isfinite(d[:, k]).any()}
     errors = np.array(list(per_frame.values()))
-    worst = max(per_frame, key=per_frame.get)
+    worst = max(per_frame, key=lambda k: per_frame[k])
     return Evaluation(mean_mm=float(errors.mean()), median_mm=float(np.median(errors)),
                       max_frame_mm=float(errors.max()), worst_frame=int(worst), frames=len(per_frame),
                       frames_skipped=skipped, per_joint_mm=per_joint, per_frame_mm=per_frame)

@@ -61,9 +61,10 @@ class ParticleFilter:
         self.rng = rng
         self.resampling = resampling
         self.ess_threshold = float(ess_threshold)
-        self.states = None
-        self.previous = None
-        self.log_weights = None
+        # empty until initialise(): (N, D) states, their states one frame ago, (N,) log weights
+        self.states = np.empty((0, self.model.dim))
+        self.previous = np.empty((0, self.model.dim))
+        self.log_weights = np.empty(0)
         if resampling not in SCHEMES:  # checked without drawing: the random stream stays the filter's
             raise ValueError(f"unknown resampling scheme {resampling!r}; expected one of {', '.join(SCHEMES)}")
 
@@ -84,7 +85,7 @@ class ParticleFilter:
         """One frame.  ``log_likelihood(states (N, D), layer)`` returns log weights (N,);
         ``layer`` counts the annealing layers of this frame from 0.
         """
-        if self.states is None:
+        if not len(self.states):
             raise RuntimeError("initialise the filter before stepping it")
         w = self.weights
         if effective_sample_size(w) < self.ess_threshold * self.n + 1e-9:

@@ -45,6 +45,7 @@ Rules:
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
 import re
@@ -90,7 +91,7 @@ class ImportJob:
     frames: int | None = None  # import at most this many frames
     scale: float = 1.0
     overwrite: bool = False
-    notice: object = None  # callable(str) for one-line notices (default: stderr)
+    notice: Callable[[str], None] | None = None  # one-line notices (default: stderr)
 
 
 @dataclass
@@ -101,7 +102,7 @@ class ImportSummary:
     cameras: list  # names, in video order
     frames: int
     fps: float
-    size: tuple  # (width, height) of the written frames, per camera
+    size: list[tuple[int, int]]  # (width, height) of the written frames, per camera
     calibration_path: Path
     joints_path: Path | None
     notices: list
@@ -146,9 +147,9 @@ def read_toml_calibration(path) -> list[OpenCVCamera]:
                              "(letters, digits and _, starting with a letter)")
         if sec.get("fisheye", False):
             raise InputError(f"{where}: fisheye calibrations are not supported")
-        for k in ("size", "distortions", "rotation", "translation"):
-            if k not in sec:
-                raise InputError(f"{where}: missing key '{k}'")
+        for key in ("size", "distortions", "rotation", "translation"):
+            if key not in sec:
+                raise InputError(f"{where}: missing key '{key}'")
         size = _toml_number_list(f"{where} 'size'", sec["size"], (2,))
         k = _toml_number_list(f"{where} 'matrix'", sec["matrix"], (3, 3))
         d = _toml_number_list(f"{where} 'distortions'", sec["distortions"], sizes=(4, 5, 8))
@@ -178,8 +179,9 @@ def pair_videos(videos: list[Path], cameras: list[OpenCVCamera], calib_path) -> 
         raise InputError(f"{calib_path}: {len(cameras)} cameras ({', '.join(c.name for c in cameras)}) "
                          f"but {len(videos)} videos given")
     by_key = {_key(c.name): c for c in cameras}
-    named = [by_key.get(_key(Path(v).stem)) for v in videos]
-    if all(c is not None for c in named) and len({id(c) for c in named}) == len(named):
+    found = [by_key.get(_key(Path(v).stem)) for v in videos]
+    named = [c for c in found if c is not None]
+    if len(named) == len(found) and len({id(c) for c in named}) == len(named):
         return named
     return list(cameras)
 
@@ -248,7 +250,8 @@ class _Video:
         crop = img[max(-self.top, 0):h - max(-self.bottom, 0), max(-self.left, 0):w - max(-self.right, 0)]
         pads = [max(v, 0) for v in (self.top, self.bottom, self.left, self.right)]
         if any(pads):
-            crop = cv2.copyMakeBorder(crop, *pads, cv2.BORDER_REPLICATE)
+            top, bottom, left, right = pads
+            crop = cv2.copyMakeBorder(crop, top, bottom, left, right, cv2.BORDER_REPLICATE)
         return np.ascontiguousarray(crop)
 
     def frames(self):

@@ -10,6 +10,7 @@ import csv
 from dataclasses import dataclass
 import math
 from pathlib import Path
+from typing import TextIO
 
 import numpy as np
 
@@ -107,7 +108,7 @@ class JointsAppender:
                 raise InputError(f"{self.path}: exists and is not a joints CSV (its first line is not the "
                                  "header of formats.md §3); refusing to append to it")
         try:
-            self._fh = self.path.open("a", newline="")
+            self._fh: TextIO | None = self.path.open("a", newline="")
         except OSError as e:
             raise InputError(f"{self.path}: cannot open for appending ({e.strerror or e})") from None
         self.appended = bool(existing)
@@ -116,6 +117,8 @@ class JointsAppender:
             self._fh.flush()
 
     def write(self, frame: int, positions) -> None:
+        if self._fh is None:
+            raise ValueError(f"{self.path}: appended to after close()")
         p = np.asarray(positions, dtype=float).reshape(-1)
         self._fh.write(",".join([str(int(frame))] + ["" if not np.isfinite(v) else f"{v:.6f}" for v in p]) + "\n")
         self._fh.flush()

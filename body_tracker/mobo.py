@@ -158,7 +158,8 @@ def sequence_files(root) -> tuple[list[Path], list[str]]:
     other entry is returned by name in the second list.
     """
     root = Path(root)
-    ours, others = [], []
+    ours: list[Path] = []
+    others: list[str] = []
     for p in sorted(root.rglob("*")):
         if p.is_dir() and not p.is_symlink():
             continue
@@ -168,7 +169,10 @@ def sequence_files(root) -> tuple[list[Path], list[str]]:
             or (len(rel) == 5 and rel[0] == "moboJpg" and rel[2] != "bgImage" and FRAME_RE.match(rel[4]))
             or (len(rel) == 5 and rel[0] == "moboJpg" and rel[2] == "bgImage" and BACKGROUND_RE.match(rel[4]))
             or (len(rel) == 5 and rel[0] == "moboBgSub" and SILHOUETTE_RE.match(rel[4])))
-        (ours if mine else others).append(p if mine else str(p.relative_to(root)))
+        if mine:
+            ours.append(p)
+        else:
+            others.append(str(p.relative_to(root)))
     return ours, others
 
 

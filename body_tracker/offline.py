@@ -114,7 +114,8 @@ def track(job: TrackJob) -> TrackSummary:
         raise InputError(f"--start {job.start}: the sequence has frames 0..{len(seq) - 1}")
     stop = len(seq) if job.frames is None else min(len(seq), job.start + job.frames)
     joints0, where = _initial_row(job.init, job.start)
-    backgrounds, source = (None, {})
+    backgrounds: list | None = None
+    source: dict[str, str] = {}
     if any(m in NEEDS_BACKGROUND for m in job.config.measurements):
         backgrounds, source = _backgrounds(seq)
     try:
@@ -178,4 +179,5 @@ def _write_overlays(job: TrackJob, tracker: Tracker, est: FrameEstimate, images,
     others = est.top_states[: job.overlay_particles]
     tiles = [draw_pose(img, tracker.model, cam, est.state, others, f"{cam.name} frame {k}")
              for img, cam in zip(images, tracker.cameras)]
+    assert job.overlays is not None  # called for jobs with overlays only
     cv2.imwrite(str(Path(job.overlays) / f"overlay_{k:05d}.png"), np.hstack(tiles))

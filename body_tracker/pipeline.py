@@ -25,6 +25,7 @@ import signal
 import subprocess
 import sys
 import time
+from typing import Any
 
 from .calibration import load_calibration
 from .errors import InputError
@@ -78,7 +79,7 @@ def _wait_for_graph(cameras, domain_id: int, timeout: float, procs) -> None:
     node = rclpy.create_node("body_tracker_demo")
     try:
         deadline = time.monotonic() + timeout
-        client = node.create_client(Trigger, "/replay/resume")
+        client: Any = node.create_client(Trigger, "/replay/resume")
         wanted = ([camera_topic(c, absolute=True) for c in cameras]
                   + [camera_topic(c, prefix=SYNCHRONIZED, absolute=True) for c in cameras])
         while True:
@@ -92,7 +93,8 @@ def _wait_for_graph(cameras, domain_id: int, timeout: float, procs) -> None:
             rclpy.spin_once(node, timeout_sec=0.2)
         future = client.call_async(Trigger.Request())
         rclpy.spin_until_future_complete(node, future, timeout_sec=10.0)
-        if not future.done() or not future.result().success:
+        result = future.result() if future.done() else None
+        if result is None or not result.success:
             raise InputError("the replay node did not resume")
     finally:
         node.destroy_node()

@@ -90,8 +90,8 @@ def foreground_support(model, cameras, frames: list[CameraFrame], state: np.ndar
 
 def blob_centroid(frame: CameraFrame) -> np.ndarray | None:
     """Level-0 pixel (2,) of the centroid of the largest foreground blob, or None."""
-    mask = frame.foreground_mask(FOREGROUND_LEVEL).astype(np.uint8)
-    mask = cv2.morphologyEx(mask, cv2.MORPH_OPEN, np.ones((2, 2), np.uint8))
+    fg = frame.foreground_mask(FOREGROUND_LEVEL).astype(np.uint8)
+    mask = cv2.morphologyEx(fg, cv2.MORPH_OPEN, np.ones((2, 2), np.uint8))
     n, _, stats, centroids = cv2.connectedComponentsWithStats(mask, connectivity=8)
     if n < 2:
         return None
@@ -124,15 +124,16 @@ def triangulate_foreground(cameras, frames: list[CameraFrame]) -> np.ndarray | N
     furthest from the others' meeting point is dropped if it misses it by more than
     OUTLIER_RAY (an occluder or a second person in one view).
     """
-    origins, dirs = [], []
+    found_origins: list[np.ndarray] = []
+    found_dirs: list[np.ndarray] = []
     for cam, frame in zip(cameras, frames):
         px = blob_centroid(frame)
         if px is not None:
-            origins.append(cam.center)
-            dirs.append(cam.backproject(px[None])[0])
-    if len(origins) < 2:
+            found_origins.append(cam.center)
+            found_dirs.append(cam.backproject(px[None])[0])
+    if len(found_origins) < 2:
         return None
-    origins, dirs = np.array(origins), np.array(dirs)
+    origins, dirs = np.array(found_origins), np.array(found_dirs)
     point = _meet(origins, dirs)
     if len(origins) >= 3:
         miss = []

@@ -60,7 +60,7 @@ class Setting:
     """One setting: what it is, where it lives and how it is spelled everywhere."""
 
     name: str  # the node parameter and the config file key
-    type: type  # bool, int, float, str or list (of str or float, see ``item``)
+    kind: type  # bool, int, float, str or list (of str or float, see ``item``)
     default: Any
     description: str
     target: str = ""  # attribute of TrackerConfig, "prior.x" / "recovery.x" / "lambdas.x"; "": node only
@@ -84,7 +84,7 @@ class Setting:
         if self.cli:
             return self.cli
         base = "--" + self.name.replace("_", "-")
-        return "--no-" + base[2:] if self.type is bool and self.bool_style == "negated" else base
+        return "--no-" + base[2:] if self.kind is bool and self.bool_style == "negated" else base
 
     def range_text(self) -> str:
         """The range as an interval, e.g. ``(0, 1]``."""
@@ -107,7 +107,7 @@ class Setting:
     def check(self, value: Any, where: str | None = None) -> Any:
         """Return ``value`` if this setting accepts it, else raise InputError naming ``where``."""
         where = where or self.name
-        if self.type is list:
+        if self.kind is list:
             if not isinstance(value, (list, tuple)):
                 raise InputError(f"{where}: must be a list, not {value!r}")
             items = [self._check_scalar(self.item, v, where) for v in value]
@@ -119,7 +119,7 @@ class Setting:
                 if len(set(items)) != len(items):
                     raise InputError(f"{where}: each item may be named once")
             return tuple(items)
-        value = self._check_scalar(self.type, value, where)
+        value = self._check_scalar(self.kind, value, where)
         if self.choices and value not in self.choices:
             raise InputError(f"{where}: {value!r} is not one of {', '.join(map(str, self.choices))}")
         return value
@@ -156,19 +156,19 @@ class Setting:
     def parse(self, text: str) -> Any:
         """A command-line value of this setting (argparse's ``type``), checked."""
         try:
-            if self.type is list:
+            if self.kind is list:
                 items = [t.strip() for t in text.split(",") if t.strip()]
                 if not items:
                     raise argparse.ArgumentTypeError("expected a comma-separated list")
                 value: Any = [self.item(t) for t in items]
-            elif self.type is int:
+            elif self.kind is int:
                 value = int(text)
-            elif self.type is float:
+            elif self.kind is float:
                 value = float(text)
             else:
                 value = text
         except ValueError:
-            raise argparse.ArgumentTypeError(f"{text!r} is not {_A[self.type if self.type is not list else self.item]}"
+            raise argparse.ArgumentTypeError(f"{text!r} is not {_A[self.kind if self.kind is not list else self.item]}"
                                              ) from None
         try:
             return self.check(value, self.flag)
@@ -431,7 +431,7 @@ def yaml_text() -> str:
             if s.group != group:
                 continue
             extra = f" {s.range_text()}" if s.has_range else ""
-            extra += f" (one of {', '.join(s.choices)})" if s.choices and s.type is not list else ""
+            extra += f" (one of {', '.join(s.choices)})" if s.choices and s.kind is not list else ""
             for k, text in enumerate(_wrap(s.description + extra, 88)):
                 lines.append(f"    # {text}" if k else f"    # {s.name}: {text}")
             lines.append(f"    {s.name}: {_yaml_value(default(s.name))}")
@@ -440,9 +440,9 @@ def yaml_text() -> str:
 
 def _md_default(s: Setting) -> str:
     v = default(s.name)
-    if s.type is list:
+    if s.kind is list:
         return "[]" if not v else "[" + ", ".join(map(str, v)) + "]"
-    if s.type is str:
+    if s.kind is str:
         return f'"{v}"' if v == "" else str(v)
     return _yaml_value(v)
 
@@ -451,7 +451,7 @@ def markdown_table() -> str:
     """The README's parameter table of the tracker node."""
     rows = ["| parameter | `track` option | default | range or choices | meaning |", "|---|---|---|---|---|"]
     for s in SETTINGS:
-        option = f"`{s.flag}`" + (" on\\|off" if s.type is bool and s.bool_style == "onoff" else "") \
+        option = f"`{s.flag}`" + (" on\\|off" if s.kind is bool and s.bool_style == "onoff" else "") \
             if s.flag else f"- ({s.reason})"
         allowed = s.range_text() if s.has_range else ", ".join(s.choices)
         meaning = s.description.replace("|", "\\|")

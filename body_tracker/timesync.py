@@ -307,6 +307,7 @@ class ApproximateTimeSync:
         return _Search(tuple(q[0] for q in self._queues), start_t, end_t, pivot, pivot_time)
 
     def _publish(self) -> None:
+        assert self._search is not None  # called with a complete search only
         members = self._search.members
         stamps = tuple(m[0] for m in members)
         self._out.append(SyncedSet(_lower_median(stamps), stamps, tuple(m[1] for m in members)))

@@ -25,6 +25,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass, field
 import time
+from typing import Any
 
 import cv2
 import numpy as np
@@ -135,7 +136,7 @@ class Tracker:
                                      anneal_scale=config.anneal_scale)
         self.mappings = {m: DynamicGaussian(config.lambdas.get(m, DEFAULT_LAMBDAS[m]), config.window,
                                             config.refit_every, config.outlier_z) for m in config.measurements}
-        self.background_pyramids = None
+        self.background_pyramids: list[Pyramid] | None = None
         if any(m in NEEDS_BACKGROUND for m in config.measurements):
             if backgrounds is None or len(backgrounds) != len(self.cameras) or any(b is None for b in backgrounds):
                 raise InputError("the background and coverage measurements need a background image for every camera")
@@ -144,8 +145,8 @@ class Tracker:
         self.monitor = LossMonitor(config.recovery) if (config.recovery.enabled and
                                                          self.background_pyramids is not None) else None
         self._learn = True
-        self.templates = None
-        self.references = None  # per camera: the image whose exposure frames are brought to
+        self.templates: list[Template] | None = None
+        self.references: list[Pyramid] | None = None  # per camera: the image whose exposure frames are brought to
         self.frames_seen = 0
         self._warm_up()
 
@@ -177,7 +178,7 @@ class Tracker:
         """Consume one synchronised set of images (one per camera, in camera order)."""
         t0 = time.perf_counter()
         frames = self.frames(images)
-        watch = {}
+        watch: dict[str, Any] = {}  # the loss watch's fields of FrameEstimate
         if self.frames_seen == 0:
             self._start(frames)
             est = self.filter.estimate(self.config.top_k)
@@ -210,6 +211,7 @@ class Tracker:
     def _watch(self, frames, est):
         """Loss detection and recovery after a frame's step (recovery.py)."""
         mon, rc, prior = self.monitor, self.config.recovery, self.filter.prior
+        assert mon is not None  # called with a monitor only
         if mon.boost_left > 0:
             mon.boost_left -= 1
             if mon.boost_left == 0:
@@ -239,7 +241,8 @@ class Tracker:
         """One :class:`CameraFrame` per camera for a synchronised set of images."""
         if len(images) != len(self.cameras):
             raise InputError(f"got {len(images)} images for {len(self.cameras)} cameras")
-        bgs = self.background_pyramids or [None] * len(self.cameras)
+        bgs: list[Pyramid | None] = (list(self.background_pyramids) if self.background_pyramids is not None
+                                     else [None] * len(self.cameras))
         pyramids = [Pyramid(self._checked(img, cam, "frame")) for img, cam in zip(images, self.cameras)]
         if self.references is None:
             # the background where there is one, else the first frame: its exposure is the reference
@@ -260,7 +263,7 @@ class Tracker:
         geom = self.model.limb_geometry(states) if geom is None else geom
         n_limbs = len(self.model.limbs)
         static = self.model.static_weights if cfg.static_weights else np.ones(n_limbs)
-        out = {m: ([], [], []) for m in cfg.measurements}
+        out: dict[str, tuple[list, list, list]] = {m: ([], [], []) for m in cfg.measurements}
         for c, (cam, frame) in enumerate(zip(self.cameras, frames)):
             proj = project_limbs(cam, geom)
             if cfg.view_weights:

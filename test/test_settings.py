@@ -65,24 +65,24 @@ def test_names_flags_and_reasons():
 def _other_value(s):
     """A valid value of ``s`` other than its default."""
     d = default(s.name)
-    if s.type is bool:
+    if s.kind is bool:
         return not d
     if s.name == "model":
         return "full"  # a model whose default measurements are walking's, so that only the model changes
-    if s.choices and s.type is not list:
+    if s.choices and s.kind is not list:
         return next(c for c in s.choices if c != d)
-    if s.type is list:
+    if s.kind is list:
         return ("edge", "ridge")
-    if s.type is int:
+    if s.kind is int:
         return d + 1 if s.high is None or d + 1 <= s.high else d - 1
     hi = s.high if s.high is not None and math.isfinite(s.high) else d + 1.0
     return (d + hi) / 2 if (d + hi) / 2 != d else (d + s.low) / 2
 
 
 def _as_cli(s, value):
-    if s.type is bool:
+    if s.kind is bool:
         return [s.flag, "on" if value else "off"] if s.bool_style == "onoff" else [s.flag]
-    return [s.flag, ",".join(value) if s.type is list else str(value)]
+    return [s.flag, ",".join(value) if s.kind is list else str(value)]
 
 
 def test_no_options_give_the_default_config():
@@ -97,7 +97,7 @@ def test_each_option_sets_its_setting_only(name):
     cfg = tracker_config(build_parser().parse_args(TRACK + _as_cli(s, value)))
     expected = config_from({name: value})
     assert cfg == expected
-    assert settings._get(cfg, s.target) == (tuple(value) if s.type is list else value)
+    assert settings._get(cfg, s.target) == (tuple(value) if s.kind is list else value)
     changed = [t.target for t in TRACKER_SETTINGS if settings._get(cfg, t.target) != settings._get(
         TrackerConfig(), t.target)]
     assert changed == [s.target], changed
@@ -148,7 +148,7 @@ def test_the_config_file_is_the_generated_one():
     params = yaml.safe_load(text)["/**"]["ros__parameters"]
     assert list(params) == [s.name for s in SETTINGS]
     for s in SETTINGS:
-        want = list(s.default) if s.type is list else s.default
+        want = list(s.default) if s.kind is list else s.default
         assert params[s.name] == want and type(params[s.name]) is type(want), s.name
 
 

@@ -15,6 +15,7 @@ import sys
 import tempfile
 import threading
 import time
+from typing import Any
 
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescriptor
@@ -76,6 +77,7 @@ class Parameters:
         try:
             if isinstance(default, (list, tuple)) and not default:
                 # an empty list has no type of its own: declare the type, default to []
+                value: Any
                 try:
                     value = self.node.declare_parameter(name, kind, desc).value
                 except ParameterUninitializedException:
@@ -114,8 +116,8 @@ def declare_setting(params: Parameters, s: Setting):
     The descriptor carries the schema's description, choices and (where a ROS range can
     state it: closed and finite) range; the schema checks the value either way.
     """
-    is_list = s.type is list
-    kind = _ARRAY_KINDS[s.item] if is_list else _KINDS[s.type]
+    is_list = s.kind is list
+    kind = _ARRAY_KINDS[s.item] if is_list else _KINDS[s.kind]
     default = list(s.default) if is_list else s.default
     rng = s.closed_finite_range()
     value = params.declare(s.name, default, s.description, low=rng[0] if rng else None,
@@ -320,9 +322,9 @@ def _init(args) -> None:
             os.close(saved)
         if failure is None:
             held.seek(0)
-            text = held.read()
-            if text:  # not ours to swallow
-                os.write(2, text)
+            data = held.read()
+            if data:  # not ours to swallow
+                os.write(2, data)
             return
     text = str(failure)
     m = _RCL_PARAMS.search(text)

@@ -91,7 +91,7 @@ class ReplayNode(Node):
         if bool(bag) == bool(root):
             raise InputError("give exactly one of the parameters 'bag' and 'mobo_root'")
 
-        self.reader = None
+        self.reader: BagReader | None = None
         if root:
             calib = calibration_from_node(p)
             seq = MoboSequence(root, subject, walk, list(calib.cameras))
@@ -114,11 +114,11 @@ class ReplayNode(Node):
                                                    "its image topic in the bag")
             if cameras is not None and (not isinstance(cameras, list) or not all(isinstance(c, str) for c in cameras)):
                 raise InputError("parameter 'cameras': must be a list of camera names")
-            self.reader = BagReader(bag)
-            check_camera_topics(self.reader, cameras, prefix)
+            self.reader = reader = BagReader(bag)
+            check_camera_topics(reader, cameras, prefix)
             self._types = {}
-            for name, topic in self.reader.topics.items():
-                if _message_class(topic.msgtype) is None:
+            for name, topic in reader.topics.items():
+                if topic.msgtype is None or _message_class(topic.msgtype) is None:
                     self.get_logger().warning(f"{bag}: not replaying {name} ({topic.msgtype}: type not installed "
                                               "or not a 'package/msg/Name')")
                     continue
@@ -133,7 +133,7 @@ class ReplayNode(Node):
                 raise InputError(f"{bag}: no topic with an installed message type to replay")
             self._start_ns, self._end_ns = self.reader.start_ns, self.reader.end_ns
             topics = list(self._types)
-            self._source = lambda start: self.reader.messages(topics, start_ns=start)
+            self._source = lambda start: reader.messages(topics, start_ns=start)
         self._first_ns = self._start_ns + round(offset * 1e9)
         if self._first_ns > self._end_ns:
             raise InputError(f"parameter 'start_offset': {offset} s is past the end of the recording "

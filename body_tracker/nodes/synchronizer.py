@@ -82,7 +82,7 @@ class SynchronizerNode(Node):
         self.jump_log = RateLimitedLog(self, "info")
         self._overflow_told: set = set()
         self._silent_told: set = set()
-        self._last_seen = [None] * len(self.cameras)
+        self._last_seen: list[int | None] = [None] * len(self.cameras)
         self._started = self.get_clock().now().nanoseconds
         self._pending: collections.deque = collections.deque()
         self._queue = queue

@@ -41,6 +41,7 @@ from __future__ import annotations
 import collections
 import queue
 import threading
+from typing import Any
 
 import cv2
 from diagnostic_msgs.msg import DiagnosticArray
@@ -101,7 +102,8 @@ def _quaternion(r: np.ndarray) -> tuple[float, float, float, float]:
         q[j] = (r[j, i] + r[i, j]) / s
         q[k] = (r[k, i] + r[i, k]) / s
         q[3] = (r[k, j] - r[j, k]) / s
-    return tuple(float(v) for v in q)
+    x, y, z, w = (float(v) for v in q)
+    return x, y, z, w
 
 
 def camera_pose(cam) -> tuple[np.ndarray, tuple]:
@@ -499,7 +501,7 @@ class TrackerNode(Node):
     def _publish_diagnostics(self, est=None) -> None:
         est = est or self._last_estimate
         with self._lock:
-            values = dict(self.stats)
+            values: dict[str, Any] = dict(self.stats)
             values.update(waiting_sets=len(self._partial), queued_sets=len(self._ready), held_back=self.watch.held,
                           max_waiting_sets=self.max_waiting)
             cause = self._incomplete_cause

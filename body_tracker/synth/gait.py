@@ -287,9 +287,9 @@ def _leg_ik(model: BodyModel, states: np.ndarray, ankles: np.ndarray) -> np.ndar
         err = ankles - pos  # (F, 2, 3)
         jac = np.empty(err.shape + (2,))
         for c in range(2):
-            sd = s.copy()
-            sd[:, hip_dofs[:, c]] += eps
-            jac[..., c] = (model.joint_positions(sd)[:, ia] - pos) / eps
+            moved = s.copy()
+            moved[:, hip_dofs[:, c]] += eps
+            jac[..., c] = (model.joint_positions(moved)[:, ia] - pos) / eps
         jtj = np.einsum("fsic,fsid->fscd", jac, jac) + 1e-9 * np.eye(2)
         step = np.linalg.solve(jtj, np.einsum("fsic,fsi->fsc", jac, err)[..., None])[..., 0]
         s[:, hip_dofs[:, 0]] += np.clip(step[..., 0], -0.5, 0.5)

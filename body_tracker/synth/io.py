@@ -72,7 +72,7 @@ def synthesize(out_dir, frames: int = 60, seed: int = 1, subject: str = "04002",
             path = background_path(root, subject, view.cam.name, k)
             _write_jpeg(path, view.expose(view.static, sensor_rng), jpeg_quality)
 
-    heights = {v.cam.name: [] for v in views}
+    heights: dict[str, list[float]] = {v.cam.name: [] for v in views}
     centres, axes = plan.feet
     for k in range(frames):
         surface = _person_surface(plan.person, plan.states[k:k + 1], centres[k:k + 1], axes[k:k + 1])

@@ -238,12 +238,12 @@ class _View:
         patch[pix[sel]] = colour
         cover[pix[sel]] = 1.0
         small = (w // ss, h // ss)
-        patch = cv2.resize(patch.reshape(h, w, 3), small, interpolation=cv2.INTER_AREA)
-        cover = cv2.resize(cover.reshape(h, w), small, interpolation=cv2.INTER_AREA)
+        patch_small = cv2.resize(patch.reshape(h, w, 3), small, interpolation=cv2.INTER_AREA)
+        cover_small = cv2.resize(cover.reshape(h, w), small, interpolation=cv2.INTER_AREA)
         r, c = slice(i0 // ss, i1 // ss), slice(j0 // ss, j1 // ss)
-        canvas[r, c] = canvas[r, c] * (1 - cover[..., None]) + patch
+        canvas[r, c] = canvas[r, c] * (1 - cover_small[..., None]) + patch_small
         mask = np.zeros((self.h1, self.w1), dtype=np.float32)
-        mask[r, c] = cover
+        mask[r, c] = cover_small
         return self._distort(canvas), self._distort(mask) > 0.5
 
     def _cast_shadow(self, canvas, verts, normals, tris):
@@ -261,9 +261,9 @@ class _View:
         if j1 <= j0 or i1 <= i0:
             return
         pix, _, _, _ = _fragments(xy - [j0, i0], tris, j1 - j0, i1 - i0)
-        shade = np.zeros((i1 - i0) * (j1 - j0), dtype=np.float32)
-        shade[pix] = 1.0
-        shade = cv2.GaussianBlur(shade.reshape(i1 - i0, j1 - j0), (0, 0), 1.5)
+        hit = np.zeros((i1 - i0) * (j1 - j0), dtype=np.float32)
+        hit[pix] = 1.0
+        shade = cv2.GaussianBlur(hit.reshape(i1 - i0, j1 - j0), (0, 0), 1.5)
         dim = 1.0 - self.shadow * shade * self.floor[i0:i1, j0:j1]
         canvas[i0:i1, j0:j1] *= dim[..., None]
 

@@ -256,8 +256,9 @@ def _room_material(rng, noise: _Noise) -> Material:
                 continue
             aa, bb = a[on], b[on]
             col = walls[f] * (1 + 0.025 * noise(aa, bb, 0.8) + 0.03 * noise(aa, bb, 6.0, coarse=True))[:, None]
-            if dado[f] is not None:
-                height, colour = dado[f]
+            dado_f = dado[f]
+            if dado_f is not None:
+                height, colour = dado_f
                 col = np.where((bb < height)[:, None], colour, col)
                 col = np.where((np.abs(bb - height) < 0.02)[:, None], trim, col)
             out[on] = np.where((bb < 0.1)[:, None], trim, col)

@@ -167,7 +167,7 @@ def parse_stress(light_step: str | None = None, light_ramp: str | None = None, c
     Whether the values fit the sequence (frame numbers, camera names) is
     :meth:`Stress.check`'s business.
     """
-    groups = frozenset()
+    groups: frozenset[str] = frozenset()
     if same_colour is not None:
         items = [t.strip() for t in same_colour.split(",") if t.strip()]
         if not items:

@@ -7,7 +7,7 @@ import numpy as np
 
 
 def _hsv(h, s, v) -> np.ndarray:
-    px = np.uint8([[[int(h * 179) % 180, int(s * 255), int(v * 255)]]])
+    px = np.array([[[int(h * 179) % 180, int(s * 255), int(v * 255)]]], dtype=np.uint8)
     return cv2.cvtColor(px, cv2.COLOR_HSV2RGB)[0, 0] / 255.0
 
 
