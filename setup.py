@@ -1,3 +1,4 @@
+# SPDX-License-Identifier: BSD-3-Clause
 """body_tracker: an ament_python package that also installs with pip.
 
 ``colcon build`` puts the node executables in ``install/body_tracker/lib/body_tracker``

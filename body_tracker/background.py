@@ -1,3 +1,4 @@
+# SPDX-License-Identifier: BSD-3-Clause
 """A background image when no frame without the person exists.
 
 The temporal median of a sequence (thesis §5.1, :func:`mobo.temporal_median`) holds a
@@ -49,7 +50,9 @@ class MaskedBackground:
 
 
 def posed_states(model_name: str, joints: np.ndarray) -> tuple[BodyModel, np.ndarray]:
-    """The body model fitted to the first complete row and posed at every row
+    """Fit the body model to a joints track and pose it at every row.
+
+    The body model fitted to the first complete row and posed at every row
     ((F, 15, 3) -> (model, (F, D) states)); each fit starts from the previous one.
     """
     model, state = fit_body(model_name, joints[0])
@@ -151,7 +154,9 @@ def sample_frames(total: int, count: int) -> list[int]:
 def estimate_background(frames: list, camera: Camera, model: BodyModel, states: np.ndarray, *,
                         radius_scale: float = RADIUS_SCALE, margin_px: float | None = None,
                         threshold: float = 0.12, min_seen: int = 1, indices=None) -> MaskedBackground:
-    """The background of one camera from ``frames`` (list of (H, W, 3) uint8) with the
+    """One camera's background, the person masked out of every frame.
+
+    The background of one camera from ``frames`` (list of (H, W, 3) uint8) with the
     person posed at ``states`` (one per frame) masked out.
     """
     if len(frames) != len(states):
@@ -165,7 +170,9 @@ def estimate_background(frames: list, camera: Camera, model: BodyModel, states: 
 
 
 def joints_for_frames(track, indices) -> np.ndarray:
-    """A joints row for every frame index: the frame's own row, else the nearest one
+    """A joints row for every frame index.
+
+    A joints row for every frame index: the frame's own row, else the nearest one
     before it (the initial pose held), else the first row.
     """
     rows = []
@@ -189,7 +196,9 @@ class CameraBackground:
 def write_backgrounds(mobo, subject: str, walk: str, cameras: list, calib, joints_path, out=None,
                       count: int = 25, model_name: str = "full", radius_scale: float = RADIUS_SCALE,
                       threshold: float = 0.12, overwrite: bool = False) -> list[CameraBackground]:
-    """The work behind ``body-tracker background``: every camera's masked-median
+    """Estimate and write the backgrounds of a sequence with the person present.
+
+    The work behind ``body-tracker background``: every camera's masked-median
     background written where MoBo keeps backgrounds (``<out>/moboJpg/<subject>/bgImage/
     <camera>/backgroundImage22_00000000.jpg``; ``out`` defaults to the sequence's own
     root, so ``track`` then uses it).

@@ -1,3 +1,4 @@
+# SPDX-License-Identifier: BSD-3-Clause
 """rosbag2 bags, written from MoBo sequences and read back, with rosbags (no rclpy).
 
 Writing (:func:`write_mobo_bag`)
@@ -82,7 +83,9 @@ _MAX_SEC = 2**31 - 1  # builtin_interfaces/Time.sec is an int32
 
 @lru_cache(maxsize=1)
 def typestore():
-    """The rosbags message types for the ROS 2 release our wheels are (Kilted), or the
+    """The message types rosbags reads and writes with.
+
+    The rosbags message types for the ROS 2 release our wheels are (Kilted), or the
     newest one an older rosbags knows.
     """
     for name in ("ROS2_KILTED", "ROS2_JAZZY", "ROS2_HUMBLE"):
@@ -110,8 +113,9 @@ def _prefix(topic_prefix: str) -> str:
 
 
 def camera_topics(camera: str, topic_prefix: str = "") -> tuple[str, str]:
-    """(image topic, camera_info topic) of ``camera``: ``<prefix>/<camera>/image_raw``
-    and ``<prefix>/<camera>/camera_info``.
+    """(image topic, camera_info topic) of ``camera``.
+
+    ``<prefix>/<camera>/image_raw`` and ``<prefix>/<camera>/camera_info``.
     """
     if not _NAME_TOKEN.match(camera):
         raise InputError(f"camera {camera!r}: not usable in a ROS topic name (letters, digits "
@@ -127,14 +131,14 @@ def ns_to_stamp(ns: int) -> tuple[int, int]:
 
 
 def stamp_to_ns(stamp) -> int:
-    """Nanoseconds of a builtin_interfaces/Time (rclpy's, rosbags' or any with
-    ``sec`` and ``nanosec``).
-    """
+    """Nanoseconds of a builtin_interfaces/Time (rclpy's, rosbags' or any with ``sec`` and ``nanosec``)."""
     return int(stamp.sec) * 10**9 + int(stamp.nanosec)
 
 
 def header_stamp_ns(raw: bytes) -> int:
-    """The header stamp of a serialized message whose first field is a std_msgs/Header
+    """The header stamp of a serialized message, from its CDR bytes.
+
+    The header stamp of a serialized message whose first field is a std_msgs/Header
     (Image, CompressedImage, CameraInfo and most sensor messages), read from the CDR
     bytes without deserializing the rest (an image's pixels).
     """
@@ -205,7 +209,9 @@ _BAG_FILE_SUFFIXES = (".db3", ".db3-shm", ".db3-wal", ".db3-journal", ".mcap")
 
 
 def _bag_files(out: Path) -> list[Path]:
-    """The files of the rosbag2 bag directory ``out``: metadata.yaml, the storage files it
+    """The files of a rosbag2 bag directory.
+
+    The files of the rosbag2 bag directory ``out``: metadata.yaml, the storage files it
     lists and any .db3 / .mcap file (what rosbag2 or :func:`write_mobo_bag` writes).
     InputError when the directory holds anything else: that is not ours to delete.
     """
@@ -229,7 +235,9 @@ def _bag_files(out: Path) -> list[Path]:
 
 
 def _prepare_output(out: Path, overwrite: bool) -> None:
-    """Make way for a new bag at ``out``: nothing there, or (``overwrite``) a bag
+    """Make way for a new bag at ``out``.
+
+    Make way for a new bag at ``out``: nothing there, or (``overwrite``) a bag
     directory of which only the bag's own files are removed.
     """
     if not (out.exists() or out.is_symlink()):
@@ -344,7 +352,9 @@ def write_mobo_bag(seq: MoboSequence, calibration: Calibration, out_path, fps: f
 
 @dataclass(frozen=True)
 class PlaybackQos:
-    """The QoS to republish a topic with, ROS-free: reliability ``'reliable'`` or
+    """The QoS to republish a topic with.
+
+    The QoS to republish a topic with, ROS-free: reliability ``'reliable'`` or
     ``'best_effort'``, durability ``'volatile'`` or ``'transient_local'``, keep-last
     ``depth``.
     """
@@ -362,7 +372,9 @@ class BagTopic:
     offered_qos: tuple  # rosbags Qos profiles recorded for the topic (maybe none)
 
     def playback_qos(self, default_depth: int = 10) -> PlaybackQos:
-        """rosbag2 play's rule: reliable only if every recorded publisher offered
+        """The QoS rosbag2 play would offer for this topic.
+
+        rosbag2 play's rule: reliable only if every recorded publisher offered
         reliable, transient_local only if every one offered it.  Real recordings store
         history 'unknown', depth 0 (DDS does not report them), so the depth is the
         largest keep-last depth recorded, else ``default_depth``.
@@ -467,7 +479,9 @@ class BagReader:
         return self.topics_of_type(CAMERA_INFO)
 
     def messages(self, topics=None, start_ns: int | None = None, stop_ns: int | None = None):
-        """An iterator of :class:`BagMessage` in bag-time order, of ``topics`` (all if
+        """The bag's messages in bag-time order.
+
+        An iterator of :class:`BagMessage` in bag-time order, of ``topics`` (all if
         None), with ``start_ns <= log_time_ns < stop_ns`` where given.  An unknown topic
         raises InputError here, not when iterating.
         """

@@ -1,3 +1,4 @@
+# SPDX-License-Identifier: BSD-3-Clause
 """``body-tracker bench``: what one tracker step costs, in CPU time per unit of work.
 
 Renders a short synthetic sequence (seed 1, three 640x486 cameras) into a temporary

@@ -1,3 +1,4 @@
+# SPDX-License-Identifier: BSD-3-Clause
 """The body model (thesis §1.2, Table 1.1).
 
 A hierarchy of joints, each parameterised by Euler-angle rotations, carries tapered
@@ -464,7 +465,9 @@ def _arms(b: _Builder, root: int, shoulder_dofs: int):
 
 def build_model(name: str = "walking", shape: BodyShape | None = None, *, torso: bool = True,
                 limits: str = "thesis") -> BodyModel:
-    """Build one of MODEL_NAMES over ``shape`` (average proportions if omitted) with the
+    """Build a body model by name.
+
+    Build one of MODEL_NAMES over ``shape`` (average proportions if omitted) with the
     joint ranges ``limits`` (JOINT_LIMITS, see :func:`joint_limits`).
     """
     shape = shape or BodyShape.from_stature()

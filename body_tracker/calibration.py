@@ -1,3 +1,4 @@
+# SPDX-License-Identifier: BSD-3-Clause
 """The calibration parameter file (../shared/spec/formats.md §2).
 
 An ordinary ROS 2 parameters YAML file holding every camera; the offline tools read it
@@ -109,7 +110,9 @@ def _check_rotation(where: str, values, keys: str) -> None:
 
 
 def check_camera_pose(cam: Camera, where: str) -> None:
-    """The camera stands within MAX_CAMERA_DISTANCE of the world origin and looks at
+    """Check that the camera can see the scene.
+
+    The camera stands within MAX_CAMERA_DISTANCE of the world origin and looks at
     the scene: some point of SCENE_POINTS lies in front of it (a camera behind the scene,
     or a world -> camera transform given inverted, sees none of them).
     """

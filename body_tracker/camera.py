@@ -1,3 +1,4 @@
+# SPDX-License-Identifier: BSD-3-Clause
 """Camera models (thesis §1.3): Tsai with radial distortion, and OpenCV's pinhole model.
 
 Both map world points (metres, the calibration's world frame) to pixels.  The thesis
@@ -162,7 +163,9 @@ class Camera:
         return self.project_with_scale(points)[1]
 
     def kernel_model(self) -> tuple[int, np.ndarray]:
-        """(model code, parameters) for the compiled projection of kernels.py: the
+        """The camera as kernels.py's compiled projection takes it.
+
+        (model code, parameters) for the compiled projection of kernels.py: the
         rotation (9, row-major) and translation (3) of world -> camera, then the model's
         own numbers.
         """

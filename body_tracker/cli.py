@@ -1,3 +1,4 @@
+# SPDX-License-Identifier: BSD-3-Clause
 """``body-tracker``: the offline commands.
 
     body-tracker synth OUT [--frames N] [--seed S] [--light-step FRAME:GAIN] [--light-ramp START:END:GAIN]

@@ -1,3 +1,4 @@
+# SPDX-License-Identifier: BSD-3-Clause
 """Health of the particle distribution (thesis §4.2.1).
 
 The *eccentricity* plot sorts the normalised weights and draws their cumulative sum

@@ -1,3 +1,4 @@
+# SPDX-License-Identifier: BSD-3-Clause
 """The one exception type that means "the input is wrong", not "the code is wrong".
 
 Commands turn it into a single line on stderr and a non-zero exit; nodes log it

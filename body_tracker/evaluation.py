@@ -1,3 +1,4 @@
+# SPDX-License-Identifier: BSD-3-Clause
 """Accuracy against a ground truth (../shared/spec/formats.md §3), HumanEva's measure.
 
 Per frame: the mean Euclidean distance over the joints known in both files; a

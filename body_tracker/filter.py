@@ -1,3 +1,4 @@
+# SPDX-License-Identifier: BSD-3-Clause
 """CONDENSATION (thesis §1.5; Isard and Blake 1998).
 
 Each step: (1) resample the posterior at t-1, (2) propagate every particle through the
@@ -82,8 +83,10 @@ class ParticleFilter:
         self.log_weights = np.full(self.n, -np.log(self.n))
 
     def step(self, log_likelihood, top_k: int = 10) -> Estimate:
-        """One frame.  ``log_likelihood(states (N, D), layer)`` returns log weights (N,);
-        ``layer`` counts the annealing layers of this frame from 0.
+        """One frame.
+
+        ``log_likelihood(states (N, D), layer)`` returns log weights (N,); ``layer`` counts
+        the annealing layers of this frame from 0.
         """
         if not len(self.states):
             raise RuntimeError("initialise the filter before stepping it")
@@ -130,7 +133,9 @@ class ParticleFilter:
 
 
 def annealing_exponent(carried: np.ndarray, ll: np.ndarray, target_ess: float, iterations: int = 40) -> float:
-    """The largest beta in (0, 1] whose weights exp(carried + beta * ll) keep an effective
+    """The annealing exponent of one layer.
+
+    The largest beta in (0, 1] whose weights exp(carried + beta * ll) keep an effective
     sample size of at least ``target_ess`` (bisection: the ESS falls as beta grows).
     """
     def ess(beta):

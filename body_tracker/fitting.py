@@ -1,3 +1,4 @@
+# SPDX-License-Identifier: BSD-3-Clause
 """Fitting the body model to known joint positions (the initial pose).
 
 The thesis initialises by hand (§4: "The initial body configuration was specified
@@ -97,7 +98,9 @@ def shape_from_joints(j: np.ndarray, model: str = "walking") -> BodyShape:
 
 
 def _rest_from_pose(model: BodyModel, state: np.ndarray) -> dict:
-    """Static rotations that give 1-DOF hips and shoulders the abduction and twist
+    """The rest rotations of the 1-DOF hips and shoulders.
+
+    Static rotations that give 1-DOF hips and shoulders the abduction and twist
     of a full-model pose: the full joint rotation minus its flexion.
     """
     rest = {}
@@ -112,7 +115,9 @@ def _rest_from_pose(model: BodyModel, state: np.ndarray) -> dict:
 
 
 def determined_dofs(model: BodyModel, known: np.ndarray, x0: np.ndarray) -> np.ndarray:
-    """(D,) True for the degrees of freedom that move some known joint, at ``x0`` or at a
+    """The degrees of freedom that the known joints determine.
+
+    (D,) True for the degrees of freedom that move some known joint, at ``x0`` or at a
     bent pose near it (a twist that moves nothing while a limb is straight still counts).
     """
     eps = 1e-3

@@ -1,3 +1,4 @@
+# SPDX-License-Identifier: BSD-3-Clause
 """sensor_msgs/Image and CompressedImage <-> numpy BGR images, without ROS or cv_bridge.
 
 The functions read plain attributes and return plain fields, so rclpy messages,
@@ -38,8 +39,10 @@ def _supported() -> str:
 
 
 class ImageError(ValueError):
-    """An Image message that cannot be decoded; ``kind`` says what is wrong with it
-    (encoding, layout or data), so a node can report each kind once per topic.
+    """An Image message that cannot be decoded.
+
+    ``kind`` says what is wrong with it (encoding, layout or data), so a node can report
+    each kind once per topic.
     """
 
     def __init__(self, kind: str, message: str):

@@ -1,3 +1,4 @@
+# SPDX-License-Identifier: BSD-3-Clause
 """Real footage in: videos, a Pose2Sim calibration and its keypoints as a MoBo sequence.
 
 The work behind ``body-tracker import``.  Inputs as Pose2Sim (and many capture
@@ -269,9 +270,7 @@ class _Video:
 # -- the keypoints --------------------------------------------------------------------
 
 def read_trc(path) -> tuple[list[str], np.ndarray]:
-    """Marker names and positions (rows, markers, 3) in metres, in the .trc's own axes
-    (NaN where a cell is empty).
-    """
+    """Marker names and positions (rows, markers, 3) in metres, in the .trc's own axes (NaN where a cell is empty)."""
     path = Path(path)
     try:
         lines = path.read_text().splitlines()
@@ -413,9 +412,7 @@ def import_footage(job: ImportJob) -> ImportSummary:
 
 
 def _check_keypoints(cameras, joints, trc_path, notice) -> None:
-    """A notice when the keypoints do not land in the views: the wrong .trc, or a .trc
-    in other axes than Pose2Sim's.
-    """
+    """A notice when the keypoints do not land in the views: the wrong .trc, or a .trc in other axes than Pose2Sim's."""
     pts = joints.reshape(-1, 3)
     pts = pts[np.all(np.isfinite(pts), axis=1)]
     if not len(pts):

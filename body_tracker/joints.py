@@ -1,3 +1,4 @@
+# SPDX-License-Identifier: BSD-3-Clause
 """The joint-positions CSV (../shared/spec/formats.md §3): ground truth, initial pose, results.
 
 ``frame`` then x, y, z in metres for the 15 joints of :data:`body.JOINT_NAMES`.
@@ -134,7 +135,9 @@ MAX_COORDINATE = 1e4
 
 
 def check_pose(positions, where: str) -> np.ndarray:
-    """An initial pose (15, 3) that the body fit can use: every known value finite and
+    """Check an initial pose.
+
+    An initial pose (15, 3) that the body fit can use: every known value finite and
     within MAX_COORDINATE metres (1e300 is a typing slip; the fit would fail on it).
     """
     p = np.asarray(positions, dtype=float)

@@ -1,3 +1,4 @@
+# SPDX-License-Identifier: BSD-3-Clause
 """Compiled inner loops of the projection and the measurements.
 
 The tracker's cost is set by its samples: every particle reads a few hundred image

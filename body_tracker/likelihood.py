@@ -1,3 +1,4 @@
+# SPDX-License-Identifier: BSD-3-Clause
 """Dynamic likelihood mappings (thesis §3.1) and merging across measurements (§3.2.2).
 
 Each measurement function has its own Gaussian over its measurement values, refitted

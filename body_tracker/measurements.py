@@ -1,3 +1,4 @@
+# SPDX-License-Identifier: BSD-3-Clause
 """The per-limb image measurements (thesis §2.2), each in [0, 1], larger = better.
 
 Each measurement reads per-frame maps of one camera's image (a :class:`CameraFrame`)

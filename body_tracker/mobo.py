@@ -1,3 +1,4 @@
+# SPDX-License-Identifier: BSD-3-Clause
 """CMU MoBo frame directories (../shared/spec/formats.md §1), read and written.
 
 ::
@@ -138,7 +139,9 @@ class MoboSequence:
 
 
 def temporal_median(frames, count: int = 25) -> np.ndarray:
-    """A background estimated as the per-pixel median of ``count`` frames spread over
+    """A background by temporal median.
+
+    A background estimated as the per-pixel median of ``count`` frames spread over
     the sequence (the thesis's future work, §2.2.3 and §5.1).  ``frames`` is a sequence
     of images or a callable ``k -> image`` with ``len``.
     """
@@ -177,7 +180,9 @@ def sequence_files(root) -> tuple[list[Path], list[str]]:
 
 
 def remove_sequence(root) -> int:
-    """Delete what :func:`sequence_files` calls ours, then the directories left empty;
+    """Remove a synthetic sequence's own files.
+
+    Delete what :func:`sequence_files` calls ours, then the directories left empty;
     everything else under ``root`` stays.  Returns the number of files removed.
     """
     root = Path(root)

@@ -1,3 +1,4 @@
+# SPDX-License-Identifier: BSD-3-Clause
 """Offline tracking of a MoBo sequence: the work behind ``body-tracker track``.
 
 Reads the frames, the calibration and the initial pose, builds a

@@ -1,3 +1,4 @@
+# SPDX-License-Identifier: BSD-3-Clause
 """Pictures for people who look rather than read.
 
 - :func:`draw_pose`: the best pose and the top particles drawn on a camera image,

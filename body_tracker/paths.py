@@ -1,3 +1,4 @@
+# SPDX-License-Identifier: BSD-3-Clause
 """Output paths that never destroy inputs, checked before any work starts.
 
 Every command and node that writes a file or a directory checks it here first:
@@ -62,7 +63,9 @@ def _writable_dir(d: Path, what: str, create: bool) -> None:
 
 def check_output_file(path, what: str, inputs: dict | None = None, *, create_parents: bool = True,
                       protected_dirs: dict | None = None) -> Path:
-    """Refuse ``path`` (named ``what`` in messages, e.g. "--out") unless it can be written
+    """Refuse an output file that would destroy an input or cannot be written.
+
+    Refuse ``path`` (named ``what`` in messages, e.g. "--out") unless it can be written
     without touching any of ``inputs`` (label -> path or None) or anything inside
     ``protected_dirs`` (label -> directory).
     """

@@ -1,3 +1,4 @@
+# SPDX-License-Identifier: BSD-3-Clause
 """The whole pipeline on the embedded default: ``body-tracker demo``.
 
 1. Render a synthetic MoBo sequence with ground truth (:mod:`body_tracker.synth`),
@@ -68,7 +69,9 @@ def ros_param(name: str, value) -> list[str]:
 
 
 def _wait_for_graph(cameras, domain_id: int, timeout: float, procs) -> None:
-    """Block until every image topic has the synchronizer and every synchronized topic
+    """Wait for the graph to connect, then resume the replay.
+
+    Block until every image topic has the synchronizer and every synchronized topic
     the tracker as subscriber, then resume the replay.
     """
     os.environ.update(loopback_environment(domain_id))
@@ -103,7 +106,9 @@ def _wait_for_graph(cameras, domain_id: int, timeout: float, procs) -> None:
 
 def _wait_for_tracker(procs, result_csv: Path, played: float, deadline: float, idle: float, frames: int,
                       quiet: bool):
-    """The tracker's exit status once it has done ``exit_after`` frames, or None when
+    """The tracker's exit status, or None while it runs.
+
+    The tracker's exit status once it has done ``exit_after`` frames, or None when
     playback has ended (at monotonic time ``played``) and the tracker's output has not
     grown for ``idle`` seconds.
     """
@@ -128,7 +133,9 @@ def _wait_for_tracker(procs, result_csv: Path, played: float, deadline: float, i
 
 
 def stop_nodes(procs, timeout: float = 10.0) -> None:
-    """Ctrl-C every node process still running (they shut down cleanly), then wait;
+    """Stop the node processes.
+
+    Ctrl-C every node process still running (they shut down cleanly), then wait;
     kill what has not ended after ``timeout`` seconds.
     """
     procs = list(procs)
@@ -143,7 +150,9 @@ def stop_nodes(procs, timeout: float = 10.0) -> None:
 
 
 def _compile_sample_loops(cameras, joints, model: str, measurements) -> None:
-    """Compile (the first time on a machine) the tracker's sample loops here, so that the
+    """Compile the tracker's sample loops before the nodes start.
+
+    Compile (the first time on a machine) the tracker's sample loops here, so that the
     tracker node starts from numba's on-disk cache instead of compiling while the graph waits.
     """
     from .fitting import fit_body

@@ -1,3 +1,4 @@
+# SPDX-License-Identifier: BSD-3-Clause
 """The temporal prior p(phi_t | phi_t-1) (thesis §1.4, §1.5 step 2).
 
 The thesis's prior is Gaussian diffusion with separate variances for the angular and

@@ -1,3 +1,4 @@
+# SPDX-License-Identifier: BSD-3-Clause
 """Limb projections: where the measurements look (thesis §2.2, §2.1.3).
 
 A tapered cylinder projects to a band around its projected axis, bounded by two

@@ -1,3 +1,4 @@
+# SPDX-License-Identifier: BSD-3-Clause
 """Gaussian image pyramids (thesis §2.1.2) and the derivatives the measurements steer.
 
 Each level is a Gaussian blur of the one below at half the linear resolution

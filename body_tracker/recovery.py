@@ -1,3 +1,4 @@
+# SPDX-License-Identifier: BSD-3-Clause
 """Loss detection and recovery (beyond the thesis).
 
 A particle filter that has lost the person does not find its way back by itself: its
@@ -76,7 +77,9 @@ class RecoveryConfig:
 
 def foreground_support(model, cameras, frames: list[CameraFrame], state: np.ndarray,
                        sampling: Sampling | None = None) -> np.ndarray:
-    """(C,) per camera: the fraction of ``state``'s interior samples on the foreground
+    """The foreground support of a state, per camera.
+
+    (C,) per camera: the fraction of ``state``'s interior samples on the foreground
     (the mean of its visible limbs' background measurements; NaN where none is visible).
     """
     geom = model.limb_geometry(np.asarray(state, float)[None])
@@ -119,10 +122,11 @@ def _distance(point, o, d):
 
 
 def triangulate_foreground(cameras, frames: list[CameraFrame]) -> np.ndarray | None:
-    """World point (3,) where the views' foreground centroids' rays meet, or None when
-    fewer than two views see a blob.  With three or more rays, the one that passes
-    furthest from the others' meeting point is dropped if it misses it by more than
-    OUTLIER_RAY (an occluder or a second person in one view).
+    """World point (3,) where the views' foreground centroids' rays meet, or None when fewer than two views see a blob.
+
+    With three or more rays, the one that passes furthest from the others' meeting point is
+    dropped if it misses it by more than OUTLIER_RAY (an occluder or a second person in one
+    view).
     """
     found_origins: list[np.ndarray] = []
     found_dirs: list[np.ndarray] = []
@@ -149,7 +153,9 @@ def triangulate_foreground(cameras, frames: list[CameraFrame]) -> np.ndarray | N
 
 
 class LossMonitor:
-    """Per-frame loss state of one tracker: decides, from the support, whether the
+    """Per-frame loss state of one tracker.
+
+    Per-frame loss state of one tracker: decides, from the support, whether the
     person is lost, and when to re-spread.
     """
 
@@ -177,7 +183,9 @@ class LossMonitor:
             return np.nanmedian(np.array(self.history), axis=0)
 
     def lost_views(self, support: np.ndarray) -> np.ndarray:
-        """(C,) bool: the views whose support is below loss_support times their reference
+        """The views that have lost the body.
+
+        (C,) bool: the views whose support is below loss_support times their reference
         (a view that sees no limb counts as lost; one without a reference never does).
         """
         ref = self.reference
@@ -212,7 +220,9 @@ class LossMonitor:
 
 def respread(filter_, model, state: np.ndarray, target: np.ndarray, config: RecoveryConfig,
              rng: np.random.Generator) -> np.ndarray:
-    """Move a random ``spread_fraction`` of ``filter_``'s particles around ``target`` (root x,
+    """Re-spread part of the particles around the foreground.
+
+    Move a random ``spread_fraction`` of ``filter_``'s particles around ``target`` (root x,
     y), keeping ``state``'s height, rotation and joints with wide noise; their velocity
     is zero.  Returns the indices moved.
     """

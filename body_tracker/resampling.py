@@ -1,3 +1,4 @@
+# SPDX-License-Identifier: BSD-3-Clause
 """Resampling schemes for the particle filter: indices of the particles to keep.
 
 Each takes normalised weights W (N,) and returns M ancestor indices.  All are

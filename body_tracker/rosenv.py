@@ -1,3 +1,4 @@
+# SPDX-License-Identifier: BSD-3-Clause
 """Keeping DDS on this machine.
 
 Every process that starts a ROS node here (tests, the demo pipeline, CI) must set,

@@ -1,3 +1,4 @@
+# SPDX-License-Identifier: BSD-3-Clause
 """Approximate-time matching of N message streams (ROS's "ApproximateTime" policy).
 
 The synchronizer node feeds every message it receives, in arrival order, as
@@ -94,9 +95,10 @@ class SyncedSet:
 
 @dataclass
 class SyncStats:
-    """Counters, per stream where a list.  Every received message ends up in exactly
-    one of: an emitted set, ``overflow``, ``superseded``, ``out_of_order``, or still
-    queued (:attr:`ApproximateTimeSync.queued`).
+    """Counters, per stream where a list.
+
+    Every received message ends up in exactly one of: an emitted set, ``overflow``,
+    ``superseded``, ``out_of_order``, or still queued (:attr:`ApproximateTimeSync.queued`).
     """
 
     received: list[int]
@@ -365,7 +367,9 @@ class JumpVerdict:
 
 
 class TimeJumpWatch:
-    """Tells time going back (a looping replay, a restarted bag or camera, a burst of
+    """Tells time going back from a stray old message.
+
+    Tells time going back (a looping replay, a restarted bag or camera, a burst of
     far-future stamps followed by normal ones) from a stray old message.
 
     The rule, per stream: a message not later than the stream's last accepted one is

@@ -1,3 +1,4 @@
+# SPDX-License-Identifier: BSD-3-Clause
 """Topic names: one builder, so that the nodes, the bags they play and the tools agree.
 
 A camera's topics are ``[<prefix>/]<camera>/<leaf>``: ``image_raw`` and ``camera_info``

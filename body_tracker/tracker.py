@@ -1,3 +1,4 @@
+# SPDX-License-Identifier: BSD-3-Clause
 """The multi-camera tracker: body model, cameras, measurements, likelihoods and filter.
 
 One :class:`Tracker` follows one person.  Give it the cameras, the initial joint
@@ -280,8 +281,9 @@ class Tracker:
         return {m: tuple(np.stack(x) for x in parts) for m, parts in out.items()}
 
     def log_likelihood(self, states: np.ndarray, frames, layer: int = 0) -> np.ndarray:
-        """Merged, normalised log weights (N,) of ``states`` on one frame.  Annealing
-        layers after the first (``layer`` > 0) re-use the frame's first mapping.
+        """Merged, normalised log weights (N,) of ``states`` on one frame.
+
+        Annealing layers after the first (``layer`` > 0) re-use the frame's first mapping.
         """
         geom = self.model.limb_geometry(states)
         per_measure = []
@@ -298,7 +300,9 @@ class Tracker:
 
 @dataclass(frozen=True)
 class GroundContact:
-    """A walking person stands on the floor: the lower ankle stays at its height above
+    """The ground contact prior.
+
+    A walking person stands on the floor: the lower ankle stays at its height above
     the floor z = 0 of the calibration's world frame (0.039 of stature, Winter's
     anthropometry: the ankle joint's height over the sole).  The log-prior of a state is
     -(z_ankle - h)^2 / (2 sigma^2) for the lower of the two ankles (the calves' far ends).

@@ -1,3 +1,4 @@
+# SPDX-License-Identifier: BSD-3-Clause
 """A URDF of a body model, for RViz and robot_state_publisher users.
 
 Written from :mod:`body_tracker.body`'s model itself, so it is the tracked body:

@@ -1,3 +1,4 @@
+# SPDX-License-Identifier: BSD-3-Clause
 """Relative limb weights (thesis §3.2.1): static x view-dependent, per camera.
 
 The log-likelihood of one measurement sums, over limbs i, e_i log rho(m_i) with

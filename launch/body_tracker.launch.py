@@ -1,3 +1,4 @@
+# SPDX-License-Identifier: BSD-3-Clause
 """Launch the replay, the synchronizer and the tracker (a ROS 2 install with launch_ros).
 
     ros2 launch body_tracker body_tracker.launch.py calibration:=/path/calibration.yaml \

@@ -1,4 +1,5 @@
 #!/usr/bin/env python3
+# SPDX-License-Identifier: BSD-3-Clause
 """Soak run: the three nodes on a looping replay for N minutes (not a test).
 
     .venv/bin/python scripts/soak.py [--minutes 10] [--frames 20] [--particles 50] [--domain 130]

@@ -1,4 +1,5 @@
 #!/usr/bin/env python3
+# SPDX-License-Identifier: BSD-3-Clause
 """Render issue 8's stress suite and print the commands that track and evaluate it.
 
     python scripts/stress.py CACHE [--seeds 1,2,3] [--frames 60] [--configs NAME,...]

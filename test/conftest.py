@@ -1,3 +1,4 @@
+# SPDX-License-Identifier: BSD-3-Clause
 """Shared fixtures: small cameras and scenes built in memory.
 
 Before any test can import rclpy, DDS is confined to this machine: loopback only,
@@ -27,7 +28,9 @@ def tsai_camera(name="cam", center=(0.0, -4.0, 1.0), target=(0.0, 0.0, 0.9), kap
 
 
 def pytest_sessionstart(session):
-    """Compile the tracker's sample loops once, before any test starts a node: the node
+    """Compile the tracker's sample loops once per test session.
+
+    Compile the tracker's sample loops once, before any test starts a node: the node
     processes then load them from numba's on-disk cache instead of each compiling them.
     """
     from body_tracker.body import build_model

@@ -1,3 +1,4 @@
+# SPDX-License-Identifier: BSD-3-Clause
 """A plain reference implementation of the projection and the measurements.
 
 It follows the definitions in body_tracker/projection.py and measurements.py with
@@ -146,9 +147,10 @@ def colours(pyr, ix, iy, gain=None):
 
 def measure(camera, geom, pyr, bg, names, edge_layout, area_layout, threshold=0.12, template=None,
             occlusion=True, exposure=None):
-    """Map name -> (values (N, L), visible (N, L)), computed sample by sample.  ``exposure``
-    (gain, contrast per channel): the frame's colours are divided by the gains, its
-    derivatives by the contrasts.
+    """Map name -> (values (N, L), visible (N, L)), computed sample by sample.
+
+    ``exposure`` (gain, contrast per channel): the frame's colours are divided by the gains,
+    its derivatives by the contrasts.
     """
     gain, contrast = (None, None) if exposure is None else (exposure.gain, exposure.contrast)
     lb = limbs(camera, geom)

@@ -1,4 +1,7 @@
-"""Backgrounds with the person present: the masked temporal median (body_tracker.background)
+# SPDX-License-Identifier: BSD-3-Clause
+"""Backgrounds with the person present.
+
+Backgrounds with the person present: the masked temporal median (body_tracker.background)
 against the plain one, on a synthetic sequence whose true background is known.
 """
 
@@ -48,7 +51,9 @@ def test_masked_median_is_the_median_of_the_unmasked_frames(rng):
 
 @pytest.mark.slow
 def test_masked_median_is_closer_to_the_true_background(synth):
-    """Bounds: inside the region the person ever covers, the masked median's mean
+    """The masked median against the plain one, inside and outside the person's region.
+
+    Bounds: inside the region the person ever covers, the masked median's mean
     error (max over channels, grey levels) is under 0.45 of the plain median's and under 8
     (measured 0.21-0.37 and 2.4-5.9: the unmasked floor shadow is most of what is left);
     its ghost fraction is within 0.05 of the true background's (the person's own

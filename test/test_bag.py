@@ -1,3 +1,4 @@
+# SPDX-License-Identifier: BSD-3-Clause
 """rosbag2 writing of MoBo sequences and reading of any rosbag2 bag (rosbags, no ROS)."""
 
 import sqlite3
@@ -178,7 +179,9 @@ def test_bare_mcap_file_opens(mobo, tmp_path):
 
 
 def test_a_foreign_recording(tmp_path):
-    """A bag as a robot records it: format 8, history unknown / depth 0, compressed
+    """A bag as a robot records it.
+
+    A bag as a robot records it: format 8, history unknown / depth 0, compressed
     images, a best-effort publisher next to a reliable one, a topic without header.
     """
     store = typestore()

@@ -1,3 +1,4 @@
+# SPDX-License-Identifier: BSD-3-Clause
 import numpy as np
 import pytest
 
@@ -126,7 +127,9 @@ def test_the_head_cylinder_is_the_head_not_the_neck_or_the_crown():
 
 
 def test_anatomical_limits_are_narrower_and_keep_a_walk():
-    """A walking knee flexes to 1.6 rad, not the thesis's 2.5; the full model keeps ranges
+    """Anatomical joint ranges against the thesis's.
+
+    A walking knee flexes to 1.6 rad, not the thesis's 2.5; the full model keeps ranges
     for any motion; every anatomical range lies inside the thesis's.
     """
     from body_tracker.body import JOINT_LIMITS, joint_limits

@@ -1,3 +1,4 @@
+# SPDX-License-Identifier: BSD-3-Clause
 from conftest import tsai_camera
 import numpy as np
 import pytest

@@ -1,3 +1,4 @@
+# SPDX-License-Identifier: BSD-3-Clause
 from conftest import tsai_camera
 import cv2
 import numpy as np

@@ -1,3 +1,4 @@
+# SPDX-License-Identifier: BSD-3-Clause
 """The offline commands end to end, and what they say about bad input."""
 
 import json

@@ -1,3 +1,4 @@
+# SPDX-License-Identifier: BSD-3-Clause
 """`colcon build` lays the node executables out where `ros2 run` looks, and they start."""
 
 from pathlib import Path

@@ -1,3 +1,4 @@
+# SPDX-License-Identifier: BSD-3-Clause
 """The compiled fast path equals the plain reference (test/reference.py) per limb.
 
 Random particles around a walking pose, three Tsai cameras with radial distortion of

@@ -1,3 +1,4 @@
+# SPDX-License-Identifier: BSD-3-Clause
 import numpy as np
 import pytest
 
@@ -53,7 +54,9 @@ def test_missing_joints_are_named(rng):
 @pytest.mark.parametrize("drop", [("left_wrist", "right_wrist"), ("left_wrist", "right_wrist", "left_elbow",
                                                                   "right_elbow", "left_shoulder", "right_shoulder")])
 def test_joints_the_pose_leaves_free_take_their_neutral_angle_at_once(rng, drop):
-    """A lower_body pose without wrists (or arms): the full-model fit behind it must not
+    """A lower_body pose without wrists is fitted quickly.
+
+    A lower_body pose without wrists (or arms): the full-model fit behind it must not
     spend its evaluation budget on arm angles nothing determines (it ran for a minute).
     """
     from body_tracker.fitting import determined_dofs

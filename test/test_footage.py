@@ -1,4 +1,7 @@
-"""Real footage: ../shared/data/pose2sim_balancing (four calibrated cameras, one person,
+# SPDX-License-Identifier: BSD-3-Clause
+"""Real footage: a shared four-camera capture.
+
+Real footage: ../shared/data/pose2sim_balancing (four calibrated cameras, one person,
 Pose2Sim's triangulated keypoints).  Our OpenCV camera model against the calibration
 and the videos as they were recorded, and the edge measurement on real images.  The
 keypoints are a peer method's estimate, not motion capture: they are used where being
@@ -94,9 +97,10 @@ def test_our_projection_is_opencvs_on_the_real_calibration(cameras, keypoints):
 
 
 def test_a_video_narrower_than_its_calibration_is_refused_by_name(cameras, keypoints):
-    """cam01 and cam02 were encoded 1080 wide while the calibration says 1088 (codec
-    padding); cam03 and cam04 agree.  The tracker refuses such a frame with one message
-    naming the camera and both sizes rather than tracking on shifted pixels.
+    """cam01 and cam02 were encoded 1080 wide while the calibration says 1088 (codec padding); cam03 and cam04 agree.
+
+    The tracker refuses such a frame with one message naming the camera and both sizes
+    rather than tracking on shifted pixels.
     """
     sizes = {key: _frame(key, 0).shape for key, _, _ in cameras}
     for key, cam, _ in cameras:
@@ -112,7 +116,9 @@ def test_a_video_narrower_than_its_calibration_is_refused_by_name(cameras, keypo
 
 @pytest.mark.slow
 def test_edges_prefer_the_person_to_the_person_shifted_aside(cameras, keypoints):
-    """Figure 2.3's experiment on real images: the edge measurement of the legs posed at
+    """Figure 2.3's experiment on real images.
+
+    Figure 2.3's experiment on real images: the edge measurement of the legs posed at
     the peer's keypoints against the same legs moved 12 cm to either side of each view.
     One view in clutter can be fooled (cam_01, frame 0: a bystander's edges); over the
     cameras and frames the person wins.

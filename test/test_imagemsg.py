@@ -1,3 +1,4 @@
+# SPDX-License-Identifier: BSD-3-Clause
 """Image message <-> numpy conversion on plain objects, rclpy-like and rosbags messages."""
 
 import array

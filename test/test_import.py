@@ -1,3 +1,4 @@
+# SPDX-License-Identifier: BSD-3-Clause
 """``body-tracker import``: videos + a Pose2Sim calibration (+ .trc) as a MoBo sequence.
 
 The synthetic tests write tiny videos (MJPG in .avi) of a bright blob at the
@@ -79,7 +80,9 @@ def write_toml(path: Path, cams, sizes=None) -> None:
 
 def write_video(path: Path, cam: OpenCVCamera, width: int, height: int, frames: int = FRAMES,
                 left: int = 0) -> None:
-    """A blob at the projection of :func:`_point` on a textured background; video pixel
+    """A video frame of a blob at a known point.
+
+    A blob at the projection of :func:`_point` on a textured background; video pixel
     (0, 0) is calibration pixel (left, 0).
     """
     out = cv2.VideoWriter(str(path), cv2.VideoWriter_fourcc(*"MJPG"), 60.0, (width, height))
@@ -108,7 +111,9 @@ def write_trc(path: Path, names, xyz_trc: np.ndarray, units: str = "m") -> None:
 
 
 def _trc_from_world(world: np.ndarray) -> np.ndarray:
-    """The inverse of the documented mapping, written here independently: a world point
+    """World to .trc axes, written independently of the importer.
+
+    The inverse of the documented mapping, written here independently: a world point
     (x, y, z) (z up) is the Y-up .trc point (y, z, x).
     """
     return world[..., [1, 2, 0]]
@@ -383,7 +388,9 @@ def test_footage_sizes_names_and_notices(imported):
 
 @footage
 def test_footage_reprojection_matches_the_toml(imported):
-    """The peer's keypoints through the written (half-size) calibration land where
+    """The imported calibration projects the keypoints as the toml's does.
+
+    The peer's keypoints through the written (half-size) calibration land where
     cv2.projectPoints puts them with the toml's own numbers, mapped to the half-size
     grid: within 1e-6 px (the formula is exact; the figure stated is 0.5 px).
     """
@@ -406,7 +413,9 @@ def test_footage_reprojection_matches_the_toml(imported):
 
 @footage
 def test_footage_axis_mapping_is_the_one_that_fits():
-    """The world's (x, y, z) = trc (Z, X, Y) is z-up like the calibration and, among the 24 right-handed
+    """The importer's axis mapping is the only one that fits.
+
+    The world's (x, y, z) = trc (Z, X, Y) is z-up like the calibration and, among the 24 right-handed
     signed axis permutations the only one that puts every keypoint
     of all 100 frames in front of and inside all four views.
     """
@@ -439,7 +448,9 @@ def test_footage_axis_mapping_is_the_one_that_fits():
 
 @footage
 def test_footage_frames_are_the_videos_padded_on_the_right(imported):
-    """The imported cam_01 frame against the video frame padded on the right and on the
+    """A narrower video is padded on the right.
+
+    The imported cam_01 frame against the video frame padded on the right and on the
     left, both reduced like the import: the right-padded one matches (JPEG noise).
     """
     s, _ = imported

@@ -1,6 +1,8 @@
-"""The replay node plays an imported sequence like MoBo: ``mobo_root`` and the
-imported calibration.yaml loaded with ``--params-file`` (a real node process on the
-loopback-only graph that conftest.py set up).
+# SPDX-License-Identifier: BSD-3-Clause
+"""The replay node plays an imported sequence like MoBo.
+
+``mobo_root`` and the imported calibration.yaml loaded with ``--params-file`` (a real node
+process on the loopback-only graph that conftest.py set up).
 """
 
 from __future__ import annotations

@@ -1,4 +1,7 @@
-"""launch/body_tracker.launch.py, read with ast (launch and launch_ros are not on PyPI here):
+# SPDX-License-Identifier: BSD-3-Clause
+"""The launch file, read with ast.
+
+launch/body_tracker.launch.py, read with ast (launch and launch_ros are not on PyPI here):
 it compiles, starts executables the package installs, and sets only parameters the
 nodes declare.
 """

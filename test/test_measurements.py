@@ -1,4 +1,7 @@
-"""The thesis's Figure 2.3 experiment as a test: sweep a limb across the image; each
+# SPDX-License-Identifier: BSD-3-Clause
+"""The thesis's Figure 2.3 experiment as a test.
+
+The thesis's Figure 2.3 experiment as a test: sweep a limb across the image; each
 measurement must peak where the limb really is.  Plus occlusion and the helpers.
 """
 
@@ -124,7 +127,9 @@ def _halved(img):
 
 @pytest.mark.parametrize("name", ["background", "coverage", "edge", "ridge", "template"])
 def test_gain_exposure_is_invariant_to_half_brightness(scene, name):
-    """exposure="gain": a frame at half brightness (the background unchanged) gives the same
+    """Exposure compensation undoes a brightness change.
+
+    exposure="gain": a frame at half brightness (the background unchanged) gives the same
     values as the frame itself; the thesis's measurements change.
     """
     cam, model = scene["cam"], scene["model"]
@@ -147,7 +152,9 @@ def test_gain_exposure_is_invariant_to_half_brightness(scene, name):
 
 
 def test_exposure_finds_per_channel_gains_despite_the_person(scene):
-    """A white-balance drift (red up, blue down) and a large foreground object: the gains
+    """Exposure compensation under a white-balance drift and a large foreground.
+
+    A white-balance drift (red up, blue down) and a large foreground object: the gains
     are the drift's, because the changed pixels are left out of the second median.
     """
     img = scene["img"].astype(np.float32)

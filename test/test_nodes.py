@@ -1,3 +1,4 @@
+# SPDX-License-Identifier: BSD-3-Clause
 """The three nodes as separate processes on a loopback-only DDS graph (real rclpy).
 
 conftest.py confined DDS to this machine before rclpy was imported; every node started
@@ -383,7 +384,9 @@ def test_a_silent_camera_gives_no_sets_and_a_diagnostic(nodes, listener):
 
 
 def test_bad_images_are_logged_once_and_skipped(sequence, nodes, listener):
-    """Wrong encoding, wrong size, truncated data, CameraInfo of the wrong size and
+    """Bad messages are logged once per topic and kind; the tracker keeps going.
+
+    Wrong encoding, wrong size, truncated data, CameraInfo of the wrong size and
     out-of-order stamps: each logged once with its topic; the tracker keeps going.
     """
     seq = sequence
@@ -672,7 +675,9 @@ def test_ctrl_c_on_a_playing_replay_shuts_down_cleanly(sequence, nodes, listener
 # -- the README's hand-start recipe ----------------------------------------------------------
 
 def test_the_readme_recipe_works_as_written(sequence, nodes, listener, tmp_path):
-    """config/tracker.yaml as shipped (the node's default model, no backgrounds), a bag
+    """The shipped config/tracker.yaml runs the three nodes on a bag.
+
+    config/tracker.yaml as shipped (the node's default model, no backgrounds), a bag
     made with body-tracker mobo2bag, the replay started last and waiting for subscribers.
     """
     repo = Path(__file__).resolve().parents[1]

@@ -1,3 +1,4 @@
+# SPDX-License-Identifier: BSD-3-Clause
 """Output paths (body_tracker.paths) and the joints CSV appender, without ROS."""
 
 import numpy as np

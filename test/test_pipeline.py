@@ -1,3 +1,4 @@
+# SPDX-License-Identifier: BSD-3-Clause
 """The demo's wait for the tracker (body_tracker.pipeline), without ROS."""
 
 import time

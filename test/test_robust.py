@@ -1,3 +1,4 @@
+# SPDX-License-Identifier: BSD-3-Clause
 """Priors a person obeys (the ground) and loss detection with recovery (issue 8)."""
 
 import numpy as np
@@ -87,7 +88,9 @@ def _track(walk, recovery: bool):
 
 @pytest.mark.slow
 def test_a_forced_loss_is_detected_and_recovered(walk):
-    """Particles moved 1 m away are seen off the foreground at once, re-spread around the
+    """A lost person is found again.
+
+    Particles moved 1 m away are seen off the foreground at once, re-spread around the
     triangulated foreground, and the person is tracked again within RECOVER_WITHIN frames.
     """
     est, err = _track(walk, recovery=True)
@@ -112,7 +115,9 @@ def test_a_forced_loss_is_detected_and_recovered(walk):
 
 
 def test_arms_swing_in_opposition():
-    """The arm posture prior prefers the arms swinging in opposition about their initial
+    """The arm posture prior's preferences.
+
+    The arm posture prior prefers the arms swinging in opposition about their initial
     pose: a swing flipped forward-for-back, or a forearm folded up, costs more than the walk.
     """
     from body_tracker.tracker import ArmPosture

@@ -1,3 +1,4 @@
+# SPDX-License-Identifier: BSD-3-Clause
 """Tests of the synthetic MoBo generator (body_tracker/synth/).
 
 One short sequence is rendered once per module; the motion and parameter-range

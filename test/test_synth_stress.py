@@ -1,3 +1,4 @@
+# SPDX-License-Identifier: BSD-3-Clause
 """The generator's stress suite (body_tracker/synth/stress.py): each option changes the images as stated.
 
 Every rendered sequence here is seed 3, 2 frames, one background image, so a stressed

@@ -1,4 +1,7 @@
-"""ApproximateTimeSync: the properties message_filters' ApproximateTime policy is tested
+# SPDX-License-Identifier: BSD-3-Clause
+"""ApproximateTimeSync against message_filters' ApproximateTime policy.
+
+ApproximateTimeSync: the properties message_filters' ApproximateTime policy is tested
 for (exact sets, approximate sets within slop, shuffled arrival, a silent topic, spread
 under slop, bounded queues, no reuse, monotonic output), plus jitter, dropped frames,
 out-of-order stamps and a randomized property test.

@@ -1,3 +1,4 @@
+# SPDX-License-Identifier: BSD-3-Clause
 """The URDF written from the body model: parsed with xml.etree, its kinematics the model's."""
 
 import xml.etree.ElementTree as ET

@@ -1,3 +1,4 @@
+# SPDX-License-Identifier: BSD-3-Clause
 """What the three nodes share: start-up and shutdown, parameters, QoS, reporting.
 
 Nodes are thin: they declare parameters (with descriptors and ranges), convert
@@ -195,7 +196,9 @@ class OnceLog:
 
 
 class RateLimitedLog:
-    """For events that may repeat without end (time jumps of a looping replay): the
+    """A log for events that may repeat without end.
+
+    For events that may repeat without end (time jumps of a looping replay): the
     first ``burst`` are logged, then at most one every ``period`` seconds, saying how
     many were not logged in between.  ``count`` counts them all (for diagnostics).
     """
@@ -305,7 +308,9 @@ _RCL_PARAMS = re.compile(r"Couldn't parse params file: '--params-file (.*?)'\. E
 
 
 def _init(args) -> None:
-    """rclpy.init without rclpy's signal handlers; what rcl says about arguments it
+    """Initialise rclpy for a node.
+
+    rclpy.init without rclpy's signal handlers; what rcl says about arguments it
     cannot parse (rcl also logs it to stderr: that is held back) becomes an InputError.
     """
     with tempfile.TemporaryFile() as held:

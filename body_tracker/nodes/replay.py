@@ -1,3 +1,4 @@
+# SPDX-License-Identifier: BSD-3-Clause
 """The replay node: MoBo frame directories and rosbag2 bags played onto the graph.
 
 Sources (one of):
@@ -45,7 +46,9 @@ from .common import Parameters, calibration_from_node, reliable_qos, run
 
 
 def _message_class(msgtype: str | None):
-    """The rclpy class for 'pkg/msg/Name', or None when that package is not installed or
+    """The message class of a type name.
+
+    The rclpy class for 'pkg/msg/Name', or None when that package is not installed or
     the name is not of that form (a recording's type without its package part).
     """
     parts = (msgtype or "").split("/")

@@ -1,3 +1,4 @@
+# SPDX-License-Identifier: BSD-3-Clause
 """The synchronizer node: time-aligned image sets from N cameras.
 
 Subscribes ``<input_prefix>/<camera>/image_raw`` for each name in ``cameras`` (three by
@@ -149,7 +150,9 @@ class SynchronizerNode(Node):
     SETTLE_NS = 500_000_000  # the graph lists a subscriber before DDS has matched it to our writer
 
     def _flush(self) -> None:
-        """Publish the sets formed so far (once the outputs have had their subscribers for
+        """Publish the sets formed so far.
+
+        Publish the sets formed so far (once the outputs have had their subscribers for
         SETTLE_NS: sets published before the match would never reach them).
         """
         if self.wait_for:

@@ -1,3 +1,4 @@
+# SPDX-License-Identifier: BSD-3-Clause
 """The tracker node: one particle-filter step per synchronized image set.
 
 Subscribes ``<input_prefix>/<camera>/image_raw`` for every calibrated camera (the

@@ -1,3 +1,4 @@
+# SPDX-License-Identifier: BSD-3-Clause
 """Synthetic CMU-MoBo-style sequences: the project's embedded default data.
 
 :func:`synthesize` writes a complete MoBo directory (../shared/spec/formats.md §1), a Tsai

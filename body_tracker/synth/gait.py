@@ -1,3 +1,4 @@
+# SPDX-License-Identifier: BSD-3-Clause
 """The walk: a foot-placement gait generator and the path it follows.
 
 *Gait.*  A foot-placement walking generator rather than free joint-angle curves:

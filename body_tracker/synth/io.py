@@ -1,3 +1,4 @@
+# SPDX-License-Identifier: BSD-3-Clause
 """Writing a rendered plan as a MoBo directory: :func:`synthesize`.
 
 :func:`synthesize` writes a complete MoBo directory (../shared/spec/formats.md §1), a

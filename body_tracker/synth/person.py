@@ -1,3 +1,4 @@
+# SPDX-License-Identifier: BSD-3-Clause
 """The person: body shape, clothing textures and the triangulated surface.
 
 *Shape.*  Stature 1.55-1.95 m with a few per cent of variation in segment lengths,

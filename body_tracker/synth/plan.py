@@ -1,3 +1,4 @@
+# SPDX-License-Identifier: BSD-3-Clause
 """The sequence plan: person, gait, path, cameras and scene drawn from the seed, not yet imaged.
 
 Everything follows from ``seed`` (numpy Generators only): :func:`plan_sequence` draws

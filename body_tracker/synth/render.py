@@ -1,3 +1,4 @@
+# SPDX-License-Identifier: BSD-3-Clause
 """Image formation: one camera's view of the scene and the person.
 
 The static scene is ray-cast once per camera; the person is triangulated

@@ -1,3 +1,4 @@
+# SPDX-License-Identifier: BSD-3-Clause
 """The static scene: a room of oriented boxes with procedural materials.
 
 A room (tiled or planked floor, four walls with baseboards, ceiling) with posters, a

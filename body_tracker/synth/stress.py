@@ -1,3 +1,4 @@
+# SPDX-License-Identifier: BSD-3-Clause
 """The stress suite: scenes the tracker was not tuned for, each one ``body-tracker synth`` option.
 
 A :class:`Stress` changes one aspect of a sequence per field and leaves the rest as

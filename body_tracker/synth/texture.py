@@ -1,3 +1,4 @@
+# SPDX-License-Identifier: BSD-3-Clause
 """Colour and texture helpers shared by the person's clothing and the scene's materials."""
 
 from __future__ import annotations
