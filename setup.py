@@ -49,7 +49,9 @@ setup(
     ],
     extras_require={
         "ros": ROS_WHEELS,
-        "test": ["pytest>=7,<10", "colcon-core>=0.15,<1", "colcon-ros>=0.4,<1", "ros-ament-package>=0.17,<1"],
+        "test": ["pytest>=7,<10", "colcon-core>=0.15,<1", "colcon-ros>=0.4,<1", "ros-ament-package>=0.17,<1",
+                 # linters run as tests (test/test_lint.py): ament's rules through ruff, and mypy
+                 "ruff>=0.15,<0.18", "mypy>=1.10,<3", "types-PyYAML>=6,<7"],
     },
     zip_safe=True,
     entry_points={

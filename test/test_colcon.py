@@ -2,6 +2,7 @@
 """`colcon build` lays the node executables out where `ros2 run` looks, and they start."""
 
 from pathlib import Path
+import select
 import shutil
 import signal
 import subprocess
@@ -46,10 +47,15 @@ def test_executables_are_where_ros2_run_looks(install):
 def test_synchronizer_starts_and_stops_cleanly(install):
     exe = install / "body_tracker" / "lib" / "body_tracker" / "synchronizer"
     p = subprocess.Popen([sys.executable, str(exe)], stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
-    time.sleep(4)
-    assert p.poll() is None, p.communicate()[0]
+    # up once it has logged that it is matching; then it must still be running
+    seen, deadline = "", time.monotonic() + 60
+    while "matching" not in seen and time.monotonic() < deadline and p.poll() is None:
+        if select.select([p.stdout], [], [], 1.0)[0]:
+            seen += p.stdout.readline()
+    assert "matching" in seen and p.poll() is None, seen
     p.send_signal(signal.SIGINT)
     out, _ = p.communicate(timeout=20)
+    out = seen + out
     assert p.returncode == 0, out
     assert "matching" in out and "Traceback" not in out
 

@@ -98,6 +98,7 @@ class Listener:
         self.executor.add_node(self.node)
         self.lock = threading.Lock()
         self.received: dict = {}
+        self.subscriptions: dict = {}  # topic -> the subscription recording it
         self._thread = threading.Thread(target=self.executor.spin, daemon=True)
         self._thread.start()
 
@@ -114,7 +115,7 @@ class Listener:
             with self.lock:
                 box.append((time.monotonic(), msg))
 
-        self.node.create_subscription(msg_type, topic, keep, qos)
+        self.subscriptions[topic] = self.node.create_subscription(msg_type, topic, keep, qos)
         return box
 
     def wait_for(self, predicate, timeout: float, what: str, procs=()):
@@ -132,6 +133,17 @@ class Listener:
     def wait_subscribed(self, topics, timeout: float = 30.0, procs=()):
         self.wait_for(lambda: all(self.node.count_subscribers(t) > 0 for t in topics), timeout,
                       f"subscribers on {', '.join(topics)}", procs)
+
+    def wait_matched(self, topics=(), publishers=(), timeout: float = 30.0, procs=()):
+        """Wait until the subscriptions recording ``topics``, and ``publishers``, are matched.
+
+        The graph can list a node's endpoints before DDS has matched them with ours, and a
+        message sent in between is lost.
+        """
+        subs = [self.subscriptions[t] for t in topics]
+        self.wait_for(lambda: all(s.get_publisher_count() > 0 for s in subs)
+                      and all(p.get_subscription_count() > 0 for p in publishers), timeout,
+                      "matched publishers and subscriptions", procs)
 
     def call(self, service: str, timeout: float = 20.0) -> Trigger.Response:
         client = self.node.create_client(Trigger, service)
@@ -268,7 +280,8 @@ def _arrivals(listener, nodes, seq, label, topic, **params) -> list:
                     + ["-r", f"__node:={label}"],
                     label=label)
     listener.wait_for(lambda: listener.node.count_publishers(topic) > 0, 30, f"{label} publishing", [p])
-    time.sleep(0.5)  # discovery both ways before the first frame
+    listener.wait_matched([topic] + [f"/{label}/{cam}/image_raw" for cam in seq.cameras[1:]],
+                          procs=[p])  # discovery both ways before the first frame
     assert listener.call(f"/{label}/resume").success
     listener.wait_for(lambda: len(box) >= FRAMES, 60, f"{FRAMES} frames from {label}", [p])
     return [t for t, _ in box]
@@ -304,7 +317,7 @@ def test_loop_replays_from_the_start(sequence, nodes, listener):
                                           start_paused=True, wait_for_subscribers=1)
                     + ["-r", "__node:=looped"], label="looped")
     listener.wait_for(lambda: listener.node.count_publishers(topic) > 0, 30, "the looping replay", [p])
-    time.sleep(0.5)
+    listener.wait_matched([f"/looped/{c}/image_raw" for c in sequence.cameras], procs=[p])
     assert listener.call("/looped/resume").success
     listener.wait_for(lambda: len(box) >= 2 * FRAMES + 2, 60, "a second pass", [p])
     stamps = [stamp_to_ns(m.header.stamp) for _, m in box]
@@ -359,7 +372,7 @@ def test_a_silent_camera_gives_no_sets_and_a_diagnostic(nodes, listener):
     for k in range(40):
         for pub in pubs:
             pub.publish(_image(k * 33_333_333))
-        time.sleep(0.05)
+        time.sleep(0.05)  # pacing: the cameras' frame rate, not a wait for anything
 
     def silent_reported():
         for _, arr in diags:
@@ -394,6 +407,7 @@ def test_bad_images_are_logged_once_and_skipped(sequence, nodes, listener):
     calib = load_calibration(seq.calibration_path)
     cam0 = calib.cameras[cams[0]]
     joints = listener.record(JointState, "/joint_states")
+    diags = listener.record(DiagnosticArray, "/diagnostics", depth=200)
     p = nodes.start("tracker", ["--params-file", str(seq.calibration_path)]
                     + ros_param("initial_pose", seq.truth_path) + ros_param("model", "lower_body")
                     + ros_param("particles", 50) + ros_param("measurements", ["edge"])
@@ -417,7 +431,7 @@ def test_bad_images_are_logged_once_and_skipped(sequence, nodes, listener):
             if replace is not None and i == 0:
                 msg = replace(stamp(k))
             pubs[c].publish(msg)
-        time.sleep(0.3)
+        time.sleep(0.3)  # pacing: a set at a time, as a synchronizer sends them, not a wait for anything
 
     send_set(0)
     listener.wait_for(lambda: len(joints) >= 1, 60, "the first estimate", [p])
@@ -435,7 +449,16 @@ def test_bad_images_are_logged_once_and_skipped(sequence, nodes, listener):
     send_set(k)
     listener.wait_for(lambda: len(joints) >= 2, 60, "an estimate after the bad images", [p])
     send_set(1)  # a whole set older than the last one joined
-    time.sleep(1.0)
+
+    def all_held_back():  # the tracker's /diagnostics (once a second): one old image per camera held
+        for _, arr in reversed(diags):
+            for st in arr.status:
+                values = {kv.key: kv.value for kv in st.values}
+                if st.name.startswith("tracker") and "held_back" in values:
+                    return int(values["held_back"]) >= len(cams)
+        return False
+
+    listener.wait_for(all_held_back, 30, "the old set held back", [p])
     assert p.poll() is None, "the tracker died"
     assert [stamp_to_ns(m.header.stamp) for _, m in joints] == [0, stamp(k)]
     nodes.stop()
@@ -533,11 +556,11 @@ def test_a_tracker_facing_a_two_camera_synchronizer_stays_bounded_and_names_the_
     pubs = [listener.node.create_publisher(Image, f"/{c}/image_raw", 10) for c in cams[:2]]
     listener.wait_subscribed([f"/{c}/image_raw" for c in cams[:2]]
                              + [f"/synchronized/{c}/image_raw" for c in cams], procs=procs)
-    time.sleep(0.5)
+    listener.wait_matched(publishers=pubs, procs=procs)
     for k in range(40):
         for pub in pubs:
             pub.publish(_image(k * 33_333_333))
-        time.sleep(0.02)
+        time.sleep(0.02)  # pacing: the cameras' frame rate, not a wait for anything
 
     def tracker_status():
         for _, arr in reversed(diags):
