@@ -437,8 +437,7 @@ def _torso_and_head(b: _Builder, root: int):
     # crown, narrowing towards it.  A cylinder over the whole segment is wider than
     # the neck and overhangs the crown: its background measurement then pulls the
     # whole body down until the cylinder sits inside the skull and the shoulders
-    # (measured on synthetic seed 2 with the thesis's head weight: the pelvis 6-7 cm
-    # low by frames 2-5, 9 cm by frame 6).
+    # (worst with the thesis's heavy head weight: the pelvis sinks within a few frames).
     b.limb("head", "head", neck, _Z, extent=HEAD_EXTENT, far_scale=HEAD_FAR_SCALE)
     b.key("thorax", neck)
     b.key("head", neck, [0.0, 0.0, b.shape.segments["head"][0]])

@@ -13,9 +13,8 @@ the person near 0.
 - **Loss**: in more than half of the views the support is below ``loss_support`` times
   that view's *reference*, the median of its support over the last ``history`` frames
   tracked (from the first frame on, where the pose is known).  A relative test: where
-  the person's clothes match the scene the support stays low all along (measured on
-  the stress suite's second room, seed 2: 0.1-0.3 in two views from the first frame),
-  which is no loss; a drop to a fraction of it is.
+  the person's clothes match the scene the support stays low all along, from the
+  first frame on, which is no loss; a drop to a fraction of it is.
 - **Recovery**: the foreground's 3D position is triangulated from all views (per view
   the centroid of the largest foreground blob; the rays' least-squares meeting point,
   dropping one view whose ray passes far from the others', e.g. an occluder's blob);

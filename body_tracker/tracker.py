@@ -342,8 +342,8 @@ class ArmPosture:
     one arm swings forward the other swings back).  Without it an arm that the images
     barely constrain (one seen against the torso or towards an occluder, one fabric over
     upper arm and forearm) drifts as the prior's random walk takes it, swings forward
-    where it swings back, or folds its forearm up to the elbow's limit (measured: the
-    right wrist 170-320 mm mean on the stress suite's walking sequences).
+    where it swings back, or folds its forearm up to the elbow's limit (README: *Robust
+    tracking* has the stress suite's figures).
 
     Assumed: walking, arms hanging and swinging (not reaching, waving or carrying).
     """

@@ -17,9 +17,8 @@ only the view-dependent factor remains.  The thesis set its static weights from 
 reliable each limb's measurements were in its own footage (head 19, torso 0.5).
 Where that does not hold they hurt: a camouflaged head (hair against a wall of its
 colour) then outweighs everything else, and the torso, the largest and steadiest
-region, barely counts.  Measured on the synthetic sequences (lower_body, edge and
-background, 1000 particles, 3 layers, seeds 1-3) the mean joint error went from
-85 / 79 / 49 mm with the thesis's static weights to 22 / 51 / 29 mm with equal ones.
+region, barely counts.  The README (*Beyond the thesis*) gives the accuracy with
+either on the synthetic sequences.
 """
 
 from __future__ import annotations

@@ -55,7 +55,7 @@ def test_masked_median_is_closer_to_the_true_background(synth):
 
     Bounds: inside the region the person ever covers, the masked median's mean
     error (max over channels, grey levels) is under 0.45 of the plain median's and under 8
-    (measured 0.21-0.37 and 2.4-5.9: the unmasked floor shadow is most of what is left);
+    (margins over what it reaches: the unmasked floor shadow is most of what is left);
     its ghost fraction is within 0.05 of the true background's (the person's own
     colours that match the scene), and the plain median's is 0.1 above it in some camera.
     """

@@ -57,7 +57,8 @@ def test_joints_the_pose_leaves_free_take_their_neutral_angle_at_once(rng, drop)
     """A lower_body pose without wrists is fitted quickly.
 
     A lower_body pose without wrists (or arms): the full-model fit behind it must not
-    spend its evaluation budget on arm angles nothing determines (it ran for a minute).
+    spend its evaluation budget on arm angles nothing determines (the start-up fit takes
+    at most a second).
     """
     from body_tracker.fitting import determined_dofs
 
