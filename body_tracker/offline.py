@@ -58,11 +58,13 @@ class TrackSummary:
 
 
 def _initial_row(path: Path, start: int) -> tuple[np.ndarray, str]:
+    """The initial pose: the row of frame ``start`` (the tracker node's ``initial_frame`` rule)."""
     track = read_joints(path)
     try:
         row, where = track.row(start), f"{path} frame {start}"
     except KeyError:
-        row, where = track.positions[0], f"{path} frame {int(track.frames[0])}"
+        raise InputError(f"--init: {path} has no row for frame {start} (--start; it has frames "
+                         f"{int(track.frames.min())}..{int(track.frames.max())})") from None
     return check_pose(row, where), where
 
 

@@ -232,3 +232,12 @@ def test_an_absurd_initial_pose_is_refused_before_the_fit(seq, tmp_path):
     init.write_text("\n".join([lines[0], ",".join(cells)] + lines[2:]) + "\n")
     one_line_error(cli(*track_args(seq, tmp_path / "r.csv", init=init, extra=["--model", "lower_body"])),
                    init, "pelvis_x", "not a plausible position")
+
+
+def test_an_init_file_without_the_start_frame_is_refused(seq, tmp_path):
+    """Like the tracker node's initial_frame: no silent fall-back to another row."""
+    init = tmp_path / "init.csv"
+    lines = Path(seq.truth_path).read_text().splitlines()
+    init.write_text("\n".join([lines[0], lines[2]]) + "\n")  # frame 1 only
+    one_line_error(cli(*track_args(seq, tmp_path / "r.csv", init=init, extra=["--model", "lower_body"])),
+                   "--init", "no row for frame 0")
