@@ -116,7 +116,7 @@ class FrameEstimate:
 
 class Tracker:
     def __init__(self, config: TrackerConfig, cameras: list[Camera], initial_joints: np.ndarray,
-                 backgrounds: list[np.ndarray] | None = None, *, init_source: str = "initial pose"):
+                 backgrounds: list[np.ndarray | None] | None = None, *, init_source: str = "initial pose"):
         config.validate()
         if not cameras:
             raise InputError("no cameras given")
