@@ -1,6 +1,7 @@
 # SPDX-License-Identifier: BSD-3-Clause
 """`colcon build` lays the node executables out where `ros2 run` looks, and they start."""
 
+import os
 from pathlib import Path
 import select
 import shutil
@@ -46,16 +47,17 @@ def test_executables_are_where_ros2_run_looks(install):
 
 def test_synchronizer_starts_and_stops_cleanly(install):
     exe = install / "body_tracker" / "lib" / "body_tracker" / "synchronizer"
-    p = subprocess.Popen([sys.executable, str(exe)], stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
-    # up once it has logged that it is matching; then it must still be running
-    seen, deadline = "", time.monotonic() + 60
-    while "matching" not in seen and time.monotonic() < deadline and p.poll() is None:
+    p = subprocess.Popen([sys.executable, str(exe)], stdout=subprocess.PIPE, stderr=subprocess.STDOUT)
+    # up once it has logged that it is matching; then it must still be running (the pipe is
+    # read unbuffered, so that nothing waits in a reader's buffer while select sleeps)
+    seen, deadline = b"", time.monotonic() + 60
+    while b"matching" not in seen and time.monotonic() < deadline and p.poll() is None:
         if select.select([p.stdout], [], [], 1.0)[0]:
-            seen += p.stdout.readline()
-    assert "matching" in seen and p.poll() is None, seen
+            seen += os.read(p.stdout.fileno(), 65536)
+    assert b"matching" in seen and p.poll() is None, seen.decode(errors="replace")
     p.send_signal(signal.SIGINT)
-    out, _ = p.communicate(timeout=20)
-    out = seen + out
+    rest, _ = p.communicate(timeout=20)
+    out = (seen + rest).decode(errors="replace")
     assert p.returncode == 0, out
     assert "matching" in out and "Traceback" not in out
 

@@ -26,8 +26,15 @@ def _kw(call, key):
 
 
 def _declared_parameters(node: str) -> set:
-    """Names the node declares: Parameters.declare / any_value, and calibration_from_node's."""
+    """Names the node declares.
+
+    Parameters.declare / any_value, calibration_from_node's, and (the tracker) every
+    setting of the schema, which it declares in a loop.
+    """
     names = set()
+    if node == "tracker":
+        from body_tracker.settings import SETTINGS
+        names |= {s.name for s in SETTINGS}
     files = [ROOT / "body_tracker" / "nodes" / f"{node}.py", ROOT / "body_tracker" / "nodes" / "common.py"]
     for f in files:
         tree = ast.parse(f.read_text())

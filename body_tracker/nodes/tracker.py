@@ -147,7 +147,6 @@ class TrackerNode(Node):
         self.calibration = calibration_from_node(p)
         # every setting of the schema (body_tracker.settings), declared and checked in one place
         v = {s.name: declare_setting(p, s) for s in SETTINGS}
-        self.settings = v
         model, backgrounds = v["model"], list(v["backgrounds"])
         measurements = v["measurements"]
         self._measurement_note = ""
