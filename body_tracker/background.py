@@ -1,3 +1,4 @@
+# SPDX-License-Identifier: BSD-3-Clause
 """A background image when no frame without the person exists.
 
 The temporal median of a sequence (thesis §5.1, :func:`mobo.temporal_median`) holds a
@@ -49,8 +50,11 @@ class MaskedBackground:
 
 
 def posed_states(model_name: str, joints: np.ndarray) -> tuple[BodyModel, np.ndarray]:
-    """The body model fitted to the first complete row and posed at every row
-    ((F, 15, 3) -> (model, (F, D) states)); each fit starts from the previous one."""
+    """Fit the body model to a joints track and pose it at every row.
+
+    The body model fitted to the first complete row and posed at every row
+    ((F, 15, 3) -> (model, (F, D) states)); each fit starts from the previous one.
+    """
     model, state = fit_body(model_name, joints[0])
     states = [state]
     for j in joints[1:]:
@@ -79,7 +83,7 @@ def person_masks(model: BodyModel, states: np.ndarray, camera: Camera, radius_sc
             if r is not None:
                 ends.append((li, r))
     # the far end's image scale, for the discs
-    scale = camera.pixels_per_metre(geom.end) if ends else None
+    scale = camera.pixels_per_metre(geom.end) if ends else np.empty(0)
     masks = np.zeros((len(states), h, w), np.uint8)
     kernel = None
     if margin_px > 0:
@@ -106,7 +110,8 @@ def masked_median(frames: list, masks: np.ndarray, rows_per_chunk: int = 64, min
     Returns (image uint8, unseen bool (H, W)): pixels unmasked in fewer than
     ``min_seen`` frames are inpainted (Telea) from the rest.  Vectorised: masked
     samples become NaN, a sort puts them last, and the median is taken at each
-    pixel's own count."""
+    pixel's own count.
+    """
     n = len(frames)
     h, w = frames[0].shape[:2]
     out = np.zeros((h, w, 3), np.float32)
@@ -126,7 +131,7 @@ def masked_median(frames: list, masks: np.ndarray, rows_per_chunk: int = 64, min
     unseen = count < max(min_seen, 1)
     if unseen.any():
         radius = max(3, int(0.01 * max(h, w)))
-        image = cv2.inpaint(image, unseen.astype(np.uint8), radius, cv2.INPAINT_TELEA)
+        image = np.asarray(cv2.inpaint(image, unseen.astype(np.uint8), radius, cv2.INPAINT_TELEA), np.uint8)
     return image, unseen
 
 
@@ -149,8 +154,11 @@ def sample_frames(total: int, count: int) -> list[int]:
 def estimate_background(frames: list, camera: Camera, model: BodyModel, states: np.ndarray, *,
                         radius_scale: float = RADIUS_SCALE, margin_px: float | None = None,
                         threshold: float = 0.12, min_seen: int = 1, indices=None) -> MaskedBackground:
-    """The background of one camera from ``frames`` (list of (H, W, 3) uint8) with the
-    person posed at ``states`` (one per frame) masked out."""
+    """One camera's background, the person masked out of every frame.
+
+    The background of one camera from ``frames`` (list of (H, W, 3) uint8) with the
+    person posed at ``states`` (one per frame) masked out.
+    """
     if len(frames) != len(states):
         raise ValueError("one state per frame")
     masks = person_masks(model, states, camera, radius_scale, margin_px)
@@ -162,8 +170,11 @@ def estimate_background(frames: list, camera: Camera, model: BodyModel, states: 
 
 
 def joints_for_frames(track, indices) -> np.ndarray:
-    """A joints row for every frame index: the frame's own row, else the nearest one
-    before it (the initial pose held), else the first row."""
+    """A joints row for every frame index.
+
+    A joints row for every frame index: the frame's own row, else the nearest one
+    before it (the initial pose held), else the first row.
+    """
     rows = []
     order = np.argsort(track.frames)
     frames, positions = track.frames[order], track.positions[order]
@@ -185,10 +196,13 @@ class CameraBackground:
 def write_backgrounds(mobo, subject: str, walk: str, cameras: list, calib, joints_path, out=None,
                       count: int = 25, model_name: str = "full", radius_scale: float = RADIUS_SCALE,
                       threshold: float = 0.12, overwrite: bool = False) -> list[CameraBackground]:
-    """The work behind ``body-tracker background``: every camera's masked-median
+    """Estimate and write the backgrounds of a sequence with the person present.
+
+    The work behind ``body-tracker background``: every camera's masked-median
     background written where MoBo keeps backgrounds (``<out>/moboJpg/<subject>/bgImage/
     <camera>/backgroundImage22_00000000.jpg``; ``out`` defaults to the sequence's own
-    root, so ``track`` then uses it)."""
+    root, so ``track`` then uses it).
+    """
     from pathlib import Path
 
     from .calibration import load_calibration

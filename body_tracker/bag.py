@@ -1,3 +1,4 @@
+# SPDX-License-Identifier: BSD-3-Clause
 """rosbag2 bags, written from MoBo sequences and read back, with rosbags (no rclpy).
 
 Writing (:func:`write_mobo_bag`)
@@ -33,21 +34,21 @@ from the definitions stored in the bag, else from rosbags' ROS 2 Kilted store.
 
 from __future__ import annotations
 
+from dataclasses import dataclass, field
+from functools import lru_cache
 import math
 import os
+from pathlib import Path
 import re
 import shutil
 import struct
-from dataclasses import dataclass, field
-from functools import lru_cache
-from pathlib import Path
 
 import numpy as np
-import yaml
 from rosbags.highlevel import AnyReader
 from rosbags.interfaces import Qos, QosDurability, QosHistory, QosLiveliness, QosReliability, QosTime
 from rosbags.rosbag2 import StoragePlugin, Writer
 from rosbags.typesys import Stores, get_typestore
+import yaml
 
 from .calibration import Calibration
 from .camera import Camera
@@ -82,8 +83,11 @@ _MAX_SEC = 2**31 - 1  # builtin_interfaces/Time.sec is an int32
 
 @lru_cache(maxsize=1)
 def typestore():
-    """rosbags' message types for the ROS 2 release our wheels are (Kilted), or the
-    newest one an older rosbags knows."""
+    """The message types rosbags reads and writes with.
+
+    The rosbags message types for the ROS 2 release our wheels are (Kilted), or the
+    newest one an older rosbags knows.
+    """
     for name in ("ROS2_KILTED", "ROS2_JAZZY", "ROS2_HUMBLE"):
         if hasattr(Stores, name):
             return get_typestore(getattr(Stores, name))
@@ -109,8 +113,10 @@ def _prefix(topic_prefix: str) -> str:
 
 
 def camera_topics(camera: str, topic_prefix: str = "") -> tuple[str, str]:
-    """(image topic, camera_info topic) of ``camera``: ``<prefix>/<camera>/image_raw``
-    and ``<prefix>/<camera>/camera_info``."""
+    """(image topic, camera_info topic) of ``camera``.
+
+    ``<prefix>/<camera>/image_raw`` and ``<prefix>/<camera>/camera_info``.
+    """
     if not _NAME_TOKEN.match(camera):
         raise InputError(f"camera {camera!r}: not usable in a ROS topic name (letters, digits "
                          f"and '_', not starting with a digit)")
@@ -125,15 +131,17 @@ def ns_to_stamp(ns: int) -> tuple[int, int]:
 
 
 def stamp_to_ns(stamp) -> int:
-    """Nanoseconds of a builtin_interfaces/Time (rclpy's, rosbags' or any with
-    ``sec`` and ``nanosec``)."""
+    """Nanoseconds of a builtin_interfaces/Time (rclpy's, rosbags' or any with ``sec`` and ``nanosec``)."""
     return int(stamp.sec) * 10**9 + int(stamp.nanosec)
 
 
 def header_stamp_ns(raw: bytes) -> int:
-    """The header stamp of a serialized message whose first field is a std_msgs/Header
+    """The header stamp of a serialized message, from its CDR bytes.
+
+    The header stamp of a serialized message whose first field is a std_msgs/Header
     (Image, CompressedImage, CameraInfo and most sensor messages), read from the CDR
-    bytes without deserializing the rest (an image's pixels)."""
+    bytes without deserializing the rest (an image's pixels).
+    """
     if len(raw) < 12:
         raise ValueError(f"{len(raw)} bytes is too short for a CDR message with a header")
     endian = "<" if raw[1] & 1 else ">"  # CDR encapsulation: 0x0001 little, 0x0000 big endian
@@ -201,9 +209,12 @@ _BAG_FILE_SUFFIXES = (".db3", ".db3-shm", ".db3-wal", ".db3-journal", ".mcap")
 
 
 def _bag_files(out: Path) -> list[Path]:
-    """The files of the rosbag2 bag directory ``out``: metadata.yaml, the storage files it
+    """The files of a rosbag2 bag directory.
+
+    The files of the rosbag2 bag directory ``out``: metadata.yaml, the storage files it
     lists and any .db3 / .mcap file (what rosbag2 or :func:`write_mobo_bag` writes).
-    InputError when the directory holds anything else: that is not ours to delete."""
+    InputError when the directory holds anything else: that is not ours to delete.
+    """
     listed = set()
     try:
         meta = yaml.safe_load((out / "metadata.yaml").read_text())
@@ -224,8 +235,11 @@ def _bag_files(out: Path) -> list[Path]:
 
 
 def _prepare_output(out: Path, overwrite: bool) -> None:
-    """Make way for a new bag at ``out``: nothing there, or (``overwrite``) a bag
-    directory of which only the bag's own files are removed."""
+    """Make way for a new bag at ``out``.
+
+    Make way for a new bag at ``out``: nothing there, or (``overwrite``) a bag
+    directory of which only the bag's own files are removed.
+    """
     if not (out.exists() or out.is_symlink()):
         parent = out.parent if str(out.parent) else Path(".")
         if not parent.is_dir():
@@ -338,9 +352,12 @@ def write_mobo_bag(seq: MoboSequence, calibration: Calibration, out_path, fps: f
 
 @dataclass(frozen=True)
 class PlaybackQos:
-    """The QoS to republish a topic with, ROS-free: reliability ``'reliable'`` or
+    """The QoS to republish a topic with.
+
+    The QoS to republish a topic with, ROS-free: reliability ``'reliable'`` or
     ``'best_effort'``, durability ``'volatile'`` or ``'transient_local'``, keep-last
-    ``depth``."""
+    ``depth``.
+    """
 
     reliability: str
     durability: str
@@ -350,15 +367,18 @@ class PlaybackQos:
 @dataclass(frozen=True)
 class BagTopic:
     name: str
-    msgtype: str
+    msgtype: str | None  # None: the bag does not say
     message_count: int
     offered_qos: tuple  # rosbags Qos profiles recorded for the topic (maybe none)
 
     def playback_qos(self, default_depth: int = 10) -> PlaybackQos:
-        """rosbag2 play's rule: reliable only if every recorded publisher offered
+        """The QoS rosbag2 play would offer for this topic.
+
+        rosbag2 play's rule: reliable only if every recorded publisher offered
         reliable, transient_local only if every one offered it.  Real recordings store
         history 'unknown', depth 0 (DDS does not report them), so the depth is the
-        largest keep-last depth recorded, else ``default_depth``."""
+        largest keep-last depth recorded, else ``default_depth``.
+        """
         offers = self.offered_qos
         reliable = all(q.reliability == QosReliability.RELIABLE for q in offers)
         latched = bool(offers) and all(q.durability == QosDurability.TRANSIENT_LOCAL for q in offers)
@@ -419,7 +439,8 @@ class BagReader:
         self._connections = self._reader.connections
         self.topics: dict[str, BagTopic] = {}
         for name, info in self._reader.topics.items():
-            offers = tuple(q for c in info.connections for q in c.ext.offered_qos_profiles)
+            # rosbag2 connections record their publishers' QoS (rosbag1's have none)
+            offers = tuple(q for c in info.connections for q in getattr(c.ext, "offered_qos_profiles", ()))
             self.topics[name] = BagTopic(name, info.msgtype, info.msgcount, offers)
         self.message_count = self._reader.message_count
         if self.message_count:
@@ -458,9 +479,12 @@ class BagReader:
         return self.topics_of_type(CAMERA_INFO)
 
     def messages(self, topics=None, start_ns: int | None = None, stop_ns: int | None = None):
-        """An iterator of :class:`BagMessage` in bag-time order, of ``topics`` (all if
+        """The bag's messages in bag-time order.
+
+        An iterator of :class:`BagMessage` in bag-time order, of ``topics`` (all if
         None), with ``start_ns <= log_time_ns < stop_ns`` where given.  An unknown topic
-        raises InputError here, not when iterating."""
+        raises InputError here, not when iterating.
+        """
         if topics is None:
             return self._iterate(self._connections, start_ns, stop_ns)
         wanted = set(topics)
@@ -484,7 +508,10 @@ class BagReader:
 
     def has_header(self, msgtype: str) -> bool:
         """Whether ``msgtype``'s first field is a std_msgs/Header."""
-        fields = self._reader.typestore.fielddefs.get(msgtype, ((), ()))[1]
+        definitions = self._reader.typestore.fielddefs
+        if msgtype not in definitions:
+            return False
+        fields = definitions[msgtype][1]
         return bool(fields) and fields[0][0] == "header" and fields[0][1][1] == "std_msgs/msg/Header"
 
 

@@ -1,3 +1,4 @@
+# SPDX-License-Identifier: BSD-3-Clause
 """The body model (thesis §1.2, Table 1.1).
 
 A hierarchy of joints, each parameterised by Euler-angle rotations, carries tapered
@@ -436,8 +437,7 @@ def _torso_and_head(b: _Builder, root: int):
     # crown, narrowing towards it.  A cylinder over the whole segment is wider than
     # the neck and overhangs the crown: its background measurement then pulls the
     # whole body down until the cylinder sits inside the skull and the shoulders
-    # (measured on synthetic seed 2 with the thesis's head weight: the pelvis 6-7 cm
-    # low by frames 2-5, 9 cm by frame 6).
+    # (worst with the thesis's heavy head weight: the pelvis sinks within a few frames).
     b.limb("head", "head", neck, _Z, extent=HEAD_EXTENT, far_scale=HEAD_FAR_SCALE)
     b.key("thorax", neck)
     b.key("head", neck, [0.0, 0.0, b.shape.segments["head"][0]])
@@ -464,8 +464,11 @@ def _arms(b: _Builder, root: int, shoulder_dofs: int):
 
 def build_model(name: str = "walking", shape: BodyShape | None = None, *, torso: bool = True,
                 limits: str = "thesis") -> BodyModel:
-    """Build one of MODEL_NAMES over ``shape`` (average proportions if omitted) with the
-    joint ranges ``limits`` (JOINT_LIMITS, see :func:`joint_limits`)."""
+    """Build a body model by name.
+
+    Build one of MODEL_NAMES over ``shape`` (average proportions if omitted) with the
+    joint ranges ``limits`` (JOINT_LIMITS, see :func:`joint_limits`).
+    """
     shape = shape or BodyShape.from_stature()
     b = _Builder(shape, joint_limits(name, limits))
     if name == "single_limb":

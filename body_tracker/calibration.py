@@ -1,3 +1,4 @@
+# SPDX-License-Identifier: BSD-3-Clause
 """The calibration parameter file (../shared/spec/formats.md §2).
 
 An ordinary ROS 2 parameters YAML file holding every camera; the offline tools read it
@@ -8,9 +9,10 @@ the key, never later inside the tracker.
 
 from __future__ import annotations
 
-import math
 from dataclasses import dataclass
+import math
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 import yaml
@@ -108,9 +110,12 @@ def _check_rotation(where: str, values, keys: str) -> None:
 
 
 def check_camera_pose(cam: Camera, where: str) -> None:
-    """The camera stands within MAX_CAMERA_DISTANCE of the world origin and looks at
+    """Check that the camera can see the scene.
+
+    The camera stands within MAX_CAMERA_DISTANCE of the world origin and looks at
     the scene: some point of SCENE_POINTS lies in front of it (a camera behind the scene,
-    or a world -> camera transform given inverted, sees none of them)."""
+    or a world -> camera transform given inverted, sees none of them).
+    """
     centre = np.asarray(cam.center, dtype=float)
     if not np.all(np.isfinite(centre)) or np.linalg.norm(centre) > MAX_CAMERA_DISTANCE:
         raise InputError(f"{where}: the camera stands {np.linalg.norm(centre):.3g} m from the world origin "
@@ -126,7 +131,8 @@ def camera_from_parameters(name: str, table, where: str) -> Camera:
     Besides presence, type and finiteness of every key: whole-number image sizes,
     positive and plausible focal lengths, a principal point near the image, rotations
     in radians, and a camera near the world origin that faces it
-    (:func:`check_camera_pose`)."""
+    (:func:`check_camera_pose`).
+    """
     if not isinstance(table, dict):
         raise InputError(f"{where}: camera '{name}' has no parameters")
     where = f"{where}: camera '{name}'"
@@ -235,7 +241,7 @@ _Dumper.add_representer(float, _float)
 
 
 def save_calibration(path, calibration: Calibration) -> None:
-    params = {"world_frame": calibration.world_frame, "cameras": list(calibration.cameras)}
+    params: dict[str, Any] = {"world_frame": calibration.world_frame, "cameras": list(calibration.cameras)}
     for name, cam in calibration.cameras.items():
         params[name] = _camera_parameters(cam)
     doc = {"/**": {"ros__parameters": params}}

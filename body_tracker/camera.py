@@ -1,3 +1,4 @@
+# SPDX-License-Identifier: BSD-3-Clause
 """Camera models (thesis §1.3): Tsai with radial distortion, and OpenCV's pinhole model.
 
 Both map world points (metres, the calibration's world frame) to pixels.  The thesis
@@ -19,8 +20,8 @@ everything here takes and returns metres.
 
 from __future__ import annotations
 
-import numpy as np
 import cv2
+import numpy as np
 
 _MM = 1000.0
 
@@ -89,6 +90,31 @@ class Camera:
     def __repr__(self) -> str:
         return f"{type(self).__name__}({self.name!r}, {self.width}x{self.height})"
 
+    # -- the intrinsic mapping, defined by each model -------------------------------------
+    _kernel_code: int  # kernels.TSAI or kernels.OPENCV
+
+    def focal_pixels(self) -> float:
+        raise NotImplementedError
+
+    def _kernel_params(self) -> np.ndarray:
+        raise NotImplementedError
+
+    def _radial_factor(self, r_normalized):
+        raise NotImplementedError
+
+    def _normalized_to_pixels(self, x, y, detail, factor=None):
+        raise NotImplementedError
+
+    def pixels_to_normalized(self, u, v):
+        raise NotImplementedError
+
+    def intrinsic_matrix(self) -> np.ndarray:
+        raise NotImplementedError
+
+    def plumb_bob(self, samples: int = 40) -> tuple[np.ndarray, np.ndarray, float]:
+        """The closest OpenCV plumb_bob model: (K, D = [k1, k2, 0, 0, k3], rms pixels)."""
+        raise NotImplementedError
+
     def to_camera(self, points: np.ndarray) -> np.ndarray:
         return np.asarray(points, dtype=float) @ self.rotation.T + self.translation
 
@@ -137,9 +163,12 @@ class Camera:
         return self.project_with_scale(points)[1]
 
     def kernel_model(self) -> tuple[int, np.ndarray]:
-        """(model code, parameters) for the compiled projection of kernels.py: the
+        """The camera as kernels.py's compiled projection takes it.
+
+        (model code, parameters) for the compiled projection of kernels.py: the
         rotation (9, row-major) and translation (3) of world -> camera, then the model's
-        own numbers."""
+        own numbers.
+        """
         return self._kernel_code, np.concatenate([self.rotation.ravel(), self.translation, self._kernel_params()])
 
     def in_image(self, pixels: np.ndarray, margin: float = 0.0) -> np.ndarray:

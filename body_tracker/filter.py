@@ -1,3 +1,4 @@
+# SPDX-License-Identifier: BSD-3-Clause
 """CONDENSATION (thesis §1.5; Isard and Blake 1998).
 
 Each step: (1) resample the posterior at t-1, (2) propagate every particle through the
@@ -61,9 +62,10 @@ class ParticleFilter:
         self.rng = rng
         self.resampling = resampling
         self.ess_threshold = float(ess_threshold)
-        self.states = None
-        self.previous = None
-        self.log_weights = None
+        # empty until initialise(): (N, D) states, their states one frame ago, (N,) log weights
+        self.states = np.empty((0, self.model.dim))
+        self.previous = np.empty((0, self.model.dim))
+        self.log_weights = np.empty(0)
         if resampling not in SCHEMES:  # checked without drawing: the random stream stays the filter's
             raise ValueError(f"unknown resampling scheme {resampling!r}; expected one of {', '.join(SCHEMES)}")
 
@@ -81,9 +83,12 @@ class ParticleFilter:
         self.log_weights = np.full(self.n, -np.log(self.n))
 
     def step(self, log_likelihood, top_k: int = 10) -> Estimate:
-        """One frame.  ``log_likelihood(states (N, D), layer)`` returns log weights (N,);
-        ``layer`` counts the annealing layers of this frame from 0."""
-        if self.states is None:
+        """One frame.
+
+        ``log_likelihood(states (N, D), layer)`` returns log weights (N,); ``layer`` counts
+        the annealing layers of this frame from 0.
+        """
+        if not len(self.states):
             raise RuntimeError("initialise the filter before stepping it")
         w = self.weights
         if effective_sample_size(w) < self.ess_threshold * self.n + 1e-9:
@@ -101,7 +106,8 @@ class ParticleFilter:
             pick = resample(self.resampling, w, self.n, self.rng)
             parents = parents[pick]
             scale = self.anneal_scale ** layer
-            moved = self.model.clip(moved[pick] + self.rng.standard_normal(moved.shape) * self.prior.noise_sigma * scale)
+            noise = self.rng.standard_normal(moved.shape) * self.prior.noise_sigma * scale
+            moved = self.model.clip(moved[pick] + noise)
             carried = np.full(self.n, -np.log(self.n))
             ll = self._evaluate(log_likelihood, moved, layer)
         self.log_weights = normalise_log(carried + ll)
@@ -127,8 +133,11 @@ class ParticleFilter:
 
 
 def annealing_exponent(carried: np.ndarray, ll: np.ndarray, target_ess: float, iterations: int = 40) -> float:
-    """The largest beta in (0, 1] whose weights exp(carried + beta * ll) keep an effective
-    sample size of at least ``target_ess`` (bisection: the ESS falls as beta grows)."""
+    """The annealing exponent of one layer.
+
+    The largest beta in (0, 1] whose weights exp(carried + beta * ll) keep an effective
+    sample size of at least ``target_ess`` (bisection: the ESS falls as beta grows).
+    """
     def ess(beta):
         return effective_sample_size(np.exp(normalise_log(carried + beta * ll)))
     if ess(1.0) >= target_ess:

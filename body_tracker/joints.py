@@ -1,3 +1,4 @@
+# SPDX-License-Identifier: BSD-3-Clause
 """The joint-positions CSV (../shared/spec/formats.md §3): ground truth, initial pose, results.
 
 ``frame`` then x, y, z in metres for the 15 joints of :data:`body.JOINT_NAMES`.
@@ -7,9 +8,10 @@ Unknown values are empty fields (NaN here); extra columns after these are ignore
 from __future__ import annotations
 
 import csv
-import math
 from dataclasses import dataclass
+import math
 from pathlib import Path
+from typing import TextIO
 
 import numpy as np
 
@@ -107,7 +109,7 @@ class JointsAppender:
                 raise InputError(f"{self.path}: exists and is not a joints CSV (its first line is not the "
                                  "header of formats.md §3); refusing to append to it")
         try:
-            self._fh = self.path.open("a", newline="")
+            self._fh: TextIO | None = self.path.open("a", newline="")
         except OSError as e:
             raise InputError(f"{self.path}: cannot open for appending ({e.strerror or e})") from None
         self.appended = bool(existing)
@@ -116,6 +118,8 @@ class JointsAppender:
             self._fh.flush()
 
     def write(self, frame: int, positions) -> None:
+        if self._fh is None:
+            raise ValueError(f"{self.path}: appended to after close()")
         p = np.asarray(positions, dtype=float).reshape(-1)
         self._fh.write(",".join([str(int(frame))] + ["" if not np.isfinite(v) else f"{v:.6f}" for v in p]) + "\n")
         self._fh.flush()
@@ -131,8 +135,11 @@ MAX_COORDINATE = 1e4
 
 
 def check_pose(positions, where: str) -> np.ndarray:
-    """An initial pose (15, 3) that the body fit can use: every known value finite and
-    within MAX_COORDINATE metres (1e300 is a typing slip; the fit would fail on it)."""
+    """Check an initial pose.
+
+    An initial pose (15, 3) that the body fit can use: every known value finite and
+    within MAX_COORDINATE metres (1e300 is a typing slip; the fit would fail on it).
+    """
     p = np.asarray(positions, dtype=float)
     if p.shape != (len(JOINT_NAMES), 3):
         raise InputError(f"{where}: needs {len(JOINT_NAMES)} joints x 3 values, not shape {p.shape}")

@@ -1,3 +1,4 @@
+# SPDX-License-Identifier: BSD-3-Clause
 """CMU MoBo frame directories (../shared/spec/formats.md §1), read and written.
 
 ::
@@ -12,8 +13,8 @@ ignored.  Several background images of one camera are combined by their median.
 
 from __future__ import annotations
 
-import re
 from pathlib import Path
+import re
 
 import cv2
 import numpy as np
@@ -138,9 +139,12 @@ class MoboSequence:
 
 
 def temporal_median(frames, count: int = 25) -> np.ndarray:
-    """A background estimated as the per-pixel median of ``count`` frames spread over
+    """A background by temporal median.
+
+    A background estimated as the per-pixel median of ``count`` frames spread over
     the sequence (the thesis's future work, §2.2.3 and §5.1).  ``frames`` is a sequence
-    of images or a callable ``k -> image`` with ``len``."""
+    of images or a callable ``k -> image`` with ``len``.
+    """
     n = len(frames)
     picks = np.unique(np.linspace(0, n - 1, min(count, n)).round().astype(int))
     stack = np.stack([frames[int(k)] for k in picks])
@@ -157,7 +161,8 @@ def sequence_files(root) -> tuple[list[Path], list[str]]:
     other entry is returned by name in the second list.
     """
     root = Path(root)
-    ours, others = [], []
+    ours: list[Path] = []
+    others: list[str] = []
     for p in sorted(root.rglob("*")):
         if p.is_dir() and not p.is_symlink():
             continue
@@ -167,13 +172,19 @@ def sequence_files(root) -> tuple[list[Path], list[str]]:
             or (len(rel) == 5 and rel[0] == "moboJpg" and rel[2] != "bgImage" and FRAME_RE.match(rel[4]))
             or (len(rel) == 5 and rel[0] == "moboJpg" and rel[2] == "bgImage" and BACKGROUND_RE.match(rel[4]))
             or (len(rel) == 5 and rel[0] == "moboBgSub" and SILHOUETTE_RE.match(rel[4])))
-        (ours if mine else others).append(p if mine else str(p.relative_to(root)))
+        if mine:
+            ours.append(p)
+        else:
+            others.append(str(p.relative_to(root)))
     return ours, others
 
 
 def remove_sequence(root) -> int:
-    """Delete what :func:`sequence_files` calls ours, then the directories left empty;
-    everything else under ``root`` stays.  Returns the number of files removed."""
+    """Remove a synthetic sequence's own files.
+
+    Delete what :func:`sequence_files` calls ours, then the directories left empty;
+    everything else under ``root`` stays.  Returns the number of files removed.
+    """
     root = Path(root)
     ours, _ = sequence_files(root)
     for p in ours:

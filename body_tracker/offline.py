@@ -1,3 +1,4 @@
+# SPDX-License-Identifier: BSD-3-Clause
 """Offline tracking of a MoBo sequence: the work behind ``body-tracker track``.
 
 Reads the frames, the calibration and the initial pose, builds a
@@ -9,10 +10,10 @@ its frames (the thesis's future work, §5.1).
 
 from __future__ import annotations
 
-import json
-import sys
 from dataclasses import dataclass, field
+import json
 from pathlib import Path
+import sys
 
 import cv2
 import numpy as np
@@ -20,10 +21,10 @@ import numpy as np
 from .calibration import load_calibration
 from .errors import InputError
 from .joints import check_pose, read_joints, write_joints
+from .measurements import NEEDS_BACKGROUND
 from .mobo import MoboSequence, temporal_median
 from .overlay import draw_pose, eccentricity_plot
 from .paths import check_distinct_outputs, check_output_dir, check_output_file
-from .measurements import NEEDS_BACKGROUND
 from .tracker import FrameEstimate, Tracker, TrackerConfig
 
 
@@ -57,11 +58,13 @@ class TrackSummary:
 
 
 def _initial_row(path: Path, start: int) -> tuple[np.ndarray, str]:
+    """The initial pose: the row of frame ``start`` (the tracker node's ``initial_frame`` rule)."""
     track = read_joints(path)
     try:
         row, where = track.row(start), f"{path} frame {start}"
     except KeyError:
-        row, where = track.positions[0], f"{path} frame {int(track.frames[0])}"
+        raise InputError(f"--init: {path} has no row for frame {start} (--start; it has frames "
+                         f"{int(track.frames.min())}..{int(track.frames.max())})") from None
     return check_pose(row, where), where
 
 
@@ -114,7 +117,8 @@ def track(job: TrackJob) -> TrackSummary:
         raise InputError(f"--start {job.start}: the sequence has frames 0..{len(seq) - 1}")
     stop = len(seq) if job.frames is None else min(len(seq), job.start + job.frames)
     joints0, where = _initial_row(job.init, job.start)
-    backgrounds, source = (None, {})
+    backgrounds: list | None = None
+    source: dict[str, str] = {}
     if any(m in NEEDS_BACKGROUND for m in job.config.measurements):
         backgrounds, source = _backgrounds(seq)
     try:
@@ -143,7 +147,8 @@ def track(job: TrackJob) -> TrackSummary:
                 img = eccentricity_plot({f"frame {k}": est.weights})
                 cv2.imwrite(str(Path(job.plots) / f"eccentricity_{k:05d}.png"), img)
             if job.progress and (est.index % 10 == 0 or k == stop - 1 or est.event or est.respread):
-                print(f"frame {k}: ESS {est.ess:7.1f}  {est.seconds * 1000:7.1f} ms" + _watch_note(est), file=sys.stderr)
+                print(f"frame {k}: ESS {est.ess:7.1f}  {est.seconds * 1000:7.1f} ms" + _watch_note(est),
+                      file=sys.stderr)
     finally:
         if diag:
             diag.close()
@@ -177,4 +182,5 @@ def _write_overlays(job: TrackJob, tracker: Tracker, est: FrameEstimate, images,
     others = est.top_states[: job.overlay_particles]
     tiles = [draw_pose(img, tracker.model, cam, est.state, others, f"{cam.name} frame {k}")
              for img, cam in zip(images, tracker.cameras)]
+    assert job.overlays is not None  # called for jobs with overlays only
     cv2.imwrite(str(Path(job.overlays) / f"overlay_{k:05d}.png"), np.hstack(tiles))

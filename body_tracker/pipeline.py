@@ -1,3 +1,4 @@
+# SPDX-License-Identifier: BSD-3-Clause
 """The whole pipeline on the embedded default: ``body-tracker demo``.
 
 1. Render a synthetic MoBo sequence with ground truth (:mod:`body_tracker.synth`),
@@ -17,14 +18,15 @@
 
 from __future__ import annotations
 
+from dataclasses import dataclass
 import json
 import os
+from pathlib import Path
 import signal
 import subprocess
 import sys
 import time
-from dataclasses import dataclass
-from pathlib import Path
+from typing import Any
 
 from .calibration import load_calibration
 from .errors import InputError
@@ -67,8 +69,11 @@ def ros_param(name: str, value) -> list[str]:
 
 
 def _wait_for_graph(cameras, domain_id: int, timeout: float, procs) -> None:
-    """Block until every image topic has the synchronizer and every synchronized topic
-    the tracker as subscriber, then resume the replay."""
+    """Wait for the graph to connect, then resume the replay.
+
+    Block until every image topic has the synchronizer and every synchronized topic
+    the tracker as subscriber, then resume the replay.
+    """
     os.environ.update(loopback_environment(domain_id))
     import rclpy
     from std_srvs.srv import Trigger
@@ -77,7 +82,7 @@ def _wait_for_graph(cameras, domain_id: int, timeout: float, procs) -> None:
     node = rclpy.create_node("body_tracker_demo")
     try:
         deadline = time.monotonic() + timeout
-        client = node.create_client(Trigger, "/replay/resume")
+        client: Any = node.create_client(Trigger, "/replay/resume")
         wanted = ([camera_topic(c, absolute=True) for c in cameras]
                   + [camera_topic(c, prefix=SYNCHRONIZED, absolute=True) for c in cameras])
         while True:
@@ -91,7 +96,8 @@ def _wait_for_graph(cameras, domain_id: int, timeout: float, procs) -> None:
             rclpy.spin_once(node, timeout_sec=0.2)
         future = client.call_async(Trigger.Request())
         rclpy.spin_until_future_complete(node, future, timeout_sec=10.0)
-        if not future.done() or not future.result().success:
+        result = future.result() if future.done() else None
+        if result is None or not result.success:
             raise InputError("the replay node did not resume")
     finally:
         node.destroy_node()
@@ -100,9 +106,12 @@ def _wait_for_graph(cameras, domain_id: int, timeout: float, procs) -> None:
 
 def _wait_for_tracker(procs, result_csv: Path, played: float, deadline: float, idle: float, frames: int,
                       quiet: bool):
-    """The tracker's exit status once it has done ``exit_after`` frames, or None when
+    """The tracker's exit status, or None while it runs.
+
+    The tracker's exit status once it has done ``exit_after`` frames, or None when
     playback has ended (at monotonic time ``played``) and the tracker's output has not
-    grown for ``idle`` seconds."""
+    grown for ``idle`` seconds.
+    """
     size, changed = -1, time.monotonic()
     while True:
         code = procs["tracker"].poll()
@@ -124,8 +133,11 @@ def _wait_for_tracker(procs, result_csv: Path, played: float, deadline: float, i
 
 
 def stop_nodes(procs, timeout: float = 10.0) -> None:
-    """Ctrl-C every node process still running (they shut down cleanly), then wait;
-    kill what has not ended after ``timeout`` seconds."""
+    """Stop the node processes.
+
+    Ctrl-C every node process still running (they shut down cleanly), then wait;
+    kill what has not ended after ``timeout`` seconds.
+    """
     procs = list(procs)
     for p in procs:
         if p.poll() is None:
@@ -138,8 +150,11 @@ def stop_nodes(procs, timeout: float = 10.0) -> None:
 
 
 def _compile_sample_loops(cameras, joints, model: str, measurements) -> None:
-    """Compile (the first time on a machine) the tracker's sample loops here, so that the
-    tracker node starts from numba's on-disk cache instead of compiling while the graph waits."""
+    """Compile the tracker's sample loops before the nodes start.
+
+    Compile (the first time on a machine) the tracker's sample loops here, so that the
+    tracker node starts from numba's on-disk cache instead of compiling while the graph waits.
+    """
     from .fitting import fit_body
     from .measurements import warm_up
     body, state = fit_body(model, joints)

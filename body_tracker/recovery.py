@@ -1,3 +1,4 @@
+# SPDX-License-Identifier: BSD-3-Clause
 """Loss detection and recovery (beyond the thesis).
 
 A particle filter that has lost the person does not find its way back by itself: its
@@ -12,9 +13,8 @@ the person near 0.
 - **Loss**: in more than half of the views the support is below ``loss_support`` times
   that view's *reference*, the median of its support over the last ``history`` frames
   tracked (from the first frame on, where the pose is known).  A relative test: where
-  the person's clothes match the scene the support stays low all along (measured on
-  the stress suite's second room, seed 2: 0.1-0.3 in two views from the first frame),
-  which is no loss; a drop to a fraction of it is.
+  the person's clothes match the scene the support stays low all along, from the
+  first frame on, which is no loss; a drop to a fraction of it is.
 - **Recovery**: the foreground's 3D position is triangulated from all views (per view
   the centroid of the largest foreground blob; the rays' least-squares meeting point,
   dropping one view whose ray passes far from the others', e.g. an occluder's blob);
@@ -36,15 +36,17 @@ drift slower than ``history`` frames lowers the reference with it and is not see
 
 from __future__ import annotations
 
-import warnings
 from collections import deque
 from dataclasses import dataclass
+import warnings
 
 import cv2
 import numpy as np
 
+from .errors import InputError
 from .measurements import CameraFrame, measure
 from .projection import Sampling, project_limbs
+from .settings import check_config, default
 
 STATUSES = ("tracking", "lost")
 FOREGROUND_LEVEL = 2  # pyramid level of the foreground blobs
@@ -54,34 +56,31 @@ OUTLIER_RAY = 0.3  # metres: a view whose ray passes further from the others' po
 
 @dataclass
 class RecoveryConfig:
-    enabled: bool = True
-    loss_support: float = 0.4  # a view has lost the body below this fraction of its reference support
-    history: int = 30  # frames tracked behind the reference support
-    frames: int = 5  # frames of widened noise after a re-spread; re-spread period while lost
-    noise: float = 2.0  # prior noise factor during those frames
-    spread_fraction: float = 0.5  # particles re-spread around the foreground
-    spread_position: float = 0.15  # metres, root x and y
-    spread_angle: float = 0.2  # radians, joints and yaw
+    """Loss detection and recovery settings; defaults and ranges in :mod:`body_tracker.settings`."""
+
+    enabled: bool = default("recovery")
+    loss_support: float = default("loss_support")  # a view has lost the body below this fraction of its reference
+    history: int = default("recovery_history")  # frames tracked behind the reference support
+    frames: int = default("recovery_frames")  # frames of widened noise after a re-spread; period while lost
+    noise: float = default("recovery_noise")  # prior noise factor during those frames
+    spread_fraction: float = default("spread_fraction")  # particles re-spread around the foreground
+    spread_position: float = default("spread_position")  # metres, root x and y
+    spread_angle: float = default("spread_angle")  # radians, joints and yaw
 
     def validate(self) -> None:
-        if not 0.0 < self.loss_support < 1.0:
-            raise ValueError(f"loss_support must lie in (0, 1), not {self.loss_support}")
-        if not isinstance(self.history, (int, np.integer)) or self.history < 1:
-            raise ValueError(f"recovery history must be a positive integer, not {self.history!r}")
-        if not isinstance(self.frames, (int, np.integer)) or self.frames < 1:
-            raise ValueError(f"recovery frames must be a positive integer, not {self.frames!r}")
-        if not 1.0 <= self.noise <= 10.0:
-            raise ValueError(f"recovery noise must lie in [1, 10], not {self.noise}")
-        if not 0.0 < self.spread_fraction <= 1.0:
-            raise ValueError(f"spread_fraction must lie in (0, 1], not {self.spread_fraction}")
-        if self.spread_position < 0 or self.spread_angle < 0:
-            raise ValueError("spread_position and spread_angle must be non-negative")
+        try:
+            check_config(self, "recovery")
+        except InputError as e:
+            raise ValueError(str(e)) from None
 
 
 def foreground_support(model, cameras, frames: list[CameraFrame], state: np.ndarray,
                        sampling: Sampling | None = None) -> np.ndarray:
-    """(C,) per camera: the fraction of ``state``'s interior samples on the foreground
-    (the mean of its visible limbs' background measurements; NaN where none is visible)."""
+    """The foreground support of a state, per camera.
+
+    (C,) per camera: the fraction of ``state``'s interior samples on the foreground
+    (the mean of its visible limbs' background measurements; NaN where none is visible).
+    """
     geom = model.limb_geometry(np.asarray(state, float)[None])
     out = np.full(len(cameras), np.nan)
     for c, (cam, frame) in enumerate(zip(cameras, frames)):
@@ -93,8 +92,8 @@ def foreground_support(model, cameras, frames: list[CameraFrame], state: np.ndar
 
 def blob_centroid(frame: CameraFrame) -> np.ndarray | None:
     """Level-0 pixel (2,) of the centroid of the largest foreground blob, or None."""
-    mask = frame.foreground_mask(FOREGROUND_LEVEL).astype(np.uint8)
-    mask = cv2.morphologyEx(mask, cv2.MORPH_OPEN, np.ones((2, 2), np.uint8))
+    fg = frame.foreground_mask(FOREGROUND_LEVEL).astype(np.uint8)
+    mask = cv2.morphologyEx(fg, cv2.MORPH_OPEN, np.ones((2, 2), np.uint8))
     n, _, stats, centroids = cv2.connectedComponentsWithStats(mask, connectivity=8)
     if n < 2:
         return None
@@ -122,19 +121,22 @@ def _distance(point, o, d):
 
 
 def triangulate_foreground(cameras, frames: list[CameraFrame]) -> np.ndarray | None:
-    """World point (3,) where the views' foreground centroids' rays meet, or None when
-    fewer than two views see a blob.  With three or more rays, the one that passes
-    furthest from the others' meeting point is dropped if it misses it by more than
-    OUTLIER_RAY (an occluder or a second person in one view)."""
-    origins, dirs = [], []
+    """World point (3,) where the views' foreground centroids' rays meet, or None when fewer than two views see a blob.
+
+    With three or more rays, the one that passes furthest from the others' meeting point is
+    dropped if it misses it by more than OUTLIER_RAY (an occluder or a second person in one
+    view).
+    """
+    found_origins: list[np.ndarray] = []
+    found_dirs: list[np.ndarray] = []
     for cam, frame in zip(cameras, frames):
         px = blob_centroid(frame)
         if px is not None:
-            origins.append(cam.center)
-            dirs.append(cam.backproject(px[None])[0])
-    if len(origins) < 2:
+            found_origins.append(cam.center)
+            found_dirs.append(cam.backproject(px[None])[0])
+    if len(found_origins) < 2:
         return None
-    origins, dirs = np.array(origins), np.array(dirs)
+    origins, dirs = np.array(found_origins), np.array(found_dirs)
     point = _meet(origins, dirs)
     if len(origins) >= 3:
         miss = []
@@ -150,8 +152,11 @@ def triangulate_foreground(cameras, frames: list[CameraFrame]) -> np.ndarray | N
 
 
 class LossMonitor:
-    """Per-frame loss state of one tracker: decides, from the support, whether the
-    person is lost, and when to re-spread."""
+    """Per-frame loss state of one tracker.
+
+    Per-frame loss state of one tracker: decides, from the support, whether the
+    person is lost, and when to re-spread.
+    """
 
     def __init__(self, config: RecoveryConfig):
         config.validate()
@@ -177,8 +182,11 @@ class LossMonitor:
             return np.nanmedian(np.array(self.history), axis=0)
 
     def lost_views(self, support: np.ndarray) -> np.ndarray:
-        """(C,) bool: the views whose support is below loss_support times their reference
-        (a view that sees no limb counts as lost; one without a reference never does)."""
+        """The views that have lost the body.
+
+        (C,) bool: the views whose support is below loss_support times their reference
+        (a view that sees no limb counts as lost; one without a reference never does).
+        """
         ref = self.reference
         s = np.nan_to_num(np.asarray(support, float), nan=0.0)
         if ref is None:
@@ -211,9 +219,12 @@ class LossMonitor:
 
 def respread(filter_, model, state: np.ndarray, target: np.ndarray, config: RecoveryConfig,
              rng: np.random.Generator) -> np.ndarray:
-    """Move a random ``spread_fraction`` of ``filter_``'s particles around ``target`` (root x,
+    """Re-spread part of the particles around the foreground.
+
+    Move a random ``spread_fraction`` of ``filter_``'s particles around ``target`` (root x,
     y), keeping ``state``'s height, rotation and joints with wide noise; their velocity
-    is zero.  Returns the indices moved."""
+    is zero.  Returns the indices moved.
+    """
     n = filter_.n
     k = max(1, int(round(config.spread_fraction * n)))
     idx = rng.choice(n, size=k, replace=False)

@@ -1,3 +1,4 @@
+# SPDX-License-Identifier: BSD-3-Clause
 """Approximate-time matching of N message streams (ROS's "ApproximateTime" policy).
 
 The synchronizer node feeds every message it receives, in arrival order, as
@@ -94,9 +95,11 @@ class SyncedSet:
 
 @dataclass
 class SyncStats:
-    """Counters, per stream where a list.  Every received message ends up in exactly
-    one of: an emitted set, ``overflow``, ``superseded``, ``out_of_order``, or still
-    queued (:attr:`ApproximateTimeSync.queued`)."""
+    """Counters, per stream where a list.
+
+    Every received message ends up in exactly one of: an emitted set, ``overflow``,
+    ``superseded``, ``out_of_order``, or still queued (:attr:`ApproximateTimeSync.queued`).
+    """
 
     received: list[int]
     overflow: list[int]
@@ -306,6 +309,7 @@ class ApproximateTimeSync:
         return _Search(tuple(q[0] for q in self._queues), start_t, end_t, pivot, pivot_time)
 
     def _publish(self) -> None:
+        assert self._search is not None  # called with a complete search only
         members = self._search.members
         stamps = tuple(m[0] for m in members)
         self._out.append(SyncedSet(_lower_median(stamps), stamps, tuple(m[1] for m in members)))
@@ -353,7 +357,8 @@ class JumpVerdict:
     than its stream's last: kept aside until it proves a time jump or a stray) or
     ``"jump"`` (time went back: start afresh, then use ``released``, every held message
     of every stream in stamp order).  ``back_ns`` is how far back the stamp went and
-    ``discarded`` how many held messages this verdict threw away as strays."""
+    ``discarded`` how many held messages this verdict threw away as strays.
+    """
 
     kind: str
     released: list  # (stream, stamp_ns, payload)
@@ -362,7 +367,9 @@ class JumpVerdict:
 
 
 class TimeJumpWatch:
-    """Tells time going back (a looping replay, a restarted bag or camera, a burst of
+    """Tells time going back from a stray old message.
+
+    Tells time going back (a looping replay, a restarted bag or camera, a burst of
     far-future stamps followed by normal ones) from a stray old message.
 
     The rule, per stream: a message not later than the stream's last accepted one is

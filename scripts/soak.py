@@ -1,4 +1,5 @@
 #!/usr/bin/env python3
+# SPDX-License-Identifier: BSD-3-Clause
 """Soak run: the three nodes on a looping replay for N minutes (not a test).
 
     .venv/bin/python scripts/soak.py [--minutes 10] [--frames 20] [--particles 50] [--domain 130]
@@ -15,12 +16,12 @@ well above the start one.
 from __future__ import annotations
 
 import argparse
+from pathlib import Path
 import subprocess
 import sys
 import tempfile
 import threading
 import time
-from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
@@ -76,8 +77,8 @@ def main() -> int:
                                        stderr=subprocess.STDOUT)
 
     confine_this_process(args.domain)
-    import rclpy
     from diagnostic_msgs.msg import DiagnosticArray
+    import rclpy
     rclpy.init()
     node = rclpy.create_node("soak_listener")
     latest: dict = {}

@@ -1,4 +1,5 @@
 #!/usr/bin/env python3
+# SPDX-License-Identifier: BSD-3-Clause
 """Render issue 8's stress suite and print the commands that track and evaluate it.
 
     python scripts/stress.py CACHE [--seeds 1,2,3] [--frames 60] [--configs NAME,...]
@@ -17,10 +18,10 @@ from __future__ import annotations
 
 import argparse
 import json
+from pathlib import Path
 import shlex
 import sys
 import time
-from pathlib import Path
 
 from body_tracker.errors import InputError
 from body_tracker.synth import RENDERER_VERSION, synthesize

@@ -1,10 +1,11 @@
+# SPDX-License-Identifier: BSD-3-Clause
 """The offline commands end to end, and what they say about bad input."""
 
 import json
+from pathlib import Path
 import shutil
 import subprocess
 import sys
-from pathlib import Path
 
 import pytest
 
@@ -121,16 +122,13 @@ def test_unwritable_output(seq, tmp_path):
     one_line_error(r, blocker)
 
 
-@pytest.mark.parametrize("option, value, needle", [
-    ("--outlier-z", "0", "outlier_z"), ("--outlier-z", "-1", "outlier_z"),
-    ("--neck-sigma", "-0.1", "neck_sigma"), ("--layers", "0", "--layers"),
-    ("--ground-sigma", "-1", "ground_sigma"), ("--arm-sigma", "-1", "arm_sigma"),
-    ("--loss-support", "1.5", "loss_support"), ("--exposure", "auto", "--exposure"),
-    ("--joint-limits", "loose", "--joint-limits")])
-def test_bad_tracker_settings_name_the_setting(seq, tmp_path, option, value, needle):
+@pytest.mark.parametrize("option, value", [
+    ("--outlier-z", "0"), ("--outlier-z", "-1"), ("--neck-sigma", "-0.1"), ("--layers", "0"),
+    ("--ground-sigma", "-1"), ("--arm-sigma", "-1"), ("--loss-support", "1.5"), ("--exposure", "auto"),
+    ("--joint-limits", "loose")])
+def test_bad_tracker_settings_name_the_setting(seq, tmp_path, option, value):
     r = cli(*track_args(seq, tmp_path / "r.csv", extra=[option, value, "--model", "lower_body"]))
-    assert r.returncode == 2 and "Traceback" not in r.stderr
-    assert needle in r.stderr.strip().splitlines()[-1], r.stderr
+    one_line_error(r, option)
 
 
 # -- outputs never destroy inputs -------------------------------------------------------
@@ -234,3 +232,12 @@ def test_an_absurd_initial_pose_is_refused_before_the_fit(seq, tmp_path):
     init.write_text("\n".join([lines[0], ",".join(cells)] + lines[2:]) + "\n")
     one_line_error(cli(*track_args(seq, tmp_path / "r.csv", init=init, extra=["--model", "lower_body"])),
                    init, "pelvis_x", "not a plausible position")
+
+
+def test_an_init_file_without_the_start_frame_is_refused(seq, tmp_path):
+    """Like the tracker node's initial_frame: no silent fall-back to another row."""
+    init = tmp_path / "init.csv"
+    lines = Path(seq.truth_path).read_text().splitlines()
+    init.write_text("\n".join([lines[0], lines[2]]) + "\n")  # frame 1 only
+    one_line_error(cli(*track_args(seq, tmp_path / "r.csv", init=init, extra=["--model", "lower_body"])),
+                   "--init", "no row for frame 0")

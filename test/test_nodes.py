@@ -1,3 +1,4 @@
+# SPDX-License-Identifier: BSD-3-Clause
 """The three nodes as separate processes on a loopback-only DDS graph (real rclpy).
 
 conftest.py confined DDS to this machine before rclpy was imported; every node started
@@ -8,12 +9,12 @@ what the nodes publish and drives the replay through its services.
 from __future__ import annotations
 
 import os
+from pathlib import Path
 import signal
 import subprocess
 import sys
 import threading
 import time
-from pathlib import Path
 
 import numpy as np
 import pytest
@@ -97,6 +98,7 @@ class Listener:
         self.executor.add_node(self.node)
         self.lock = threading.Lock()
         self.received: dict = {}
+        self.subscriptions: dict = {}  # topic -> the subscription recording it
         self._thread = threading.Thread(target=self.executor.spin, daemon=True)
         self._thread.start()
 
@@ -113,7 +115,7 @@ class Listener:
             with self.lock:
                 box.append((time.monotonic(), msg))
 
-        self.node.create_subscription(msg_type, topic, keep, qos)
+        self.subscriptions[topic] = self.node.create_subscription(msg_type, topic, keep, qos)
         return box
 
     def wait_for(self, predicate, timeout: float, what: str, procs=()):
@@ -131,6 +133,17 @@ class Listener:
     def wait_subscribed(self, topics, timeout: float = 30.0, procs=()):
         self.wait_for(lambda: all(self.node.count_subscribers(t) > 0 for t in topics), timeout,
                       f"subscribers on {', '.join(topics)}", procs)
+
+    def wait_matched(self, topics=(), publishers=(), timeout: float = 30.0, procs=()):
+        """Wait until the subscriptions recording ``topics``, and ``publishers``, are matched.
+
+        The graph can list a node's endpoints before DDS has matched them with ours, and a
+        message sent in between is lost.
+        """
+        subs = [self.subscriptions[t] for t in topics]
+        self.wait_for(lambda: all(s.get_publisher_count() > 0 for s in subs)
+                      and all(p.get_subscription_count() > 0 for p in publishers), timeout,
+                      "matched publishers and subscriptions", procs)
 
     def call(self, service: str, timeout: float = 20.0) -> Trigger.Response:
         client = self.node.create_client(Trigger, service)
@@ -214,7 +227,8 @@ def test_replay_synchronizer_tracker_publish_stamped_poses(sequence, nodes, list
     # the best particle's root is where the published root pose says the body is
     rp = root[-1][1]
     assert rp.header.frame_id == "world"
-    assert abs(pa.poses[0].position.x - rp.pose.position.x) < 0.2 and abs(pa.poses[0].position.z - rp.pose.position.z) < 0.2
+    assert abs(pa.poses[0].position.x - rp.pose.position.x) < 0.2
+    assert abs(pa.poses[0].position.z - rp.pose.position.z) < 0.2
     q = rp.pose.orientation
     assert abs(q.x ** 2 + q.y ** 2 + q.z ** 2 + q.w ** 2 - 1) < 1e-6
     # lower_body has 9 of the 15 joints: no NaN poses for the arms
@@ -266,7 +280,8 @@ def _arrivals(listener, nodes, seq, label, topic, **params) -> list:
                     + ["-r", f"__node:={label}"],
                     label=label)
     listener.wait_for(lambda: listener.node.count_publishers(topic) > 0, 30, f"{label} publishing", [p])
-    time.sleep(0.5)  # discovery both ways before the first frame
+    listener.wait_matched([topic] + [f"/{label}/{cam}/image_raw" for cam in seq.cameras[1:]],
+                          procs=[p])  # discovery both ways before the first frame
     assert listener.call(f"/{label}/resume").success
     listener.wait_for(lambda: len(box) >= FRAMES, 60, f"{FRAMES} frames from {label}", [p])
     return [t for t, _ in box]
@@ -302,7 +317,7 @@ def test_loop_replays_from_the_start(sequence, nodes, listener):
                                           start_paused=True, wait_for_subscribers=1)
                     + ["-r", "__node:=looped"], label="looped")
     listener.wait_for(lambda: listener.node.count_publishers(topic) > 0, 30, "the looping replay", [p])
-    time.sleep(0.5)
+    listener.wait_matched([f"/looped/{c}/image_raw" for c in sequence.cameras], procs=[p])
     assert listener.call("/looped/resume").success
     listener.wait_for(lambda: len(box) >= 2 * FRAMES + 2, 60, "a second pass", [p])
     stamps = [stamp_to_ns(m.header.stamp) for _, m in box]
@@ -357,7 +372,7 @@ def test_a_silent_camera_gives_no_sets_and_a_diagnostic(nodes, listener):
     for k in range(40):
         for pub in pubs:
             pub.publish(_image(k * 33_333_333))
-        time.sleep(0.05)
+        time.sleep(0.05)  # pacing: the cameras' frame rate, not a wait for anything
 
     def silent_reported():
         for _, arr in diags:
@@ -382,13 +397,17 @@ def test_a_silent_camera_gives_no_sets_and_a_diagnostic(nodes, listener):
 
 
 def test_bad_images_are_logged_once_and_skipped(sequence, nodes, listener):
-    """Wrong encoding, wrong size, truncated data, CameraInfo of the wrong size and
-    out-of-order stamps: each logged once with its topic; the tracker keeps going."""
+    """Bad messages are logged once per topic and kind; the tracker keeps going.
+
+    Wrong encoding, wrong size, truncated data, CameraInfo of the wrong size and
+    out-of-order stamps: each logged once with its topic; the tracker keeps going.
+    """
     seq = sequence
     cams = list(seq.cameras)
     calib = load_calibration(seq.calibration_path)
     cam0 = calib.cameras[cams[0]]
     joints = listener.record(JointState, "/joint_states")
+    diags = listener.record(DiagnosticArray, "/diagnostics", depth=200)
     p = nodes.start("tracker", ["--params-file", str(seq.calibration_path)]
                     + ros_param("initial_pose", seq.truth_path) + ros_param("model", "lower_body")
                     + ros_param("particles", 50) + ros_param("measurements", ["edge"])
@@ -412,7 +431,7 @@ def test_bad_images_are_logged_once_and_skipped(sequence, nodes, listener):
             if replace is not None and i == 0:
                 msg = replace(stamp(k))
             pubs[c].publish(msg)
-        time.sleep(0.3)
+        time.sleep(0.3)  # pacing: a set at a time, as a synchronizer sends them, not a wait for anything
 
     send_set(0)
     listener.wait_for(lambda: len(joints) >= 1, 60, "the first estimate", [p])
@@ -430,7 +449,16 @@ def test_bad_images_are_logged_once_and_skipped(sequence, nodes, listener):
     send_set(k)
     listener.wait_for(lambda: len(joints) >= 2, 60, "an estimate after the bad images", [p])
     send_set(1)  # a whole set older than the last one joined
-    time.sleep(1.0)
+
+    def all_held_back():  # the tracker's /diagnostics (once a second): one old image per camera held
+        for _, arr in reversed(diags):
+            for st in arr.status:
+                values = {kv.key: kv.value for kv in st.values}
+                if st.name.startswith("tracker") and "held_back" in values:
+                    return int(values["held_back"]) >= len(cams)
+        return False
+
+    listener.wait_for(all_held_back, 30, "the old set held back", [p])
     assert p.poll() is None, "the tracker died"
     assert [stamp_to_ns(m.header.stamp) for _, m in joints] == [0, stamp(k)]
     nodes.stop()
@@ -528,11 +556,11 @@ def test_a_tracker_facing_a_two_camera_synchronizer_stays_bounded_and_names_the_
     pubs = [listener.node.create_publisher(Image, f"/{c}/image_raw", 10) for c in cams[:2]]
     listener.wait_subscribed([f"/{c}/image_raw" for c in cams[:2]]
                              + [f"/synchronized/{c}/image_raw" for c in cams], procs=procs)
-    time.sleep(0.5)
+    listener.wait_matched(publishers=pubs, procs=procs)
     for k in range(40):
         for pub in pubs:
             pub.publish(_image(k * 33_333_333))
-        time.sleep(0.02)
+        time.sleep(0.02)  # pacing: the cameras' frame rate, not a wait for anything
 
     def tracker_status():
         for _, arr in reversed(diags):
@@ -670,8 +698,11 @@ def test_ctrl_c_on_a_playing_replay_shuts_down_cleanly(sequence, nodes, listener
 # -- the README's hand-start recipe ----------------------------------------------------------
 
 def test_the_readme_recipe_works_as_written(sequence, nodes, listener, tmp_path):
-    """config/tracker.yaml as shipped (the node's default model, no backgrounds), a bag
-    made with body-tracker mobo2bag, the replay started last and waiting for subscribers."""
+    """The shipped config/tracker.yaml runs the three nodes on a bag.
+
+    config/tracker.yaml as shipped (the node's default model, no backgrounds), a bag
+    made with body-tracker mobo2bag, the replay started last and waiting for subscribers.
+    """
     repo = Path(__file__).resolve().parents[1]
     bag = tmp_path / "seq_bag"
     r = subprocess.run([sys.executable, "-m", "body_tracker.cli", "mobo2bag", "--mobo", str(sequence.root),
@@ -682,7 +713,8 @@ def test_the_readme_recipe_works_as_written(sequence, nodes, listener, tmp_path)
     joints = listener.record(JointState, "/joint_states")
     cal = str(sequence.calibration_path)
     procs = [
-        nodes.start("synchronizer", ros_param("cameras", list(sequence.cameras)) + ros_param("wait_for_subscribers", 1)),
+        nodes.start("synchronizer",
+                    ros_param("cameras", list(sequence.cameras)) + ros_param("wait_for_subscribers", 1)),
         nodes.start("tracker", ["--params-file", cal, "--params-file", str(repo / "config" / "tracker.yaml")]
                     + ros_param("initial_pose", sequence.truth_path) + ros_param("particles", 100)
                     + ros_param("progress_period", 1.0)),

@@ -1,11 +1,12 @@
+# SPDX-License-Identifier: BSD-3-Clause
 """Tests of the synthetic MoBo generator (body_tracker/synth/).
 
 One short sequence is rendered once per module; the motion and parameter-range
 tests use :func:`plan_sequence`, which draws everything without rendering.
 """
 
-import re
 from pathlib import Path
+import re
 
 import cv2
 import numpy as np

@@ -1,3 +1,4 @@
+# SPDX-License-Identifier: BSD-3-Clause
 """What the three nodes share: start-up and shutdown, parameters, QoS, reporting.
 
 Nodes are thin: they declare parameters (with descriptors and ranges), convert
@@ -15,21 +16,26 @@ import sys
 import tempfile
 import threading
 import time
+from typing import Any
 
-import rclpy
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
-from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescriptor, ParameterType
-from rclpy.exceptions import (InvalidParameterTypeException, InvalidParameterValueException,
-                              ParameterUninitializedException)
+from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescriptor
+import rclpy
+from rclpy.exceptions import (
+    InvalidParameterTypeException,
+    InvalidParameterValueException,
+    ParameterUninitializedException,
+)
 from rclpy.executors import ExternalShutdownException, MultiThreadedExecutor, SingleThreadedExecutor
 from rclpy.node import Node
 from rclpy.parameter import Parameter
-from rclpy.signals import SignalHandlerOptions
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
+from rclpy.signals import SignalHandlerOptions
 
 from ..calibration import Calibration, calibration_from_parameters, check_camera_names
 from ..camera import TsaiCamera
 from ..errors import InputError
+from ..settings import Setting
 
 _TYPE_NAMES = {
     Parameter.Type.BOOL: "a boolean", Parameter.Type.INTEGER: "an integer", Parameter.Type.DOUBLE: "a double",
@@ -57,11 +63,13 @@ class Parameters:
         self.node = node
 
     def declare(self, name: str, default, description: str, *, low=None, high=None, choices=None,
-                read_only: bool = True, kind: Parameter.Type | None = None):
+                read_only: bool = True, kind: Parameter.Type | None = None, constraints: str = ""):
         kind = kind or _parameter_type(default)
         desc = ParameterDescriptor(name=name, type=kind.value, description=description, read_only=read_only)
         if choices:
             desc.additional_constraints = "one of: " + ", ".join(choices)
+        elif constraints:
+            desc.additional_constraints = constraints
         if low is not None or high is not None:
             if kind == Parameter.Type.INTEGER:
                 desc.integer_range = [IntegerRange(from_value=int(low), to_value=int(high), step=0)]
@@ -70,6 +78,7 @@ class Parameters:
         try:
             if isinstance(default, (list, tuple)) and not default:
                 # an empty list has no type of its own: declare the type, default to []
+                value: Any
                 try:
                     value = self.node.declare_parameter(name, kind, desc).value
                 except ParameterUninitializedException:
@@ -94,6 +103,28 @@ class Parameters:
             return self.node.declare_parameter(name, None, desc).value
         except ParameterUninitializedException:
             return None
+
+
+_KINDS = {bool: Parameter.Type.BOOL, int: Parameter.Type.INTEGER, float: Parameter.Type.DOUBLE,
+          str: Parameter.Type.STRING}
+_ARRAY_KINDS = {str: Parameter.Type.STRING_ARRAY, float: Parameter.Type.DOUBLE_ARRAY,
+                int: Parameter.Type.INTEGER_ARRAY}
+
+
+def declare_setting(params: Parameters, s: Setting):
+    """Declare the parameter of schema setting ``s`` (body_tracker.settings) and check its value.
+
+    The descriptor carries the schema's description, choices and (where a ROS range can
+    state it: closed and finite) range; the schema checks the value either way.
+    """
+    is_list = s.kind is list
+    kind = _ARRAY_KINDS[s.item] if is_list else _KINDS[s.kind]
+    default = list(s.default) if is_list else s.default
+    rng = s.closed_finite_range()
+    value = params.declare(s.name, default, s.description, low=rng[0] if rng else None,
+                           high=rng[1] if rng else None, choices=None if is_list else s.choices or None,
+                           kind=kind, constraints=f"in {s.range_text()}" if s.has_range else "")
+    return s.check(value, f"parameter '{s.name}'")
 
 
 def _parameter_type(default) -> Parameter.Type:
@@ -165,9 +196,12 @@ class OnceLog:
 
 
 class RateLimitedLog:
-    """For events that may repeat without end (time jumps of a looping replay): the
+    """A log for events that may repeat without end.
+
+    For events that may repeat without end (time jumps of a looping replay): the
     first ``burst`` are logged, then at most one every ``period`` seconds, saying how
-    many were not logged in between.  ``count`` counts them all (for diagnostics)."""
+    many were not logged in between.  ``count`` counts them all (for diagnostics).
+    """
 
     def __init__(self, node: Node, level: str = "info", burst: int = 3, period: float = 60.0):
         self.node = node
@@ -274,8 +308,11 @@ _RCL_PARAMS = re.compile(r"Couldn't parse params file: '--params-file (.*?)'\. E
 
 
 def _init(args) -> None:
-    """rclpy.init without rclpy's signal handlers; what rcl says about arguments it
-    cannot parse (rcl also logs it to stderr: that is held back) becomes an InputError."""
+    """Initialise rclpy for a node.
+
+    rclpy.init without rclpy's signal handlers; what rcl says about arguments it
+    cannot parse (rcl also logs it to stderr: that is held back) becomes an InputError.
+    """
     with tempfile.TemporaryFile() as held:
         sys.stderr.flush()
         saved = os.dup(2)
@@ -290,9 +327,9 @@ def _init(args) -> None:
             os.close(saved)
         if failure is None:
             held.seek(0)
-            text = held.read()
-            if text:  # not ours to swallow
-                os.write(2, text)
+            data = held.read()
+            if data:  # not ours to swallow
+                os.write(2, data)
             return
     text = str(failure)
     m = _RCL_PARAMS.search(text)

@@ -1,3 +1,4 @@
+# SPDX-License-Identifier: BSD-3-Clause
 """The replay node: MoBo frame directories and rosbag2 bags played onto the graph.
 
 Sources (one of):
@@ -29,16 +30,27 @@ from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPo
 from rosgraph_msgs.msg import Clock
 from std_srvs.srv import Trigger
 
-from ..bag import (CAMERA_INFO, IMAGE, BagReader, camera_topics, check_camera_topics, mobo_messages, ns_to_stamp,
-                   write_mobo_bag)
+from ..bag import (
+    CAMERA_INFO,
+    IMAGE,
+    BagReader,
+    camera_topics,
+    check_camera_topics,
+    mobo_messages,
+    ns_to_stamp,
+    write_mobo_bag,
+)
 from ..errors import InputError
 from ..mobo import MoboSequence
 from .common import Parameters, calibration_from_node, reliable_qos, run
 
 
 def _message_class(msgtype: str | None):
-    """rclpy's class for 'pkg/msg/Name', or None when that package is not installed or
-    the name is not of that form (a recording's type without its package part)."""
+    """The message class of a type name.
+
+    The rclpy class for 'pkg/msg/Name', or None when that package is not installed or
+    the name is not of that form (a recording's type without its package part).
+    """
     parts = (msgtype or "").split("/")
     if len(parts) != 3 or parts[1] != "msg" or not all(part.isidentifier() for part in parts):
         return None
@@ -82,7 +94,7 @@ class ReplayNode(Node):
         if bool(bag) == bool(root):
             raise InputError("give exactly one of the parameters 'bag' and 'mobo_root'")
 
-        self.reader = None
+        self.reader: BagReader | None = None
         if root:
             calib = calibration_from_node(p)
             seq = MoboSequence(root, subject, walk, list(calib.cameras))
@@ -105,11 +117,11 @@ class ReplayNode(Node):
                                                    "its image topic in the bag")
             if cameras is not None and (not isinstance(cameras, list) or not all(isinstance(c, str) for c in cameras)):
                 raise InputError("parameter 'cameras': must be a list of camera names")
-            self.reader = BagReader(bag)
-            check_camera_topics(self.reader, cameras, prefix)
+            self.reader = reader = BagReader(bag)
+            check_camera_topics(reader, cameras, prefix)
             self._types = {}
-            for name, topic in self.reader.topics.items():
-                if _message_class(topic.msgtype) is None:
+            for name, topic in reader.topics.items():
+                if topic.msgtype is None or _message_class(topic.msgtype) is None:
                     self.get_logger().warning(f"{bag}: not replaying {name} ({topic.msgtype}: type not installed "
                                               "or not a 'package/msg/Name')")
                     continue
@@ -124,7 +136,7 @@ class ReplayNode(Node):
                 raise InputError(f"{bag}: no topic with an installed message type to replay")
             self._start_ns, self._end_ns = self.reader.start_ns, self.reader.end_ns
             topics = list(self._types)
-            self._source = lambda start: self.reader.messages(topics, start_ns=start)
+            self._source = lambda start: reader.messages(topics, start_ns=start)
         self._first_ns = self._start_ns + round(offset * 1e9)
         if self._first_ns > self._end_ns:
             raise InputError(f"parameter 'start_offset': {offset} s is past the end of the recording "

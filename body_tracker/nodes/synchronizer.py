@@ -1,3 +1,4 @@
+# SPDX-License-Identifier: BSD-3-Clause
 """The synchronizer node: time-aligned image sets from N cameras.
 
 Subscribes ``<input_prefix>/<camera>/image_raw`` for each name in ``cameras`` (three by
@@ -82,7 +83,7 @@ class SynchronizerNode(Node):
         self.jump_log = RateLimitedLog(self, "info")
         self._overflow_told: set = set()
         self._silent_told: set = set()
-        self._last_seen = [None] * len(self.cameras)
+        self._last_seen: list[int | None] = [None] * len(self.cameras)
         self._started = self.get_clock().now().nanoseconds
         self._pending: collections.deque = collections.deque()
         self._queue = queue
@@ -149,8 +150,11 @@ class SynchronizerNode(Node):
     SETTLE_NS = 500_000_000  # the graph lists a subscriber before DDS has matched it to our writer
 
     def _flush(self) -> None:
-        """Publish the sets formed so far (once the outputs have had their subscribers for
-        SETTLE_NS: sets published before the match would never reach them)."""
+        """Publish the sets formed so far.
+
+        Publish the sets formed so far (once the outputs have had their subscribers for
+        SETTLE_NS: sets published before the match would never reach them).
+        """
         if self.wait_for:
             if min(pub.get_subscription_count() for pub in self.outputs) < self.wait_for:
                 self._subscribed_since = None

@@ -1,3 +1,4 @@
+# SPDX-License-Identifier: BSD-3-Clause
 """The person: body shape, clothing textures and the triangulated surface.
 
 *Shape.*  Stature 1.55-1.95 m with a few per cent of variation in segment lengths,
@@ -28,7 +29,6 @@ import numpy as np
 from ..body import BodyModel, BodyShape, build_model
 from .stress import NO_STRESS, Stress
 from .texture import _hsv, _periodic_noise
-
 
 # Feet, as fractions of stature: ellipsoid semi-axes (height, width, length), the
 # centre's forward offset from the ankle, and the ankle's height above the sole.

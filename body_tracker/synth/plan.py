@@ -1,3 +1,4 @@
+# SPDX-License-Identifier: BSD-3-Clause
 """The sequence plan: person, gait, path, cameras and scene drawn from the seed, not yet imaged.
 
 Everything follows from ``seed`` (numpy Generators only): :func:`plan_sequence` draws
@@ -28,7 +29,6 @@ from .gait import _draw_gait, _draw_path, _Path, _pelvis_height, _walk
 from .person import _draw_person, _Person, _surface_chunks
 from .scene import _draw_scene, _Scene, _stress_scene
 from .stress import NO_STRESS, Stress
-
 
 PIXEL_MM = 0.0098  # Tsai dx = dy = dpx = dpy: a 640-element, 6.3 mm wide sensor
 VIEW_MARGIN = 10.0  # pixels between the person and every image border

@@ -1,3 +1,4 @@
+# SPDX-License-Identifier: BSD-3-Clause
 """The static scene: a room of oriented boxes with procedural materials.
 
 A room (tiled or planked floor, four walls with baseboards, ceiling) with posters, a
@@ -22,7 +23,6 @@ from .gait import _Path
 from .person import _Light, _Person, _surface_chunks
 from .stress import Stress
 from .texture import _hsv, _periodic_noise, _sample
-
 
 Material = Callable[[np.ndarray, np.ndarray, np.ndarray], np.ndarray]
 """Albedo (N, 3) of points on a box: face (N,) = 2 * axis + (1 if the + side), and the
@@ -257,8 +257,9 @@ def _room_material(rng, noise: _Noise) -> Material:
                 continue
             aa, bb = a[on], b[on]
             col = walls[f] * (1 + 0.025 * noise(aa, bb, 0.8) + 0.03 * noise(aa, bb, 6.0, coarse=True))[:, None]
-            if dado[f] is not None:
-                height, colour = dado[f]
+            dado_f = dado[f]
+            if dado_f is not None:
+                height, colour = dado_f
                 col = np.where((bb < height)[:, None], colour, col)
                 col = np.where((np.abs(bb - height) < 0.02)[:, None], trim, col)
             out[on] = np.where((bb < 0.1)[:, None], trim, col)

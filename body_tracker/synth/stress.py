@@ -1,3 +1,4 @@
+# SPDX-License-Identifier: BSD-3-Clause
 """The stress suite: scenes the tracker was not tuned for, each one ``body-tracker synth`` option.
 
 A :class:`Stress` changes one aspect of a sequence per field and leaves the rest as
@@ -167,7 +168,7 @@ def parse_stress(light_step: str | None = None, light_ramp: str | None = None, c
     Whether the values fit the sequence (frame numbers, camera names) is
     :meth:`Stress.check`'s business.
     """
-    groups = frozenset()
+    groups: frozenset[str] = frozenset()
     if same_colour is not None:
         items = [t.strip() for t in same_colour.split(",") if t.strip()]
         if not items:

@@ -1,3 +1,4 @@
+# SPDX-License-Identifier: BSD-3-Clause
 """Colour and texture helpers shared by the person's clothing and the scene's materials."""
 
 from __future__ import annotations
@@ -7,7 +8,7 @@ import numpy as np
 
 
 def _hsv(h, s, v) -> np.ndarray:
-    px = np.uint8([[[int(h * 179) % 180, int(s * 255), int(v * 255)]]])
+    px = np.array([[[int(h * 179) % 180, int(s * 255), int(v * 255)]]], dtype=np.uint8)
     return cv2.cvtColor(px, cv2.COLOR_HSV2RGB)[0, 0] / 255.0
 
 
