@@ -99,11 +99,11 @@ def run_bench(frames: int = 4, threads=(1, 2), cases=CASES, as_json: bool = Fals
                     wall, cpu = _step_times(tracker, images)
                     per_count.append((n, wall, cpu))
                 # the per-particle cost on one particle set and one frame (tracker: the largest count)
-                frames = tracker.frames(images[-1])
+                last = tracker.frames(images[-1])
                 states = tracker.filter.states
-                tracker.log_likelihood(states, frames, 1)  # builds the frame's maps
-                e0 = _evaluation_cpu(tracker, frames, states[:counts[0]])
-                e1 = _evaluation_cpu(tracker, frames, states)
+                tracker.log_likelihood(states, last, 1)  # builds the frame's maps
+                e0 = _evaluation_cpu(tracker, last, states[:counts[0]])
+                e1 = _evaluation_cpu(tracker, last, states)
                 slope = (e1 - e0) / (counts[-1] - counts[0]) / len(cams)
                 fixed = per_count[0][2] - slope * counts[0] * layers * len(cams)
                 for n, wall, cpu in per_count:

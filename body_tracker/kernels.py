@@ -19,29 +19,31 @@ from __future__ import annotations
 
 import math
 import os
+from typing import Any
 
 import numba
-import numpy as np
 from numba import njit, prange
-
+import numpy as np
 
 # numba's own thread pool, not OpenMP's: OpenMP threads spin at each loop's end, which on a
 # machine whose cores other processes also use (the replay and synchronizer nodes, say)
-# made a step several times slower, not faster.  NUMBA_THREADING_LAYER still decides.
+# made steps slower, not faster.  NUMBA_THREADING_LAYER still decides.
+_CONFIG: Any = numba.config  # set at import from the environment: attributes the stubs do not list
 if "NUMBA_THREADING_LAYER" not in os.environ:
-    numba.config.THREADING_LAYER = "workqueue"
+    _CONFIG.THREADING_LAYER = "workqueue"
 
 # The per-sample loops: no Python division checks, and floating-point contraction and
 # reassociation allowed (not "no NaNs": NaN positions of limbs behind a camera must fail
 # the in-image tests).
 # They also release the GIL, so a node's message callbacks run while a step computes.
-_FAST = dict(cache=True, parallel=True, nogil=True, error_model="numpy",
+_FAST: dict[str, Any] = dict(cache=True, parallel=True, nogil=True, error_model="numpy",
              fastmath={"nsz", "arcp", "contract", "reassoc"})
 
 
 def set_threads(count: int = 0) -> int:
     """Threads the parallel loops use (0: one per core, as numba starts with); returns it."""
-    count = numba.config.NUMBA_NUM_THREADS if count <= 0 else min(int(count), numba.config.NUMBA_NUM_THREADS)
+    most = int(_CONFIG.NUMBA_NUM_THREADS)
+    count = most if count <= 0 else min(int(count), most)
     numba.set_num_threads(count)
     return count
 
@@ -88,9 +90,12 @@ def _clip(lo, hi, a, b, low, high):
 
 @njit(cache=True, inline="always")
 def _slab(lo, hi, qx, qy, ex, ey, pm, band_m, reach, half_m):
-    """[lo, hi] intersected with the t at which the point q + t e lies within ``reach``
+    """Narrow [lo, hi] to the t where a line's point comes within reach of limb m's band.
+
+    [lo, hi] intersected with the t at which the point q + t e lies within ``reach``
     of limb m's straight band: in m's chord frame (u along, v across, as _covers
-    measures them) the band lies in 0 <= u <= length, |v| <= half_m."""
+    measures them) the band lies in 0 <= u <= length, |v| <= half_m.
+    """
     dx, dy, inv = band_m[0], band_m[1], band_m[2]
     rx, ry = qx - pm[P0X], qy - pm[P0Y]
     length = 1.0 / inv
@@ -101,7 +106,9 @@ def _slab(lo, hi, qx, qy, ex, ey, pm, band_m, reach, half_m):
 
 @njit(**_FAST)
 def occluders(params):
-    """Per particle: every limb's image box (N, L, 4: x0, y0, x1, y1); for every limb k
+    """Image boxes, occlusion candidates, bands and t ranges of every limb of every particle.
+
+    Per particle: every limb's image box (N, L, 4: x0, y0, x1, y1); for every limb k
     the other limbs that can hide part of it (cand (N, L, L), n_cand (N, L)); and each
     limb's straight band as occluder (N, L, 6: dx, dy of the chord, 1 / length,
     1 / length^2, and the least and greatest depth of its front surface).
@@ -110,7 +117,8 @@ def occluders(params):
     nearer the camera than k's farthest axis point, and some sample of k can fall in m's
     straight band.  ``span`` (N, L, L, 2) holds, per candidate, the range of k's t
     outside which none of k's samples can fall in m's band (the chord point at t is
-    farther than k's larger half-width and its axis's bulge from it)."""
+    farther than k's larger half-width and its axis's bulge from it).
+    """
     n_part, n_limbs = params.shape[0], params.shape[1]
     boxes = np.empty((n_part, n_limbs, 4))
     span = np.zeros((n_part, n_limbs, n_limbs, 2))
@@ -169,8 +177,11 @@ def occluders(params):
 
 @njit(cache=True, inline="always")
 def _covers(pn, band_m, m, x, y, depth):
-    """True if limb m (its band row ``band_m``) covers (x, y) with its straight band and
-    its front surface there is nearer the camera than ``depth``."""
+    """Whether limb m hides the point (x, y) at ``depth``.
+
+    True if limb m (its band row ``band_m``) covers (x, y) with its straight band and
+    its front surface there is nearer the camera than ``depth``.
+    """
     if depth <= band_m[4]:  # nearer than all of m's front surface
         return False
     rx = x - pn[m, P0X]
@@ -199,17 +210,23 @@ def _pixel(x, y, x0, y0, rw, rh):
 
 
 def orientation_bounds(bins: int) -> np.ndarray:
-    """(bins, 2) unit vectors at the angles (b + 1/2) pi / bins: the boundaries between
-    the orientations k pi / bins that _orientation_bin tells apart."""
+    """Boundaries between the edge and ridge orientations.
+
+    (bins, 2) unit vectors at the angles (b + 1/2) pi / bins: the boundaries between
+    the orientations k pi / bins that _orientation_bin tells apart.
+    """
     a = (np.arange(bins) + 0.5) * np.pi / bins
     return np.ascontiguousarray(np.stack([np.cos(a), np.sin(a)], axis=1))
 
 
 @njit(cache=True, inline="always")
 def _orientation_bin(nx, ny, bounds):
-    """Nearest of the orientations k pi / bins (mod pi) to the direction (nx, ny): the
+    """Nearest orientation bin of a direction.
+
+    Nearest of the orientations k pi / bins (mod pi) to the direction (nx, ny): the
     number of boundaries (``bounds``) its angle in [0, pi) exceeds, found by the sign of
-    cross products (an arctangent per limb cost more than its samples' reads)."""
+    cross products (an arctangent per limb cost more than its samples' reads).
+    """
     bins = bounds.shape[0]
     if not math.isfinite(nx + ny):
         return 0
@@ -227,8 +244,11 @@ TSAI, OPENCV = 0, 1  # camera model codes of Camera.kernel_model()
 
 @njit(cache=True, inline="always")
 def _project(cam, kind, px, py, pz):
-    """Pixel (u, v), local scale (pixels per metre) and depth of a world point; the
-    numbers of camera.py's exact projection (NaN pixels behind the camera)."""
+    """Project one world point with the camera's exact model.
+
+    Pixel (u, v), local scale (pixels per metre) and depth of a world point; the
+    numbers of camera.py's exact projection (NaN pixels behind the camera).
+    """
     xc = cam[0] * px + cam[1] * py + cam[2] * pz + cam[9]
     yc = cam[3] * px + cam[4] * py + cam[5] * pz + cam[10]
     zc = cam[6] * px + cam[7] * py + cam[8] * pz + cam[11]
@@ -264,8 +284,11 @@ def _project(cam, kind, px, py, pz):
 
 @njit(**_FAST)
 def limb_params(start, end, cross1, cross2, radii0, radii1, center, cam, kind):
-    """LimbProjection.params (N, L, N_PARAMS) of every limb of every particle (see
-    projection.py for what each column means)."""
+    """Projected parameters of every limb of every particle.
+
+    LimbProjection.params (N, L, N_PARAMS) of every limb of every particle (see
+    projection.py for what each column means).
+    """
     n_part, n_limbs = start.shape[0], start.shape[1]
     out = np.empty((n_part, n_limbs, N_PARAMS))
     for n in prange(n_part):
@@ -317,11 +340,14 @@ def limb_params(start, end, cross1, cross2, radii0, radii1, center, cam, kind):
 
 @njit(cache=True, nogil=True)
 def extents(params, width, height, pad):
-    """Mean image length and width (L,) of every limb over the particles where they are
+    """Mean image length and width of every limb, and the pixel box of all samples.
+
+    Mean image length and width (L,) of every limb over the particles where they are
     finite, and the level-0 pixel box (x0, y0, x1, y1), inclusive and clipped to the
     image, holding every sample of every particle: each limb's control polygon (the
     quadratic axis lies in the hull of p0, p0 + c1 / 2 and p2) widened by its larger
-    half-width and ``pad``."""
+    half-width and ``pad``.
+    """
     n_part, n_limbs = params.shape[0], params.shape[1]
     length = np.zeros(n_limbs)
     wide = np.zeros(n_limbs)
@@ -391,13 +417,16 @@ def _search(t, j0, j1, value, right):
 
 @njit(cache=True, inline="always")
 def _mark_hidden(pn, lk, n, k, count, t, s, j0, j1, cand, band, span, hidden):
-    """hidden[j - j0] for the samples j of one run [j0, j1) of limb k (one s, t
+    """Mark the samples of one run that another limb hides.
+
+    hidden[j - j0] for the samples j of one run [j0, j1) of limb k (one s, t
     ascending): True where a candidate limb hides it.
 
     The run's samples lie within the axis's bulge of the straight line
     p0 + s h0 n + t (p2 - p0 + s dh n); each candidate is tested only on the samples whose
     point of that line comes within reach of its band (and within its span), found by
-    bisection, so a sample is visited once per candidate that can reach it."""
+    bisection, so a sample is visited once per candidate that can reach it.
+    """
     if count == 0 or j1 <= j0:
         for j in range(j0, j1):
             hidden[j - j0] = False
@@ -465,9 +494,12 @@ def place(params, runs, limb_runs, longest, t, s, occlusion, w, h, margin, boxes
 @njit(**_FAST)
 def edge_sums(params, runs, limb_runs, longest, t, s, occlusion, w, h, margin, boxes, cand, n_cand,
               band, span, x0, y0, rw, rh, edge_map, bounds):
-    """Per-limb sums and counts of the edge map over each particle's visible silhouette
+    """Per-limb sums and counts of the edge map over the visible silhouette samples.
+
+    Per-limb sums and counts of the edge map over each particle's visible silhouette
     samples, read at the orientation of each silhouette line's normal (``edge_map`` is
-    (region pixels, bins) flattened)."""
+    (region pixels, bins) flattened).
+    """
     n_part, n_limbs = params.shape[0], params.shape[1]
     bins = bounds.shape[0]
     sums = np.zeros((n_part, n_limbs))
@@ -503,10 +535,13 @@ def edge_sums(params, runs, limb_runs, longest, t, s, occlusion, w, h, margin, b
 def area_sums(params, runs, limb_runs, longest, t, s, occlusion, w, h, margin, boxes, cand, n_cand,
               band, span, x0, y0, rw, rh, foreground, ridge_maps, ridge_level, bounds, colours, channels,
               reference, reference_ok):
-    """Per-limb sums over each particle's visible interior samples of: the foreground
+    """Per-limb sums of the area measurements over the visible interior samples.
+
+    Per-limb sums over each particle's visible interior samples of: the foreground
     map (if given), the ridge map of the limb's level at the limb normal's orientation
     (if given) and template agreement 1 - mean |colour - reference| (if given; counted
-    only where the reference was visible)."""
+    only where the reference was visible).
+    """
     n_part, n_limbs = params.shape[0], params.shape[1]
     use_fg = foreground.size > 0
     use_ridge = ridge_maps.size > 0
@@ -592,18 +627,24 @@ def coverage(params, px, py, margin):
     return out
 
 
-@njit(cache=True, parallel=True, nogil=True, fastmath=True)
+@njit(cache=True, nogil=True, fastmath=True)
 def steer_max(deriv, weights, scale):
-    """Steered responses of per-pixel derivatives of a 3-channel image, max over channels:
+    """Steered derivative responses, maximum over the colour channels.
+
+    Steered responses of per-pixel derivatives of a 3-channel image, max over channels:
     out[y, x, b] = max_c |sum_d weights[d, b] deriv[y, x, 3 d + c]| * scale, for 2 (first
-    derivatives Ix, Iy) or 3 (second derivatives Ixx, Iyy, Ixy) terms d."""
+    derivatives Ix, Iy) or 3 (second derivatives Ixx, Iyy, Ixy) terms d.
+
+    Serial: the tracker builds the cameras' maps in threads of its own, and numba's
+    thread pool must not be entered from several threads at once.
+    """
     h, w = deriv.shape[0], deriv.shape[1]
     n_d, bins = weights.shape
     out = np.empty((h, w, bins), np.float32)
     w0 = weights[0].copy()
     w1 = weights[1].copy()
     w2 = weights[2].copy() if n_d > 2 else np.zeros(bins, np.float32)
-    for y in prange(h):
+    for y in range(h):
         for x in range(w):
             g = deriv[y, x]
             a0, a1, a2 = g[0], g[1], g[2]

@@ -87,9 +87,12 @@ class DynamicGaussian:
         return -0.5 * z * z
 
     def observe(self, values: np.ndarray, visible: np.ndarray, learn: bool = True) -> np.ndarray:
-        """One frame: fill hidden limbs with the median of *previous* measurements,
+        """Log-likelihoods of one frame's measurements.
+
+        One frame: fill hidden limbs with the median of *previous* measurements,
         add the visible ones to the window (unless ``learn`` is false: a second look
-        at the same frame), and return the log-likelihoods."""
+        at the same frame), and return the log-likelihoods.
+        """
         values = np.asarray(values, dtype=float)
         visible = np.asarray(visible, dtype=bool)
         median_before = self.median if self.fitted else None

@@ -119,7 +119,7 @@ NEEDS_BACKGROUND = tuple(m.name for m in TABLE.values() if m.needs_background)
 
 
 def _channel_max(a: np.ndarray) -> np.ndarray:
-    """max over the (short) last axis; numpy's reduction along it is slow."""
+    """Max over the (short) last axis; numpy's reduction along it is slow."""
     out = a[..., 0].copy()
     for c in range(1, a.shape[-1]):
         np.maximum(out, a[..., c], out=out)
@@ -127,16 +127,22 @@ def _channel_max(a: np.ndarray) -> np.ndarray:
 
 
 def _steering(second: bool) -> np.ndarray:
-    """(terms, ORIENTATIONS) weights steering derivatives to each orientation's normal
-    n = (cos a, sin a): first (Ix, Iy) -> n . grad I, second (Ixx, Iyy, Ixy) -> n^T H n."""
+    """Weights that steer derivatives to every orientation.
+
+    (terms, ORIENTATIONS) weights steering derivatives to each orientation's normal
+    n = (cos a, sin a): first (Ix, Iy) -> n . grad I, second (Ixx, Iyy, Ixy) -> n^T H n.
+    """
     a = np.arange(ORIENTATIONS) * np.pi / ORIENTATIONS
     c, s = np.cos(a), np.sin(a)
     return np.stack((c * c, s * s, 2.0 * c * s) if second else (c, s)).astype(np.float32)
 
 
 def ridge_levels(width_px: np.ndarray, levels: int) -> np.ndarray:
-    """Pyramid level per limb from its image width w (§2.2.2, after Sidenbladh):
-    s = max(0, -24 + 4.45 w), level = log4(3 s + 1), rounded and clipped."""
+    """Pyramid level of every limb's ridge measurement.
+
+    Pyramid level per limb from its image width w (§2.2.2, after Sidenbladh):
+    s = max(0, -24 + 4.45 w), level = log4(3 s + 1), rounded and clipped.
+    """
     s = np.maximum(0.0, -24.0 + 4.45 * np.asarray(width_px, dtype=float))
     lv = np.log(3.0 * s + 1.0) / np.log(4.0)
     return np.clip(np.round(lv), 0, levels - 1).astype(int)
@@ -163,8 +169,11 @@ def _gradient_scale(img: np.ndarray) -> np.ndarray:
 
 def estimate_exposure(frame: Pyramid, reference: Pyramid, threshold: float = 0.12,
                       level: int = EXPOSURE_LEVEL) -> Exposure:
-    """Per-channel gain and contrast of ``frame`` relative to ``reference`` (see the module
-    docstring); a channel without enough usable pixels keeps gain 1."""
+    """Gain and contrast of a frame against its reference.
+
+    Per-channel gain and contrast of ``frame`` relative to ``reference`` (see the module
+    docstring); a channel without enough usable pixels keeps gain 1.
+    """
     lv = min(level, len(frame) - 1, len(reference) - 1)
     img, ref = frame.levels[lv], reference.levels[lv]
     usable = (ref > _DARK) & (ref < _BRIGHT) & (img < _BRIGHT)
@@ -190,7 +199,9 @@ def estimate_exposure(frame: Pyramid, reference: Pyramid, threshold: float = 0.1
 
 
 class CameraFrame:
-    """One camera's image of one frame as the measurements read it: its pyramid, the
+    """One camera's image of one frame, as the measurements read it.
+
+    One camera's image of one frame as the measurements read it: its pyramid, the
     background's, and maps over a region of level-0 pixels, built on first use and
     rebuilt over a larger region when particles reach beyond it.
 
@@ -208,9 +219,9 @@ class CameraFrame:
         self.exposure_mode = exposure
         self.reference = reference if reference is not None else background
         self._exposure: Exposure | None = None
-        self.box: tuple | None = None  # (x0, y0, x1, y1) inclusive
+        self._box: tuple[int, int, int, int] | None = None  # (x0, y0, x1, y1) inclusive
         self._maps: dict = {}
-        self._points = None
+        self._points: np.ndarray | None = None
 
     @property
     def exposure(self) -> Exposure:
@@ -236,17 +247,27 @@ class CameraFrame:
     PAD = 16  # level-0 pixels added around a region: a later annealing layer rarely reaches beyond
 
     def cover(self, box: tuple) -> None:
-        """Make the maps hold ``box``; keep them if they already do, else rebuild them over
-        the union with the old region, widened by PAD."""
-        if self.box is not None:
-            x0, y0, x1, y1 = self.box
+        """Make the maps hold ``box``.
+
+        Make the maps hold ``box``; keep them if they already do, else rebuild them over
+        the union with the old region, widened by PAD.
+        """
+        if self._box is not None:
+            x0, y0, x1, y1 = self._box
             if box[0] >= x0 and box[1] >= y0 and box[2] <= x1 and box[3] <= y1:
                 return
             box = (min(box[0], x0), min(box[1], y0), max(box[2], x1), max(box[3], y1))
         h, w = self.pyramid.shape
-        self.box = (max(int(box[0]) - self.PAD, 0), max(int(box[1]) - self.PAD, 0),
+        self._box = (max(int(box[0]) - self.PAD, 0), max(int(box[1]) - self.PAD, 0),
                     min(int(box[2]) + self.PAD, w - 1), min(int(box[3]) + self.PAD, h - 1))
         self._maps.clear()
+
+    @property
+    def box(self) -> tuple[int, int, int, int]:
+        """The region the maps hold: level-0 pixels (x0, y0, x1, y1), inclusive."""
+        if self._box is None:
+            raise RuntimeError("no region yet: cover() a box first")
+        return self._box
 
     @property
     def region_size(self) -> tuple[int, int]:
@@ -260,8 +281,11 @@ class CameraFrame:
         return self._maps[key]
 
     def _levels(self, pyramid: Pyramid, op=None, levels=None, scale=None):
-        """Per level: (window origin, op(window of the level, times ``scale`` per channel))
-        for the current box."""
+        """Windows of every pyramid level over the current box.
+
+        Per level: (window origin, op(window of the level, times ``scale`` per channel))
+        for the current box.
+        """
         for lv in range(len(pyramid)) if levels is None else levels:
             img = pyramid.levels[lv]
             x0, y0, x1, y1 = level_window(img.shape, lv, self.box)
@@ -275,7 +299,8 @@ class CameraFrame:
         scale = np.float32(1.0 / (EDGE_KAPPA * len(self.pyramid)))
         levels = list(self._levels(self.pyramid, gradient, scale=self._inverse("contrast")))
         # coarse to fine: each level's steered map plus the coarser ones brought to its grid
-        total, origin = None, None
+        total: np.ndarray | None = None
+        origin: tuple[int, int] = (0, 0)
         for lv, org, g in reversed(levels):
             steered = kernels.steer_max(g, steer, scale)
             if lv == 0:
@@ -298,12 +323,11 @@ class CameraFrame:
     def _foreground(self, _level):
         if self.background is None:
             raise ValueError("the background measurement needs a background image")
-        total = None
+        total = np.zeros(self.region_size[::-1], np.float32)
         frame_levels = self._levels(self.pyramid, scale=self._inverse("gain"))
         for (lv, origin, img), (_, _, bg) in zip(frame_levels, self._levels(self.background)):
             diff = _channel_max(np.abs(upsample(img - bg, origin, lv, self.box)))
-            fg = (diff > self.threshold).astype(np.float32)
-            total = fg if total is None else total + fg
+            total += diff > self.threshold
         return total / np.float32(len(self.pyramid))
 
     def _colours(self, _level):
@@ -329,8 +353,11 @@ class CameraFrame:
         return self._points
 
     def foreground_mask(self, level: int = 2) -> np.ndarray:
-        """(H_level, W_level) bool: where the whole frame at pyramid ``level`` differs from
-        the background by more than the threshold (max over channels)."""
+        """Foreground of the whole frame at one pyramid level.
+
+        (H_level, W_level) bool: where the whole frame at pyramid ``level`` differs from
+        the background by more than the threshold (max over channels).
+        """
         pyr, bg = self.pyramid, self.background
         if bg is None:
             raise ValueError("the foreground needs a background image")
@@ -391,10 +418,37 @@ def _mean(sums: np.ndarray, counts: np.ndarray):
     return np.clip(np.where(visible, sums / np.maximum(counts, 1), 0.0), 0.0, 1.0), visible
 
 
+def prepare(frame: CameraFrame, proj: LimbProjection, names) -> None:
+    """Build what measuring ``proj`` with ``names`` reads.
+
+    Build the maps (and foreground points) that measuring ``proj`` with ``names`` reads,
+    over a region holding all of its samples.  :func:`measure` calls it; calling it first,
+    for several cameras at once in threads (numpy and OpenCV release the GIL), spreads a
+    frame's fixed cost over the cores.
+    """
+    samples = {TABLE[m].samples for m in names}
+    if samples & {"edge", "area"}:
+        frame.cover(region(proj))
+    if "edge" in samples:
+        frame.map("edge")
+    if "background" in names:
+        frame.map("foreground")
+    if "ridge" in names:
+        for lv in sorted(set(ridge_levels(proj.extents()[1], LEVELS).tolist())):
+            frame.map("ridge", lv)
+    if "template" in names:
+        frame.map("colours")
+    if "coverage" in names:
+        frame.foreground_points()
+
+
 def measure(frame: CameraFrame, proj: LimbProjection, names, sampling: Sampling | None = None,
             occlusion: bool = True, template: Template | None = None, margin: float = 1.0) -> dict:
-    """The measurements ``names`` of every particle of ``proj`` in one camera:
-    name -> (values (N, L) or (N, 1), visible of the same shape)."""
+    """The measurements ``names`` of every particle of ``proj`` in one camera.
+
+    The measurements ``names`` of every particle of ``proj`` in one camera:
+    name -> (values (N, L) or (N, 1), visible of the same shape).
+    """
     sampling = sampling or Sampling()
     names = tuple(names)
     unknown = [m for m in names if m not in TABLE]
@@ -405,8 +459,8 @@ def measure(frame: CameraFrame, proj: LimbProjection, names, sampling: Sampling 
     geometry = (bool(occlusion), float(cam.width), float(cam.height), float(margin)) + proj.occluders
     out = {}
     wanted = {TABLE[m].samples for m in names}
+    prepare(frame, proj, names)
     if wanted & {"edge", "area"}:
-        frame.cover(region(proj))
         x0, y0, _, _ = frame.box
         rw, rh = frame.region_size
     if "edge" in wanted:
@@ -451,9 +505,12 @@ def measure(frame: CameraFrame, proj: LimbProjection, names, sampling: Sampling 
 
 def warm_up(camera, geometry, names=MEASUREMENTS, sampling: Sampling | None = None, occlusion: bool = True,
             threshold: float = 0.12) -> None:
-    """Load (the first time on a machine: compile, then cache on disk) the compiled loops
+    """Load (or compile) the sample loops that ``names`` use.
+
+    Load (the first time on a machine: compile, then cache on disk) the compiled loops
     that ``names`` use, by measuring ``geometry`` (one state's limbs) on a blank image of
-    ``camera``'s size."""
+    ``camera``'s size.
+    """
     from .projection import project_limbs
     blank = Pyramid(np.zeros((camera.height, camera.width, 3), np.uint8))
     needs_bg = any(TABLE[m].needs_background for m in names)

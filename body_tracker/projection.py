@@ -241,6 +241,10 @@ def place(proj: LimbProjection, layout: Layout, occlusion: bool = True, margin: 
 
 
 def region(proj: LimbProjection) -> tuple[int, int, int, int]:
-    """Level-0 pixel box (x0, y0, x1, y1), inclusive, that holds every sample of every
-    particle that lies inside the image (see kernels.extents)."""
-    return tuple(int(v) for v in proj.extents()[2])
+    """Level-0 pixel box that holds every sample of every particle.
+
+    Level-0 pixel box (x0, y0, x1, y1), inclusive, that holds every sample of every
+    particle that lies inside the image (see kernels.extents).
+    """
+    x0, y0, x1, y1 = (int(v) for v in proj.extents()[2])
+    return x0, y0, x1, y1

@@ -59,9 +59,12 @@ def hessian(img: np.ndarray) -> np.ndarray:
 
 
 def level_window(shape: tuple, level: int, box: tuple, pad: int = 2) -> tuple[int, int, int, int]:
-    """The level-``level`` pixels (x0, y0, x1, y1), end exclusive, that bilinear reads at
+    """The pixels of one level that the reads over a level-0 box need.
+
+    The level-``level`` pixels (x0, y0, x1, y1), end exclusive, that bilinear reads at
     ``p / 2**level`` need for every level-0 pixel p of ``box`` (x0, y0, x1, y1 inclusive),
-    plus ``pad`` pixels on each side so that 3x3 derivatives there equal the whole image's."""
+    plus ``pad`` pixels on each side so that 3x3 derivatives there equal the whole image's.
+    """
     h, w = shape[:2]
     f = 1 << level
     bx0, by0, bx1, by1 = box
@@ -70,7 +73,9 @@ def level_window(shape: tuple, level: int, box: tuple, pad: int = 2) -> tuple[in
 
 
 def upsample(part: np.ndarray, origin: tuple[int, int], level: int, box: tuple) -> np.ndarray:
-    """Bilinear values of a level-``level`` map at ``p / 2**level`` for every level-0 pixel p
+    """Bilinear values of a level's map at every level-0 pixel of a box.
+
+    Bilinear values of a level-``level`` map at ``p / 2**level`` for every level-0 pixel p
     of ``box``: (h, w[, C]) float32.  ``part`` holds the level's pixels from ``origin`` on.
 
     For level 0 this is the crop itself; otherwise the sample positions fall on
@@ -89,10 +94,13 @@ def upsample(part: np.ndarray, origin: tuple[int, int], level: int, box: tuple) 
 
 
 def upsample_onto(part: np.ndarray, origin: tuple[int, int], target: tuple[int, int, int, int]) -> np.ndarray:
-    """Bilinear values of a map of level l + 1 (``part``, its pixels from ``origin`` on) at
+    """Bilinear values of a map of the next coarser level on this level's grid.
+
+    Bilinear values of a map of level l + 1 (``part``, its pixels from ``origin`` on) at
     q / 2 for every level-l pixel q of ``target`` (x0, y0, width, height).  Summing such
     steps from the coarsest level down gives each level's bilinear values at p / 2**l
-    exactly: a piecewise-bilinear function on a coarse grid is one on the finer grid too."""
+    exactly: a piecewise-bilinear function on a coarse grid is one on the finer grid too.
+    """
     ox, oy = origin
     x0, y0, w, h = target
     m = np.array([[0.5, 0.0, 0.5 * x0 - ox], [0.0, 0.5, 0.5 * y0 - oy]])
@@ -117,8 +125,11 @@ class Pyramid:
         self._memo: dict = {}
 
     def memo(self, key, compute):
-        """``compute()``, once per pyramid and key (what is derived from an image that stays,
-        such as a background's statistics)."""
+        """``compute()``, once per pyramid and key.
+
+        ``compute()``, once per pyramid and key (what is derived from an image that stays,
+        such as a background's statistics).
+        """
         if key not in self._memo:
             self._memo[key] = compute()
         return self._memo[key]

@@ -24,6 +24,7 @@ class; it imports nothing from ROS.
 
 from __future__ import annotations
 
+from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass, field
 import time
 from typing import Any
@@ -38,7 +39,7 @@ from .filter import ParticleFilter
 from .fitting import fit_body
 from .kernels import set_threads
 from .likelihood import DEFAULT_LAMBDAS, DynamicGaussian, merge
-from .measurements import MEASUREMENTS, NEEDS_BACKGROUND, TABLE, CameraFrame, Template, measure, warm_up
+from .measurements import MEASUREMENTS, NEEDS_BACKGROUND, TABLE, CameraFrame, Template, measure, prepare, warm_up
 from .prior import PriorConfig, TemporalPrior
 from .projection import Sampling, project_limbs
 from .pyramid import Pyramid
@@ -120,7 +121,11 @@ class Tracker:
         config.validate()
         if not cameras:
             raise InputError("no cameras given")
-        set_threads(config.threads)
+        threads = set_threads(config.threads)
+        # the frame's maps of the cameras are built side by side (numpy, OpenCV and the map
+        # loops release the GIL); the sample loops run one at a time, each over all threads
+        self._pool = (ThreadPoolExecutor(min(threads, len(cameras)), thread_name_prefix="body-tracker-maps")
+                      if threads > 1 and len(cameras) > 1 else None)
         self.config = config
         self.cameras = list(cameras)
         self.model, self.initial_state = fit_body(config.model, initial_joints, torso=not config.legs_only,
@@ -244,12 +249,19 @@ class Tracker:
             raise InputError(f"got {len(images)} images for {len(self.cameras)} cameras")
         bgs: list[Pyramid | None] = (list(self.background_pyramids) if self.background_pyramids is not None
                                      else [None] * len(self.cameras))
-        pyramids = [Pyramid(self._checked(img, cam, "frame")) for img, cam in zip(images, self.cameras)]
+        checked = [self._checked(img, cam, "frame") for img, cam in zip(images, self.cameras)]
+        pyramids = self._each(Pyramid, checked)
         if self.references is None:
             # the background where there is one, else the first frame: its exposure is the reference
             self.references = [bg if bg is not None else p for bg, p in zip(bgs, pyramids)]
         return [CameraFrame(p, bg, self.config.background_threshold, self.config.exposure, ref)
                 for p, bg, ref in zip(pyramids, bgs, self.references)]
+
+    def _each(self, fn, *args) -> list:
+        """[fn(a, ...) for each camera's arguments], in the map threads where there are some."""
+        if self._pool is None:
+            return [fn(*a) for a in zip(*args)]
+        return list(self._pool.map(fn, *args))
 
     def _start(self, frames) -> None:
         self.filter.initialise(self.initial_state)
@@ -265,8 +277,9 @@ class Tracker:
         n_limbs = len(self.model.limbs)
         static = self.model.static_weights if cfg.static_weights else np.ones(n_limbs)
         out: dict[str, tuple[list, list, list]] = {m: ([], [], []) for m in cfg.measurements}
-        for c, (cam, frame) in enumerate(zip(self.cameras, frames)):
-            proj = project_limbs(cam, geom)
+        projs = [project_limbs(cam, geom) for cam in self.cameras]
+        self._each(lambda frame, proj: prepare(frame, proj, cfg.measurements), frames, projs)
+        for c, (proj, frame) in enumerate(zip(projs, frames)):
             if cfg.view_weights:
                 e = view_weights(static, proj.view_cosine)
             else:

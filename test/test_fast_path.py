@@ -153,3 +153,21 @@ def test_maps_grow_with_the_particles_and_keep_their_values(scene):
     again = M.measure(frame, near, ["edge", "background"])
     for name in first:
         np.testing.assert_allclose(again[name][0], first[name][0], atol=1e-6)
+
+
+def test_maps_built_in_threads_give_the_same_estimates(scene):
+    """With two threads the cameras' maps are built side by side: the same numbers."""
+    from body_tracker.tracker import Tracker, TrackerConfig
+    model = scene["model"]
+    joints = model.joint_positions(scene["states"][:1])[0]
+    images = [scene["image"]] * len(CAMERAS)
+    backgrounds = [scene["background"]] * len(CAMERAS)
+    runs = []
+    for threads in (1, 2):
+        cfg = TrackerConfig(model="walking", particles=60, layers=2, seed=4, threads=threads,
+                            measurements=("edge", "ridge", "background", "template", "coverage"))
+        tracker = Tracker(cfg, CAMERAS, joints, backgrounds)
+        if threads > 1 and tracker._pool is None:
+            pytest.skip("numba has one thread here: no map threads to compare")
+        runs.append([tracker.step(images).state for _ in range(3)])
+    np.testing.assert_array_equal(np.array(runs[0]), np.array(runs[1]))
