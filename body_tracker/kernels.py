@@ -659,3 +659,50 @@ def steer_max(deriv, weights, scale):
                 r2 = abs(w0[b] * a2 + w1[b] * b2 + w2[b] * c2)
                 o[b] = max(r0, max(r1, r2)) * scale
     return out
+
+
+@njit(cache=True, inline="always")
+def _sobel(img, c, y, ym, yp, x, xm, xp):
+    """3x3 Sobel derivatives (Ix, Iy) / 8 of channel c at (x, y), neighbours given."""
+    two, eighth = np.float32(2.0), np.float32(0.125)
+    ix = ((img[ym, xp, c] + two * img[y, xp, c] + img[yp, xp, c])
+          - (img[ym, xm, c] + two * img[y, xm, c] + img[yp, xm, c]))
+    iy = ((img[yp, xm, c] + two * img[yp, x, c] + img[yp, xp, c])
+          - (img[ym, xm, c] + two * img[ym, x, c] + img[ym, xp, c]))
+    return ix * eighth, iy * eighth
+
+
+@njit(cache=True, nogil=True, fastmath=True)
+def steered_edges(img, channel_scale, weights, scale, x0, y0, width, height):
+    """The edge map of one pyramid level's window of a 3-channel image, in one pass.
+
+    out[y, x, b] = max_c |weights[0, b] Ix + weights[1, b] Iy| * channel_scale[c] * scale
+    for the pixels (x0 + x, y0 + y) of ``img`` (H, W, 3), x < width, y < height, where
+    Ix, Iy are 3x3 Sobel derivatives / 8 of channel c with reflected borders (as
+    pyramid.gradient computes them).  Serial, like steer_max.
+    """
+    h, w = img.shape[0], img.shape[1]
+    bins = weights.shape[1]
+    out = np.empty((height, width, bins), np.float32)
+    w0 = weights[0].copy()
+    w1 = weights[1].copy()
+    s0, s1, s2 = channel_scale[0], channel_scale[1], channel_scale[2]
+    for oy in range(height):
+        y = y0 + oy
+        ym = y - 1 if y > 0 else 0  # BORDER_REFLECT: pixel -1 is pixel 0
+        yp = y + 1 if y < h - 1 else h - 1
+        for ox in range(width):
+            x = x0 + ox
+            xm = x - 1 if x > 0 else 0
+            xp = x + 1 if x < w - 1 else w - 1
+            ax, ay = _sobel(img, 0, y, ym, yp, x, xm, xp)
+            bx, by = _sobel(img, 1, y, ym, yp, x, xm, xp)
+            cx, cy = _sobel(img, 2, y, ym, yp, x, xm, xp)
+            ax, ay, bx, by, cx, cy = ax * s0, ay * s0, bx * s1, by * s1, cx * s2, cy * s2
+            o = out[oy, ox]
+            for b in range(bins):
+                r0 = abs(w0[b] * ax + w1[b] * ay)
+                r1 = abs(w0[b] * bx + w1[b] * by)
+                r2 = abs(w0[b] * cx + w1[b] * cy)
+                o[b] = max(r0, max(r1, r2)) * scale
+    return out

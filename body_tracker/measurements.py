@@ -297,22 +297,24 @@ class CameraFrame:
     def _edge(self, _level):
         steer = _steering(second=False)
         scale = np.float32(1.0 / (EDGE_KAPPA * len(self.pyramid)))
-        levels = list(self._levels(self.pyramid, gradient, scale=self._inverse("contrast")))
-        # coarse to fine: each level's steered map plus the coarser ones brought to its grid
+        inverse = self._inverse("contrast")
+        channels = np.ones(self.pyramid.channels, np.float32) if inverse is None else inverse
+        # coarse to fine: each level's steered map plus the coarser ones brought to its grid;
+        # a level's map covers its whole window (the finer level's bilinear reads need its
+        # border pixels), level 0's the box only
         total: np.ndarray | None = None
         origin: tuple[int, int] = (0, 0)
-        for lv, org, g in reversed(levels):
-            steered = kernels.steer_max(g, steer, scale)
+        for lv, org, part in reversed(list(self._levels(self.pyramid))):
             if lv == 0:
                 bx0, by0, bx1, by1 = self.box
-                here = steered[by0 - org[1]:by1 - org[1] + 1, bx0 - org[0]:bx1 - org[0] + 1]
                 target = (bx0, by0, bx1 - bx0 + 1, by1 - by0 + 1)
             else:
-                here = steered
-                target = (org[0], org[1], steered.shape[1], steered.shape[0])
+                target = (org[0], org[1], part.shape[1], part.shape[0])
+            here = kernels.steered_edges(part, channels, steer, scale, target[0] - org[0], target[1] - org[1],
+                                         target[2], target[3])
             if total is not None:
-                here = here + upsample_onto(total, origin, target)
-            total, origin = here, org
+                np.add(here, upsample_onto(total, origin, target), out=here)
+            total, origin = here, (target[0], target[1])
         return total
 
     def _ridge(self, level):
