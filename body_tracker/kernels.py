@@ -501,7 +501,7 @@ def edge_sums(params, runs, limb_runs, longest, t, s, occlusion, w, h, margin, b
     (region pixels, bins) flattened).
     """
     n_part, n_limbs = params.shape[0], params.shape[1]
-    bins = bounds.shape[0]
+    plane = rw * rh
     sums = np.zeros((n_part, n_limbs))
     counts = np.zeros((n_part, n_limbs), np.int64)
     xmax, ymax = w - 1.0 - margin, h - 1.0 - margin
@@ -524,7 +524,7 @@ def edge_sums(params, runs, limb_runs, longest, t, s, occlusion, w, h, margin, b
                     x, y = _position(lk, t[j], s[j])
                     if not (x >= margin and x <= xmax and y >= margin and y <= ymax) or hidden[j - j0]:
                         continue
-                    acc += edge_map[_pixel(x, y, x0, y0, rw, rh) * bins + (bin_pos if s[j] > 0.0 else bin_neg)]
+                    acc += edge_map[(bin_pos if s[j] > 0.0 else bin_neg) * plane + _pixel(x, y, x0, y0, rw, rh)]
                     cnt += 1
             sums[n, k] = acc
             counts[n, k] = cnt
@@ -676,17 +676,18 @@ def _sobel(img, c, y, ym, yp, x, xm, xp):
 def steered_edges(img, channel_scale, weights, scale, x0, y0, width, height):
     """The edge map of one pyramid level's window of a 3-channel image, in one pass.
 
-    out[y, x, b] = max_c |weights[0, b] Ix + weights[1, b] Iy| * channel_scale[c] * scale
+    out[b, y, x] = max_c |weights[0, b] Ix + weights[1, b] Iy| * channel_scale[c] * scale
     for the pixels (x0 + x, y0 + y) of ``img`` (H, W, 3), x < width, y < height, where
     Ix, Iy are 3x3 Sobel derivatives / 8 of channel c with reflected borders (as
     pyramid.gradient computes them).  Serial, like steer_max.
     """
     h, w = img.shape[0], img.shape[1]
     bins = weights.shape[1]
-    out = np.empty((height, width, bins), np.float32)
+    out = np.empty((bins, height, width), np.float32)
     w0 = weights[0].copy()
     w1 = weights[1].copy()
     s0, s1, s2 = channel_scale[0], channel_scale[1], channel_scale[2]
+    row = np.empty((6, width), np.float32)  # one output row's derivatives: Ix, Iy of each channel
     for oy in range(height):
         y = y0 + oy
         ym = y - 1 if y > 0 else 0  # BORDER_REFLECT: pixel -1 is pixel 0
@@ -698,11 +699,50 @@ def steered_edges(img, channel_scale, weights, scale, x0, y0, width, height):
             ax, ay = _sobel(img, 0, y, ym, yp, x, xm, xp)
             bx, by = _sobel(img, 1, y, ym, yp, x, xm, xp)
             cx, cy = _sobel(img, 2, y, ym, yp, x, xm, xp)
-            ax, ay, bx, by, cx, cy = ax * s0, ay * s0, bx * s1, by * s1, cx * s2, cy * s2
-            o = out[oy, ox]
-            for b in range(bins):
-                r0 = abs(w0[b] * ax + w1[b] * ay)
-                r1 = abs(w0[b] * bx + w1[b] * by)
-                r2 = abs(w0[b] * cx + w1[b] * cy)
-                o[b] = max(r0, max(r1, r2)) * scale
+            row[0, ox], row[1, ox] = ax * s0, ay * s0
+            row[2, ox], row[3, ox] = bx * s1, by * s1
+            row[4, ox], row[5, ox] = cx * s2, cy * s2
+        for b in range(bins):  # each orientation's plane row written in order
+            u, v = w0[b], w1[b]
+            for ox in range(width):
+                r0 = abs(u * row[0, ox] + v * row[1, ox])
+                r1 = abs(u * row[2, ox] + v * row[3, ox])
+                r2 = abs(u * row[4, ox] + v * row[5, ox])
+                out[b, oy, ox] = max(r0, max(r1, r2)) * scale
     return out
+
+
+@njit(cache=True, inline="always")
+def _half_step(q, origin, size):
+    """Bilinear taps (i0, i1, weight of i1) at q / 2 - origin, clamped (BORDER_REPLICATE)."""
+    sq = 0.5 * q - origin
+    i = int(math.floor(sq))
+    return min(max(i, 0), size - 1), min(max(i + 1, 0), size - 1), np.float32(sq - i)
+
+
+@njit(cache=True, nogil=True, fastmath=True)
+def add_upsampled(fine, fx0, fy0, coarse, cx0, cy0):
+    """fine[b] += the bilinear values of coarse[b] at q / 2 for every pixel q of fine.
+
+    ``fine`` (B, H, W) holds a level's pixels from (fx0, fy0) on, ``coarse`` (B, h, w)
+    the next coarser level's from (cx0, cy0) on; beyond coarse's border its edge
+    pixels repeat (OpenCV's warpAffine with INTER_LINEAR and BORDER_REPLICATE computes the
+    same).  Serial.
+    """
+    bins, height, width = fine.shape
+    h, w = coarse.shape[1], coarse.shape[2]
+    ix0 = np.empty(width, np.int64)
+    ix1 = np.empty(width, np.int64)
+    fx = np.empty(width, np.float32)
+    for x in range(width):
+        ix0[x], ix1[x], fx[x] = _half_step(fx0 + x, cx0, w)
+    column = np.empty(w, np.float32)  # one row of coarse, interpolated between its rows first
+    for b in range(bins):
+        for y in range(height):
+            iy0, iy1, fy = _half_step(fy0 + y, cy0, h)
+            gy = np.float32(1.0) - fy
+            for i in range(w):
+                column[i] = coarse[b, iy0, i] * gy + coarse[b, iy1, i] * fy
+            for x in range(width):
+                a = column[ix0[x]]
+                fine[b, y, x] += a + (column[ix1[x]] - a) * fx[x]

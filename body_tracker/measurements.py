@@ -87,7 +87,7 @@ import numpy as np
 
 from . import kernels
 from .projection import LimbProjection, Sampling, area_layout, edge_layout, fixed_layout, place, region
-from .pyramid import EDGE_KAPPA, LEVELS, RIDGE_KAPPA, Pyramid, gradient, hessian, level_window, upsample, upsample_onto
+from .pyramid import EDGE_KAPPA, LEVELS, RIDGE_KAPPA, Pyramid, gradient, hessian, level_window, upsample
 
 MEASUREMENTS = ("edge", "ridge", "background", "template", "coverage")
 THESIS_MEASUREMENTS = MEASUREMENTS[:4]
@@ -164,7 +164,8 @@ def _gradient_scale(img: np.ndarray) -> np.ndarray:
     g = gradient(img)
     c = img.shape[2]
     mag = np.abs(g[..., :c]) + np.abs(g[..., c:])
-    return np.percentile(mag.reshape(-1, c), 90, axis=0)
+    # per channel over a contiguous copy: numpy selects along a strided axis slowly
+    return np.array([np.percentile(plane, 90) for plane in np.moveaxis(mag, -1, 0).reshape(c, -1)])
 
 
 def estimate_exposure(frame: Pyramid, reference: Pyramid, threshold: float = 0.12,
@@ -176,21 +177,25 @@ def estimate_exposure(frame: Pyramid, reference: Pyramid, threshold: float = 0.1
     """
     lv = min(level, len(frame) - 1, len(reference) - 1)
     img, ref = frame.levels[lv], reference.levels[lv]
-    usable = (ref > _DARK) & (ref < _BRIGHT) & (img < _BRIGHT)
-    ratio = img / np.maximum(ref, _DARK)
-    gain = np.ones(img.shape[2], np.float32)
+    n_ch = img.shape[2]
+    # channel-major planes: the masks and medians below read each channel contiguously
+    img_c = np.ascontiguousarray(np.moveaxis(img, -1, 0))
+    ref_c = reference.memo(("channel_planes", lv), lambda: np.ascontiguousarray(np.moveaxis(ref, -1, 0)))
+    usable = (ref_c > _DARK) & (ref_c < _BRIGHT) & (img_c < _BRIGHT)
+    ratio = img_c / np.maximum(ref_c, _DARK)
+    gain = np.ones(n_ch, np.float32)
 
     def medians(mask):
-        for c in range(img.shape[2]):
-            m = mask[..., c]
-            if np.count_nonzero(m) >= _MIN_PIXELS:
-                gain[c] = np.median(ratio[..., c][m])
+        for c in range(n_ch):
+            picked = ratio[c][mask[c]]
+            if picked.size >= _MIN_PIXELS:
+                gain[c] = np.median(picked)
 
     medians(usable)
     # once more over the pixels that match the reference at that gain: the person,
     # occluders and other changed pixels no longer pull the median
-    same = _channel_max(np.abs(img / gain - ref)) <= threshold
-    medians(usable & same[..., None])
+    same = np.abs(img_c / gain[:, None, None] - ref_c).max(axis=0) <= threshold
+    medians(usable & same[None])
     s_img = _gradient_scale(img)
     s_ref = reference.memo(("gradient_scale", lv), lambda: _gradient_scale(ref))  # the reference stays
     contrast = np.where(s_ref > 1e-6, s_img / np.maximum(s_ref, 1e-6), 1.0)
@@ -313,7 +318,7 @@ class CameraFrame:
             here = kernels.steered_edges(part, channels, steer, scale, target[0] - org[0], target[1] - org[1],
                                          target[2], target[3])
             if total is not None:
-                np.add(here, upsample_onto(total, origin, target), out=here)
+                kernels.add_upsampled(here, target[0], target[1], total, origin[0], origin[1])
             total, origin = here, (target[0], target[1])
         return total
 

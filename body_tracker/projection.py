@@ -40,6 +40,7 @@ want them (template capture, drawing, tests).
 from __future__ import annotations
 
 from dataclasses import dataclass
+from functools import lru_cache
 
 import numpy as np
 
@@ -198,15 +199,8 @@ def _counts(total: np.ndarray, spacing: float, lo: int, hi: int) -> np.ndarray:
 def edge_layout(proj: LimbProjection, sampling: Sampling) -> Layout:
     """Silhouette samples: both lines, ``edge_spacing`` pixels apart (mean particle)."""
     length, _, _ = proj.extents()
-    n = _counts(length, sampling.edge_spacing, sampling.min_along, sampling.max_along)
-    limb, t, s = [], [], []
-    for li, k in enumerate(n):
-        tt = (np.arange(k) + 0.5) / k
-        for side in (1.0, -1.0):
-            limb.append(np.full(k, li))
-            t.append(tt)
-            s.append(np.full(k, side))
-    return Layout(np.concatenate(limb), np.concatenate(t), np.concatenate(s))
+    return _edge_layout(tuple(int(k) for k in _counts(length, sampling.edge_spacing, sampling.min_along,
+                                                      sampling.max_along)))
 
 
 def area_layout(proj: LimbProjection, sampling: Sampling) -> Layout:
@@ -214,14 +208,39 @@ def area_layout(proj: LimbProjection, sampling: Sampling) -> Layout:
     length, width, _ = proj.extents()
     na = _counts(length, sampling.area_spacing, sampling.min_along, sampling.max_along)
     nb = _counts(width, sampling.area_spacing, sampling.min_across, sampling.max_across)
+    return _area_layout(tuple(int(k) for k in na), tuple(int(k) for k in nb))
+
+
+# A layout depends on its per-limb counts only, which change little from one evaluation
+# to the next: each is built once (layouts are read, never changed).
+@lru_cache(maxsize=512)
+def _edge_layout(counts: tuple) -> Layout:
     limb, t, s = [], [], []
-    for li, (ka, kb) in enumerate(zip(na, nb)):
+    for li, k in enumerate(counts):
+        tt = (np.arange(k) + 0.5) / k
+        for side in (1.0, -1.0):
+            limb.append(np.full(k, li))
+            t.append(tt)
+            s.append(np.full(k, side))
+    return _frozen(Layout(np.concatenate(limb), np.concatenate(t), np.concatenate(s)))
+
+
+@lru_cache(maxsize=512)
+def _area_layout(along: tuple, across: tuple) -> Layout:
+    limb, t, s = [], [], []
+    for li, (ka, kb) in enumerate(zip(along, across)):
         # s-major: each of the kb lines across the limb is one run along it (see Layout)
         ta, sb = np.meshgrid((np.arange(ka) + 0.5) / ka, (np.arange(kb) + 0.5) / kb * 2 - 1, indexing="xy")
         limb.append(np.full(ka * kb, li))
         t.append(ta.ravel())
         s.append(sb.ravel())
-    return Layout(np.concatenate(limb), np.concatenate(t), np.concatenate(s))
+    return _frozen(Layout(np.concatenate(limb), np.concatenate(t), np.concatenate(s)))
+
+
+def _frozen(layout: Layout) -> Layout:
+    for a in (layout.limb, layout.t, layout.s, layout.starts, layout.runs, layout.limb_runs):
+        a.flags.writeable = False
+    return layout
 
 
 def fixed_layout(n_limbs: int, along: int, across: int) -> Layout:

@@ -93,22 +93,6 @@ def upsample(part: np.ndarray, origin: tuple[int, int], level: int, box: tuple) 
     return out if out.ndim == part.ndim else out[..., None]
 
 
-def upsample_onto(part: np.ndarray, origin: tuple[int, int], target: tuple[int, int, int, int]) -> np.ndarray:
-    """Bilinear values of a map of the next coarser level on this level's grid.
-
-    Bilinear values of a map of level l + 1 (``part``, its pixels from ``origin`` on) at
-    q / 2 for every level-l pixel q of ``target`` (x0, y0, width, height).  Summing such
-    steps from the coarsest level down gives each level's bilinear values at p / 2**l
-    exactly: a piecewise-bilinear function on a coarse grid is one on the finer grid too.
-    """
-    ox, oy = origin
-    x0, y0, w, h = target
-    m = np.array([[0.5, 0.0, 0.5 * x0 - ox], [0.0, 0.5, 0.5 * y0 - oy]])
-    out = cv2.warpAffine(part, m, (w, h), flags=cv2.INTER_LINEAR | cv2.WARP_INVERSE_MAP,
-                         borderMode=cv2.BORDER_REPLICATE)
-    return out if out.ndim == part.ndim else out[..., None]
-
-
 class Pyramid:
     """Four levels of one image, with first and second derivatives on demand."""
 
