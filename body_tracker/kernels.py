@@ -746,3 +746,44 @@ def add_upsampled(fine, fx0, fy0, coarse, cx0, cy0):
             for x in range(width):
                 a = column[ix0[x]]
                 fine[b, y, x] += a + (column[ix1[x]] - a) * fx[x]
+
+
+@njit(cache=True, inline="always")
+def _taps(q, scale, origin, size):
+    """Bilinear taps (i0, i1, weight of i1) at q * scale - origin, clamped (BORDER_REPLICATE)."""
+    sq = q * scale - origin
+    i = int(math.floor(sq))
+    return min(max(i, 0), size - 1), min(max(i + 1, 0), size - 1), np.float32(sq - i)
+
+
+@njit(cache=True, nogil=True, fastmath=True)
+def add_foreground(total, bx0, by0, diff, ox, oy, level, threshold):
+    """Add one level's foreground votes to ``total``.
+
+    total[y, x] += 1 where the bilinear value of ``diff`` at level-0 pixel
+    (bx0 + x, by0 + y) / 2**level exceeds ``threshold`` in some channel's magnitude.
+    ``diff`` (h, w, 3) is one pyramid level's frame less its background, from level
+    pixel (ox, oy) on; beyond its border its edge pixels repeat (as pyramid.upsample
+    reads it).  The weights are OpenCV's four-term form.  Serial.
+    """
+    height, width = total.shape
+    h, w = diff.shape[0], diff.shape[1]
+    f = 1.0 / (1 << level)
+    ix0 = np.empty(width, np.int64)
+    ix1 = np.empty(width, np.int64)
+    fx = np.empty(width, np.float32)
+    for x in range(width):
+        ix0[x], ix1[x], fx[x] = _taps(bx0 + x, f, ox, w)
+    one = np.float32(1.0)
+    for y in range(height):
+        iy0, iy1, fy = _taps(by0 + y, f, oy, h)
+        for x in range(width):
+            a, b, gx = ix0[x], ix1[x], fx[x]
+            w00, w01, w10, w11 = (one - gx) * (one - fy), gx * (one - fy), (one - gx) * fy, gx * fy
+            best = np.float32(0.0)
+            for c in range(3):
+                v = (diff[iy0, a, c] * w00 + diff[iy0, b, c] * w01
+                     + diff[iy1, a, c] * w10 + diff[iy1, b, c] * w11)
+                best = max(best, abs(v))
+            if best > threshold:
+                total[y, x] += one

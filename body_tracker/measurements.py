@@ -332,9 +332,10 @@ class CameraFrame:
             raise ValueError("the background measurement needs a background image")
         total = np.zeros(self.region_size[::-1], np.float32)
         frame_levels = self._levels(self.pyramid, scale=self._inverse("gain"))
+        bx0, by0, _, _ = self.box
         for (lv, origin, img), (_, _, bg) in zip(frame_levels, self._levels(self.background)):
-            diff = _channel_max(np.abs(upsample(img - bg, origin, lv, self.box)))
-            total += diff > self.threshold
+            kernels.add_foreground(total, bx0, by0, np.ascontiguousarray(img - bg), origin[0], origin[1], lv,
+                                   np.float32(self.threshold))
         return total / np.float32(len(self.pyramid))
 
     def _colours(self, _level):

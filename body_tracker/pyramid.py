@@ -25,7 +25,8 @@ def to_float(image: np.ndarray) -> np.ndarray:
     """uint8 (or float) image -> float32 in [0, 1], always with a channel axis."""
     img = np.asarray(image)
     if img.dtype == np.uint8:
-        out = img.astype(np.float32) * np.float32(1.0 / 255.0)
+        out = img.astype(np.float32)
+        out *= np.float32(1.0 / 255.0)
     else:
         out = img.astype(np.float32, copy=False)
     return out[..., None] if out.ndim == 2 else out
