@@ -35,7 +35,7 @@ from .prior import PriorConfig
 from .projection import Sampling
 from .recovery import RecoveryConfig
 from .resampling import SCHEMES
-from .tracker import TrackerConfig
+from .tracker import SHAPES, TrackerConfig
 
 PROG = "body-tracker"
 
@@ -126,6 +126,13 @@ def add_tracker_options(p: argparse.ArgumentParser) -> None:
                    help="a view has lost the body when its foreground support falls below this fraction of its recent median")
     g.add_argument("--static-weights", action="store_true",
                    help="the thesis's static limb weights (Tables 3.2, 3.3); default: every limb alike")
+    # issue 9 (real footage): tempered final weights, limb radii from the silhouettes
+    g.add_argument("--temper", type=float, default=d.temper,
+                   help="final weights: the likelihood to this power in (0, 1] (1: plain weighting)")
+    g.add_argument("--target-ess", type=float, default=d.target_ess,
+                   help="final weights tempered to keep this fraction of the particles effective (0: off)")
+    g.add_argument("--shape", default=d.shape, choices=SHAPES,
+                   help="limb radii: stature proportions, or fit to the first frame's silhouettes (needs backgrounds)")
 
 
 def tracker_config(args) -> TrackerConfig:
@@ -146,6 +153,7 @@ def tracker_config(args) -> TrackerConfig:
         static_weights=args.static_weights, threads=args.threads, joint_limits=args.joint_limits,
         ground_sigma=args.ground_sigma, arm_sigma=args.arm_sigma,
         recovery=RecoveryConfig(enabled=args.recovery == "on", loss_support=args.loss_support),
+        temper=args.temper, target_ess=args.target_ess, shape=args.shape,
     )
 
 
@@ -196,6 +204,7 @@ def _cmd_track(args) -> int:
                    config=tracker_config(args), frames=args.frames, start=args.start,
                    overlays=Path(args.overlays) if args.overlays else None, overlay_every=args.overlay_every,
                    plots=Path(args.plots) if args.plots else None,
+                   truth=Path(args.truth) if args.truth else None,
                    diagnostics=Path(args.diagnostics) if args.diagnostics else None, progress=not args.quiet)
     s = track(job)
     notes = ", ".join(f"{c}: {src}" for c, src in s.backgrounds.items())
@@ -364,7 +373,10 @@ def build_parser() -> argparse.ArgumentParser:
     t.add_argument("--start", type=int, default=0, help="first frame to track")
     t.add_argument("--overlays", default=None, help="directory for overlay PNGs")
     t.add_argument("--overlay-every", type=_positive_int, default=1)
-    t.add_argument("--plots", default=None, help="directory for eccentricity plots")
+    t.add_argument("--plots", default=None,
+                   help="directory for eccentricity plots, errors.png (per-joint error over time) and views.gif")
+    t.add_argument("--truth", default=None,
+                   help="reference joints CSV for errors.png (default: --init when it holds later frames)")
     t.add_argument("--diagnostics", default=None, help="JSON-lines file of per-frame diagnostics")
     t.add_argument("--quiet", action="store_true")
     add_tracker_options(t)

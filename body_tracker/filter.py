@@ -19,6 +19,15 @@ per layer; the last layer weighs with the likelihood itself (beta = 1).  This
 spends ``layers`` likelihood evaluations per frame to follow fast limbs that
 plain CONDENSATION loses with the same number of particles; ``layers=1`` is the
 thesis's filter exactly.
+
+Tempering (beyond the thesis).  On real footage the likelihood is sharper than the
+model is right (the limbs are cylinders, the measurements correlated across samples
+and cameras), and the final weights collapse onto a handful of particles, so the
+estimate jumps with whichever particle scored luckiest.  ``temper`` multiplies the
+final layer's log-likelihood by a fixed factor; ``target_ess`` (a fraction of N, 0:
+off) lowers the final exponent, as the annealing layers do theirs, until the weights
+keep that effective sample size.  ``temper=1, target_ess=0`` is plain importance
+weighting.
 """
 
 from __future__ import annotations
@@ -45,13 +54,18 @@ class Estimate:
 class ParticleFilter:
     def __init__(self, prior: TemporalPrior, particles: int, rng: np.random.Generator,
                  resampling: str = "systematic", ess_threshold: float = 1.0, layers: int = 1,
-                 survival: float = 0.5, anneal_scale: float = 0.5):
+                 survival: float = 0.5, anneal_scale: float = 0.5, temper: float = 1.0,
+                 target_ess: float = 0.0):
         if particles < 1:
             raise ValueError("need at least one particle")
         if layers < 1:
             raise ValueError("need at least one layer")
         if not 0.0 < survival <= 1.0 or not 0.0 < anneal_scale <= 1.0:
             raise ValueError("survival and anneal_scale must lie in (0, 1]")
+        if not 0.0 < temper <= 1.0 or not 0.0 <= target_ess <= 1.0:
+            raise ValueError("temper must lie in (0, 1] and target_ess in [0, 1]")
+        self.temper = float(temper)
+        self.target_ess = float(target_ess)
         self.layers = int(layers)
         self.survival = float(survival)
         self.anneal_scale = float(anneal_scale)
@@ -104,9 +118,17 @@ class ParticleFilter:
             moved = self.model.clip(moved[pick] + self.rng.standard_normal(moved.shape) * self.prior.noise_sigma * scale)
             carried = np.full(self.n, -np.log(self.n))
             ll = self._evaluate(log_likelihood, moved, layer)
-        self.log_weights = normalise_log(carried + ll)
+        self.log_weights = normalise_log(carried + self.final_exponent(carried, ll) * ll)
         self.previous, self.states = parents, moved
         return self.estimate(top_k)
+
+    def final_exponent(self, carried: np.ndarray, ll: np.ndarray) -> float:
+        """The power of the likelihood in the final weights: ``temper``, lowered further
+        where needed to keep an effective sample size of ``target_ess`` * N."""
+        beta = self.temper
+        if self.target_ess > 0 and np.isfinite(ll).any():
+            beta *= annealing_exponent(carried, beta * ll, self.target_ess * self.n)
+        return beta
 
     def _evaluate(self, log_likelihood, states: np.ndarray, layer: int) -> np.ndarray:
         ll = np.asarray(log_likelihood(states, layer), dtype=float)

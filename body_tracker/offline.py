@@ -21,6 +21,7 @@ from .calibration import load_calibration
 from .errors import InputError
 from .joints import check_pose, read_joints, write_joints
 from .mobo import MoboSequence, temporal_median
+from . import plots
 from .overlay import draw_pose, eccentricity_plot
 from .paths import check_distinct_outputs, check_output_dir, check_output_file
 from .measurements import NEEDS_BACKGROUND
@@ -42,7 +43,9 @@ class TrackJob:
     overlays: Path | None = None  # directory for overlay PNGs
     overlay_every: int = 1
     overlay_particles: int = 10
-    plots: Path | None = None  # directory for eccentricity plots
+    plots: Path | None = None  # directory for eccentricity plots, the error plot and the views GIF
+    truth: Path | None = None  # reference joints for the error plot (default: --init when it holds later rows)
+    plot_height: int = 240  # rows of each view in the GIF
     diagnostics: Path | None = None  # JSON lines, one per frame
     progress: bool = True
 
@@ -95,6 +98,8 @@ class _CameraFrames:
 def check_job_outputs(job: TrackJob) -> None:
     """Refuse, before any work, outputs that would overwrite an input or cannot be written."""
     inputs = {"--init": job.init, "--calib": job.calib}
+    if job.truth is not None:
+        inputs["--truth"] = job.truth
     sequence = {"the MoBo sequence": Path(job.mobo) / "moboJpg", "the MoBo silhouettes": Path(job.mobo) / "moboBgSub"}
     check_output_file(job.out, "--out", inputs, protected_dirs=sequence)
     if job.diagnostics is not None:
@@ -125,6 +130,8 @@ def track(job: TrackJob) -> TrackSummary:
         if d is not None:
             Path(d).mkdir(parents=True, exist_ok=True)
     diag = open(job.diagnostics, "w") if job.diagnostics else None
+    reference = _reference(job) if job.plots is not None else None
+    pictures = []
     frames, rows, ess, seconds = [], [], [], 0.0
     try:
         for k in range(job.start, stop):
@@ -139,9 +146,12 @@ def track(job: TrackJob) -> TrackSummary:
                 diag.write(json.dumps(_diagnostics(k, est)) + "\n")
             if job.overlays is not None and (k - job.start) % max(job.overlay_every, 1) == 0:
                 _write_overlays(job, tracker, est, images, k)
-            if job.plots is not None and est.index:
-                img = eccentricity_plot({f"frame {k}": est.weights})
-                cv2.imwrite(str(Path(job.plots) / f"eccentricity_{k:05d}.png"), img)
+            if job.plots is not None:
+                if est.index:
+                    img = eccentricity_plot({f"frame {k}": est.weights})
+                    cv2.imwrite(str(Path(job.plots) / f"eccentricity_{k:05d}.png"), img)
+                pictures.append(plots.views(images, tracker.cameras, est.joints, _row(reference, k), k,
+                                            height=job.plot_height))
             if job.progress and (est.index % 10 == 0 or k == stop - 1 or est.event or est.respread):
                 print(f"frame {k}: ESS {est.ess:7.1f}  {est.seconds * 1000:7.1f} ms" + _watch_note(est), file=sys.stderr)
     finally:
@@ -149,9 +159,43 @@ def track(job: TrackJob) -> TrackSummary:
             diag.close()
     job.out.parent.mkdir(parents=True, exist_ok=True)
     write_joints(job.out, frames, np.array(rows))
+    if job.plots is not None:
+        _write_plots(job, frames, np.array(rows), reference, pictures)
     steps = max(len(frames) - 1, 1)
     return TrackSummary(frames=len(frames), seconds=seconds, fps=steps / max(seconds, 1e-9),
                         mean_ess=float(np.mean(ess)) if ess else float("nan"), backgrounds=source)
+
+
+def _reference(job: TrackJob):
+    """The joints the error plot compares with: ``--truth``, else the ``--init`` file
+    when it holds rows after the first tracked frame (an imported capture's peer, a
+    synthetic sequence's ground truth); None when there are none.  Drawn and compared,
+    never given to the tracker."""
+    path = job.truth if job.truth is not None else job.init
+    track = read_joints(path)
+    if job.truth is None and not np.any(track.frames > job.start):
+        return None
+    return track
+
+
+def _row(track, k: int):
+    if track is None:
+        return None
+    try:
+        return track.row(k)
+    except KeyError:
+        return None
+
+
+def _write_plots(job: TrackJob, frames, rows, reference, pictures) -> None:
+    """``errors.png`` (per-joint error over time, with a reference) and ``views.gif``."""
+    from .joints import JointTrack
+    d = Path(job.plots)
+    if reference is not None:
+        result = JointTrack(np.asarray(frames, int), rows)
+        plots.write_error_plot(d / "errors.png", result, reference, title=f"{job.subject} {job.walk}")
+    if pictures:
+        plots.write_gif(d / "views.gif", pictures, fps=10.0)
 
 
 def _watch_note(est: FrameEstimate) -> str:

@@ -42,8 +42,12 @@ from .recovery import LossMonitor, RecoveryConfig, foreground_support, respread,
 from .projection import Sampling, project_limbs
 from .pyramid import Pyramid
 from .resampling import SCHEMES
+from .shape import fit_shape, with_radius_scale
 from .kernels import set_threads
 from .weights import view_weights
+
+
+SHAPES = ("stature", "fit")
 
 
 @dataclass
@@ -65,6 +69,9 @@ class TrackerConfig:
     layers: int = 3  # annealing layers per frame (1: the thesis's CONDENSATION)
     survival: float = 0.5  # annealing: fraction of particles effectively kept per layer
     anneal_scale: float = 0.5  # annealing: prior noise scale per layer
+    temper: float = 1.0  # final weights: the likelihood to this power (filter.py; 1: plain weighting)
+    target_ess: float = 0.0  # final weights tempered further to keep this fraction of N effective (0: off)
+    shape: str = "stature"  # limb radii: "stature" proportions, or "fit" to the first frame's silhouettes (shape.py)
     static_weights: bool = False  # True: the thesis's Tables 3.2/3.3; False: every limb alike
     joint_limits: str = "anatomical"  # body.JOINT_LIMITS: ranges a person obeys, or the thesis's
     ground_sigma: float = 0.05  # metres: the lower ankle near its height above the floor z = 0 (0 or inf: off)
@@ -108,6 +115,12 @@ class TrackerConfig:
             raise InputError(f"layers: must be an integer in [1, 20], not {self.layers!r}")
         if not 0.0 < self.survival <= 1.0 or not 0.0 < self.anneal_scale <= 1.0:
             raise InputError("survival and anneal_scale: must lie in (0, 1]")
+        if not (isinstance(self.temper, (int, float)) and 0.0 < self.temper <= 1.0):
+            raise InputError(f"temper: must lie in (0, 1], not {self.temper!r}")
+        if not (isinstance(self.target_ess, (int, float)) and 0.0 <= self.target_ess <= 1.0):
+            raise InputError(f"target_ess: must lie in [0, 1] (0: off), not {self.target_ess!r}")
+        if self.shape not in SHAPES:
+            raise InputError(f"shape: expected one of {', '.join(SHAPES)}, not {self.shape!r}")
         if not 0.0 <= self.ess_threshold <= 1.0:
             raise InputError(f"ess_threshold: must lie in [0, 1], not {self.ess_threshold}")
         if self.joint_limits not in JOINT_LIMITS:
@@ -176,15 +189,18 @@ class Tracker:
         self.filter = ParticleFilter(TemporalPrior(self.model, config.prior), config.particles, self.rng,
                                      resampling=config.resampling, ess_threshold=config.ess_threshold,
                                      layers=config.layers, survival=config.survival,
-                                     anneal_scale=config.anneal_scale)
+                                     anneal_scale=config.anneal_scale, temper=config.temper,
+                                     target_ess=config.target_ess)
         self.mappings = {m: DynamicGaussian(config.lambdas.get(m, DEFAULT_LAMBDAS[m]), config.window,
                                             config.refit_every, config.outlier_z) for m in config.measurements}
         self.background_pyramids = None
         if any(m in NEEDS_BACKGROUND for m in config.measurements):
             if backgrounds is None or len(backgrounds) != len(self.cameras) or any(b is None for b in backgrounds):
                 raise InputError("the background and coverage measurements need a background image for every camera")
-            self.background_pyramids = [Pyramid(self._checked(b, cam, "background")) for b, cam
-                                        in zip(backgrounds, self.cameras)]
+            self.background_images = [self._checked(b, cam, "background") for b, cam in zip(backgrounds, self.cameras)]
+            self.background_pyramids = [Pyramid(b) for b in self.background_images]
+        self.shape_fit = None  # shape.ShapeFit once the radii were fitted to the first frame
+        self._torso = config.torso
         self.monitor = LossMonitor(config.recovery) if (config.recovery.enabled and
                                                          self.background_pyramids is not None) else None
         self._learn = True
@@ -220,6 +236,8 @@ class Tracker:
     def step(self, images) -> FrameEstimate:
         """Consume one synchronised set of images (one per camera, in camera order)."""
         t0 = time.perf_counter()
+        if self.frames_seen == 0 and self.config.shape == "fit":
+            self._fit_shape(images)
         frames = self.frames(images)
         watch = {}
         if self.frames_seen == 0:
@@ -290,6 +308,17 @@ class Tracker:
             self.references = [bg if bg is not None else p for bg, p in zip(bgs, pyramids)]
         return [CameraFrame(p, bg, self.config.background_threshold, self.config.exposure, ref)
                 for p, bg, ref in zip(pyramids, bgs, self.references)]
+
+    def _fit_shape(self, images) -> None:
+        """Limb radii from the first frame's silhouettes (shape.py); needs backgrounds."""
+        if self.background_pyramids is None:
+            raise InputError("shape: fit needs a background image for every camera (the silhouettes)")
+        fit = fit_shape(self.model, self.initial_state, self.cameras,
+                        [self._checked(img, cam, "frame") for img, cam in zip(images, self.cameras)],
+                        self.background_images, self.config.background_threshold)
+        self.model = with_radius_scale(self.model, fit.scale, torso=self._torso, limits=self.config.joint_limits)
+        self.filter.model = self.filter.prior.model = self.model
+        self.shape_fit = fit
 
     def _start(self, frames) -> None:
         self.filter.initialise(self.initial_state)
