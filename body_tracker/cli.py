@@ -367,7 +367,8 @@ def build_parser() -> argparse.ArgumentParser:
     t.add_argument("--walk", required=True)
     t.add_argument("--cameras", required=True, type=_csv_list)
     t.add_argument("--calib", required=True, help="calibration parameter file (YAML)")
-    t.add_argument("--init", required=True, help="joints CSV holding the initial pose")
+    t.add_argument("--init", required=True,
+                   help="joints CSV holding the initial pose, or 'auto': found from the foreground (needs backgrounds)")
     t.add_argument("--out", required=True, help="result joints CSV")
     t.add_argument("--frames", type=_positive_int, default=None, help="track at most N frames")
     t.add_argument("--start", type=int, default=0, help="first frame to track")

@@ -68,6 +68,26 @@ def _initial_row(path: Path, start: int) -> tuple[np.ndarray, str]:
     return check_pose(row, where), where
 
 
+AUTO = "auto"  # --init auto: the initial pose from the foreground (initialisation.py)
+
+
+def _auto_initial(job: TrackJob, cameras, seq: MoboSequence, backgrounds, stop: int):
+    """The initial pose found from the first frame's foreground (and a frame up to
+    ``TRAVEL_FRAMES`` later for the direction of travel)."""
+    from .initialisation import auto_initialise
+    later_k = min(job.start + TRAVEL_FRAMES, stop - 1, len(seq) - 1)
+    later = [seq.frame(later_k)] if later_k > job.start else None
+    a = auto_initialise(cameras, seq.frame(job.start), backgrounds, model=job.config.model, later=later,
+                        config=job.config)
+    if job.progress:
+        print(f"auto initialisation: stature {a.stature:.2f} m, yaw {np.degrees(a.yaw):.0f} deg (facing by "
+              f"{a.facing}), model/foreground overlap {a.score:.2f}", file=sys.stderr)
+    return check_pose(a.joints, "the auto initialisation"), f"auto initialisation of frame {job.start}"
+
+
+TRAVEL_FRAMES = 10
+
+
 def _backgrounds(seq: MoboSequence) -> tuple[list, dict]:
     images, source = [], {}
     for ci, cam in enumerate(seq.cameras):
@@ -97,7 +117,7 @@ class _CameraFrames:
 
 def check_job_outputs(job: TrackJob) -> None:
     """Refuse, before any work, outputs that would overwrite an input or cannot be written."""
-    inputs = {"--init": job.init, "--calib": job.calib}
+    inputs = {"--calib": job.calib} if str(job.init) == AUTO else {"--init": job.init, "--calib": job.calib}
     if job.truth is not None:
         inputs["--truth"] = job.truth
     sequence = {"the MoBo sequence": Path(job.mobo) / "moboJpg", "the MoBo silhouettes": Path(job.mobo) / "moboBgSub"}
@@ -118,10 +138,16 @@ def track(job: TrackJob) -> TrackSummary:
     if not 0 <= job.start < len(seq):
         raise InputError(f"--start {job.start}: the sequence has frames 0..{len(seq) - 1}")
     stop = len(seq) if job.frames is None else min(len(seq), job.start + job.frames)
-    joints0, where = _initial_row(job.init, job.start)
+    auto = str(job.init) == AUTO
     backgrounds, source = (None, {})
-    if any(m in NEEDS_BACKGROUND for m in job.config.measurements):
+    if auto or any(m in NEEDS_BACKGROUND for m in job.config.measurements) or job.config.shape == "fit":
         backgrounds, source = _backgrounds(seq)
+    if auto:
+        joints0, where = _auto_initial(job, cameras, seq, backgrounds, stop)
+    else:
+        joints0, where = _initial_row(job.init, job.start)
+    if not any(m in NEEDS_BACKGROUND for m in job.config.measurements) and job.config.shape != "fit":
+        backgrounds = None
     try:
         tracker = Tracker(job.config, cameras, joints0, backgrounds, init_source=where)
     except ValueError as e:  # the body fit on a pose it cannot use
@@ -171,6 +197,8 @@ def _reference(job: TrackJob):
     when it holds rows after the first tracked frame (an imported capture's peer, a
     synthetic sequence's ground truth); None when there are none.  Drawn and compared,
     never given to the tracker."""
+    if job.truth is None and str(job.init) == AUTO:
+        return None
     path = job.truth if job.truth is not None else job.init
     track = read_joints(path)
     if job.truth is None and not np.any(track.frames > job.start):

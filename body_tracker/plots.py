@@ -115,12 +115,14 @@ def error_plot(frames, errors_mm: np.ndarray, names=JOINT_NAMES, title: str = ""
         cv2.line(img, (x1 + 12, legend_y - 4), (x1 + 30, legend_y - 4), colour, 2)
         cv2.putText(img, f"{name} {np.nanmean(col):.0f}", (x1 + 36, legend_y), font, 0.4, (0, 0, 0), 1,
                     cv2.LINE_AA)
-    with np.errstate(invalid="ignore"):
-        mean = np.nanmean(np.where(np.isfinite(err), err, np.nan), axis=1) if err.size else err
+    known = np.isfinite(err).sum(axis=1) if err.ndim == 2 else np.zeros(len(frames), int)
+    mean = np.where(known > 0, np.nansum(np.where(np.isfinite(err), err, 0.0), axis=1) / np.maximum(known, 1),
+                    np.nan) if err.ndim == 2 else np.full(len(frames), np.nan)
     polyline(mean, (0, 0, 0), 3)
     legend_y += 20
     cv2.line(img, (x1 + 12, legend_y - 4), (x1 + 30, legend_y - 4), (0, 0, 0), 3)
-    cv2.putText(img, f"mean {np.nanmean(mean):.1f}", (x1 + 36, legend_y), font, 0.45, (0, 0, 0), 1, cv2.LINE_AA)
+    text = f"mean {np.mean(mean[np.isfinite(mean)]):.1f}" if np.isfinite(mean).any() else "mean -"
+    cv2.putText(img, text, (x1 + 36, legend_y), font, 0.45, (0, 0, 0), 1, cv2.LINE_AA)
     return img
 
 

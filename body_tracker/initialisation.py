@@ -1,0 +1,266 @@
+"""Automatic initialisation (the thesis's future work, §5.1): the first pose from the
+foreground, without a hand-made or keypoint-detected initial pose.
+
+1. **Where and how tall.**  Each view's foreground (the frame against its background,
+   :func:`shape.foreground`) is carved into a 3D visual hull: voxels of ``VOXEL`` metres in
+   a box around the point where the views' foreground centroids' rays meet (as the loss
+   recovery finds the person), kept where they fall on foreground in every view that sees
+   them (at least two).  The hull's largest connected part is the person: its lowest
+   voxels are the floor, its height the stature, the mean of its voxels at pelvis height
+   the body's position.
+2. **Which way.**  Where later frames are given and the hull moves more than ``TRAVEL``
+   metres over them, the person faces the way they move (walking forwards).  Otherwise
+   the hull's cross-section at chest height is widest across the body: its principal
+   horizontal axis and its perpendicular are tried, both ways (the chest, not the
+   shoulders: swinging arms lengthen the shoulders' section along the walk; and a hull
+   carved by three or four views follows the cameras as much as the body).
+3. **The pose.**  From each candidate, a standing pose of a body of that stature, a wide
+   annealed search on the first frame: the particle filter with the tracker's likelihood
+   (edge, background and coverage), its particles spread widely (``SPREAD``) and its
+   noise narrowed round by round over ``ROUNDS`` rounds, ``RESTARTS`` times with other
+   seeds.  Of the searches, the one whose model silhouette overlaps the foreground best
+   (intersection over union, mean over views) wins (measured on a synthetic walk: the
+   overlap of 0.50 came with 60 mm, of 0.44 with 155 mm).
+
+It starts from an upright person, standing or walking, feet near the floor, arms below
+the shoulders, alone in the foreground, with a background image per camera.  It does
+not start from a person lying, sitting, bent over or reaching up, nor with a second
+person or a large moving object in the foreground.  A person standing still and
+symmetric is ambiguous front to back (the silhouettes agree); the search then keeps
+whichever scored better.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import cv2
+import numpy as np
+
+from .background import person_masks
+from .body import BodyShape, build_model
+from .camera import Camera
+from .errors import InputError
+from .shape import foreground
+
+VOXEL = 0.03  # metres
+HALF_BOX = (1.3, 1.3, 1.4)  # half extents of the hull's box around the centroid point, metres
+TRAVEL = 0.15  # metres the hull must move to give the facing direction
+SPREAD = 0.35  # radians, the first round's spread of the joint angles
+ROUNDS = 8  # search rounds on the first frame (each an annealed filter step)
+RESTARTS = 3  # searches per candidate (seeds), the best overlap kept
+STATURE_RANGE = (1.2, 2.2)  # plausible statures, metres
+Z_SIGMA = 0.004  # metres per round: the search's noise on the pelvis height
+
+
+@dataclass
+class Hull:
+    points: np.ndarray  # (P, 3) voxel centres of the person's hull
+    floor: float  # z of its lowest voxels
+    top: float  # z of its highest
+
+    @property
+    def height(self) -> float:
+        return self.top - self.floor
+
+    def band(self, lo: float, hi: float) -> np.ndarray:
+        """Voxels between fractions ``lo`` and ``hi`` of the height."""
+        z = self.points[:, 2]
+        return self.points[(z >= self.floor + lo * self.height) & (z <= self.floor + hi * self.height)]
+
+
+@dataclass
+class AutoInit:
+    joints: np.ndarray  # (15, 3) the initial pose found
+    state: np.ndarray  # the model state
+    model: object  # the body model it is a state of
+    stature: float
+    yaw: float
+    score: float  # intersection over union of model and foreground, mean over views
+    facing: str  # how the front was told from the back: "travel" or "search"
+    hull: Hull
+
+
+def solid(mask: np.ndarray, close_px: int | None = None, dilate_px: int = 1) -> np.ndarray:
+    """A foreground mask closed, its holes filled (clothes of the scene's colour inside
+    the outline) and widened by ``dilate_px`` (calibration error): one view's hole
+    would otherwise carve a hole through the hull."""
+    m = mask.astype(np.uint8)
+    if close_px is None:  # gaps of a neck's or a belt's size, in the image's scale
+        close_px = max(3, int(round(0.02 * m.shape[0])))
+    k = cv2.getStructuringElement(cv2.MORPH_ELLIPSE, (2 * close_px + 1, 2 * close_px + 1))
+    m = cv2.morphologyEx(m, cv2.MORPH_CLOSE, k)
+    contours, _ = cv2.findContours(m, cv2.RETR_EXTERNAL, cv2.CHAIN_APPROX_SIMPLE)
+    cv2.drawContours(m, contours, -1, 1, thickness=cv2.FILLED)
+    if dilate_px > 0:
+        m = cv2.dilate(m, cv2.getStructuringElement(cv2.MORPH_ELLIPSE, (2 * dilate_px + 1,) * 2))
+    return m.astype(bool)
+
+
+def _ray_meet(cameras, masks) -> np.ndarray | None:
+    origins, dirs = [], []
+    for cam, m in zip(cameras, masks):
+        ys, xs = np.nonzero(m)
+        if xs.size < 50:
+            continue
+        origins.append(cam.center)
+        dirs.append(cam.backproject(np.array([[xs.mean(), ys.mean()]]))[0])
+    if len(origins) < 2:
+        return None
+    a, b = np.zeros((3, 3)), np.zeros(3)
+    for o, d in zip(origins, dirs):
+        p = np.eye(3) - np.outer(d, d)
+        a += p
+        b += p @ o
+    return np.linalg.lstsq(a, b, rcond=None)[0]
+
+
+def visual_hull(cameras: list[Camera], masks: list[np.ndarray], centre: np.ndarray | None = None,
+                voxel: float = VOXEL) -> Hull:
+    """The person's hull from foreground masks (see the module docstring)."""
+    from scipy import ndimage
+
+    if centre is None:
+        centre = _ray_meet(cameras, masks)
+        if centre is None:
+            raise InputError("auto initialisation: fewer than two views see any foreground")
+    axes = [np.arange(c - h, c + h + 1e-9, voxel) for c, h in zip(centre, HALF_BOX)]
+    gx, gy, gz = np.meshgrid(*axes, indexing="ij")
+    pts = np.stack([gx.ravel(), gy.ravel(), gz.ravel()], axis=1)
+    votes = np.zeros(len(pts), int)
+    seen = np.zeros(len(pts), int)
+    for cam, m in zip(cameras, masks):
+        inside = np.zeros(len(pts), bool)
+        front = cam.depth(pts) > 0
+        px = np.full((len(pts), 2), -1.0)
+        px[front] = cam.project(pts[front])
+        u, v = np.round(px[:, 0]).astype(int), np.round(px[:, 1]).astype(int)
+        inside = front & (u >= 0) & (u < m.shape[1]) & (v >= 0) & (v < m.shape[0])
+        seen += inside
+        votes[inside] += m[v[inside], u[inside]]
+    # on foreground in every view that sees it, but one where three or more do (a view
+    # whose foreground misses a band of the person, clothes of the wall's colour, would
+    # cut the hull in two)
+    occupied = (seen >= 2) & (votes >= seen - (seen >= 3))
+    grid = occupied.reshape(gx.shape)
+    labels, n = ndimage.label(grid)
+    if n == 0:
+        raise InputError("auto initialisation: the views' foregrounds share no volume (no person found)")
+    # the person is the tallest part (a shadow on the floor is flat)
+    tall = ndimage.maximum(gz, labels, index=np.arange(1, n + 1)) - ndimage.minimum(gz, labels, index=np.arange(1, n + 1))
+    person = labels == 1 + int(np.argmax(tall))
+    p = pts[person.ravel()]
+    # the floor: the world's z = 0, or the hull's lowest point where that is higher (a
+    # treadmill, a stage); shadows reach below the feet
+    return Hull(points=p, floor=max(0.0, float(p[:, 2].min())), top=float(p[:, 2].max()))
+
+
+def hull_yaw(hull: Hull) -> float:
+    """Yaw (radians) of the body's forward axis, up to pi: normal to the widest
+    horizontal direction of the chest-height cross-section."""
+    band = hull.band(0.60, 0.72)
+    if len(band) < 10:
+        band = hull.points
+    xy = band[:, :2] - band[:, :2].mean(axis=0)
+    _, vecs = np.linalg.eigh(xy.T @ xy)
+    across = vecs[:, 1]  # largest eigenvalue: shoulder to shoulder
+    forward = np.array([across[1], -across[0]])
+    return float(np.arctan2(forward[1], forward[0]))
+
+
+def silhouette_iou(model, state, cameras, masks) -> float:
+    """Mean over views of intersection / union of the model's silhouette and the foreground."""
+    out = []
+    for cam, m in zip(cameras, masks):
+        sil = person_masks(model, np.asarray(state)[None], cam, 1.0, 0.0, extremities=True)[0]
+        union = np.logical_or(sil, m).sum()
+        out.append(np.logical_and(sil, m).sum() / union if union else 0.0)
+    return float(np.mean(out))
+
+
+def _standing_state(model, hull: Hull, yaw: float) -> np.ndarray:
+    s = model.neutral_state()  # z: the pelvis of a person standing on z = 0
+    centre = hull.band(0.45, 0.60)
+    xy = centre[:, :2].mean(axis=0) if len(centre) else hull.points[:, :2].mean(axis=0)
+    s[model.dof_index("x")], s[model.dof_index("y")] = xy
+    s[model.dof_index("z")] += hull.floor
+    s[model.dof_index("yaw")] = yaw
+    for side in ("right", "left"):  # arms a little away from the body, as a person stands
+        name = f"{side}_shoulder_abduction"
+        if name in model.dof_names:
+            s[model.dof_index(name)] = 0.15
+    return model.clip(s)
+
+
+def _search(model_name: str, joints: np.ndarray, cameras, images, backgrounds, config, rounds: int):
+    """A wide annealed search on one frame from ``joints``: (model, state)."""
+    from dataclasses import replace
+
+    from .recovery import RecoveryConfig
+    from .tracker import Tracker
+
+    # the pelvis height is the hull's (floor plus the template's legs): searched freely, a
+    # crouch with bent knees fits the silhouettes about as well (measured: 20 cm low)
+    prior = replace(config.prior, sigmas={**config.prior.sigmas, "z": Z_SIGMA})
+    cfg = replace(config, model=model_name, measurements=("edge", "background", "coverage"), prior=prior,
+                  recovery=RecoveryConfig(enabled=False), shape="stature", temper=1.0, target_ess=0.0)
+    tr = Tracker(cfg, cameras, joints, backgrounds, init_source="the foreground hull")
+    frames = tr.frames(images)
+    model, f = tr.model, tr.filter
+    spread = np.where(model.is_angle, SPREAD, 0.05)
+    spread[model.dof_index("z")] = 0.01
+    for name in ("yaw",):
+        spread[model.dof_index(name)] = 0.3
+    for name in ("pitch", "roll"):
+        spread[model.dof_index(name)] = 0.1
+    f.initialise(tr.initial_state, spread=spread)
+    for r in range(rounds):
+        f.prior.scale = max(4.0 * 0.7 ** r, 1.0)
+        est = f.step(lambda states, layer: tr.log_likelihood(states, frames, layer))
+    f.prior.scale = 1.0
+    return tr.model, est.mean
+
+
+def auto_initialise(cameras: list[Camera], images: list, backgrounds: list, *, model: str = "full",
+                    later: list | None = None, config=None, threshold: float | None = None,
+                    rounds: int = ROUNDS, restarts: int = RESTARTS) -> AutoInit:
+    """The initial pose from the foreground of ``images`` (one per camera); ``later``: a
+    few later sets of images for the direction of travel.  ``config``: the tracker's
+    :class:`~body_tracker.tracker.TrackerConfig` (particles, layers, seed, limits)."""
+    from dataclasses import replace
+
+    from .tracker import TrackerConfig
+
+    config = config or TrackerConfig(model=model)
+    thr = config.background_threshold if threshold is None else threshold
+    masks = [foreground(np.asarray(i), np.asarray(b), thr) for i, b in zip(images, backgrounds)]
+    hull = visual_hull(cameras, [solid(m) for m in masks])
+    stature = float(np.clip(hull.height, *STATURE_RANGE))
+    yaw0 = hull_yaw(hull)
+    # three or four views carve a hull whose cross-section follows the cameras as much
+    # as the chest: the principal axis and its perpendicular, each both ways
+    facing, candidates = "search", [yaw0 + k * np.pi / 2 for k in range(4)]
+    if later:
+        last = [solid(foreground(np.asarray(i), np.asarray(b), thr)) for i, b in zip(later[-1], backgrounds)]
+        try:
+            moved = visual_hull(cameras, last, centre=None).band(0.45, 0.60)[:, :2].mean(axis=0) \
+                - hull.band(0.45, 0.60)[:, :2].mean(axis=0)
+        except InputError:
+            moved = np.zeros(2)
+        if np.linalg.norm(moved) > TRAVEL:
+            candidates = [float(np.arctan2(moved[1], moved[0]))]
+            facing = "travel"
+    template = build_model(model, BodyShape.from_stature(stature), limits=config.joint_limits)
+    best = None
+    for yaw in candidates:
+        yaw = float(np.arctan2(np.sin(yaw), np.cos(yaw)))
+        guess = template.joint_positions(_standing_state(template, hull, yaw)[None])[0]
+        for r in range(restarts):
+            cfg = replace(config, seed=config.seed + r)
+            m, state = _search(model, guess, cameras, images, backgrounds, cfg, rounds)
+            score = silhouette_iou(m, state, cameras, masks)
+            if best is None or score > best[0]:
+                best = (score, m, state, yaw)
+    score, m, state, yaw = best
+    return AutoInit(joints=m.joint_positions(state[None])[0], state=state, model=m, stature=stature, yaw=yaw,
+                    score=score, facing=facing, hull=hull)

@@ -1,0 +1,94 @@
+"""Automatic initialisation (body_tracker.initialisation, ``track --init auto``)."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from body_tracker.background import person_masks
+from body_tracker.body import BodyShape, build_model
+from body_tracker.calibration import load_calibration
+from body_tracker.cli import main
+from body_tracker.evaluation import evaluate
+from body_tracker.initialisation import auto_initialise, silhouette_iou, solid, visual_hull
+from body_tracker.joints import read_joints
+from body_tracker.mobo import MoboSequence
+from body_tracker.synth import synthesize
+from body_tracker.tracker import TrackerConfig
+
+
+def _person(model, x=0.3, y=-0.2, yaw=0.7):
+    s = model.neutral_state()
+    s[model.dof_index("x")], s[model.dof_index("y")] = x, y
+    s[model.dof_index("z")] += 0.0
+    s[model.dof_index("yaw")] = yaw
+    return s
+
+
+def test_hull_finds_height_and_position(three_cameras):
+    """Bounds: top within 6 cm of the model's crown, position within 5 cm (measured
+    under 3 cm and 1 cm).  (Its heading is not tested: three views carve a hull whose
+    cross-section follows the cameras as much as the chest, 0.8 rad off here, which is
+    why the search tries four headings when the person does not walk.)"""
+    model = build_model("full", BodyShape.from_stature(1.8))
+    state = _person(model)
+    masks = [person_masks(model, state[None], cam, 1.0, 0.0, extremities=False)[0] for cam in three_cameras]
+    hull = visual_hull(three_cameras, [solid(m) for m in masks])
+    geom = model.limb_geometry(state[None])
+    crown = float(geom.end[0, model.limb_names.index("head"), 2])
+    assert abs(hull.top - crown) < 0.06, (hull.top, crown)
+    assert hull.floor == pytest.approx(0.0, abs=0.1)
+    centre = hull.band(0.45, 0.60)[:, :2].mean(axis=0)
+    assert np.linalg.norm(centre - state[:2]) < 0.05
+
+
+def test_no_person_is_a_clear_error(three_cameras):
+    from body_tracker.errors import InputError
+    blank = [np.zeros((c.height, c.width), bool) for c in three_cameras]
+    with pytest.raises(InputError, match="auto initialisation"):
+        visual_hull(three_cameras, blank)
+
+
+def test_overlap_is_one_for_the_model_itself(three_cameras):
+    model = build_model("walking")
+    state = _person(model)
+    masks = [person_masks(model, state[None], cam, 1.0, 0.0)[0] for cam in three_cameras]
+    assert silhouette_iou(model, state, three_cameras, masks) == pytest.approx(1.0)
+    moved = state.copy()
+    moved[0] += 0.3
+    assert silhouette_iou(model, moved, three_cameras, masks) < 0.7
+
+
+@pytest.fixture(scope="module")
+def walk(tmp_path_factory):
+    return synthesize(tmp_path_factory.mktemp("auto"), frames=11, seed=1)
+
+
+@pytest.mark.slow
+def test_auto_initialisation_of_a_synthetic_walk(walk):
+    """Bound: the pose found from the foreground of frame 0 (and frame 10 for the way the
+    person walks) within 90 mm mean of the truth (measured 73 mm; the standing template
+    it starts from is 300-400 mm off)."""
+    seq = MoboSequence(walk.root, walk.subject, walk.walk, walk.cameras)
+    cams = load_calibration(walk.calibration_path).select(walk.cameras)
+    truth = read_joints(walk.truth_path).row(0)
+    a = auto_initialise(cams, seq.frame(0), [seq.background(c) for c in walk.cameras], model="walking",
+                        later=[seq.frame(10)], config=TrackerConfig(model="walking", particles=300, seed=0))
+    assert a.facing == "travel"
+    assert 1.6 < a.stature < 2.0
+    err = np.nanmean(np.linalg.norm(a.joints - truth, axis=1)) * 1000
+    assert err < 90.0, err
+
+
+@pytest.mark.slow
+def test_track_init_auto(walk, tmp_path, capsys):
+    """``track --init auto`` starts without an initial pose; bound: 110 mm mean over the
+    11 frames (measured 66 mm; from the true first pose 24 mm)."""
+    out = tmp_path / "auto.csv"
+    rc = main(["track", "--mobo", str(walk.root), "--subject", walk.subject, "--walk", walk.walk,
+               "--cameras", ",".join(walk.cameras), "--calib", str(walk.calibration_path), "--init", "auto",
+               "--out", str(out), "--model", "walking", "--particles", "300", "--threads", "1"])
+    assert rc == 0
+    assert "auto initialisation: stature" in capsys.readouterr().err
+    ev = evaluate(read_joints(out), read_joints(walk.truth_path))
+    assert ev.frames == 11 and ev.mean_mm < 110.0, ev.mean_mm
