@@ -35,7 +35,7 @@ from .prior import PriorConfig
 from .projection import Sampling
 from .recovery import RecoveryConfig
 from .resampling import SCHEMES
-from .tracker import SHAPES, TrackerConfig
+from .tracker import SHAPES, TEMPER, TrackerConfig
 
 PROG = "body-tracker"
 
@@ -128,7 +128,8 @@ def add_tracker_options(p: argparse.ArgumentParser) -> None:
                    help="the thesis's static limb weights (Tables 3.2, 3.3); default: every limb alike")
     # issue 9 (real footage): tempered final weights, limb radii from the silhouettes
     g.add_argument("--temper", type=float, default=d.temper,
-                   help="final weights: the likelihood to this power in (0, 1] (1: plain weighting)")
+                   help="final weights: the likelihood to this power in (0, 1] (1: plain weighting; default "
+                        "by model: " + ", ".join(f"{m} {v}" for m, v in TEMPER.items()) + ", others 1)")
     g.add_argument("--target-ess", type=float, default=d.target_ess,
                    help="final weights tempered to keep this fraction of the particles effective (0: off)")
     g.add_argument("--shape", default=d.shape, choices=SHAPES,

@@ -8,12 +8,14 @@ foreground, without a hand-made or keypoint-detected initial pose.
    them (at least two).  The hull's largest connected part is the person: its lowest
    voxels are the floor, its height the stature, the mean of its voxels at pelvis height
    the body's position.
-2. **Which way.**  Where later frames are given and the hull moves more than ``TRAVEL``
-   metres over them, the person faces the way they move (walking forwards).  Otherwise
-   the hull's cross-section at chest height is widest across the body: its principal
-   horizontal axis and its perpendicular are tried, both ways (the chest, not the
-   shoulders: swinging arms lengthen the shoulders' section along the walk; and a hull
-   carved by three or four views follows the cameras as much as the body).
+2. **Which way.**  Where later frames are given and the hull's waist moves more than
+   ``TRAVEL`` metres over them (and the later hull is as tall: a poor foreground breaks
+   hulls), the person faces the way they move (walking forwards).  Otherwise the
+   standing template is scored at ``YAWS`` headings by its silhouettes' overlap with the
+   foreground (the hull's own cross-section is no guide with three or four views, which
+   carve it as much as the body does); front and back look alike, so the feet decide
+   (they reach further forward of the shins than back: :func:`feet_forward`), else
+   the heading and its opposite are both searched.
 3. **The pose.**  From each candidate, a standing pose of a body of that stature, a wide
    annealed search on the first frame: the particle filter with the tracker's likelihood
    (edge, background and coverage), its particles spread widely (``SPREAD``) and its
@@ -46,6 +48,10 @@ from .shape import foreground
 VOXEL = 0.03  # metres
 HALF_BOX = (1.3, 1.3, 1.4)  # half extents of the hull's box around the centroid point, metres
 TRAVEL = 0.15  # metres the hull must move to give the facing direction
+WAIST = (0.50, 0.58)  # fractions of the height: the hull's position (above the hanging hands)
+FEET, SHINS = 0.04, (0.12, 0.22)  # fractions of the height: feet and shins
+FOOT_REACH, FOOT_SHIFT = 0.3, 0.02  # metres
+YAWS = 24  # headings the standing template is scored at when the person does not walk
 SPREAD = 0.35  # radians, the first round's spread of the joint angles
 ROUNDS = 8  # search rounds on the first frame (each an annealed filter step)
 RESTARTS = 3  # searches per candidate (seeds), the best overlap kept
@@ -77,7 +83,7 @@ class AutoInit:
     stature: float
     yaw: float
     score: float  # intersection over union of model and foreground, mean over views
-    facing: str  # how the front was told from the back: "travel" or "search"
+    facing: str  # how the front was told from the back: "travel", "feet" or "search"
     hull: Hull
 
 
@@ -168,6 +174,23 @@ def hull_yaw(hull: Hull) -> float:
     return float(np.arctan2(forward[1], forward[0]))
 
 
+def feet_forward(hull: Hull) -> np.ndarray | None:
+    """Horizontal direction (2,) the feet point in, or None when they do not tell: the
+    feet reach further forward of the ankles than back, so the centroid of the hull's
+    lowest ``FEET`` of its height, within ``FOOT_REACH`` of the shins, lies in front of
+    the shins' centroid (by ``FOOT_SHIFT`` at least)."""
+    shins = hull.band(*SHINS)
+    feet = hull.band(0.0, FEET)
+    if len(shins) < 10 or len(feet) < 10:
+        return None
+    c = shins[:, :2].mean(axis=0)
+    feet = feet[np.linalg.norm(feet[:, :2] - c, axis=1) < FOOT_REACH]
+    if len(feet) < 10:
+        return None
+    d = feet[:, :2].mean(axis=0) - c
+    return d / np.linalg.norm(d) if np.linalg.norm(d) > FOOT_SHIFT else None
+
+
 def silhouette_iou(model, state, cameras, masks) -> float:
     """Mean over views of intersection / union of the model's silhouette and the foreground."""
     out = []
@@ -180,7 +203,7 @@ def silhouette_iou(model, state, cameras, masks) -> float:
 
 def _standing_state(model, hull: Hull, yaw: float) -> np.ndarray:
     s = model.neutral_state()  # z: the pelvis of a person standing on z = 0
-    centre = hull.band(0.45, 0.60)
+    centre = hull.band(*WAIST)
     xy = centre[:, :2].mean(axis=0) if len(centre) else hull.points[:, :2].mean(axis=0)
     s[model.dof_index("x")], s[model.dof_index("y")] = xy
     s[model.dof_index("z")] += hull.floor
@@ -237,20 +260,33 @@ def auto_initialise(cameras: list[Camera], images: list, backgrounds: list, *, m
     hull = visual_hull(cameras, [solid(m) for m in masks])
     stature = float(np.clip(hull.height, *STATURE_RANGE))
     yaw0 = hull_yaw(hull)
-    # three or four views carve a hull whose cross-section follows the cameras as much
-    # as the chest: the principal axis and its perpendicular, each both ways
-    facing, candidates = "search", [yaw0 + k * np.pi / 2 for k in range(4)]
+    template = build_model(model, BodyShape.from_stature(stature), limits=config.joint_limits)
+    facing, candidates = "search", None
     if later:
         last = [solid(foreground(np.asarray(i), np.asarray(b), thr)) for i, b in zip(later[-1], backgrounds)]
         try:
-            moved = visual_hull(cameras, last, centre=None).band(0.45, 0.60)[:, :2].mean(axis=0) \
-                - hull.band(0.45, 0.60)[:, :2].mean(axis=0)
+            then = visual_hull(cameras, last, centre=None)
+            # a hull broken by a poor foreground moves without the person
+            moved = then.band(*WAIST)[:, :2].mean(axis=0) - hull.band(*WAIST)[:, :2].mean(axis=0)
+            if abs(then.height - hull.height) > 0.1 * hull.height:
+                moved = np.zeros(2)
         except InputError:
             moved = np.zeros(2)
         if np.linalg.norm(moved) > TRAVEL:
             candidates = [float(np.arctan2(moved[1], moved[0]))]
             facing = "travel"
-    template = build_model(model, BodyShape.from_stature(stature), limits=config.joint_limits)
+    if candidates is None:
+        # the standing template's overlap at YAWS headings picks the axis; front and back
+        # look alike, so both are searched
+        yaws = yaw0 + np.arange(YAWS) * 2 * np.pi / YAWS
+        scores = [silhouette_iou(template, _standing_state(template, hull, y), cameras, masks) for y in yaws]
+        best_yaw = float(yaws[int(np.argmax(scores))])
+        candidates = [best_yaw, best_yaw + np.pi]
+        toes = feet_forward(hull)
+        if toes is not None:
+            forward = np.array([np.cos(best_yaw), np.sin(best_yaw)])
+            candidates = [best_yaw if toes @ forward > 0 else best_yaw + np.pi]
+            facing = "feet"
     best = None
     for yaw in candidates:
         yaw = float(np.arctan2(np.sin(yaw), np.cos(yaw)))

@@ -48,6 +48,13 @@ from .weights import view_weights
 
 
 SHAPES = ("stature", "fit")
+# The final weights' power when ``temper`` is not set, per body model (issue 9).  The full
+# model on the shared capture (4 views, 500 particles, 100 frames, tracker seeds 0-2):
+# 0.3 gave 91 mm mean (100.6 / 84.9 / 88.4), 1 gave 109 (110.9 / 83.6 / 131.4); on 30
+# frames the same (61.4 against 61.7).  The walking model on the stress suite (2000
+# particles, 40 frames, five sequences): 0.3 was 1.9 mm worse (31.0 against 29.1), so
+# the other models keep plain weighting.
+TEMPER = {"full": 0.3}
 
 
 @dataclass
@@ -69,7 +76,7 @@ class TrackerConfig:
     layers: int = 3  # annealing layers per frame (1: the thesis's CONDENSATION)
     survival: float = 0.5  # annealing: fraction of particles effectively kept per layer
     anneal_scale: float = 0.5  # annealing: prior noise scale per layer
-    temper: float = 1.0  # final weights: the likelihood to this power (filter.py; 1: plain weighting)
+    temper: float | None = None  # final weights: the likelihood to this power (filter.py; 1: plain); None: TEMPER
     target_ess: float = 0.0  # final weights tempered further to keep this fraction of N effective (0: off)
     shape: str = "stature"  # limb radii: "stature" proportions, or "fit" to the first frame's silhouettes (shape.py)
     static_weights: bool = False  # True: the thesis's Tables 3.2/3.3; False: every limb alike
@@ -83,6 +90,10 @@ class TrackerConfig:
     top_k: int = 10
     seed: int = 0
     threads: int = 0  # threads of the compiled sample loops (0: one per core); numba's setting is per process
+
+    @property
+    def effective_temper(self) -> float:
+        return float(self.temper) if self.temper is not None else TEMPER.get(self.model, 1.0)
 
     def validate(self) -> None:
         """Refuse bad values with a message naming the setting."""
@@ -115,8 +126,8 @@ class TrackerConfig:
             raise InputError(f"layers: must be an integer in [1, 20], not {self.layers!r}")
         if not 0.0 < self.survival <= 1.0 or not 0.0 < self.anneal_scale <= 1.0:
             raise InputError("survival and anneal_scale: must lie in (0, 1]")
-        if not (isinstance(self.temper, (int, float)) and 0.0 < self.temper <= 1.0):
-            raise InputError(f"temper: must lie in (0, 1], not {self.temper!r}")
+        if self.temper is not None and not (isinstance(self.temper, (int, float)) and 0.0 < self.temper <= 1.0):
+            raise InputError(f"temper: must lie in (0, 1] (or be left unset: {TEMPER} by model), not {self.temper!r}")
         if not (isinstance(self.target_ess, (int, float)) and 0.0 <= self.target_ess <= 1.0):
             raise InputError(f"target_ess: must lie in [0, 1] (0: off), not {self.target_ess!r}")
         if self.shape not in SHAPES:
@@ -189,7 +200,7 @@ class Tracker:
         self.filter = ParticleFilter(TemporalPrior(self.model, config.prior), config.particles, self.rng,
                                      resampling=config.resampling, ess_threshold=config.ess_threshold,
                                      layers=config.layers, survival=config.survival,
-                                     anneal_scale=config.anneal_scale, temper=config.temper,
+                                     anneal_scale=config.anneal_scale, temper=config.effective_temper,
                                      target_ess=config.target_ess)
         self.mappings = {m: DynamicGaussian(config.lambdas.get(m, DEFAULT_LAMBDAS[m]), config.window,
                                             config.refit_every, config.outlier_z) for m in config.measurements}
