@@ -153,7 +153,8 @@ def visual_hull(cameras: list[Camera], masks: list[np.ndarray], centre: np.ndarr
     if n == 0:
         raise InputError("auto initialisation: the views' foregrounds share no volume (no person found)")
     # the person is the tallest part (a shadow on the floor is flat)
-    tall = ndimage.maximum(gz, labels, index=np.arange(1, n + 1)) - ndimage.minimum(gz, labels, index=np.arange(1, n + 1))
+    index = np.arange(1, n + 1)
+    tall = ndimage.maximum(gz, labels, index=index) - ndimage.minimum(gz, labels, index=index)
     person = labels == 1 + int(np.argmax(tall))
     p = pts[person.ravel()]
     # the floor: the world's z = 0, or the hull's lowest point where that is higher (a

@@ -72,3 +72,20 @@ def test_write_error_plot(tmp_path):
     frames, err = write_error_plot(tmp_path / "e.png", r, t)
     assert cv2.imread(str(tmp_path / "e.png")) is not None
     np.testing.assert_allclose(err, np.sqrt(3) * 10.0)
+
+
+@pytest.mark.slow
+def test_track_plots_writes_the_error_plot_and_the_gif(tmp_path):
+    from body_tracker.cli import main
+    from body_tracker.synth import synthesize
+    r = synthesize(tmp_path / "seq", frames=3, seed=2)
+    out = tmp_path / "plots"
+    rc = main(["track", "--mobo", str(r.root), "--subject", r.subject, "--walk", r.walk,
+               "--cameras", ",".join(r.cameras), "--calib", str(r.calibration_path), "--init", str(r.truth_path),
+               "--out", str(tmp_path / "res.csv"), "--model", "lower_body", "--particles", "30", "--layers", "1",
+               "--quiet", "--plots", str(out)])
+    assert rc == 0
+    assert cv2.imread(str(out / "errors.png")) is not None
+    assert (out / "views.gif").stat().st_size > 10000
+    assert sorted(p.name for p in out.glob("eccentricity_*.png")) == ["eccentricity_00001.png",
+                                                                       "eccentricity_00002.png"]
