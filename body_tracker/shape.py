@@ -20,10 +20,11 @@ background image per camera, each limb's width is measured in every view:
 - a scan line gives the ratio of the silhouette's width (both sides counted) to the
   model's projected width there.
 
-A limb's radius scale is the median ratio over its scan lines in all views, pooled
-with its mirror limb (left and right are alike in a person; the two give twice the
-lines, and one hidden side borrows the other's); it is clipped to ``LIMITS`` and left
-at 1 when fewer than ``MIN_LINES`` lines count.  Every semi-axis of the limb, at both
+A limb's radius scale is the median over views of each view's median ratio (a view
+wrong about a limb, through a ghost or an inpainted hole in its background, then
+counts once), pooled with its mirror limb (left and right are alike in a person; one
+hidden side borrows the other's); it is clipped to ``LIMITS`` and left at 1 when fewer
+than ``MIN_LINES`` lines count.  Every semi-axis of the limb, at both
 ends, is multiplied by it (the taper and the torso's depth-to-width ratio are kept:
 one view sees only a width).
 
@@ -50,8 +51,9 @@ REACH = 3.0  # how far a scan reaches, in model half-widths
 STEP_PX = 0.5  # scan resolution, pixels
 GAP = 0.4  # background stretches shorter than this many model half-widths are holes, not the edge
 OTHERS_SCALE = 1.2  # other limbs' bands, in their model radii, that stop a scan
-LIMITS = (0.6, 2.0)  # the radius scales a fit may give
+LIMITS = (0.8, 2.0)  # radius scales a fit may give (narrower is mostly an arm merged with the torso)
 MIN_LINES = 6  # scan lines a limb needs (pooled with its mirror) for a fit
+VIEW_LINES = 2  # scan lines a view needs to give a limb its median
 
 
 @dataclass
@@ -60,7 +62,7 @@ class ShapeFit:
 
     limbs: tuple  # limb names
     scale: np.ndarray  # (L,) the radius scale applied
-    ratio: np.ndarray  # (L,) median silhouette / model width of the limb's own lines (NaN: none)
+    ratio: np.ndarray  # (L,) median over views of the limb's own silhouette / model width (NaN: none)
     lines: np.ndarray  # (L,) scan lines that counted for the limb itself
     per_camera: dict = field(default_factory=dict)  # camera -> (L,) median ratio in that view (NaN: none)
 
@@ -168,17 +170,20 @@ def fit_shape(model: BodyModel, state: np.ndarray, cameras: list, images: list, 
         for li, r in enumerate(got):
             pooled[li].append(r)
     own = [np.concatenate(r) if r else np.zeros(0) for r in pooled]
+    # one view's median per limb: a view whose foreground is wrong around a limb (a ghost,
+    # an inpainted hole, a second person) then counts once, not by its number of lines
+    views = [[np.median(r) for r in per_view if r.size >= VIEW_LINES] for per_view in pooled]
     scale = np.ones(len(names))
     ratio = np.full(len(names), np.nan)
     for li, name in enumerate(names):
         m = _mirror(name)
-        lines = own[li]
-        if own[li].size:
-            ratio[li] = float(np.median(own[li]))
-        if m in names:
-            lines = np.concatenate([lines, own[names.index(m)]])
-        if lines.size >= MIN_LINES:
-            scale[li] = float(np.clip(np.median(lines), *LIMITS))
+        if views[li]:
+            ratio[li] = float(np.median(views[li]))
+        both = [li] + ([names.index(m)] if m in names else [])
+        lines = sum(own[k].size for k in both)
+        medians = [v for k in both for v in views[k]]
+        if lines >= MIN_LINES and medians:
+            scale[li] = float(np.clip(np.median(medians), *LIMITS))
     return ShapeFit(limbs=names, scale=scale, ratio=ratio, lines=np.array([r.size for r in own]),
                     per_camera=per_camera)
 

@@ -1,0 +1,79 @@
+"""Body shape from the silhouettes on real footage (../shared/data/pose2sim_balancing):
+the limb radii fitted at the first frame against a background estimated with the person
+at the first pose masked out (the peer's first row only).  Skips cleanly where ../shared
+is absent."""
+
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from body_tracker.background import write_backgrounds
+from body_tracker.calibration import load_calibration
+from body_tracker.fitting import fit_body
+from body_tracker.importer import ImportJob, import_footage
+from body_tracker.joints import read_joints, write_joints
+from body_tracker.mobo import MoboSequence
+from body_tracker.shape import LIMITS, fit_shape, foreground, scan_ratios, with_radius_scale
+
+DATA = Path(__file__).resolve().parents[1].parent / "shared" / "data" / "pose2sim_balancing"
+pytestmark = [pytest.mark.skipif(not (DATA / "Calib_qualisys.toml").is_file(),
+                                 reason=f"real footage not present at {DATA}"), pytest.mark.slow]
+
+
+@pytest.fixture(scope="module")
+def capture(tmp_path_factory):
+    out = tmp_path_factory.mktemp("capture")
+    s = import_footage(ImportJob(videos=[str(DATA / f"cam0{k}.mp4") for k in range(1, 5)],
+                                 calib=DATA / "Calib_qualisys.toml", out=out / "seq",
+                                 trc=DATA / "BalancingTrial_0-100.trc", scale=0.5))
+    first = read_joints(s.joints_path)
+    init = out / "init.csv"
+    write_joints(init, [0], first.positions[:1])
+    write_backgrounds(s.root, s.subject, s.walk, s.cameras, s.calibration_path, init)
+    return s, first.positions[0]
+
+
+def test_fitted_widths_match_the_silhouettes(capture):
+    """Bounds: after the fit, each limb's (left and right pooled) silhouette / model width,
+    the median over views of each view's median, within 0.8-1.25 where six scan lines
+    count and the fit did not stop at its limits (measured 0.99-1.00: thighs, calves, head,
+    forearms; the upper arms, whose silhouettes merge with the torso's, read 0.6 and stop
+    at 0.8); before it, the head and calves at least 15 % narrower than the person
+    (measured 1.56 and 1.23)."""
+    s, joints = capture
+    cams = load_calibration(s.calibration_path).select(s.cameras)
+    seq = MoboSequence(s.root, s.subject, s.walk, s.cameras)
+    images, bgs = seq.frame(0), [seq.background(c) for c in s.cameras]
+    model, state = fit_body("full", joints, limits="anatomical")
+    fit = fit_shape(model, state, cams, images, bgs)
+    fitted = with_radius_scale(model, fit.scale, limits="anatomical")
+    masks = [foreground(i, b, 0.12) for i, b in zip(images, bgs)]
+
+    names = model.limb_names
+
+    def ratios(m):
+        """Per limb pair (left and right pooled, as the fit pools them): the median over
+        views of each view's median ratio, and the scan lines."""
+        per = [scan_ratios(m, state, cam, mask) for cam, mask in zip(cams, masks)]
+        out = {}
+        for name in names:
+            pair = [names.index(n) for n in (name, name.replace("right_", "left_")) if n in names]
+            views = [np.median(p[li]) for p in per for li in pair if p[li].size >= 2]
+            out[name.replace("right_", "")] = (np.median(views) if views else np.nan,
+                                               sum(p[li].size for p in per for li in pair))
+        return out
+
+    before, after = ratios(model), ratios(fitted)
+    checked = 0
+    for part, (r, lines) in after.items():
+        if part.startswith("left_"):
+            continue
+        clipped = any(abs(fit.scale[li] - b) < 1e-9 for li, n in enumerate(names) if n.endswith(part)
+                      for b in LIMITS)
+        if lines >= 6 and not clipped:
+            assert 0.8 < r < 1.25, (part, r, lines, fit.describe())
+            checked += 1
+    assert checked >= 4
+    for part in ("head", "calf"):
+        assert before[part][0] > 1.15, (part, before[part])
