@@ -210,6 +210,9 @@ class Tracker:
                 raise InputError("the background and coverage measurements need a background image for every camera")
             self.background_images = [self._checked(b, cam, "background") for b, cam in zip(backgrounds, self.cameras)]
             self.background_pyramids = [Pyramid(b) for b in self.background_images]
+        elif config.shape == "fit" and backgrounds is not None and len(backgrounds) == len(self.cameras) \
+                and all(b is not None for b in backgrounds):  # the silhouettes of the shape fit only
+            self.background_images = [self._checked(b, cam, "background") for b, cam in zip(backgrounds, self.cameras)]
         self.shape_fit = None  # shape.ShapeFit once the radii were fitted to the first frame
         self._torso = config.torso
         self.monitor = LossMonitor(config.recovery) if (config.recovery.enabled and
@@ -322,7 +325,7 @@ class Tracker:
 
     def _fit_shape(self, images) -> None:
         """Limb radii from the first frame's silhouettes (shape.py); needs backgrounds."""
-        if self.background_pyramids is None:
+        if getattr(self, "background_images", None) is None:
             raise InputError("shape: fit needs a background image for every camera (the silhouettes)")
         fit = fit_shape(self.model, self.initial_state, self.cameras,
                         [self._checked(img, cam, "frame") for img, cam in zip(images, self.cameras)],

@@ -121,3 +121,14 @@ def test_fit_needs_backgrounds(three_cameras):
         tr.step([np.zeros((c.height, c.width, 3), np.uint8) for c in three_cameras])
     with pytest.raises(InputError, match="shape"):
         TrackerConfig(shape="tall").validate()
+
+
+def test_fit_with_backgrounds_but_no_background_measurement(three_cameras):
+    model = build_model("full")
+    state = _standing(model)
+    joints = model.joint_positions(state[None])[0]
+    frames, bgs = _scene(model, state, three_cameras, TRUE_SCALE)
+    cfg = TrackerConfig(model="full", particles=10, measurements=("edge",), shape="fit")
+    tr = Tracker(cfg, three_cameras, joints, bgs)
+    tr.step(frames)
+    assert tr.shape_fit is not None and tr.background_pyramids is None
