@@ -157,6 +157,7 @@ def _cmd_track(args) -> int:
                    config=tracker_config(args), frames=args.frames, start=args.start,
                    overlays=Path(args.overlays) if args.overlays else None, overlay_every=args.overlay_every,
                    plots=Path(args.plots) if args.plots else None,
+                   truth=Path(args.truth) if args.truth else None,
                    diagnostics=Path(args.diagnostics) if args.diagnostics else None, progress=not args.quiet)
     s = track(job)
     notes = ", ".join(f"{c}: {src}" for c, src in s.backgrounds.items())
@@ -319,13 +320,17 @@ def build_parser() -> argparse.ArgumentParser:
     t.add_argument("--walk", required=True)
     t.add_argument("--cameras", required=True, type=_csv_list)
     t.add_argument("--calib", required=True, help="calibration parameter file (YAML)")
-    t.add_argument("--init", required=True, help="joints CSV holding the initial pose")
+    t.add_argument("--init", required=True,
+                   help="joints CSV holding the initial pose, or 'auto': found from the foreground (needs backgrounds)")
     t.add_argument("--out", required=True, help="result joints CSV")
     t.add_argument("--frames", type=_positive_int, default=None, help="track at most N frames")
     t.add_argument("--start", type=int, default=0, help="first frame to track")
     t.add_argument("--overlays", default=None, help="directory for overlay PNGs")
     t.add_argument("--overlay-every", type=_positive_int, default=1)
-    t.add_argument("--plots", default=None, help="directory for eccentricity plots")
+    t.add_argument("--plots", default=None,
+                   help="directory for eccentricity plots, errors.png (per-joint error over time) and views.gif")
+    t.add_argument("--truth", default=None,
+                   help="reference joints CSV for errors.png (default: --init when it holds later frames)")
     t.add_argument("--diagnostics", default=None, help="JSON-lines file of per-frame diagnostics")
     t.add_argument("--quiet", action="store_true")
     add_tracker_options(t)

@@ -18,6 +18,7 @@ import sys
 import cv2
 import numpy as np
 
+from . import plots
 from .calibration import load_calibration
 from .errors import InputError
 from .joints import check_pose, read_joints, write_joints
@@ -43,7 +44,9 @@ class TrackJob:
     overlays: Path | None = None  # directory for overlay PNGs
     overlay_every: int = 1
     overlay_particles: int = 10
-    plots: Path | None = None  # directory for eccentricity plots
+    plots: Path | None = None  # directory for eccentricity plots, the error plot and the views GIF
+    truth: Path | None = None  # reference joints for the error plot (default: --init when it holds later rows)
+    plot_height: int = 240  # rows of each view in the GIF
     diagnostics: Path | None = None  # JSON lines, one per frame
     progress: bool = True
 
@@ -66,6 +69,27 @@ def _initial_row(path: Path, start: int) -> tuple[np.ndarray, str]:
         raise InputError(f"--init: {path} has no row for frame {start} (--start; it has frames "
                          f"{int(track.frames.min())}..{int(track.frames.max())})") from None
     return check_pose(row, where), where
+
+
+AUTO = "auto"  # --init auto: the initial pose from the foreground (initialisation.py)
+
+
+def _auto_initial(job: TrackJob, cameras, seq: MoboSequence, backgrounds, stop: int):
+    """The initial pose found from the first frame's foreground (and a frame up to
+    ``TRAVEL_FRAMES`` later for the direction of travel).
+    """
+    from .initialisation import auto_initialise
+    later_k = min(job.start + TRAVEL_FRAMES, stop - 1, len(seq) - 1)
+    later = [seq.frame(later_k)] if later_k > job.start else None
+    a = auto_initialise(cameras, seq.frame(job.start), backgrounds, model=job.config.model, later=later,
+                        config=job.config)
+    if job.progress:
+        print(f"auto initialisation: stature {a.stature:.2f} m, yaw {np.degrees(a.yaw):.0f} deg (facing by "
+              f"{a.facing}), model/foreground overlap {a.score:.2f}", file=sys.stderr)
+    return check_pose(a.joints, "the auto initialisation"), f"auto initialisation of frame {job.start}"
+
+
+TRAVEL_FRAMES = 10
 
 
 def _backgrounds(seq: MoboSequence) -> tuple[list, dict]:
@@ -97,7 +121,9 @@ class _CameraFrames:
 
 def check_job_outputs(job: TrackJob) -> None:
     """Refuse, before any work, outputs that would overwrite an input or cannot be written."""
-    inputs = {"--init": job.init, "--calib": job.calib}
+    inputs = {"--calib": job.calib} if str(job.init) == AUTO else {"--init": job.init, "--calib": job.calib}
+    if job.truth is not None:
+        inputs["--truth"] = job.truth
     sequence = {"the MoBo sequence": Path(job.mobo) / "moboJpg", "the MoBo silhouettes": Path(job.mobo) / "moboBgSub"}
     check_output_file(job.out, "--out", inputs, protected_dirs=sequence)
     if job.diagnostics is not None:
@@ -116,11 +142,17 @@ def track(job: TrackJob) -> TrackSummary:
     if not 0 <= job.start < len(seq):
         raise InputError(f"--start {job.start}: the sequence has frames 0..{len(seq) - 1}")
     stop = len(seq) if job.frames is None else min(len(seq), job.start + job.frames)
-    joints0, where = _initial_row(job.init, job.start)
+    auto = str(job.init) == AUTO
     backgrounds: list | None = None
     source: dict[str, str] = {}
-    if any(m in NEEDS_BACKGROUND for m in job.config.measurements):
+    if auto or any(m in NEEDS_BACKGROUND for m in job.config.measurements) or job.config.shape == "fit":
         backgrounds, source = _backgrounds(seq)
+    if auto:
+        joints0, where = _auto_initial(job, cameras, seq, backgrounds, stop)
+    else:
+        joints0, where = _initial_row(job.init, job.start)
+    if not any(m in NEEDS_BACKGROUND for m in job.config.measurements) and job.config.shape != "fit":
+        backgrounds = None
     try:
         tracker = Tracker(job.config, cameras, joints0, backgrounds, init_source=where)
     except ValueError as e:  # the body fit on a pose it cannot use
@@ -129,6 +161,8 @@ def track(job: TrackJob) -> TrackSummary:
         if d is not None:
             Path(d).mkdir(parents=True, exist_ok=True)
     diag = open(job.diagnostics, "w") if job.diagnostics else None
+    reference = _reference(job) if job.plots is not None else None
+    pictures = []
     frames, rows, ess, seconds = [], [], [], 0.0
     try:
         for k in range(job.start, stop):
@@ -143,9 +177,12 @@ def track(job: TrackJob) -> TrackSummary:
                 diag.write(json.dumps(_diagnostics(k, est)) + "\n")
             if job.overlays is not None and (k - job.start) % max(job.overlay_every, 1) == 0:
                 _write_overlays(job, tracker, est, images, k)
-            if job.plots is not None and est.index:
-                img = eccentricity_plot({f"frame {k}": est.weights})
-                cv2.imwrite(str(Path(job.plots) / f"eccentricity_{k:05d}.png"), img)
+            if job.plots is not None:
+                if est.index:
+                    img = eccentricity_plot({f"frame {k}": est.weights})
+                    cv2.imwrite(str(Path(job.plots) / f"eccentricity_{k:05d}.png"), img)
+                pictures.append(plots.views(images, tracker.cameras, est.joints, _row(reference, k), k,
+                                            height=job.plot_height))
             if job.progress and (est.index % 10 == 0 or k == stop - 1 or est.event or est.respread):
                 print(f"frame {k}: ESS {est.ess:7.1f}  {est.seconds * 1000:7.1f} ms" + _watch_note(est),
                       file=sys.stderr)
@@ -154,9 +191,46 @@ def track(job: TrackJob) -> TrackSummary:
             diag.close()
     job.out.parent.mkdir(parents=True, exist_ok=True)
     write_joints(job.out, frames, np.array(rows))
+    if job.plots is not None:
+        _write_plots(job, frames, np.array(rows), reference, pictures)
     steps = max(len(frames) - 1, 1)
     return TrackSummary(frames=len(frames), seconds=seconds, fps=steps / max(seconds, 1e-9),
                         mean_ess=float(np.mean(ess)) if ess else float("nan"), backgrounds=source)
+
+
+def _reference(job: TrackJob):
+    """The joints the error plot compares with: ``--truth``, else the ``--init`` file
+    when it holds rows after the first tracked frame (an imported capture's peer, a
+    synthetic sequence's ground truth); None when there are none.  Drawn and compared,
+    never given to the tracker.
+    """
+    if job.truth is None and str(job.init) == AUTO:
+        return None
+    path = job.truth if job.truth is not None else job.init
+    track = read_joints(path)
+    if job.truth is None and not np.any(track.frames > job.start):
+        return None
+    return track
+
+
+def _row(track, k: int):
+    if track is None:
+        return None
+    try:
+        return track.row(k)
+    except KeyError:
+        return None
+
+
+def _write_plots(job: TrackJob, frames, rows, reference, pictures) -> None:
+    """``errors.png`` (per-joint error over time, with a reference) and ``views.gif``."""
+    from .joints import JointTrack
+    d = Path(job.plots)
+    if reference is not None:
+        result = JointTrack(np.asarray(frames, int), rows)
+        plots.write_error_plot(d / "errors.png", result, reference, title=f"{job.subject} {job.walk}")
+    if pictures:
+        plots.write_gif(d / "views.gif", pictures, fps=10.0)
 
 
 def _watch_note(est: FrameEstimate) -> str:

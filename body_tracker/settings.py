@@ -44,6 +44,7 @@ from .errors import InputError
 from .likelihood import DEFAULT_LAMBDAS
 from .measurements import EXPOSURES, MEASUREMENTS, THESIS_MEASUREMENTS
 from .resampling import SCHEMES
+from .shape import SHAPES
 from .topics import SYNCHRONIZED
 
 if TYPE_CHECKING:
@@ -191,6 +192,17 @@ def default_measurements(model: str) -> tuple[str, ...]:
     return tuple(THESIS_MEASUREMENTS) if model in ("walking", "full") else ("edge", "background")
 
 
+# The final weights' power by body model where ``temper`` is 0: the full model (arms that
+# reach and wave, poses the temporal prior knows little of) keeps more particles in play;
+# the walking models are better with plain weighting (README, "Real footage").
+TEMPER = {"full": 0.3}
+
+
+def default_temper(model: str) -> float:
+    """The likelihood's power in the final weights when none is set."""
+    return TEMPER.get(model, 1.0)
+
+
 _NODE = "the node's own input, output or timing (offline: the job's options)"
 
 SETTINGS: tuple[Setting, ...] = (
@@ -257,6 +269,13 @@ SETTINGS: tuple[Setting, ...] = (
             "(0 or inf: off)", "ground_sigma", low=0.0, high=math.inf),
     Setting("arm_sigma", float, 0.3, "radians: the arms swing in opposition about their initial pose "
             "(walking model; 0 or inf: off)", "arm_sigma", low=0.0, high=math.inf),
+    Setting("temper", float, 0.0, "final weights: the likelihood to this power (1: plain weighting; 0: by "
+            "model, " + ", ".join(f"{m} {v}" for m, v in TEMPER.items()) + ", the others 1)", "temper",
+            low=0.0, high=1.0),
+    Setting("target_ess", float, 0.0, "final weights tempered further to keep this fraction of the particles "
+            "effective (0: off)", "target_ess", low=0.0, high=1.0),
+    Setting("shape", str, "stature", "limb radii: stature proportions, or fit to the first frame's silhouettes "
+            "(needs backgrounds)", "shape", choices=SHAPES),
     # -- loss detection and recovery (recovery.py) ------------------------------------------
     Setting("recovery", bool, True, "detect a lost person (body off the foreground in most views) and search "
             "again around the foreground", "recovery.enabled", bool_style="onoff"),

@@ -44,7 +44,8 @@ from .prior import PriorConfig, TemporalPrior
 from .projection import Sampling, project_limbs
 from .pyramid import Pyramid
 from .recovery import LossMonitor, RecoveryConfig, foreground_support, respread, triangulate_foreground
-from .settings import check_config, default, default_measurements, section_defaults
+from .settings import check_config, default, default_measurements, default_temper, section_defaults
+from .shape import ShapeFit, fit_shape, with_radius_scale
 from .weights import view_weights
 
 
@@ -80,9 +81,17 @@ class TrackerConfig:
     top_k: int = default("top_k")
     seed: int = default("seed")
     threads: int = default("threads")
+    temper: float = default("temper")  # 0: by model (settings.default_temper)
+    target_ess: float = default("target_ess")
+    shape: str = default("shape")
 
     def __post_init__(self) -> None:
         self.measurements = tuple(self.measurements) or default_measurements(self.model)
+
+    @property
+    def effective_temper(self) -> float:
+        """The power of the likelihood in the final weights (filter.py)."""
+        return float(self.temper) if self.temper > 0 else default_temper(self.model)
 
     def validate(self) -> None:
         """Refuse bad values with a message naming the setting."""
@@ -139,15 +148,20 @@ class Tracker:
         self.filter = ParticleFilter(TemporalPrior(self.model, config.prior), config.particles, self.rng,
                                      resampling=config.resampling, ess_threshold=config.ess_threshold,
                                      layers=config.layers, survival=config.survival,
-                                     anneal_scale=config.anneal_scale)
+                                     anneal_scale=config.anneal_scale, temper=config.effective_temper,
+                                     target_ess=config.target_ess)
         self.mappings = {m: DynamicGaussian(config.lambdas.get(m, DEFAULT_LAMBDAS[m]), config.window,
                                             config.refit_every, config.outlier_z) for m in config.measurements}
         self.background_pyramids: list[Pyramid] | None = None
         if any(m in NEEDS_BACKGROUND for m in config.measurements):
             if backgrounds is None or len(backgrounds) != len(self.cameras) or any(b is None for b in backgrounds):
                 raise InputError("the background and coverage measurements need a background image for every camera")
-            self.background_pyramids = [Pyramid(self._checked(b, cam, "background")) for b, cam
-                                        in zip(backgrounds, self.cameras)]
+            self.background_images = [self._checked(b, cam, "background") for b, cam in zip(backgrounds, self.cameras)]
+            self.background_pyramids = [Pyramid(b) for b in self.background_images]
+        elif config.shape == "fit" and backgrounds is not None and len(backgrounds) == len(self.cameras) \
+                and all(b is not None for b in backgrounds):  # the silhouettes of the shape fit only
+            self.background_images = [self._checked(b, cam, "background") for b, cam in zip(backgrounds, self.cameras)]
+        self.shape_fit: ShapeFit | None = None  # once the radii were fitted to the first frame
         self.monitor = LossMonitor(config.recovery) if (config.recovery.enabled and
                                                          self.background_pyramids is not None) else None
         self._learn = True
@@ -183,6 +197,8 @@ class Tracker:
     def step(self, images) -> FrameEstimate:
         """Consume one synchronised set of images (one per camera, in camera order)."""
         t0 = time.perf_counter()
+        if self.frames_seen == 0 and self.config.shape == "fit":
+            self._fit_shape(images)
         frames = self.frames(images)
         watch: dict[str, Any] = {}  # the loss watch's fields of FrameEstimate
         if self.frames_seen == 0:
@@ -256,6 +272,18 @@ class Tracker:
             self.references = [bg if bg is not None else p for bg, p in zip(bgs, pyramids)]
         return [CameraFrame(p, bg, self.config.background_threshold, self.config.exposure, ref)
                 for p, bg, ref in zip(pyramids, bgs, self.references)]
+
+    def _fit_shape(self, images) -> None:
+        """Limb radii from the first frame's silhouettes (shape.py); needs backgrounds."""
+        if getattr(self, "background_images", None) is None:
+            raise InputError("shape: fit needs a background image for every camera (the silhouettes)")
+        fit = fit_shape(self.model, self.initial_state, self.cameras,
+                        [self._checked(img, cam, "frame") for img, cam in zip(images, self.cameras)],
+                        self.background_images, self.config.background_threshold)
+        self.model = with_radius_scale(self.model, fit.scale, torso=not self.config.legs_only,
+                                       limits=self.config.joint_limits)
+        self.filter.model = self.filter.prior.model = self.model
+        self.shape_fit = fit
 
     def _each(self, fn, *args) -> list:
         """[fn(a, ...) for each camera's arguments], in the map threads where there are some."""

@@ -88,6 +88,15 @@
     # arm_sigma: radians: the arms swing in opposition about their initial pose (walking model; 0 or inf:
     # off) [0, inf]
     arm_sigma: 0.3
+    # temper: final weights: the likelihood to this power (1: plain weighting; 0: by model, full 0.3,
+    # the others 1) [0, 1]
+    temper: 0.0
+    # target_ess: final weights tempered further to keep this fraction of the particles effective (0: off)
+    # [0, 1]
+    target_ess: 0.0
+    # shape: limb radii: stature proportions, or fit to the first frame's silhouettes (needs
+    # backgrounds) (one of stature, fit)
+    shape: stature
     # recovery: detect a lost person (body off the foreground in most views) and search again around the
     # foreground
     recovery: true
