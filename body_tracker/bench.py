@@ -11,7 +11,7 @@ median over the frames after the first (which only captures templates) of
   (projection, placement, occlusion, measurements, mapping, merge) per particle and
   camera: the slope between the case's smallest and largest counts, on the same
   particles (the first N of a tracked particle set) and the same frame, whose maps are
-  built already, best of five; ``fixed_ms_per_frame`` is a step's median CPU time at
+  built already, the least of nine alternating tries of each; ``fixed_ms_per_frame`` is a step's median CPU time at
   the smallest count less its layers' evaluations (pyramids, maps, the filter, the
   loss watch);
 - ``peak_rss_mb``: the process's peak resident memory so far (cases run from small
@@ -59,13 +59,18 @@ def _step_times(tracker: Tracker, images) -> tuple[float, float]:
     return float(np.median(wall)), float(np.median(cpu))
 
 
-def _evaluation_cpu(tracker: Tracker, frames, states, repeat: int = 5) -> float:
-    best = np.inf
+def _evaluation_cpu(tracker: Tracker, frames, small, large, repeat: int = 9) -> tuple[float, float]:
+    """Least CPU time of one evaluation of ``small`` and of ``large``.
+
+    Over ``repeat`` alternating tries: a busy spell of the machine slows both alike.
+    """
+    best = [np.inf, np.inf]
     for _ in range(repeat):
-        c0 = time.process_time()
-        tracker.log_likelihood(states, frames, 1)  # layer 1: the frame's mapping is not refitted
-        best = min(best, time.process_time() - c0)
-    return best
+        for i, states in enumerate((small, large)):
+            c0 = time.process_time()
+            tracker.log_likelihood(states, frames, 1)  # layer 1: the frame's mapping is not refitted
+            best[i] = min(best[i], time.process_time() - c0)
+    return best[0], best[1]
 
 
 def run_bench(frames: int = 4, threads=(1, 2), cases=CASES, as_json: bool = False, seed: int = 1,
@@ -102,8 +107,7 @@ def run_bench(frames: int = 4, threads=(1, 2), cases=CASES, as_json: bool = Fals
                 last = tracker.frames(images[-1])
                 states = tracker.filter.states
                 tracker.log_likelihood(states, last, 1)  # builds the frame's maps
-                e0 = _evaluation_cpu(tracker, last, states[:counts[0]])
-                e1 = _evaluation_cpu(tracker, last, states)
+                e0, e1 = _evaluation_cpu(tracker, last, states[:counts[0]], states)
                 slope = (e1 - e0) / (counts[-1] - counts[0]) / len(cams)
                 fixed = per_count[0][2] - slope * counts[0] * layers * len(cams)
                 for n, wall, cpu in per_count:

@@ -129,7 +129,9 @@ class ParticleFilter:
         return self.estimate(top_k)
 
     def final_exponent(self, carried: np.ndarray, ll: np.ndarray) -> float:
-        """The power of the likelihood in the final weights: ``temper``, lowered further
+        """Return the exponent of the likelihood in the final weights.
+
+        The power of the likelihood in the final weights: ``temper``, lowered further
         where needed to keep an effective sample size of ``target_ess`` * N.
         """
         beta = self.temper

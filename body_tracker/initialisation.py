@@ -1,4 +1,7 @@
-"""Automatic initialisation (the thesis's future work, §5.1): the first pose from the
+# SPDX-License-Identifier: BSD-3-Clause
+"""Automatic initialisation: the first pose found from the foreground alone.
+
+Automatic initialisation (the thesis's future work, §5.1): the first pose from the
 foreground, without a hand-made or keypoint-detected initial pose.
 
 1. **Where and how tall.**  Each view's foreground (the frame against its background,
@@ -21,8 +24,8 @@ foreground, without a hand-made or keypoint-detected initial pose.
    (edge, background and coverage), its particles spread widely (``SPREAD``) and its
    noise narrowed round by round over ``ROUNDS`` rounds, ``RESTARTS`` times with other
    seeds.  Of the searches, the one whose model silhouette overlaps the foreground best
-   (intersection over union, mean over views) wins (measured on a synthetic walk: the
-   overlap of 0.50 came with 60 mm, of 0.44 with 155 mm).
+   (intersection over union, mean over views) wins (a better overlap came with a better
+   pose on a synthetic walk; README).
 
 It starts from an upright person, standing or walking, feet near the floor, arms below
 the shoulders, alone in the foreground, with a background image per camera.  It does
@@ -88,15 +91,17 @@ class AutoInit:
 
 
 def solid(mask: np.ndarray, close_px: int | None = None, dilate_px: int = 1) -> np.ndarray:
-    """A foreground mask closed, its holes filled (clothes of the scene's colour inside
+    """Close a foreground mask, fill its holes and widen it, ready for carving the hull.
+
+    A foreground mask closed, its holes filled (clothes of the scene's colour inside
     the outline) and widened by ``dilate_px`` (calibration error): one view's hole
     would otherwise carve a hole through the hull.
     """
-    m = mask.astype(np.uint8)
+    m8 = mask.astype(np.uint8)
     if close_px is None:  # gaps of a neck's or a belt's size, in the image's scale
-        close_px = max(3, int(round(0.02 * m.shape[0])))
+        close_px = max(3, int(round(0.02 * m8.shape[0])))
     k = cv2.getStructuringElement(cv2.MORPH_ELLIPSE, (2 * close_px + 1, 2 * close_px + 1))
-    m = cv2.morphologyEx(m, cv2.MORPH_CLOSE, k)
+    m = cv2.morphologyEx(m8, cv2.MORPH_CLOSE, k)
     contours, _ = cv2.findContours(m, cv2.RETR_EXTERNAL, cv2.CHAIN_APPROX_SIMPLE)
     cv2.drawContours(m, contours, -1, 1, thickness=cv2.FILLED)
     if dilate_px > 0:
@@ -164,7 +169,9 @@ def visual_hull(cameras: list[Camera], masks: list[np.ndarray], centre: np.ndarr
 
 
 def hull_yaw(hull: Hull) -> float:
-    """Yaw (radians) of the body's forward axis, up to pi: normal to the widest
+    """Return the yaw of the body's forward axis from the hull's chest-height cross-section.
+
+    Yaw (radians) of the body's forward axis, up to pi: normal to the widest
     horizontal direction of the chest-height cross-section.
     """
     band = hull.band(0.60, 0.72)
@@ -178,7 +185,9 @@ def hull_yaw(hull: Hull) -> float:
 
 
 def feet_forward(hull: Hull) -> np.ndarray | None:
-    """Horizontal direction (2,) the feet point in, or None when they do not tell: the
+    """Return the horizontal direction the feet point in, or None when they do not tell.
+
+    Horizontal direction (2,) the feet point in, or None when they do not tell: the
     feet reach further forward of the ankles than back, so the centroid of the hull's
     lowest ``FEET`` of its height, within ``FOOT_REACH`` of the shins, lies in front of
     the shins' centroid (by ``FOOT_SHIFT`` at least).
@@ -227,7 +236,7 @@ def _search(model_name: str, joints: np.ndarray, cameras, images, backgrounds, c
     from .tracker import Tracker
 
     # the pelvis height is the hull's (floor plus the template's legs): searched freely, a
-    # crouch with bent knees fits the silhouettes about as well (measured: 20 cm low)
+    # crouch with bent knees fits the silhouettes about as well (and sits too low)
     prior = replace(config.prior, sigmas={**config.prior.sigmas, "z": Z_SIGMA})
     cfg = replace(config, model=model_name, measurements=("edge", "background", "coverage"), prior=prior,
                   recovery=RecoveryConfig(enabled=False), shape="stature", temper=1.0, target_ess=0.0)
@@ -251,7 +260,9 @@ def _search(model_name: str, joints: np.ndarray, cameras, images, backgrounds, c
 def auto_initialise(cameras: list[Camera], images: list, backgrounds: list, *, model: str = "full",
                     later: list | None = None, config=None, threshold: float | None = None,
                     rounds: int = ROUNDS, restarts: int = RESTARTS) -> AutoInit:
-    """The initial pose from the foreground of ``images`` (one per camera); ``later``: a
+    """Find the initial pose, stature and heading of the person from the foreground.
+
+    The initial pose from the foreground of ``images`` (one per camera); ``later``: a
     few later sets of images for the direction of travel.  ``config``: the tracker's
     :class:`~body_tracker.tracker.TrackerConfig` (particles, layers, seed, limits).
     """
@@ -302,6 +313,8 @@ def auto_initialise(cameras: list[Camera], images: list, backgrounds: list, *, m
             score = silhouette_iou(m, state, cameras, masks)
             if best is None or score > best[0]:
                 best = (score, m, state, yaw)
+    if best is None:
+        raise ValueError(f"no initial pose was searched (restarts={restarts}; at least 1 is needed)")
     score, m, state, yaw = best
     return AutoInit(joints=m.joint_positions(state[None])[0], state=state, model=m, stature=stature, yaw=yaw,
                     score=score, facing=facing, hull=hull)

@@ -75,7 +75,9 @@ AUTO = "auto"  # --init auto: the initial pose from the foreground (initialisati
 
 
 def _auto_initial(job: TrackJob, cameras, seq: MoboSequence, backgrounds, stop: int):
-    """The initial pose found from the first frame's foreground (and a frame up to
+    """Return the initial pose found automatically, with a note of where it came from.
+
+    The initial pose found from the first frame's foreground (and a frame up to
     ``TRAVEL_FRAMES`` later for the direction of travel).
     """
     from .initialisation import auto_initialise
@@ -199,7 +201,9 @@ def track(job: TrackJob) -> TrackSummary:
 
 
 def _reference(job: TrackJob):
-    """The joints the error plot compares with: ``--truth``, else the ``--init`` file
+    """Return the reference joints the error plot compares with, or None when there are none.
+
+    The joints the error plot compares with: ``--truth``, else the ``--init`` file
     when it holds rows after the first tracked frame (an imported capture's peer, a
     synthetic sequence's ground truth); None when there are none.  Drawn and compared,
     never given to the tracker.
@@ -225,6 +229,7 @@ def _row(track, k: int):
 def _write_plots(job: TrackJob, frames, rows, reference, pictures) -> None:
     """``errors.png`` (per-joint error over time, with a reference) and ``views.gif``."""
     from .joints import JointTrack
+    assert job.plots is not None  # called only with --plots
     d = Path(job.plots)
     if reference is not None:
         result = JointTrack(np.asarray(frames, int), rows)

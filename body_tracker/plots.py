@@ -1,4 +1,7 @@
-"""Pictures of a tracked sequence against a reference: per-joint error over time, and
+# SPDX-License-Identifier: BSD-3-Clause
+"""Pictures of a tracked sequence against a reference: error plots, skeletons and GIFs.
+
+Pictures of a tracked sequence against a reference: per-joint error over time, and
 the estimated and reference skeletons drawn on every view (PNG frames and a GIF).
 
 Drawn with OpenCV and numpy only (no plotting library is a dependency):
@@ -44,7 +47,7 @@ def _joint_colour(name: str) -> tuple[int, int, int]:
         base = (220, 90, 40) if part in ("hip", "knee", "ankle") else (200, 60, 170)
     else:
         base = {"pelvis": (120, 120, 120), "thorax": (90, 150, 90), "head": (60, 110, 160)}.get(name, (128,) * 3)
-    return tuple(int(c * f) for c in base)
+    return int(base[0] * f), int(base[1] * f), int(base[2] * f)
 
 
 def _nice_step(span: float, ticks: int = 6) -> float:
@@ -127,7 +130,9 @@ def error_plot(frames, errors_mm: np.ndarray, names=JOINT_NAMES, title: str = ""
 
 
 def joint_errors(result, truth) -> tuple[np.ndarray, np.ndarray]:
-    """(frames (F,), errors (F, 15) mm) of a result :class:`joints.JointTrack` against a
+    """Return the per-joint errors of a result track against a reference, frame by frame.
+
+    (frames (F,), errors (F, 15) mm) of a result :class:`joints.JointTrack` against a
     reference one, over the frames both hold (NaN where a joint is unknown in either).
     """
     index = {int(f): i for i, f in enumerate(truth.frames)}
@@ -172,7 +177,9 @@ def draw_skeletons(image: np.ndarray, camera: Camera, estimate: np.ndarray | Non
 
 
 def _crop_box(cam: Camera, joints_sets, aspect: float, shape) -> tuple[int, int, int, int] | None:
-    """(x0, y0, x1, y1): a box of width/height ``aspect`` around the projected joints,
+    """Return a box around the projected joints in one camera, or None when none is in front.
+
+    (x0, y0, x1, y1): a box of width/height ``aspect`` around the projected joints,
     with room around them, inside the image; None when no joint is in front.
     """
     pts = []
@@ -199,7 +206,9 @@ def _crop_box(cam: Camera, joints_sets, aspect: float, shape) -> tuple[int, int,
 
 def views(images, cameras, estimate, reference=None, frame: int | None = None, height: int = 480,
           crop: float | None = 0.6) -> np.ndarray:
-    """Every camera's view of one frame side by side, each ``height`` rows; with ``crop``
+    """Draw every camera's view of one frame side by side, with the skeletons.
+
+    Every camera's view of one frame side by side, each ``height`` rows; with ``crop``
     (a width/height ratio) cut around the person first, so every tile has one size.
     """
     tiles = []
@@ -210,7 +219,10 @@ def views(images, cameras, estimate, reference=None, frame: int | None = None, h
         if box is not None:
             x0, y0, x1, y1 = box
             tile = tile[max(y0, 0):y1, max(x0, 0):x1]
-        width = int(round(crop * height)) if box is not None else int(round(tile.shape[1] * height / tile.shape[0]))
+        if box is not None and crop is not None:
+            width = int(round(crop * height))
+        else:
+            width = int(round(tile.shape[1] * height / tile.shape[0]))
         if height and tile.shape[:2] != (height, width):
             tile = cv2.resize(tile, (max(1, width), height), interpolation=cv2.INTER_AREA)
         tile = np.ascontiguousarray(tile)

@@ -1,8 +1,9 @@
+# SPDX-License-Identifier: BSD-3-Clause
 """Body shape from the person: limb radii fitted to the silhouettes of the first frame.
 
 The initial pose gives the limb lengths; the radii come from average proportions of
 the stature (:meth:`body.BodyShape.from_stature`), which fit nobody in particular (on
-the shared treadmill capture the model's projected widths were 0.62-0.79 of the
+the shared treadmill capture the model's projected widths fell well short of the
 person's silhouette).  At start-up, with the person at the known initial pose and a
 background image per camera, each limb's width is measured in every view:
 
@@ -73,7 +74,9 @@ class ShapeFit:
 
 
 def foreground(image: np.ndarray, background: np.ndarray, threshold: float) -> np.ndarray:
-    """(H, W) bool: some channel differs from the background by more than ``threshold``
+    """Return the foreground mask of an image against its background.
+
+    (H, W) bool: some channel differs from the background by more than ``threshold``
     of the intensity range, opened and closed with a 3x3 square (speckle, pinholes).
     """
     diff = np.abs(image.astype(np.int16) - background.astype(np.int16)).max(axis=2)
@@ -138,7 +141,9 @@ def scan_ratios(model: BodyModel, state: np.ndarray, camera: Camera, mask: np.nd
 
 
 def _run_end(fg: np.ndarray, gap: int) -> int | None:
-    """Index of the first sample of the first background stretch of at least ``gap``
+    """Return where a scan line's foreground run ends, bridging short holes; None if it does not.
+
+    Index of the first sample of the first background stretch of at least ``gap``
     samples after the first foreground one (holes shorter than that, a shirt's stripe of
     the wall's colour, are bridged); None when the scan ends first.
     """
@@ -163,11 +168,13 @@ def _mirror(name: str) -> str | None:
 
 def fit_shape(model: BodyModel, state: np.ndarray, cameras: list, images: list, backgrounds: list,
               threshold: float = 0.12) -> ShapeFit:
-    """Radius scale per limb from the silhouettes of ``images`` (one per camera) with the
+    """Fit a radius scale per limb to the silhouettes of one frame with the person at a known pose.
+
+    Radius scale per limb from the silhouettes of ``images`` (one per camera) with the
     person at ``state``; see the module docstring.
     """
     names = model.limb_names
-    pooled = [[] for _ in names]
+    pooled: list[list[np.ndarray]] = [[] for _ in names]
     per_camera = {}
     for cam, img, bg in zip(cameras, images, backgrounds):
         got = scan_ratios(model, state, cam, foreground(np.asarray(img), np.asarray(bg), threshold))
@@ -194,7 +201,9 @@ def fit_shape(model: BodyModel, state: np.ndarray, cameras: list, images: list, 
 
 
 def with_radius_scale(model: BodyModel, scale, torso: bool = True, limits: str = "thesis") -> BodyModel:
-    """The same model (kinematics, joint ranges) with each limb's radii x ``scale`` (L,)
+    """Return the same model with each limb's radii scaled.
+
+    The same model (kinematics, joint ranges) with each limb's radii x ``scale`` (L,)
     or one number for all.
     """
     scale = np.broadcast_to(np.asarray(scale, float), (len(model.limbs),))

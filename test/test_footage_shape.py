@@ -1,4 +1,7 @@
-"""Body shape from the silhouettes on real footage (../shared/data/pose2sim_balancing):
+# SPDX-License-Identifier: BSD-3-Clause
+"""Tests of the body shape fitted to the silhouettes of real footage.
+
+Body shape from the silhouettes on real footage (../shared/data/pose2sim_balancing):
 the limb radii fitted at the first frame against a background estimated with the person
 at the first pose masked out (the peer's first row only).  Skips cleanly where ../shared
 is absent.
@@ -36,7 +39,9 @@ def capture(tmp_path_factory):
 
 
 def test_fitted_widths_match_the_silhouettes(capture):
-    """Bounds: after the fit, each limb's (left and right pooled) silhouette / model width,
+    """The fitted limb widths match the silhouettes, where the unfitted ones did not.
+
+    Bounds: after the fit, each limb's (left and right pooled) silhouette / model width,
     the median over views of each view's median, within 0.8-1.25 where six scan lines
     count and the fit did not stop at its limits (measured 0.99-1.00: thighs, calves, head,
     forearms; the upper arms, whose silhouettes merge with the torso's, read 0.6 and stop
@@ -55,7 +60,9 @@ def test_fitted_widths_match_the_silhouettes(capture):
     names = model.limb_names
 
     def ratios(m):
-        """Per limb pair (left and right pooled, as the fit pools them): the median over
+        """Return each limb pair's silhouette / model width ratio and its number of scan lines.
+
+        Per limb pair (left and right pooled, as the fit pools them): the median over
         views of each view's median ratio, and the scan lines.
         """
         per = [scan_ratios(m, state, cam, mask) for cam, mask in zip(cams, masks)]

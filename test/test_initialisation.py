@@ -1,3 +1,4 @@
+# SPDX-License-Identifier: BSD-3-Clause
 """Automatic initialisation (body_tracker.initialisation, ``track --init auto``)."""
 
 from __future__ import annotations
@@ -26,7 +27,9 @@ def _person(model, x=0.3, y=-0.2, yaw=0.7):
 
 
 def test_hull_finds_height_and_position(three_cameras):
-    """Bounds: top within 6 cm of the model's crown, position within 5 cm (measured
+    """The visual hull finds the person's height and position.
+
+    Bounds: top within 6 cm of the model's crown, position within 5 cm (measured
     under 3 cm and 1 cm).  (Its heading is not tested: three views carve a hull whose
     cross-section follows the cameras as much as the chest, 0.8 rad off here, which is
     why the search tries four headings when the person does not walk.)
@@ -67,7 +70,9 @@ def walk(tmp_path_factory):
 
 @pytest.mark.slow
 def test_auto_initialisation_of_a_synthetic_walk(walk):
-    """Bound: the pose found from the foreground of frame 0 (and frame 10 for the way the
+    """The automatic initialisation finds the first pose of a synthetic walk.
+
+    Bound: the pose found from the foreground of frame 0 (and frame 10 for the way the
     person walks) within 90 mm mean of the truth (measured 73 mm; the standing template
     it starts from is 300-400 mm off).
     """
@@ -84,7 +89,9 @@ def test_auto_initialisation_of_a_synthetic_walk(walk):
 
 @pytest.mark.slow
 def test_track_init_auto(walk, tmp_path, capsys):
-    """``track --init auto`` starts without an initial pose; bound: 110 mm mean over the
+    """``track --init auto`` tracks a synthetic walk from the foreground alone.
+
+    ``track --init auto`` starts without an initial pose; bound: 110 mm mean over the
     11 frames (measured 66 mm; from the true first pose 24 mm).
     """
     out = tmp_path / "auto.csv"

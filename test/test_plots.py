@@ -1,3 +1,4 @@
+# SPDX-License-Identifier: BSD-3-Clause
 """Pictures of a tracked sequence (body_tracker.plots, ``track --plots``)."""
 
 from __future__ import annotations

@@ -1,3 +1,4 @@
+# SPDX-License-Identifier: BSD-3-Clause
 """Body shape from the silhouettes (body_tracker.shape): limb radii fitted at start-up."""
 
 from __future__ import annotations
@@ -41,7 +42,9 @@ def _scene(model, state, cameras, scale, stripes=False):
 
 @pytest.mark.parametrize("stripes", [False, True])
 def test_fitted_widths_match_the_silhouette(three_cameras, stripes):
-    """Bound: after the fit every limb's median width is within 10 % of the silhouette's
+    """The fitted limb widths match the silhouette, with plain and striped clothes.
+
+    Bound: after the fit every limb's median width is within 10 % of the silhouette's
     in the views that measure it, and each fitted scale within 12 % of the true one (measured
     0.6-9.4 % over, most where a forearm is 3 pixels wide; 0.6-4.6 % with striped clothes); the
     stature model was up to 35 % narrower.

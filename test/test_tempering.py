@@ -1,3 +1,4 @@
+# SPDX-License-Identifier: BSD-3-Clause
 """Tempered final weights (filter.ParticleFilter temper / target_ess; TrackerConfig.temper)."""
 
 from __future__ import annotations
@@ -10,7 +11,8 @@ from body_tracker.diagnostics import effective_sample_size
 from body_tracker.errors import InputError
 from body_tracker.filter import ParticleFilter
 from body_tracker.prior import TemporalPrior
-from body_tracker.tracker import TEMPER, TrackerConfig
+from body_tracker.settings import TEMPER
+from body_tracker.tracker import TrackerConfig
 
 
 def _filter(**kw):
