@@ -207,7 +207,11 @@ def run_pipeline(out: Path, frames: int = 60, seed: int = 1, particles: int = 10
         + ros_param("layers", layers) + ros_param("backgrounds", backgrounds)
         + ros_param("process_every_set", True) + ros_param("max_queued_sets", frames + 10)
         + ros_param("exit_after", frames)
-        + ros_param("output_csv", result_csv) + ros_param("overlay_dir", overlays) + ros_param("seed", seed),
+        + ros_param("output_csv", result_csv) + ros_param("overlay_dir", overlays) + ros_param("seed", seed)
+        # one core for the replay and the synchronizer: starved of it, the synchronizer's
+        # best-effort image subscriptions (what camera drivers publish to) lose images, and
+        # with them whole sets
+        + ros_param("threads", max(1, (os.cpu_count() or 2) - 1)),
         "replay": ["--params-file", str(calib_path)] + ros_param("mobo_root", data) + ros_param("subject", subject)
         + ros_param("walk", walk) + ros_param("rate", rate) + ros_param("start_paused", True)
         + ros_param("wait_for_subscribers", 1) + ros_param("fps", FPS),
