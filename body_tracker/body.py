@@ -208,6 +208,7 @@ class BodyModel:
         r0, r1 = self._radii0, self._radii1
         self._cyl_radii0 = r0 + ext[:, :1] * (r1 - r0)
         self._cyl_radii1 = (r0 + ext[:, 1:] * (r1 - r0)) * np.array([[lb.far_scale] for lb in self.limbs])
+        self._chain_arrays: tuple | None = None
 
     def __repr__(self) -> str:
         return f"BodyModel({self.name!r}, dof={self.dim}, limbs={len(self.limbs)})"
@@ -217,27 +218,39 @@ class BodyModel:
 
     # -- kinematics -------------------------------------------------------------
     def forward(self, states: np.ndarray):
-        """World rotation (N, J, 3, 3) and origin (N, J, 3) of every joint."""
-        states = np.atleast_2d(np.asarray(states, dtype=float))
-        n = states.shape[0]
-        rot = np.empty((n, len(self.joints), 3, 3))
-        pos = np.empty((n, len(self.joints), 3))
-        for j, joint in enumerate(self.joints):
-            local = np.broadcast_to(np.eye(3), (n, 3, 3))
-            for axis, k in joint.axes:
-                local = local @ rotation_about(axis, states[:, k])
-            local = local @ joint.rest
-            if joint.parent < 0:
-                base = np.zeros((n, 3))
+        """World rotation (N, J, 3, 3) and origin (N, J, 3) of every joint.
+
+        Joint j turns by R = R_1 R_2 ... rest (R_a about its a-th axis by that axis's
+        dof); a root sits at its translation dofs plus its offset, a child at its parent's
+        origin plus the parent's rotation of its offset.  Computed by
+        kernels.forward_kinematics (test/reference.py holds the same in numpy).
+        """
+        from .kernels import forward_kinematics
+        states = np.ascontiguousarray(np.atleast_2d(np.asarray(states, dtype=float)))
+        return forward_kinematics(states, *self._chain)
+
+    @property
+    def _chain(self) -> tuple:
+        """The joints as arrays for kernels.forward_kinematics (built once)."""
+        if self._chain_arrays is None:
+            joints = self.joints
+            n_j = len(joints)
+            most = max((len(j.axes) for j in joints), default=0)
+            n_axes = np.array([len(j.axes) for j in joints], np.int64)
+            axis = np.zeros((n_j, max(most, 1), 3))
+            axis_dof = np.zeros((n_j, max(most, 1)), np.int64)
+            for i, joint in enumerate(joints):
+                for a, (ax, k) in enumerate(joint.axes):
+                    axis[i, a] = ax
+                    axis_dof[i, a] = k
+            translation = np.full((n_j, 3), -1, np.int64)
+            for i, joint in enumerate(joints):
                 if joint.translation is not None:
-                    base = states[:, list(joint.translation)]
-                rot[:, j] = local
-                pos[:, j] = base + joint.offset
-            else:
-                prot = rot[:, joint.parent]
-                rot[:, j] = prot @ local
-                pos[:, j] = pos[:, joint.parent] + prot @ joint.offset
-        return rot, pos
+                    translation[i] = joint.translation
+            self._chain_arrays = (np.array([j.parent for j in joints], np.int64), n_axes, axis, axis_dof,
+                                  np.ascontiguousarray([j.rest for j in joints], dtype=float), translation,
+                                  np.ascontiguousarray([j.offset for j in joints], dtype=float))
+        return self._chain_arrays
 
     def limb_geometry(self, states: np.ndarray, *, whole: bool = False) -> LimbGeometry:
         """The limbs' tapered cylinders, as the measurements see them.

@@ -787,3 +787,62 @@ def add_foreground(total, bx0, by0, diff, ox, oy, level, threshold):
                 best = max(best, abs(v))
             if best > threshold:
                 total[y, x] += one
+
+
+@njit(**_FAST)
+def forward_kinematics(states, parent, n_axes, axis, axis_dof, rest, translation, offset):
+    """World rotation (N, J, 3, 3) and origin (N, J, 3) of every joint of every state.
+
+    Joint j (parents before children) turns by R = R_1 R_2 ... rest, R_a the rotation
+    about its unit ``axis[j, a]`` by the angle ``states[:, axis_dof[j, a]]`` (Rodrigues:
+    I + sin K + (1 - cos) K^2), for a < n_axes[j]; a root (parent -1) sits at the states'
+    ``translation[j]`` dofs (where >= 0) plus ``offset[j]``, a child at its parent's origin
+    plus the parent's rotation of ``offset[j]`` (body.BodyModel.forward's definitions).
+    """
+    n, n_joints = states.shape[0], parent.shape[0]
+    rot = np.empty((n, n_joints, 3, 3))
+    pos = np.empty((n, n_joints, 3))
+    for p in prange(n):
+        local = np.empty((3, 3))
+        turn = np.empty((3, 3))
+        tmp = np.empty((3, 3))
+        for j in range(n_joints):
+            for r in range(3):
+                for c in range(3):
+                    local[r, c] = 1.0 if r == c else 0.0
+            for a in range(n_axes[j]):
+                x, y, z = axis[j, a, 0], axis[j, a, 1], axis[j, a, 2]
+                angle = states[p, axis_dof[j, a]]
+                s, v = math.sin(angle), 1.0 - math.cos(angle)
+                # I + s K + v K^2 with K the cross-product matrix of (x, y, z)
+                turn[0, 0] = 1.0 - v * (y * y + z * z)
+                turn[0, 1] = -s * z + v * x * y
+                turn[0, 2] = s * y + v * x * z
+                turn[1, 0] = s * z + v * x * y
+                turn[1, 1] = 1.0 - v * (x * x + z * z)
+                turn[1, 2] = -s * x + v * y * z
+                turn[2, 0] = -s * y + v * x * z
+                turn[2, 1] = s * x + v * y * z
+                turn[2, 2] = 1.0 - v * (x * x + y * y)
+                for r in range(3):
+                    for c in range(3):
+                        tmp[r, c] = local[r, 0] * turn[0, c] + local[r, 1] * turn[1, c] + local[r, 2] * turn[2, c]
+                local[:, :] = tmp
+            for r in range(3):
+                for c in range(3):
+                    tmp[r, c] = local[r, 0] * rest[j, 0, c] + local[r, 1] * rest[j, 1, c] + local[r, 2] * rest[j, 2, c]
+            q = parent[j]
+            if q < 0:
+                for r in range(3):
+                    base = states[p, translation[j, r]] if translation[j, r] >= 0 else 0.0
+                    pos[p, j, r] = base + offset[j, r]
+                    for c in range(3):
+                        rot[p, j, r, c] = tmp[r, c]
+            else:
+                for r in range(3):
+                    pos[p, j, r] = pos[p, q, r] + (rot[p, q, r, 0] * offset[j, 0] + rot[p, q, r, 1] * offset[j, 1]
+                                                   + rot[p, q, r, 2] * offset[j, 2])
+                    for c in range(3):
+                        rot[p, j, r, c] = (rot[p, q, r, 0] * tmp[0, c] + rot[p, q, r, 1] * tmp[1, c]
+                                           + rot[p, q, r, 2] * tmp[2, c])
+    return rot, pos

@@ -14,6 +14,7 @@ from __future__ import annotations
 
 import numpy as np
 
+from body_tracker.body import rotation_about
 from body_tracker.measurements import ORIENTATIONS, ridge_levels
 from body_tracker.pyramid import EDGE_KAPPA, RIDGE_KAPPA
 
@@ -211,3 +212,27 @@ def coverage(camera, geom, points, margin=1.0):
             covered |= (u >= 0) & (u <= 1) & (across <= half)
         out[n] = covered.mean()
     return out
+
+
+def forward(model, states: np.ndarray):
+    """BodyModel.forward in numpy: per joint R = R_1 R_2 ... rest, chained to the root."""
+    states = np.atleast_2d(np.asarray(states, dtype=float))
+    n = states.shape[0]
+    rot = np.empty((n, len(model.joints), 3, 3))
+    pos = np.empty((n, len(model.joints), 3))
+    for j, joint in enumerate(model.joints):
+        local = np.broadcast_to(np.eye(3), (n, 3, 3))
+        for axis, k in joint.axes:
+            local = local @ rotation_about(axis, states[:, k])
+        local = local @ joint.rest
+        if joint.parent < 0:
+            base = np.zeros((n, 3))
+            if joint.translation is not None:
+                base = states[:, list(joint.translation)]
+            rot[:, j] = local
+            pos[:, j] = base + joint.offset
+        else:
+            prot = rot[:, joint.parent]
+            rot[:, j] = prot @ local
+            pos[:, j] = pos[:, joint.parent] + prot @ joint.offset
+    return rot, pos

@@ -171,3 +171,14 @@ def test_maps_built_in_threads_give_the_same_estimates(scene):
             pytest.skip("numba has one thread here: no map threads to compare")
         runs.append([tracker.step(images).state for _ in range(3)])
     np.testing.assert_array_equal(np.array(runs[0]), np.array(runs[1]))
+
+
+@pytest.mark.parametrize("name", ["walking", "lower_body", "full", "single_limb"])
+def test_forward_kinematics_equal_the_reference(name):
+    model = build_model(name)
+    rng = np.random.default_rng(3)
+    states = model.neutral_state()[None] + rng.normal(0, 1, (50, model.dim)) * np.where(model.is_angle, 0.8, 0.3)
+    rot, pos = model.forward(states)
+    ref_rot, ref_pos = ref.forward(model, states)
+    np.testing.assert_allclose(rot, ref_rot, atol=1e-12)
+    np.testing.assert_allclose(pos, ref_pos, atol=1e-12)
