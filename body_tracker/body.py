@@ -209,6 +209,7 @@ class BodyModel:
         self._cyl_radii0 = r0 + ext[:, :1] * (r1 - r0)
         self._cyl_radii1 = (r0 + ext[:, 1:] * (r1 - r0)) * np.array([[lb.far_scale] for lb in self.limbs])
         self._chain_arrays: tuple | None = None
+        self._frames: tuple | None = None
 
     def __repr__(self) -> str:
         return f"BodyModel({self.name!r}, dof={self.dim}, limbs={len(self.limbs)})"
@@ -260,13 +261,10 @@ class BodyModel:
         neck and the crown on the head's segment itself).
         """
         rot, pos = self.forward(states)
-        idx = [lb.joint for lb in self.limbs]
-        r = rot[:, idx]  # (N, L, 3, 3)
-        d = np.array([lb.direction * lb.length for lb in self.limbs])  # (L, 3)
-        c1 = np.array([lb.cross1 for lb in self.limbs])
-        c2 = np.array([np.cross(lb.direction, lb.cross1) for lb in self.limbs])
+        idx, frame = self._limb_frames
+        # the limbs' axis (times length) and cross-section axes in the world, (N, L, 3) each
+        along, cross1, cross2 = np.einsum("nlij,lkj->knli", rot[:, idx], frame)
         joint = pos[:, idx]
-        along = np.einsum("nlij,lj->nli", r, d)
         if whole:
             start, end, radii0, radii1 = joint, joint + along, self._radii0, self._radii1
         else:
@@ -274,12 +272,16 @@ class BodyModel:
             start = joint + ext[:, 0, None] * along
             end = joint + ext[:, 1, None] * along
             radii0, radii1 = self._cyl_radii0, self._cyl_radii1
-        return LimbGeometry(
-            start=start, end=end,
-            cross1=np.einsum("nlij,lj->nli", r, c1),
-            cross2=np.einsum("nlij,lj->nli", r, c2),
-            radii0=radii0, radii1=radii1,
-        )
+        return LimbGeometry(start=start, end=end, cross1=cross1, cross2=cross2, radii0=radii0, radii1=radii1)
+
+    @property
+    def _limb_frames(self) -> tuple:
+        """Each limb's joint index and its (axis x length, cross1, cross2) in the joint's frame (L, 3, 3)."""
+        if self._frames is None:
+            frame = np.array([[lb.direction * lb.length, lb.cross1, np.cross(lb.direction, lb.cross1)]
+                              for lb in self.limbs], dtype=float).reshape(len(self.limbs), 3, 3)
+            self._frames = ([lb.joint for lb in self.limbs], frame)
+        return self._frames
 
     def joint_positions(self, states: np.ndarray) -> np.ndarray:
         """The 15 CSV joints (N, 15, 3) in metres; NaN where the model has no such joint."""

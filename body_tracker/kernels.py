@@ -121,9 +121,9 @@ def occluders(params):
     """
     n_part, n_limbs = params.shape[0], params.shape[1]
     boxes = np.empty((n_part, n_limbs, 4))
-    span = np.zeros((n_part, n_limbs, n_limbs, 2))
-    cand = np.zeros((n_part, n_limbs, n_limbs), np.int64)
-    n_cand = np.zeros((n_part, n_limbs), np.int64)
+    span = np.empty((n_part, n_limbs, n_limbs, 2))  # only the first n_cand are read
+    cand = np.empty((n_part, n_limbs, n_limbs), np.int64)
+    n_cand = np.empty((n_part, n_limbs), np.int64)
     band = np.empty((n_part, n_limbs, 6))
     scratch = np.empty((n_part, n_limbs, 3))  # reach, nearest surface, farthest axis depth
     for n in prange(n_part):
@@ -475,7 +475,7 @@ def place(params, runs, limb_runs, longest, t, s, occlusion, w, h, margin, boxes
     xmax, ymax = w - 1.0 - margin, h - 1.0 - margin
     for n in prange(n_part):
         pn = params[n]
-        hidden = np.zeros(longest, np.bool_)
+        hidden = np.empty(longest, np.bool_)  # _mark_hidden sets each run's part
         for k in range(n_limbs):
             lk = _limb(pn, k)
             count = n_cand[n, k] if occlusion else 0
@@ -507,7 +507,7 @@ def edge_sums(params, runs, limb_runs, longest, t, s, occlusion, w, h, margin, b
     xmax, ymax = w - 1.0 - margin, h - 1.0 - margin
     for n in prange(n_part):
         pn = params[n]
-        hidden = np.zeros(longest, np.bool_)
+        hidden = np.empty(longest, np.bool_)  # _mark_hidden sets each run's part
         for k in range(n_limbs):
             lk = _limb(pn, k)
             nx, ny = pn[k, NX], pn[k, NY]
@@ -556,7 +556,7 @@ def area_sums(params, runs, limb_runs, longest, t, s, occlusion, w, h, margin, b
     xmax, ymax = w - 1.0 - margin, h - 1.0 - margin
     for n in prange(n_part):
         pn = params[n]
-        hidden = np.zeros(longest, np.bool_)
+        hidden = np.empty(longest, np.bool_)  # _mark_hidden sets each run's part
         for k in range(n_limbs):
             lk = _limb(pn, k)
             ridge_off = ((ridge_level[k] * plane * bins + _orientation_bin(pn[k, NX], pn[k, NY], bounds))
