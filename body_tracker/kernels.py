@@ -456,6 +456,16 @@ def _mark_hidden(pn, lk, n, k, count, t, s, j0, j1, cand, band, span, hidden):
             hidden[j - j0] = _covers(pn, band_m, m, x, y, depth)
 
 
+@njit(cache=True, inline="always")
+def _visible(lk, tj, sj, hidden, margin, xmax, ymax):
+    """Image position of the sample (t, s) of a limb, and whether it counts.
+
+    It counts when inside the image by ``margin`` and not ``hidden``.
+    """
+    x, y = _position(lk, tj, sj)
+    return x, y, x >= margin and x <= xmax and y >= margin and y <= ymax and not hidden
+
+
 # The kernels below share one loop: per particle n, limb k and run r of k's samples,
 # _mark_hidden decides which samples another limb hides; then each sample j is placed
 # (projection.py) and, if inside the image by ``margin`` and not hidden, read at the
@@ -483,11 +493,10 @@ def place(params, runs, limb_runs, longest, t, s, occlusion, w, h, margin, boxes
                 j0, j1 = runs[r], runs[r + 1]
                 _mark_hidden(pn, lk, n, k, count, t, s, j0, j1, cand, band, span, hidden)
                 for j in range(j0, j1):
-                    x, y = _position(lk, t[j], s[j])
+                    x, y, valid[n, j] = _visible(lk, t[j], s[j], hidden[j - j0], margin, xmax, ymax)
                     if math.isfinite(x) and math.isfinite(y):
                         xs[n, j] = x
                         ys[n, j] = y
-                    valid[n, j] = x >= margin and x <= xmax and y >= margin and y <= ymax and not hidden[j - j0]
     return xs, ys, valid
 
 
@@ -521,8 +530,8 @@ def edge_sums(params, runs, limb_runs, longest, t, s, occlusion, w, h, margin, b
                 j0, j1 = runs[r], runs[r + 1]
                 _mark_hidden(pn, lk, n, k, count, t, s, j0, j1, cand, band, span, hidden)
                 for j in range(j0, j1):
-                    x, y = _position(lk, t[j], s[j])
-                    if not (x >= margin and x <= xmax and y >= margin and y <= ymax) or hidden[j - j0]:
+                    x, y, ok = _visible(lk, t[j], s[j], hidden[j - j0], margin, xmax, ymax)
+                    if not ok:
                         continue
                     acc += edge_map[(bin_pos if s[j] > 0.0 else bin_neg) * plane + _pixel(x, y, x0, y0, rw, rh)]
                     cnt += 1
@@ -571,8 +580,8 @@ def area_sums(params, runs, limb_runs, longest, t, s, occlusion, w, h, margin, b
                 j0, j1 = runs[r], runs[r + 1]
                 _mark_hidden(pn, lk, n, k, count, t, s, j0, j1, cand, band, span, hidden)
                 for j in range(j0, j1):
-                    x, y = _position(lk, t[j], s[j])
-                    if not (x >= margin and x <= xmax and y >= margin and y <= ymax) or hidden[j - j0]:
+                    x, y, ok = _visible(lk, t[j], s[j], hidden[j - j0], margin, xmax, ymax)
+                    if not ok:
                         continue
                     q = _pixel(x, y, x0, y0, rw, rh)
                     cnt += 1
