@@ -28,7 +28,9 @@ ROS_WHEELS = [
 setup(
     name=PACKAGE,
     version="0.1.0",
-    description="Multi-camera 3D human body tracking with a particle filter (Sigelman 2003), ROS 2 nodes",
+    description=(
+        "Multi-camera 3D human body tracking with a particle filter (Sigelman 2003), ROS 2 nodes"
+    ),
     license="BSD-3-Clause",
     python_requires=">=3.11",
     packages=find_packages(include=[PACKAGE, f"{PACKAGE}.*"]),
@@ -49,9 +51,16 @@ setup(
     ],
     extras_require={
         "ros": ROS_WHEELS,
-        "test": ["pytest>=7,<10", "colcon-core>=0.15,<1", "colcon-ros>=0.4,<1", "ros-ament-package>=0.17,<1",
-                 # linters run as tests (test/test_lint.py): ament's rules through ruff, and mypy
-                 "ruff>=0.15,<0.18", "mypy>=1.10,<3", "types-PyYAML>=6,<7"],
+        "test": [
+            "pytest>=7,<10",
+            "colcon-core>=0.15,<1",
+            "colcon-ros>=0.4,<1",
+            "ros-ament-package>=0.17,<1",
+            # linters run as tests (test/test_lint.py): ament's rules through ruff, and mypy
+            "ruff>=0.15,<0.18",
+            "mypy>=1.10,<3",
+            "types-PyYAML>=6,<7",
+        ],
     },
     zip_safe=True,
     entry_points={

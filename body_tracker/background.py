@@ -62,8 +62,14 @@ def posed_states(model_name: str, joints: np.ndarray) -> tuple[BodyModel, np.nda
     return model, np.array(states)
 
 
-def person_masks(model: BodyModel, states: np.ndarray, camera: Camera, radius_scale: float = RADIUS_SCALE,
-                 margin_px: float | None = None, extremities: bool = True) -> np.ndarray:
+def person_masks(
+    model: BodyModel,
+    states: np.ndarray,
+    camera: Camera,
+    radius_scale: float = RADIUS_SCALE,
+    margin_px: float | None = None,
+    extremities: bool = True,
+) -> np.ndarray:
     """(F, H, W) bool: where the person may be in each of ``states`` (F, D)."""
     h, w = camera.height, camera.width
     if margin_px is None:
@@ -97,8 +103,15 @@ def person_masks(model: BodyModel, states: np.ndarray, camera: Camera, radius_sc
         for li, r in ends:
             c, s = b[f, li], scale[f, li]
             if np.all(np.isfinite(c)) and np.isfinite(s):
-                cv2.circle(m, (int(round(c[0] * 16)), int(round(c[1] * 16))), int(round(r * s * 16)), 1, -1,
-                           cv2.LINE_8, shift=4)
+                cv2.circle(
+                    m,
+                    (int(round(c[0] * 16)), int(round(c[1] * 16))),
+                    int(round(r * s * 16)),
+                    1,
+                    -1,
+                    cv2.LINE_8,
+                    shift=4,
+                )
         if kernel is not None:
             masks[f] = cv2.dilate(m, kernel)
     return masks.astype(bool)
@@ -124,18 +137,27 @@ def masked_median(frames: list, masks: np.ndarray, rows_per_chunk: int = 64, min
         c = count[r0:r1][None, :, :, None]
         lo = np.clip((c - 1) // 2, 0, n - 1)
         hi = np.clip(c // 2, 0, n - 1)
-        med = 0.5 * (np.take_along_axis(stack, np.broadcast_to(lo, (1,) + stack.shape[1:]), 0)
-                     + np.take_along_axis(stack, np.broadcast_to(hi, (1,) + stack.shape[1:]), 0))[0]
+        med = (
+            0.5
+            * (
+                np.take_along_axis(stack, np.broadcast_to(lo, (1,) + stack.shape[1:]), 0)
+                + np.take_along_axis(stack, np.broadcast_to(hi, (1,) + stack.shape[1:]), 0)
+            )[0]
+        )
         out[r0:r1] = np.nan_to_num(med)
     image = np.clip(np.round(out), 0, 255).astype(np.uint8)
     unseen = count < max(min_seen, 1)
     if unseen.any():
         radius = max(3, int(0.01 * max(h, w)))
-        image = np.asarray(cv2.inpaint(image, unseen.astype(np.uint8), radius, cv2.INPAINT_TELEA), np.uint8)
+        image = np.asarray(
+            cv2.inpaint(image, unseen.astype(np.uint8), radius, cv2.INPAINT_TELEA), np.uint8
+        )
     return image, unseen
 
 
-def ghost_fraction(background: np.ndarray, frames: list, cores: np.ndarray, threshold: float = 0.12) -> float:
+def ghost_fraction(
+    background: np.ndarray, frames: list, cores: np.ndarray, threshold: float = 0.12
+) -> float:
     """Mean over frames of the share of ``cores`` (F, H, W) the background explains."""
     shares = []
     bg = background.astype(np.int16)
@@ -148,12 +170,23 @@ def ghost_fraction(background: np.ndarray, frames: list, cores: np.ndarray, thre
 
 
 def sample_frames(total: int, count: int) -> list[int]:
-    return [int(k) for k in np.unique(np.linspace(0, total - 1, min(count, total)).round().astype(int))]
+    return [
+        int(k) for k in np.unique(np.linspace(0, total - 1, min(count, total)).round().astype(int))
+    ]
 
 
-def estimate_background(frames: list, camera: Camera, model: BodyModel, states: np.ndarray, *,
-                        radius_scale: float = RADIUS_SCALE, margin_px: float | None = None,
-                        threshold: float = 0.12, min_seen: int = 1, indices=None) -> MaskedBackground:
+def estimate_background(
+    frames: list,
+    camera: Camera,
+    model: BodyModel,
+    states: np.ndarray,
+    *,
+    radius_scale: float = RADIUS_SCALE,
+    margin_px: float | None = None,
+    threshold: float = 0.12,
+    min_seen: int = 1,
+    indices=None,
+) -> MaskedBackground:
     """One camera's background, the person masked out of every frame.
 
     The background of one camera from ``frames`` (list of (H, W, 3) uint8) with the
@@ -164,9 +197,12 @@ def estimate_background(frames: list, camera: Camera, model: BodyModel, states: 
     masks = person_masks(model, states, camera, radius_scale, margin_px)
     image, unseen = masked_median(frames, masks, min_seen=min_seen)
     cores = person_masks(model, states, camera, 1.0, 0.0, extremities=False)
-    return MaskedBackground(image=image, unseen=float(unseen.mean()),
-                            ghost=ghost_fraction(image, frames, cores, threshold),
-                            frames=list(indices) if indices is not None else list(range(len(frames))))
+    return MaskedBackground(
+        image=image,
+        unseen=float(unseen.mean()),
+        ghost=ghost_fraction(image, frames, cores, threshold),
+        frames=list(indices) if indices is not None else list(range(len(frames))),
+    )
 
 
 def joints_for_frames(track, indices) -> np.ndarray:
@@ -193,9 +229,20 @@ class CameraBackground:
     unseen: float
 
 
-def write_backgrounds(mobo, subject: str, walk: str, cameras: list, calib, joints_path, out=None,
-                      count: int = 25, model_name: str = "full", radius_scale: float = RADIUS_SCALE,
-                      threshold: float = 0.12, overwrite: bool = False) -> list[CameraBackground]:
+def write_backgrounds(
+    mobo,
+    subject: str,
+    walk: str,
+    cameras: list,
+    calib,
+    joints_path,
+    out=None,
+    count: int = 25,
+    model_name: str = "full",
+    radius_scale: float = RADIUS_SCALE,
+    threshold: float = 0.12,
+    overwrite: bool = False,
+) -> list[CameraBackground]:
     """Estimate and write the backgrounds of a sequence with the person present.
 
     The work behind ``body-tracker background``: every camera's masked-median
@@ -217,7 +264,9 @@ def write_backgrounds(mobo, subject: str, walk: str, cameras: list, calib, joint
     for cam in cameras:
         d = background_path(out, subject, cam, 0).parent
         if d.is_dir() and any(BACKGROUND_RE.match(p.name) for p in d.iterdir()) and not overwrite:
-            raise InputError(f"{d}: already holds background images (give --overwrite to replace them)")
+            raise InputError(
+                f"{d}: already holds background images (give --overwrite to replace them)"
+            )
     track = read_joints(joints_path)
     indices = sample_frames(len(seq), count)
     model, states = posed_states(model_name, joints_for_frames(track, indices))
@@ -225,10 +274,19 @@ def write_backgrounds(mobo, subject: str, walk: str, cameras: list, calib, joint
     for ci, (name, cam) in enumerate(zip(cameras, cams)):
         frames = [read_image(seq.frame_files(k)[ci]) for k in indices]
         if frames[0].shape[:2] != (cam.height, cam.width):
-            raise InputError(f"{seq.frame_files(indices[0])[ci]}: frame is {frames[0].shape[1]}x"
-                             f"{frames[0].shape[0]}, calibration of {name} says {cam.width}x{cam.height}")
-        est = estimate_background(frames, cam, model, states, radius_scale=radius_scale, threshold=threshold,
-                                  indices=indices)
+            raise InputError(
+                f"{seq.frame_files(indices[0])[ci]}: frame is {frames[0].shape[1]}x"
+                f"{frames[0].shape[0]}, calibration of {name} says {cam.width}x{cam.height}"
+            )
+        est = estimate_background(
+            frames,
+            cam,
+            model,
+            states,
+            radius_scale=radius_scale,
+            threshold=threshold,
+            indices=indices,
+        )
         cores = person_masks(model, states, cam, 1.0, 0.0, extremities=False)
         plain = np.median(np.stack(frames), axis=0).astype(np.uint8)
         path = background_path(out, subject, name, 0)
@@ -238,6 +296,9 @@ def write_backgrounds(mobo, subject: str, walk: str, cameras: list, calib, joint
                 old.unlink()
         if not cv2.imwrite(str(path), est.image, [cv2.IMWRITE_JPEG_QUALITY, 95]):
             raise InputError(f"{path}: cannot write background image")
-        results.append(CameraBackground(name, path, est.ghost, ghost_fraction(plain, frames, cores, threshold),
-                                        est.unseen))
+        results.append(
+            CameraBackground(
+                name, path, est.ghost, ghost_fraction(plain, frames, cores, threshold), est.unseen
+            )
+        )
     return results

@@ -45,7 +45,14 @@ import struct
 
 import numpy as np
 from rosbags.highlevel import AnyReader
-from rosbags.interfaces import Qos, QosDurability, QosHistory, QosLiveliness, QosReliability, QosTime
+from rosbags.interfaces import (
+    Qos,
+    QosDurability,
+    QosHistory,
+    QosLiveliness,
+    QosReliability,
+    QosTime,
+)
 from rosbags.rosbag2 import StoragePlugin, Writer
 from rosbags.typesys import Stores, get_typestore
 import yaml
@@ -96,6 +103,7 @@ def typestore():
 
 # -- names, stamps, CameraInfo ------------------------------------------------------
 
+
 def optical_frame(camera: str) -> str:
     """The frame_id of a camera's images and CameraInfo."""
     return f"{camera}_optical_frame"
@@ -107,8 +115,10 @@ def _prefix(topic_prefix: str) -> str:
     tokens = stripped.split("/") if stripped else []
     bad = [t for t in tokens if not _NAME_TOKEN.match(t)]
     if bad:
-        raise InputError(f"topic_prefix {topic_prefix!r}: {bad[0]!r} is not a valid ROS name "
-                         f"(letters, digits and '_', not starting with a digit)")
+        raise InputError(
+            f"topic_prefix {topic_prefix!r}: {bad[0]!r} is not a valid ROS name "
+            f"(letters, digits and '_', not starting with a digit)"
+        )
     return "".join("/" + t for t in tokens)
 
 
@@ -118,11 +128,15 @@ def camera_topics(camera: str, topic_prefix: str = "") -> tuple[str, str]:
     ``<prefix>/<camera>/image_raw`` and ``<prefix>/<camera>/camera_info``.
     """
     if not _NAME_TOKEN.match(camera):
-        raise InputError(f"camera {camera!r}: not usable in a ROS topic name (letters, digits "
-                         f"and '_', not starting with a digit)")
+        raise InputError(
+            f"camera {camera!r}: not usable in a ROS topic name (letters, digits "
+            f"and '_', not starting with a digit)"
+        )
     prefix = _prefix(topic_prefix)
-    return (camera_topic(camera, "image_raw", prefix, absolute=True),
-            camera_topic(camera, "camera_info", prefix, absolute=True))
+    return (
+        camera_topic(camera, "image_raw", prefix, absolute=True),
+        camera_topic(camera, "camera_info", prefix, absolute=True),
+    )
 
 
 def ns_to_stamp(ns: int) -> tuple[int, int]:
@@ -131,7 +145,10 @@ def ns_to_stamp(ns: int) -> tuple[int, int]:
 
 
 def stamp_to_ns(stamp) -> int:
-    """Nanoseconds of a builtin_interfaces/Time (rclpy's, rosbags' or any with ``sec`` and ``nanosec``)."""
+    """Nanoseconds of a builtin_interfaces/Time.
+
+    rclpy's, rosbags' or any with ``sec`` and ``nanosec``.
+    """
     return int(stamp.sec) * 10**9 + int(stamp.nanosec)
 
 
@@ -176,6 +193,7 @@ def _first_line(error: Exception) -> str:
 
 # -- writing --------------------------------------------------------------------------
 
+
 @dataclass(frozen=True)
 class BagSummary:
     """What :func:`write_mobo_bag` wrote: message counts per topic, bag times in ns."""
@@ -200,8 +218,9 @@ def _frame_indices(frames, count: int, where: str) -> list[int]:
         raise InputError(f"frames: no frame selected for {where}")
     bad = [k for k in picked if not 0 <= k < count]
     if bad:
-        raise InputError(f"frames: frame {bad[0]} out of range for {where} "
-                         f"(it has {count}, 0..{count - 1})")
+        raise InputError(
+            f"frames: frame {bad[0]} out of range for {where} (it has {count}, 0..{count - 1})"
+        )
     return picked
 
 
@@ -223,14 +242,23 @@ def _bag_files(out: Path) -> list[Path]:
         pass
     ours, others = [], []
     for p in sorted(out.iterdir()):
-        if p.is_file() and not p.is_symlink() and (p.name == "metadata.yaml" or p.name in listed
-                                                   or p.name.endswith(_BAG_FILE_SUFFIXES)):
+        if (
+            p.is_file()
+            and not p.is_symlink()
+            and (
+                p.name == "metadata.yaml"
+                or p.name in listed
+                or p.name.endswith(_BAG_FILE_SUFFIXES)
+            )
+        ):
             ours.append(p)
         else:
             others.append(p.name)
     if others:
-        raise InputError(f"{out}: holds files that are not the bag's ({', '.join(others[:3])}"
-                         f"{', ...' if len(others) > 3 else ''}); not replacing it")
+        raise InputError(
+            f"{out}: holds files that are not the bag's ({', '.join(others[:3])}"
+            f"{', ...' if len(others) > 3 else ''}); not replacing it"
+        )
     return ours
 
 
@@ -271,8 +299,14 @@ def _check_sequence_args(seq: MoboSequence, fps, start_ns, frames) -> tuple[list
     return indices, stamps
 
 
-def mobo_messages(seq: MoboSequence, calibration: Calibration, fps: float = 30.0, topic_prefix: str = "",
-                  start_ns: int = 0, frames=None):
+def mobo_messages(
+    seq: MoboSequence,
+    calibration: Calibration,
+    fps: float = 30.0,
+    topic_prefix: str = "",
+    start_ns: int = 0,
+    frames=None,
+):
     """The messages of ``seq`` as a bag would hold them, serialized, in time order.
 
     Yields :class:`BagMessage` (topic, type, bag time, CDR bytes): per frame, for each
@@ -291,22 +325,46 @@ def mobo_messages(seq: MoboSequence, calibration: Calibration, fps: float = 30.0
         sec, nanosec = ns_to_stamp(stamp)
         time = types["builtin_interfaces/msg/Time"](sec=sec, nanosec=nanosec)
         for cam, (image_topic, info_topic), info, path, image in zip(
-                cameras, topics, infos, seq.frame_files(k), seq.frame(k)):
+            cameras, topics, infos, seq.frame_files(k), seq.frame(k)
+        ):
             if image.shape[:2] != (cam.height, cam.width):
-                raise InputError(f"{path}: image is {image.shape[1]}x{image.shape[0]} but camera "
-                                 f"'{cam.name}' is calibrated for {cam.width}x{cam.height}")
+                raise InputError(
+                    f"{path}: image is {image.shape[1]}x{image.shape[0]} but camera "
+                    f"'{cam.name}' is calibrated for {cam.width}x{cam.height}"
+                )
             header = types["std_msgs/msg/Header"](stamp=time, frame_id=optical_frame(cam.name))
             fields = bgr_to_image_fields(image)
             fields["data"] = np.frombuffer(fields["data"], dtype=np.uint8)
-            yield BagMessage(image_topic, IMAGE, stamp,
-                             bytes(store.serialize_cdr(types[IMAGE](header=header, **fields), IMAGE)))
-            yield BagMessage(info_topic, CAMERA_INFO, stamp, bytes(store.serialize_cdr(
-                types[CAMERA_INFO](header=header, roi=roi, **info), CAMERA_INFO)))
+            yield BagMessage(
+                image_topic,
+                IMAGE,
+                stamp,
+                bytes(store.serialize_cdr(types[IMAGE](header=header, **fields), IMAGE)),
+            )
+            yield BagMessage(
+                info_topic,
+                CAMERA_INFO,
+                stamp,
+                bytes(
+                    store.serialize_cdr(
+                        types[CAMERA_INFO](header=header, roi=roi, **info), CAMERA_INFO
+                    )
+                ),
+            )
 
 
-def write_mobo_bag(seq: MoboSequence, calibration: Calibration, out_path, fps: float = 30.0,
-                   storage: str = "sqlite3", topic_prefix: str = "", start_ns: int = 0,
-                   frames=None, progress=None, overwrite: bool = False) -> BagSummary:
+def write_mobo_bag(
+    seq: MoboSequence,
+    calibration: Calibration,
+    out_path,
+    fps: float = 30.0,
+    storage: str = "sqlite3",
+    topic_prefix: str = "",
+    start_ns: int = 0,
+    frames=None,
+    progress=None,
+    overwrite: bool = False,
+) -> BagSummary:
     """Write ``seq``'s frames (all, or the indices in ``frames``) to a new rosbag2 bag.
 
     The messages are :func:`mobo_messages`.  Frame k keeps its own stamp ``start_ns +
@@ -330,9 +388,12 @@ def write_mobo_bag(seq: MoboSequence, calibration: Calibration, out_path, fps: f
             conns = {}
             for pair in topics:
                 for topic, msgtype in zip(pair, (IMAGE, CAMERA_INFO)):
-                    conns[topic] = writer.add_connection(topic, msgtype, typestore=store,
-                                                         offered_qos_profiles=[RECORDED_QOS])
-            for i, msg in enumerate(mobo_messages(seq, calibration, fps, topic_prefix, start_ns, frames), 1):
+                    conns[topic] = writer.add_connection(
+                        topic, msgtype, typestore=store, offered_qos_profiles=[RECORDED_QOS]
+                    )
+            for i, msg in enumerate(
+                mobo_messages(seq, calibration, fps, topic_prefix, start_ns, frames), 1
+            ):
                 writer.write(conns[msg.topic], msg.log_time_ns, msg.data)
                 if progress is not None and i % per_frame == 0:
                     progress(i // per_frame, len(indices))
@@ -342,13 +403,23 @@ def write_mobo_bag(seq: MoboSequence, calibration: Calibration, out_path, fps: f
         if isinstance(e, OSError):
             raise InputError(f"{out}: cannot write the bag ({e.strerror or e})") from None
         raise
-    written = {t: (msgtype, len(indices))
-               for pair in topics for t, msgtype in zip(pair, (IMAGE, CAMERA_INFO))}
-    return BagSummary(path=out, storage=storage, topics=written, frames=len(indices),
-                      start_ns=stamps[0], end_ns=stamps[-1])
+    written = {
+        t: (msgtype, len(indices))
+        for pair in topics
+        for t, msgtype in zip(pair, (IMAGE, CAMERA_INFO))
+    }
+    return BagSummary(
+        path=out,
+        storage=storage,
+        topics=written,
+        frames=len(indices),
+        start_ns=stamps[0],
+        end_ns=stamps[-1],
+    )
 
 
 # -- reading --------------------------------------------------------------------------
+
 
 @dataclass(frozen=True)
 class PlaybackQos:
@@ -381,11 +452,15 @@ class BagTopic:
         """
         offers = self.offered_qos
         reliable = all(q.reliability == QosReliability.RELIABLE for q in offers)
-        latched = bool(offers) and all(q.durability == QosDurability.TRANSIENT_LOCAL for q in offers)
+        latched = bool(offers) and all(
+            q.durability == QosDurability.TRANSIENT_LOCAL for q in offers
+        )
         depths = [q.depth for q in offers if q.history == QosHistory.KEEP_LAST and q.depth > 0]
-        return PlaybackQos("reliable" if reliable else "best_effort",
-                           "transient_local" if latched else "volatile",
-                           max(depths, default=default_depth))
+        return PlaybackQos(
+            "reliable" if reliable else "best_effort",
+            "transient_local" if latched else "volatile",
+            max(depths, default=default_depth),
+        )
 
 
 @dataclass(frozen=True)
@@ -424,8 +499,10 @@ class BagReader:
         if not (p.exists() or p.is_symlink()):
             raise InputError(f"{p}: no such bag")
         if p.suffix == ".bag":  # rosbags takes any '*.bag' for a ROS 1 bag
-            raise InputError(f"{p}: not a rosbag2 bag (a '.bag' name means ROS 1 to rosbags; "
-                             f"rename a rosbag2 directory that ends in .bag)")
+            raise InputError(
+                f"{p}: not a rosbag2 bag (a '.bag' name means ROS 1 to rosbags; "
+                f"rename a rosbag2 directory that ends in .bag)"
+            )
         if p.is_dir() and not (p / "metadata.yaml").is_file():
             raise InputError(f"{p}: not a rosbag2 bag (no metadata.yaml)")
         if not p.is_dir() and p.suffix not in (".mcap", ".db3"):
@@ -440,7 +517,9 @@ class BagReader:
         self.topics: dict[str, BagTopic] = {}
         for name, info in self._reader.topics.items():
             # rosbag2 connections record their publishers' QoS (rosbag1's have none)
-            offers = tuple(q for c in info.connections for q in getattr(c.ext, "offered_qos_profiles", ()))
+            offers = tuple(
+                q for c in info.connections for q in getattr(c.ext, "offered_qos_profiles", ())
+            )
             self.topics[name] = BagTopic(name, info.msgtype, info.msgcount, offers)
         self.message_count = self._reader.message_count
         if self.message_count:
@@ -490,14 +569,18 @@ class BagReader:
         wanted = set(topics)
         missing = sorted(wanted - set(self.topics))
         if missing:
-            raise InputError(f"{self.path}: no topic {missing[0]} in the bag "
-                             f"(it has {', '.join(sorted(self.topics)) or 'none'})")
+            raise InputError(
+                f"{self.path}: no topic {missing[0]} in the bag "
+                f"(it has {', '.join(sorted(self.topics)) or 'none'})"
+            )
         connections = [c for c in self._connections if c.topic in wanted]
         return self._iterate(connections, start_ns, stop_ns) if connections else iter(())
 
     def _iterate(self, connections, start_ns, stop_ns):
         try:
-            for conn, log_time, raw in self._reader.messages(connections, start=start_ns, stop=stop_ns):
+            for conn, log_time, raw in self._reader.messages(
+                connections, start=start_ns, stop=stop_ns
+            ):
                 yield BagMessage(conn.topic, conn.msgtype, log_time, bytes(raw), self)
         except Exception as e:  # rosbags' or sqlite's report of a damaged file
             raise InputError(f"{self.path}: damaged bag ({_first_line(e)})") from None
@@ -512,10 +595,13 @@ class BagReader:
         if msgtype not in definitions:
             return False
         fields = definitions[msgtype][1]
-        return bool(fields) and fields[0][0] == "header" and fields[0][1][1] == "std_msgs/msg/Header"
+        return (
+            bool(fields) and fields[0][0] == "header" and fields[0][1][1] == "std_msgs/msg/Header"
+        )
 
 
 # -- what a bag must hold to feed the tracker -----------------------------------------
+
 
 def check_camera_topics(reader: "BagReader", cameras=None, topic_prefix: str = "") -> None:
     """Refuse (InputError naming the topic) a bag that cannot feed these cameras.
@@ -529,11 +615,16 @@ def check_camera_topics(reader: "BagReader", cameras=None, topic_prefix: str = "
         leaf = name.rstrip("/").rsplit("/", 1)[-1]
         wanted = {"image_raw": IMAGE, "camera_info": CAMERA_INFO}.get(leaf)
         if wanted is not None and topic.msgtype != wanted:
-            raise InputError(f"{reader.path}: topic {name} carries {topic.msgtype}, expected {wanted}")
+            raise InputError(
+                f"{reader.path}: topic {name} carries {topic.msgtype}, expected {wanted}"
+            )
     if cameras:
         images = sorted(n for n, t in reader.topics.items() if t.msgtype == IMAGE)
         for cam in cameras:
             image_topic, _ = camera_topics(cam, topic_prefix)
             if image_topic not in reader.topics:
-                raise InputError(f"{reader.path}: no topic {image_topic} for camera '{cam}' of the calibration "
-                                 f"(image topics in the bag: {', '.join(images) or 'none'}; remap or set topic_prefix)")
+                raise InputError(
+                    f"{reader.path}: no topic {image_topic} for camera '{cam}' of the calibration "
+                    f"(image topics in the bag: {', '.join(images) or 'none'}; "
+                    "remap or set topic_prefix)"
+                )

@@ -32,11 +32,21 @@ import numpy as np
 
 # The 15 joints of the joint-positions CSV (../shared/spec/formats.md §3), in order.
 JOINT_NAMES = (
-    "pelvis", "thorax", "head",
-    "right_hip", "right_knee", "right_ankle",
-    "left_hip", "left_knee", "left_ankle",
-    "right_shoulder", "right_elbow", "right_wrist",
-    "left_shoulder", "left_elbow", "left_wrist",
+    "pelvis",
+    "thorax",
+    "head",
+    "right_hip",
+    "right_knee",
+    "right_ankle",
+    "left_hip",
+    "left_knee",
+    "left_ankle",
+    "right_shoulder",
+    "right_elbow",
+    "right_wrist",
+    "left_shoulder",
+    "left_elbow",
+    "left_wrist",
 )
 
 MODEL_NAMES = ("walking", "lower_body", "single_limb", "full")
@@ -51,11 +61,16 @@ _Z = np.array([0.0, 0.0, 1.0])
 # thigh 3, calf 10, torso 0.5, upper arm 0.5, forearm 15, head 19 (normalised to
 # sum 10 these give 0.392, 1.307, 0.065, 0.065, 1.961, 2.484).  (In the text as we
 # have it, Table 3.2's head entries of cameras 1 and 2 are swapped and its L. Forearm
-# row is lost; with the head values exchanged every camera gives the same ratios.)  The pelvis block of
-# the legs-only model has no thesis value; it gets the torso's.
+# row is lost; with the head values exchanged every camera gives the same ratios.)  The
+# pelvis block of the legs-only model has no thesis value; it gets the torso's.
 STATIC_WEIGHTS = {
-    "torso": 0.5, "pelvis": 0.5, "head": 19.0,
-    "thigh": 3.0, "calf": 10.0, "upper_arm": 0.5, "forearm": 15.0,
+    "torso": 0.5,
+    "pelvis": 0.5,
+    "head": 19.0,
+    "thigh": 3.0,
+    "calf": 10.0,
+    "upper_arm": 0.5,
+    "forearm": 15.0,
 }
 
 
@@ -143,10 +158,26 @@ class BodyShape:
         h = float(stature)
         seg = {}
         for side in ("right", "left"):
-            seg[f"{side}_thigh"] = (0.245 * h, np.array([0.046, 0.046]) * h, np.array([0.030, 0.030]) * h)
-            seg[f"{side}_calf"] = (0.246 * h, np.array([0.032, 0.032]) * h, np.array([0.021, 0.021]) * h)
-            seg[f"{side}_upper_arm"] = (0.172 * h, np.array([0.026, 0.026]) * h, np.array([0.020, 0.020]) * h)
-            seg[f"{side}_forearm"] = (0.157 * h, np.array([0.020, 0.020]) * h, np.array([0.015, 0.015]) * h)
+            seg[f"{side}_thigh"] = (
+                0.245 * h,
+                np.array([0.046, 0.046]) * h,
+                np.array([0.030, 0.030]) * h,
+            )
+            seg[f"{side}_calf"] = (
+                0.246 * h,
+                np.array([0.032, 0.032]) * h,
+                np.array([0.021, 0.021]) * h,
+            )
+            seg[f"{side}_upper_arm"] = (
+                0.172 * h,
+                np.array([0.026, 0.026]) * h,
+                np.array([0.020, 0.020]) * h,
+            )
+            seg[f"{side}_forearm"] = (
+                0.157 * h,
+                np.array([0.020, 0.020]) * h,
+                np.array([0.015, 0.015]) * h,
+            )
         # torso: semi-axes along (forward, left); wider than deep
         seg["torso"] = (0.300 * h, np.array([0.062, 0.088]) * h, np.array([0.066, 0.090]) * h)
         seg["head"] = (0.165 * h, np.array([0.046, 0.040]) * h, np.array([0.052, 0.046]) * h)
@@ -207,7 +238,9 @@ class BodyModel:
         self._extent = ext
         r0, r1 = self._radii0, self._radii1
         self._cyl_radii0 = r0 + ext[:, :1] * (r1 - r0)
-        self._cyl_radii1 = (r0 + ext[:, 1:] * (r1 - r0)) * np.array([[lb.far_scale] for lb in self.limbs])
+        self._cyl_radii1 = (r0 + ext[:, 1:] * (r1 - r0)) * np.array(
+            [[lb.far_scale] for lb in self.limbs]
+        )
         self._chain_arrays: tuple | None = None
         self._frames: tuple | None = None
 
@@ -227,6 +260,7 @@ class BodyModel:
         kernels.forward_kinematics (test/reference.py holds the same in numpy).
         """
         from .kernels import forward_kinematics
+
         states = np.ascontiguousarray(np.atleast_2d(np.asarray(states, dtype=float)))
         return forward_kinematics(states, *self._chain)
 
@@ -248,9 +282,15 @@ class BodyModel:
             for i, joint in enumerate(joints):
                 if joint.translation is not None:
                     translation[i] = joint.translation
-            self._chain_arrays = (np.array([j.parent for j in joints], np.int64), n_axes, axis, axis_dof,
-                                  np.ascontiguousarray([j.rest for j in joints], dtype=float), translation,
-                                  np.ascontiguousarray([j.offset for j in joints], dtype=float))
+            self._chain_arrays = (
+                np.array([j.parent for j in joints], np.int64),
+                n_axes,
+                axis,
+                axis_dof,
+                np.ascontiguousarray([j.rest for j in joints], dtype=float),
+                translation,
+                np.ascontiguousarray([j.offset for j in joints], dtype=float),
+            )
         return self._chain_arrays
 
     def limb_geometry(self, states: np.ndarray, *, whole: bool = False) -> LimbGeometry:
@@ -272,14 +312,24 @@ class BodyModel:
             start = joint + ext[:, 0, None] * along
             end = joint + ext[:, 1, None] * along
             radii0, radii1 = self._cyl_radii0, self._cyl_radii1
-        return LimbGeometry(start=start, end=end, cross1=cross1, cross2=cross2, radii0=radii0, radii1=radii1)
+        return LimbGeometry(
+            start=start, end=end, cross1=cross1, cross2=cross2, radii0=radii0, radii1=radii1
+        )
 
     @property
     def _limb_frames(self) -> tuple:
-        """Each limb's joint index and its (axis x length, cross1, cross2) in the joint's frame (L, 3, 3)."""
+        """Each limb's joint index and its (axis x length, cross1, cross2) in the joint's frame.
+
+        Shape (L, 3, 3).
+        """
         if self._frames is None:
-            frame = np.array([[lb.direction * lb.length, lb.cross1, np.cross(lb.direction, lb.cross1)]
-                              for lb in self.limbs], dtype=float).reshape(len(self.limbs), 3, 3)
+            frame = np.array(
+                [
+                    [lb.direction * lb.length, lb.cross1, np.cross(lb.direction, lb.cross1)]
+                    for lb in self.limbs
+                ],
+                dtype=float,
+            ).reshape(len(self.limbs), 3, 3)
             self._frames = ([lb.joint for lb in self.limbs], frame)
         return self._frames
 
@@ -357,19 +407,38 @@ _LIMITS = {
 # a knee cannot fold up behind its thigh where one fabric hides the knee (knee 1.6 rad
 # instead of 2.5) and the body cannot tip over.
 _ANATOMICAL = {
-    "full": dict(_LIMITS, hip_flexion=(-0.5, 1.8), hip_abduction=(-0.5, 0.8), hip_rotation=(-0.7, 0.7),
-                 knee_flexion=(-0.05, 2.4), shoulder_flexion=(-1.0, 2.8), elbow_flexion=(-0.05, 2.5)),
-    "gait": dict(_LIMITS, pitch=(-0.5, 0.5), roll=(-0.5, 0.5), hip_flexion=(-0.6, 1.3),
-                 hip_abduction=(-0.4, 0.5), hip_rotation=(-0.5, 0.5), knee_flexion=(-0.05, 1.6),
-                 shoulder_flexion=(-1.0, 1.5), shoulder_abduction=(-0.3, 1.2), elbow_flexion=(-0.05, 1.6),
-                 neck_flexion=(-0.5, 0.7), neck_lateral=(-0.4, 0.4)),
+    "full": dict(
+        _LIMITS,
+        hip_flexion=(-0.5, 1.8),
+        hip_abduction=(-0.5, 0.8),
+        hip_rotation=(-0.7, 0.7),
+        knee_flexion=(-0.05, 2.4),
+        shoulder_flexion=(-1.0, 2.8),
+        elbow_flexion=(-0.05, 2.5),
+    ),
+    "gait": dict(
+        _LIMITS,
+        pitch=(-0.5, 0.5),
+        roll=(-0.5, 0.5),
+        hip_flexion=(-0.6, 1.3),
+        hip_abduction=(-0.4, 0.5),
+        hip_rotation=(-0.5, 0.5),
+        knee_flexion=(-0.05, 1.6),
+        shoulder_flexion=(-1.0, 1.5),
+        shoulder_abduction=(-0.3, 1.2),
+        elbow_flexion=(-0.05, 1.6),
+        neck_flexion=(-0.5, 0.7),
+        neck_lateral=(-0.4, 0.4),
+    ),
 }
 
 
 def joint_limits(model: str, kind: str = "thesis") -> dict:
     """DOF kind ("knee_flexion", "pitch", ...) -> (low, high) radians for one model."""
     if kind not in JOINT_LIMITS:
-        raise ValueError(f"unknown joint limits {kind!r}; expected one of {', '.join(JOINT_LIMITS)}")
+        raise ValueError(
+            f"unknown joint limits {kind!r}; expected one of {', '.join(JOINT_LIMITS)}"
+        )
     if kind == "thesis" or model == "single_limb":
         return dict(_LIMITS)
     return dict(_ANATOMICAL["gait" if model in ("walking", "lower_body") else "full"])
@@ -393,17 +462,36 @@ class _Builder:
         parent_idx = -1 if parent is None else [j.name for j in self.joints].index(parent)
         ax = tuple((np.asarray(a, dtype=float), k) for a, k in axes)
         rest = self.shape.rest.get(name, np.eye(3))
-        self.joints.append(Joint(name, parent_idx, np.asarray(offset, dtype=float), ax,
-                                 np.asarray(rest, dtype=float), translation))
+        self.joints.append(
+            Joint(
+                name,
+                parent_idx,
+                np.asarray(offset, dtype=float),
+                ax,
+                np.asarray(rest, dtype=float),
+                translation,
+            )
+        )
         return len(self.joints) - 1
 
     def limb(self, name, kind, joint, direction, extent=(0.0, 1.0), far_scale=1.0):
         length, r0, r1 = self.shape.segments[name]
         direction = np.asarray(direction, dtype=float)
         direction = direction / np.linalg.norm(direction)
-        self.limbs.append(Limb(name, kind, joint, direction, float(length),
-                               np.asarray(r0, float), np.asarray(r1, float), _cross_axis(direction),
-                               tuple(extent), float(far_scale)))
+        self.limbs.append(
+            Limb(
+                name,
+                kind,
+                joint,
+                direction,
+                float(length),
+                np.asarray(r0, float),
+                np.asarray(r1, float),
+                _cross_axis(direction),
+                tuple(extent),
+                float(far_scale),
+            )
+        )
         return len(self.limbs) - 1
 
     def key(self, name, joint, local=(0.0, 0.0, 0.0)):
@@ -423,12 +511,20 @@ def _legs(b: _Builder, root: int, hip_dofs: int):
     for side, sign in (("right", -1.0), ("left", 1.0)):
         axes = [(-_Y, b.dof(f"{side}_hip_flexion", limits=b.limits["hip_flexion"]))]
         if hip_dofs == 3:
-            axes.append((sign * _X, b.dof(f"{side}_hip_abduction", limits=b.limits["hip_abduction"])))
-            axes.append((sign * _Z, b.dof(f"{side}_hip_rotation", limits=b.limits["hip_rotation"])))
+            axes.append(
+                (sign * _X, b.dof(f"{side}_hip_abduction", limits=b.limits["hip_abduction"]))
+            )
+            axes.append(
+                (sign * _Z, b.dof(f"{side}_hip_rotation", limits=b.limits["hip_rotation"]))
+            )
         hip = b.joint(f"{side}_hip", "root", b.shape.offsets[f"{side}_hip"], axes)
         thigh = b.shape.segments[f"{side}_thigh"][0]
-        knee = b.joint(f"{side}_knee", f"{side}_hip", [0.0, 0.0, -thigh],
-                       [(_Y, b.dof(f"{side}_knee_flexion", limits=b.limits["knee_flexion"]))])
+        knee = b.joint(
+            f"{side}_knee",
+            f"{side}_hip",
+            [0.0, 0.0, -thigh],
+            [(_Y, b.dof(f"{side}_knee_flexion", limits=b.limits["knee_flexion"]))],
+        )
         b.limb(f"{side}_thigh", "thigh", hip, -_Z)
         b.limb(f"{side}_calf", "calf", knee, -_Z)
         b.key(f"{side}_hip", hip)
@@ -444,9 +540,15 @@ def _torso_and_head(b: _Builder, root: int):
     tdir = np.asarray(b.shape.torso_direction, dtype=float)
     tlen = b.shape.segments["torso"][0]
     b.limb("torso", "torso", root, tdir)
-    neck = b.joint("neck", "root", tdir * tlen,
-                   [(_Y, b.dof("neck_flexion", limits=b.limits["neck_flexion"])),
-                    (-_X, b.dof("neck_lateral", limits=b.limits["neck_lateral"]))])
+    neck = b.joint(
+        "neck",
+        "root",
+        tdir * tlen,
+        [
+            (_Y, b.dof("neck_flexion", limits=b.limits["neck_flexion"])),
+            (-_X, b.dof("neck_lateral", limits=b.limits["neck_lateral"])),
+        ],
+    )
     # The head's segment runs from the base of the neck to the crown; its cylinder is
     # the head itself: above the neck (its lowest quarter) and short of the rounded
     # crown, narrowing towards it.  A cylinder over the whole segment is wider than
@@ -462,14 +564,26 @@ def _arms(b: _Builder, root: int, shoulder_dofs: int):
     for side, sign in (("right", -1.0), ("left", 1.0)):
         axes = [(-_Y, b.dof(f"{side}_shoulder_flexion", limits=b.limits["shoulder_flexion"]))]
         if shoulder_dofs == 3:
-            axes.append((sign * _X, b.dof(f"{side}_shoulder_abduction",
-                                            limits=b.limits["shoulder_abduction"])))
-            axes.append((sign * _Z, b.dof(f"{side}_shoulder_rotation",
-                                           limits=b.limits["shoulder_rotation"])))
+            axes.append(
+                (
+                    sign * _X,
+                    b.dof(f"{side}_shoulder_abduction", limits=b.limits["shoulder_abduction"]),
+                )
+            )
+            axes.append(
+                (
+                    sign * _Z,
+                    b.dof(f"{side}_shoulder_rotation", limits=b.limits["shoulder_rotation"]),
+                )
+            )
         sh = b.joint(f"{side}_shoulder", "root", b.shape.offsets[f"{side}_shoulder"], axes)
         upper = b.shape.segments[f"{side}_upper_arm"][0]
-        el = b.joint(f"{side}_elbow", f"{side}_shoulder", [0.0, 0.0, -upper],
-                     [(-_Y, b.dof(f"{side}_elbow_flexion", limits=b.limits["elbow_flexion"]))])
+        el = b.joint(
+            f"{side}_elbow",
+            f"{side}_shoulder",
+            [0.0, 0.0, -upper],
+            [(-_Y, b.dof(f"{side}_elbow_flexion", limits=b.limits["elbow_flexion"]))],
+        )
         b.limb(f"{side}_upper_arm", "upper_arm", sh, -_Z)
         b.limb(f"{side}_forearm", "forearm", el, -_Z)
         b.key(f"{side}_shoulder", sh)
@@ -477,8 +591,13 @@ def _arms(b: _Builder, root: int, shoulder_dofs: int):
         b.key(f"{side}_wrist", el, [0.0, 0.0, -b.shape.segments[f"{side}_forearm"][0]])
 
 
-def build_model(name: str = "walking", shape: BodyShape | None = None, *, torso: bool = True,
-                limits: str = "thesis") -> BodyModel:
+def build_model(
+    name: str = "walking",
+    shape: BodyShape | None = None,
+    *,
+    torso: bool = True,
+    limits: str = "thesis",
+) -> BodyModel:
     """Build a body model by name.
 
     Build one of MODEL_NAMES over ``shape`` (average proportions if omitted) with the

@@ -29,8 +29,10 @@ class Calibration:
     def select(self, names) -> list[Camera]:
         missing = [n for n in names if n not in self.cameras]
         if missing:
-            raise InputError(f"calibration has no camera {', '.join(missing)} "
-                             f"(it has {', '.join(self.cameras) or 'none'})")
+            raise InputError(
+                f"calibration has no camera {', '.join(missing)} "
+                f"(it has {', '.join(self.cameras) or 'none'})"
+            )
         return [self.cameras[n] for n in names]
 
 
@@ -52,7 +54,9 @@ def parameters_from_file(path) -> dict:
     for entry in doc.values():
         if isinstance(entry, dict) and isinstance(entry.get("ros__parameters"), dict):
             return entry["ros__parameters"]
-    raise InputError(f"{path}: no 'ros__parameters' section (expected '/**: ros__parameters: ...')")
+    raise InputError(
+        f"{path}: no 'ros__parameters' section (expected '/**: ros__parameters: ...')"
+    )
 
 
 def _number(where: str, table: dict, key: str, positive: bool = False) -> float:
@@ -74,7 +78,9 @@ def _vector(where: str, table: dict, key: str, sizes) -> np.ndarray:
         raise InputError(f"{where}: missing key '{key}'")
     value = table[key]
     if not isinstance(value, (list, tuple)) or len(value) not in sizes:
-        raise InputError(f"{where}: '{key}' must be a list of {' or '.join(map(str, sizes))} numbers")
+        raise InputError(
+            f"{where}: '{key}' must be a list of {' or '.join(map(str, sizes))} numbers"
+        )
     out = [_number(where, {key: v}, key) for v in value]
     return np.array(out)
 
@@ -86,27 +92,37 @@ MAX_ROTATION = 100.0  # radians: a rotation vector or Euler angle beyond this is
 MAX_CAMERA_DISTANCE = 1e4  # metres from the world origin
 #: The scene's origin region (metres, z up): the world origin and the corners of a 2 m
 #: x 2 m x 2 m box standing on it.  A camera must see at least one of them in front of it.
-SCENE_POINTS = np.array([[0.0, 0.0, 0.0]] + [[x, y, z] for x in (-1.0, 1.0) for y in (-1.0, 1.0)
-                                             for z in (0.0, 2.0)])
+SCENE_POINTS = np.array(
+    [[0.0, 0.0, 0.0]] + [[x, y, z] for x in (-1.0, 1.0) for y in (-1.0, 1.0) for z in (0.0, 2.0)]
+)
 
 
 def _image_size(where: str, table: dict, key: str) -> int:
     value = _number(where, table, key, positive=True)
     if value != int(value) or value > MAX_IMAGE_SIDE:
-        raise InputError(f"{where}: '{key}' must be a whole number of pixels (1..{MAX_IMAGE_SIDE}), not {value:g}")
+        raise InputError(
+            f"{where}: '{key}' must be a whole number of pixels (1..{MAX_IMAGE_SIDE}), "
+            f"not {value:g}"
+        )
     return int(value)
 
 
-def _check_principal_point(where: str, cx: float, cy: float, width: int, height: int, what: str) -> None:
+def _check_principal_point(
+    where: str, cx: float, cy: float, width: int, height: int, what: str
+) -> None:
     if not (-width <= cx <= 2 * width and -height <= cy <= 2 * height):
-        raise InputError(f"{where}: principal point {what} ({cx:g}, {cy:g}) lies far outside the "
-                         f"{width}x{height} image")
+        raise InputError(
+            f"{where}: principal point {what} ({cx:g}, {cy:g}) lies far outside the "
+            f"{width}x{height} image"
+        )
 
 
 def _check_rotation(where: str, values, keys: str) -> None:
     if np.linalg.norm(values) > MAX_ROTATION:
-        raise InputError(f"{where}: {keys} is not a rotation in radians (norm "
-                         f"{np.linalg.norm(values):.3g} > {MAX_ROTATION:g})")
+        raise InputError(
+            f"{where}: {keys} is not a rotation in radians (norm "
+            f"{np.linalg.norm(values):.3g} > {MAX_ROTATION:g})"
+        )
 
 
 def check_camera_pose(cam: Camera, where: str) -> None:
@@ -118,11 +134,15 @@ def check_camera_pose(cam: Camera, where: str) -> None:
     """
     centre = np.asarray(cam.center, dtype=float)
     if not np.all(np.isfinite(centre)) or np.linalg.norm(centre) > MAX_CAMERA_DISTANCE:
-        raise InputError(f"{where}: the camera stands {np.linalg.norm(centre):.3g} m from the world origin "
-                         f"(more than {MAX_CAMERA_DISTANCE:g} m: translation in the wrong unit?)")
+        raise InputError(
+            f"{where}: the camera stands {np.linalg.norm(centre):.3g} m from the world origin "
+            f"(more than {MAX_CAMERA_DISTANCE:g} m: translation in the wrong unit?)"
+        )
     if not np.any(cam.depth(SCENE_POINTS) > 0):
-        raise InputError(f"{where}: the camera faces away from the scene (the world origin and the 2 m box "
-                         "around it are all behind it: rotation or translation inverted?)")
+        raise InputError(
+            f"{where}: the camera faces away from the scene (the world origin and the 2 m box "
+            "around it are all behind it: rotation or translation inverted?)"
+        )
 
 
 def camera_from_parameters(name: str, table, where: str) -> Camera:
@@ -154,7 +174,9 @@ def _camera(name: str, table: dict, where: str, width: int, height: int) -> Came
         p = {k: _number(sub, t, k, positive=k in positive) for k in TsaiCamera.PARAMS}
         focal = p["f"] / p["dpx"] * p["sx"]
         if focal > MAX_FOCAL_PIXELS:
-            raise InputError(f"{sub}: f / dpx = {focal:.3g} pixels is not a plausible focal length")
+            raise InputError(
+                f"{sub}: f / dpx = {focal:.3g} pixels is not a plausible focal length"
+            )
         _check_principal_point(sub, p["cx"], p["cy"], width, height, "cx, cy")
         _check_rotation(sub, [p["rx"], p["ry"], p["rz"]], "rx, ry, rz")
         return TsaiCamera(name, width, height, **p)
@@ -167,14 +189,21 @@ def _camera(name: str, table: dict, where: str, width: int, height: int) -> Came
         if k[0] <= 0 or k[4] <= 0:
             raise InputError(f"{sub}: focal lengths k[0], k[4] must be positive")
         if max(k[0], k[4]) > MAX_FOCAL_PIXELS:
-            raise InputError(f"{sub}: focal lengths k[0], k[4] ({k[0]:.3g}, {k[4]:.3g}) are not plausible pixels")
+            raise InputError(
+                f"{sub}: focal lengths k[0], k[4] ({k[0]:.3g}, {k[4]:.3g}) "
+                "are not plausible pixels"
+            )
         if k[3] != 0 or k[6] != 0 or k[7] != 0 or k[8] != 1:
-            raise InputError(f"{sub}: 'k' is not a camera matrix (row-major [fx, s, cx, 0, fy, cy, 0, 0, 1])")
+            raise InputError(
+                f"{sub}: 'k' is not a camera matrix (row-major [fx, s, cx, 0, fy, cy, 0, 0, 1])"
+            )
         _check_principal_point(sub, k[2], k[5], width, height, "k[2], k[5]")
         d = _vector(sub, o, "d", (4, 5, 8))
         rvec = _vector(sub, o, "rvec", (3,))
         _check_rotation(sub, rvec, "'rvec'")
-        return OpenCVCamera(name, width, height, k.reshape(3, 3), d, rvec, _vector(sub, o, "tvec", (3,)))
+        return OpenCVCamera(
+            name, width, height, k.reshape(3, 3), d, rvec, _vector(sub, o, "tvec", (3,))
+        )
     if model is None:
         raise InputError(f"{where}: missing key 'model'")
     raise InputError(f"{where}: unknown model {model!r} (expected tsai or opencv)")
@@ -185,11 +214,15 @@ def check_camera_names(names, where: str) -> None:
     seen = set()
     for n in names:
         if n in seen:
-            raise InputError(f"{where}: 'cameras' names {n!r} twice; camera names must be distinct")
+            raise InputError(
+                f"{where}: 'cameras' names {n!r} twice; camera names must be distinct"
+            )
         seen.add(n)
         if not n or not all(ch.isalnum() or ch == "_" for ch in n) or n[0].isdigit():
-            raise InputError(f"{where}: camera name {n!r} must be letters, digits and '_' (not starting "
-                             "with a digit): it names parameters and topics")
+            raise InputError(
+                f"{where}: camera name {n!r} must be letters, digits and '_' (not starting "
+                "with a digit): it names parameters and topics"
+            )
 
 
 def calibration_from_parameters(params: dict, where: str) -> Calibration:
@@ -241,7 +274,10 @@ _Dumper.add_representer(float, _float)
 
 
 def save_calibration(path, calibration: Calibration) -> None:
-    params: dict[str, Any] = {"world_frame": calibration.world_frame, "cameras": list(calibration.cameras)}
+    params: dict[str, Any] = {
+        "world_frame": calibration.world_frame,
+        "cameras": list(calibration.cameras),
+    }
     for name, cam in calibration.cameras.items():
         params[name] = _camera_parameters(cam)
     doc = {"/**": {"ros__parameters": params}}

@@ -79,7 +79,9 @@ class Camera:
 
     model = "abstract"
 
-    def __init__(self, name: str, width: int, height: int, rotation: np.ndarray, translation: np.ndarray):
+    def __init__(
+        self, name: str, width: int, height: int, rotation: np.ndarray, translation: np.ndarray
+    ):
         self.name = name
         self.width = int(width)
         self.height = int(height)
@@ -130,7 +132,8 @@ class Camera:
     def optical_axis(self) -> np.ndarray:
         return self.rotation[2].copy()
 
-    # subclasses: _normalized_to_pixels(x, y, detail), _radial_factor(r), pixels_to_normalized(u, v)
+    # subclasses: _normalized_to_pixels(x, y, detail), _radial_factor(r),
+    # pixels_to_normalized(u, v)
     def project(self, points: np.ndarray, detail: str = "exact") -> np.ndarray:
         """Pixels (..., 2) of world points (..., 3); NaN behind the camera."""
         return self.project_with_scale(points, detail)[0]
@@ -169,20 +172,43 @@ class Camera:
         rotation (9, row-major) and translation (3) of world -> camera, then the model's
         own numbers.
         """
-        return self._kernel_code, np.concatenate([self.rotation.ravel(), self.translation, self._kernel_params()])
+        return self._kernel_code, np.concatenate(
+            [self.rotation.ravel(), self.translation, self._kernel_params()]
+        )
 
     def in_image(self, pixels: np.ndarray, margin: float = 0.0) -> np.ndarray:
         u, v = pixels[..., 0], pixels[..., 1]
-        return ((u >= -margin) & (u <= self.width - 1 + margin) &
-                (v >= -margin) & (v <= self.height - 1 + margin))
+        return (
+            (u >= -margin)
+            & (u <= self.width - 1 + margin)
+            & (v >= -margin)
+            & (v <= self.height - 1 + margin)
+        )
 
 
 class TsaiCamera(Camera):
     """Reg Willson's Tsai model, parameters and units as in the calibration file."""
 
     model = "tsai"
-    PARAMS = ("ncx", "nfx", "dx", "dy", "dpx", "dpy", "cx", "cy", "sx", "f", "kappa1",
-              "tx", "ty", "tz", "rx", "ry", "rz")
+    PARAMS = (
+        "ncx",
+        "nfx",
+        "dx",
+        "dy",
+        "dpx",
+        "dpy",
+        "cx",
+        "cy",
+        "sx",
+        "f",
+        "kappa1",
+        "tx",
+        "ty",
+        "tz",
+        "rx",
+        "ry",
+        "rz",
+    )
 
     def __init__(self, name: str, width: int, height: int, **p: float):
         missing = [k for k in self.PARAMS if k not in p]
@@ -236,9 +262,13 @@ class TsaiCamera(Camera):
 
     def intrinsic_matrix(self) -> np.ndarray:
         p = self.params
-        return np.array([[p["sx"] * p["f"] / p["dpx"], 0.0, p["cx"]],
-                         [0.0, p["f"] / p["dpy"], p["cy"]],
-                         [0.0, 0.0, 1.0]])
+        return np.array(
+            [
+                [p["sx"] * p["f"] / p["dpx"], 0.0, p["cx"]],
+                [0.0, p["f"] / p["dpy"], p["cy"]],
+                [0.0, 0.0, 1.0],
+            ]
+        )
 
     def plumb_bob(self, samples: int = 40) -> tuple[np.ndarray, np.ndarray, float]:
         """The closest OpenCV plumb_bob model: (K, D = [k1, k2, 0, 0, k3], rms pixels).
@@ -247,16 +277,19 @@ class TsaiCamera(Camera):
         exact radial factor Rd/Ru over the image, so the residual (returned) is what
         a consumer of CameraInfo loses by not knowing Tsai's model.
         """
-        us, vs = np.meshgrid(np.linspace(0, self.width - 1, samples),
-                             np.linspace(0, self.height - 1, samples))
+        us, vs = np.meshgrid(
+            np.linspace(0, self.width - 1, samples), np.linspace(0, self.height - 1, samples)
+        )
         x, y = self.pixels_to_normalized(us.ravel(), vs.ravel())
         r2 = x * x + y * y
         factor = self._radial_factor(np.sqrt(r2))
-        a = np.stack([r2, r2 ** 2, r2 ** 3], axis=1)
+        a = np.stack([r2, r2**2, r2**3], axis=1)
         k, *_ = np.linalg.lstsq(a, factor - 1.0, rcond=None)
         d = np.array([k[0], k[1], 0.0, 0.0, k[2]])
         kmat = self.intrinsic_matrix()
-        approx = OpenCVCamera(self.name, self.width, self.height, kmat, d, np.zeros(3), np.zeros(3))
+        approx = OpenCVCamera(
+            self.name, self.width, self.height, kmat, d, np.zeros(3), np.zeros(3)
+        )
         pu, pv = approx._normalized_to_pixels(x, y, "exact")
         rms = float(np.sqrt(np.mean((pu - us.ravel()) ** 2 + (pv - vs.ravel()) ** 2)))
         return kmat, d, rms
@@ -332,7 +365,9 @@ class OpenCVCamera(Camera):
         return self.k.copy(), d, 0.0 if exact else float("nan")
 
 
-def look_at(center: np.ndarray, target: np.ndarray, up=(0.0, 0.0, 1.0)) -> tuple[np.ndarray, np.ndarray]:
+def look_at(
+    center: np.ndarray, target: np.ndarray, up=(0.0, 0.0, 1.0)
+) -> tuple[np.ndarray, np.ndarray]:
     """(R, t) of a camera at ``center`` looking at ``target``; image y points down."""
     center = np.asarray(center, dtype=float)
     z = np.asarray(target, dtype=float) - center

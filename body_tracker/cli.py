@@ -1,8 +1,9 @@
 # SPDX-License-Identifier: BSD-3-Clause
 """``body-tracker``: the offline commands.
 
-    body-tracker synth OUT [--frames N] [--seed S] [--light-step FRAME:GAIN] [--light-ramp START:END:GAIN]
-                       [--colour-drift AMOUNT] [--occluder CAMERA] [--same-colour legs,arms]
+    body-tracker synth OUT [--frames N] [--seed S] [--light-step FRAME:GAIN]
+                       [--light-ramp START:END:GAIN] [--colour-drift AMOUNT]
+                       [--occluder CAMERA] [--same-colour legs,arms]
                        [--stature METRES] [--build slim|heavy] [--elliptical-torso] [--room 1|2]
     body-tracker track --mobo ROOT --subject S --walk W --cameras A,B,C --calib CAL.yaml
                        --init JOINTS.csv --out RESULT.csv [--model M] [--particles N]
@@ -56,8 +57,10 @@ def _positive_int(text: str) -> int:
 
 def _one_line_errors(parser: argparse.ArgumentParser) -> None:
     """Make ``parser`` end a parse error with one line (no usage) and exit status 2."""
+
     def error(message: str) -> NoReturn:
         parser.exit(2, f"{parser.prog}: error: {message}\n")
+
     parser.error = error  # type: ignore[method-assign]
 
 
@@ -78,7 +81,11 @@ def _option_help(s: Setting) -> str:
     allowed = f"; {s.range_text()}" if s.has_range else ""
     if s.kind is bool and s.bool_style == "negated":
         return f"turn {s.name} off ({s.description})".replace("%", "%%")
-    return s.description.replace("%", "%%") + allowed + (f" (default {shown})" if shown is not None else "")
+    return (
+        s.description.replace("%", "%%")
+        + allowed
+        + (f" (default {shown})" if shown is not None else "")
+    )
 
 
 def add_tracker_options(p: argparse.ArgumentParser) -> None:
@@ -93,35 +100,66 @@ def add_tracker_options(p: argparse.ArgumentParser) -> None:
         flags = [s.flag, *s.cli_aliases]
         help_ = _option_help(s)
         if s.kind is bool and s.bool_style == "flag":
-            g.add_argument(*flags, dest=s.name, default=argparse.SUPPRESS, help=help_, action="store_true")
+            g.add_argument(
+                *flags, dest=s.name, default=argparse.SUPPRESS, help=help_, action="store_true"
+            )
         elif s.kind is bool and s.bool_style == "negated":
-            g.add_argument(*flags, dest=s.name, default=argparse.SUPPRESS, help=help_, action="store_false")
+            g.add_argument(
+                *flags, dest=s.name, default=argparse.SUPPRESS, help=help_, action="store_false"
+            )
         elif s.kind is bool:
-            g.add_argument(*flags, dest=s.name, default=argparse.SUPPRESS, help=help_, type=_on_off,
-                           metavar="on|off")
+            g.add_argument(
+                *flags,
+                dest=s.name,
+                default=argparse.SUPPRESS,
+                help=help_,
+                type=_on_off,
+                metavar="on|off",
+            )
         else:
             metavar = "|".join(s.choices) if s.choices and s.kind is not list else None
-            g.add_argument(*flags, dest=s.name, default=argparse.SUPPRESS, help=help_, type=s.parse,
-                           metavar=metavar)
+            g.add_argument(
+                *flags,
+                dest=s.name,
+                default=argparse.SUPPRESS,
+                help=help_,
+                type=s.parse,
+                metavar=metavar,
+            )
 
 
 def tracker_config(args) -> TrackerConfig:
     """The TrackerConfig of the options given (the schema's defaults for the rest)."""
-    return config_from({s.name: getattr(args, s.name) for s in TRACKER_SETTINGS if hasattr(args, s.name)})
+    return config_from(
+        {s.name: getattr(args, s.name) for s in TRACKER_SETTINGS if hasattr(args, s.name)}
+    )
 
 
 def synth_stress(args):
-    """The stress options of ``synth`` as a :class:`body_tracker.synth.Stress` (InputError names a bad one)."""
+    """The stress options of ``synth`` as a :class:`body_tracker.synth.Stress`.
+
+    InputError names a bad one.
+    """
     from .synth import parse_stress
-    return parse_stress(light_step=args.light_step, light_ramp=args.light_ramp, colour_drift=args.colour_drift,
-                        occluder=args.occluder, same_colour=args.same_colour, stature=args.stature,
-                        build=args.build, elliptical_torso=args.elliptical_torso, room=args.room)
+
+    return parse_stress(
+        light_step=args.light_step,
+        light_ramp=args.light_ramp,
+        colour_drift=args.colour_drift,
+        occluder=args.occluder,
+        same_colour=args.same_colour,
+        stature=args.stature,
+        build=args.build,
+        elliptical_torso=args.elliptical_torso,
+        room=args.room,
+    )
 
 
 def _cmd_synth(args) -> int:
     from .mobo import remove_sequence, sequence_files
     from .paths import check_output_dir
     from .synth import synthesize
+
     stress = synth_stress(args)  # a bad option is refused before anything is removed
     out = Path(args.out)
     if out.exists() and not out.is_dir():
@@ -129,46 +167,77 @@ def _cmd_synth(args) -> int:
     if out.is_dir() and any(out.iterdir()):
         # a shorter sequence written over a longer one would leave a mixture that track accepts
         if not args.overwrite:
-            raise InputError(f"{out}: directory is not empty (pass --overwrite to replace a sequence "
-                             "written there before)")
+            raise InputError(
+                f"{out}: directory is not empty (pass --overwrite to replace a sequence "
+                "written there before)"
+            )
         _, others = sequence_files(out)
         if others:
-            raise InputError(f"{out}: holds files that are not a synthetic sequence's ({', '.join(others[:3])}"
-                             f"{', ...' if len(others) > 3 else ''}); not replacing it")
+            raise InputError(
+                f"{out}: holds files that are not a synthetic sequence's ({', '.join(others[:3])}"
+                f"{', ...' if len(others) > 3 else ''}); not replacing it"
+            )
         check_output_dir(out, "OUT", create=False)
         remove_sequence(out)
     else:
         check_output_dir(out, "OUT")
-    r = synthesize(args.out, frames=args.frames, seed=args.seed, subject=args.subject, walk=args.walk,
-                   stress=stress)
-    print(f"wrote {r.frames} frames x {len(r.cameras)} cameras to {r.root}"
-          + (f" (stress: {stress.describe()})" if stress.describe() else ""))
+    r = synthesize(
+        args.out,
+        frames=args.frames,
+        seed=args.seed,
+        subject=args.subject,
+        walk=args.walk,
+        stress=stress,
+    )
+    print(
+        f"wrote {r.frames} frames x {len(r.cameras)} cameras to {r.root}"
+        + (f" (stress: {stress.describe()})" if stress.describe() else "")
+    )
     print(f"  calibration: {r.calibration_path}\n  ground truth: {r.truth_path}")
-    print(f"  track it: {PROG} track --mobo {r.root} --subject {r.subject} --walk {r.walk} "
-          f"--cameras {','.join(r.cameras)} --calib {r.calibration_path} --init {r.truth_path} "
-          f"--out result.csv")
+    print(
+        f"  track it: {PROG} track --mobo {r.root} --subject {r.subject} --walk {r.walk} "
+        f"--cameras {','.join(r.cameras)} --calib {r.calibration_path} --init {r.truth_path} "
+        f"--out result.csv"
+    )
     return 0
 
 
 def _cmd_track(args) -> int:
     from .offline import TrackJob, track
-    job = TrackJob(mobo=Path(args.mobo), subject=args.subject, walk=args.walk, cameras=args.cameras,
-                   calib=Path(args.calib), init=Path(args.init), out=Path(args.out),
-                   config=tracker_config(args), frames=args.frames, start=args.start,
-                   overlays=Path(args.overlays) if args.overlays else None, overlay_every=args.overlay_every,
-                   plots=Path(args.plots) if args.plots else None,
-                   truth=Path(args.truth) if args.truth else None,
-                   diagnostics=Path(args.diagnostics) if args.diagnostics else None, progress=not args.quiet)
+
+    job = TrackJob(
+        mobo=Path(args.mobo),
+        subject=args.subject,
+        walk=args.walk,
+        cameras=args.cameras,
+        calib=Path(args.calib),
+        init=Path(args.init),
+        out=Path(args.out),
+        config=tracker_config(args),
+        frames=args.frames,
+        start=args.start,
+        overlays=Path(args.overlays) if args.overlays else None,
+        overlay_every=args.overlay_every,
+        plots=Path(args.plots) if args.plots else None,
+        truth=Path(args.truth) if args.truth else None,
+        diagnostics=Path(args.diagnostics) if args.diagnostics else None,
+        progress=not args.quiet,
+    )
     s = track(job)
     notes = ", ".join(f"{c}: {src}" for c, src in s.backgrounds.items())
-    print(f"tracked {s.frames} frames in {s.seconds:.1f} s ({s.fps:.2f} frames/s), mean ESS {s.mean_ess:.1f}"
-          + (f"; backgrounds {notes}" if notes else "") + f"; wrote {args.out}")
+    print(
+        f"tracked {s.frames} frames in {s.seconds:.1f} s ({s.fps:.2f} frames/s), "
+        f"mean ESS {s.mean_ess:.1f}"
+        + (f"; backgrounds {notes}" if notes else "")
+        + f"; wrote {args.out}"
+    )
     return 0
 
 
 def _cmd_eval(args) -> int:
     from .evaluation import evaluate, format_report
     from .joints import read_joints
+
     ev = evaluate(read_joints(args.result), read_joints(args.truth))
     if args.json:
         print(json.dumps(ev.to_dict(), indent=2))
@@ -179,17 +248,32 @@ def _cmd_eval(args) -> int:
 
 def _cmd_bench(args) -> int:
     from .bench import run_bench
+
     run_bench(frames=args.frames, threads=tuple(args.threads), as_json=args.json, quick=args.quick)
     return 0
 
 
 def _cmd_demo(args) -> int:
     from .pipeline import run_pipeline
-    r = run_pipeline(Path(args.out), frames=args.frames, seed=args.seed, particles=args.particles,
-                     model=args.model, layers=args.layers, rate=args.rate, quiet=args.quiet)
-    print(f"tracked {r.frames} frames through the replay, synchronizer and tracker nodes: "
-          f"{r.fps:.2f} frames/s ({r.seconds:.1f} s)")
-    print(f"accuracy: mean {r.mean_mm:.1f} mm, worst frame {r.max_frame_mm:.1f} mm (HumanEva, vs ground truth)")
+
+    r = run_pipeline(
+        Path(args.out),
+        frames=args.frames,
+        seed=args.seed,
+        particles=args.particles,
+        model=args.model,
+        layers=args.layers,
+        rate=args.rate,
+        quiet=args.quiet,
+    )
+    print(
+        f"tracked {r.frames} frames through the replay, synchronizer and tracker nodes: "
+        f"{r.fps:.2f} frames/s ({r.seconds:.1f} s)"
+    )
+    print(
+        f"accuracy: mean {r.mean_mm:.1f} mm, worst frame {r.max_frame_mm:.1f} mm "
+        "(HumanEva, vs ground truth)"
+    )
     print(f"  joints: {r.result_csv}\n  overlays: {r.overlays}/\n  node logs: {r.logs}/")
     return 0
 
@@ -197,9 +281,11 @@ def _cmd_demo(args) -> int:
 def _cmd_urdf(args) -> int:
     from .body import build_model
     from .urdf import model_urdf
+
     if args.init:
         from .fitting import fit_body
         from .joints import check_pose, read_joints
+
         track = read_joints(args.init)
         try:
             row = track.row(args.frame)
@@ -207,7 +293,9 @@ def _cmd_urdf(args) -> int:
             raise InputError(f"--frame {args.frame}: {args.init} has no row for it") from None
         where = f"{args.init} frame {args.frame}"
         try:
-            model, _ = fit_body(args.model, check_pose(row, where), torso=not args.legs_only, where=where)
+            model, _ = fit_body(
+                args.model, check_pose(row, where), torso=not args.legs_only, where=where
+            )
         except ValueError as e:
             raise InputError(f"{where}: cannot fit the body model to it ({e})") from None
     else:
@@ -215,6 +303,7 @@ def _cmd_urdf(args) -> int:
     text = model_urdf(model, name=args.name)
     if args.out:
         from .paths import check_output_file
+
         check_output_file(args.out, "--out", {"--init": args.init})
         Path(args.out).parent.mkdir(parents=True, exist_ok=True)
         Path(args.out).write_text(text)
@@ -228,11 +317,21 @@ def _cmd_mobo2bag(args) -> int:
     from .bag import write_mobo_bag
     from .calibration import load_calibration
     from .mobo import MoboSequence
+
     seq = MoboSequence(args.mobo, args.subject, args.walk, args.cameras)
-    s = write_mobo_bag(seq, load_calibration(args.calib), args.out, fps=args.fps, storage=args.storage,
-                       topic_prefix=args.prefix, overwrite=args.overwrite)
-    print(f"wrote {s.frames} frames x {len(args.cameras)} cameras ({len(s.topics)} topics, "
-          f"{s.duration_ns / 1e9:.2f} s) to {s.path} [{s.storage}]")
+    s = write_mobo_bag(
+        seq,
+        load_calibration(args.calib),
+        args.out,
+        fps=args.fps,
+        storage=args.storage,
+        topic_prefix=args.prefix,
+        overwrite=args.overwrite,
+    )
+    print(
+        f"wrote {s.frames} frames x {len(args.cameras)} cameras ({len(s.topics)} topics, "
+        f"{s.duration_ns / 1e9:.2f} s) to {s.path} [{s.storage}]"
+    )
     return 0
 
 
@@ -248,40 +347,80 @@ def _positive_float(text: str) -> float:
 
 def _cmd_import(args) -> int:
     from .importer import ImportJob, import_footage, parse_offset
+
     offsets = dict(parse_offset(o) for o in args.offset)
-    s = import_footage(ImportJob(videos=args.videos, calib=Path(args.calib), out=Path(args.out),
-                                 trc=Path(args.trc) if args.trc else None, subject=args.subject,
-                                 walk=args.walk, offsets=offsets, frames=args.frames, scale=args.scale,
-                                 overwrite=args.overwrite))
+    s = import_footage(
+        ImportJob(
+            videos=args.videos,
+            calib=Path(args.calib),
+            out=Path(args.out),
+            trc=Path(args.trc) if args.trc else None,
+            subject=args.subject,
+            walk=args.walk,
+            offsets=offsets,
+            frames=args.frames,
+            scale=args.scale,
+            overwrite=args.overwrite,
+        )
+    )
     w, h = s.size[0]
-    print(f"imported {s.frames} frames x {len(s.cameras)} cameras ({', '.join(s.cameras)}; "
-          f"{w}x{h}, {s.fps:g} fps) to {s.root}")
-    print(f"  calibration: {s.calibration_path}" + (f"\n  joints: {s.joints_path}" if s.joints_path else ""))
+    print(
+        f"imported {s.frames} frames x {len(s.cameras)} cameras ({', '.join(s.cameras)}; "
+        f"{w}x{h}, {s.fps:g} fps) to {s.root}"
+    )
+    print(
+        f"  calibration: {s.calibration_path}"
+        + (f"\n  joints: {s.joints_path}" if s.joints_path else "")
+    )
     init = s.joints_path or "JOINTS.csv"
-    print(f"  track it: {PROG} track --mobo {s.root} --subject {s.subject} --walk {s.walk} "
-          f"--cameras {','.join(s.cameras)} --calib {s.calibration_path} --init {init} --out result.csv")
-    print(f"  replay it: --ros-args --params-file {s.calibration_path} -p mobo_root:={s.root} "
-          f"-p subject:={s.subject} -p walk:={s.walk} -p fps:={float(s.fps)}")
+    print(
+        f"  track it: {PROG} track --mobo {s.root} --subject {s.subject} --walk {s.walk} "
+        f"--cameras {','.join(s.cameras)} --calib {s.calibration_path} --init {init} "
+        "--out result.csv"
+    )
+    print(
+        f"  replay it: --ros-args --params-file {s.calibration_path} -p mobo_root:={s.root} "
+        f"-p subject:={s.subject} -p walk:={s.walk} -p fps:={float(s.fps)}"
+    )
     return 0
 
 
 def _cmd_background(args) -> int:
     from .background import GHOST_WARNING, write_backgrounds
-    results = write_backgrounds(args.mobo, args.subject, args.walk, args.cameras, args.calib, args.joints,
-                                out=args.out, count=args.count, model_name=args.model,
-                                radius_scale=args.radius_scale, threshold=args.threshold,
-                                overwrite=args.overwrite)
+
+    results = write_backgrounds(
+        args.mobo,
+        args.subject,
+        args.walk,
+        args.cameras,
+        args.calib,
+        args.joints,
+        out=args.out,
+        count=args.count,
+        model_name=args.model,
+        radius_scale=args.radius_scale,
+        threshold=args.threshold,
+        overwrite=args.overwrite,
+    )
     for r in results:
-        print(f"{r.camera}: ghost {r.ghost:.2f} (plain median {r.plain_ghost:.2f}), "
-              f"{100 * r.unseen:.1f}% never seen (inpainted); wrote {r.path}")
+        print(
+            f"{r.camera}: ghost {r.ghost:.2f} (plain median {r.plain_ghost:.2f}), "
+            f"{100 * r.unseen:.1f}% never seen (inpainted); wrote {r.path}"
+        )
         if r.ghost > GHOST_WARNING:
-            print(f"{PROG}: warning: camera {r.camera}: the background still explains {100 * r.ghost:.0f}% "
-                  f"of the person (a ghost, or clothes the colour of the scene)", file=sys.stderr)
+            print(
+                f"{PROG}: warning: camera {r.camera}: "
+                f"the background still explains {100 * r.ghost:.0f}% "
+                f"of the person (a ghost, or clothes the colour of the scene)",
+                file=sys.stderr,
+            )
     return 0
 
 
 def build_parser() -> argparse.ArgumentParser:
-    p = argparse.ArgumentParser(prog=PROG, description="Multi-camera 3D body tracking (Sigelman 2003).")
+    p = argparse.ArgumentParser(
+        prog=PROG, description="Multi-camera 3D body tracking (Sigelman 2003)."
+    )
     sub = p.add_subparsers(dest="command", required=True)
 
     s = sub.add_parser("synth", help="render a synthetic MoBo sequence with ground truth")
@@ -290,27 +429,49 @@ def build_parser() -> argparse.ArgumentParser:
     s.add_argument("--seed", type=int, default=1)
     s.add_argument("--subject", default="04002")
     s.add_argument("--walk", default="slowWalk")
-    s.add_argument("--overwrite", action="store_true",
-                   help="replace a sequence written into OUT before (only its files are removed)")
+    s.add_argument(
+        "--overwrite",
+        action="store_true",
+        help="replace a sequence written into OUT before (only its files are removed)",
+    )
     # the stress suite (body_tracker/synth/stress.py): the command parses the values, so a bad
     # one ends with the usual single line, and so does a missing one (_one_line_errors)
     g = s.add_argument_group("stress options (combinable; the default sequence has none)")
-    g.add_argument("--light-step", metavar="FRAME:GAIN",
-                   help="from FRAME on the whole image is GAIN times as bright (not the backgrounds)")
-    g.add_argument("--light-ramp", metavar="START:END:GAIN",
-                   help="the image gain goes linearly from 1 at frame START to GAIN at frame END")
-    g.add_argument("--colour-drift", metavar="AMOUNT",
-                   help="white balance drifts over the sequence: red gain to 1+AMOUNT, blue to 1-AMOUNT")
-    g.add_argument("--occluder", metavar="CAMERA",
-                   help="a pole between CAMERA and the walk, in its frames but not its background images")
-    g.add_argument("--same-colour", metavar="legs,arms",
-                   help="one plain fabric over thigh and calf / long sleeves over upper arm and forearm")
-    g.add_argument("--stature", metavar="METRES",
-                   help="the person's stature (default drawn in 1.55-1.95)")
+    g.add_argument(
+        "--light-step",
+        metavar="FRAME:GAIN",
+        help="from FRAME on the whole image is GAIN times as bright (not the backgrounds)",
+    )
+    g.add_argument(
+        "--light-ramp",
+        metavar="START:END:GAIN",
+        help="the image gain goes linearly from 1 at frame START to GAIN at frame END",
+    )
+    g.add_argument(
+        "--colour-drift",
+        metavar="AMOUNT",
+        help="white balance drifts over the sequence: red gain to 1+AMOUNT, blue to 1-AMOUNT",
+    )
+    g.add_argument(
+        "--occluder",
+        metavar="CAMERA",
+        help="a pole between CAMERA and the walk, in its frames but not its background images",
+    )
+    g.add_argument(
+        "--same-colour",
+        metavar="legs,arms",
+        help="one plain fabric over thigh and calf / long sleeves over upper arm and forearm",
+    )
+    g.add_argument(
+        "--stature", metavar="METRES", help="the person's stature (default drawn in 1.55-1.95)"
+    )
     g.add_argument("--build", metavar="slim|heavy", help="girths well outside the drawn range")
-    g.add_argument("--elliptical-torso", action="store_true", help="trunk depth half its width (default 0.7)")
-    g.add_argument("--room", metavar="1|2",
-                   help="2: other wall and floor textures, colours and lighting")
+    g.add_argument(
+        "--elliptical-torso", action="store_true", help="trunk depth half its width (default 0.7)"
+    )
+    g.add_argument(
+        "--room", metavar="1|2", help="2: other wall and floor textures, colours and lighting"
+    )
     _one_line_errors(s)
     s.set_defaults(func=_cmd_synth)
 
@@ -320,17 +481,32 @@ def build_parser() -> argparse.ArgumentParser:
     t.add_argument("--walk", required=True)
     t.add_argument("--cameras", required=True, type=_csv_list)
     t.add_argument("--calib", required=True, help="calibration parameter file (YAML)")
-    t.add_argument("--init", required=True,
-                   help="joints CSV holding the initial pose, or 'auto': found from the foreground (needs backgrounds)")
+    t.add_argument(
+        "--init",
+        required=True,
+        help=(
+            "joints CSV holding the initial pose, or 'auto': found from the foreground "
+            "(needs backgrounds)"
+        ),
+    )
     t.add_argument("--out", required=True, help="result joints CSV")
     t.add_argument("--frames", type=_positive_int, default=None, help="track at most N frames")
     t.add_argument("--start", type=int, default=0, help="first frame to track")
     t.add_argument("--overlays", default=None, help="directory for overlay PNGs")
     t.add_argument("--overlay-every", type=_positive_int, default=1)
-    t.add_argument("--plots", default=None,
-                   help="directory for eccentricity plots, errors.png (per-joint error over time) and views.gif")
-    t.add_argument("--truth", default=None,
-                   help="reference joints CSV for errors.png (default: --init when it holds later frames)")
+    t.add_argument(
+        "--plots",
+        default=None,
+        help=(
+            "directory for eccentricity plots, errors.png (per-joint error over time) "
+            "and views.gif"
+        ),
+    )
+    t.add_argument(
+        "--truth",
+        default=None,
+        help="reference joints CSV for errors.png (default: --init when it holds later frames)",
+    )
     t.add_argument("--diagnostics", default=None, help="JSON-lines file of per-frame diagnostics")
     t.add_argument("--quiet", action="store_true")
     add_tracker_options(t)
@@ -343,40 +519,83 @@ def build_parser() -> argparse.ArgumentParser:
     e.add_argument("--json", action="store_true")
     e.set_defaults(func=_cmd_eval)
 
-    bg = sub.add_parser("background", help="background images of a sequence with the person masked out")
+    bg = sub.add_parser(
+        "background", help="background images of a sequence with the person masked out"
+    )
     bg.add_argument("--mobo", required=True, help="MoBo root directory")
     bg.add_argument("--subject", required=True)
     bg.add_argument("--walk", required=True)
     bg.add_argument("--cameras", required=True, type=_csv_list)
     bg.add_argument("--calib", required=True, help="calibration parameter file (YAML)")
-    bg.add_argument("--joints", required=True,
-                    help="joints CSV of the person: the initial pose (held) or estimates of later frames")
-    bg.add_argument("--out", default=None, help="MoBo root to write bgImage/ into (default: --mobo)")
-    bg.add_argument("--count", type=_positive_int, default=25, help="frames the median is taken over")
-    bg.add_argument("--model", default="full", choices=["full", "walking"], help="body model of the mask")
-    bg.add_argument("--radius-scale", type=_positive_float, default=RADIUS_SCALE, help="mask limbs this much wider")
-    bg.add_argument("--threshold", type=float, default=default("background_threshold"),
-                    help="foreground threshold of the ghost estimate (intensities in [0, 1])")
-    bg.add_argument("--overwrite", action="store_true", help="replace background images already there")
+    bg.add_argument(
+        "--joints",
+        required=True,
+        help="joints CSV of the person: the initial pose (held) or estimates of later frames",
+    )
+    bg.add_argument(
+        "--out", default=None, help="MoBo root to write bgImage/ into (default: --mobo)"
+    )
+    bg.add_argument(
+        "--count", type=_positive_int, default=25, help="frames the median is taken over"
+    )
+    bg.add_argument(
+        "--model", default="full", choices=["full", "walking"], help="body model of the mask"
+    )
+    bg.add_argument(
+        "--radius-scale",
+        type=_positive_float,
+        default=RADIUS_SCALE,
+        help="mask limbs this much wider",
+    )
+    bg.add_argument(
+        "--threshold",
+        type=float,
+        default=default("background_threshold"),
+        help="foreground threshold of the ghost estimate (intensities in [0, 1])",
+    )
+    bg.add_argument(
+        "--overwrite", action="store_true", help="replace background images already there"
+    )
     bg.set_defaults(func=_cmd_background)
 
-    im = sub.add_parser("import", help="videos + a Pose2Sim calibration (+ .trc keypoints) as a MoBo sequence")
-    im.add_argument("--videos", required=True, type=_csv_list, help="one video per camera, comma-separated")
+    im = sub.add_parser(
+        "import", help="videos + a Pose2Sim calibration (+ .trc keypoints) as a MoBo sequence"
+    )
+    im.add_argument(
+        "--videos", required=True, type=_csv_list, help="one video per camera, comma-separated"
+    )
     im.add_argument("--calib", required=True, help="Pose2Sim/OpenCV calibration (.toml)")
-    im.add_argument("--out", required=True, help="directory for the sequence, calibration.yaml, joints.csv")
-    im.add_argument("--trc", default=None, help="Pose2Sim 3D keypoints (.trc) to write as joints.csv")
+    im.add_argument(
+        "--out", required=True, help="directory for the sequence, calibration.yaml, joints.csv"
+    )
+    im.add_argument(
+        "--trc", default=None, help="Pose2Sim 3D keypoints (.trc) to write as joints.csv"
+    )
     im.add_argument("--subject", default="00001", help="MoBo subject id (five digits)")
     im.add_argument("--walk", default="trial", help="MoBo walk name")
-    im.add_argument("--offset", action="append", default=[], metavar="CAM:DX,DY",
-                    help="video pixel (0,0) is calibration pixel (DX,DY) for camera CAM (default 0,0)")
+    im.add_argument(
+        "--offset",
+        action="append",
+        default=[],
+        metavar="CAM:DX,DY",
+        help="video pixel (0,0) is calibration pixel (DX,DY) for camera CAM (default 0,0)",
+    )
     im.add_argument("--frames", type=_positive_int, default=None, help="import at most N frames")
-    im.add_argument("--scale", type=_positive_float, default=1.0,
-                    help="resize frames by this factor, intrinsics to match (e.g. 0.5)")
+    im.add_argument(
+        "--scale",
+        type=_positive_float,
+        default=1.0,
+        help="resize frames by this factor, intrinsics to match (e.g. 0.5)",
+    )
     im.add_argument("--overwrite", action="store_true", help="replace frames imported before")
     im.set_defaults(func=_cmd_import)
 
-    d = sub.add_parser("demo", help="the main job: a synthetic sequence through the three ROS nodes")
-    d.add_argument("--out", default="demo-output", help="directory for the sequence, results and logs")
+    d = sub.add_parser(
+        "demo", help="the main job: a synthetic sequence through the three ROS nodes"
+    )
+    d.add_argument(
+        "--out", default="demo-output", help="directory for the sequence, results and logs"
+    )
     d.add_argument("--frames", type=_positive_int, default=60)
     d.add_argument("--seed", type=int, default=1)
     d.add_argument("--particles", type=_positive_int, default=1000)
@@ -386,7 +605,9 @@ def build_parser() -> argparse.ArgumentParser:
     d.add_argument("--quiet", action="store_true")
     d.set_defaults(func=_cmd_demo)
 
-    mb = sub.add_parser("mobo2bag", help="write a MoBo sequence as a rosbag2 bag (Image + CameraInfo)")
+    mb = sub.add_parser(
+        "mobo2bag", help="write a MoBo sequence as a rosbag2 bag (Image + CameraInfo)"
+    )
     mb.add_argument("--mobo", required=True)
     mb.add_argument("--subject", required=True)
     mb.add_argument("--walk", required=True)
@@ -402,17 +623,27 @@ def build_parser() -> argparse.ArgumentParser:
     u = sub.add_parser("urdf", help="the URDF of a body model (for RViz / robot_state_publisher)")
     u.add_argument("--model", default=default("model"), choices=MODEL_NAMES)
     u.add_argument("--legs-only", action="store_true", help="lower_body without torso and head")
-    u.add_argument("--init", default=None, help="joints CSV: fit the limb lengths to this pose (else average)")
+    u.add_argument(
+        "--init", default=None, help="joints CSV: fit the limb lengths to this pose (else average)"
+    )
     u.add_argument("--frame", type=int, default=0, help="row (frame) of --init")
     u.add_argument("--name", default="body", help="the robot's name")
     u.add_argument("--out", default=None, help="file to write (default: stdout)")
     u.set_defaults(func=_cmd_urdf)
 
-    b = sub.add_parser("bench", help="CPU time per particle, layer and camera, and per frame, for the main cases")
-    b.add_argument("--threads", type=lambda t: [_positive_int(v) for v in _csv_list(t)], default=[1, 2],
-                   help="thread counts to compare (default 1,2)")
+    b = sub.add_parser(
+        "bench", help="CPU time per particle, layer and camera, and per frame, for the main cases"
+    )
+    b.add_argument(
+        "--threads",
+        type=lambda t: [_positive_int(v) for v in _csv_list(t)],
+        default=[1, 2],
+        help="thread counts to compare (default 1,2)",
+    )
     b.add_argument("--frames", type=_positive_int, default=4, help="timed frames per row")
-    b.add_argument("--quick", action="store_true", help="two particle counts per case, none above 2000")
+    b.add_argument(
+        "--quick", action="store_true", help="two particle counts per case, none above 2000"
+    )
     b.add_argument("--json", action="store_true")
     b.set_defaults(func=_cmd_bench)
     return p

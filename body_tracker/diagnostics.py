@@ -13,7 +13,9 @@ from __future__ import annotations
 import numpy as np
 
 
-def eccentricity_curve(weights: np.ndarray, points: int | None = None) -> tuple[np.ndarray, np.ndarray]:
+def eccentricity_curve(
+    weights: np.ndarray, points: int | None = None
+) -> tuple[np.ndarray, np.ndarray]:
     """(k/n, cumulative sorted weight), optionally resampled to ``points`` points."""
     w = np.sort(np.asarray(weights, dtype=float))
     n = w.size

@@ -51,19 +51,31 @@ def evaluate(result: JointTrack, truth: JointTrack) -> Evaluation:
         raise InputError("no frame of the result has a joint known in the ground truth as well")
     d = np.array(dists) * 1000.0
     with np.errstate(invalid="ignore"):
-        per_joint = {name: float(np.nanmean(d[:, k])) for k, name in enumerate(JOINT_NAMES)
-                     if np.isfinite(d[:, k]).any()}
+        per_joint = {
+            name: float(np.nanmean(d[:, k]))
+            for k, name in enumerate(JOINT_NAMES)
+            if np.isfinite(d[:, k]).any()
+        }
     errors = np.array(list(per_frame.values()))
     worst = max(per_frame, key=lambda k: per_frame[k])
-    return Evaluation(mean_mm=float(errors.mean()), median_mm=float(np.median(errors)),
-                      max_frame_mm=float(errors.max()), worst_frame=int(worst), frames=len(per_frame),
-                      frames_skipped=skipped, per_joint_mm=per_joint, per_frame_mm=per_frame)
+    return Evaluation(
+        mean_mm=float(errors.mean()),
+        median_mm=float(np.median(errors)),
+        max_frame_mm=float(errors.max()),
+        worst_frame=int(worst),
+        frames=len(per_frame),
+        frames_skipped=skipped,
+        per_joint_mm=per_joint,
+        per_frame_mm=per_frame,
+    )
 
 
 def format_report(ev: Evaluation) -> str:
-    lines = [f"mean {ev.mean_mm:.1f} mm, median {ev.median_mm:.1f} mm over {ev.frames} frames; "
-             f"worst frame {ev.worst_frame}: {ev.max_frame_mm:.1f} mm"
-             + (f" ({ev.frames_skipped} frames not comparable)" if ev.frames_skipped else "")]
+    lines = [
+        f"mean {ev.mean_mm:.1f} mm, median {ev.median_mm:.1f} mm over {ev.frames} frames; "
+        f"worst frame {ev.worst_frame}: {ev.max_frame_mm:.1f} mm"
+        + (f" ({ev.frames_skipped} frames not comparable)" if ev.frames_skipped else "")
+    ]
     for name, v in ev.per_joint_mm.items():
         lines.append(f"  {name:15s} {v:7.1f} mm")
     return "\n".join(lines)

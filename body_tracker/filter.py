@@ -53,10 +53,19 @@ class Estimate:
 
 
 class ParticleFilter:
-    def __init__(self, prior: TemporalPrior, particles: int, rng: np.random.Generator,
-                 resampling: str = "systematic", ess_threshold: float = 1.0, layers: int = 1,
-                 survival: float = 0.5, anneal_scale: float = 0.5, temper: float = 1.0,
-                 target_ess: float = 0.0):
+    def __init__(
+        self,
+        prior: TemporalPrior,
+        particles: int,
+        rng: np.random.Generator,
+        resampling: str = "systematic",
+        ess_threshold: float = 1.0,
+        layers: int = 1,
+        survival: float = 0.5,
+        anneal_scale: float = 0.5,
+        temper: float = 1.0,
+        target_ess: float = 0.0,
+    ):
         if particles < 1:
             raise ValueError("need at least one particle")
         if layers < 1:
@@ -80,8 +89,12 @@ class ParticleFilter:
         self.states = np.empty((0, self.model.dim))
         self.previous = np.empty((0, self.model.dim))
         self.log_weights = np.empty(0)
-        if resampling not in SCHEMES:  # checked without drawing: the random stream stays the filter's
-            raise ValueError(f"unknown resampling scheme {resampling!r}; expected one of {', '.join(SCHEMES)}")
+        if (
+            resampling not in SCHEMES
+        ):  # checked without drawing: the random stream stays the filter's
+            raise ValueError(
+                f"unknown resampling scheme {resampling!r}; expected one of {', '.join(SCHEMES)}"
+            )
 
     @property
     def weights(self) -> np.ndarray:
@@ -115,11 +128,15 @@ class ParticleFilter:
         moved = self.prior.propagate(parents, grand, self.rng)
         ll = self._evaluate(log_likelihood, moved, 0)
         for layer in range(1, self.layers):
-            beta = annealing_exponent(carried, ll, self.survival * self.n) if np.isfinite(ll).any() else 1.0
+            beta = (
+                annealing_exponent(carried, ll, self.survival * self.n)
+                if np.isfinite(ll).any()
+                else 1.0
+            )
             w = np.exp(normalise_log(carried + beta * ll))
             pick = resample(self.resampling, w, self.n, self.rng)
             parents = parents[pick]
-            scale = self.anneal_scale ** layer
+            scale = self.anneal_scale**layer
             noise = self.rng.standard_normal(moved.shape) * self.prior.noise_sigma * scale
             moved = self.model.clip(moved[pick] + noise)
             carried = np.full(self.n, -np.log(self.n))
@@ -153,18 +170,27 @@ class ParticleFilter:
             a = self.states[:, wraps]
             mean[wraps] = np.arctan2(w @ np.sin(a), w @ np.cos(a))
         order = np.argsort(-w, kind="stable")[: max(1, top_k)]
-        return Estimate(mean=mean, best=self.states[order[0]].copy(), top_states=self.states[order].copy(),
-                        top_weights=w[order].copy(), ess=effective_sample_size(w))
+        return Estimate(
+            mean=mean,
+            best=self.states[order[0]].copy(),
+            top_states=self.states[order].copy(),
+            top_weights=w[order].copy(),
+            ess=effective_sample_size(w),
+        )
 
 
-def annealing_exponent(carried: np.ndarray, ll: np.ndarray, target_ess: float, iterations: int = 40) -> float:
+def annealing_exponent(
+    carried: np.ndarray, ll: np.ndarray, target_ess: float, iterations: int = 40
+) -> float:
     """The annealing exponent of one layer.
 
     The largest beta in (0, 1] whose weights exp(carried + beta * ll) keep an effective
     sample size of at least ``target_ess`` (bisection: the ESS falls as beta grows).
     """
+
     def ess(beta):
         return effective_sample_size(np.exp(normalise_log(carried + beta * ll)))
+
     if ess(1.0) >= target_ess:
         return 1.0
     lo, hi = 0.0, 1.0

@@ -22,11 +22,24 @@ from .errors import InputError
 _J = {name: i for i, name in enumerate(JOINT_NAMES)}
 _LEGS = ("pelvis", "right_hip", "right_knee", "right_ankle", "left_hip", "left_knee", "left_ankle")
 _UPPER = ("thorax", "head")
-_ARMS = ("right_shoulder", "right_elbow", "right_wrist", "left_shoulder", "left_elbow", "left_wrist")
+_ARMS = (
+    "right_shoulder",
+    "right_elbow",
+    "right_wrist",
+    "left_shoulder",
+    "left_elbow",
+    "left_wrist",
+)
 
 # default segment lengths as fractions of stature, for the stature estimate
-_FRACTIONS = {"thigh": 0.245, "calf": 0.246, "torso": 0.300, "head": 0.165,
-              "upper_arm": 0.172, "forearm": 0.157}
+_FRACTIONS = {
+    "thigh": 0.245,
+    "calf": 0.246,
+    "torso": 0.300,
+    "head": 0.165,
+    "upper_arm": 0.172,
+    "forearm": 0.157,
+}
 
 
 def required_joints(model: str, torso: bool = True) -> tuple[str, ...]:
@@ -52,7 +65,11 @@ def root_frame(j: np.ndarray) -> np.ndarray:
     else:
         y = np.array([0.0, 1.0, 0.0])
     y = y / np.linalg.norm(y)
-    up = j[_J["thorax"]] - j[_J["pelvis"]] if _have(j, "thorax", "pelvis") else np.array([0.0, 0.0, 1.0])
+    up = (
+        j[_J["thorax"]] - j[_J["pelvis"]]
+        if _have(j, "thorax", "pelvis")
+        else np.array([0.0, 0.0, 1.0])
+    )
     z = up - (up @ y) * y
     z /= np.linalg.norm(z)
     return np.stack([np.cross(y, z), y, z], axis=1)
@@ -62,8 +79,12 @@ def shape_from_joints(j: np.ndarray, model: str = "walking") -> BodyShape:
     """Lengths and offsets measured from the joints; radii scaled by stature."""
     lengths = {}
     for side in ("right", "left"):
-        pairs = {"thigh": ("hip", "knee"), "calf": ("knee", "ankle"),
-                 "upper_arm": ("shoulder", "elbow"), "forearm": ("elbow", "wrist")}
+        pairs = {
+            "thigh": ("hip", "knee"),
+            "calf": ("knee", "ankle"),
+            "upper_arm": ("shoulder", "elbow"),
+            "forearm": ("elbow", "wrist"),
+        }
         for seg, (a, b) in pairs.items():
             if _have(j, f"{side}_{a}", f"{side}_{b}"):
                 lengths[f"{side}_{seg}"] = _dist(j, f"{side}_{a}", f"{side}_{b}")
@@ -71,8 +92,10 @@ def shape_from_joints(j: np.ndarray, model: str = "walking") -> BodyShape:
         lengths["torso"] = _dist(j, "pelvis", "thorax")
     if _have(j, "thorax", "head"):
         lengths["head"] = _dist(j, "thorax", "head")
-    measured = [(v, _FRACTIONS[k.split("_", 1)[1] if k.startswith(("right", "left")) else k])
-                for k, v in lengths.items()]
+    measured = [
+        (v, _FRACTIONS[k.split("_", 1)[1] if k.startswith(("right", "left")) else k])
+        for k, v in lengths.items()
+    ]
     if not measured:
         raise InputError("cannot measure any limb length from the initial joints")
     stature = sum(v for v, _ in measured) / sum(f for _, f in measured)
@@ -151,7 +174,9 @@ def fit_pose(model: BodyModel, joints: np.ndarray, x0: np.ndarray | None = None)
 
     lo = np.where(np.isfinite(model.low), model.low, -np.inf)[free]
     hi = np.where(np.isfinite(model.high), model.high, np.inf)[free]
-    sol = least_squares(residual, x0[free], bounds=(lo, hi), x_scale=1.0, xtol=1e-10, ftol=1e-12, gtol=1e-12)
+    sol = least_squares(
+        residual, x0[free], bounds=(lo, hi), x_scale=1.0, xtol=1e-10, ftol=1e-12, gtol=1e-12
+    )
     x = x0.copy()
     x[free] = sol.x
     return model.clip(x)
@@ -174,8 +199,14 @@ def _initial_guess(model: BodyModel, j: np.ndarray) -> np.ndarray:
     return x
 
 
-def fit_body(model_name: str, joints: np.ndarray, *, torso: bool = True, where: str = "initial pose",
-             limits: str = "thesis"):
+def fit_body(
+    model_name: str,
+    joints: np.ndarray,
+    *,
+    torso: bool = True,
+    where: str = "initial pose",
+    limits: str = "thesis",
+):
     """(BodyModel, state) fitted to one row of the joints CSV.
 
     ``where`` names the source in error messages (e.g. "init.csv frame 0"); ``limits``
@@ -185,7 +216,9 @@ def fit_body(model_name: str, joints: np.ndarray, *, torso: bool = True, where: 
     joints = np.asarray(joints, dtype=float)
     missing = [n for n in required_joints(model_name, torso) if not _have(joints, n)]
     if missing:
-        raise InputError(f"{where}: the {model_name} model needs joints that are missing: {', '.join(missing)}")
+        raise InputError(
+            f"{where}: the {model_name} model needs joints that are missing: {', '.join(missing)}"
+        )
     shape = shape_from_joints(joints, model_name)
     if model_name in ("walking",):
         full = build_model("full", shape)

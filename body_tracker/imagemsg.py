@@ -61,22 +61,28 @@ def image_to_bgr(msg) -> np.ndarray:
     """A sensor_msgs/Image (any object with its fields) as a BGR uint8 image."""
     encoding = str(msg.encoding)
     if encoding not in ENCODINGS:
-        raise ImageError("encoding", f"unsupported image encoding {encoding!r} (supported: {_supported()})")
+        raise ImageError(
+            "encoding", f"unsupported image encoding {encoding!r} (supported: {_supported()})"
+        )
     channels, to_bgr, _ = ENCODINGS[encoding]
     height, width, step = int(msg.height), int(msg.width), int(msg.step)
     if height <= 0 or width <= 0:
         raise ImageError("layout", f"empty image ({width}x{height})")
     row = width * channels
     if step < row:
-        raise ImageError("layout", f"step {step} is less than width * channels = {row} ({encoding})")
+        raise ImageError(
+            "layout", f"step {step} is less than width * channels = {row} ({encoding})"
+        )
     data = _bytes_of(msg.data)
     expected = step * height
     if data.size < expected:
-        raise ImageError("data", f"image data truncated: {data.size} bytes, "
-                         f"expected step * height = {expected}")
+        raise ImageError(
+            "data", f"image data truncated: {data.size} bytes, expected step * height = {expected}"
+        )
     if data.size > expected:
-        raise ImageError("data", f"image data too long: {data.size} bytes, "
-                         f"expected step * height = {expected}")
+        raise ImageError(
+            "data", f"image data too long: {data.size} bytes, expected step * height = {expected}"
+        )
     pixels = data.reshape(height, step)[:, :row].reshape(height, width, channels)
     if to_bgr is None:
         return pixels.copy()  # C-contiguous, writable, independent of the message
@@ -93,8 +99,10 @@ def bgr_to_image_fields(image: np.ndarray, encoding: str = "bgr8") -> dict:
         raise ValueError(f"unsupported image encoding {encoding!r} (supported: {_supported()})")
     image = np.asarray(image)
     if image.dtype != np.uint8 or image.ndim != 3 or image.shape[2] != 3 or image.size == 0:
-        raise ValueError(f"expected a non-empty (height, width, 3) uint8 BGR image, "
-                         f"not {image.dtype} of shape {image.shape}")
+        raise ValueError(
+            f"expected a non-empty (height, width, 3) uint8 BGR image, "
+            f"not {image.dtype} of shape {image.shape}"
+        )
     channels, _, from_bgr = ENCODINGS[encoding]
     out = image if from_bgr is None else cv2.cvtColor(image, from_bgr)
     height, width = image.shape[:2]

@@ -71,10 +71,22 @@ JPEG_QUALITY = 95
 TRC_TO_WORLD = (2, 0, 1)
 
 # our joint -> Pose2Sim marker; pelvis is the midpoint of the hips
-TRC_MARKERS = {"thorax": "Neck", "head": "Head", "right_hip": "RHip", "right_knee": "RKnee",
-               "right_ankle": "RAnkle", "left_hip": "LHip", "left_knee": "LKnee", "left_ankle": "LAnkle",
-               "right_shoulder": "RShoulder", "right_elbow": "RElbow", "right_wrist": "RWrist",
-               "left_shoulder": "LShoulder", "left_elbow": "LElbow", "left_wrist": "LWrist"}
+TRC_MARKERS = {
+    "thorax": "Neck",
+    "head": "Head",
+    "right_hip": "RHip",
+    "right_knee": "RKnee",
+    "right_ankle": "RAnkle",
+    "left_hip": "LHip",
+    "left_knee": "LKnee",
+    "left_ankle": "LAnkle",
+    "right_shoulder": "RShoulder",
+    "right_elbow": "RElbow",
+    "right_wrist": "RWrist",
+    "left_shoulder": "LShoulder",
+    "left_elbow": "LElbow",
+    "left_wrist": "LWrist",
+}
 PELVIS_MARKERS = ("RHip", "LHip")
 
 _NAME_RE = re.compile(r"^[A-Za-z][A-Za-z0-9_]*$")  # a ROS name token and a YAML key
@@ -88,7 +100,9 @@ class ImportJob:
     trc: Path | None = None
     subject: str = "00001"
     walk: str = "trial"
-    offsets: dict = field(default_factory=dict)  # camera name -> (dx, dy): video (0,0) at calibration (dx, dy)
+    offsets: dict = field(
+        default_factory=dict
+    )  # camera name -> (dx, dy): video (0,0) at calibration (dx, dy)
     frames: int | None = None  # import at most this many frames
     scale: float = 1.0
     overwrite: bool = False
@@ -111,6 +125,7 @@ class ImportSummary:
 
 # -- the calibration -------------------------------------------------------------------
 
+
 def _toml_number_list(where: str, value, shape=None, sizes=None) -> np.ndarray:
     """Numbers of a fixed ``shape``, or a flat list of one of ``sizes``."""
     try:
@@ -120,7 +135,9 @@ def _toml_number_list(where: str, value, shape=None, sizes=None) -> np.ndarray:
     if shape is not None and a.shape != shape:
         raise InputError(f"{where} must hold {'x'.join(map(str, shape))} numbers, not {value!r}")
     if sizes is not None and (a.ndim != 1 or a.size not in sizes):
-        raise InputError(f"{where} must hold {' or '.join(map(str, sizes))} numbers, not {value!r}")
+        raise InputError(
+            f"{where} must hold {' or '.join(map(str, sizes))} numbers, not {value!r}"
+        )
     if not np.all(np.isfinite(a)):
         raise InputError(f"{where} is not finite")
     return a
@@ -144,8 +161,10 @@ def read_toml_calibration(path) -> list[OpenCVCamera]:
         name = sec.get("name", key)
         where = f"{path}: camera [{key}]"
         if not isinstance(name, str) or not _NAME_RE.match(name):
-            raise InputError(f"{where}: name {name!r} is not usable as a camera name "
-                             "(letters, digits and _, starting with a letter)")
+            raise InputError(
+                f"{where}: name {name!r} is not usable as a camera name "
+                "(letters, digits and _, starting with a letter)"
+            )
         if sec.get("fisheye", False):
             raise InputError(f"{where}: fisheye calibrations are not supported")
         for key in ("size", "distortions", "rotation", "translation"):
@@ -157,7 +176,9 @@ def read_toml_calibration(path) -> list[OpenCVCamera]:
         r = _toml_number_list(f"{where} 'rotation'", sec["rotation"], (3,))
         t = _toml_number_list(f"{where} 'translation'", sec["translation"], (3,))
         if np.any(size < 1) or np.any(size != np.round(size)):
-            raise InputError(f"{where}: 'size' must be two positive whole numbers, not {sec['size']}")
+            raise InputError(
+                f"{where}: 'size' must be two positive whole numbers, not {sec['size']}"
+            )
         if k[0, 0] <= 0 or k[1, 1] <= 0:
             raise InputError(f"{where}: focal lengths matrix[0][0], matrix[1][1] must be positive")
         cams.append(OpenCVCamera(name, int(size[0]), int(size[1]), k, d, r, t))
@@ -177,8 +198,10 @@ def _key(text: str) -> str:
 def pair_videos(videos: list[Path], cameras: list[OpenCVCamera], calib_path) -> list[OpenCVCamera]:
     """The camera of each video (see the module docstring)."""
     if len(videos) != len(cameras):
-        raise InputError(f"{calib_path}: {len(cameras)} cameras ({', '.join(c.name for c in cameras)}) "
-                         f"but {len(videos)} videos given")
+        raise InputError(
+            f"{calib_path}: {len(cameras)} cameras ({', '.join(c.name for c in cameras)}) "
+            f"but {len(videos)} videos given"
+        )
     by_key = {_key(c.name): c for c in cameras}
     found = [by_key.get(_key(Path(v).stem)) for v in videos]
     named = [c for c in found if c is not None]
@@ -201,6 +224,7 @@ def scaled_camera(cam: OpenCVCamera, width: int, height: int) -> OpenCVCamera:
 
 # -- the videos -----------------------------------------------------------------------
 
+
 class _Video:
     """One video, decoded frame by frame, placed on its calibration's pixel grid."""
 
@@ -220,8 +244,10 @@ class _Video:
         dw, dh = cam.width - w, cam.height - h
         if (dw, dh) != (0, 0) or offset is not None:
             if abs(dw) > MAX_SIZE_MISMATCH or abs(dh) > MAX_SIZE_MISMATCH:
-                raise InputError(f"{path}: video is {w}x{h}, calibration of camera {cam.name} says "
-                                 f"{cam.width}x{cam.height} (more than {MAX_SIZE_MISMATCH} pixels apart)")
+                raise InputError(
+                    f"{path}: video is {w}x{h}, calibration of camera {cam.name} says "
+                    f"{cam.width}x{cam.height} (more than {MAX_SIZE_MISMATCH} pixels apart)"
+                )
         dx, dy = offset if offset is not None else (0, 0)
         if max(abs(dx), abs(dy)) > MAX_SIZE_MISMATCH:
             raise InputError(f"--offset {cam.name}:{dx},{dy}: at most {MAX_SIZE_MISMATCH} pixels")
@@ -229,14 +255,21 @@ class _Video:
         self.left, self.top = dx, dy
         self.right, self.bottom = cam.width - w - dx, cam.height - h - dy
         if (dw, dh) != (0, 0) or (dx, dy) != (0, 0):
-            notice(f"{path.name} is {w}x{h}, calibration of {cam.name} says {cam.width}x{cam.height}: "
-                   f"video pixel (0,0) taken as calibration pixel ({dx},{dy}), "
-                   f"{self._describe()}")
+            notice(
+                f"{path.name} is {w}x{h}, "
+                f"calibration of {cam.name} says {cam.width}x{cam.height}: "
+                f"video pixel (0,0) taken as calibration pixel ({dx},{dy}), "
+                f"{self._describe()}"
+            )
 
     def _describe(self) -> str:
         parts = []
-        for n, side, unit in ((self.left, "left", "columns"), (self.right, "right", "columns"),
-                              (self.top, "top", "rows"), (self.bottom, "bottom", "rows")):
+        for n, side, unit in (
+            (self.left, "left", "columns"),
+            (self.right, "right", "columns"),
+            (self.top, "top", "rows"),
+            (self.bottom, "bottom", "rows"),
+        ):
             if n > 0:
                 parts.append(f"{n} {unit} padded on the {side}")
             elif n < 0:
@@ -246,9 +279,14 @@ class _Video:
     def place(self, img: np.ndarray) -> np.ndarray:
         h, w = img.shape[:2]
         if (w, h) != self.video_size:
-            raise InputError(f"{self.path}: frame of {w}x{h} in a video of "
-                             f"{self.video_size[0]}x{self.video_size[1]}")
-        crop = img[max(-self.top, 0):h - max(-self.bottom, 0), max(-self.left, 0):w - max(-self.right, 0)]
+            raise InputError(
+                f"{self.path}: frame of {w}x{h} in a video of "
+                f"{self.video_size[0]}x{self.video_size[1]}"
+            )
+        crop = img[
+            max(-self.top, 0) : h - max(-self.bottom, 0),
+            max(-self.left, 0) : w - max(-self.right, 0),
+        ]
         pads = [max(v, 0) for v in (self.top, self.bottom, self.left, self.right)]
         if any(pads):
             top, bottom, left, right = pads
@@ -269,8 +307,12 @@ class _Video:
 
 # -- the keypoints --------------------------------------------------------------------
 
+
 def read_trc(path) -> tuple[list[str], np.ndarray]:
-    """Marker names and positions (rows, markers, 3) in metres, in the .trc's own axes (NaN where a cell is empty)."""
+    """Marker names and positions (rows, markers, 3) in metres, in the .trc's own axes.
+
+    NaN where a cell is empty.
+    """
     path = Path(path)
     try:
         lines = path.read_text().splitlines()
@@ -279,7 +321,9 @@ def read_trc(path) -> tuple[list[str], np.ndarray]:
     except (OSError, UnicodeDecodeError) as e:
         raise InputError(f"{path}: cannot read trc file ({e})") from None
     if len(lines) < 6 or not lines[3].startswith("Frame#"):
-        raise InputError(f"{path}: not a .trc file (expected 5 header lines, the 4th starting 'Frame#')")
+        raise InputError(
+            f"{path}: not a .trc file (expected 5 header lines, the 4th starting 'Frame#')"
+        )
     keys, values = lines[1].split("\t"), lines[2].split("\t")
     units = dict(zip(keys, values)).get("Units", "m").strip()
     factor = {"m": 1.0, "mm": 1e-3, "cm": 1e-2}.get(units)
@@ -290,7 +334,7 @@ def read_trc(path) -> tuple[list[str], np.ndarray]:
     for lineno, line in enumerate(lines[5:], start=6):
         if not line.strip():
             continue
-        cells = line.split("\t")[2:2 + 3 * len(names)]
+        cells = line.split("\t")[2 : 2 + 3 * len(names)]
         cells += [""] * (3 * len(names) - len(cells))
         try:
             rows.append([float(c) if c.strip() else np.nan for c in cells])
@@ -311,12 +355,14 @@ def trc_joints(names: list[str], xyz: np.ndarray, where="trc") -> np.ndarray:
     out = np.full((len(xyz), len(JOINT_NAMES), 3), np.nan)
     for joint, marker in TRC_MARKERS.items():
         out[:, JOINT_NAMES.index(joint)] = world[:, names.index(marker)]
-    out[:, JOINT_NAMES.index("pelvis")] = 0.5 * (world[:, names.index(PELVIS_MARKERS[0])]
-                                                  + world[:, names.index(PELVIS_MARKERS[1])])
+    out[:, JOINT_NAMES.index("pelvis")] = 0.5 * (
+        world[:, names.index(PELVIS_MARKERS[0])] + world[:, names.index(PELVIS_MARKERS[1])]
+    )
     return out
 
 
 # -- the whole import -----------------------------------------------------------------
+
 
 def _stderr_notice(text: str) -> None:
     print(f"body-tracker: notice: {text}", file=sys.stderr)
@@ -353,12 +399,19 @@ def import_footage(job: ImportJob) -> ImportSummary:
 
     root = Path(job.out)
     walk_dir = root / "moboJpg" / job.subject / job.walk
-    existing = [d for d in (walk_dir / n for n in names)
-                if d.is_dir() and any(FRAME_RE.match(p.name) for p in d.iterdir())]
+    existing = [
+        d
+        for d in (walk_dir / n for n in names)
+        if d.is_dir() and any(FRAME_RE.match(p.name) for p in d.iterdir())
+    ]
     if existing and not job.overwrite:
         raise InputError(f"{existing[0]}: already holds frames (give --overwrite to replace them)")
-    sizes = [(max(1, round(c.width * job.scale)), max(1, round(c.height * job.scale))) for c in cameras]
-    out_cams = [scaled_camera(c, *s) if s != (c.width, c.height) else c for c, s in zip(cameras, sizes)]
+    sizes = [
+        (max(1, round(c.width * job.scale)), max(1, round(c.height * job.scale))) for c in cameras
+    ]
+    out_cams = [
+        scaled_camera(c, *s) if s != (c.width, c.height) else c for c, s in zip(cameras, sizes)
+    ]
     opened = []
     try:
         for v, c in zip(videos, cameras):
@@ -367,7 +420,10 @@ def import_footage(job: ImportJob) -> ImportSummary:
             shutil.rmtree(d)
         fps = {round(o.fps, 3) for o in opened if o.fps > 0}
         if len(fps) > 1:
-            notice(f"the videos' frame rates differ ({', '.join(f'{o.path.name}: {o.fps:g}' for o in opened)})")
+            notice(
+                "the videos' frame rates differ "
+                f"({', '.join(f'{o.path.name}: {o.fps:g}' for o in opened)})"
+            )
         counts = []
         for o, (w, h), cam in zip(opened, sizes, cameras):
             n = 0
@@ -375,8 +431,11 @@ def import_footage(job: ImportJob) -> ImportSummary:
                 if job.frames is not None and n >= job.frames:
                     break
                 if (w, h) != (cam.width, cam.height):
-                    img = cv2.resize(img, (w, h), interpolation=cv2.INTER_AREA if job.scale < 1
-                                     else cv2.INTER_LINEAR)
+                    img = cv2.resize(
+                        img,
+                        (w, h),
+                        interpolation=cv2.INTER_AREA if job.scale < 1 else cv2.INTER_LINEAR,
+                    )
                 path = frame_path(root, job.subject, job.walk, cam.name, n)
                 if n == 0:
                     path.parent.mkdir(parents=True, exist_ok=True)
@@ -390,8 +449,11 @@ def import_footage(job: ImportJob) -> ImportSummary:
     frames = min(counts)
     if len(set(counts)) > 1:
         # frame k of every camera must be the same instant: keep the common part only
-        notice("the videos have different frame counts (" + ", ".join(
-            f"{v.name}: {n}" for v, n in zip(videos, counts)) + f"): keeping frames 0..{frames - 1}")
+        notice(
+            "the videos have different frame counts ("
+            + ", ".join(f"{v.name}: {n}" for v, n in zip(videos, counts))
+            + f"): keeping frames 0..{frames - 1}"
+        )
         for cam, n in zip(cameras, counts):
             for k in range(frames, n):
                 frame_path(root, job.subject, job.walk, cam.name, k).unlink()
@@ -401,18 +463,33 @@ def import_footage(job: ImportJob) -> ImportSummary:
     joints_path = None
     if trc is not None:
         if len(joints) < frames:
-            notice(f"{job.trc}: {len(joints)} rows for {frames} frames; joints.csv has the first {len(joints)}")
+            notice(
+                f"{job.trc}: {len(joints)} rows for {frames} frames; "
+                f"joints.csv has the first {len(joints)}"
+            )
         rows = joints[:frames]
         joints_path = root / "joints.csv"
         write_joints(joints_path, np.arange(len(rows)), rows)
         _check_keypoints(out_cams, rows, job.trc, notice)
-    return ImportSummary(root=root, subject=job.subject, walk=job.walk, cameras=names, frames=frames,
-                         fps=next(iter(fps)) if len(fps) == 1 else 30.0, size=sizes,
-                         calibration_path=calibration_path, joints_path=joints_path, notices=notices)
+    return ImportSummary(
+        root=root,
+        subject=job.subject,
+        walk=job.walk,
+        cameras=names,
+        frames=frames,
+        fps=next(iter(fps)) if len(fps) == 1 else 30.0,
+        size=sizes,
+        calibration_path=calibration_path,
+        joints_path=joints_path,
+        notices=notices,
+    )
 
 
 def _check_keypoints(cameras, joints, trc_path, notice) -> None:
-    """A notice when the keypoints do not land in the views: the wrong .trc, or a .trc in other axes than Pose2Sim's."""
+    """A notice when the keypoints do not land in the views.
+
+    The wrong .trc, or a .trc in other axes than Pose2Sim's.
+    """
     pts = joints.reshape(-1, 3)
     pts = pts[np.all(np.isfinite(pts), axis=1)]
     if not len(pts):
@@ -421,8 +498,10 @@ def _check_keypoints(cameras, joints, trc_path, notice) -> None:
         px = cam.project(pts)
         inside = np.isfinite(px).all(axis=1) & cam.in_image(px) & (cam.depth(pts) > 0)
         if inside.mean() < 0.95:
-            notice(f"{trc_path}: only {100 * inside.mean():.0f}% of the joints project inside camera "
-                   f"{cam.name}: is it the .trc of these videos?")
+            notice(
+                f"{trc_path}: only {100 * inside.mean():.0f}% of the joints project inside camera "
+                f"{cam.name}: is it the .trc of these videos?"
+            )
 
 
 def parse_offset(text: str) -> tuple[str, tuple[int, int]]:

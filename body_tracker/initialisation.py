@@ -75,7 +75,9 @@ class Hull:
     def band(self, lo: float, hi: float) -> np.ndarray:
         """Voxels between fractions ``lo`` and ``hi`` of the height."""
         z = self.points[:, 2]
-        return self.points[(z >= self.floor + lo * self.height) & (z <= self.floor + hi * self.height)]
+        return self.points[
+            (z >= self.floor + lo * self.height) & (z <= self.floor + hi * self.height)
+        ]
 
 
 @dataclass
@@ -127,8 +129,12 @@ def _ray_meet(cameras, masks) -> np.ndarray | None:
     return np.linalg.lstsq(a, b, rcond=None)[0]
 
 
-def visual_hull(cameras: list[Camera], masks: list[np.ndarray], centre: np.ndarray | None = None,
-                voxel: float = VOXEL) -> Hull:
+def visual_hull(
+    cameras: list[Camera],
+    masks: list[np.ndarray],
+    centre: np.ndarray | None = None,
+    voxel: float = VOXEL,
+) -> Hull:
     """The person's hull from foreground masks (see the module docstring)."""
     from scipy import ndimage
 
@@ -157,7 +163,9 @@ def visual_hull(cameras: list[Camera], masks: list[np.ndarray], centre: np.ndarr
     grid = occupied.reshape(gx.shape)
     labels, n = ndimage.label(grid)
     if n == 0:
-        raise InputError("auto initialisation: the views' foregrounds share no volume (no person found)")
+        raise InputError(
+            "auto initialisation: the views' foregrounds share no volume (no person found)"
+        )
     # the person is the tallest part (a shadow on the floor is flat)
     index = np.arange(1, n + 1)
     tall = ndimage.maximum(gz, labels, index=index) - ndimage.minimum(gz, labels, index=index)
@@ -228,7 +236,9 @@ def _standing_state(model, hull: Hull, yaw: float) -> np.ndarray:
     return model.clip(s)
 
 
-def _search(model_name: str, joints: np.ndarray, cameras, images, backgrounds, config, rounds: int):
+def _search(
+    model_name: str, joints: np.ndarray, cameras, images, backgrounds, config, rounds: int
+):
     """A wide annealed search on one frame from ``joints``: (model, state)."""
     from dataclasses import replace
 
@@ -238,8 +248,16 @@ def _search(model_name: str, joints: np.ndarray, cameras, images, backgrounds, c
     # the pelvis height is the hull's (floor plus the template's legs): searched freely, a
     # crouch with bent knees fits the silhouettes about as well (and sits too low)
     prior = replace(config.prior, sigmas={**config.prior.sigmas, "z": Z_SIGMA})
-    cfg = replace(config, model=model_name, measurements=("edge", "background", "coverage"), prior=prior,
-                  recovery=RecoveryConfig(enabled=False), shape="stature", temper=1.0, target_ess=0.0)
+    cfg = replace(
+        config,
+        model=model_name,
+        measurements=("edge", "background", "coverage"),
+        prior=prior,
+        recovery=RecoveryConfig(enabled=False),
+        shape="stature",
+        temper=1.0,
+        target_ess=0.0,
+    )
     tr = Tracker(cfg, cameras, joints, backgrounds, init_source="the foreground hull")
     frames = tr.frames(images)
     model, f = tr.model, tr.filter
@@ -251,15 +269,24 @@ def _search(model_name: str, joints: np.ndarray, cameras, images, backgrounds, c
         spread[model.dof_index(name)] = 0.1
     f.initialise(tr.initial_state, spread=spread)
     for r in range(rounds):
-        f.prior.scale = max(4.0 * 0.7 ** r, 1.0)
+        f.prior.scale = max(4.0 * 0.7**r, 1.0)
         est = f.step(lambda states, layer: tr.log_likelihood(states, frames, layer))
     f.prior.scale = 1.0
     return tr.model, est.mean
 
 
-def auto_initialise(cameras: list[Camera], images: list, backgrounds: list, *, model: str = "full",
-                    later: list | None = None, config=None, threshold: float | None = None,
-                    rounds: int = ROUNDS, restarts: int = RESTARTS) -> AutoInit:
+def auto_initialise(
+    cameras: list[Camera],
+    images: list,
+    backgrounds: list,
+    *,
+    model: str = "full",
+    later: list | None = None,
+    config=None,
+    threshold: float | None = None,
+    rounds: int = ROUNDS,
+    restarts: int = RESTARTS,
+) -> AutoInit:
     """Find the initial pose, stature and heading of the person from the foreground.
 
     The initial pose from the foreground of ``images`` (one per camera); ``later``: a
@@ -279,7 +306,10 @@ def auto_initialise(cameras: list[Camera], images: list, backgrounds: list, *, m
     template = build_model(model, BodyShape.from_stature(stature), limits=config.joint_limits)
     facing, candidates = "search", None
     if later:
-        last = [solid(foreground(np.asarray(i), np.asarray(b), thr)) for i, b in zip(later[-1], backgrounds)]
+        last = [
+            solid(foreground(np.asarray(i), np.asarray(b), thr))
+            for i, b in zip(later[-1], backgrounds)
+        ]
         try:
             then = visual_hull(cameras, last, centre=None)
             # a hull broken by a poor foreground moves without the person
@@ -295,7 +325,10 @@ def auto_initialise(cameras: list[Camera], images: list, backgrounds: list, *, m
         # the standing template's overlap at YAWS headings picks the axis; front and back
         # look alike, so both are searched
         yaws = yaw0 + np.arange(YAWS) * 2 * np.pi / YAWS
-        scores = [silhouette_iou(template, _standing_state(template, hull, y), cameras, masks) for y in yaws]
+        scores = [
+            silhouette_iou(template, _standing_state(template, hull, y), cameras, masks)
+            for y in yaws
+        ]
         best_yaw = float(yaws[int(np.argmax(scores))])
         candidates = [best_yaw, best_yaw + np.pi]
         toes = feet_forward(hull)
@@ -314,7 +347,17 @@ def auto_initialise(cameras: list[Camera], images: list, backgrounds: list, *, m
             if best is None or score > best[0]:
                 best = (score, m, state, yaw)
     if best is None:
-        raise ValueError(f"no initial pose was searched (restarts={restarts}; at least 1 is needed)")
+        raise ValueError(
+            f"no initial pose was searched (restarts={restarts}; at least 1 is needed)"
+        )
     score, m, state, yaw = best
-    return AutoInit(joints=m.joint_positions(state[None])[0], state=state, model=m, stature=stature, yaw=yaw,
-                    score=score, facing=facing, hull=hull)
+    return AutoInit(
+        joints=m.joint_positions(state[None])[0],
+        state=state,
+        model=m,
+        stature=stature,
+        yaw=yaw,
+        score=score,
+        facing=facing,
+        hull=hull,
+    )

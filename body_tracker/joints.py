@@ -68,7 +68,9 @@ def read_joints(path) -> JointTrack:
                 try:
                     v = float(row[i])
                 except ValueError:
-                    raise InputError(f"{path}:{lineno}: {name}_{axis} = {row[i]!r} is not a number") from None
+                    raise InputError(
+                        f"{path}:{lineno}: {name}_{axis} = {row[i]!r} is not a number"
+                    ) from None
                 if not math.isfinite(v):
                     raise InputError(f"{path}:{lineno}: {name}_{axis} is not finite")
                 values[j, a] = v
@@ -84,7 +86,9 @@ def write_joints(path, frames, positions) -> None:
         w = csv.writer(fh)
         w.writerow(HEADER)
         for f, p in zip(frames, positions):
-            w.writerow([int(f)] + ["" if not np.isfinite(v) else f"{v:.6f}" for v in p.reshape(-1)])
+            w.writerow(
+                [int(f)] + ["" if not np.isfinite(v) else f"{v:.6f}" for v in p.reshape(-1)]
+            )
 
 
 class JointsAppender:
@@ -106,12 +110,16 @@ class JointsAppender:
             except (OSError, UnicodeDecodeError) as e:
                 raise InputError(f"{self.path}: cannot read it to append ({e})") from None
             if existing != header and self.path.stat().st_size:
-                raise InputError(f"{self.path}: exists and is not a joints CSV (its first line is not the "
-                                 "header of formats.md §3); refusing to append to it")
+                raise InputError(
+                    f"{self.path}: exists and is not a joints CSV (its first line is not the "
+                    "header of formats.md §3); refusing to append to it"
+                )
         try:
             self._fh: TextIO | None = self.path.open("a", newline="")
         except OSError as e:
-            raise InputError(f"{self.path}: cannot open for appending ({e.strerror or e})") from None
+            raise InputError(
+                f"{self.path}: cannot open for appending ({e.strerror or e})"
+            ) from None
         self.appended = bool(existing)
         if not existing:
             self._fh.write(header + "\n")
@@ -121,7 +129,10 @@ class JointsAppender:
         if self._fh is None:
             raise ValueError(f"{self.path}: appended to after close()")
         p = np.asarray(positions, dtype=float).reshape(-1)
-        self._fh.write(",".join([str(int(frame))] + ["" if not np.isfinite(v) else f"{v:.6f}" for v in p]) + "\n")
+        self._fh.write(
+            ",".join([str(int(frame))] + ["" if not np.isfinite(v) else f"{v:.6f}" for v in p])
+            + "\n"
+        )
         self._fh.flush()
 
     def close(self) -> None:
@@ -142,12 +153,16 @@ def check_pose(positions, where: str) -> np.ndarray:
     """
     p = np.asarray(positions, dtype=float)
     if p.shape != (len(JOINT_NAMES), 3):
-        raise InputError(f"{where}: needs {len(JOINT_NAMES)} joints x 3 values, not shape {p.shape}")
+        raise InputError(
+            f"{where}: needs {len(JOINT_NAMES)} joints x 3 values, not shape {p.shape}"
+        )
     if np.isinf(p).any():
         raise InputError(f"{where}: holds an infinite value")
     bad = np.argwhere(np.abs(np.nan_to_num(p)) > MAX_COORDINATE)
     if bad.size:
         j, a = bad[0]
-        raise InputError(f"{where}: {JOINT_NAMES[j]}_{'xyz'[a]} = {p[j, a]:.3g} m is not a plausible position "
-                         f"(more than {MAX_COORDINATE:g} m from the origin)")
+        raise InputError(
+            f"{where}: {JOINT_NAMES[j]}_{'xyz'[a]} = {p[j, a]:.3g} m is not a plausible position "
+            f"(more than {MAX_COORDINATE:g} m from the origin)"
+        )
     return p

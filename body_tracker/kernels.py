@@ -36,8 +36,13 @@ if "NUMBA_THREADING_LAYER" not in os.environ:
 # reassociation allowed (not "no NaNs": NaN positions of limbs behind a camera must fail
 # the in-image tests).
 # They also release the GIL, so a node's message callbacks run while a step computes.
-_FAST: dict[str, Any] = dict(cache=True, parallel=True, nogil=True, error_model="numpy",
-             fastmath={"nsz", "arcp", "contract", "reassoc"})
+_FAST: dict[str, Any] = dict(
+    cache=True,
+    parallel=True,
+    nogil=True,
+    error_model="numpy",
+    fastmath={"nsz", "arcp", "contract", "reassoc"},
+)
 
 
 def set_threads(count: int = 0) -> int:
@@ -46,6 +51,7 @@ def set_threads(count: int = 0) -> int:
     count = most if count <= 0 else min(int(count), most)
     numba.set_num_threads(count)
     return count
+
 
 # Columns of LimbProjection.params.
 P0X, P0Y, C1X, C1Y, C2X, C2Y, H0, DH, NX, NY, Z0, ZC1, ZC2, R0, DR, P2X, P2Y, Z2, VIEW = range(19)
@@ -99,9 +105,17 @@ def _slab(lo, hi, qx, qy, ex, ey, pm, band_m, reach, half_m):
     dx, dy, inv = band_m[0], band_m[1], band_m[2]
     rx, ry = qx - pm[P0X], qy - pm[P0Y]
     length = 1.0 / inv
-    lo, hi = _clip(lo, hi, (rx * dx + ry * dy) * inv, (ex * dx + ey * dy) * inv, -reach, length + reach)
-    return _clip(lo, hi, (rx * dy - ry * dx) * inv, (ex * dy - ey * dx) * inv,
-                 -(half_m + reach), half_m + reach)
+    lo, hi = _clip(
+        lo, hi, (rx * dx + ry * dy) * inv, (ex * dx + ey * dy) * inv, -reach, length + reach
+    )
+    return _clip(
+        lo,
+        hi,
+        (rx * dy - ry * dx) * inv,
+        (ex * dy - ey * dx) * inv,
+        -(half_m + reach),
+        half_m + reach,
+    )
 
 
 @njit(**_FAST)
@@ -153,8 +167,12 @@ def occluders(params):
             c = 0
             pk = pn[k]
             for m in range(n_limbs):
-                if k == m or not (bx[k, 0] <= bx[m, 2] and bx[m, 0] <= bx[k, 2]
-                                  and bx[k, 1] <= bx[m, 3] and bx[m, 1] <= bx[k, 3]):
+                if k == m or not (
+                    bx[k, 0] <= bx[m, 2]
+                    and bx[m, 0] <= bx[k, 2]
+                    and bx[k, 1] <= bx[m, 3]
+                    and bx[m, 1] <= bx[k, 3]
+                ):
                     continue
                 if sc[m, 1] >= sc[k, 2]:
                     continue
@@ -164,7 +182,9 @@ def occluders(params):
                 # band lies in 0 <= u <= length, |v| <= the larger half-width there)
                 half_m = max(abs(pm[H0]), abs(pm[H0] + pm[DH]))
                 ex, ey = pk[P2X] - pk[P0X], pk[P2Y] - pk[P0Y]
-                lo, hi = _slab(0.0, 1.0, pk[P0X], pk[P0Y], ex, ey, pm, band[n, m], sc[k, 0], half_m)
+                lo, hi = _slab(
+                    0.0, 1.0, pk[P0X], pk[P0Y], ex, ey, pm, band[n, m], sc[k, 0], half_m
+                )
                 if not lo <= hi:
                     continue
                 cand[n, k, c] = m
@@ -196,8 +216,11 @@ def _covers(pn, band_m, m, x, y, depth):
     if depth > band_m[5]:  # farther than all of it
         return True
     ratio = v / max(half, 1e-6)
-    front = (pn[m, Z0] + u * (pn[m, Z2] - pn[m, Z0])
-             - (pn[m, R0] + u * pn[m, DR]) * math.sqrt(max(0.0, 1.0 - ratio * ratio)))
+    front = (
+        pn[m, Z0]
+        + u * (pn[m, Z2] - pn[m, Z0])
+        - (pn[m, R0] + u * pn[m, DR]) * math.sqrt(max(0.0, 1.0 - ratio * ratio))
+    )
     return front < depth
 
 
@@ -274,7 +297,16 @@ def _project(cam, kind, px, py, pz):
         v = f * y * factor / dpy + cy
         return u, v, f / dpy * factor / zc, zc
     fx, skew, cx, fy, cy = cam[12], cam[13], cam[14], cam[15], cam[16]
-    k1, k2, p1, p2, k3, k4, k5, k6 = cam[17], cam[18], cam[19], cam[20], cam[21], cam[22], cam[23], cam[24]
+    k1, k2, p1, p2, k3, k4, k5, k6 = (
+        cam[17],
+        cam[18],
+        cam[19],
+        cam[20],
+        cam[21],
+        cam[22],
+        cam[23],
+        cam[24],
+    )
     r2 = x * x + y * y
     radial = (1.0 + r2 * (k1 + r2 * (k2 + r2 * k3))) / (1.0 + r2 * (k4 + r2 * (k5 + r2 * k6)))
     xd = x * radial + 2.0 * p1 * x * y + p2 * (r2 + 2.0 * x * x)
@@ -390,14 +422,40 @@ def extents(params, width, height, pad):
 @njit(cache=True, inline="always")
 def _limb(pn, k):
     """The columns of limb k that place its samples, read once per limb."""
-    return (pn[k, P0X], pn[k, C1X], pn[k, C2X], pn[k, P0Y], pn[k, C1Y], pn[k, C2Y], pn[k, H0], pn[k, DH],
-            pn[k, NX], pn[k, NY], pn[k, Z0], pn[k, ZC1], pn[k, ZC2], pn[k, R0], pn[k, DR])
+    return (
+        pn[k, P0X],
+        pn[k, C1X],
+        pn[k, C2X],
+        pn[k, P0Y],
+        pn[k, C1Y],
+        pn[k, C2Y],
+        pn[k, H0],
+        pn[k, DH],
+        pn[k, NX],
+        pn[k, NY],
+        pn[k, Z0],
+        pn[k, ZC1],
+        pn[k, ZC2],
+        pn[k, R0],
+        pn[k, DR],
+    )
 
 
 @njit(cache=True, inline="always")
 def _position(lk, tj, sj):
     """Image position of the sample (t, s) of a limb (``lk`` from _limb)."""
-    ax, bx, cx, ay, by, cy, h0, dh, nx, ny = lk[0], lk[1], lk[2], lk[3], lk[4], lk[5], lk[6], lk[7], lk[8], lk[9]
+    ax, bx, cx, ay, by, cy, h0, dh, nx, ny = (
+        lk[0],
+        lk[1],
+        lk[2],
+        lk[3],
+        lk[4],
+        lk[5],
+        lk[6],
+        lk[7],
+        lk[8],
+        lk[9],
+    )
     hw = sj * (h0 + dh * tj)
     return ax + tj * (bx + tj * cx) + hw * nx, ay + tj * (by + tj * cy) + hw * ny
 
@@ -443,8 +501,18 @@ def _mark_hidden(pn, lk, n, k, count, t, s, j0, j1, cand, band, span, hidden):
     for i in range(count):
         m = cand[n, k, i]
         band_m = band[n, m]
-        lo, hi = _slab(span[n, k, i, 0], span[n, k, i, 1], qx, qy, ex, ey, pn[m], band_m, reach,
-                       max(abs(pn[m, H0]), abs(pn[m, H0] + pn[m, DH])))
+        lo, hi = _slab(
+            span[n, k, i, 0],
+            span[n, k, i, 1],
+            qx,
+            qy,
+            ex,
+            ey,
+            pn[m],
+            band_m,
+            reach,
+            max(abs(pn[m, H0]), abs(pn[m, H0] + pn[m, DH])),
+        )
         if not lo <= hi:
             continue
         for j in range(_search(t, j0, j1, lo, False), _search(t, j0, j1, hi, True)):
@@ -452,7 +520,9 @@ def _mark_hidden(pn, lk, n, k, count, t, s, j0, j1, cand, band, span, hidden):
                 continue
             tj = t[j]
             x, y = _position(lk, tj, sr)
-            depth = z0 + tj * (zc1 + tj * zc2) - (r0 + dr * tj) * math.sqrt(max(0.0, 1.0 - sr * sr))
+            depth = (
+                z0 + tj * (zc1 + tj * zc2) - (r0 + dr * tj) * math.sqrt(max(0.0, 1.0 - sr * sr))
+            )
             hidden[j - j0] = _covers(pn, band_m, m, x, y, depth)
 
 
@@ -474,8 +544,23 @@ def _visible(lk, tj, sj, hidden, margin, xmax, ymax):
 
 
 @njit(**_FAST)
-def place(params, runs, limb_runs, longest, t, s, occlusion, w, h, margin, boxes, cand, n_cand,
-          band, span):
+def place(
+    params,
+    runs,
+    limb_runs,
+    longest,
+    t,
+    s,
+    occlusion,
+    w,
+    h,
+    margin,
+    boxes,
+    cand,
+    n_cand,
+    band,
+    span,
+):
     """Positions (N, S) x, y and visibility of a layout for every particle."""
     n_part, n_limbs = params.shape[0], params.shape[1]
     n_s = t.size
@@ -493,7 +578,9 @@ def place(params, runs, limb_runs, longest, t, s, occlusion, w, h, margin, boxes
                 j0, j1 = runs[r], runs[r + 1]
                 _mark_hidden(pn, lk, n, k, count, t, s, j0, j1, cand, band, span, hidden)
                 for j in range(j0, j1):
-                    x, y, valid[n, j] = _visible(lk, t[j], s[j], hidden[j - j0], margin, xmax, ymax)
+                    x, y, valid[n, j] = _visible(
+                        lk, t[j], s[j], hidden[j - j0], margin, xmax, ymax
+                    )
                     if math.isfinite(x) and math.isfinite(y):
                         xs[n, j] = x
                         ys[n, j] = y
@@ -501,8 +588,29 @@ def place(params, runs, limb_runs, longest, t, s, occlusion, w, h, margin, boxes
 
 
 @njit(**_FAST)
-def edge_sums(params, runs, limb_runs, longest, t, s, occlusion, w, h, margin, boxes, cand, n_cand,
-              band, span, x0, y0, rw, rh, edge_map, bounds):
+def edge_sums(
+    params,
+    runs,
+    limb_runs,
+    longest,
+    t,
+    s,
+    occlusion,
+    w,
+    h,
+    margin,
+    boxes,
+    cand,
+    n_cand,
+    band,
+    span,
+    x0,
+    y0,
+    rw,
+    rh,
+    edge_map,
+    bounds,
+):
     """Per-limb sums and counts of the edge map over the visible silhouette samples.
 
     Per-limb sums and counts of the edge map over each particle's visible silhouette
@@ -520,8 +628,12 @@ def edge_sums(params, runs, limb_runs, longest, t, s, occlusion, w, h, margin, b
         for k in range(n_limbs):
             lk = _limb(pn, k)
             nx, ny = pn[k, NX], pn[k, NY]
-            taper = pn[k, DH] / max(math.hypot(pn[k, P2X] - pn[k, P0X], pn[k, P2Y] - pn[k, P0Y]), 1e-6)
-            bin_pos = _orientation_bin(nx - taper * ny, ny + taper * nx, bounds)  # the silhouette lines converge
+            taper = pn[k, DH] / max(
+                math.hypot(pn[k, P2X] - pn[k, P0X], pn[k, P2Y] - pn[k, P0Y]), 1e-6
+            )
+            bin_pos = _orientation_bin(
+                nx - taper * ny, ny + taper * nx, bounds
+            )  # the silhouette lines converge
             bin_neg = _orientation_bin(nx + taper * ny, ny - taper * nx, bounds)
             count = n_cand[n, k] if occlusion else 0
             acc = 0.0
@@ -533,7 +645,9 @@ def edge_sums(params, runs, limb_runs, longest, t, s, occlusion, w, h, margin, b
                     x, y, ok = _visible(lk, t[j], s[j], hidden[j - j0], margin, xmax, ymax)
                     if not ok:
                         continue
-                    acc += edge_map[(bin_pos if s[j] > 0.0 else bin_neg) * plane + _pixel(x, y, x0, y0, rw, rh)]
+                    acc += edge_map[
+                        (bin_pos if s[j] > 0.0 else bin_neg) * plane + _pixel(x, y, x0, y0, rw, rh)
+                    ]
                     cnt += 1
             sums[n, k] = acc
             counts[n, k] = cnt
@@ -541,9 +655,35 @@ def edge_sums(params, runs, limb_runs, longest, t, s, occlusion, w, h, margin, b
 
 
 @njit(**_FAST)
-def area_sums(params, runs, limb_runs, longest, t, s, occlusion, w, h, margin, boxes, cand, n_cand,
-              band, span, x0, y0, rw, rh, foreground, ridge_maps, ridge_level, bounds, colours, channels,
-              reference, reference_ok):
+def area_sums(
+    params,
+    runs,
+    limb_runs,
+    longest,
+    t,
+    s,
+    occlusion,
+    w,
+    h,
+    margin,
+    boxes,
+    cand,
+    n_cand,
+    band,
+    span,
+    x0,
+    y0,
+    rw,
+    rh,
+    foreground,
+    ridge_maps,
+    ridge_level,
+    bounds,
+    colours,
+    channels,
+    reference,
+    reference_ok,
+):
     """Per-limb sums of the area measurements over the visible interior samples.
 
     Per-limb sums over each particle's visible interior samples of: the foreground
@@ -568,8 +708,11 @@ def area_sums(params, runs, limb_runs, longest, t, s, occlusion, w, h, margin, b
         hidden = np.empty(longest, np.bool_)  # _mark_hidden sets each run's part
         for k in range(n_limbs):
             lk = _limb(pn, k)
-            ridge_off = ((ridge_level[k] * plane * bins + _orientation_bin(pn[k, NX], pn[k, NY], bounds))
-                         if use_ridge else 0)
+            ridge_off = (
+                (ridge_level[k] * plane * bins + _orientation_bin(pn[k, NX], pn[k, NY], bounds))
+                if use_ridge
+                else 0
+            )
             count = n_cand[n, k] if occlusion else 0
             cnt = 0
             fg_acc = 0.0
@@ -618,8 +761,12 @@ def coverage(params, px, py, margin):
         for q in range(n_pts):
             x, y = px[q], py[q]
             for m in range(n_limbs):
-                if (x < boxes[m, 0] - margin or x > boxes[m, 2] + margin
-                        or y < boxes[m, 1] - margin or y > boxes[m, 3] + margin):
+                if (
+                    x < boxes[m, 0] - margin
+                    or x > boxes[m, 2] + margin
+                    or y < boxes[m, 1] - margin
+                    or y > boxes[m, 3] + margin
+                ):
                     continue
                 dx = pn[m, P2X] - pn[m, P0X]
                 dy = pn[m, P2Y] - pn[m, P0Y]
@@ -674,10 +821,12 @@ def steer_max(deriv, weights, scale):
 def _sobel(img, c, y, ym, yp, x, xm, xp):
     """3x3 Sobel derivatives (Ix, Iy) / 8 of channel c at (x, y), neighbours given."""
     two, eighth = np.float32(2.0), np.float32(0.125)
-    ix = ((img[ym, xp, c] + two * img[y, xp, c] + img[yp, xp, c])
-          - (img[ym, xm, c] + two * img[y, xm, c] + img[yp, xm, c]))
-    iy = ((img[yp, xm, c] + two * img[yp, x, c] + img[yp, xp, c])
-          - (img[ym, xm, c] + two * img[ym, x, c] + img[ym, xp, c]))
+    ix = (img[ym, xp, c] + two * img[y, xp, c] + img[yp, xp, c]) - (
+        img[ym, xm, c] + two * img[y, xm, c] + img[yp, xm, c]
+    )
+    iy = (img[yp, xm, c] + two * img[yp, x, c] + img[yp, xp, c]) - (
+        img[ym, xm, c] + two * img[ym, x, c] + img[ym, xp, c]
+    )
     return ix * eighth, iy * eighth
 
 
@@ -791,8 +940,12 @@ def add_foreground(total, bx0, by0, diff, ox, oy, level, threshold):
             w00, w01, w10, w11 = (one - gx) * (one - fy), gx * (one - fy), (one - gx) * fy, gx * fy
             best = np.float32(0.0)
             for c in range(3):
-                v = (diff[iy0, a, c] * w00 + diff[iy0, b, c] * w01
-                     + diff[iy1, a, c] * w10 + diff[iy1, b, c] * w11)
+                v = (
+                    diff[iy0, a, c] * w00
+                    + diff[iy0, b, c] * w01
+                    + diff[iy1, a, c] * w10
+                    + diff[iy1, b, c] * w11
+                )
                 best = max(best, abs(v))
             if best > threshold:
                 total[y, x] += one
@@ -835,11 +988,19 @@ def forward_kinematics(states, parent, n_axes, axis, axis_dof, rest, translation
                 turn[2, 2] = 1.0 - v * (x * x + y * y)
                 for r in range(3):
                     for c in range(3):
-                        tmp[r, c] = local[r, 0] * turn[0, c] + local[r, 1] * turn[1, c] + local[r, 2] * turn[2, c]
+                        tmp[r, c] = (
+                            local[r, 0] * turn[0, c]
+                            + local[r, 1] * turn[1, c]
+                            + local[r, 2] * turn[2, c]
+                        )
                 local[:, :] = tmp
             for r in range(3):
                 for c in range(3):
-                    tmp[r, c] = local[r, 0] * rest[j, 0, c] + local[r, 1] * rest[j, 1, c] + local[r, 2] * rest[j, 2, c]
+                    tmp[r, c] = (
+                        local[r, 0] * rest[j, 0, c]
+                        + local[r, 1] * rest[j, 1, c]
+                        + local[r, 2] * rest[j, 2, c]
+                    )
             q = parent[j]
             if q < 0:
                 for r in range(3):
@@ -849,9 +1010,15 @@ def forward_kinematics(states, parent, n_axes, axis, axis_dof, rest, translation
                         rot[p, j, r, c] = tmp[r, c]
             else:
                 for r in range(3):
-                    pos[p, j, r] = pos[p, q, r] + (rot[p, q, r, 0] * offset[j, 0] + rot[p, q, r, 1] * offset[j, 1]
-                                                   + rot[p, q, r, 2] * offset[j, 2])
+                    pos[p, j, r] = pos[p, q, r] + (
+                        rot[p, q, r, 0] * offset[j, 0]
+                        + rot[p, q, r, 1] * offset[j, 1]
+                        + rot[p, q, r, 2] * offset[j, 2]
+                    )
                     for c in range(3):
-                        rot[p, j, r, c] = (rot[p, q, r, 0] * tmp[0, c] + rot[p, q, r, 1] * tmp[1, c]
-                                           + rot[p, q, r, 2] * tmp[2, c])
+                        rot[p, j, r, c] = (
+                            rot[p, q, r, 0] * tmp[0, c]
+                            + rot[p, q, r, 1] * tmp[1, c]
+                            + rot[p, q, r, 2] * tmp[2, c]
+                        )
     return rot, pos

@@ -33,14 +33,22 @@ from collections import deque
 
 import numpy as np
 
-DEFAULT_LAMBDAS = {"edge": 0.9, "ridge": 0.9, "background": 0.45, "template": 0.45, "coverage": 0.45}
+DEFAULT_LAMBDAS = {
+    "edge": 0.9,
+    "ridge": 0.9,
+    "background": 0.45,
+    "template": 0.45,
+    "coverage": 0.45,
+}
 _MIN_SIGMA = 1e-4
 
 
 class DynamicGaussian:
     """The likelihood mapping p(m | m_k) of one measurement function."""
 
-    def __init__(self, lam: float, window: int = 3, refit_every: int = 1, outlier_z: float = np.inf):
+    def __init__(
+        self, lam: float, window: int = 3, refit_every: int = 1, outlier_z: float = np.inf
+    ):
         if not 0.0 < lam < 1.0:
             raise ValueError(f"lambda must lie in (0, 1), not {lam}")
         if window < 1 or refit_every < 1:
@@ -83,7 +91,9 @@ class DynamicGaussian:
         self._since_fit = 0
 
     def log_likelihood(self, values: np.ndarray) -> np.ndarray:
-        z = np.minimum(np.abs(np.asarray(values, dtype=float) - self.mu) / self.sigma, self.outlier_z)
+        z = np.minimum(
+            np.abs(np.asarray(values, dtype=float) - self.mu) / self.sigma, self.outlier_z
+        )
         return -0.5 * z * z
 
     def observe(self, values: np.ndarray, visible: np.ndarray, learn: bool = True) -> np.ndarray:

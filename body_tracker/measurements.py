@@ -86,8 +86,25 @@ from dataclasses import dataclass
 import numpy as np
 
 from . import kernels
-from .projection import LimbProjection, Sampling, area_layout, edge_layout, fixed_layout, place, region
-from .pyramid import EDGE_KAPPA, LEVELS, RIDGE_KAPPA, Pyramid, gradient, hessian, level_window, upsample
+from .projection import (
+    LimbProjection,
+    Sampling,
+    area_layout,
+    edge_layout,
+    fixed_layout,
+    place,
+    region,
+)
+from .pyramid import (
+    EDGE_KAPPA,
+    LEVELS,
+    RIDGE_KAPPA,
+    Pyramid,
+    gradient,
+    hessian,
+    level_window,
+    upsample,
+)
 
 MEASUREMENTS = ("edge", "ridge", "background", "template", "coverage")
 THESIS_MEASUREMENTS = MEASUREMENTS[:4]
@@ -108,13 +125,16 @@ class Measurement:
     per_limb: bool = True  # False: one value per particle and camera (weighted as all limbs)
 
 
-TABLE = {m.name: m for m in (
-    Measurement("edge", "edge"),
-    Measurement("ridge", "area"),
-    Measurement("background", "area", needs_background=True),
-    Measurement("template", "area"),
-    Measurement("coverage", "foreground", needs_background=True, per_limb=False),
-)}
+TABLE = {
+    m.name: m
+    for m in (
+        Measurement("edge", "edge"),
+        Measurement("ridge", "area"),
+        Measurement("background", "area", needs_background=True),
+        Measurement("template", "area"),
+        Measurement("coverage", "foreground", needs_background=True, per_limb=False),
+    )
+}
 NEEDS_BACKGROUND = tuple(m.name for m in TABLE.values() if m.needs_background)
 
 
@@ -168,8 +188,9 @@ def _gradient_scale(img: np.ndarray) -> np.ndarray:
     return np.array([np.percentile(plane, 90) for plane in np.moveaxis(mag, -1, 0).reshape(c, -1)])
 
 
-def estimate_exposure(frame: Pyramid, reference: Pyramid, threshold: float = 0.12,
-                      level: int = EXPOSURE_LEVEL) -> Exposure:
+def estimate_exposure(
+    frame: Pyramid, reference: Pyramid, threshold: float = 0.12, level: int = EXPOSURE_LEVEL
+) -> Exposure:
     """Gain and contrast of a frame against its reference.
 
     Per-channel gain and contrast of ``frame`` relative to ``reference`` (see the module
@@ -180,7 +201,9 @@ def estimate_exposure(frame: Pyramid, reference: Pyramid, threshold: float = 0.1
     n_ch = img.shape[2]
     # channel-major planes: the masks and medians below read each channel contiguously
     img_c = np.ascontiguousarray(np.moveaxis(img, -1, 0))
-    ref_c = reference.memo(("channel_planes", lv), lambda: np.ascontiguousarray(np.moveaxis(ref, -1, 0)))
+    ref_c = reference.memo(
+        ("channel_planes", lv), lambda: np.ascontiguousarray(np.moveaxis(ref, -1, 0))
+    )
     usable = (ref_c > _DARK) & (ref_c < _BRIGHT) & (img_c < _BRIGHT)
     ratio = img_c / np.maximum(ref_c, _DARK)
     gain = np.ones(n_ch, np.float32)
@@ -197,7 +220,9 @@ def estimate_exposure(frame: Pyramid, reference: Pyramid, threshold: float = 0.1
     same = np.abs(img_c / gain[:, None, None] - ref_c).max(axis=0) <= threshold
     medians(usable & same[None])
     s_img = _gradient_scale(img)
-    s_ref = reference.memo(("gradient_scale", lv), lambda: _gradient_scale(ref))  # the reference stays
+    s_ref = reference.memo(
+        ("gradient_scale", lv), lambda: _gradient_scale(ref)
+    )  # the reference stays
     contrast = np.where(s_ref > 1e-6, s_img / np.maximum(s_ref, 1e-6), 1.0)
     contrast = np.where(contrast > 1e-3, contrast, 1.0)
     return Exposure(gain.astype(np.float32), contrast.astype(np.float32))
@@ -214,10 +239,18 @@ class CameraFrame:
     background; none: the frame itself) before any map is built; "thesis" uses it as it is.
     """
 
-    def __init__(self, pyramid: Pyramid, background: Pyramid | None = None, threshold: float = 0.12,
-                 exposure: str = "thesis", reference: Pyramid | None = None):
+    def __init__(
+        self,
+        pyramid: Pyramid,
+        background: Pyramid | None = None,
+        threshold: float = 0.12,
+        exposure: str = "thesis",
+        reference: Pyramid | None = None,
+    ):
         if exposure not in EXPOSURES:
-            raise ValueError(f"unknown exposure {exposure!r}; expected one of {', '.join(EXPOSURES)}")
+            raise ValueError(
+                f"unknown exposure {exposure!r}; expected one of {', '.join(EXPOSURES)}"
+            )
         self.pyramid = pyramid
         self.background = background
         self.threshold = float(threshold)
@@ -263,8 +296,12 @@ class CameraFrame:
                 return
             box = (min(box[0], x0), min(box[1], y0), max(box[2], x1), max(box[3], y1))
         h, w = self.pyramid.shape
-        self._box = (max(int(box[0]) - self.PAD, 0), max(int(box[1]) - self.PAD, 0),
-                    min(int(box[2]) + self.PAD, w - 1), min(int(box[3]) + self.PAD, h - 1))
+        self._box = (
+            max(int(box[0]) - self.PAD, 0),
+            max(int(box[1]) - self.PAD, 0),
+            min(int(box[2]) + self.PAD, w - 1),
+            min(int(box[3]) + self.PAD, h - 1),
+        )
         self._maps.clear()
 
     @property
@@ -315,8 +352,16 @@ class CameraFrame:
                 target = (bx0, by0, bx1 - bx0 + 1, by1 - by0 + 1)
             else:
                 target = (org[0], org[1], part.shape[1], part.shape[0])
-            here = kernels.steered_edges(part, channels, steer, scale, target[0] - org[0], target[1] - org[1],
-                                         target[2], target[3])
+            here = kernels.steered_edges(
+                part,
+                channels,
+                steer,
+                scale,
+                target[0] - org[0],
+                target[1] - org[1],
+                target[2],
+                target[3],
+            )
             if total is not None:
                 kernels.add_upsampled(here, target[0], target[1], total, origin[0], origin[1])
             total, origin = here, (target[0], target[1])
@@ -324,8 +369,12 @@ class CameraFrame:
 
     def _ridge(self, level):
         steer = _steering(second=True)
-        for lv, origin, hs in self._levels(self.pyramid, hessian, levels=[level], scale=self._inverse("contrast")):
-            return upsample(kernels.steer_max(hs, steer, np.float32(1.0 / RIDGE_KAPPA)), origin, lv, self.box)
+        for lv, origin, hs in self._levels(
+            self.pyramid, hessian, levels=[level], scale=self._inverse("contrast")
+        ):
+            return upsample(
+                kernels.steer_max(hs, steer, np.float32(1.0 / RIDGE_KAPPA)), origin, lv, self.box
+            )
 
     def _foreground(self, _level):
         if self.background is None:
@@ -334,13 +383,26 @@ class CameraFrame:
         frame_levels = self._levels(self.pyramid, scale=self._inverse("gain"))
         bx0, by0, _, _ = self.box
         for (lv, origin, img), (_, _, bg) in zip(frame_levels, self._levels(self.background)):
-            kernels.add_foreground(total, bx0, by0, np.ascontiguousarray(img - bg), origin[0], origin[1], lv,
-                                   np.float32(self.threshold))
+            kernels.add_foreground(
+                total,
+                bx0,
+                by0,
+                np.ascontiguousarray(img - bg),
+                origin[0],
+                origin[1],
+                lv,
+                np.float32(self.threshold),
+            )
         return total / np.float32(len(self.pyramid))
 
     def _colours(self, _level):
-        return np.concatenate([upsample(img, origin, lv, self.box) for lv, origin, img
-                               in self._levels(self.pyramid, scale=self._inverse("gain"))], axis=2)
+        return np.concatenate(
+            [
+                upsample(img, origin, lv, self.box)
+                for lv, origin, img in self._levels(self.pyramid, scale=self._inverse("gain"))
+            ],
+            axis=2,
+        )
 
     def foreground_points(self, level: int = 2, max_points: int = 400) -> np.ndarray:
         """Level-0 pixel positions (P, 2) of up to ``max_points`` foreground pixels.
@@ -356,8 +418,9 @@ class CameraFrame:
                 xs, ys = xs[pick], ys[pick]
             scale = float(2 ** min(level, len(self.pyramid) - 1))
             # the centre of a level-k pixel in level-0 pixel coordinates
-            self._points = np.stack([(xs + 0.5) * scale - 0.5, (ys + 0.5) * scale - 0.5],
-                                    axis=1).astype(np.float32)
+            self._points = np.stack(
+                [(xs + 0.5) * scale - 0.5, (ys + 0.5) * scale - 0.5], axis=1
+            ).astype(np.float32)
         return self._points
 
     def foreground_mask(self, level: int = 2) -> np.ndarray:
@@ -377,8 +440,12 @@ class CameraFrame:
         return _channel_max(np.abs(img - bg.levels[level])) > self.threshold
 
 
-_BUILDERS = {"edge": CameraFrame._edge, "ridge": CameraFrame._ridge, "foreground": CameraFrame._foreground,
-             "colours": CameraFrame._colours}
+_BUILDERS = {
+    "edge": CameraFrame._edge,
+    "ridge": CameraFrame._ridge,
+    "foreground": CameraFrame._foreground,
+    "colours": CameraFrame._colours,
+}
 
 
 @dataclass
@@ -411,8 +478,12 @@ class Template:
         fa, fb = (ga - a0)[:, None], (gb - b0)[:, None]
         v = self.values
         li = layout.limb
-        out = ((1 - fa) * (1 - fb) * v[li, a0, b0] + fa * (1 - fb) * v[li, a0 + 1, b0]
-               + (1 - fa) * fb * v[li, a0, b0 + 1] + fa * fb * v[li, a0 + 1, b0 + 1])
+        out = (
+            (1 - fa) * (1 - fb) * v[li, a0, b0]
+            + fa * (1 - fb) * v[li, a0 + 1, b0]
+            + (1 - fa) * fb * v[li, a0, b0 + 1]
+            + fa * fb * v[li, a0 + 1, b0 + 1]
+        )
         near_a, near_b = np.round(ga).astype(int), np.round(gb).astype(int)
         return out.astype(np.float32), self.valid[li, near_a, near_b]
 
@@ -450,8 +521,15 @@ def prepare(frame: CameraFrame, proj: LimbProjection, names) -> None:
         frame.foreground_points()
 
 
-def measure(frame: CameraFrame, proj: LimbProjection, names, sampling: Sampling | None = None,
-            occlusion: bool = True, template: Template | None = None, margin: float = 1.0) -> dict:
+def measure(
+    frame: CameraFrame,
+    proj: LimbProjection,
+    names,
+    sampling: Sampling | None = None,
+    occlusion: bool = True,
+    template: Template | None = None,
+    margin: float = 1.0,
+) -> dict:
     """The measurements ``names`` of every particle of ``proj`` in one camera.
 
     The measurements ``names`` of every particle of ``proj`` in one camera:
@@ -464,7 +542,12 @@ def measure(frame: CameraFrame, proj: LimbProjection, names, sampling: Sampling 
         raise ValueError(f"unknown measurement {', '.join(unknown)}")
     cam = proj.camera
     params = np.ascontiguousarray(proj.params)
-    geometry = (bool(occlusion), float(cam.width), float(cam.height), float(margin)) + proj.occluders
+    geometry = (
+        bool(occlusion),
+        float(cam.width),
+        float(cam.height),
+        float(margin),
+    ) + proj.occluders
     out = {}
     wanted = {TABLE[m].samples for m in names}
     prepare(frame, proj, names)
@@ -473,8 +556,19 @@ def measure(frame: CameraFrame, proj: LimbProjection, names, sampling: Sampling 
         rw, rh = frame.region_size
     if "edge" in wanted:
         lay = edge_layout(proj, sampling)
-        sums, counts = kernels.edge_sums(params, *lay.runs_args, lay.t, lay.s, *geometry, x0, y0, rw, rh,
-                                         frame.map("edge").ravel(), _BOUNDS)
+        sums, counts = kernels.edge_sums(
+            params,
+            *lay.runs_args,
+            lay.t,
+            lay.s,
+            *geometry,
+            x0,
+            y0,
+            rw,
+            rh,
+            frame.map("edge").ravel(),
+            _BOUNDS,
+        )
         out["edge"] = _mean(sums, counts)
     if "area" in wanted:
         lay = area_layout(proj, sampling)
@@ -494,10 +588,29 @@ def measure(frame: CameraFrame, proj: LimbProjection, names, sampling: Sampling 
             ref, ref_ok = template.lookup(lay)
             ref = np.ascontiguousarray(ref).ravel()
         counts, fg_s, ridge_s, tpl_s, tpl_n = kernels.area_sums(
-            params, *lay.runs_args, lay.t, lay.s, *geometry, x0, y0, rw, rh, fg, ridge_maps, levels,
-            _BOUNDS, colours, channels, ref, ref_ok)
-        for name, sums, n in (("background", fg_s, counts), ("ridge", ridge_s, counts),
-                              ("template", tpl_s, tpl_n)):
+            params,
+            *lay.runs_args,
+            lay.t,
+            lay.s,
+            *geometry,
+            x0,
+            y0,
+            rw,
+            rh,
+            fg,
+            ridge_maps,
+            levels,
+            _BOUNDS,
+            colours,
+            channels,
+            ref,
+            ref_ok,
+        )
+        for name, sums, n in (
+            ("background", fg_s, counts),
+            ("ridge", ridge_s, counts),
+            ("template", tpl_s, tpl_n),
+        ):
             if name in names:
                 out[name] = _mean(sums, n)
     if "coverage" in names:
@@ -506,13 +619,21 @@ def measure(frame: CameraFrame, proj: LimbProjection, names, sampling: Sampling 
         if len(pts) == 0:
             out["coverage"] = (np.zeros((n, 1)), np.zeros((n, 1), bool))
         else:
-            frac = kernels.coverage(params, np.ascontiguousarray(pts[:, 0]), np.ascontiguousarray(pts[:, 1]), 1.0)
+            frac = kernels.coverage(
+                params, np.ascontiguousarray(pts[:, 0]), np.ascontiguousarray(pts[:, 1]), 1.0
+            )
             out["coverage"] = (frac[:, None], np.ones((n, 1), bool))
     return {m: out[m] for m in names}
 
 
-def warm_up(camera, geometry, names=MEASUREMENTS, sampling: Sampling | None = None, occlusion: bool = True,
-            threshold: float = 0.12) -> None:
+def warm_up(
+    camera,
+    geometry,
+    names=MEASUREMENTS,
+    sampling: Sampling | None = None,
+    occlusion: bool = True,
+    threshold: float = 0.12,
+) -> None:
     """Load (or compile) the sample loops that ``names`` use.
 
     Load (the first time on a machine: compile, then cache on disk) the compiled loops
@@ -520,6 +641,7 @@ def warm_up(camera, geometry, names=MEASUREMENTS, sampling: Sampling | None = No
     ``camera``'s size.
     """
     from .projection import project_limbs
+
     blank = Pyramid(np.zeros((camera.height, camera.width, 3), np.uint8))
     needs_bg = any(TABLE[m].needs_background for m in names)
     frame = CameraFrame(blank, blank if needs_bg else None, threshold)

@@ -31,7 +31,14 @@ def frame_path(root, subject, walk, camera, index: int) -> Path:
 
 
 def background_path(root, subject, camera, index: int) -> Path:
-    return Path(root) / "moboJpg" / subject / "bgImage" / camera / f"backgroundImage22_{index:08d}.jpg"
+    return (
+        Path(root)
+        / "moboJpg"
+        / subject
+        / "bgImage"
+        / camera
+        / f"backgroundImage22_{index:08d}.jpg"
+    )
 
 
 def silhouette_path(root, subject, walk, camera, index: int) -> Path:
@@ -105,7 +112,9 @@ class MoboSequence:
         if lacking:
             counts = ", ".join(f"{c}: {len(n)}" for c, n in numbers.items())
             detail = "; ".join(f"{c} lacks frame {_frame_list(m)}" for c, m in lacking.items())
-            raise InputError(f"{base / walk}: cameras have different frames ({detail}; frame counts {counts})")
+            raise InputError(
+                f"{base / walk}: cameras have different frames ({detail}; frame counts {counts})"
+            )
         self.frame_numbers = numbers[self.cameras[0]]
         self.num_frames = len(self.frame_numbers)
 
@@ -167,11 +176,29 @@ def sequence_files(root) -> tuple[list[Path], list[str]]:
         if p.is_dir() and not p.is_symlink():
             continue
         rel = p.relative_to(root).parts
-        mine = p.is_file() and not p.is_symlink() and (
-            (len(rel) == 1 and rel[0] in ("calibration.yaml", "ground_truth.csv", "synth.json"))
-            or (len(rel) == 5 and rel[0] == "moboJpg" and rel[2] != "bgImage" and FRAME_RE.match(rel[4]))
-            or (len(rel) == 5 and rel[0] == "moboJpg" and rel[2] == "bgImage" and BACKGROUND_RE.match(rel[4]))
-            or (len(rel) == 5 and rel[0] == "moboBgSub" and SILHOUETTE_RE.match(rel[4])))
+        mine = (
+            p.is_file()
+            and not p.is_symlink()
+            and (
+                (
+                    len(rel) == 1
+                    and rel[0] in ("calibration.yaml", "ground_truth.csv", "synth.json")
+                )
+                or (
+                    len(rel) == 5
+                    and rel[0] == "moboJpg"
+                    and rel[2] != "bgImage"
+                    and FRAME_RE.match(rel[4])
+                )
+                or (
+                    len(rel) == 5
+                    and rel[0] == "moboJpg"
+                    and rel[2] == "bgImage"
+                    and BACKGROUND_RE.match(rel[4])
+                )
+                or (len(rel) == 5 and rel[0] == "moboBgSub" and SILHOUETTE_RE.match(rel[4]))
+            )
+        )
         if mine:
             ours.append(p)
         else:
@@ -189,8 +216,11 @@ def remove_sequence(root) -> int:
     ours, _ = sequence_files(root)
     for p in ours:
         p.unlink()
-    for d in sorted((d for d in root.rglob("*") if d.is_dir() and not d.is_symlink()),
-                    key=lambda d: len(d.parts), reverse=True):
+    for d in sorted(
+        (d for d in root.rglob("*") if d.is_dir() and not d.is_symlink()),
+        key=lambda d: len(d.parts),
+        reverse=True,
+    ):
         if not any(d.iterdir()):
             d.rmdir()
     return len(ours)

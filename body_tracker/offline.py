@@ -45,7 +45,9 @@ class TrackJob:
     overlay_every: int = 1
     overlay_particles: int = 10
     plots: Path | None = None  # directory for eccentricity plots, the error plot and the views GIF
-    truth: Path | None = None  # reference joints for the error plot (default: --init when it holds later rows)
+    truth: Path | None = (
+        None  # reference joints for the error plot (default: --init when it holds later rows)
+    )
     plot_height: int = 240  # rows of each view in the GIF
     diagnostics: Path | None = None  # JSON lines, one per frame
     progress: bool = True
@@ -66,8 +68,10 @@ def _initial_row(path: Path, start: int) -> tuple[np.ndarray, str]:
     try:
         row, where = track.row(start), f"{path} frame {start}"
     except KeyError:
-        raise InputError(f"--init: {path} has no row for frame {start} (--start; it has frames "
-                         f"{int(track.frames.min())}..{int(track.frames.max())})") from None
+        raise InputError(
+            f"--init: {path} has no row for frame {start} (--start; it has frames "
+            f"{int(track.frames.min())}..{int(track.frames.max())})"
+        ) from None
     return check_pose(row, where), where
 
 
@@ -81,14 +85,27 @@ def _auto_initial(job: TrackJob, cameras, seq: MoboSequence, backgrounds, stop: 
     ``TRAVEL_FRAMES`` later for the direction of travel).
     """
     from .initialisation import auto_initialise
+
     later_k = min(job.start + TRAVEL_FRAMES, stop - 1, len(seq) - 1)
     later = [seq.frame(later_k)] if later_k > job.start else None
-    a = auto_initialise(cameras, seq.frame(job.start), backgrounds, model=job.config.model, later=later,
-                        config=job.config)
+    a = auto_initialise(
+        cameras,
+        seq.frame(job.start),
+        backgrounds,
+        model=job.config.model,
+        later=later,
+        config=job.config,
+    )
     if job.progress:
-        print(f"auto initialisation: stature {a.stature:.2f} m, yaw {np.degrees(a.yaw):.0f} deg (facing by "
-              f"{a.facing}), model/foreground overlap {a.score:.2f}", file=sys.stderr)
-    return check_pose(a.joints, "the auto initialisation"), f"auto initialisation of frame {job.start}"
+        print(
+            f"auto initialisation: stature {a.stature:.2f} m, "
+            f"yaw {np.degrees(a.yaw):.0f} deg (facing by "
+            f"{a.facing}), model/foreground overlap {a.score:.2f}",
+            file=sys.stderr,
+        )
+    return check_pose(
+        a.joints, "the auto initialisation"
+    ), f"auto initialisation of frame {job.start}"
 
 
 TRAVEL_FRAMES = 10
@@ -118,15 +135,23 @@ class _CameraFrames:
 
     def __getitem__(self, k):
         from .mobo import read_image
+
         return read_image(self.seq.frame_files(k)[self.ci])
 
 
 def check_job_outputs(job: TrackJob) -> None:
     """Refuse, before any work, outputs that would overwrite an input or cannot be written."""
-    inputs = {"--calib": job.calib} if str(job.init) == AUTO else {"--init": job.init, "--calib": job.calib}
+    inputs = (
+        {"--calib": job.calib}
+        if str(job.init) == AUTO
+        else {"--init": job.init, "--calib": job.calib}
+    )
     if job.truth is not None:
         inputs["--truth"] = job.truth
-    sequence = {"the MoBo sequence": Path(job.mobo) / "moboJpg", "the MoBo silhouettes": Path(job.mobo) / "moboBgSub"}
+    sequence = {
+        "the MoBo sequence": Path(job.mobo) / "moboJpg",
+        "the MoBo silhouettes": Path(job.mobo) / "moboBgSub",
+    }
     check_output_file(job.out, "--out", inputs, protected_dirs=sequence)
     if job.diagnostics is not None:
         check_output_file(job.diagnostics, "--diagnostics", inputs, protected_dirs=sequence)
@@ -147,13 +172,20 @@ def track(job: TrackJob) -> TrackSummary:
     auto = str(job.init) == AUTO
     backgrounds: list | None = None
     source: dict[str, str] = {}
-    if auto or any(m in NEEDS_BACKGROUND for m in job.config.measurements) or job.config.shape == "fit":
+    if (
+        auto
+        or any(m in NEEDS_BACKGROUND for m in job.config.measurements)
+        or job.config.shape == "fit"
+    ):
         backgrounds, source = _backgrounds(seq)
     if auto:
         joints0, where = _auto_initial(job, cameras, seq, backgrounds, stop)
     else:
         joints0, where = _initial_row(job.init, job.start)
-    if not any(m in NEEDS_BACKGROUND for m in job.config.measurements) and job.config.shape != "fit":
+    if (
+        not any(m in NEEDS_BACKGROUND for m in job.config.measurements)
+        and job.config.shape != "fit"
+    ):
         backgrounds = None
     try:
         tracker = Tracker(job.config, cameras, joints0, backgrounds, init_source=where)
@@ -183,11 +215,24 @@ def track(job: TrackJob) -> TrackSummary:
                 if est.index:
                     img = eccentricity_plot({f"frame {k}": est.weights})
                     cv2.imwrite(str(Path(job.plots) / f"eccentricity_{k:05d}.png"), img)
-                pictures.append(plots.views(images, tracker.cameras, est.joints, _row(reference, k), k,
-                                            height=job.plot_height))
-            if job.progress and (est.index % 10 == 0 or k == stop - 1 or est.event or est.respread):
-                print(f"frame {k}: ESS {est.ess:7.1f}  {est.seconds * 1000:7.1f} ms" + _watch_note(est),
-                      file=sys.stderr)
+                pictures.append(
+                    plots.views(
+                        images,
+                        tracker.cameras,
+                        est.joints,
+                        _row(reference, k),
+                        k,
+                        height=job.plot_height,
+                    )
+                )
+            if job.progress and (
+                est.index % 10 == 0 or k == stop - 1 or est.event or est.respread
+            ):
+                print(
+                    f"frame {k}: ESS {est.ess:7.1f}  {est.seconds * 1000:7.1f} ms"
+                    + _watch_note(est),
+                    file=sys.stderr,
+                )
     finally:
         if diag:
             diag.close()
@@ -196,8 +241,13 @@ def track(job: TrackJob) -> TrackSummary:
     if job.plots is not None:
         _write_plots(job, frames, np.array(rows), reference, pictures)
     steps = max(len(frames) - 1, 1)
-    return TrackSummary(frames=len(frames), seconds=seconds, fps=steps / max(seconds, 1e-9),
-                        mean_ess=float(np.mean(ess)) if ess else float("nan"), backgrounds=source)
+    return TrackSummary(
+        frames=len(frames),
+        seconds=seconds,
+        fps=steps / max(seconds, 1e-9),
+        mean_ess=float(np.mean(ess)) if ess else float("nan"),
+        backgrounds=source,
+    )
 
 
 def _reference(job: TrackJob):
@@ -229,11 +279,14 @@ def _row(track, k: int):
 def _write_plots(job: TrackJob, frames, rows, reference, pictures) -> None:
     """``errors.png`` (per-joint error over time, with a reference) and ``views.gif``."""
     from .joints import JointTrack
+
     assert job.plots is not None  # called only with --plots
     d = Path(job.plots)
     if reference is not None:
         result = JointTrack(np.asarray(frames, int), rows)
-        plots.write_error_plot(d / "errors.png", result, reference, title=f"{job.subject} {job.walk}")
+        plots.write_error_plot(
+            d / "errors.png", result, reference, title=f"{job.subject} {job.walk}"
+        )
     if pictures:
         plots.write_gif(d / "views.gif", pictures, fps=10.0)
 
@@ -242,7 +295,11 @@ def _watch_note(est: FrameEstimate) -> str:
     """The loss/recovery part of a progress line ('' when there is nothing to say)."""
     parts = []
     if est.event == "lost":
-        parts.append("LOST the person (foreground support " + " ".join(f"{v:.2f}" for v in est.support) + ")")
+        parts.append(
+            "LOST the person (foreground support "
+            + " ".join(f"{v:.2f}" for v in est.support)
+            + ")"
+        )
     elif est.event == "recovered":
         parts.append("recovered the person")
     if est.respread:
@@ -251,15 +308,24 @@ def _watch_note(est: FrameEstimate) -> str:
 
 
 def _diagnostics(k: int, est: FrameEstimate) -> dict:
-    return {"frame": k, "ess": est.ess, "eccentricity": est.eccentricity, "ms": est.seconds * 1000,
-            "mappings": {m: {"mu": mu, "sigma": s} for m, (mu, s) in est.mappings.items()},
-            "status": est.status, "event": est.event, "respread": est.respread,
-            "support": [None if not np.isfinite(v) else float(v) for v in est.support]}
+    return {
+        "frame": k,
+        "ess": est.ess,
+        "eccentricity": est.eccentricity,
+        "ms": est.seconds * 1000,
+        "mappings": {m: {"mu": mu, "sigma": s} for m, (mu, s) in est.mappings.items()},
+        "status": est.status,
+        "event": est.event,
+        "respread": est.respread,
+        "support": [None if not np.isfinite(v) else float(v) for v in est.support],
+    }
 
 
 def _write_overlays(job: TrackJob, tracker: Tracker, est: FrameEstimate, images, k: int) -> None:
     others = est.top_states[: job.overlay_particles]
-    tiles = [draw_pose(img, tracker.model, cam, est.state, others, f"{cam.name} frame {k}")
-             for img, cam in zip(images, tracker.cameras)]
+    tiles = [
+        draw_pose(img, tracker.model, cam, est.state, others, f"{cam.name} frame {k}")
+        for img, cam in zip(images, tracker.cameras)
+    ]
     assert job.overlays is not None  # called for jobs with overlays only
     cv2.imwrite(str(Path(job.overlays) / f"overlay_{k:05d}.png"), np.hstack(tiles))

@@ -38,16 +38,26 @@ def _rank_colour(rank: int, count: int) -> tuple[int, int, int]:
     return (0, int(220 * (1 - f) + 60 * f), int(60 + 195 * f))
 
 
-def draw_pose(image: np.ndarray, model: BodyModel, cam: Camera, best: np.ndarray,
-              others: np.ndarray | None = None, label: str | None = None) -> np.ndarray:
-    out = np.ascontiguousarray(image.copy() if image.ndim == 3 else cv2.cvtColor(image, cv2.COLOR_GRAY2BGR))
+def draw_pose(
+    image: np.ndarray,
+    model: BodyModel,
+    cam: Camera,
+    best: np.ndarray,
+    others: np.ndarray | None = None,
+    label: str | None = None,
+) -> np.ndarray:
+    out = np.ascontiguousarray(
+        image.copy() if image.ndim == 3 else cv2.cvtColor(image, cv2.COLOR_GRAY2BGR)
+    )
     if others is not None and len(others):
         polys = _polygons(model, cam, np.asarray(others))
         for rank in range(len(others) - 1, -1, -1):
             colour = _rank_colour(rank, len(others))
             for quad in polys[rank]:
                 if np.all(np.isfinite(quad)):
-                    cv2.polylines(out, [np.round(quad).astype(np.int32)], True, colour, 1, cv2.LINE_AA)
+                    cv2.polylines(
+                        out, [np.round(quad).astype(np.int32)], True, colour, 1, cv2.LINE_AA
+                    )
     polys = _polygons(model, cam, np.asarray(best)[None])[0]
     fill = out.copy()
     for quad in polys:
@@ -59,7 +69,9 @@ def draw_pose(image: np.ndarray, model: BodyModel, cam: Camera, best: np.ndarray
             cv2.polylines(out, [np.round(quad).astype(np.int32)], True, _ORANGE, 2, cv2.LINE_AA)
     if label:
         cv2.putText(out, label, (8, 20), cv2.FONT_HERSHEY_SIMPLEX, 0.55, (0, 0, 0), 3, cv2.LINE_AA)
-        cv2.putText(out, label, (8, 20), cv2.FONT_HERSHEY_SIMPLEX, 0.55, (255, 255, 255), 1, cv2.LINE_AA)
+        cv2.putText(
+            out, label, (8, 20), cv2.FONT_HERSHEY_SIMPLEX, 0.55, (255, 255, 255), 1, cv2.LINE_AA
+        )
     return out
 
 
@@ -74,15 +86,47 @@ def eccentricity_plot(curves: dict, size: int = 360) -> np.ndarray:
 
     cv2.rectangle(img, pt(0, 0), pt(1, 1), (0, 0, 0), 1)
     cv2.line(img, pt(0, 0), pt(1, 1), (180, 180, 180), 1, cv2.LINE_AA)
-    palette = [(200, 90, 20), (0, 140, 255), (40, 160, 40), (30, 30, 200), (150, 60, 150), (90, 90, 90)]
+    palette = [
+        (200, 90, 20),
+        (0, 140, 255),
+        (40, 160, 40),
+        (30, 30, 200),
+        (150, 60, 150),
+        (90, 90, 90),
+    ]
     for i, (label, weights) in enumerate(curves.items()):
         x, y = eccentricity_curve(np.asarray(weights), points=200)
         poly = np.array([pt(a, b) for a, b in zip(x, y)], np.int32)
         colour = palette[i % len(palette)]
         cv2.polylines(img, [poly], False, colour, 2, cv2.LINE_AA)
-        cv2.putText(img, str(label), (m + 6, m + 16 + 16 * i), cv2.FONT_HERSHEY_SIMPLEX, 0.45, colour, 1,
-                    cv2.LINE_AA)
-    cv2.putText(img, "fraction of particles (sorted)", (m, size - 10), cv2.FONT_HERSHEY_SIMPLEX, 0.4,
-                (0, 0, 0), 1, cv2.LINE_AA)
-    cv2.putText(img, "cumulative weight", (4, m - 12), cv2.FONT_HERSHEY_SIMPLEX, 0.4, (0, 0, 0), 1, cv2.LINE_AA)
+        cv2.putText(
+            img,
+            str(label),
+            (m + 6, m + 16 + 16 * i),
+            cv2.FONT_HERSHEY_SIMPLEX,
+            0.45,
+            colour,
+            1,
+            cv2.LINE_AA,
+        )
+    cv2.putText(
+        img,
+        "fraction of particles (sorted)",
+        (m, size - 10),
+        cv2.FONT_HERSHEY_SIMPLEX,
+        0.4,
+        (0, 0, 0),
+        1,
+        cv2.LINE_AA,
+    )
+    cv2.putText(
+        img,
+        "cumulative weight",
+        (4, m - 12),
+        cv2.FONT_HERSHEY_SIMPLEX,
+        0.4,
+        (0, 0, 0),
+        1,
+        cv2.LINE_AA,
+    )
     return img

@@ -61,8 +61,14 @@ def _writable_dir(d: Path, what: str, create: bool) -> None:
         raise InputError(f"{what}: cannot create {d}: {ancestor} is not writable")
 
 
-def check_output_file(path, what: str, inputs: dict | None = None, *, create_parents: bool = True,
-                      protected_dirs: dict | None = None) -> Path:
+def check_output_file(
+    path,
+    what: str,
+    inputs: dict | None = None,
+    *,
+    create_parents: bool = True,
+    protected_dirs: dict | None = None,
+) -> Path:
     """Refuse an output file that would destroy an input or cannot be written.
 
     Refuse ``path`` (named ``what`` in messages, e.g. "--out") unless it can be written
@@ -72,10 +78,14 @@ def check_output_file(path, what: str, inputs: dict | None = None, *, create_par
     path = Path(path)
     for label, other in (inputs or {}).items():
         if other is not None and str(other) and same_file(path, other):
-            raise InputError(f"{what} {path}: is the same file as {label}; refusing to overwrite an input")
+            raise InputError(
+                f"{what} {path}: is the same file as {label}; refusing to overwrite an input"
+            )
     for label, folder in (protected_dirs or {}).items():
         if folder is not None and _inside(path, Path(folder)):
-            raise InputError(f"{what} {path}: lies inside {label} ({folder}); refusing to write there")
+            raise InputError(
+                f"{what} {path}: lies inside {label} ({folder}); refusing to write there"
+            )
     if path.is_dir():
         raise InputError(f"{what} {path}: is a directory, not a file")
     if path.exists() and not os.access(path, os.W_OK):
@@ -84,12 +94,16 @@ def check_output_file(path, what: str, inputs: dict | None = None, *, create_par
     return path
 
 
-def check_output_dir(path, what: str, *, create: bool = True, protected_dirs: dict | None = None) -> Path:
+def check_output_dir(
+    path, what: str, *, create: bool = True, protected_dirs: dict | None = None
+) -> Path:
     """Refuse an output directory that cannot be written (or created, with ``create``)."""
     path = Path(path)
     for label, folder in (protected_dirs or {}).items():
         if folder is not None and _inside(path, Path(folder)):
-            raise InputError(f"{what} {path}: lies inside {label} ({folder}); refusing to write there")
+            raise InputError(
+                f"{what} {path}: lies inside {label} ({folder}); refusing to write there"
+            )
     _writable_dir(path, what, create)
     return path
 
@@ -98,6 +112,6 @@ def check_distinct_outputs(outputs: dict) -> None:
     """Two outputs (label -> path or None) must not be one file."""
     items = [(k, Path(v)) for k, v in outputs.items() if v is not None]
     for i, (ka, a) in enumerate(items):
-        for kb, b in items[i + 1:]:
+        for kb, b in items[i + 1 :]:
             if same_file(a, b):
                 raise InputError(f"{ka} and {kb}: both name {a}; give each output its own file")

@@ -83,12 +83,15 @@ def _wait_for_graph(cameras, domain_id: int, timeout: float, procs) -> None:
     try:
         deadline = time.monotonic() + timeout
         client: Any = node.create_client(Trigger, "/replay/resume")
-        wanted = ([camera_topic(c, absolute=True) for c in cameras]
-                  + [camera_topic(c, prefix=SYNCHRONIZED, absolute=True) for c in cameras])
+        wanted = [camera_topic(c, absolute=True) for c in cameras] + [
+            camera_topic(c, prefix=SYNCHRONIZED, absolute=True) for c in cameras
+        ]
         while True:
             for name, p in procs.items():
                 if p.poll() is not None:
-                    raise InputError(f"the {name} node exited early (status {p.returncode}); see its log")
+                    raise InputError(
+                        f"the {name} node exited early (status {p.returncode}); see its log"
+                    )
             if all(node.count_subscribers(t) > 0 for t in wanted) and client.service_is_ready():
                 break
             if time.monotonic() > deadline:
@@ -104,8 +107,9 @@ def _wait_for_graph(cameras, domain_id: int, timeout: float, procs) -> None:
         rclpy.try_shutdown()
 
 
-def _wait_for_tracker(procs, result_csv: Path, played: float, deadline: float, idle: float, frames: int,
-                      quiet: bool):
+def _wait_for_tracker(
+    procs, result_csv: Path, played: float, deadline: float, idle: float, frames: int, quiet: bool
+):
     """The tracker's exit status, or None while it runs.
 
     The tracker's exit status once it has done ``exit_after`` frames, or None when
@@ -123,9 +127,16 @@ def _wait_for_tracker(procs, result_csv: Path, played: float, deadline: float, i
             size, changed = current, now
         if now > played and now - changed > idle:
             if not quiet:
-                got = max(0, len(result_csv.read_text().splitlines()) - 1) if result_csv.exists() else 0
-                print(f"playback ended and the tracker was idle for {idle:.0f} s: it got {got} of "
-                      f"{frames} frames (see the synchronizer's log for lost sets)", file=sys.stderr)
+                got = (
+                    max(0, len(result_csv.read_text().splitlines()) - 1)
+                    if result_csv.exists()
+                    else 0
+                )
+                print(
+                    f"playback ended and the tracker was idle for {idle:.0f} s: it got {got} of "
+                    f"{frames} frames (see the synchronizer's log for lost sets)",
+                    file=sys.stderr,
+                )
             return None
         if now > deadline:
             raise InputError(f"the tracker did not finish {frames} frames in time")
@@ -157,13 +168,24 @@ def _compile_sample_loops(cameras, joints, model: str, measurements) -> None:
     """
     from .fitting import fit_body
     from .measurements import warm_up
+
     body, state = fit_body(model, joints)
     warm_up(cameras[0], body.limb_geometry(state[None]), tuple(measurements))
 
 
-def run_pipeline(out: Path, frames: int = 60, seed: int = 1, particles: int = 1000, model: str = "lower_body",
-                 measurements=("edge", "background"), layers: int = 3, rate: float = 1.0,
-                 timeout: float = 1800.0, idle: float = 60.0, quiet: bool = False) -> PipelineResult:
+def run_pipeline(
+    out: Path,
+    frames: int = 60,
+    seed: int = 1,
+    particles: int = 1000,
+    model: str = "lower_body",
+    measurements=("edge", "background"),
+    layers: int = 3,
+    rate: float = 1.0,
+    timeout: float = 1800.0,
+    idle: float = 60.0,
+    quiet: bool = False,
+) -> PipelineResult:
     from .synth import RENDERER_VERSION, synthesize
 
     out = Path(out)
@@ -172,13 +194,22 @@ def run_pipeline(out: Path, frames: int = 60, seed: int = 1, particles: int = 10
     stamp_file = data / "synth.json"
     subject, walk = "04002", "slowWalk"
     # the cached sequence is reused only if it was rendered by this very renderer
-    wanted = {"frames": frames, "seed": seed, "subject": subject, "walk": walk, "renderer": RENDERER_VERSION}
+    wanted = {
+        "frames": frames,
+        "seed": seed,
+        "subject": subject,
+        "walk": walk,
+        "renderer": RENDERER_VERSION,
+    }
     if not (stamp_file.is_file() and json.loads(stamp_file.read_text()) == wanted):
         if data.is_dir():  # a shorter sequence over a longer one would leave a mixture
             _, others = sequence_files(data)
             if others:
-                raise InputError(f"{data}: holds files that are not the demo's sequence ({', '.join(others[:3])}); "
-                                 "move them away or choose another --out")
+                raise InputError(
+                    f"{data}: holds files that are not the demo's sequence "
+                    f"({', '.join(others[:3])}); "
+                    "move them away or choose another --out"
+                )
             remove_sequence(data)
         synthesize(data, frames=frames, seed=seed, subject=subject, walk=walk)
         stamp_file.write_text(json.dumps(wanted))
@@ -187,8 +218,12 @@ def run_pipeline(out: Path, frames: int = 60, seed: int = 1, particles: int = 10
     cameras = list(load_calibration(calib_path).cameras)
     seq = MoboSequence(data, subject, walk, cameras)
     backgrounds = [str(seq.background_files(c)[0]) for c in cameras]
-    _compile_sample_loops(load_calibration(calib_path).select(cameras), read_joints(truth_path).positions[0], model,
-                          measurements)
+    _compile_sample_loops(
+        load_calibration(calib_path).select(cameras),
+        read_joints(truth_path).positions[0],
+        model,
+        measurements,
+    )
     result_csv = out / "result.csv"
     if result_csv.exists():  # the tracker appends to its output_csv: start this run's afresh
         result_csv.unlink()
@@ -200,40 +235,67 @@ def run_pipeline(out: Path, frames: int = 60, seed: int = 1, particles: int = 10
     env = loopback_environment(domain)
     args = {
         # every set is kept until the tracker takes it: the history must hold the whole sequence
-        "synchronizer": ros_param("cameras", cameras) + ros_param("queue_size", frames + 10)
+        "synchronizer": ros_param("cameras", cameras)
+        + ros_param("queue_size", frames + 10)
         + ros_param("wait_for_subscribers", 1),
-        "tracker": ["--params-file", str(calib_path)] + ros_param("initial_pose", truth_path)
-        + ros_param("model", model) + ros_param("particles", particles) + ros_param("measurements", list(measurements))
-        + ros_param("layers", layers) + ros_param("backgrounds", backgrounds)
-        + ros_param("process_every_set", True) + ros_param("max_queued_sets", frames + 10)
+        "tracker": ["--params-file", str(calib_path)]
+        + ros_param("initial_pose", truth_path)
+        + ros_param("model", model)
+        + ros_param("particles", particles)
+        + ros_param("measurements", list(measurements))
+        + ros_param("layers", layers)
+        + ros_param("backgrounds", backgrounds)
+        + ros_param("process_every_set", True)
+        + ros_param("max_queued_sets", frames + 10)
         + ros_param("exit_after", frames)
-        + ros_param("output_csv", result_csv) + ros_param("overlay_dir", overlays) + ros_param("seed", seed)
+        + ros_param("output_csv", result_csv)
+        + ros_param("overlay_dir", overlays)
+        + ros_param("seed", seed)
         # one core for the replay and the synchronizer: starved of it, the synchronizer's
         # best-effort image subscriptions (what camera drivers publish to) lose images, and
         # with them whole sets
         + ros_param("threads", max(1, (os.cpu_count() or 2) - 1)),
-        "replay": ["--params-file", str(calib_path)] + ros_param("mobo_root", data) + ros_param("subject", subject)
-        + ros_param("walk", walk) + ros_param("rate", rate) + ros_param("start_paused", True)
-        + ros_param("wait_for_subscribers", 1) + ros_param("fps", FPS),
+        "replay": ["--params-file", str(calib_path)]
+        + ros_param("mobo_root", data)
+        + ros_param("subject", subject)
+        + ros_param("walk", walk)
+        + ros_param("rate", rate)
+        + ros_param("start_paused", True)
+        + ros_param("wait_for_subscribers", 1)
+        + ros_param("fps", FPS),
     }
     procs = {}
     try:
         for name in NODES:
             log = open(logs / f"{name}.log", "w")
-            procs[name] = subprocess.Popen(node_command(name, args[name]), env=env, stdout=log,
-                                           stderr=subprocess.STDOUT)
+            procs[name] = subprocess.Popen(
+                node_command(name, args[name]), env=env, stdout=log, stderr=subprocess.STDOUT
+            )
         _wait_for_graph(cameras, domain, 60.0, procs)
         started = time.monotonic()
         if not quiet:
-            print(f"pipeline running: {frames} frames, {particles} particles, model {model}", file=sys.stderr)
+            print(
+                f"pipeline running: {frames} frames, {particles} particles, model {model}",
+                file=sys.stderr,
+            )
         played = started + frames / (FPS * rate)  # when the replay has published the last frame
         code = _wait_for_tracker(procs, result_csv, played, started + timeout, idle, frames, quiet)
         seconds = time.monotonic() - started
         if code not in (0, None):
-            raise InputError(f"the tracker node failed (status {code}); see {logs / 'tracker.log'}")
+            raise InputError(
+                f"the tracker node failed (status {code}); see {logs / 'tracker.log'}"
+            )
     finally:
         stop_nodes(procs.values())
     result = read_joints(result_csv)
     ev = evaluate(result, read_joints(truth_path))
-    return PipelineResult(frames=len(result), seconds=seconds, fps=len(result) / seconds, mean_mm=ev.mean_mm,
-                          max_frame_mm=ev.max_frame_mm, result_csv=result_csv, overlays=overlays, logs=logs)
+    return PipelineResult(
+        frames=len(result),
+        seconds=seconds,
+        fps=len(result) / seconds,
+        mean_mm=ev.mean_mm,
+        max_frame_mm=ev.max_frame_mm,
+        result_csv=result_csv,
+        overlays=overlays,
+        logs=logs,
+    )

@@ -26,11 +26,22 @@ from .body import JOINT_NAMES
 from .camera import Camera
 
 # bones of the 15-joint skeleton (formats.md §3), by joint name
-BONES = (("pelvis", "thorax"), ("thorax", "head"),
-         ("pelvis", "right_hip"), ("right_hip", "right_knee"), ("right_knee", "right_ankle"),
-         ("pelvis", "left_hip"), ("left_hip", "left_knee"), ("left_knee", "left_ankle"),
-         ("thorax", "right_shoulder"), ("right_shoulder", "right_elbow"), ("right_elbow", "right_wrist"),
-         ("thorax", "left_shoulder"), ("left_shoulder", "left_elbow"), ("left_elbow", "left_wrist"))
+BONES = (
+    ("pelvis", "thorax"),
+    ("thorax", "head"),
+    ("pelvis", "right_hip"),
+    ("right_hip", "right_knee"),
+    ("right_knee", "right_ankle"),
+    ("pelvis", "left_hip"),
+    ("left_hip", "left_knee"),
+    ("left_knee", "left_ankle"),
+    ("thorax", "right_shoulder"),
+    ("right_shoulder", "right_elbow"),
+    ("right_elbow", "right_wrist"),
+    ("thorax", "left_shoulder"),
+    ("left_shoulder", "left_elbow"),
+    ("left_elbow", "left_wrist"),
+)
 _J = {n: i for i, n in enumerate(JOINT_NAMES)}
 ESTIMATE_COLOUR = (0, 140, 255)  # BGR orange
 REFERENCE_COLOUR = (60, 200, 60)  # BGR green
@@ -46,7 +57,9 @@ def _joint_colour(name: str) -> tuple[int, int, int]:
     elif name.startswith("left_"):
         base = (220, 90, 40) if part in ("hip", "knee", "ankle") else (200, 60, 170)
     else:
-        base = {"pelvis": (120, 120, 120), "thorax": (90, 150, 90), "head": (60, 110, 160)}.get(name, (128,) * 3)
+        base = {"pelvis": (120, 120, 120), "thorax": (90, 150, 90), "head": (60, 110, 160)}.get(
+            name, (128,) * 3
+        )
     return int(base[0] * f), int(base[1] * f), int(base[2] * f)
 
 
@@ -59,8 +72,13 @@ def _nice_step(span: float, ticks: int = 6) -> float:
     return float(10 * mag)
 
 
-def error_plot(frames, errors_mm: np.ndarray, names=JOINT_NAMES, title: str = "",
-               size: tuple[int, int] = (1100, 560)) -> np.ndarray:
+def error_plot(
+    frames,
+    errors_mm: np.ndarray,
+    names=JOINT_NAMES,
+    title: str = "",
+    size: tuple[int, int] = (1100, 560),
+) -> np.ndarray:
     """A BGR image: ``errors_mm`` (F, J) per joint against ``frames`` (F,), NaN = unknown."""
     frames = np.asarray(frames, float)
     err = np.asarray(errors_mm, float)
@@ -76,7 +94,10 @@ def error_plot(frames, errors_mm: np.ndarray, names=JOINT_NAMES, title: str = ""
         fmax = fmin + 1.0
 
     def px(f, e):
-        return (x0 + (f - fmin) / (fmax - fmin) * (x1 - x0), y1 - np.clip(e, 0, ymax) / ymax * (y1 - y0))
+        return (
+            x0 + (f - fmin) / (fmax - fmin) * (x1 - x0),
+            y1 - np.clip(e, 0, ymax) / ymax * (y1 - y0),
+        )
 
     font = cv2.FONT_HERSHEY_SIMPLEX
     ystep = _nice_step(ymax)
@@ -116,11 +137,26 @@ def error_plot(frames, errors_mm: np.ndarray, names=JOINT_NAMES, title: str = ""
         polyline(col, colour, 1)
         legend_y += 16
         cv2.line(img, (x1 + 12, legend_y - 4), (x1 + 30, legend_y - 4), colour, 2)
-        cv2.putText(img, f"{name} {np.nanmean(col):.0f}", (x1 + 36, legend_y), font, 0.4, (0, 0, 0), 1,
-                    cv2.LINE_AA)
+        cv2.putText(
+            img,
+            f"{name} {np.nanmean(col):.0f}",
+            (x1 + 36, legend_y),
+            font,
+            0.4,
+            (0, 0, 0),
+            1,
+            cv2.LINE_AA,
+        )
     known = np.isfinite(err).sum(axis=1) if err.ndim == 2 else np.zeros(len(frames), int)
-    mean = np.where(known > 0, np.nansum(np.where(np.isfinite(err), err, 0.0), axis=1) / np.maximum(known, 1),
-                    np.nan) if err.ndim == 2 else np.full(len(frames), np.nan)
+    mean = (
+        np.where(
+            known > 0,
+            np.nansum(np.where(np.isfinite(err), err, 0.0), axis=1) / np.maximum(known, 1),
+            np.nan,
+        )
+        if err.ndim == 2
+        else np.full(len(frames), np.nan)
+    )
     polyline(mean, (0, 0, 0), 3)
     legend_y += 20
     cv2.line(img, (x1 + 12, legend_y - 4), (x1 + 30, legend_y - 4), (0, 0, 0), 3)
@@ -146,8 +182,13 @@ def joint_errors(result, truth) -> tuple[np.ndarray, np.ndarray]:
     return np.array(frames, int), (np.array(rows) if rows else np.zeros((0, len(JOINT_NAMES))))
 
 
-def draw_skeletons(image: np.ndarray, camera: Camera, estimate: np.ndarray | None,
-                   reference: np.ndarray | None = None, label: str = "") -> np.ndarray:
+def draw_skeletons(
+    image: np.ndarray,
+    camera: Camera,
+    estimate: np.ndarray | None,
+    reference: np.ndarray | None = None,
+    label: str = "",
+) -> np.ndarray:
     """``image`` with the bones of ``estimate`` and ``reference`` (15, 3) drawn."""
     out = np.ascontiguousarray(image.copy())
     thick = max(1, int(round(out.shape[0] / 400)))
@@ -165,14 +206,24 @@ def draw_skeletons(image: np.ndarray, camera: Camera, estimate: np.ndarray | Non
         for a, b in BONES:
             pa, pb = px[_J[a]], px[_J[b]]
             if np.all(np.isfinite(pa)) and np.all(np.isfinite(pb)):
-                cv2.line(out, tuple(int(v) for v in np.round(pa)), tuple(int(v) for v in np.round(pb)),
-                         colour, thick + 1, cv2.LINE_AA)
+                cv2.line(
+                    out,
+                    tuple(int(v) for v in np.round(pa)),
+                    tuple(int(v) for v in np.round(pb)),
+                    colour,
+                    thick + 1,
+                    cv2.LINE_AA,
+                )
         for p in px:
             if np.all(np.isfinite(p)):
-                cv2.circle(out, tuple(int(v) for v in np.round(p)), thick + 2, colour, -1, cv2.LINE_AA)
+                cv2.circle(
+                    out, tuple(int(v) for v in np.round(p)), thick + 2, colour, -1, cv2.LINE_AA
+                )
     if label:
         cv2.putText(out, label, (8, 22), cv2.FONT_HERSHEY_SIMPLEX, 0.6, (0, 0, 0), 3, cv2.LINE_AA)
-        cv2.putText(out, label, (8, 22), cv2.FONT_HERSHEY_SIMPLEX, 0.6, (255, 255, 255), 1, cv2.LINE_AA)
+        cv2.putText(
+            out, label, (8, 22), cv2.FONT_HERSHEY_SIMPLEX, 0.6, (255, 255, 255), 1, cv2.LINE_AA
+        )
     return out
 
 
@@ -201,11 +252,23 @@ def _crop_box(cam: Camera, joints_sets, aspect: float, shape) -> tuple[int, int,
     h = w / aspect
     cx = np.clip(0.5 * (x0 + x1), w / 2, w_img - w / 2)
     cy = np.clip(0.5 * (y0 + y1), h / 2, h_img - h / 2)
-    return int(round(cx - w / 2)), int(round(cy - h / 2)), int(round(cx + w / 2)), int(round(cy + h / 2))
+    return (
+        int(round(cx - w / 2)),
+        int(round(cy - h / 2)),
+        int(round(cx + w / 2)),
+        int(round(cy + h / 2)),
+    )
 
 
-def views(images, cameras, estimate, reference=None, frame: int | None = None, height: int = 480,
-          crop: float | None = 0.6) -> np.ndarray:
+def views(
+    images,
+    cameras,
+    estimate,
+    reference=None,
+    frame: int | None = None,
+    height: int = 480,
+    crop: float | None = 0.6,
+) -> np.ndarray:
     """Draw every camera's view of one frame side by side, with the skeletons.
 
     Every camera's view of one frame side by side, each ``height`` rows; with ``crop``
@@ -218,7 +281,7 @@ def views(images, cameras, estimate, reference=None, frame: int | None = None, h
         box = _crop_box(cam, (estimate, reference), crop, tile.shape) if crop else None
         if box is not None:
             x0, y0, x1, y1 = box
-            tile = tile[max(y0, 0):y1, max(x0, 0):x1]
+            tile = tile[max(y0, 0) : y1, max(x0, 0) : x1]
         if box is not None and crop is not None:
             width = int(round(crop * height))
         else:
@@ -227,7 +290,9 @@ def views(images, cameras, estimate, reference=None, frame: int | None = None, h
             tile = cv2.resize(tile, (max(1, width), height), interpolation=cv2.INTER_AREA)
         tile = np.ascontiguousarray(tile)
         cv2.putText(tile, label, (6, 18), cv2.FONT_HERSHEY_SIMPLEX, 0.5, (0, 0, 0), 3, cv2.LINE_AA)
-        cv2.putText(tile, label, (6, 18), cv2.FONT_HERSHEY_SIMPLEX, 0.5, (255, 255, 255), 1, cv2.LINE_AA)
+        cv2.putText(
+            tile, label, (6, 18), cv2.FONT_HERSHEY_SIMPLEX, 0.5, (255, 255, 255), 1, cv2.LINE_AA
+        )
         tiles.append(tile)
     return np.hstack(tiles)
 

@@ -28,8 +28,12 @@ class PriorConfig:
     angle_sigma: float = default("angle_sigma")  # radians per frame, joint angles
     root_angle_sigma: float = default("root_angle_sigma")  # radians per frame, world rotation
     neck_sigma: float = default("neck_sigma")  # radians per frame, the neck's joints
-    velocity: float = default("velocity")  # 0: pure diffusion (the thesis); 1: full constant velocity
-    sigmas: dict = field(default_factory=dict)  # per-DOF overrides by name (code-only: settings.py)
+    velocity: float = default(
+        "velocity"
+    )  # 0: pure diffusion (the thesis); 1: full constant velocity
+    sigmas: dict = field(
+        default_factory=dict
+    )  # per-DOF overrides by name (code-only: settings.py)
 
     def validate(self) -> None:
         try:
@@ -68,7 +72,11 @@ class TemporalPrior:
             d[..., self.model.wraps] = wrap_angle(d[..., self.model.wraps])
         return d
 
-    def propagate(self, states: np.ndarray, previous: np.ndarray, rng: np.random.Generator) -> np.ndarray:
-        drift = self.config.velocity * self.step_of(states, previous) if self.config.velocity else 0.0
+    def propagate(
+        self, states: np.ndarray, previous: np.ndarray, rng: np.random.Generator
+    ) -> np.ndarray:
+        drift = (
+            self.config.velocity * self.step_of(states, previous) if self.config.velocity else 0.0
+        )
         noise = rng.standard_normal(states.shape) * self.noise_sigma
         return self.model.clip(states + drift + noise)

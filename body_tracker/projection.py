@@ -86,8 +86,11 @@ class Layout:
         # compiled loops find the samples another limb can hide by bisection in t, along
         # the line the run's s gives).
         new_run = np.ones(self.size, bool)
-        new_run[1:] = ((self.limb[1:] != self.limb[:-1]) | (self.t[1:] < self.t[:-1])
-                       | (self.s[1:] != self.s[:-1]))
+        new_run[1:] = (
+            (self.limb[1:] != self.limb[:-1])
+            | (self.t[1:] < self.t[:-1])
+            | (self.s[1:] != self.s[:-1])
+        )
         first = np.flatnonzero(new_run)
         self.runs = np.append(first, self.size).astype(np.int64)
         self.limb_runs = np.searchsorted(first, self.starts).astype(np.int64)
@@ -111,8 +114,6 @@ class Samples:
     x: np.ndarray  # (N, S) level-0 pixels
     y: np.ndarray
     valid: np.ndarray  # (N, S) inside the image and not hidden by another limb
-
-
 
 
 @dataclass
@@ -186,9 +187,17 @@ def project_limbs(camera: Camera, geom: LimbGeometry) -> LimbProjection:
     """Project every limb of every particle (kernels.limb_params computes the columns)."""
     kind, cam = camera.kernel_model()
     c = np.ascontiguousarray
-    params = kernels.limb_params(c(geom.start, float), c(geom.end, float), c(geom.cross1, float),
-                                 c(geom.cross2, float), c(geom.radii0, float), c(geom.radii1, float),
-                                 c(camera.center, float), cam, kind)
+    params = kernels.limb_params(
+        c(geom.start, float),
+        c(geom.end, float),
+        c(geom.cross1, float),
+        c(geom.cross2, float),
+        c(geom.radii0, float),
+        c(geom.radii1, float),
+        c(camera.center, float),
+        cam,
+        kind,
+    )
     return LimbProjection(camera=camera, geometry=geom, params=params)
 
 
@@ -199,8 +208,12 @@ def _counts(total: np.ndarray, spacing: float, lo: int, hi: int) -> np.ndarray:
 def edge_layout(proj: LimbProjection, sampling: Sampling) -> Layout:
     """Silhouette samples: both lines, ``edge_spacing`` pixels apart (mean particle)."""
     length, _, _ = proj.extents()
-    return _edge_layout(tuple(int(k) for k in _counts(length, sampling.edge_spacing, sampling.min_along,
-                                                      sampling.max_along)))
+    return _edge_layout(
+        tuple(
+            int(k)
+            for k in _counts(length, sampling.edge_spacing, sampling.min_along, sampling.max_along)
+        )
+    )
 
 
 def area_layout(proj: LimbProjection, sampling: Sampling) -> Layout:
@@ -230,7 +243,9 @@ def _area_layout(along: tuple, across: tuple) -> Layout:
     limb, t, s = [], [], []
     for li, (ka, kb) in enumerate(zip(along, across)):
         # s-major: each of the kb lines across the limb is one run along it (see Layout)
-        ta, sb = np.meshgrid((np.arange(ka) + 0.5) / ka, (np.arange(kb) + 0.5) / kb * 2 - 1, indexing="xy")
+        ta, sb = np.meshgrid(
+            (np.arange(ka) + 0.5) / ka, (np.arange(kb) + 0.5) / kb * 2 - 1, indexing="xy"
+        )
         limb.append(np.full(ka * kb, li))
         t.append(ta.ravel())
         s.append(sb.ravel())
@@ -245,17 +260,32 @@ def _frozen(layout: Layout) -> Layout:
 
 def fixed_layout(n_limbs: int, along: int, across: int) -> Layout:
     """The same (along x across) interior grid on every limb (template capture)."""
-    ta, sb = np.meshgrid((np.arange(along) + 0.5) / along, (np.arange(across) + 0.5) / across * 2 - 1,
-                         indexing="ij")
-    return Layout(np.repeat(np.arange(n_limbs), along * across), np.tile(ta.ravel(), n_limbs),
-                  np.tile(sb.ravel(), n_limbs))
+    ta, sb = np.meshgrid(
+        (np.arange(along) + 0.5) / along, (np.arange(across) + 0.5) / across * 2 - 1, indexing="ij"
+    )
+    return Layout(
+        np.repeat(np.arange(n_limbs), along * across),
+        np.tile(ta.ravel(), n_limbs),
+        np.tile(sb.ravel(), n_limbs),
+    )
 
 
-def place(proj: LimbProjection, layout: Layout, occlusion: bool = True, margin: float = 1.0) -> Samples:
+def place(
+    proj: LimbProjection, layout: Layout, occlusion: bool = True, margin: float = 1.0
+) -> Samples:
     """Image positions of ``layout`` for every particle, with visibility."""
     cam = proj.camera
-    x, y, valid = kernels.place(proj.params, *layout.runs_args, layout.t, layout.s, bool(occlusion),
-                                float(cam.width), float(cam.height), float(margin), *proj.occluders)
+    x, y, valid = kernels.place(
+        proj.params,
+        *layout.runs_args,
+        layout.t,
+        layout.s,
+        bool(occlusion),
+        float(cam.width),
+        float(cam.height),
+        float(margin),
+        *proj.occluders,
+    )
     return Samples(layout, x, y, valid)
 
 

@@ -69,8 +69,12 @@ def level_window(shape: tuple, level: int, box: tuple, pad: int = 2) -> tuple[in
     h, w = shape[:2]
     f = 1 << level
     bx0, by0, bx1, by1 = box
-    return (max(bx0 // f - pad, 0), max(by0 // f - pad, 0),
-            min(-(-bx1 // f) + pad + 1, w), min(-(-by1 // f) + pad + 1, h))
+    return (
+        max(bx0 // f - pad, 0),
+        max(by0 // f - pad, 0),
+        min(-(-bx1 // f) + pad + 1, w),
+        min(-(-by1 // f) + pad + 1, h),
+    )
 
 
 def upsample(part: np.ndarray, origin: tuple[int, int], level: int, box: tuple) -> np.ndarray:
@@ -86,11 +90,16 @@ def upsample(part: np.ndarray, origin: tuple[int, int], level: int, box: tuple) 
     ox, oy = origin
     size = (bx1 - bx0 + 1, by1 - by0 + 1)
     if level == 0:
-        return part[by0 - oy:by1 - oy + 1, bx0 - ox:bx1 - ox + 1]
+        return part[by0 - oy : by1 - oy + 1, bx0 - ox : bx1 - ox + 1]
     f = 1.0 / (1 << level)
     m = np.array([[f, 0.0, bx0 * f - ox], [0.0, f, by0 * f - oy]])
-    out = cv2.warpAffine(part, m, size, flags=cv2.INTER_LINEAR | cv2.WARP_INVERSE_MAP,
-                         borderMode=cv2.BORDER_REPLICATE)
+    out = cv2.warpAffine(
+        part,
+        m,
+        size,
+        flags=cv2.INTER_LINEAR | cv2.WARP_INVERSE_MAP,
+        borderMode=cv2.BORDER_REPLICATE,
+    )
     return out if out.ndim == part.ndim else out[..., None]
 
 

@@ -56,14 +56,23 @@ OUTLIER_RAY = 0.3  # metres: a view whose ray passes further from the others' po
 
 @dataclass
 class RecoveryConfig:
-    """Loss detection and recovery settings; defaults and ranges in :mod:`body_tracker.settings`."""
+    """Loss detection and recovery settings.
+
+    Defaults and ranges in :mod:`body_tracker.settings`.
+    """
 
     enabled: bool = default("recovery")
-    loss_support: float = default("loss_support")  # a view has lost the body below this fraction of its reference
+    loss_support: float = default(
+        "loss_support"
+    )  # a view has lost the body below this fraction of its reference
     history: int = default("recovery_history")  # frames tracked behind the reference support
-    frames: int = default("recovery_frames")  # frames of widened noise after a re-spread; period while lost
+    frames: int = default(
+        "recovery_frames"
+    )  # frames of widened noise after a re-spread; period while lost
     noise: float = default("recovery_noise")  # prior noise factor during those frames
-    spread_fraction: float = default("spread_fraction")  # particles re-spread around the foreground
+    spread_fraction: float = default(
+        "spread_fraction"
+    )  # particles re-spread around the foreground
     spread_position: float = default("spread_position")  # metres, root x and y
     spread_angle: float = default("spread_angle")  # radians, joints and yaw
 
@@ -74,8 +83,9 @@ class RecoveryConfig:
             raise ValueError(str(e)) from None
 
 
-def foreground_support(model, cameras, frames: list[CameraFrame], state: np.ndarray,
-                       sampling: Sampling | None = None) -> np.ndarray:
+def foreground_support(
+    model, cameras, frames: list[CameraFrame], state: np.ndarray, sampling: Sampling | None = None
+) -> np.ndarray:
     """The foreground support of a state, per camera.
 
     (C,) per camera: the fraction of ``state``'s interior samples on the foreground
@@ -84,7 +94,9 @@ def foreground_support(model, cameras, frames: list[CameraFrame], state: np.ndar
     geom = model.limb_geometry(np.asarray(state, float)[None])
     out = np.full(len(cameras), np.nan)
     for c, (cam, frame) in enumerate(zip(cameras, frames)):
-        values, visible = measure(frame, project_limbs(cam, geom), ["background"], sampling)["background"]
+        values, visible = measure(frame, project_limbs(cam, geom), ["background"], sampling)[
+            "background"
+        ]
         if visible.any():
             out[c] = float(values[visible].mean())
     return out
@@ -121,7 +133,9 @@ def _distance(point, o, d):
 
 
 def triangulate_foreground(cameras, frames: list[CameraFrame]) -> np.ndarray | None:
-    """World point (3,) where the views' foreground centroids' rays meet, or None when fewer than two views see a blob.
+    """World point (3,) where the views' foreground centroids' rays meet, or None.
+
+    None when fewer than two views see a blob.
 
     With three or more rays, the one that passes furthest from the others' meeting point is
     dropped if it misses it by more than OUTLIER_RAY (an occluder or a second person in one
@@ -217,8 +231,14 @@ class LossMonitor:
         return self.status == "lost" and self.since_spread % self.config.frames == 0
 
 
-def respread(filter_, model, state: np.ndarray, target: np.ndarray, config: RecoveryConfig,
-             rng: np.random.Generator) -> np.ndarray:
+def respread(
+    filter_,
+    model,
+    state: np.ndarray,
+    target: np.ndarray,
+    config: RecoveryConfig,
+    rng: np.random.Generator,
+) -> np.ndarray:
     """Re-spread part of the particles around the foreground.
 
     Move a random ``spread_fraction`` of ``filter_``'s particles around ``target`` (root x,

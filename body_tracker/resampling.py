@@ -52,8 +52,14 @@ def residual(weights, m: int, rng: np.random.Generator) -> np.ndarray:
 
 def resample(scheme: str, weights, m: int, rng: np.random.Generator) -> np.ndarray:
     try:
-        fn = {"systematic": systematic, "multinomial": multinomial,
-              "stratified": stratified, "residual": residual}[scheme]
+        fn = {
+            "systematic": systematic,
+            "multinomial": multinomial,
+            "stratified": stratified,
+            "residual": residual,
+        }[scheme]
     except KeyError:
-        raise ValueError(f"unknown resampling scheme {scheme!r}; expected one of {', '.join(SCHEMES)}") from None
+        raise ValueError(
+            f"unknown resampling scheme {scheme!r}; expected one of {', '.join(SCHEMES)}"
+        ) from None
     return fn(weights, m, rng)

@@ -64,7 +64,9 @@ class Setting:
     kind: type  # bool, int, float, str or list (of str or float, see ``item``)
     default: Any
     description: str
-    target: str = ""  # attribute of TrackerConfig, "prior.x" / "recovery.x" / "lambdas.x"; "": node only
+    target: str = (
+        ""  # attribute of TrackerConfig, "prior.x" / "recovery.x" / "lambdas.x"; "": node only
+    )
     low: float | None = None
     high: float | None = None
     open_low: bool = False  # the range excludes ``low``
@@ -74,7 +76,9 @@ class Setting:
     group: str = "tracker"
     cli: str | None = ""  # "": derived from the name; None: no flag (then ``reason`` says why)
     cli_aliases: tuple = ()
-    bool_style: str = "flag"  # bools on the command line: --x (flag), --no-x (negated), --x on|off (onoff)
+    bool_style: str = (
+        "flag"  # bools on the command line: --x (flag), --no-x (negated), --x on|off (onoff)
+    )
     reason: str = ""  # why the setting is node-only
 
     @property
@@ -91,7 +95,10 @@ class Setting:
         """The range as an interval, e.g. ``(0, 1]``."""
         lo = "-inf" if self.low is None else _number(self.low)
         hi = "inf" if self.high is None else _number(self.high)
-        return f"{'(' if self.open_low or self.low is None else '['}{lo}, {hi}{')' if self.open_high else ']'}"
+        return (
+            f"{'(' if self.open_low or self.low is None else '['}{lo}, "
+            f"{hi}{')' if self.open_high else ']'}"
+        )
 
     @property
     def has_range(self) -> bool:
@@ -115,14 +122,18 @@ class Setting:
             if self.choices:
                 bad = [v for v in items if v not in self.choices]
                 if bad:
-                    raise InputError(f"{where}: unknown {', '.join(map(str, bad))} "
-                                     f"(expected {', '.join(self.choices)})")
+                    raise InputError(
+                        f"{where}: unknown {', '.join(map(str, bad))} "
+                        f"(expected {', '.join(self.choices)})"
+                    )
                 if len(set(items)) != len(items):
                     raise InputError(f"{where}: each item may be named once")
             return tuple(items)
         value = self._check_scalar(self.kind, value, where)
         if self.choices and value not in self.choices:
-            raise InputError(f"{where}: {value!r} is not one of {', '.join(map(str, self.choices))}")
+            raise InputError(
+                f"{where}: {value!r} is not one of {', '.join(map(str, self.choices))}"
+            )
         return value
 
     def _check_scalar(self, kind: type, value: Any, where: str) -> Any:
@@ -152,7 +163,9 @@ class Setting:
     def _in_range(self, v: float) -> bool:
         if self.low is not None and (v < self.low or (self.open_low and v == self.low)):
             return False
-        return not (self.high is not None and (v > self.high or (self.open_high and v == self.high)))
+        return not (
+            self.high is not None and (v > self.high or (self.open_high and v == self.high))
+        )
 
     def parse(self, text: str) -> Any:
         """A command-line value of this setting (argparse's ``type``), checked."""
@@ -169,8 +182,9 @@ class Setting:
             else:
                 value = text
         except ValueError:
-            raise argparse.ArgumentTypeError(f"{text!r} is not {_A[self.kind if self.kind is not list else self.item]}"
-                                             ) from None
+            raise argparse.ArgumentTypeError(
+                f"{text!r} is not {_A[self.kind if self.kind is not list else self.item]}"
+            ) from None
         try:
             return self.check(value, self.flag)
         except InputError as e:
@@ -207,145 +221,579 @@ _NODE = "the node's own input, output or timing (offline: the job's options)"
 
 SETTINGS: tuple[Setting, ...] = (
     # -- the body model ---------------------------------------------------------------
-    Setting("model", str, "walking", "body model: walking (16 DOF, Table 1.1), lower_body, full (24 DOF), "
-            "single_limb", "model", choices=MODEL_NAMES),
-    Setting("legs_only", bool, False, "lower_body without torso and head (pelvis, thighs, calves)", "legs_only"),
-    Setting("joint_limits", str, "anatomical", "anatomical: ranges a person obeys (a walking knee to 1.6 rad); "
-            "thesis: the thesis's", "joint_limits", choices=JOINT_LIMITS),
+    Setting(
+        "model",
+        str,
+        "walking",
+        "body model: walking (16 DOF, Table 1.1), lower_body, full (24 DOF), single_limb",
+        "model",
+        choices=MODEL_NAMES,
+    ),
+    Setting(
+        "legs_only",
+        bool,
+        False,
+        "lower_body without torso and head (pelvis, thighs, calves)",
+        "legs_only",
+    ),
+    Setting(
+        "joint_limits",
+        str,
+        "anatomical",
+        "anatomical: ranges a person obeys (a walking knee to 1.6 rad); thesis: the thesis's",
+        "joint_limits",
+        choices=JOINT_LIMITS,
+    ),
     # -- the filter -------------------------------------------------------------------
     Setting("particles", int, 1000, "number of particles", "particles", low=1, high=1_000_000),
-    Setting("layers", int, 3, "annealing layers per frame (1: plain CONDENSATION, as in the thesis)", "layers",
-            low=1, high=20),
-    Setting("survival", float, 0.5, "annealing: fraction of particles effectively kept per layer", "survival",
-            low=0.0, high=1.0, open_low=True),
-    Setting("anneal_scale", float, 0.5, "annealing: prior noise scale per layer", "anneal_scale",
-            low=0.0, high=1.0, open_low=True),
+    Setting(
+        "layers",
+        int,
+        3,
+        "annealing layers per frame (1: plain CONDENSATION, as in the thesis)",
+        "layers",
+        low=1,
+        high=20,
+    ),
+    Setting(
+        "survival",
+        float,
+        0.5,
+        "annealing: fraction of particles effectively kept per layer",
+        "survival",
+        low=0.0,
+        high=1.0,
+        open_low=True,
+    ),
+    Setting(
+        "anneal_scale",
+        float,
+        0.5,
+        "annealing: prior noise scale per layer",
+        "anneal_scale",
+        low=0.0,
+        high=1.0,
+        open_low=True,
+    ),
     Setting("resampling", str, "systematic", "resampling scheme", "resampling", choices=SCHEMES),
-    Setting("ess_threshold", float, 1.0, "resample when the effective sample size is below this fraction of "
-            "the particles (1: always)", "ess_threshold", low=0.0, high=1.0),
-    Setting("estimate", str, "mean", "published state: weighted mean or best particle", "estimate",
-            choices=ESTIMATES),
-    Setting("top_k", int, 10, "particles in top_particles (and the estimate's top states)", "top_k",
-            low=1, high=10_000),
+    Setting(
+        "ess_threshold",
+        float,
+        1.0,
+        "resample when the effective sample size is below this fraction of "
+        "the particles (1: always)",
+        "ess_threshold",
+        low=0.0,
+        high=1.0,
+    ),
+    Setting(
+        "estimate",
+        str,
+        "mean",
+        "published state: weighted mean or best particle",
+        "estimate",
+        choices=ESTIMATES,
+    ),
+    Setting(
+        "top_k",
+        int,
+        10,
+        "particles in top_particles (and the estimate's top states)",
+        "top_k",
+        low=1,
+        high=10_000,
+    ),
     Setting("seed", int, 0, "random seed of the filter", "seed", low=0, high=SEED_MAX),
-    Setting("threads", int, 0, "threads of the compiled sample loops (0: one per core); numba's setting is "
-            "per process", "threads", low=0, high=1024),
+    Setting(
+        "threads",
+        int,
+        0,
+        "threads of the compiled sample loops (0: one per core); numba's setting is per process",
+        "threads",
+        low=0,
+        high=1024,
+    ),
     # -- the temporal prior -------------------------------------------------------------
-    Setting("position_sigma", float, 0.02, "prior: metres per frame, world position", "prior.position_sigma",
-            low=0.0, high=10.0),
-    Setting("angle_sigma", float, 0.08, "prior: radians per frame, joint angles", "prior.angle_sigma",
-            low=0.0, high=3.2),
-    Setting("root_angle_sigma", float, 0.03, "prior: radians per frame, world rotation",
-            "prior.root_angle_sigma", low=0.0, high=3.2),
-    Setting("neck_sigma", float, 0.03, "prior: radians per frame, the neck's joints (the head rides the torso)",
-            "prior.neck_sigma", low=0.0, high=3.2),
-    Setting("velocity", float, 0.5, "prior: damped constant velocity (0: pure diffusion, the thesis; 1: full "
-            "constant velocity)", "prior.velocity", low=0.0, high=1.0),
+    Setting(
+        "position_sigma",
+        float,
+        0.02,
+        "prior: metres per frame, world position",
+        "prior.position_sigma",
+        low=0.0,
+        high=10.0,
+    ),
+    Setting(
+        "angle_sigma",
+        float,
+        0.08,
+        "prior: radians per frame, joint angles",
+        "prior.angle_sigma",
+        low=0.0,
+        high=3.2,
+    ),
+    Setting(
+        "root_angle_sigma",
+        float,
+        0.03,
+        "prior: radians per frame, world rotation",
+        "prior.root_angle_sigma",
+        low=0.0,
+        high=3.2,
+    ),
+    Setting(
+        "neck_sigma",
+        float,
+        0.03,
+        "prior: radians per frame, the neck's joints (the head rides the torso)",
+        "prior.neck_sigma",
+        low=0.0,
+        high=3.2,
+    ),
+    Setting(
+        "velocity",
+        float,
+        0.5,
+        "prior: damped constant velocity (0: pure diffusion, the thesis; 1: full "
+        "constant velocity)",
+        "prior.velocity",
+        low=0.0,
+        high=1.0,
+    ),
     # -- measurements and likelihoods ----------------------------------------------------
-    Setting("measurements", list, (), "subset of " + ", ".join(MEASUREMENTS) + " (empty: the thesis's four "
-            "for walking and full, else edge and background; the node leaves out background and coverage "
-            "while 'backgrounds' is empty)", "measurements", choices=MEASUREMENTS),
-    *(Setting(f"lambda_{m}", float, DEFAULT_LAMBDAS[m], f"lambda of the {m} likelihood (§3.1.3)",
-              f"lambdas.{m}", low=0.0, high=1.0, open_low=True, open_high=True) for m in MEASUREMENTS),
-    Setting("window", int, 3, "frames of measurements behind each likelihood mapping", "window",
-            low=1, high=1000),
-    Setting("refit_every", int, 1, "frames between refits of each likelihood's mu and sigma", "refit_every",
-            low=1, high=1000),
-    Setting("outlier_z", float, 2.0, "robust likelihood: no limb costs more than this many sigmas (inf: the "
-            "thesis's mapping)", "outlier_z", low=0.0, high=math.inf, open_low=True),
-    Setting("background_threshold", float, 0.12, "background subtraction threshold (nu of §2.2.3) on "
-            "intensities in [0, 1]", "background_threshold", low=0.0, high=1.0, open_low=True,
-            open_high=True, cli_aliases=("--threshold",)),
-    Setting("exposure", str, "gain", "gain: frames brought to the background's (or first frame's) exposure "
-            "before measuring; thesis: measured as they are", "exposure", choices=EXPOSURES),
-    Setting("static_weights", bool, False, "the thesis's static limb weights (Tables 3.2, 3.3); false: every "
-            "limb alike", "static_weights"),
-    Setting("view_weights", bool, True, "weigh each limb per camera by how well it is seen (§3.2.1); false: "
-            "static limb weights only", "view_weights", bool_style="negated"),
-    Setting("occlusion", bool, True, "test samples for self-occlusion; false: ignore it", "occlusion",
-            bool_style="negated"),
+    Setting(
+        "measurements",
+        list,
+        (),
+        "subset of " + ", ".join(MEASUREMENTS) + " (empty: the thesis's four "
+        "for walking and full, else edge and background; the node leaves out background "
+        "and coverage while 'backgrounds' is empty)",
+        "measurements",
+        choices=MEASUREMENTS,
+    ),
+    *(
+        Setting(
+            f"lambda_{m}",
+            float,
+            DEFAULT_LAMBDAS[m],
+            f"lambda of the {m} likelihood (§3.1.3)",
+            f"lambdas.{m}",
+            low=0.0,
+            high=1.0,
+            open_low=True,
+            open_high=True,
+        )
+        for m in MEASUREMENTS
+    ),
+    Setting(
+        "window",
+        int,
+        3,
+        "frames of measurements behind each likelihood mapping",
+        "window",
+        low=1,
+        high=1000,
+    ),
+    Setting(
+        "refit_every",
+        int,
+        1,
+        "frames between refits of each likelihood's mu and sigma",
+        "refit_every",
+        low=1,
+        high=1000,
+    ),
+    Setting(
+        "outlier_z",
+        float,
+        2.0,
+        "robust likelihood: no limb costs more than this many sigmas (inf: the thesis's mapping)",
+        "outlier_z",
+        low=0.0,
+        high=math.inf,
+        open_low=True,
+    ),
+    Setting(
+        "background_threshold",
+        float,
+        0.12,
+        "background subtraction threshold (nu of §2.2.3) on intensities in [0, 1]",
+        "background_threshold",
+        low=0.0,
+        high=1.0,
+        open_low=True,
+        open_high=True,
+        cli_aliases=("--threshold",),
+    ),
+    Setting(
+        "exposure",
+        str,
+        "gain",
+        "gain: frames brought to the background's (or first frame's) exposure "
+        "before measuring; thesis: measured as they are",
+        "exposure",
+        choices=EXPOSURES,
+    ),
+    Setting(
+        "static_weights",
+        bool,
+        False,
+        "the thesis's static limb weights (Tables 3.2, 3.3); false: every limb alike",
+        "static_weights",
+    ),
+    Setting(
+        "view_weights",
+        bool,
+        True,
+        "weigh each limb per camera by how well it is seen (§3.2.1); false: "
+        "static limb weights only",
+        "view_weights",
+        bool_style="negated",
+    ),
+    Setting(
+        "occlusion",
+        bool,
+        True,
+        "test samples for self-occlusion; false: ignore it",
+        "occlusion",
+        bool_style="negated",
+    ),
     # -- priors a person obeys --------------------------------------------------------------
-    Setting("ground_sigma", float, 0.05, "metres: the lower ankle stays near its height above the floor z = 0 "
-            "(0 or inf: off)", "ground_sigma", low=0.0, high=math.inf),
-    Setting("arm_sigma", float, 0.3, "radians: the arms swing in opposition about their initial pose "
-            "(walking model; 0 or inf: off)", "arm_sigma", low=0.0, high=math.inf),
-    Setting("temper", float, 0.0, "final weights: the likelihood to this power (1: plain weighting; 0: by "
-            "model, " + ", ".join(f"{m} {v}" for m, v in TEMPER.items()) + ", the others 1)", "temper",
-            low=0.0, high=1.0),
-    Setting("target_ess", float, 0.0, "final weights tempered further to keep this fraction of the particles "
-            "effective (0: off)", "target_ess", low=0.0, high=1.0),
-    Setting("shape", str, "stature", "limb radii: stature proportions, or fit to the first frame's silhouettes "
-            "(needs backgrounds)", "shape", choices=SHAPES),
+    Setting(
+        "ground_sigma",
+        float,
+        0.05,
+        "metres: the lower ankle stays near its height above the floor z = 0 (0 or inf: off)",
+        "ground_sigma",
+        low=0.0,
+        high=math.inf,
+    ),
+    Setting(
+        "arm_sigma",
+        float,
+        0.3,
+        "radians: the arms swing in opposition about their initial pose "
+        "(walking model; 0 or inf: off)",
+        "arm_sigma",
+        low=0.0,
+        high=math.inf,
+    ),
+    Setting(
+        "temper",
+        float,
+        0.0,
+        "final weights: the likelihood to this power (1: plain weighting; 0: by "
+        "model, " + ", ".join(f"{m} {v}" for m, v in TEMPER.items()) + ", the others 1)",
+        "temper",
+        low=0.0,
+        high=1.0,
+    ),
+    Setting(
+        "target_ess",
+        float,
+        0.0,
+        "final weights tempered further to keep this fraction of the particles effective (0: off)",
+        "target_ess",
+        low=0.0,
+        high=1.0,
+    ),
+    Setting(
+        "shape",
+        str,
+        "stature",
+        "limb radii: stature proportions, or fit to the first frame's silhouettes "
+        "(needs backgrounds)",
+        "shape",
+        choices=SHAPES,
+    ),
     # -- loss detection and recovery (recovery.py) ------------------------------------------
-    Setting("recovery", bool, True, "detect a lost person (body off the foreground in most views) and search "
-            "again around the foreground", "recovery.enabled", bool_style="onoff"),
-    Setting("loss_support", float, 0.4, "a view has lost the body below this fraction of its recent median "
-            "foreground support", "recovery.loss_support", low=0.0, high=1.0, open_low=True, open_high=True),
-    Setting("recovery_history", int, 30, "frames tracked behind each view's reference (median) support",
-            "recovery.history", low=1, high=100_000),
-    Setting("recovery_frames", int, 5, "frames of widened prior noise after a re-spread; the re-spread period "
-            "while lost", "recovery.frames", low=1, high=100_000),
-    Setting("recovery_noise", float, 2.0, "prior noise factor during those frames", "recovery.noise",
-            low=1.0, high=10.0),
-    Setting("spread_fraction", float, 0.5, "fraction of the particles re-spread around the foreground",
-            "recovery.spread_fraction", low=0.0, high=1.0, open_low=True),
-    Setting("spread_position", float, 0.15, "metres: the re-spread's noise on the root's x and y",
-            "recovery.spread_position", low=0.0, high=math.inf),
-    Setting("spread_angle", float, 0.2, "radians: the re-spread's noise on the joints and yaw",
-            "recovery.spread_angle", low=0.0, high=math.inf),
+    Setting(
+        "recovery",
+        bool,
+        True,
+        "detect a lost person (body off the foreground in most views) and search "
+        "again around the foreground",
+        "recovery.enabled",
+        bool_style="onoff",
+    ),
+    Setting(
+        "loss_support",
+        float,
+        0.4,
+        "a view has lost the body below this fraction of its recent median foreground support",
+        "recovery.loss_support",
+        low=0.0,
+        high=1.0,
+        open_low=True,
+        open_high=True,
+    ),
+    Setting(
+        "recovery_history",
+        int,
+        30,
+        "frames tracked behind each view's reference (median) support",
+        "recovery.history",
+        low=1,
+        high=100_000,
+    ),
+    Setting(
+        "recovery_frames",
+        int,
+        5,
+        "frames of widened prior noise after a re-spread; the re-spread period while lost",
+        "recovery.frames",
+        low=1,
+        high=100_000,
+    ),
+    Setting(
+        "recovery_noise",
+        float,
+        2.0,
+        "prior noise factor during those frames",
+        "recovery.noise",
+        low=1.0,
+        high=10.0,
+    ),
+    Setting(
+        "spread_fraction",
+        float,
+        0.5,
+        "fraction of the particles re-spread around the foreground",
+        "recovery.spread_fraction",
+        low=0.0,
+        high=1.0,
+        open_low=True,
+    ),
+    Setting(
+        "spread_position",
+        float,
+        0.15,
+        "metres: the re-spread's noise on the root's x and y",
+        "recovery.spread_position",
+        low=0.0,
+        high=math.inf,
+    ),
+    Setting(
+        "spread_angle",
+        float,
+        0.2,
+        "radians: the re-spread's noise on the joints and yaw",
+        "recovery.spread_angle",
+        low=0.0,
+        high=math.inf,
+    ),
     # -- the node's own ---------------------------------------------------------------------
-    Setting("initial_pose", str, "", "joints CSV holding the initial pose (or give initial_joints)",
-            group="node", cli=None, reason=_NODE),
-    Setting("initial_frame", int, 0, "row (frame) of initial_pose to start from", low=0, high=10**9,
-            group="node", cli=None, reason=_NODE),
-    Setting("initial_joints", list, (), "45 doubles: the 15 joints x, y, z (alternative to initial_pose)",
-            item=float, group="node", cli=None, reason=_NODE),
-    Setting("backgrounds", list, (), "one background image file per camera, in the calibration's camera "
-            "order (an empty scene); needed by the background and coverage measurements (the node has no "
-            "temporal median)", group="node", cli=None, reason=_NODE),
-    Setting("output_csv", str, "", "also append the estimated joints to this CSV (a new file gets the "
-            "header; an existing joints CSV is appended to; any other file is refused)",
-            group="node", cli=None, reason=_NODE),
-    Setting("overlay_dir", str, "", "also write overlay PNGs into this existing directory",
-            group="node", cli=None, reason=_NODE),
-    Setting("publish_overlays", bool, False, "publish overlay/<camera>/image_raw", group="node", cli=None,
-            reason="a topic"),
-    Setting("overlay_particles", int, 10, "particles drawn on overlays", low=0, high=1000, group="node",
-            cli=None, reason=_NODE),
-    Setting("input_prefix", str, SYNCHRONIZED, "namespace of the synchronized image topics", group="node",
-            cli=None, reason="a topic"),
-    Setting("body_frame", str, "base_link", "frame of the body root (pelvis) in body_pose, TF and the URDF",
-            group="node", cli=None, reason="a TF frame"),
-    Setting("joint_state_layout", str, "angles", "joint_states holds the joint angles only (the URDF's "
-            "joints; the root pose is body_pose), or 'full': every degree of freedom, root position and "
-            "Euler angles first", choices=("angles", "full"), group="node", cli=None, reason="a topic's layout"),
-    Setting("process_every_set", bool, False, "queue every set (replay) instead of keeping only the newest",
-            group="node", cli=None, reason="the node's queueing (offline reads every frame)"),
-    Setting("max_queued_sets", int, 200, "complete sets waiting for a step kept at most with "
-            "process_every_set (the oldest is dropped first)", low=1, high=100_000, group="node", cli=None,
-            reason="the node's queueing"),
+    Setting(
+        "initial_pose",
+        str,
+        "",
+        "joints CSV holding the initial pose (or give initial_joints)",
+        group="node",
+        cli=None,
+        reason=_NODE,
+    ),
+    Setting(
+        "initial_frame",
+        int,
+        0,
+        "row (frame) of initial_pose to start from",
+        low=0,
+        high=10**9,
+        group="node",
+        cli=None,
+        reason=_NODE,
+    ),
+    Setting(
+        "initial_joints",
+        list,
+        (),
+        "45 doubles: the 15 joints x, y, z (alternative to initial_pose)",
+        item=float,
+        group="node",
+        cli=None,
+        reason=_NODE,
+    ),
+    Setting(
+        "backgrounds",
+        list,
+        (),
+        "one background image file per camera, in the calibration's camera "
+        "order (an empty scene); needed by the background and coverage measurements "
+        "(the node has no temporal median)",
+        group="node",
+        cli=None,
+        reason=_NODE,
+    ),
+    Setting(
+        "output_csv",
+        str,
+        "",
+        "also append the estimated joints to this CSV (a new file gets the "
+        "header; an existing joints CSV is appended to; any other file is refused)",
+        group="node",
+        cli=None,
+        reason=_NODE,
+    ),
+    Setting(
+        "overlay_dir",
+        str,
+        "",
+        "also write overlay PNGs into this existing directory",
+        group="node",
+        cli=None,
+        reason=_NODE,
+    ),
+    Setting(
+        "publish_overlays",
+        bool,
+        False,
+        "publish overlay/<camera>/image_raw",
+        group="node",
+        cli=None,
+        reason="a topic",
+    ),
+    Setting(
+        "overlay_particles",
+        int,
+        10,
+        "particles drawn on overlays",
+        low=0,
+        high=1000,
+        group="node",
+        cli=None,
+        reason=_NODE,
+    ),
+    Setting(
+        "input_prefix",
+        str,
+        SYNCHRONIZED,
+        "namespace of the synchronized image topics",
+        group="node",
+        cli=None,
+        reason="a topic",
+    ),
+    Setting(
+        "body_frame",
+        str,
+        "base_link",
+        "frame of the body root (pelvis) in body_pose, TF and the URDF",
+        group="node",
+        cli=None,
+        reason="a TF frame",
+    ),
+    Setting(
+        "joint_state_layout",
+        str,
+        "angles",
+        "joint_states holds the joint angles only (the URDF's "
+        "joints; the root pose is body_pose), or 'full': every degree of freedom, "
+        "root position and Euler angles first",
+        choices=("angles", "full"),
+        group="node",
+        cli=None,
+        reason="a topic's layout",
+    ),
+    Setting(
+        "process_every_set",
+        bool,
+        False,
+        "queue every set (replay) instead of keeping only the newest",
+        group="node",
+        cli=None,
+        reason="the node's queueing (offline reads every frame)",
+    ),
+    Setting(
+        "max_queued_sets",
+        int,
+        200,
+        "complete sets waiting for a step kept at most with "
+        "process_every_set (the oldest is dropped first)",
+        low=1,
+        high=100_000,
+        group="node",
+        cli=None,
+        reason="the node's queueing",
+    ),
     # two seconds at 30 frames/s: the executor takes one topic's backlog before another's, so
     # while a step runs one camera's images may lead the others' by many sets
-    Setting("max_waiting_sets", int, 60, "stamps whose sets are still incomplete kept at most (the oldest is "
-            "dropped first)", low=1, high=10_000, group="node", cli=None, reason="the node's queueing"),
-    Setting("time_jump_images", int, 2, "this many images in a row on one topic, each older than the topic's "
-            "last but newer than the one before, mean time went back (one old image alone is a stray and is "
-            "dropped)", low=1, high=1000, group="node", cli=None, reason="stamps of live topics"),
-    Setting("on_time_jump", str, "initial_pose", "when time goes back (a looping replay, a restarted bag or "
-            "camera): re-initialise from the initial pose, or keep tracking from the last estimate",
-            choices=("initial_pose", "keep"), group="node", cli=None, reason="stamps of live topics"),
-    Setting("fps", float, 30.0, "frame rate for CSV frame numbers (0: count sets)", low=0.0, high=10_000.0,
-            group="node", cli=None, reason="stamps of live topics (offline: frame numbers)"),
-    Setting("exit_after", int, 0, "stop after this many sets (0: never)", low=0, high=10**9, group="node",
-            cli=None, reason=_NODE),
-    Setting("progress_period", float, 10.0, "seconds between progress lines in the log (0: none)", low=0.0,
-            high=1e6, group="node", cli=None, reason="the node's log"),
+    Setting(
+        "max_waiting_sets",
+        int,
+        60,
+        "stamps whose sets are still incomplete kept at most (the oldest is dropped first)",
+        low=1,
+        high=10_000,
+        group="node",
+        cli=None,
+        reason="the node's queueing",
+    ),
+    Setting(
+        "time_jump_images",
+        int,
+        2,
+        "this many images in a row on one topic, each older than the topic's "
+        "last but newer than the one before, mean time went back "
+        "(one old image alone is a stray and is dropped)",
+        low=1,
+        high=1000,
+        group="node",
+        cli=None,
+        reason="stamps of live topics",
+    ),
+    Setting(
+        "on_time_jump",
+        str,
+        "initial_pose",
+        "when time goes back (a looping replay, a restarted bag or "
+        "camera): re-initialise from the initial pose, or keep tracking from the last estimate",
+        choices=("initial_pose", "keep"),
+        group="node",
+        cli=None,
+        reason="stamps of live topics",
+    ),
+    Setting(
+        "fps",
+        float,
+        30.0,
+        "frame rate for CSV frame numbers (0: count sets)",
+        low=0.0,
+        high=10_000.0,
+        group="node",
+        cli=None,
+        reason="stamps of live topics (offline: frame numbers)",
+    ),
+    Setting(
+        "exit_after",
+        int,
+        0,
+        "stop after this many sets (0: never)",
+        low=0,
+        high=10**9,
+        group="node",
+        cli=None,
+        reason=_NODE,
+    ),
+    Setting(
+        "progress_period",
+        float,
+        10.0,
+        "seconds between progress lines in the log (0: none)",
+        low=0.0,
+        high=1e6,
+        group="node",
+        cli=None,
+        reason="the node's log",
+    ),
 )
 
 BY_NAME: dict[str, Setting] = {s.name: s for s in SETTINGS}
 TRACKER_SETTINGS = tuple(s for s in SETTINGS if s.group == "tracker")
 NODE_SETTINGS = tuple(s for s in SETTINGS if s.group == "node")
-SECTIONS = ("prior", "recovery", "lambdas")  # TrackerConfig attributes that hold settings of their own
+SECTIONS = (
+    "prior",
+    "recovery",
+    "lambdas",
+)  # TrackerConfig attributes that hold settings of their own
 
 
 def setting(name: str) -> Setting:
@@ -360,8 +808,11 @@ def default(name: str) -> Any:
 
 def section_defaults(section: str) -> dict[str, Any]:
     """Attribute -> default of the settings whose target is ``section.<attribute>``."""
-    return {s.target.split(".", 1)[1]: default(s.name) for s in TRACKER_SETTINGS
-            if s.target.startswith(section + ".")}
+    return {
+        s.target.split(".", 1)[1]: default(s.name)
+        for s in TRACKER_SETTINGS
+        if s.target.startswith(section + ".")
+    }
 
 
 _MISSING = object()
@@ -396,6 +847,7 @@ def config_from(values: Mapping[str, Any]) -> TrackerConfig:
     from .prior import PriorConfig
     from .recovery import RecoveryConfig
     from .tracker import TrackerConfig
+
     unknown = [k for k in values if k not in BY_NAME or BY_NAME[k].group != "tracker"]
     if unknown:
         raise InputError(f"unknown tracker setting {', '.join(unknown)}")
@@ -407,11 +859,16 @@ def config_from(values: Mapping[str, Any]) -> TrackerConfig:
             parts[head][tail] = value
         else:
             top[head] = tuple(value) if isinstance(value, list) else value
-    return TrackerConfig(**top, prior=PriorConfig(**parts["prior"]), recovery=RecoveryConfig(**parts["recovery"]),
-                         lambdas=parts["lambdas"])
+    return TrackerConfig(
+        **top,
+        prior=PriorConfig(**parts["prior"]),
+        recovery=RecoveryConfig(**parts["recovery"]),
+        lambdas=parts["lambdas"],
+    )
 
 
 # -- the generated files ----------------------------------------------------------------------
+
 
 def _yaml_value(v: Any) -> str:
     if isinstance(v, bool):
@@ -427,6 +884,7 @@ def _yaml_value(v: Any) -> str:
 
 def _wrap(text: str, width: int) -> list[str]:
     import textwrap
+
     return textwrap.wrap(text, width) or [""]
 
 
@@ -434,7 +892,10 @@ def yaml_text() -> str:
     """config/tracker.yaml: every setting at its default, with its description."""
     lines = [
         "# Parameters of the tracker node, every one at its default.  Generated from",
-        "# body_tracker/settings.py by `python -m body_tracker.settings --yaml > config/tracker.yaml`;",
+        (
+            "# body_tracker/settings.py by "
+            "`python -m body_tracker.settings --yaml > config/tracker.yaml`;"
+        ),
         "# test/test_settings.py fails when this file and the schema differ.  Load it after the",
         "# calibration file:",
         "#   ros2 run body_tracker tracker --ros-args --params-file calibration.yaml \\",
@@ -444,13 +905,18 @@ def yaml_text() -> str:
     ]
     for group in GROUPS:
         lines.append("")
-        lines.append("    # the filter (also body-tracker track's options)" if group == "tracker"
-                     else "    # the node's own")
+        lines.append(
+            "    # the filter (also body-tracker track's options)"
+            if group == "tracker"
+            else "    # the node's own"
+        )
         for s in SETTINGS:
             if s.group != group:
                 continue
             extra = f" {s.range_text()}" if s.has_range else ""
-            extra += f" (one of {', '.join(s.choices)})" if s.choices and s.kind is not list else ""
+            extra += (
+                f" (one of {', '.join(s.choices)})" if s.choices and s.kind is not list else ""
+            )
             for k, text in enumerate(_wrap(s.description + extra, 88)):
                 lines.append(f"    # {text}" if k else f"    # {s.name}: {text}")
             lines.append(f"    {s.name}: {_yaml_value(default(s.name))}")
@@ -468,17 +934,25 @@ def _md_default(s: Setting) -> str:
 
 def markdown_table() -> str:
     """The README's parameter table of the tracker node."""
-    rows = ["| parameter | `track` option | default | range or choices | meaning |", "|---|---|---|---|---|"]
+    rows = [
+        "| parameter | `track` option | default | range or choices | meaning |",
+        "|---|---|---|---|---|",
+    ]
     for s in SETTINGS:
-        option = f"`{s.flag}`" + (" on\\|off" if s.kind is bool and s.bool_style == "onoff" else "") \
-            if s.flag else f"- ({s.reason})"
+        option = (
+            f"`{s.flag}`" + (" on\\|off" if s.kind is bool and s.bool_style == "onoff" else "")
+            if s.flag
+            else f"- ({s.reason})"
+        )
         allowed = s.range_text() if s.has_range else ", ".join(s.choices)
         meaning = s.description.replace("|", "\\|")
         rows.append(f"| `{s.name}` | {option} | {_md_default(s)} | {allowed} | {meaning} |")
     return "\n".join(rows) + "\n"
 
 
-README_BEGIN = "<!-- tracker parameters: generated by python -m body_tracker.settings --markdown -->"
+README_BEGIN = (
+    "<!-- tracker parameters: generated by python -m body_tracker.settings --markdown -->"
+)
 README_END = "<!-- end of tracker parameters -->"
 
 
@@ -487,23 +961,29 @@ def readme_section(text: str) -> str:
     start, end = text.find(README_BEGIN), text.find(README_END)
     if start < 0 or end < start:
         return ""
-    return text[start + len(README_BEGIN):end].strip("\n") + "\n"
+    return text[start + len(README_BEGIN) : end].strip("\n") + "\n"
 
 
 def replace_readme_section(text: str) -> str:
     start, end = text.find(README_BEGIN), text.find(README_END)
     if start < 0 or end < start:
         raise InputError(f"README: the markers {README_BEGIN!r} and {README_END!r} are missing")
-    return text[:start + len(README_BEGIN)] + "\n" + markdown_table() + text[end:]
+    return text[: start + len(README_BEGIN)] + "\n" + markdown_table() + text[end:]
 
 
 def main(argv: list[str] | None = None) -> int:
-    p = argparse.ArgumentParser(prog="python -m body_tracker.settings",
-                                description="Write the files made from the settings schema.")
+    p = argparse.ArgumentParser(
+        prog="python -m body_tracker.settings",
+        description="Write the files made from the settings schema.",
+    )
     g = p.add_mutually_exclusive_group(required=True)
     g.add_argument("--yaml", action="store_true", help="config/tracker.yaml, on stdout")
-    g.add_argument("--markdown", action="store_true", help="the README's parameter table, on stdout")
-    g.add_argument("--readme", metavar="README.md", help="rewrite the table in this README in place")
+    g.add_argument(
+        "--markdown", action="store_true", help="the README's parameter table, on stdout"
+    )
+    g.add_argument(
+        "--readme", metavar="README.md", help="rewrite the table in this README in place"
+    )
     args = p.parse_args(argv)
     if args.yaml:
         sys.stdout.write(yaml_text())
@@ -511,6 +991,7 @@ def main(argv: list[str] | None = None) -> int:
         sys.stdout.write(markdown_table())
     else:
         from pathlib import Path
+
         path = Path(args.readme)
         path.write_text(replace_readme_section(path.read_text()))
     return 0

@@ -54,7 +54,10 @@ REACH = 3.0  # how far a scan reaches, in model half-widths
 STEP_PX = 0.5  # scan resolution, pixels
 GAP = 0.4  # background stretches shorter than this many model half-widths are holes, not the edge
 OTHERS_SCALE = 1.2  # other limbs' bands, in their model radii, that stop a scan
-LIMITS = (0.8, 2.0)  # radius scales a fit may give (narrower is mostly an arm merged with the torso)
+LIMITS = (
+    0.8,
+    2.0,
+)  # radius scales a fit may give (narrower is mostly an arm merged with the torso)
 MIN_LINES = 6  # scan lines a limb needs (pooled with its mirror) for a fit
 VIEW_LINES = 2  # scan lines a view needs to give a limb its median
 
@@ -65,9 +68,13 @@ class ShapeFit:
 
     limbs: tuple  # limb names
     scale: np.ndarray  # (L,) the radius scale applied
-    ratio: np.ndarray  # (L,) median over views of the limb's own silhouette / model width (NaN: none)
+    ratio: (
+        np.ndarray
+    )  # (L,) median over views of the limb's own silhouette / model width (NaN: none)
     lines: np.ndarray  # (L,) scan lines that counted for the limb itself
-    per_camera: dict = field(default_factory=dict)  # camera -> (L,) median ratio in that view (NaN: none)
+    per_camera: dict = field(
+        default_factory=dict
+    )  # camera -> (L,) median ratio in that view (NaN: none)
 
     def describe(self) -> str:
         return ", ".join(f"{n} x{s:.2f}" for n, s in zip(self.limbs, self.scale))
@@ -95,7 +102,9 @@ def _bands(proj, scale: float, h: int, w: int) -> np.ndarray:
     quads = np.stack([a + h0 * n, b + h1 * n, b - h1 * n, a - h0 * n], axis=1)
     for li, quad in enumerate(quads):
         if np.all(np.isfinite(quad)):
-            cv2.fillConvexPoly(out[li], np.round(quad * 16).astype(np.int32), 1, cv2.LINE_8, shift=4)
+            cv2.fillConvexPoly(
+                out[li], np.round(quad * 16).astype(np.int32), 1, cv2.LINE_8, shift=4
+            )
     return out.astype(bool)
 
 
@@ -110,8 +119,11 @@ def scan_ratios(model: BodyModel, state: np.ndarray, camera: Camera, mask: np.nd
     for li in range(proj.n_limbs):
         others = bands[np.arange(len(bands)) != li].any(axis=0) & ~bands[li]
         t = ALONG
-        axis = (p[li, [P0X, P0Y]][None] + t[:, None] * p[li, [C1X, C1Y]][None]
-                + (t * t)[:, None] * p[li, [C2X, C2Y]][None])  # (T, 2)
+        axis = (
+            p[li, [P0X, P0Y]][None]
+            + t[:, None] * p[li, [C1X, C1Y]][None]
+            + (t * t)[:, None] * p[li, [C2X, C2Y]][None]
+        )  # (T, 2)
         n = proj.normal[0, li]
         half = proj.half0[0, li] + t * (proj.half1[0, li] - proj.half0[0, li])  # (T,)
         ratios = []
@@ -150,7 +162,7 @@ def _run_end(fg: np.ndarray, gap: int) -> int | None:
     on = np.flatnonzero(fg)
     if on.size == 0:
         return None
-    bg = ~fg[on[0]:]
+    bg = ~fg[on[0] :]
     # length of the background stretch starting at each sample
     run = np.zeros(bg.size + 1, int)
     for i in range(bg.size - 1, -1, -1):
@@ -162,12 +174,18 @@ def _run_end(fg: np.ndarray, gap: int) -> int | None:
 def _mirror(name: str) -> str | None:
     for a, b in (("right_", "left_"), ("left_", "right_")):
         if name.startswith(a):
-            return b + name[len(a):]
+            return b + name[len(a) :]
     return None
 
 
-def fit_shape(model: BodyModel, state: np.ndarray, cameras: list, images: list, backgrounds: list,
-              threshold: float = 0.12) -> ShapeFit:
+def fit_shape(
+    model: BodyModel,
+    state: np.ndarray,
+    cameras: list,
+    images: list,
+    backgrounds: list,
+    threshold: float = 0.12,
+) -> ShapeFit:
     """Fit a radius scale per limb to the silhouettes of one frame with the person at a known pose.
 
     Radius scale per limb from the silhouettes of ``images`` (one per camera) with the
@@ -177,7 +195,9 @@ def fit_shape(model: BodyModel, state: np.ndarray, cameras: list, images: list, 
     pooled: list[list[np.ndarray]] = [[] for _ in names]
     per_camera = {}
     for cam, img, bg in zip(cameras, images, backgrounds):
-        got = scan_ratios(model, state, cam, foreground(np.asarray(img), np.asarray(bg), threshold))
+        got = scan_ratios(
+            model, state, cam, foreground(np.asarray(img), np.asarray(bg), threshold)
+        )
         per_camera[cam.name] = np.array([np.median(r) if r.size else np.nan for r in got])
         for li, r in enumerate(got):
             pooled[li].append(r)
@@ -196,11 +216,18 @@ def fit_shape(model: BodyModel, state: np.ndarray, cameras: list, images: list, 
         medians = [v for k in both for v in views[k]]
         if lines >= MIN_LINES and medians:
             scale[li] = float(np.clip(np.median(medians), *LIMITS))
-    return ShapeFit(limbs=names, scale=scale, ratio=ratio, lines=np.array([r.size for r in own]),
-                    per_camera=per_camera)
+    return ShapeFit(
+        limbs=names,
+        scale=scale,
+        ratio=ratio,
+        lines=np.array([r.size for r in own]),
+        per_camera=per_camera,
+    )
 
 
-def with_radius_scale(model: BodyModel, scale, torso: bool = True, limits: str = "thesis") -> BodyModel:
+def with_radius_scale(
+    model: BodyModel, scale, torso: bool = True, limits: str = "thesis"
+) -> BodyModel:
     """Return the same model with each limb's radii scaled.
 
     The same model (kinematics, joint ranges) with each limb's radii x ``scale`` (L,)
@@ -216,5 +243,3 @@ def with_radius_scale(model: BodyModel, scale, torso: bool = True, limits: str =
     if name == "lower_body_legs":
         name, torso = "lower_body", False
     return build_model(name, shape, torso=torso, limits=limits)
-
-

@@ -137,24 +137,36 @@ class ApproximateTimeSync:
     sometimes several).  Arguments that make no sense raise ``ValueError``.
     """
 
-    def __init__(self, num_streams: int, slop_ns: int, queue_size: int = 10,
-                 min_period_ns: int | list[int] = 0):
+    def __init__(
+        self,
+        num_streams: int,
+        slop_ns: int,
+        queue_size: int = 10,
+        min_period_ns: int | list[int] = 0,
+    ):
         if not isinstance(num_streams, int) or num_streams < 1:
             raise ValueError(f"num_streams must be an integer >= 1, not {num_streams!r}")
         if not isinstance(slop_ns, int) or slop_ns < 0:
             raise ValueError(f"slop_ns must be an integer >= 0 (nanoseconds), not {slop_ns!r}")
         if not isinstance(queue_size, int) or queue_size < 1:
             raise ValueError(f"queue_size must be an integer >= 1, not {queue_size!r}")
-        bounds = [min_period_ns] * num_streams if isinstance(min_period_ns, int) else list(min_period_ns)
+        bounds = (
+            [min_period_ns] * num_streams
+            if isinstance(min_period_ns, int)
+            else list(min_period_ns)
+        )
         if len(bounds) != num_streams or not all(isinstance(b, int) and b >= 0 for b in bounds):
-            raise ValueError(f"min_period_ns must be an integer >= 0 (nanoseconds) or one per "
-                             f"stream, not {min_period_ns!r}")
+            raise ValueError(
+                f"min_period_ns must be an integer >= 0 (nanoseconds) or one per "
+                f"stream, not {min_period_ns!r}"
+            )
         self.min_period_ns = bounds
         self.num_streams = num_streams
         self.slop_ns = slop_ns
         self.queue_size = queue_size
-        self._stats = SyncStats([0] * num_streams, [0] * num_streams, [0] * num_streams,
-                                [0] * num_streams)
+        self._stats = SyncStats(
+            [0] * num_streams, [0] * num_streams, [0] * num_streams, [0] * num_streams
+        )
         self._clear()
 
     def _clear(self) -> None:
@@ -174,8 +186,14 @@ class ApproximateTimeSync:
     def stats(self) -> SyncStats:
         """A snapshot of the counters."""
         s = self._stats
-        return SyncStats(list(s.received), list(s.overflow), list(s.superseded),
-                         list(s.out_of_order), s.emitted, s.incomplete_instants)
+        return SyncStats(
+            list(s.received),
+            list(s.overflow),
+            list(s.superseded),
+            list(s.out_of_order),
+            s.emitted,
+            s.incomplete_instants,
+        )
 
     @property
     def queued(self) -> list[int]:
@@ -264,8 +282,9 @@ class ApproximateTimeSync:
                 search = self._search = self._new_candidate(start_t, end_t, end_i, end_t)
             elif end_t - search.end < start_t - search.start:
                 # strictly smaller than the best so far (and so within slop too)
-                search = self._search = self._new_candidate(start_t, end_t, search.pivot,
-                                                            search.pivot_time)
+                search = self._search = self._new_candidate(
+                    start_t, end_t, search.pivot, search.pivot_time
+                )
             self._past[start_i].append(self._pop_front(start_i))
             if start_i == search.pivot or end_t - search.end >= search.pivot_time - search.start:
                 # every candidate with the pivot's message seen, or any later one contains
@@ -284,8 +303,10 @@ class ApproximateTimeSync:
         """
         moved = [0] * self.num_streams
         while True:
-            times = [q[0][0] if q else max(p[-1][0] + b, search.pivot_time)
-                     for q, p, b in zip(self._queues, self._past, self.min_period_ns)]
+            times = [
+                q[0][0] if q else max(p[-1][0] + b, search.pivot_time)
+                for q, p, b in zip(self._queues, self._past, self.min_period_ns)
+            ]
             start_i, start_t, _, end_t = self._bounds(times)
             if end_t - search.end >= search.pivot_time - search.start:
                 self._publish()
@@ -349,6 +370,7 @@ class ApproximateTimeSync:
 
 # -- time going back ------------------------------------------------------------------
 
+
 @dataclass
 class JumpVerdict:
     """What :meth:`TimeJumpWatch.offer` decided about one message.
@@ -382,7 +404,9 @@ class TimeJumpWatch:
     grows memory.  After a jump every stream starts afresh.
     """
 
-    def __init__(self, num_streams: int, confirm: int = 2, reset_after_ns: int | None = None, hold: int = 10):
+    def __init__(
+        self, num_streams: int, confirm: int = 2, reset_after_ns: int | None = None, hold: int = 10
+    ):
         if not isinstance(confirm, int) or confirm < 1:
             raise ValueError(f"confirm must be an integer >= 1, not {confirm!r}")
         if not isinstance(hold, int) or hold < confirm:
@@ -421,9 +445,13 @@ class TimeJumpWatch:
             held.pop(0)
             self.hold_overflow += 1
         back = last - stamp
-        if len(held) >= self.confirm or (self.reset_after_ns is not None and back > self.reset_after_ns):
-            released = sorted(((s, t, p) for s, h in enumerate(self._held) for t, p in h),
-                              key=lambda m: (m[1], m[0]))
+        if len(held) >= self.confirm or (
+            self.reset_after_ns is not None and back > self.reset_after_ns
+        ):
+            released = sorted(
+                ((s, t, p) for s, h in enumerate(self._held) for t, p in h),
+                key=lambda m: (m[1], m[0]),
+            )
             self.jumps += 1
             self.last = [None] * self.num_streams
             for h in self._held:

@@ -13,7 +13,9 @@ SYNCHRONIZED = "synchronized"
 OVERLAY = "overlay"
 
 
-def camera_topic(camera: str, leaf: str = "image_raw", prefix: str = "", absolute: bool = False) -> str:
+def camera_topic(
+    camera: str, leaf: str = "image_raw", prefix: str = "", absolute: bool = False
+) -> str:
     parts = [t for t in prefix.strip("/").split("/") if t] + [camera, leaf]
     name = "/".join(parts)
     return "/" + name if absolute else name

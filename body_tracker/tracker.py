@@ -39,11 +39,26 @@ from .filter import ParticleFilter
 from .fitting import fit_body
 from .kernels import set_threads
 from .likelihood import DEFAULT_LAMBDAS, DynamicGaussian, merge
-from .measurements import MEASUREMENTS, NEEDS_BACKGROUND, TABLE, CameraFrame, Template, measure, prepare, warm_up
+from .measurements import (
+    MEASUREMENTS,
+    NEEDS_BACKGROUND,
+    TABLE,
+    CameraFrame,
+    Template,
+    measure,
+    prepare,
+    warm_up,
+)
 from .prior import PriorConfig, TemporalPrior
 from .projection import Sampling, project_limbs
 from .pyramid import Pyramid
-from .recovery import LossMonitor, RecoveryConfig, foreground_support, respread, triangulate_foreground
+from .recovery import (
+    LossMonitor,
+    RecoveryConfig,
+    foreground_support,
+    respread,
+    triangulate_foreground,
+)
 from .settings import check_config, default, default_measurements, default_temper, section_defaults
 from .shape import ShapeFit, fit_shape, with_radius_scale
 from .weights import view_weights
@@ -51,12 +66,17 @@ from .weights import view_weights
 
 @dataclass
 class TrackerConfig:
-    """The tracker's settings; each default and range is declared once, in :mod:`body_tracker.settings`."""
+    """The tracker's settings.
+
+    Each default and range is declared once, in :mod:`body_tracker.settings`.
+    """
 
     model: str = default("model")
     legs_only: bool = default("legs_only")  # lower_body without torso and head (§4.5.1)
     particles: int = default("particles")
-    measurements: tuple = default("measurements")  # empty: the model's default set (settings.default_measurements)
+    measurements: tuple = default(
+        "measurements"
+    )  # empty: the model's default set (settings.default_measurements)
     lambdas: dict = field(default_factory=lambda: section_defaults("lambdas"))
     window: int = default("window")
     refit_every: int = default("refit_every")
@@ -98,8 +118,10 @@ class TrackerConfig:
         check_config(self)
         unknown = [m for m in self.lambdas if m not in MEASUREMENTS]
         if unknown:
-            raise InputError(f"lambdas: unknown measurement {', '.join(map(repr, unknown))} "
-                             f"(expected {', '.join(MEASUREMENTS)})")
+            raise InputError(
+                f"lambdas: unknown measurement {', '.join(map(repr, unknown))} "
+                f"(expected {', '.join(MEASUREMENTS)})"
+            )
 
 
 @dataclass
@@ -120,61 +142,121 @@ class FrameEstimate:
     mappings: dict  # measurement -> (mu, sigma)
     status: str = "tracking"  # "tracking" or "lost" (recovery.py)
     event: str = ""  # "lost" when the person was lost at this frame, "recovered" when found again
-    support: np.ndarray = field(default_factory=lambda: np.zeros(0))  # (C,) foreground support per camera
+    support: np.ndarray = field(
+        default_factory=lambda: np.zeros(0)
+    )  # (C,) foreground support per camera
     respread: bool = False  # particles were re-spread around the foreground at this frame
 
 
 class Tracker:
-    def __init__(self, config: TrackerConfig, cameras: list[Camera], initial_joints: np.ndarray,
-                 backgrounds: list[np.ndarray | None] | None = None, *, init_source: str = "initial pose"):
+    def __init__(
+        self,
+        config: TrackerConfig,
+        cameras: list[Camera],
+        initial_joints: np.ndarray,
+        backgrounds: list[np.ndarray | None] | None = None,
+        *,
+        init_source: str = "initial pose",
+    ):
         config.validate()
         if not cameras:
             raise InputError("no cameras given")
         threads = set_threads(config.threads)
         # the frame's maps of the cameras are built side by side (numpy, OpenCV and the map
         # loops release the GIL); the sample loops run one at a time, each over all threads
-        self._pool = (ThreadPoolExecutor(min(threads, len(cameras)), thread_name_prefix="body-tracker-maps")
-                      if threads > 1 and len(cameras) > 1 else None)
+        self._pool = (
+            ThreadPoolExecutor(min(threads, len(cameras)), thread_name_prefix="body-tracker-maps")
+            if threads > 1 and len(cameras) > 1
+            else None
+        )
         self.config = config
         self.cameras = list(cameras)
-        self.model, self.initial_state = fit_body(config.model, initial_joints, torso=not config.legs_only,
-                                                  where=init_source, limits=config.joint_limits)
+        self.model, self.initial_state = fit_body(
+            config.model,
+            initial_joints,
+            torso=not config.legs_only,
+            where=init_source,
+            limits=config.joint_limits,
+        )
         self.ground = GroundContact.of(self.model, config.ground_sigma)
         # the arm posture prior assumes walking arms: the walking model's (the full model is
         # for other motion, where arms reach and wave)
-        self.arms = (ArmPosture.of(self.model, self.initial_state, config.arm_sigma)
-                     if self.model.name == "walking" else None)
+        self.arms = (
+            ArmPosture.of(self.model, self.initial_state, config.arm_sigma)
+            if self.model.name == "walking"
+            else None
+        )
         self.rng = np.random.default_rng(config.seed)
-        self.filter = ParticleFilter(TemporalPrior(self.model, config.prior), config.particles, self.rng,
-                                     resampling=config.resampling, ess_threshold=config.ess_threshold,
-                                     layers=config.layers, survival=config.survival,
-                                     anneal_scale=config.anneal_scale, temper=config.effective_temper,
-                                     target_ess=config.target_ess)
-        self.mappings = {m: DynamicGaussian(config.lambdas.get(m, DEFAULT_LAMBDAS[m]), config.window,
-                                            config.refit_every, config.outlier_z) for m in config.measurements}
+        self.filter = ParticleFilter(
+            TemporalPrior(self.model, config.prior),
+            config.particles,
+            self.rng,
+            resampling=config.resampling,
+            ess_threshold=config.ess_threshold,
+            layers=config.layers,
+            survival=config.survival,
+            anneal_scale=config.anneal_scale,
+            temper=config.effective_temper,
+            target_ess=config.target_ess,
+        )
+        self.mappings = {
+            m: DynamicGaussian(
+                config.lambdas.get(m, DEFAULT_LAMBDAS[m]),
+                config.window,
+                config.refit_every,
+                config.outlier_z,
+            )
+            for m in config.measurements
+        }
         self.background_pyramids: list[Pyramid] | None = None
         if any(m in NEEDS_BACKGROUND for m in config.measurements):
-            if backgrounds is None or len(backgrounds) != len(self.cameras) or any(b is None for b in backgrounds):
-                raise InputError("the background and coverage measurements need a background image for every camera")
-            self.background_images = [self._checked(b, cam, "background") for b, cam in zip(backgrounds, self.cameras)]
+            if (
+                backgrounds is None
+                or len(backgrounds) != len(self.cameras)
+                or any(b is None for b in backgrounds)
+            ):
+                raise InputError(
+                    "the background and coverage measurements need a background image "
+                    "for every camera"
+                )
+            self.background_images = [
+                self._checked(b, cam, "background") for b, cam in zip(backgrounds, self.cameras)
+            ]
             self.background_pyramids = [Pyramid(b) for b in self.background_images]
-        elif config.shape == "fit" and backgrounds is not None and len(backgrounds) == len(self.cameras) \
-                and all(b is not None for b in backgrounds):  # the silhouettes of the shape fit only
-            self.background_images = [self._checked(b, cam, "background") for b, cam in zip(backgrounds, self.cameras)]
+        elif (
+            config.shape == "fit"
+            and backgrounds is not None
+            and len(backgrounds) == len(self.cameras)
+            and all(b is not None for b in backgrounds)
+        ):  # the silhouettes of the shape fit only
+            self.background_images = [
+                self._checked(b, cam, "background") for b, cam in zip(backgrounds, self.cameras)
+            ]
         self.shape_fit: ShapeFit | None = None  # once the radii were fitted to the first frame
-        self.monitor = LossMonitor(config.recovery) if (config.recovery.enabled and
-                                                         self.background_pyramids is not None) else None
+        self.monitor = (
+            LossMonitor(config.recovery)
+            if (config.recovery.enabled and self.background_pyramids is not None)
+            else None
+        )
         self._learn = True
         self.templates: list[Template] | None = None
-        self.references: list[Pyramid] | None = None  # per camera: the image whose exposure frames are brought to
+        self.references: list[Pyramid] | None = (
+            None  # per camera: the image whose exposure frames are brought to
+        )
         self.frames_seen = 0
         self._warm_up()
 
     def _warm_up(self) -> None:
         """Load the compiled sample loops now, so that the first frame is not slow."""
         cfg = self.config
-        warm_up(self.cameras[0], self.model.limb_geometry(self.initial_state[None]), cfg.measurements,
-                cfg.sampling, cfg.occlusion, cfg.background_threshold)
+        warm_up(
+            self.cameras[0],
+            self.model.limb_geometry(self.initial_state[None]),
+            cfg.measurements,
+            cfg.sampling,
+            cfg.occlusion,
+            cfg.background_threshold,
+        )
 
     @property
     def dof_names(self) -> tuple[str, ...]:
@@ -186,11 +268,16 @@ class Tracker:
         if img.ndim == 2:
             img = cv2.cvtColor(img, cv2.COLOR_GRAY2BGR)
         if img.ndim != 3 or img.shape[2] != 3:
-            raise InputError(f"camera {cam.name}: {what} image has shape {img.shape}, expected HxWx3",
-                             camera=cam.name)
+            raise InputError(
+                f"camera {cam.name}: {what} image has shape {img.shape}, expected HxWx3",
+                camera=cam.name,
+            )
         if img.shape[:2] != (cam.height, cam.width):
-            raise InputError(f"camera {cam.name}: {what} image is {img.shape[1]}x{img.shape[0]}, "
-                             f"calibration says {cam.width}x{cam.height}", camera=cam.name)
+            raise InputError(
+                f"camera {cam.name}: {what} image is {img.shape[1]}x{img.shape[0]}, "
+                f"calibration says {cam.width}x{cam.height}",
+                camera=cam.name,
+            )
         return img
 
     # -- tracking ---------------------------------------------------------------
@@ -205,8 +292,9 @@ class Tracker:
             self._start(frames)
             est = self.filter.estimate(self.config.top_k)
             if self.monitor is not None:  # the known pose's support: the first reference
-                support = foreground_support(self.model, self.cameras, frames, self.initial_state,
-                                             self.config.sampling)
+                support = foreground_support(
+                    self.model, self.cameras, frames, self.initial_state, self.config.sampling
+                )
                 self.monitor.remember(support)
                 watch = dict(support=support)
         else:
@@ -217,18 +305,28 @@ class Tracker:
         state = self._published(est)
         w = self.filter.weights
         return FrameEstimate(
-            index=self.frames_seen - 1, state=state, joints=self.model.joint_positions(state[None])[0],
-            mean=est.mean, best=est.best, top_states=est.top_states, top_weights=est.top_weights,
-            weights=w, ess=effective_sample_size(w), eccentricity=eccentricity_area(w),
+            index=self.frames_seen - 1,
+            state=state,
+            joints=self.model.joint_positions(state[None])[0],
+            mean=est.mean,
+            best=est.best,
+            top_states=est.top_states,
+            top_weights=est.top_weights,
+            weights=w,
+            ess=effective_sample_size(w),
+            eccentricity=eccentricity_area(w),
             seconds=time.perf_counter() - t0,
-            mappings={m: (g.mu, g.sigma) for m, g in self.mappings.items()}, **watch,
+            mappings={m: (g.mu, g.sigma) for m, g in self.mappings.items()},
+            **watch,
         )
 
     def _published(self, est):
         return est.mean if self.config.estimate == "mean" else est.best
 
     def _step(self, frames):
-        return self.filter.step(lambda states, layer: self.log_likelihood(states, frames, layer), self.config.top_k)
+        return self.filter.step(
+            lambda states, layer: self.log_likelihood(states, frames, layer), self.config.top_k
+        )
 
     def _watch(self, frames, est):
         """Loss detection and recovery after a frame's step (recovery.py)."""
@@ -238,7 +336,9 @@ class Tracker:
             mon.boost_left -= 1
             if mon.boost_left == 0:
                 prior.scale = 1.0
-        support = foreground_support(self.model, self.cameras, frames, self._published(est), self.config.sampling)
+        support = foreground_support(
+            self.model, self.cameras, frames, self._published(est), self.config.sampling
+        )
         event = mon.update(self.frames_seen, support)
         spread = False
         if mon.due():
@@ -246,10 +346,14 @@ class Tracker:
             if target is not None:
                 state = self._published(est).copy()
                 if "z" in self.dof_names:  # the height the person stands at, not the lost one
-                    state[self.model.dof_index("z")] = self.initial_state[self.model.dof_index("z")]
+                    state[self.model.dof_index("z")] = self.initial_state[
+                        self.model.dof_index("z")
+                    ]
                 respread(self.filter, self.model, state, target, rc, self.rng)
                 prior.scale, mon.boost_left = rc.noise, rc.frames
-                self._learn = False  # search the same frame again; its measurements are in the windows
+                self._learn = (
+                    False  # search the same frame again; its measurements are in the windows
+                )
                 try:
                     est = self._step(frames)
                 finally:
@@ -263,25 +367,39 @@ class Tracker:
         """One :class:`CameraFrame` per camera for a synchronised set of images."""
         if len(images) != len(self.cameras):
             raise InputError(f"got {len(images)} images for {len(self.cameras)} cameras")
-        bgs: list[Pyramid | None] = (list(self.background_pyramids) if self.background_pyramids is not None
-                                     else [None] * len(self.cameras))
+        bgs: list[Pyramid | None] = (
+            list(self.background_pyramids)
+            if self.background_pyramids is not None
+            else [None] * len(self.cameras)
+        )
         checked = [self._checked(img, cam, "frame") for img, cam in zip(images, self.cameras)]
         pyramids = self._each(Pyramid, checked)
         if self.references is None:
-            # the background where there is one, else the first frame: its exposure is the reference
+            # the background where there is one, else the first frame: its exposure is the
+            # reference
             self.references = [bg if bg is not None else p for bg, p in zip(bgs, pyramids)]
-        return [CameraFrame(p, bg, self.config.background_threshold, self.config.exposure, ref)
-                for p, bg, ref in zip(pyramids, bgs, self.references)]
+        return [
+            CameraFrame(p, bg, self.config.background_threshold, self.config.exposure, ref)
+            for p, bg, ref in zip(pyramids, bgs, self.references)
+        ]
 
     def _fit_shape(self, images) -> None:
         """Limb radii from the first frame's silhouettes (shape.py); needs backgrounds."""
         if getattr(self, "background_images", None) is None:
-            raise InputError("shape: fit needs a background image for every camera (the silhouettes)")
-        fit = fit_shape(self.model, self.initial_state, self.cameras,
-                        [self._checked(img, cam, "frame") for img, cam in zip(images, self.cameras)],
-                        self.background_images, self.config.background_threshold)
-        self.model = with_radius_scale(self.model, fit.scale, torso=not self.config.legs_only,
-                                       limits=self.config.joint_limits)
+            raise InputError(
+                "shape: fit needs a background image for every camera (the silhouettes)"
+            )
+        fit = fit_shape(
+            self.model,
+            self.initial_state,
+            self.cameras,
+            [self._checked(img, cam, "frame") for img, cam in zip(images, self.cameras)],
+            self.background_images,
+            self.config.background_threshold,
+        )
+        self.model = with_radius_scale(
+            self.model, fit.scale, torso=not self.config.legs_only, limits=self.config.joint_limits
+        )
         self.filter.model = self.filter.prior.model = self.model
         self.shape_fit = fit
 
@@ -295,8 +413,10 @@ class Tracker:
         self.filter.initialise(self.initial_state)
         if "template" in self.config.measurements:
             geom = self.model.limb_geometry(self.initial_state[None])
-            self.templates = [Template.capture(f, project_limbs(cam, geom)) for f, cam
-                              in zip(frames, self.cameras)]
+            self.templates = [
+                Template.capture(f, project_limbs(cam, geom))
+                for f, cam in zip(frames, self.cameras)
+            ]
 
     def measure(self, states: np.ndarray, frames, geom=None) -> dict:
         """Raw measurements: name -> (values (C, N, L), visible (C, N, L), weights (C, N, L))."""
@@ -312,8 +432,14 @@ class Tracker:
                 e = view_weights(static, proj.view_cosine)
             else:
                 e = np.broadcast_to(n_limbs * static / static.sum(), (states.shape[0], n_limbs))
-            got = measure(frame, proj, cfg.measurements, cfg.sampling, cfg.occlusion,
-                          self.templates[c] if self.templates else None)
+            got = measure(
+                frame,
+                proj,
+                cfg.measurements,
+                cfg.sampling,
+                cfg.occlusion,
+                self.templates[c] if self.templates else None,
+            )
             for m, (v, vis) in got.items():
                 out[m][0].append(v)
                 out[m][1].append(vis)
@@ -329,7 +455,9 @@ class Tracker:
         geom = self.model.limb_geometry(states)
         per_measure = []
         for m, (values, visible, e) in self.measure(states, frames, geom).items():
-            ll = self.mappings[m].observe(values, visible, learn=self._learn and layer == 0)  # (C, N, L)
+            ll = self.mappings[m].observe(
+                values, visible, learn=self._learn and layer == 0
+            )  # (C, N, L)
             per_measure.append(np.sum(e * ll, axis=(0, 2)))
         merged = merge(per_measure)
         if self.ground is not None:
@@ -396,8 +524,11 @@ class ArmPosture:
     @classmethod
     def of(cls, model, initial_state: np.ndarray, sigma: float):
         names = model.dof_names
-        arm = [i for i, n in enumerate(names)
-               if n.startswith(("right_shoulder", "left_shoulder", "right_elbow", "left_elbow"))]
+        arm = [
+            i
+            for i, n in enumerate(names)
+            if n.startswith(("right_shoulder", "left_shoulder", "right_elbow", "left_elbow"))
+        ]
         if not (0 < sigma < np.inf) or not arm:
             return None
         s0 = np.asarray(initial_state, float)

@@ -93,14 +93,17 @@ def model_urdf(model: BodyModel, name: str = "body", base_link: str = "base_link
         radius = float(np.mean(np.concatenate([limb.radii0, limb.radii1 * limb.far_scale])))
         centre = limb.direction * limb.length * 0.5 * (e0 + e1)
         visuals[limb.joint].append(
-            f'    <visual name={quoteattr(limb.name)}>{_origin(centre, z_to(limb.direction))}'
+            f"    <visual name={quoteattr(limb.name)}>{_origin(centre, z_to(limb.direction))}"
             f'<geometry><cylinder radius="{radius:.6g}" length="{length:.6g}"/></geometry>'
-            f'<material name="body"/></visual>')
+            f'<material name="body"/></visual>'
+        )
     links, joints = [], []
 
     def link(lname: str, j: int | None) -> None:
         body = "\n".join(visuals[j]) if j is not None else ""
-        links.append(f"  <link name={quoteattr(lname)}>" + (f"\n{body}\n  " if body else "") + "</link>")
+        links.append(
+            f"  <link name={quoteattr(lname)}>" + (f"\n{body}\n  " if body else "") + "</link>"
+        )
 
     link(base_link, 0)
     for j, joint in enumerate(model.joints[1:], start=1):
@@ -109,8 +112,10 @@ def model_urdf(model: BodyModel, name: str = "body", base_link: str = "base_link
         has_rest = not np.allclose(joint.rest, np.eye(3))
         origin = _origin(joint.offset)
         if not steps:
-            joints.append(f'  <joint name={quoteattr(joint.name + "__fixed")} type="fixed">{origin}'
-                          f'<parent link={quoteattr(parent)}/><child link={quoteattr(link_of[j])}/></joint>')
+            joints.append(
+                f'  <joint name={quoteattr(joint.name + "__fixed")} type="fixed">{origin}'
+                f"<parent link={quoteattr(parent)}/><child link={quoteattr(link_of[j])}/></joint>"
+            )
             link(link_of[j], j)
             continue
         for i, (axis, k) in enumerate(steps):
@@ -118,22 +123,42 @@ def model_urdf(model: BodyModel, name: str = "body", base_link: str = "base_link
             last = i == len(steps) - 1 and not has_rest
             child = link_of[j] if last else f"{joint.name}__{dof.name}"
             if np.isfinite(dof.low) and np.isfinite(dof.high):
-                kind, limit = "revolute", (f'<limit lower="{dof.low:.6g}" upper="{dof.high:.6g}" '
-                                           'effort="0" velocity="10"/>')
+                kind, limit = (
+                    "revolute",
+                    (
+                        f'<limit lower="{dof.low:.6g}" upper="{dof.high:.6g}" '
+                        'effort="0" velocity="10"/>'
+                    ),
+                )
             else:
                 kind, limit = "continuous", ""
-            joints.append(f'  <joint name={quoteattr(dof.name)} type="{kind}">{origin if i == 0 else _origin()}'
-                          f'<parent link={quoteattr(parent)}/><child link={quoteattr(child)}/>'
-                          f'<axis xyz="{_nums(axis)}"/>{limit}</joint>')
+            joints.append(
+                f'  <joint name={quoteattr(dof.name)} type="{kind}">'
+                f"{origin if i == 0 else _origin()}"
+                f"<parent link={quoteattr(parent)}/><child link={quoteattr(child)}/>"
+                f'<axis xyz="{_nums(axis)}"/>{limit}</joint>'
+            )
             link(child, j if last else None)
             parent = child
         if has_rest:
-            joints.append(f'  <joint name={quoteattr(joint.name + "__rest")} type="fixed">{_origin(rot=joint.rest)}'
-                          f'<parent link={quoteattr(parent)}/><child link={quoteattr(link_of[j])}/></joint>')
+            joints.append(
+                f'  <joint name={quoteattr(joint.name + "__rest")} type="fixed">'
+                f"{_origin(rot=joint.rest)}"
+                f"<parent link={quoteattr(parent)}/><child link={quoteattr(link_of[j])}/></joint>"
+            )
             link(link_of[j], j)
-    return "\n".join([
-        '<?xml version="1.0"?>',
-        f"<!-- body_tracker model '{model.name}' ({model.dim} DOF): written by body_tracker.urdf -->",
-        f"<robot name={quoteattr(name)}>",
-        '  <material name="body"><color rgba="0.1 0.4 0.9 0.8"/></material>',
-        *links, *joints, "</robot>", ""])
+    return "\n".join(
+        [
+            '<?xml version="1.0"?>',
+            (
+                f"<!-- body_tracker model '{model.name}' ({model.dim} DOF): "
+                "written by body_tracker.urdf -->"
+            ),
+            f"<robot name={quoteattr(name)}>",
+            '  <material name="body"><color rgba="0.1 0.4 0.9 0.8"/></material>',
+            *links,
+            *joints,
+            "</robot>",
+            "",
+        ]
+    )

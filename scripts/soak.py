@@ -39,13 +39,17 @@ def rss_mb(pid: int) -> float:
 def main() -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--minutes", type=float, default=10.0)
-    ap.add_argument("--warmup", type=float, default=30.0, help="seconds before the first RSS sample")
+    ap.add_argument(
+        "--warmup", type=float, default=30.0, help="seconds before the first RSS sample"
+    )
     ap.add_argument("--frames", type=int, default=20, help="frames of the looped sequence")
     ap.add_argument("--particles", type=int, default=50)
     ap.add_argument("--rate", type=float, default=1.0)
     ap.add_argument("--domain", type=int, default=130)
     ap.add_argument("--sequence", default=None, help="a sequence written by body-tracker synth")
-    ap.add_argument("--logs", default=None, help="directory for the node logs (default: a temporary one)")
+    ap.add_argument(
+        "--logs", default=None, help="directory for the node logs (default: a temporary one)"
+    )
     args = ap.parse_args()
 
     work = Path(tempfile.mkdtemp(prefix="body_tracker_soak_"))
@@ -55,30 +59,46 @@ def main() -> int:
         seq = Path(args.sequence)
     else:
         from body_tracker.synth import synthesize
+
         seq = work / "seq"
         synthesize(seq, frames=args.frames, seed=1)
     calib, truth = seq / "calibration.yaml", seq / "ground_truth.csv"
     from body_tracker.calibration import load_calibration
+
     cameras = list(load_calibration(calib).cameras)
 
     env = loopback_environment(args.domain)
     cmds = {
         "synchronizer": ros_param("cameras", cameras),
-        "tracker": ["--params-file", str(calib)] + ros_param("initial_pose", truth) + ros_param("model", "lower_body")
-        + ros_param("particles", args.particles) + ros_param("layers", 1) + ros_param("measurements", ["edge"])
+        "tracker": ["--params-file", str(calib)]
+        + ros_param("initial_pose", truth)
+        + ros_param("model", "lower_body")
+        + ros_param("particles", args.particles)
+        + ros_param("layers", 1)
+        + ros_param("measurements", ["edge"])
         + ros_param("progress_period", 60.0),
-        "replay": ["--params-file", str(calib)] + ros_param("mobo_root", seq) + ros_param("subject", "04002")
-        + ros_param("walk", "slowWalk") + ros_param("loop", True) + ros_param("rate", args.rate)
-        + ros_param("wait_for_subscribers", 1) + ros_param("publish_clock", False),
+        "replay": ["--params-file", str(calib)]
+        + ros_param("mobo_root", seq)
+        + ros_param("subject", "04002")
+        + ros_param("walk", "slowWalk")
+        + ros_param("loop", True)
+        + ros_param("rate", args.rate)
+        + ros_param("wait_for_subscribers", 1)
+        + ros_param("publish_clock", False),
     }
     procs = {}
     for name, ros_args in cmds.items():
-        procs[name] = subprocess.Popen(node_command(name, ros_args), env=env, stdout=open(logs / f"{name}.log", "w"),
-                                       stderr=subprocess.STDOUT)
+        procs[name] = subprocess.Popen(
+            node_command(name, ros_args),
+            env=env,
+            stdout=open(logs / f"{name}.log", "w"),
+            stderr=subprocess.STDOUT,
+        )
 
     confine_this_process(args.domain)
     from diagnostic_msgs.msg import DiagnosticArray
     import rclpy
+
     rclpy.init()
     node = rclpy.create_node("soak_listener")
     latest: dict = {}
@@ -91,8 +111,10 @@ def main() -> int:
 
     node.create_subscription(DiagnosticArray, "/diagnostics", keep, 50)
     stop = threading.Event()
-    spinner = threading.Thread(target=lambda: [rclpy.spin_once(node, timeout_sec=0.2) for _ in iter(stop.is_set, True)],
-                               daemon=True)
+    spinner = threading.Thread(
+        target=lambda: [rclpy.spin_once(node, timeout_sec=0.2) for _ in iter(stop.is_set, True)],
+        daemon=True,
+    )
     spinner.start()
 
     def snapshot():
@@ -127,21 +149,34 @@ def main() -> int:
         node.destroy_node()
         rclpy.try_shutdown()
 
-    print(f"soak: {minutes:.1f} min, {args.frames}-frame loop at rate {args.rate}, {args.particles} particles; "
-          f"logs in {logs}")
+    print(
+        f"soak: {minutes:.1f} min, {args.frames}-frame loop at rate {args.rate}, "
+        f"{args.particles} particles; "
+        f"logs in {logs}"
+    )
     print(f"{'node':14s} {'RSS after warm-up (MB)':>24s} {'RSS at end (MB)':>16s} {'change':>8s}")
     for name in procs:
         a, b = start.get(name, float("nan")), end.get(name, float("nan"))
         print(f"{name:14s} {a:24.1f} {b:16.1f} {100 * (b - a) / a:+7.1f}%")
     s, t = last.get("synchronizer", {}), last.get("tracker", {})
     s0, t0d = first.get("synchronizer", {}), first.get("tracker", {})
-    print(f"synchronizer: {s.get('sets', '?')} sets emitted, {s.get('resets', '?')} resets (time jumps), "
-          f"held_dropped {s.get('held_dropped', '?')}, "
-          + ", ".join(f"{c}: {s.get(c + '.dropped', '?')} dropped" for c in cameras))
-    print(f"tracker: {t.get('sets', '?')} sets processed, {t.get('skipped', '?')} skipped (newest kept), "
-          f"{t.get('incomplete', '?')} incomplete, {t.get('waiting_dropped', '?')} waiting dropped, "
-          f"{t.get('resets', '?')} resets, late {t.get('late', '?')}, waiting_sets {t.get('waiting_sets', '?')}")
-    print(f"after warm-up: synchronizer {s0.get('sets', '?')} sets, tracker {t0d.get('sets', '?')} processed")
+    print(
+        f"synchronizer: {s.get('sets', '?')} sets emitted, "
+        f"{s.get('resets', '?')} resets (time jumps), "
+        f"held_dropped {s.get('held_dropped', '?')}, "
+        + ", ".join(f"{c}: {s.get(c + '.dropped', '?')} dropped" for c in cameras)
+    )
+    print(
+        f"tracker: {t.get('sets', '?')} sets processed, "
+        f"{t.get('skipped', '?')} skipped (newest kept), "
+        f"{t.get('incomplete', '?')} incomplete, {t.get('waiting_dropped', '?')} waiting dropped, "
+        f"{t.get('resets', '?')} resets, late {t.get('late', '?')}, "
+        f"waiting_sets {t.get('waiting_sets', '?')}"
+    )
+    print(
+        f"after warm-up: synchronizer {s0.get('sets', '?')} sets, "
+        f"tracker {t0d.get('sets', '?')} processed"
+    )
     print("exit codes: " + ", ".join(f"{n} {p.returncode}" for n, p in procs.items()))
     return code
 

@@ -42,28 +42,60 @@ CONFIGS = {
 def _stress(options: list[str]):
     """The Stress of a list of ``synth`` options, parsed as the command line parses them."""
     from body_tracker.cli import build_parser, synth_stress
+
     return synth_stress(build_parser().parse_args(["synth", "unused", *options]))
 
 
 def render(root: Path, seed: int, frames: int, options: list[str]) -> float | None:
-    """Render one sequence into ``root`` unless it is there already; the seconds it took, or None."""
+    """Render one sequence into ``root`` unless it is there already.
+
+    Returns the seconds it took, or None.
+    """
     stamp = {"renderer": RENDERER_VERSION, "seed": seed, "frames": frames, "options": options}
     stamp_file = root / "stress.json"
     if stamp_file.is_file() and json.loads(stamp_file.read_text()) == stamp:
         return None
     start = time.monotonic()
-    synthesize(root, frames=frames, seed=seed, subject=SUBJECT, walk=WALK, cameras=CAMERAS,
-               stress=_stress(options))
+    synthesize(
+        root,
+        frames=frames,
+        seed=seed,
+        subject=SUBJECT,
+        walk=WALK,
+        cameras=CAMERAS,
+        stress=_stress(options),
+    )
     stamp_file.write_text(json.dumps(stamp))
     return time.monotonic() - start
 
 
 def commands(root: Path, seed: int, particles: int, model: str) -> list[str]:
     result = root / "result.csv"
-    track = ["body-tracker", "track", "--mobo", root, "--subject", SUBJECT, "--walk", WALK,
-             "--cameras", ",".join(CAMERAS), "--calib", root / "calibration.yaml",
-             "--init", root / "ground_truth.csv", "--out", result, "--model", model,
-             "--particles", particles, "--seed", seed, "--quiet"]
+    track = [
+        "body-tracker",
+        "track",
+        "--mobo",
+        root,
+        "--subject",
+        SUBJECT,
+        "--walk",
+        WALK,
+        "--cameras",
+        ",".join(CAMERAS),
+        "--calib",
+        root / "calibration.yaml",
+        "--init",
+        root / "ground_truth.csv",
+        "--out",
+        result,
+        "--model",
+        model,
+        "--particles",
+        particles,
+        "--seed",
+        seed,
+        "--quiet",
+    ]
     evaluate = ["body-tracker", "eval", result, root / "ground_truth.csv", "--json"]
     return [shlex.join(map(str, track)), shlex.join(map(str, evaluate))]
 
@@ -73,7 +105,11 @@ def main(argv=None) -> int:
     p.add_argument("cache", type=Path, help="directory for the rendered sequences")
     p.add_argument("--seeds", default="1,2,3")
     p.add_argument("--frames", type=int, default=60)
-    p.add_argument("--configs", default=",".join(CONFIGS), help="comma-separated subset of " + ",".join(CONFIGS))
+    p.add_argument(
+        "--configs",
+        default=",".join(CONFIGS),
+        help="comma-separated subset of " + ",".join(CONFIGS),
+    )
     p.add_argument("--particles", type=int, default=2000)
     p.add_argument("--model", default="walking")
     p.add_argument("--no-render", action="store_true", help="only print the commands")
@@ -81,7 +117,9 @@ def main(argv=None) -> int:
     names = [n for n in args.configs.split(",") if n]
     unknown = [n for n in names if n not in CONFIGS]
     if unknown:
-        print(f"stress.py: error: --configs: no configuration {', '.join(unknown)}", file=sys.stderr)
+        print(
+            f"stress.py: error: --configs: no configuration {', '.join(unknown)}", file=sys.stderr
+        )
         return 2
     try:
         seeds = [int(s) for s in args.seeds.split(",") if s]
@@ -101,8 +139,11 @@ def main(argv=None) -> int:
             if not args.no_render:
                 seconds = render(root, seed, args.frames, CONFIGS[name])
                 took = "cached" if seconds is None else f"rendered in {seconds:.1f} s"
-                print(f"# {name} seed {seed}: {args.frames} frames {took} ({' '.join(CONFIGS[name]) or 'plain'})",
-                      file=sys.stderr)
+                print(
+                    f"# {name} seed {seed}: {args.frames} frames {took} "
+                    f"({' '.join(CONFIGS[name]) or 'plain'})",
+                    file=sys.stderr,
+                )
             lines += [f"# {name} seed {seed}", *commands(root, seed, args.particles, args.model)]
     print("\n".join(lines))
     return 0

@@ -39,7 +39,16 @@ def limbs(camera, geom):
     tangent = np.where(dn > 1e-9, d / np.maximum(dn, 1e-9), np.array([1.0, 0.0]))
     normal = np.stack([-tangent[..., 1], tangent[..., 0]], axis=-1)
     view = np.abs(np.sum(axis * camera.view_vectors(mid), axis=-1))
-    return dict(px=px, depth=depth, r0=r0, r1=r1, h0=r0 * scale[0], h1=r1 * scale[2], normal=normal, view=view)
+    return dict(
+        px=px,
+        depth=depth,
+        r0=r0,
+        r1=r1,
+        h0=r0 * scale[0],
+        h1=r1 * scale[2],
+        normal=normal,
+        view=view,
+    )
 
 
 def _lagrange(v0, v1, v2, t):
@@ -67,7 +76,7 @@ def visible(lb, n, layout, x, y, depth, width, height, occlusion=True, margin=1.
         d = b[m] - a[m]
         length = max(np.hypot(*d), 1e-6)
         rx, ry = x - a[m, 0], y - a[m, 1]
-        u = (rx * d[0] + ry * d[1]) / length ** 2
+        u = (rx * d[0] + ry * d[1]) / length**2
         v = np.abs(rx * d[1] - ry * d[0]) / length
         h0, h1 = lb["h0"][n, m], lb["h1"][n, m]
         half = h0 + u * (h1 - h0)
@@ -90,8 +99,12 @@ def bilinear(img, x, y):
     x1, y1 = np.minimum(x0 + 1, w - 1), np.minimum(y0 + 1, h - 1)
     fx, fy = (x - x0)[:, None], (y - y0)[:, None]
     img = img.astype(float)
-    return ((1 - fx) * (1 - fy) * img[y0, x0] + fx * (1 - fy) * img[y0, x1]
-            + (1 - fx) * fy * img[y1, x0] + fx * fy * img[y1, x1])
+    return (
+        (1 - fx) * (1 - fy) * img[y0, x0]
+        + fx * (1 - fy) * img[y0, x1]
+        + (1 - fx) * fy * img[y1, x0]
+        + fx * fy * img[y1, x1]
+    )
 
 
 def _angle(b):
@@ -107,7 +120,10 @@ def _bin(nx, ny):
 
 
 def _per_channel(values, inverse, parts):
-    """Return values (H, W, parts x C) with each channel divided by its factor (``inverse`` = 1 / factor)."""
+    """Return values (H, W, parts x C) with each channel divided by its factor.
+
+    ``inverse`` = 1 / factor.
+    """
     return values if inverse is None else values * np.tile(inverse, parts)
 
 
@@ -119,35 +135,59 @@ def edge_value(pyr, ix, iy, b, contrast=None):
         g = _per_channel(g, inv, 2)
         ch = g.shape[2] // 2
         steered = np.abs(c * g[..., :ch] + s * g[..., ch:]).max(axis=2)[..., None] / EDGE_KAPPA
-        total += bilinear(steered, ix / 2 ** lv, iy / 2 ** lv)[:, 0]
+        total += bilinear(steered, ix / 2**lv, iy / 2**lv)[:, 0]
     return total / len(pyr)
 
 
 def ridge_value(pyr, ix, iy, b, level, contrast=None):
     c, s = _angle(b)
-    hs = _per_channel(pyr.hessians[level], None if contrast is None else 1.0 / np.asarray(contrast, float), 3)
+    hs = _per_channel(
+        pyr.hessians[level], None if contrast is None else 1.0 / np.asarray(contrast, float), 3
+    )
     ch = hs.shape[2] // 3
-    steered = np.abs(c * c * hs[..., :ch] + s * s * hs[..., ch:2 * ch] + 2 * c * s * hs[..., 2 * ch:])
-    return bilinear(steered.max(axis=2)[..., None] / RIDGE_KAPPA, ix / 2 ** level, iy / 2 ** level)[:, 0]
+    steered = np.abs(
+        c * c * hs[..., :ch] + s * s * hs[..., ch : 2 * ch] + 2 * c * s * hs[..., 2 * ch :]
+    )
+    return bilinear(steered.max(axis=2)[..., None] / RIDGE_KAPPA, ix / 2**level, iy / 2**level)[
+        :, 0
+    ]
 
 
 def foreground_value(pyr, bg, ix, iy, threshold, gain=None):
     total = np.zeros(ix.size)
     inv = None if gain is None else 1.0 / np.asarray(gain, float)
     for lv in range(len(pyr)):
-        diff = bilinear(_per_channel(pyr.levels[lv], inv, 1) - bg.levels[lv], ix / 2 ** lv, iy / 2 ** lv)
+        diff = bilinear(
+            _per_channel(pyr.levels[lv], inv, 1) - bg.levels[lv], ix / 2**lv, iy / 2**lv
+        )
         total += np.abs(diff).max(axis=1) > threshold
     return total / len(pyr)
 
 
 def colours(pyr, ix, iy, gain=None):
     inv = None if gain is None else 1.0 / np.asarray(gain, float)
-    return np.concatenate([bilinear(_per_channel(pyr.levels[lv], inv, 1), ix / 2 ** lv, iy / 2 ** lv)
-                           for lv in range(len(pyr))], axis=1)
+    return np.concatenate(
+        [
+            bilinear(_per_channel(pyr.levels[lv], inv, 1), ix / 2**lv, iy / 2**lv)
+            for lv in range(len(pyr))
+        ],
+        axis=1,
+    )
 
 
-def measure(camera, geom, pyr, bg, names, edge_layout, area_layout, threshold=0.12, template=None,
-            occlusion=True, exposure=None):
+def measure(
+    camera,
+    geom,
+    pyr,
+    bg,
+    names,
+    edge_layout,
+    area_layout,
+    threshold=0.12,
+    template=None,
+    occlusion=True,
+    exposure=None,
+):
     """Map name -> (values (N, L), visible (N, L)), computed sample by sample.
 
     ``exposure`` (gain, contrast per channel): the frame's colours are divided by the gains,
@@ -157,7 +197,9 @@ def measure(camera, geom, pyr, bg, names, edge_layout, area_layout, threshold=0.
     lb = limbs(camera, geom)
     n_part, n_limbs = lb["h0"].shape
     out = {m: (np.zeros((n_part, n_limbs)), np.zeros((n_part, n_limbs), bool)) for m in names}
-    widths = np.nanmean(np.where(np.isfinite(lb["h0"] + lb["h1"]), lb["h0"] + lb["h1"], np.nan), axis=0)
+    widths = np.nanmean(
+        np.where(np.isfinite(lb["h0"] + lb["h1"]), lb["h0"] + lb["h1"], np.nan), axis=0
+    )
     levels = ridge_levels(np.nan_to_num(widths), len(pyr))
     for n in range(n_part):
         for kind, layout in (("edge", edge_layout), ("area", area_layout)):
@@ -178,10 +220,22 @@ def measure(camera, geom, pyr, bg, names, edge_layout, area_layout, threshold=0.
                     _put(out, "edge", n, k, vals)
                 if kind == "area":
                     if "background" in names:
-                        _put(out, "background", n, k, foreground_value(pyr, bg, ix[sel], iy[sel], threshold, gain))
+                        _put(
+                            out,
+                            "background",
+                            n,
+                            k,
+                            foreground_value(pyr, bg, ix[sel], iy[sel], threshold, gain),
+                        )
                     if "ridge" in names:
                         b = _bin(*lb["normal"][n, k])
-                        _put(out, "ridge", n, k, ridge_value(pyr, ix[sel], iy[sel], b, levels[k], contrast))
+                        _put(
+                            out,
+                            "ridge",
+                            n,
+                            k,
+                            ridge_value(pyr, ix[sel], iy[sel], b, levels[k], contrast),
+                        )
                     if "template" in names:
                         ref, ref_ok = template.lookup(layout)
                         use = sel & ref_ok
@@ -206,7 +260,7 @@ def coverage(camera, geom, points, margin=1.0):
             d = b[n, m] - a[n, m]
             length = max(np.hypot(*d), 1e-6)
             rel = points - a[n, m]
-            u = (rel[:, 0] * d[0] + rel[:, 1] * d[1]) / length ** 2
+            u = (rel[:, 0] * d[0] + rel[:, 1] * d[1]) / length**2
             across = np.abs(rel[:, 0] * d[1] - rel[:, 1] * d[0]) / length
             half = lb["h0"][n, m] + u * (lb["h1"][n, m] - lb["h0"][n, m]) + margin
             covered |= (u >= 0) & (u <= 1) & (across <= half)

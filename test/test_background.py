@@ -69,8 +69,12 @@ def test_masked_median_is_closer_to_the_true_background(synth):
         cam = cal.cameras[name]
         frames = [seq.frame(k)[ci] for k in idx]
         true = seq.background(name)
-        sil = np.array([read_image(silhouette_path(synth.root, synth.subject, synth.walk, name, k), 0) > 0
-                        for k in idx])
+        sil = np.array(
+            [
+                read_image(silhouette_path(synth.root, synth.subject, synth.walk, name, k), 0) > 0
+                for k in idx
+            ]
+        )
         union = sil.any(axis=0)
         est = estimate_background(frames, cam, model, states)
         plain = np.median(np.stack(frames), axis=0).astype(np.uint8)
@@ -78,7 +82,11 @@ def test_masked_median_is_closer_to_the_true_background(synth):
         def err(img):
             return np.abs(img.astype(float) - true.astype(float)).max(axis=2)[union].mean()
 
-        assert err(est.image) < 0.45 * err(plain) and err(est.image) < 8.0, (name, err(est.image), err(plain))
+        assert err(est.image) < 0.45 * err(plain) and err(est.image) < 8.0, (
+            name,
+            err(est.image),
+            err(plain),
+        )
         # the widened mask holds the rendered person (feet, hands, hair included)
         wide = person_masks(model, states, cam)
         assert np.mean([m[s].mean() for m, s in zip(wide, sil)]) > 0.97
@@ -97,23 +105,49 @@ def test_joints_rows_are_held_until_the_next_one():
 
 
 def test_background_command_writes_where_track_finds_it(synth, tmp_path, capsys):
-    args = ["background", "--mobo", str(synth.root), "--subject", synth.subject, "--walk", synth.walk,
-            "--cameras", ",".join(synth.cameras), "--calib", str(synth.calibration_path),
-            "--joints", str(synth.truth_path), "--count", "8"]
+    args = [
+        "background",
+        "--mobo",
+        str(synth.root),
+        "--subject",
+        synth.subject,
+        "--walk",
+        synth.walk,
+        "--cameras",
+        ",".join(synth.cameras),
+        "--calib",
+        str(synth.calibration_path),
+        "--joints",
+        str(synth.truth_path),
+        "--count",
+        "8",
+    ]
     # the synthetic sequence has true backgrounds: not replaced unless asked
     assert main(args) == 2
     err = capsys.readouterr().err
-    assert len(err.strip().splitlines()) == 1 and "already holds background images (give --overwrite" in err
+    assert (
+        len(err.strip().splitlines()) == 1
+        and "already holds background images (give --overwrite" in err
+    )
     assert main(args + ["--out", str(tmp_path)]) == 0
     out = capsys.readouterr().out
     assert out.count("ghost") == len(synth.cameras)
     # the output root is a MoBo root whose bgImage the sequence's reader takes
     for name in synth.cameras:
-        img = read_image(tmp_path / "moboJpg" / synth.subject / "bgImage" / name / "backgroundImage22_00000000.jpg")
+        img = read_image(
+            tmp_path
+            / "moboJpg"
+            / synth.subject
+            / "bgImage"
+            / name
+            / "backgroundImage22_00000000.jpg"
+        )
         assert img.shape == seq_shape(synth)
     assert main(args[:-2] + ["--count", "4", "--out", str(tmp_path)]) == 2  # already there now
     capsys.readouterr()
 
 
 def seq_shape(synth):
-    return read_image(MoboSequence(synth.root, synth.subject, synth.walk, synth.cameras).frame_files(0)[0]).shape
+    return read_image(
+        MoboSequence(synth.root, synth.subject, synth.walk, synth.cameras).frame_files(0)[0]
+    ).shape

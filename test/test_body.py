@@ -12,10 +12,24 @@ from body_tracker.body import (
     rotation_about,
 )
 
-TABLE_1_1 = {"x": 1, "y": 1, "z": 1, "yaw": 1, "pitch": 1, "roll": 1, "right_hip_flexion": 1,
-             "left_hip_flexion": 1, "right_knee_flexion": 1, "left_knee_flexion": 1,
-             "right_shoulder_flexion": 1, "left_shoulder_flexion": 1, "right_elbow_flexion": 1,
-             "left_elbow_flexion": 1, "neck_flexion": 1, "neck_lateral": 1}
+TABLE_1_1 = {
+    "x": 1,
+    "y": 1,
+    "z": 1,
+    "yaw": 1,
+    "pitch": 1,
+    "roll": 1,
+    "right_hip_flexion": 1,
+    "left_hip_flexion": 1,
+    "right_knee_flexion": 1,
+    "left_knee_flexion": 1,
+    "right_shoulder_flexion": 1,
+    "left_shoulder_flexion": 1,
+    "right_elbow_flexion": 1,
+    "left_elbow_flexion": 1,
+    "neck_flexion": 1,
+    "neck_lateral": 1,
+}
 
 
 def test_walking_model_is_table_1_1():
@@ -24,9 +38,15 @@ def test_walking_model_is_table_1_1():
     assert len(m.limbs) == 10 and m.known_joints().all()
 
 
-@pytest.mark.parametrize("name, torso, dim, limbs, known", [
-    ("lower_body", True, 12, 6, 9), ("lower_body", False, 10, 5, 7),
-    ("single_limb", True, 5, 1, 2), ("full", True, 24, 10, 15)])
+@pytest.mark.parametrize(
+    "name, torso, dim, limbs, known",
+    [
+        ("lower_body", True, 12, 6, 9),
+        ("lower_body", False, 10, 5, 7),
+        ("single_limb", True, 5, 1, 2),
+        ("full", True, 24, 10, 15),
+    ],
+)
 def test_other_models(name, torso, dim, limbs, known):
     m = build_model(name, torso=torso)
     assert (m.dim, len(m.limbs), int(m.known_joints().sum())) == (dim, limbs, known)
@@ -36,7 +56,14 @@ def test_neutral_pose_is_an_upright_person():
     shape = BodyShape.from_stature(1.8)
     m = build_model("walking", shape)
     j = dict(zip(JOINT_NAMES, m.joint_positions(m.neutral_state()[None])[0]))
-    assert j["head"][2] > j["thorax"][2] > j["pelvis"][2] > j["right_knee"][2] > j["right_ankle"][2] > 0
+    assert (
+        j["head"][2]
+        > j["thorax"][2]
+        > j["pelvis"][2]
+        > j["right_knee"][2]
+        > j["right_ankle"][2]
+        > 0
+    )
     assert j["head"][2] == pytest.approx(1.8, abs=0.05)
     assert j["left_hip"][1] > 0 > j["right_hip"][1]  # y is the person's left
     np.testing.assert_allclose(j["pelvis"], 0.5 * (j["left_hip"] + j["right_hip"]), atol=1e-12)
@@ -50,7 +77,9 @@ def test_forward_kinematics_is_vectorised_consistently(rng):
     np.testing.assert_allclose(together, one_by_one, atol=1e-12)
     g = m.limb_geometry(states, whole=True)
     lengths = np.linalg.norm(g.end - g.start, axis=-1)
-    np.testing.assert_allclose(lengths, np.broadcast_to([lb.length for lb in m.limbs], lengths.shape))
+    np.testing.assert_allclose(
+        lengths, np.broadcast_to([lb.length for lb in m.limbs], lengths.shape)
+    )
     # cross-section axes stay orthonormal to the limb axis
     for c in (g.cross1, g.cross2):
         np.testing.assert_allclose(np.sum(c * g.axis, -1), 0.0, atol=1e-12)
@@ -61,7 +90,10 @@ def test_flexion_signs_match_their_names():
     m = build_model("walking")
     s = m.neutral_state()
     base = dict(zip(JOINT_NAMES, m.joint_positions(s[None])[0]))
-    for dof, joint in (("right_hip_flexion", "right_knee"), ("left_shoulder_flexion", "left_elbow")):
+    for dof, joint in (
+        ("right_hip_flexion", "right_knee"),
+        ("left_shoulder_flexion", "left_elbow"),
+    ):
         t = s.copy()
         t[m.dof_index(dof)] = 0.5
         moved = dict(zip(JOINT_NAMES, m.joint_positions(t[None])[0]))
@@ -85,15 +117,51 @@ def test_limits_reflect_and_yaw_wraps():
 
 
 def test_static_weights_recovered_from_tables_3_2_and_3_3():
-    names = ["thigh", "calf", "thigh", "calf", "torso", "upper_arm", "forearm", "upper_arm", "forearm", "head"]
+    names = [
+        "thigh",
+        "calf",
+        "thigh",
+        "calf",
+        "torso",
+        "upper_arm",
+        "forearm",
+        "upper_arm",
+        "forearm",
+        "head",
+    ]
     w = np.array([STATIC_WEIGHTS[n] for n in names])
     w = 10 * w / w.sum()
     # camera 3 of the thesis: merged weight / view-dependent weight is proportional to the
     # static weight.  The printed Table 3.2 lost its L. Forearm row; the weights sum to 10.
-    view = np.array([1.756245, 1.434011, 0.563740, 0.254320, 1.011449, 0.419396, 0.864819, 1.578187, 0.0, 1.326396])
+    view = np.array(
+        [
+            1.756245,
+            1.434011,
+            0.563740,
+            0.254320,
+            1.011449,
+            0.419396,
+            0.864819,
+            1.578187,
+            0.0,
+            1.326396,
+        ]
+    )
     view[8] = 10.0 - view.sum()
-    merged = np.array([0.698835, 1.902044, 0.224320, 0.337326, 0.067078, 0.027814, 1.720619, 0.104664, 1.574621,
-                       3.342680])
+    merged = np.array(
+        [
+            0.698835,
+            1.902044,
+            0.224320,
+            0.337326,
+            0.067078,
+            0.027814,
+            1.720619,
+            0.104664,
+            1.574621,
+            3.342680,
+        ]
+    )
     ratio = merged / view
     np.testing.assert_allclose(10 * ratio / ratio.sum(), w, rtol=2e-4)
 
@@ -102,7 +170,9 @@ def test_rotation_about_is_a_rotation(rng):
     axis = rng.normal(size=3)
     axis /= np.linalg.norm(axis)
     r = rotation_about(axis, rng.uniform(-3, 3, size=10))
-    np.testing.assert_allclose(r @ np.swapaxes(r, -1, -2), np.broadcast_to(np.eye(3), r.shape), atol=1e-12)
+    np.testing.assert_allclose(
+        r @ np.swapaxes(r, -1, -2), np.broadcast_to(np.eye(3), r.shape), atol=1e-12
+    )
     np.testing.assert_allclose(r @ axis, np.broadcast_to(axis, (10, 3)), atol=1e-12)
 
 
@@ -123,7 +193,9 @@ def test_the_head_cylinder_is_the_head_not_the_neck_or_the_crown():
     others = [i for i in range(len(m.limbs)) if i != h]
     np.testing.assert_allclose(cyl.start[:, others], whole.start[:, others])
     np.testing.assert_allclose(cyl.end[:, others], whole.end[:, others])
-    np.testing.assert_allclose(m.joint_positions(s)[0, JOINT_NAMES.index("head")], crown, atol=1e-12)
+    np.testing.assert_allclose(
+        m.joint_positions(s)[0, JOINT_NAMES.index("head")], crown, atol=1e-12
+    )
 
 
 def test_anatomical_limits_are_narrower_and_keep_a_walk():
@@ -133,6 +205,7 @@ def test_anatomical_limits_are_narrower_and_keep_a_walk():
     for any motion; every anatomical range lies inside the thesis's.
     """
     from body_tracker.body import JOINT_LIMITS, joint_limits
+
     assert JOINT_LIMITS == ("anatomical", "thesis")
     for name in ("walking", "lower_body", "full"):
         thesis = build_model(name, limits="thesis")

@@ -62,13 +62,24 @@ def test_reads_the_spec_example(tmp_path):
     assert isinstance(ocv, OpenCVCamera) and ocv.d.size == 5
     # the principal point projects from straight ahead in both
     for cam in (tsai, ocv):
-        np.testing.assert_allclose(cam.project(np.array([[0.0, 0.0, 0.0]]))[0], [320.0, 243.0], atol=1e-9)
+        np.testing.assert_allclose(
+            cam.project(np.array([[0.0, 0.0, 0.0]]))[0], [320.0, 243.0], atol=1e-9
+        )
 
 
 def test_round_trip_keeps_every_value_and_writes_decimal_points(tmp_path):
-    cams = {"a": tsai_camera("a", kappa1=-3e-4),
-            "b": OpenCVCamera("b", 640, 480, np.diag([700.0, 710.0, 1.0]) + [[0, 0, 320], [0, 0, 240], [0, 0, 0]],
-                              [-0.1, 0.02, 0.001, 0.0], [0.1, 0.2, 0.3], [0.0, 1.0, 5.0])}
+    cams = {
+        "a": tsai_camera("a", kappa1=-3e-4),
+        "b": OpenCVCamera(
+            "b",
+            640,
+            480,
+            np.diag([700.0, 710.0, 1.0]) + [[0, 0, 320], [0, 0, 240], [0, 0, 0]],
+            [-0.1, 0.02, 0.001, 0.0],
+            [0.1, 0.2, 0.3],
+            [0.0, 1.0, 5.0],
+        ),
+    }
     path = tmp_path / "out.yaml"
     save_calibration(path, Calibration("map", cams))
     text = path.read_text()
@@ -83,21 +94,31 @@ def test_round_trip_keeps_every_value_and_writes_decimal_points(tmp_path):
         np.testing.assert_allclose(back.cameras[name].project(p), cam.project(p), atol=1e-9)
 
 
-@pytest.mark.parametrize("edit, message", [
-    (lambda t: t.replace("        f: 8.0\n", ""), "camera 'vr03_7' tsai: missing key 'f'"),
-    (lambda t: t.replace("f: 8.0", "f: .nan"), "'f' is not finite"),
-    (lambda t: t.replace("f: 8.0", "f: -8.0"), "'f' must be positive"),
-    (lambda t: t.replace("f: 8.0", "f: 0.0"), "'f' must be positive"),
-    (lambda t: t.replace("kappa1: 0.0005", "kappa1: abc"), "'kappa1' must be a number"),
-    (lambda t: t.replace("model: opencv", "model: fisheye"), "unknown model 'fisheye'"),
-    (lambda t: t.replace("cameras: [vr03_7, vr05_7]", "cameras: [vr03_7, vr09_7]"),
-     "camera 'vr09_7' has no parameters"),
-    (lambda t: t.replace("k: [800.0, 0.0,", "k: [800.0,"), "'k' must be a list of 9"),
-    (lambda t: t.replace("ros__parameters", "parameters"), "no 'ros__parameters'"),
-    (lambda t: t + "\n  bad: [unclosed\n", "not valid YAML"),
-    (lambda t: t.replace("image_width: 640\n      image_height: 486\n      tsai",
-                         "image_width: 0\n      image_height: 486\n      tsai"), "'image_width' must be positive"),
-])
+@pytest.mark.parametrize(
+    "edit, message",
+    [
+        (lambda t: t.replace("        f: 8.0\n", ""), "camera 'vr03_7' tsai: missing key 'f'"),
+        (lambda t: t.replace("f: 8.0", "f: .nan"), "'f' is not finite"),
+        (lambda t: t.replace("f: 8.0", "f: -8.0"), "'f' must be positive"),
+        (lambda t: t.replace("f: 8.0", "f: 0.0"), "'f' must be positive"),
+        (lambda t: t.replace("kappa1: 0.0005", "kappa1: abc"), "'kappa1' must be a number"),
+        (lambda t: t.replace("model: opencv", "model: fisheye"), "unknown model 'fisheye'"),
+        (
+            lambda t: t.replace("cameras: [vr03_7, vr05_7]", "cameras: [vr03_7, vr09_7]"),
+            "camera 'vr09_7' has no parameters",
+        ),
+        (lambda t: t.replace("k: [800.0, 0.0,", "k: [800.0,"), "'k' must be a list of 9"),
+        (lambda t: t.replace("ros__parameters", "parameters"), "no 'ros__parameters'"),
+        (lambda t: t + "\n  bad: [unclosed\n", "not valid YAML"),
+        (
+            lambda t: t.replace(
+                "image_width: 640\n      image_height: 486\n      tsai",
+                "image_width: 0\n      image_height: 486\n      tsai",
+            ),
+            "'image_width' must be positive",
+        ),
+    ],
+)
 def test_bad_files_name_the_file_camera_and_key(tmp_path, edit, message):
     path = _write(tmp_path, edit(EXAMPLE))
     with pytest.raises(InputError) as err:
@@ -129,22 +150,40 @@ def _example_with(**changes):
     return yaml.safe_dump(doc)
 
 
-@pytest.mark.parametrize("changes, needle", [
-    ({"vr03_7__image_width": 640.7}, "'image_width' must be a whole number of pixels"),
-    ({"vr05_7__image_height": 1e9}, "'image_height' must be a whole number of pixels"),
-    ({"vr05_7__opencv__rvec": [1e308, 0.0, 0.0]}, "'rvec' is not a rotation in radians"),
-    ({"vr05_7__opencv__tvec": [0.0, 0.0, 1e308]}, "m from the world origin"),
-    ({"vr03_7__tsai__tz": 1e12}, "m from the world origin"),
-    ({"vr03_7__tsai__rx": 1e300}, "rx, ry, rz is not a rotation in radians"),
-    ({"vr05_7__opencv__tvec": [0.0, 0.0, -4.0]}, "faces away from the scene"),  # the scene behind it
-    ({"vr03_7__tsai__tz": -4000.0}, "faces away from the scene"),  # the world -> camera sign slipped
-    ({"vr05_7__opencv__k": [800.0, 0.0, 320.0, 0.0, 8e7, 243.0, 0.0, 0.0, 1.0]}, "not plausible"),
-    ({"vr05_7__opencv__k": [800.0, 0.0, 320.0, 0.0, 800.0, 243.0, 0.0, 0.0, 0.0]}, "not a camera matrix"),
-    ({"vr05_7__opencv__k": [800.0, 0.0, 32000.0, 0.0, 800.0, 243.0, 0.0, 0.0, 1.0]}, "principal point"),
-    ({"vr03_7__tsai__cx": -5000.0}, "principal point"),
-    ({"cameras": ["vr03_7", "vr03_7"]}, "names 'vr03_7' twice"),
-    ({"cameras": ["vr03_7", "2d"]}, "camera name '2d'"),
-])
+@pytest.mark.parametrize(
+    "changes, needle",
+    [
+        ({"vr03_7__image_width": 640.7}, "'image_width' must be a whole number of pixels"),
+        ({"vr05_7__image_height": 1e9}, "'image_height' must be a whole number of pixels"),
+        ({"vr05_7__opencv__rvec": [1e308, 0.0, 0.0]}, "'rvec' is not a rotation in radians"),
+        ({"vr05_7__opencv__tvec": [0.0, 0.0, 1e308]}, "m from the world origin"),
+        ({"vr03_7__tsai__tz": 1e12}, "m from the world origin"),
+        ({"vr03_7__tsai__rx": 1e300}, "rx, ry, rz is not a rotation in radians"),
+        (
+            {"vr05_7__opencv__tvec": [0.0, 0.0, -4.0]},
+            "faces away from the scene",
+        ),  # the scene behind it
+        (
+            {"vr03_7__tsai__tz": -4000.0},
+            "faces away from the scene",
+        ),  # the world -> camera sign slipped
+        (
+            {"vr05_7__opencv__k": [800.0, 0.0, 320.0, 0.0, 8e7, 243.0, 0.0, 0.0, 1.0]},
+            "not plausible",
+        ),
+        (
+            {"vr05_7__opencv__k": [800.0, 0.0, 320.0, 0.0, 800.0, 243.0, 0.0, 0.0, 0.0]},
+            "not a camera matrix",
+        ),
+        (
+            {"vr05_7__opencv__k": [800.0, 0.0, 32000.0, 0.0, 800.0, 243.0, 0.0, 0.0, 1.0]},
+            "principal point",
+        ),
+        ({"vr03_7__tsai__cx": -5000.0}, "principal point"),
+        ({"cameras": ["vr03_7", "vr03_7"]}, "names 'vr03_7' twice"),
+        ({"cameras": ["vr03_7", "2d"]}, "camera name '2d'"),
+    ],
+)
 def test_implausible_calibrations_are_refused_by_name(tmp_path, changes, needle):
     path = _write(tmp_path, _example_with(**changes))
     with pytest.raises(InputError, match=".*".join([str(path).replace(".", r"\.")])) as e:

@@ -24,7 +24,7 @@ def test_tsai_projection_agrees_with_closed_form_backprojection(kappa1, rng):
 def test_distortion_cubic_is_solved_exactly(kappa1):
     ru = np.concatenate([[0.0, 1e-12, 1e-6], np.linspace(0.01, 3.0, 300)])
     rd = distort_radius(ru, kappa1)
-    np.testing.assert_allclose(rd * (1 + kappa1 * rd ** 2), ru, rtol=1e-13, atol=1e-15)
+    np.testing.assert_allclose(rd * (1 + kappa1 * rd**2), ru, rtol=1e-13, atol=1e-15)
     # the physical root: continuous from rd = ru at the centre, monotonic
     assert rd[0] == 0.0 and np.all(np.diff(rd) > 0)
 
@@ -50,8 +50,11 @@ def test_rotation_angles_round_trip(rng):
 
 def test_opencv_model_matches_cv2_project_points(rng):
     k = np.array([[900.0, 0.0, 330.0], [0.0, 905.0, 250.0], [0.0, 0.0, 1.0]])
-    for d in ([-0.2, 0.08, 0.001, -0.002], [-0.2, 0.08, 0.001, -0.002, -0.01],
-              [-0.2, 0.08, 0.001, -0.002, -0.01, 0.01, 0.002, 0.001]):
+    for d in (
+        [-0.2, 0.08, 0.001, -0.002],
+        [-0.2, 0.08, 0.001, -0.002, -0.01],
+        [-0.2, 0.08, 0.001, -0.002, -0.01, 0.01, 0.002, 0.001],
+    ):
         cam = OpenCVCamera("o", 640, 486, k, d, [0.1, -0.2, 0.05], [0.1, -0.5, 4.0])
         pts = rng.uniform(-1, 1, size=(500, 3))
         ref, _ = cv2.projectPoints(pts, cam.rvec, cam.translation, k, np.asarray(d))
@@ -68,7 +71,9 @@ def test_local_scale_matches_finite_differences(camera, rng):
     side = np.cross(ray, [0.0, 0.0, 1.0])
     side /= np.linalg.norm(side, axis=1, keepdims=True)
     eps = 1e-4
-    fd = np.linalg.norm(camera.project(p + eps * side) - camera.project(p - eps * side), axis=1) / (2 * eps)
+    fd = np.linalg.norm(
+        camera.project(p + eps * side) - camera.project(p - eps * side), axis=1
+    ) / (2 * eps)
     np.testing.assert_allclose(camera.pixels_per_metre(p), fd, rtol=0.01)
 
 

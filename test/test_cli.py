@@ -16,18 +16,40 @@ SUBJECT, WALK = "04002", "slowWalk"
 
 @pytest.fixture(scope="module")
 def seq(tmp_path_factory):
-    return synthesize(tmp_path_factory.mktemp("cli_seq"), frames=6, seed=3, subject=SUBJECT, walk=WALK)
+    return synthesize(
+        tmp_path_factory.mktemp("cli_seq"), frames=6, seed=3, subject=SUBJECT, walk=WALK
+    )
 
 
 def cli(*args, timeout=600):
-    return subprocess.run([sys.executable, "-m", "body_tracker.cli", *map(str, args)], capture_output=True,
-                          text=True, timeout=timeout)
+    return subprocess.run(
+        [sys.executable, "-m", "body_tracker.cli", *map(str, args)],
+        capture_output=True,
+        text=True,
+        timeout=timeout,
+    )
 
 
 def track_args(seq, out, root=None, calib=None, init=None, cameras=None, extra=()):
-    return ["track", "--mobo", root or seq.root, "--subject", SUBJECT, "--walk", WALK,
-            "--cameras", ",".join(cameras or seq.cameras), "--calib", calib or seq.calibration_path,
-            "--init", init or seq.truth_path, "--out", out, "--quiet", *extra]
+    return [
+        "track",
+        "--mobo",
+        root or seq.root,
+        "--subject",
+        SUBJECT,
+        "--walk",
+        WALK,
+        "--cameras",
+        ",".join(cameras or seq.cameras),
+        "--calib",
+        calib or seq.calibration_path,
+        "--init",
+        init or seq.truth_path,
+        "--out",
+        out,
+        "--quiet",
+        *extra,
+    ]
 
 
 def one_line_error(r, *needles):
@@ -43,20 +65,44 @@ def one_line_error(r, *needles):
 @pytest.mark.slow
 def test_track_then_eval(seq, tmp_path):
     out = tmp_path / "result.csv"
-    r = cli(*track_args(seq, out, extra=["--model", "lower_body", "--particles", "500", "--layers", "2",
-                                         "--measurements", "edge,background,coverage", "--seed", "1",
-                                         "--overlays", tmp_path / "ov", "--overlay-every", "5"]))
+    r = cli(
+        *track_args(
+            seq,
+            out,
+            extra=[
+                "--model",
+                "lower_body",
+                "--particles",
+                "500",
+                "--layers",
+                "2",
+                "--measurements",
+                "edge,background,coverage",
+                "--seed",
+                "1",
+                "--overlays",
+                tmp_path / "ov",
+                "--overlay-every",
+                "5",
+            ],
+        )
+    )
     assert r.returncode == 0, r.stderr
     e = cli("eval", out, seq.truth_path, "--json")
     assert e.returncode == 0, e.stderr
     report = json.loads(e.stdout)
     assert report["frames"] == 6
     assert report["mean_mm"] <= 40.0, report["mean_mm"]
-    assert sorted(p.name for p in (tmp_path / "ov").iterdir()) == ["overlay_00000.png", "overlay_00005.png"]
+    assert sorted(p.name for p in (tmp_path / "ov").iterdir()) == [
+        "overlay_00000.png",
+        "overlay_00005.png",
+    ]
 
 
 def test_missing_and_empty_directories(seq, tmp_path):
-    one_line_error(cli(*track_args(seq, tmp_path / "r.csv", root=tmp_path / "nowhere")), tmp_path / "nowhere")
+    one_line_error(
+        cli(*track_args(seq, tmp_path / "r.csv", root=tmp_path / "nowhere")), tmp_path / "nowhere"
+    )
     empty = tmp_path / "empty"
     empty.mkdir()
     one_line_error(cli(*track_args(seq, tmp_path / "r.csv", root=empty)), empty)
@@ -86,12 +132,15 @@ def test_unreadable_image(seq, tmp_path):
     one_line_error(cli(*track_args(seq, tmp_path / "r.csv", root=root)), bad.name)
 
 
-@pytest.mark.parametrize("change, needle", [
-    (lambda t, cam: t.replace("kappa1:", "kappa_one:", 1), "kappa1"),
-    (lambda t, cam: t.replace("kappa1:", "kappa1: .nan, old_k:", 1), "kappa1"),
-    (lambda t, cam: _set_f(t, "-3.0"), "'f' must be positive"),
-    (lambda t, cam: _set_f(t, "0.0"), "'f' must be positive"),
-])
+@pytest.mark.parametrize(
+    "change, needle",
+    [
+        (lambda t, cam: t.replace("kappa1:", "kappa_one:", 1), "kappa1"),
+        (lambda t, cam: t.replace("kappa1:", "kappa1: .nan, old_k:", 1), "kappa1"),
+        (lambda t, cam: _set_f(t, "-3.0"), "'f' must be positive"),
+        (lambda t, cam: _set_f(t, "0.0"), "'f' must be positive"),
+    ],
+)
 def test_bad_calibration(seq, tmp_path, change, needle):
     cal = tmp_path / "cal.yaml"
     cal.write_text(change(Path(seq.calibration_path).read_text(), seq.cameras[0]))
@@ -117,21 +166,37 @@ def test_init_file_without_the_needed_joints(seq, tmp_path):
 def test_unwritable_output(seq, tmp_path):
     blocker = tmp_path / "file"
     blocker.write_text("x")
-    r = cli(*track_args(seq, blocker / "sub" / "r.csv", extra=["--frames", "2", "--particles", "20",
-                                                             "--model", "lower_body"]))
+    r = cli(
+        *track_args(
+            seq,
+            blocker / "sub" / "r.csv",
+            extra=["--frames", "2", "--particles", "20", "--model", "lower_body"],
+        )
+    )
     one_line_error(r, blocker)
 
 
-@pytest.mark.parametrize("option, value", [
-    ("--outlier-z", "0"), ("--outlier-z", "-1"), ("--neck-sigma", "-0.1"), ("--layers", "0"),
-    ("--ground-sigma", "-1"), ("--arm-sigma", "-1"), ("--loss-support", "1.5"), ("--exposure", "auto"),
-    ("--joint-limits", "loose")])
+@pytest.mark.parametrize(
+    "option, value",
+    [
+        ("--outlier-z", "0"),
+        ("--outlier-z", "-1"),
+        ("--neck-sigma", "-0.1"),
+        ("--layers", "0"),
+        ("--ground-sigma", "-1"),
+        ("--arm-sigma", "-1"),
+        ("--loss-support", "1.5"),
+        ("--exposure", "auto"),
+        ("--joint-limits", "loose"),
+    ],
+)
 def test_bad_tracker_settings_name_the_setting(seq, tmp_path, option, value):
     r = cli(*track_args(seq, tmp_path / "r.csv", extra=[option, value, "--model", "lower_body"]))
     one_line_error(r, option)
 
 
 # -- outputs never destroy inputs -------------------------------------------------------
+
 
 def _copy_inputs(seq, tmp_path):
     init, calib = tmp_path / "init.csv", tmp_path / "cal.yaml"
@@ -140,8 +205,17 @@ def _copy_inputs(seq, tmp_path):
     return init, calib
 
 
-@pytest.mark.parametrize("which", ["--init", "--calib", "--init via ..", "--diagnostics = --init",
-                                   "--out = --diagnostics", "--out in the frames"])
+@pytest.mark.parametrize(
+    "which",
+    [
+        "--init",
+        "--calib",
+        "--init via ..",
+        "--diagnostics = --init",
+        "--out = --diagnostics",
+        "--out in the frames",
+    ],
+)
 def test_an_output_equal_to_an_input_is_refused_and_the_input_unchanged(seq, tmp_path, which):
     init, calib = _copy_inputs(seq, tmp_path)
     before = {p: p.read_bytes() for p in (init, calib)}
@@ -162,8 +236,16 @@ def test_an_output_equal_to_an_input_is_refused_and_the_input_unchanged(seq, tmp
         extra, needle = ["--diagnostics", out], "both name"
     else:
         out = frame
-    r = cli(*track_args(seq, out, root=root, calib=calib, init=init,
-                        extra=["--model", "lower_body", "--particles", "10", *extra]))
+    r = cli(
+        *track_args(
+            seq,
+            out,
+            root=root,
+            calib=calib,
+            init=init,
+            extra=["--model", "lower_body", "--particles", "10", *extra],
+        )
+    )
     one_line_error(r, needle)
     assert {p: p.read_bytes() for p in (init, calib)} == before
     assert frame.read_bytes() == frame_bytes
@@ -172,13 +254,19 @@ def test_an_output_equal_to_an_input_is_refused_and_the_input_unchanged(seq, tmp
 def test_an_output_under_a_file_is_refused_before_tracking(seq, tmp_path):
     blocker = tmp_path / "file"
     blocker.write_text("x")
-    r = cli(*track_args(seq, tmp_path / "r.csv", extra=["--overlays", blocker / "ov", "--model", "lower_body"]))
+    r = cli(
+        *track_args(
+            seq, tmp_path / "r.csv", extra=["--overlays", blocker / "ov", "--model", "lower_body"]
+        )
+    )
     one_line_error(r, "--overlays", blocker)
     assert not (tmp_path / "r.csv").exists()
 
 
 @pytest.mark.slow
-def test_synth_into_a_non_empty_directory_needs_overwrite_and_replaces_only_its_own_files(tmp_path):
+def test_synth_into_a_non_empty_directory_needs_overwrite_and_replaces_only_its_own_files(
+    tmp_path,
+):
     out = tmp_path / "seq"
     assert cli("synth", out, "--frames", "4", "--seed", "3").returncode == 0
     frames = _frames_dir(out, "vr03_7")
@@ -204,8 +292,21 @@ def test_synth_into_a_file_is_refused(tmp_path):
 
 def test_mobo2bag_overwrite_keeps_foreign_files(seq, tmp_path):
     out = tmp_path / "bag"
-    base = ["mobo2bag", "--mobo", seq.root, "--subject", SUBJECT, "--walk", WALK, "--cameras",
-            ",".join(seq.cameras), "--calib", seq.calibration_path, "--out", out]
+    base = [
+        "mobo2bag",
+        "--mobo",
+        seq.root,
+        "--subject",
+        SUBJECT,
+        "--walk",
+        WALK,
+        "--cameras",
+        ",".join(seq.cameras),
+        "--calib",
+        seq.calibration_path,
+        "--out",
+        out,
+    ]
     assert cli(*base).returncode == 0
     (out / "notes.txt").write_text("mine\n")
     one_line_error(cli(*base, "--overwrite"), "notes.txt")
@@ -219,8 +320,11 @@ def test_cameras_missing_different_frames_are_refused_naming_the_frames(seq, tmp
     (_frames_dir(root, b) / "im22_00000004.jpg").unlink()  # pairing by position would be wrong
     for cam in seq.cameras[2:]:
         (_frames_dir(root, cam) / "im22_00000005.jpg").unlink()
-    line = one_line_error(cli(*track_args(seq, tmp_path / "r.csv", root=root)), f"{a} lacks frame 2;",
-                          f"{b} lacks frame 4;")
+    line = one_line_error(
+        cli(*track_args(seq, tmp_path / "r.csv", root=root)),
+        f"{a} lacks frame 2;",
+        f"{b} lacks frame 4;",
+    )
     assert "different frames" in line
 
 
@@ -230,8 +334,12 @@ def test_an_absurd_initial_pose_is_refused_before_the_fit(seq, tmp_path):
     cells[1] = "1e300"  # pelvis_x
     init = tmp_path / "init.csv"
     init.write_text("\n".join([lines[0], ",".join(cells)] + lines[2:]) + "\n")
-    one_line_error(cli(*track_args(seq, tmp_path / "r.csv", init=init, extra=["--model", "lower_body"])),
-                   init, "pelvis_x", "not a plausible position")
+    one_line_error(
+        cli(*track_args(seq, tmp_path / "r.csv", init=init, extra=["--model", "lower_body"])),
+        init,
+        "pelvis_x",
+        "not a plausible position",
+    )
 
 
 def test_an_init_file_without_the_start_frame_is_refused(seq, tmp_path):
@@ -239,5 +347,8 @@ def test_an_init_file_without_the_start_frame_is_refused(seq, tmp_path):
     init = tmp_path / "init.csv"
     lines = Path(seq.truth_path).read_text().splitlines()
     init.write_text("\n".join([lines[0], lines[2]]) + "\n")  # frame 1 only
-    one_line_error(cli(*track_args(seq, tmp_path / "r.csv", init=init, extra=["--model", "lower_body"])),
-                   "--init", "no row for frame 0")
+    one_line_error(
+        cli(*track_args(seq, tmp_path / "r.csv", init=init, extra=["--model", "lower_body"])),
+        "--init",
+        "no row for frame 0",
+    )

@@ -25,11 +25,29 @@ def install(tmp_path_factory):
         pytest.skip("colcon is not installed (pip install colcon-core colcon-ros)")
     work = tmp_path_factory.mktemp("colcon")
     src = work / "src" / "body_tracker"
-    shutil.copytree(ROOT, src, ignore=shutil.ignore_patterns(".venv", "build", "install", "log", ".git",
-                                                             "__pycache__", "*.egg-info", "demo-output"))
-    r = subprocess.run([colcon, "build", "--base-paths", str(work / "src"), "--build-base", str(work / "build"),
-                        "--install-base", str(work / "install")], cwd=work, capture_output=True, text=True,
-                       timeout=600)
+    shutil.copytree(
+        ROOT,
+        src,
+        ignore=shutil.ignore_patterns(
+            ".venv", "build", "install", "log", ".git", "__pycache__", "*.egg-info", "demo-output"
+        ),
+    )
+    r = subprocess.run(
+        [
+            colcon,
+            "build",
+            "--base-paths",
+            str(work / "src"),
+            "--build-base",
+            str(work / "build"),
+            "--install-base",
+            str(work / "install"),
+        ],
+        cwd=work,
+        capture_output=True,
+        text=True,
+        timeout=600,
+    )
     assert r.returncode == 0, r.stdout + r.stderr
     return work / "install"
 
@@ -38,16 +56,29 @@ def test_executables_are_where_ros2_run_looks(install):
     for name in NODES:
         exe = install / "body_tracker" / "lib" / "body_tracker" / name
         assert exe.is_file(), f"{exe} missing"
-    assert (install / "body_tracker" / "share" / "ament_index" / "resource_index" / "packages"
-            / "body_tracker").is_file()
+    assert (
+        install
+        / "body_tracker"
+        / "share"
+        / "ament_index"
+        / "resource_index"
+        / "packages"
+        / "body_tracker"
+    ).is_file()
     assert (install / "body_tracker" / "share" / "body_tracker" / "package.xml").is_file()
-    assert (install / "body_tracker" / "share" / "body_tracker" / "config" / "tracker.yaml").is_file()
-    assert (install / "body_tracker" / "share" / "body_tracker" / "launch" / "body_tracker.launch.py").is_file()
+    assert (
+        install / "body_tracker" / "share" / "body_tracker" / "config" / "tracker.yaml"
+    ).is_file()
+    assert (
+        install / "body_tracker" / "share" / "body_tracker" / "launch" / "body_tracker.launch.py"
+    ).is_file()
 
 
 def test_synchronizer_starts_and_stops_cleanly(install):
     exe = install / "body_tracker" / "lib" / "body_tracker" / "synchronizer"
-    p = subprocess.Popen([sys.executable, str(exe)], stdout=subprocess.PIPE, stderr=subprocess.STDOUT)
+    p = subprocess.Popen(
+        [sys.executable, str(exe)], stdout=subprocess.PIPE, stderr=subprocess.STDOUT
+    )
     # up once it has logged that it is matching; then it must still be running (the pipe is
     # read unbuffered, so that nothing waits in a reader's buffer while select sleeps)
     seen, deadline = b"", time.monotonic() + 60

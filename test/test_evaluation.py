@@ -39,7 +39,10 @@ def test_csv_round_trip_with_unknowns_and_extra_columns(tmp_path):
     p = tmp_path / "j.csv"
     write_joints(p, [10, 11, 12, 13], pos)
     header = p.read_text().splitlines()[0].split(",")
-    assert header[:4] == ["frame", "pelvis_x", "pelvis_y", "pelvis_z"] and header[-1] == "left_wrist_z"
+    assert (
+        header[:4] == ["frame", "pelvis_x", "pelvis_y", "pelvis_z"]
+        and header[-1] == "left_wrist_z"
+    )
     assert len(header) == 46
     back = read_joints(p)
     np.testing.assert_allclose(back.positions, pos, atol=1e-6)
@@ -48,11 +51,16 @@ def test_csv_round_trip_with_unknowns_and_extra_columns(tmp_path):
     np.testing.assert_allclose(read_joints(p).positions, pos, atol=1e-6)
 
 
-@pytest.mark.parametrize("text, message", [
-    ("", "is empty"), ("x,y\n1,2\n", "first column must be 'frame'"),
-    ("frame,pelvis_x\n", "no rows"), ("frame,pelvis_x\nzero,1\n", "not an integer"),
-    ("frame,pelvis_x\n0,abc\n", "not a number"),
-])
+@pytest.mark.parametrize(
+    "text, message",
+    [
+        ("", "is empty"),
+        ("x,y\n1,2\n", "first column must be 'frame'"),
+        ("frame,pelvis_x\n", "no rows"),
+        ("frame,pelvis_x\nzero,1\n", "not an integer"),
+        ("frame,pelvis_x\n0,abc\n", "not a number"),
+    ],
+)
 def test_bad_csv(tmp_path, text, message):
     p = tmp_path / "bad.csv"
     p.write_text(text)

@@ -17,7 +17,14 @@ import reference as ref
 from body_tracker import measurements as M
 from body_tracker.body import build_model
 from body_tracker.camera import OpenCVCamera, look_at
-from body_tracker.projection import Sampling, area_layout, edge_layout, fixed_layout, place, project_limbs
+from body_tracker.projection import (
+    Sampling,
+    area_layout,
+    edge_layout,
+    fixed_layout,
+    place,
+    project_limbs,
+)
 from body_tracker.pyramid import Pyramid
 
 pytestmark = pytest.mark.slow
@@ -28,12 +35,17 @@ TOL = 1e-4
 def _opencv_camera():
     rot, t = look_at(np.array([0.5, -4.5, 1.4]), np.array([0.0, 0.0, 0.9]))
     k = np.array([[610.0, 0.4, 318.0], [0.0, 605.0, 247.0], [0.0, 0.0, 1.0]])
-    return OpenCVCamera("cv", 640, 486, k, [-0.21, 0.08, 0.0012, -0.0009, -0.01],
-                        cv2.Rodrigues(rot)[0].ravel(), t)
+    return OpenCVCamera(
+        "cv", 640, 486, k, [-0.21, 0.08, 0.0012, -0.0009, -0.01], cv2.Rodrigues(rot)[0].ravel(), t
+    )
 
 
-CAMERAS = [tsai_camera("side", (0.3, -4.5, 1.0), kappa1=4e-4), tsai_camera("oblique", (3.5, -3.0, 1.8), kappa1=-3e-4),
-           tsai_camera("front", (4.2, 0.4, 1.3), kappa1=6e-4), _opencv_camera()]
+CAMERAS = [
+    tsai_camera("side", (0.3, -4.5, 1.0), kappa1=4e-4),
+    tsai_camera("oblique", (3.5, -3.0, 1.8), kappa1=-3e-4),
+    tsai_camera("front", (4.2, 0.4, 1.3), kappa1=6e-4),
+    _opencv_camera(),
+]
 
 
 @pytest.fixture(scope="module")
@@ -42,8 +54,15 @@ def scene():
     model = build_model("walking")
     base = model.neutral_state()
     base[:3] = [0.0, 0.0, 0.95]
-    for name, angle in (("right_hip", 0.45), ("left_hip", -0.35), ("right_knee", 0.6), ("left_knee", 0.2),
-                        ("right_shoulder", -0.4), ("left_shoulder", 0.5), ("right_elbow", 0.7)):
+    for name, angle in (
+        ("right_hip", 0.45),
+        ("left_hip", -0.35),
+        ("right_knee", 0.6),
+        ("left_knee", 0.2),
+        ("right_shoulder", -0.4),
+        ("left_shoulder", 0.5),
+        ("right_elbow", 0.7),
+    ):
         base[model.dof_index(name + "_flexion")] = angle
     states = np.repeat(base[None], 9, axis=0)
     states[1:] += rng.normal(0, 1, states[1:].shape) * np.where(model.is_angle, 0.25, 0.06)
@@ -63,7 +82,9 @@ def test_limb_parameters_follow_the_camera_model(scene, cam):
     lb = ref.limbs(cam, geom)
     np.testing.assert_allclose(proj.start_px, lb["px"][0], atol=1e-9)
     np.testing.assert_allclose(proj.end_px, lb["px"][2], atol=1e-9)
-    whole = np.isfinite(lb["px"]).all(axis=(0, 3))  # a limb with a point beyond the lens's fold is unusable
+    whole = np.isfinite(lb["px"]).all(
+        axis=(0, 3)
+    )  # a limb with a point beyond the lens's fold is unusable
     np.testing.assert_allclose(proj.mid_px[whole], lb["px"][1][whole], atol=1e-9)
     np.testing.assert_allclose(proj.half0, lb["h0"], atol=1e-9)
     np.testing.assert_allclose(proj.half1[whole], lb["h1"][whole], atol=1e-9)
@@ -99,7 +120,9 @@ def test_positions_and_visibility_equal_the_reference(scene, cam, occlusion):
 def test_measurements_equal_the_reference(scene, cam, exposure):
     model, states = scene["model"], scene["states"]
     image = scene["image"]
-    if exposure == "gain":  # a darker, bluer frame than the background's: gains and contrasts differ from 1
+    if (
+        exposure == "gain"
+    ):  # a darker, bluer frame than the background's: gains and contrasts differ from 1
         image = np.clip(image * np.array([1.3, 0.8, 0.6]), 0, 255).astype(np.uint8)
     pyr, bg = Pyramid(image), Pyramid(scene["background"])
     geom = model.limb_geometry(states)
@@ -111,12 +134,24 @@ def test_measurements_equal_the_reference(scene, cam, exposure):
         assert np.ptp(frame.exposure.gain) > 0.2 and np.ptp(frame.exposure.contrast) > 0.2
     names = ("edge", "ridge", "background", "template")
     fast = M.measure(frame, proj, names, Sampling(), True, template)
-    slow = ref.measure(cam, geom, pyr, bg, names, edge_layout(proj, Sampling()), area_layout(proj, Sampling()),
-                       0.12, template, exposure=frame.exposure if exposure == "gain" else None)
+    slow = ref.measure(
+        cam,
+        geom,
+        pyr,
+        bg,
+        names,
+        edge_layout(proj, Sampling()),
+        area_layout(proj, Sampling()),
+        0.12,
+        template,
+        exposure=frame.exposure if exposure == "gain" else None,
+    )
     for name in names:
         np.testing.assert_array_equal(fast[name][1], slow[name][1], err_msg=name)
         np.testing.assert_allclose(fast[name][0], slow[name][0], atol=TOL, err_msg=name)
-    assert fast["edge"][1][:-1].any() and not fast["edge"][1].all()  # seen and unseen limbs both occur
+    assert (
+        fast["edge"][1][:-1].any() and not fast["edge"][1].all()
+    )  # seen and unseen limbs both occur
 
 
 def test_template_capture_reads_the_first_frame(scene):
@@ -136,7 +171,9 @@ def test_coverage_equals_the_reference(scene):
     geom = model.limb_geometry(scene["states"])
     proj = project_limbs(cam, geom)
     fast = M.measure(frame, proj, ["coverage"])["coverage"][0][:, 0]
-    np.testing.assert_allclose(fast, ref.coverage(cam, geom, frame.foreground_points()), atol=1e-12)
+    np.testing.assert_allclose(
+        fast, ref.coverage(cam, geom, frame.foreground_points()), atol=1e-12
+    )
     assert 0 < fast.max() < 1
 
 
@@ -158,14 +195,21 @@ def test_maps_grow_with_the_particles_and_keep_their_values(scene):
 def test_maps_built_in_threads_give_the_same_estimates(scene):
     """With two threads the cameras' maps are built side by side: the same numbers."""
     from body_tracker.tracker import Tracker, TrackerConfig
+
     model = scene["model"]
     joints = model.joint_positions(scene["states"][:1])[0]
     images = [scene["image"]] * len(CAMERAS)
     backgrounds = [scene["background"]] * len(CAMERAS)
     runs = []
     for threads in (1, 2):
-        cfg = TrackerConfig(model="walking", particles=60, layers=2, seed=4, threads=threads,
-                            measurements=("edge", "ridge", "background", "template", "coverage"))
+        cfg = TrackerConfig(
+            model="walking",
+            particles=60,
+            layers=2,
+            seed=4,
+            threads=threads,
+            measurements=("edge", "ridge", "background", "template", "coverage"),
+        )
         tracker = Tracker(cfg, CAMERAS, joints, backgrounds)
         if threads > 1 and tracker._pool is None:
             pytest.skip("numba has one thread here: no map threads to compare")
@@ -177,7 +221,9 @@ def test_maps_built_in_threads_give_the_same_estimates(scene):
 def test_forward_kinematics_equal_the_reference(name):
     model = build_model(name)
     rng = np.random.default_rng(3)
-    states = model.neutral_state()[None] + rng.normal(0, 1, (50, model.dim)) * np.where(model.is_angle, 0.8, 0.3)
+    states = model.neutral_state()[None] + rng.normal(0, 1, (50, model.dim)) * np.where(
+        model.is_angle, 0.8, 0.3
+    )
     rot, pos = model.forward(states)
     ref_rot, ref_pos = ref.forward(model, states)
     np.testing.assert_allclose(rot, ref_rot, atol=1e-12)

@@ -11,8 +11,12 @@ from body_tracker.prior import PriorConfig, TemporalPrior
 def _track(seed, steps=40, particles=500, layers=1, **prior):
     model = build_model("single_limb")
     truth0 = model.neutral_state()
-    pf = ParticleFilter(TemporalPrior(model, PriorConfig(**prior)), particles, np.random.default_rng(seed),
-                        layers=layers)
+    pf = ParticleFilter(
+        TemporalPrior(model, PriorConfig(**prior)),
+        particles,
+        np.random.default_rng(seed),
+        layers=layers,
+    )
     pf.initialise(truth0)
     errs = []
     for t in range(steps):
@@ -70,10 +74,20 @@ def test_ess_threshold_skips_resampling_when_weights_are_even():
 
 def test_annealing_layers_track_a_sharp_likelihood_better_with_the_same_particles():
     # a prior three times broader than the likelihood: plain CONDENSATION wastes most particles
-    plain = np.mean([_track(s, particles=50, position_sigma=0.06, angle_sigma=0.1)[0][5:, 0].mean()
-                     for s in range(4)])
-    annealed = np.mean([_track(s, particles=50, layers=3, position_sigma=0.06, angle_sigma=0.1)[0][5:, 0].mean()
-                        for s in range(4)])
+    plain = np.mean(
+        [
+            _track(s, particles=50, position_sigma=0.06, angle_sigma=0.1)[0][5:, 0].mean()
+            for s in range(4)
+        ]
+    )
+    annealed = np.mean(
+        [
+            _track(s, particles=50, layers=3, position_sigma=0.06, angle_sigma=0.1)[0][
+                5:, 0
+            ].mean()
+            for s in range(4)
+        ]
+    )
     assert annealed < 0.7 * plain
 
 

@@ -10,17 +10,40 @@ from body_tracker.fitting import fit_body
 def _walker_joints(rng):
     full = build_model("full", BodyShape.from_stature(1.83))
     s = full.neutral_state()
-    for name, v in dict(x=0.4, y=-0.3, yaw=2.5, pitch=0.04, roll=-0.03, right_hip_flexion=0.35,
-                        left_hip_flexion=-0.25, right_knee_flexion=0.15, left_knee_flexion=0.7,
-                        right_hip_abduction=0.05, left_hip_abduction=0.06, right_shoulder_abduction=0.1,
-                        left_shoulder_abduction=0.12, right_shoulder_flexion=-0.3, left_shoulder_flexion=0.3,
-                        right_elbow_flexion=0.3, left_elbow_flexion=0.2, neck_flexion=0.1).items():
+    for name, v in dict(
+        x=0.4,
+        y=-0.3,
+        yaw=2.5,
+        pitch=0.04,
+        roll=-0.03,
+        right_hip_flexion=0.35,
+        left_hip_flexion=-0.25,
+        right_knee_flexion=0.15,
+        left_knee_flexion=0.7,
+        right_hip_abduction=0.05,
+        left_hip_abduction=0.06,
+        right_shoulder_abduction=0.1,
+        left_shoulder_abduction=0.12,
+        right_shoulder_flexion=-0.3,
+        left_shoulder_flexion=0.3,
+        right_elbow_flexion=0.3,
+        left_elbow_flexion=0.2,
+        neck_flexion=0.1,
+    ).items():
         s[full.dof_index(name)] += v
     return full.joint_positions(s[None])[0]
 
 
-@pytest.mark.parametrize("model, torso", [("walking", True), ("lower_body", True), ("lower_body", False),
-                                          ("full", True), ("single_limb", True)])
+@pytest.mark.parametrize(
+    "model, torso",
+    [
+        ("walking", True),
+        ("lower_body", True),
+        ("lower_body", False),
+        ("full", True),
+        ("single_limb", True),
+    ],
+)
 def test_fit_reproduces_the_initial_joints(model, torso, rng):
     joints = _walker_joints(rng)
     m, state = fit_body(model, joints, torso=torso)
@@ -35,8 +58,9 @@ def test_stature_scales_the_radii(rng):
     m, _ = fit_body("walking", joints)
     assert m.shape.stature == pytest.approx(1.83, rel=0.05)
     small, _ = fit_body("walking", joints * 0.8)
-    assert small.shape.segments["right_thigh"][1][0] == pytest.approx(0.8 * m.shape.segments["right_thigh"][1][0],
-                                                                        rel=0.02)
+    assert small.shape.segments["right_thigh"][1][0] == pytest.approx(
+        0.8 * m.shape.segments["right_thigh"][1][0], rel=0.02
+    )
 
 
 def test_missing_joints_are_named(rng):
@@ -51,8 +75,20 @@ def test_missing_joints_are_named(rng):
     assert m.name == "lower_body"
 
 
-@pytest.mark.parametrize("drop", [("left_wrist", "right_wrist"), ("left_wrist", "right_wrist", "left_elbow",
-                                                                  "right_elbow", "left_shoulder", "right_shoulder")])
+@pytest.mark.parametrize(
+    "drop",
+    [
+        ("left_wrist", "right_wrist"),
+        (
+            "left_wrist",
+            "right_wrist",
+            "left_elbow",
+            "right_elbow",
+            "left_shoulder",
+            "right_shoulder",
+        ),
+    ],
+)
 def test_joints_the_pose_leaves_free_take_their_neutral_angle_at_once(rng, drop):
     """A lower_body pose without wrists is fitted quickly.
 
@@ -72,7 +108,9 @@ def test_joints_the_pose_leaves_free_take_their_neutral_angle_at_once(rng, drop)
     assert not any(n.startswith(("left_elbow", "right_elbow")) for n in names[free])
     if "left_elbow" in drop:
         assert not any(n.startswith(("left_shoulder", "right_shoulder")) for n in names[free])
-    assert all(free[full.dof_index(n)] for n in ("x", "yaw", "right_knee_flexion", "left_hip_flexion"))
+    assert all(
+        free[full.dof_index(n)] for n in ("x", "yaw", "right_knee_flexion", "left_hip_flexion")
+    )
     m, state = fit_body("lower_body", joints)
     got = m.joint_positions(state[None])[0]
     known = m.known_joints()

@@ -25,14 +25,27 @@ from body_tracker.pyramid import Pyramid
 from body_tracker.tracker import Tracker, TrackerConfig
 
 DATA = Path(__file__).resolve().parents[1].parent / "shared" / "data" / "pose2sim_balancing"
-pytestmark = pytest.mark.skipif(not (DATA / "Calib_qualisys.toml").is_file(),
-                                reason=f"real footage not present at {DATA}")
+pytestmark = pytest.mark.skipif(
+    not (DATA / "Calib_qualisys.toml").is_file(), reason=f"real footage not present at {DATA}"
+)
 
 # Pose2Sim marker -> our joint (formats.md §3); pelvis is the midpoint of the hips
-_MARKERS = {"thorax": "Neck", "head": "Head", "right_hip": "RHip", "right_knee": "RKnee",
-            "right_ankle": "RAnkle", "left_hip": "LHip", "left_knee": "LKnee", "left_ankle": "LAnkle",
-            "right_shoulder": "RShoulder", "right_elbow": "RElbow", "right_wrist": "RWrist",
-            "left_shoulder": "LShoulder", "left_elbow": "LElbow", "left_wrist": "LWrist"}
+_MARKERS = {
+    "thorax": "Neck",
+    "head": "Head",
+    "right_hip": "RHip",
+    "right_knee": "RKnee",
+    "right_ankle": "RAnkle",
+    "left_hip": "LHip",
+    "left_knee": "LKnee",
+    "left_ankle": "LAnkle",
+    "right_shoulder": "RShoulder",
+    "right_elbow": "RElbow",
+    "right_wrist": "RWrist",
+    "left_shoulder": "LShoulder",
+    "left_elbow": "LElbow",
+    "left_wrist": "LWrist",
+}
 
 
 @pytest.fixture(scope="module")
@@ -42,8 +55,15 @@ def cameras():
     for key in sorted(k for k, v in calib.items() if isinstance(v, dict) and "matrix" in v):
         c = calib[key]
         w, h = (int(round(s)) for s in c["size"])
-        out.append((key, OpenCVCamera(c["name"], w, h, c["matrix"], c["distortions"], c["rotation"],
-                                      c["translation"]), c))
+        out.append(
+            (
+                key,
+                OpenCVCamera(
+                    c["name"], w, h, c["matrix"], c["distortions"], c["rotation"], c["translation"]
+                ),
+                c,
+            )
+        )
     assert len(out) == 4
     return out
 
@@ -53,8 +73,13 @@ def keypoints():
     """(frames, markers, 3) in the calibration's world frame, and the marker names."""
     lines = (DATA / "BalancingTrial_0-100.trc").read_text().splitlines()
     names = [n for n in lines[3].split("\t")[2:] if n]
-    rows = np.array([[float(v) for v in line.split("\t")[2:2 + 3 * len(names)]]
-                     for line in lines[5:] if line.strip()])
+    rows = np.array(
+        [
+            [float(v) for v in line.split("\t")[2 : 2 + 3 * len(names)]]
+            for line in lines[5:]
+            if line.strip()
+        ]
+    )
     xyz = rows.reshape(len(rows), len(names), 3)
     return xyz[..., [2, 0, 1]], names  # the .trc is Y-up: its (X, Y, Z) is the world's (Z, X, Y)
 
@@ -84,8 +109,13 @@ def test_our_projection_is_opencvs_on_the_real_calibration(cameras, keypoints):
     pts = xyz.reshape(-1, 3)
     for _, cam, c in cameras:
         ours = cam.project(pts)
-        theirs, _ = cv2.projectPoints(pts, np.array(c["rotation"]), np.array(c["translation"]),
-                                      np.array(c["matrix"]), np.array(c["distortions"]))
+        theirs, _ = cv2.projectPoints(
+            pts,
+            np.array(c["rotation"]),
+            np.array(c["translation"]),
+            np.array(c["matrix"]),
+            np.array(c["distortions"]),
+        )
         np.testing.assert_allclose(ours, theirs.reshape(-1, 2), atol=1e-6)
         # the person is in front of every camera and inside every image
         assert np.all(cam.depth(pts) > 0.5) and np.all(cam.in_image(ours))
@@ -97,7 +127,9 @@ def test_our_projection_is_opencvs_on_the_real_calibration(cameras, keypoints):
 
 
 def test_a_video_narrower_than_its_calibration_is_refused_by_name(cameras, keypoints):
-    """cam01 and cam02 were encoded 1080 wide while the calibration says 1088 (codec padding); cam03 and cam04 agree.
+    """cam01 and cam02 were encoded 1080 wide while the calibration says 1088.
+
+    That is codec padding; cam03 and cam04 agree.
 
     The tracker refuses such a frame with one message naming the camera and both sizes
     rather than tracking on shifted pixels.
@@ -108,9 +140,14 @@ def test_a_video_narrower_than_its_calibration_is_refused_by_name(cameras, keypo
     assert [key for key, cam, _ in cameras if sizes[key][1] != cam.width] == ["cam_01", "cam_02"]
     xyz, names = keypoints
     cams = [cam for _, cam, _ in cameras]
-    tracker = Tracker(TrackerConfig(model="lower_body", particles=8, measurements=("edge",)), cams,
-                      _joints(xyz[0], names))
-    with pytest.raises(InputError, match=r"camera cam_01: frame image is 1080x1920, calibration says 1088x1920"):
+    tracker = Tracker(
+        TrackerConfig(model="lower_body", particles=8, measurements=("edge",)),
+        cams,
+        _joints(xyz[0], names),
+    )
+    with pytest.raises(
+        InputError, match=r"camera cam_01: frame image is 1080x1920, calibration says 1088x1920"
+    ):
         tracker.step([_frame(key, 0) for key, _, _ in cameras])
 
 

@@ -21,16 +21,26 @@ from body_tracker.mobo import MoboSequence
 from body_tracker.shape import LIMITS, fit_shape, foreground, scan_ratios, with_radius_scale
 
 DATA = Path(__file__).resolve().parents[1].parent / "shared" / "data" / "pose2sim_balancing"
-pytestmark = [pytest.mark.skipif(not (DATA / "Calib_qualisys.toml").is_file(),
-                                 reason=f"real footage not present at {DATA}"), pytest.mark.slow]
+pytestmark = [
+    pytest.mark.skipif(
+        not (DATA / "Calib_qualisys.toml").is_file(), reason=f"real footage not present at {DATA}"
+    ),
+    pytest.mark.slow,
+]
 
 
 @pytest.fixture(scope="module")
 def capture(tmp_path_factory):
     out = tmp_path_factory.mktemp("capture")
-    s = import_footage(ImportJob(videos=[str(DATA / f"cam0{k}.mp4") for k in range(1, 5)],
-                                 calib=DATA / "Calib_qualisys.toml", out=out / "seq",
-                                 trc=DATA / "BalancingTrial_0-100.trc", scale=0.5))
+    s = import_footage(
+        ImportJob(
+            videos=[str(DATA / f"cam0{k}.mp4") for k in range(1, 5)],
+            calib=DATA / "Calib_qualisys.toml",
+            out=out / "seq",
+            trc=DATA / "BalancingTrial_0-100.trc",
+            scale=0.5,
+        )
+    )
     first = read_joints(s.joints_path)
     init = out / "init.csv"
     write_joints(init, [0], first.positions[:1])
@@ -70,8 +80,10 @@ def test_fitted_widths_match_the_silhouettes(capture):
         for name in names:
             pair = [names.index(n) for n in (name, name.replace("right_", "left_")) if n in names]
             views = [np.median(p[li]) for p in per for li in pair if p[li].size >= 2]
-            out[name.replace("right_", "")] = (np.median(views) if views else np.nan,
-                                               sum(p[li].size for p in per for li in pair))
+            out[name.replace("right_", "")] = (
+                np.median(views) if views else np.nan,
+                sum(p[li].size for p in per for li in pair),
+            )
         return out
 
     before, after = ratios(model), ratios(fitted)
@@ -79,8 +91,12 @@ def test_fitted_widths_match_the_silhouettes(capture):
     for part, (r, lines) in after.items():
         if part.startswith("left_"):
             continue
-        clipped = any(abs(fit.scale[li] - b) < 1e-9 for li, n in enumerate(names) if n.endswith(part)
-                      for b in LIMITS)
+        clipped = any(
+            abs(fit.scale[li] - b) < 1e-9
+            for li, n in enumerate(names)
+            if n.endswith(part)
+            for b in LIMITS
+        )
         if lines >= 6 and not clipped:
             assert 0.8 < r < 1.25, (part, r, lines, fit.describe())
             checked += 1

@@ -29,15 +29,25 @@ def test_round_trip_every_encoding(bgr, encoding):
     assert (fields["height"], fields["width"], fields["step"]) == (5, 7, 7 * channels)
     assert isinstance(fields["data"], bytes) and len(fields["data"]) == 5 * 7 * channels
     back = image_to_bgr(message(**fields))
-    expected = cv2.cvtColor(cv2.cvtColor(bgr, cv2.COLOR_BGR2GRAY), cv2.COLOR_GRAY2BGR) \
-        if encoding == "mono8" else bgr
+    expected = (
+        cv2.cvtColor(cv2.cvtColor(bgr, cv2.COLOR_BGR2GRAY), cv2.COLOR_GRAY2BGR)
+        if encoding == "mono8"
+        else bgr
+    )
     np.testing.assert_array_equal(back, expected)
 
 
 def test_channel_order_is_interpreted():
-    red = {"rgb8": [255, 0, 0], "bgr8": [0, 0, 255], "rgba8": [255, 0, 0, 7], "bgra8": [0, 0, 255, 7]}
+    red = {
+        "rgb8": [255, 0, 0],
+        "bgr8": [0, 0, 255],
+        "rgba8": [255, 0, 0, 7],
+        "bgra8": [0, 0, 255, 7],
+    }
     for encoding, pixel in red.items():
-        img = image_to_bgr(message(height=1, width=1, encoding=encoding, step=len(pixel), data=pixel))
+        img = image_to_bgr(
+            message(height=1, width=1, encoding=encoding, step=len(pixel), data=pixel)
+        )
         assert img.tolist() == [[[0, 0, 255]]], encoding
     gray = image_to_bgr(message(height=1, width=2, encoding="mono8", step=2, data=b"\x10\x20"))
     assert gray.tolist() == [[[16, 16, 16], [32, 32, 32]]]
@@ -45,9 +55,15 @@ def test_channel_order_is_interpreted():
 
 def test_any_data_container_and_row_padding(bgr):
     packed = bgr.tobytes()
-    padded = b"".join(packed[r * 21:(r + 1) * 21] + b"\xee" * 3 for r in range(5))  # step 24
-    for data in (padded, bytearray(padded), array.array("B", padded),
-                 np.frombuffer(padded, np.uint8), memoryview(padded), list(padded)):
+    padded = b"".join(packed[r * 21 : (r + 1) * 21] + b"\xee" * 3 for r in range(5))  # step 24
+    for data in (
+        padded,
+        bytearray(padded),
+        array.array("B", padded),
+        np.frombuffer(padded, np.uint8),
+        memoryview(padded),
+        list(padded),
+    ):
         img = image_to_bgr(message(height=5, width=7, encoding="bgr8", step=24, data=data))
         np.testing.assert_array_equal(img, bgr)
 
@@ -70,17 +86,22 @@ def test_rosbags_message_round_trip(bgr):
     fields["data"] = np.frombuffer(fields["data"], np.uint8)
     msg = Image(header=Header(stamp=Time(sec=3, nanosec=4), frame_id="cam"), **fields)
     raw = bytes(store.serialize_cdr(msg, "sensor_msgs/msg/Image"))
-    np.testing.assert_array_equal(image_to_bgr(store.deserialize_cdr(raw, "sensor_msgs/msg/Image")), bgr)
+    np.testing.assert_array_equal(
+        image_to_bgr(store.deserialize_cdr(raw, "sensor_msgs/msg/Image")), bgr
+    )
 
 
-@pytest.mark.parametrize("change, match", [
-    ({"encoding": "yuv422"}, "unsupported image encoding 'yuv422'"),
-    ({"encoding": "16UC1"}, "unsupported image encoding"),
-    ({"data": bytes(104)}, "truncated: 104 bytes, expected step \\* height = 105"),
-    ({"data": bytes(106)}, "too long: 106 bytes"),
-    ({"step": 20}, "step 20 is less than width \\* channels = 21"),
-    ({"height": 0, "data": b""}, "empty image \\(7x0\\)"),
-])
+@pytest.mark.parametrize(
+    "change, match",
+    [
+        ({"encoding": "yuv422"}, "unsupported image encoding 'yuv422'"),
+        ({"encoding": "16UC1"}, "unsupported image encoding"),
+        ({"data": bytes(104)}, "truncated: 104 bytes, expected step \\* height = 105"),
+        ({"data": bytes(106)}, "too long: 106 bytes"),
+        ({"step": 20}, "step 20 is less than width \\* channels = 21"),
+        ({"height": 0, "data": b""}, "empty image \\(7x0\\)"),
+    ],
+)
 def test_bad_messages_say_what_is_wrong(change, match):
     fields = {"height": 5, "width": 7, "encoding": "bgr8", "step": 21, "data": bytes(105)}
     fields.update(change)

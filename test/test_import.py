@@ -36,11 +36,26 @@ from body_tracker.mobo import MoboSequence, read_image
 from body_tracker.tracker import Tracker, TrackerConfig
 
 DATA = Path(__file__).resolve().parents[1].parent / "shared" / "data" / "pose2sim_balancing"
-footage = pytest.mark.skipif(not (DATA / "Calib_qualisys.toml").is_file(),
-                             reason=f"real footage not present at {DATA}")
+footage = pytest.mark.skipif(
+    not (DATA / "Calib_qualisys.toml").is_file(), reason=f"real footage not present at {DATA}"
+)
 
-MARKERS = ["RHip", "RKnee", "RAnkle", "LHip", "LKnee", "LAnkle", "Neck", "Head", "RShoulder", "RElbow",
-           "RWrist", "LShoulder", "LElbow", "LWrist"]
+MARKERS = [
+    "RHip",
+    "RKnee",
+    "RAnkle",
+    "LHip",
+    "LKnee",
+    "LAnkle",
+    "Neck",
+    "Head",
+    "RShoulder",
+    "RElbow",
+    "RWrist",
+    "LShoulder",
+    "LElbow",
+    "LWrist",
+]
 
 
 # -- synthetic inputs ------------------------------------------------------------------
@@ -70,16 +85,24 @@ def write_toml(path: Path, cams, sizes=None) -> None:
     text = []
     for i, c in enumerate(cams):
         w, h = sizes[i] if sizes else (c.width, c.height)
-        text += [f"[{c.name}]", f'name = "{c.name}"', f"size = [ {float(w)}, {float(h)}]",
-                 "matrix = [" + ", ".join(vec(r) for r in c.k) + "]",
-                 f"distortions = {vec(c.d)}", f"rotation = {vec(c.rvec)}",
-                 f"translation = {vec(c.translation)}", "fisheye = false", ""]
+        text += [
+            f"[{c.name}]",
+            f'name = "{c.name}"',
+            f"size = [ {float(w)}, {float(h)}]",
+            "matrix = [" + ", ".join(vec(r) for r in c.k) + "]",
+            f"distortions = {vec(c.d)}",
+            f"rotation = {vec(c.rvec)}",
+            f"translation = {vec(c.translation)}",
+            "fisheye = false",
+            "",
+        ]
     text += ["[metadata]", "adjusted = false", "error = 0.0", ""]
     path.write_text("\n".join(text))
 
 
-def write_video(path: Path, cam: OpenCVCamera, width: int, height: int, frames: int = FRAMES,
-                left: int = 0) -> None:
+def write_video(
+    path: Path, cam: OpenCVCamera, width: int, height: int, frames: int = FRAMES, left: int = 0
+) -> None:
     """A video frame of a blob at a known point.
 
     A blob at the projection of :func:`_point` on a textured background; video pixel
@@ -92,21 +115,32 @@ def write_video(path: Path, cam: OpenCVCamera, width: int, height: int, frames: 
     for k in range(frames):
         img = base.copy()
         u, v = cam.project(_point(k))
-        cv2.circle(img, (int(round((u - left) * 16)), int(round(v * 16))), 5 * 16, (255, 255, 255), -1,
-                   lineType=cv2.LINE_AA, shift=4)
+        cv2.circle(
+            img,
+            (int(round((u - left) * 16)), int(round(v * 16))),
+            5 * 16,
+            (255, 255, 255),
+            -1,
+            lineType=cv2.LINE_AA,
+            shift=4,
+        )
         out.write(img)
     out.release()
 
 
 def write_trc(path: Path, names, xyz_trc: np.ndarray, units: str = "m") -> None:
     n = len(xyz_trc)
-    lines = [f"PathFileType\t4\t(X/Y/Z)\t{path.name}",
-             "DataRate\tCameraRate\tNumFrames\tNumMarkers\tUnits\tOrigDataRate\tOrigDataStartFrame\tOrigNumFrames",
-             f"60\t60\t{n}\t{len(names)}\t{units}\t60\t0\t{n}",
-             "Frame#\tTime\t" + "\t\t\t".join(names) + "\t\t",
-             "\t\t" + "\t".join(f"X{i}\tY{i}\tZ{i}" for i in range(1, len(names) + 1))]
+    lines = [
+        f"PathFileType\t4\t(X/Y/Z)\t{path.name}",
+        "DataRate\tCameraRate\tNumFrames\tNumMarkers\tUnits\tOrigDataRate\tOrigDataStartFrame\tOrigNumFrames",
+        f"60\t60\t{n}\t{len(names)}\t{units}\t60\t0\t{n}",
+        "Frame#\tTime\t" + "\t\t\t".join(names) + "\t\t",
+        "\t\t" + "\t".join(f"X{i}\tY{i}\tZ{i}" for i in range(1, len(names) + 1)),
+    ]
     for k in range(n):
-        lines.append(f"{k + 1}\t{(k + 1) / 60}\t" + "\t".join(f"{v:.9f}" for v in xyz_trc[k].ravel()))
+        lines.append(
+            f"{k + 1}\t{(k + 1) / 60}\t" + "\t".join(f"{v:.9f}" for v in xyz_trc[k].ravel())
+        )
     path.write_text("\n".join(lines) + "\n")
 
 
@@ -151,14 +185,28 @@ def test_synthetic_import_sizes_names_axes_and_padding(inputs, capsys):
     tmp, cams, world = inputs
     out = tmp / "out"
     # videos given b then a: cameras: follows the videos, paired by file name
-    rc, stdout, err = _run(capsys, "--videos", f"{tmp / 'cam_b.avi'},{tmp / 'cam_a.avi'}",
-                           "--calib", str(tmp / "Calib.toml"), "--trc", str(tmp / "T.trc"),
-                           "--out", str(out), "--subject", "04123", "--walk", "balance")
+    rc, stdout, err = _run(
+        capsys,
+        "--videos",
+        f"{tmp / 'cam_b.avi'},{tmp / 'cam_a.avi'}",
+        "--calib",
+        str(tmp / "Calib.toml"),
+        "--trc",
+        str(tmp / "T.trc"),
+        "--out",
+        str(out),
+        "--subject",
+        "04123",
+        "--walk",
+        "balance",
+    )
     assert rc == 0, err
     notices = err.strip().splitlines()
-    assert notices == ["body-tracker: notice: cam_b.avi is 92x128, calibration of cam_b says 96x128: video "
-                       "pixel (0,0) taken as calibration pixel (0,0), 4 columns padded on the right "
-                       "(border replicated)"]
+    assert notices == [
+        "body-tracker: notice: cam_b.avi is 92x128, calibration of cam_b says 96x128: video "
+        "pixel (0,0) taken as calibration pixel (0,0), 4 columns padded on the right "
+        "(border replicated)"
+    ]
     cal = load_calibration(out / "calibration.yaml")
     assert list(cal.cameras) == ["cam_b", "cam_a"]
     seq = MoboSequence(out, "04123", "balance", list(cal.cameras))
@@ -174,8 +222,11 @@ def test_synthetic_import_sizes_names_axes_and_padding(inputs, capsys):
     assert list(joints.frames) == list(range(FRAMES))
     head = joints.positions[:, JOINT_NAMES.index("head")]
     np.testing.assert_allclose(head, world[:, MARKERS.index("Head")], atol=1e-6)
-    np.testing.assert_allclose(joints.positions[:, 0], 0.5 * (world[:, MARKERS.index("RHip")] +
-                                                              world[:, MARKERS.index("LHip")]), atol=1e-6)
+    np.testing.assert_allclose(
+        joints.positions[:, 0],
+        0.5 * (world[:, MARKERS.index("RHip")] + world[:, MARKERS.index("LHip")]),
+        atol=1e-6,
+    )
     # the blob sits where the written calibration projects the joints.csv head
     for k in range(FRAMES):
         for ci, (name, cam) in enumerate(cal.cameras.items()):
@@ -184,16 +235,28 @@ def test_synthetic_import_sizes_names_axes_and_padding(inputs, capsys):
             assert np.linalg.norm(_blob(img) - cam.project(head[k])) < 0.6
     # padding replicates the last video column
     img = seq.frame(0)[0]
-    assert np.abs(img[:, W - 4:].astype(int) - img[:, W - 5:W - 4].astype(int)).max() <= 12
+    assert np.abs(img[:, W - 4 :].astype(int) - img[:, W - 5 : W - 4].astype(int)).max() <= 12
     assert "track it: body-tracker track --mobo" in stdout and "-p fps:=60.0" in stdout
 
 
 def test_synthetic_half_scale_keeps_pixel_centres(inputs, capsys):
     tmp, cams, world = inputs
     out = tmp / "half"
-    rc, _, err = _run(capsys, "--videos", f"{tmp / 'cam_a.avi'},{tmp / 'cam_b.avi'}", "--calib",
-                      str(tmp / "Calib.toml"), "--trc", str(tmp / "T.trc"), "--out", str(out),
-                      "--scale", "0.5", "--frames", "3")
+    rc, _, err = _run(
+        capsys,
+        "--videos",
+        f"{tmp / 'cam_a.avi'},{tmp / 'cam_b.avi'}",
+        "--calib",
+        str(tmp / "Calib.toml"),
+        "--trc",
+        str(tmp / "T.trc"),
+        "--out",
+        str(out),
+        "--scale",
+        "0.5",
+        "--frames",
+        "3",
+    )
     assert rc == 0, err
     cal = load_calibration(out / "calibration.yaml")
     seq = MoboSequence(out, "00001", "trial", ["cam_a", "cam_b"])
@@ -205,7 +268,9 @@ def test_synthetic_half_scale_keeps_pixel_centres(inputs, capsys):
         assert (cam.width, cam.height) == (W // 2, H // 2)
         # u' = (u + 0.5) / 2 - 0.5 for every point, distortion included
         full = orig.project(world[:3].reshape(-1, 3))
-        np.testing.assert_allclose(cam.project(world[:3].reshape(-1, 3)), (full + 0.5) * 0.5 - 0.5, atol=1e-9)
+        np.testing.assert_allclose(
+            cam.project(world[:3].reshape(-1, 3)), (full + 0.5) * 0.5 - 0.5, atol=1e-9
+        )
         for k in range(3):
             img = seq.frame(k)[ci]
             assert img.shape == (H // 2, W // 2, 3)
@@ -217,8 +282,14 @@ def test_offset_puts_video_pixel_zero_where_asked(tmp_path, capsys):
     write_toml(tmp_path / "Calib.toml", cams)
     write_video(tmp_path / "cam_a.avi", cams[0], W - 6, H, left=6)  # the codec padded on the left
     write_video(tmp_path / "cam_b.avi", cams[1], W, H)
-    args = ["--videos", f"{tmp_path / 'cam_a.avi'},{tmp_path / 'cam_b.avi'}", "--calib",
-            str(tmp_path / "Calib.toml"), "--frames", "2"]
+    args = [
+        "--videos",
+        f"{tmp_path / 'cam_a.avi'},{tmp_path / 'cam_b.avi'}",
+        "--calib",
+        str(tmp_path / "Calib.toml"),
+        "--frames",
+        "2",
+    ]
     rc, _, err = _run(capsys, *args, "--out", str(tmp_path / "o"), "--offset", "cam_a:6,0")
     assert rc == 0 and "taken as calibration pixel (6,0), 6 columns padded on the left" in err
     img = read_image(tmp_path / "o/moboJpg/00001/trial/cam_a/im22_00000001.jpg")
@@ -233,8 +304,17 @@ def test_videos_paired_in_order_when_names_do_not_match(inputs, capsys):
     tmp, cams, _ = inputs
     (tmp / "left.avi").write_bytes((tmp / "cam_a.avi").read_bytes())
     (tmp / "right.avi").write_bytes((tmp / "cam_b.avi").read_bytes())
-    rc, _, err = _run(capsys, "--videos", f"{tmp / 'left.avi'},{tmp / 'right.avi'}", "--calib",
-                      str(tmp / "Calib.toml"), "--out", str(tmp / "o"), "--frames", "1")
+    rc, _, err = _run(
+        capsys,
+        "--videos",
+        f"{tmp / 'left.avi'},{tmp / 'right.avi'}",
+        "--calib",
+        str(tmp / "Calib.toml"),
+        "--out",
+        str(tmp / "o"),
+        "--frames",
+        "1",
+    )
     assert rc == 0, err
     assert list(load_calibration(tmp / "o/calibration.yaml").cameras) == ["cam_a", "cam_b"]
     assert not (tmp / "o/joints.csv").exists()
@@ -246,21 +326,56 @@ def test_different_frame_counts_keep_the_common_part(tmp_path):
     write_video(tmp_path / "cam_a.avi", cams[0], W, H, frames=4)
     write_video(tmp_path / "cam_b.avi", cams[1], W, H, frames=6)
     notes = []
-    s = import_footage(ImportJob(videos=[tmp_path / "cam_a.avi", tmp_path / "cam_b.avi"],
-                                 calib=tmp_path / "Calib.toml", out=tmp_path / "o", notice=notes.append))
+    s = import_footage(
+        ImportJob(
+            videos=[tmp_path / "cam_a.avi", tmp_path / "cam_b.avi"],
+            calib=tmp_path / "Calib.toml",
+            out=tmp_path / "o",
+            notice=notes.append,
+        )
+    )
     assert s.frames == 4 and len(MoboSequence(tmp_path / "o", "00001", "trial", s.cameras)) == 4
-    assert notes == ["the videos have different frame counts (cam_a.avi: 4, cam_b.avi: 6): keeping frames 0..3"]
+    assert notes == [
+        "the videos have different frame counts (cam_a.avi: 4, cam_b.avi: 6): keeping frames 0..3"
+    ]
 
 
 def test_imported_sequence_plays_through_mobo2bag(inputs, capsys):
     tmp, _, _ = inputs
     out = tmp / "seq"
-    rc, _, err = _run(capsys, "--videos", f"{tmp / 'cam_a.avi'},{tmp / 'cam_b.avi'}", "--calib",
-                      str(tmp / "Calib.toml"), "--out", str(out), "--scale", "0.5", "--frames", "4")
+    rc, _, err = _run(
+        capsys,
+        "--videos",
+        f"{tmp / 'cam_a.avi'},{tmp / 'cam_b.avi'}",
+        "--calib",
+        str(tmp / "Calib.toml"),
+        "--out",
+        str(out),
+        "--scale",
+        "0.5",
+        "--frames",
+        "4",
+    )
     assert rc == 0, err
-    rc = main(["mobo2bag", "--mobo", str(out), "--subject", "00001", "--walk", "trial", "--cameras",
-               "cam_a,cam_b", "--calib", str(out / "calibration.yaml"), "--out", str(tmp / "bag"),
-               "--fps", "60"])
+    rc = main(
+        [
+            "mobo2bag",
+            "--mobo",
+            str(out),
+            "--subject",
+            "00001",
+            "--walk",
+            "trial",
+            "--cameras",
+            "cam_a,cam_b",
+            "--calib",
+            str(out / "calibration.yaml"),
+            "--out",
+            str(tmp / "bag"),
+            "--fps",
+            "60",
+        ]
+    )
     assert rc == 0, capsys.readouterr().err
     cal = load_calibration(out / "calibration.yaml")
     with BagReader(tmp / "bag") as bag:
@@ -276,38 +391,84 @@ def test_imported_sequence_plays_through_mobo2bag(inputs, capsys):
 
 # -- refusals: one line, exit 2 ---------------------------------------------------------
 
+
 def _bad_cases(tmp: Path):
     a, b, calib, trc = tmp / "cam_a.avi", tmp / "cam_b.avi", tmp / "Calib.toml", tmp / "T.trc"
     (tmp / "broken.toml").write_text("[cam_a\nname = ")
     (tmp / "notvideo.avi").write_text("not a video")
-    write_trc(tmp / "short.trc", [m for m in MARKERS if m != "LWrist"], np.zeros((2, len(MARKERS) - 1, 3)))
+    write_trc(
+        tmp / "short.trc",
+        [m for m in MARKERS if m != "LWrist"],
+        np.zeros((2, len(MARKERS) - 1, 3)),
+    )
     write_video(tmp / "wide.avi", _cameras()[1], W + 20, H, frames=1)
     videos = f"{a},{b}"
     return {
-        "missing video": (["--videos", f"{a},{tmp / 'nope.mp4'}", "--calib", calib], "nope.mp4: video does not exist"),
-        "unreadable video": (["--videos", f"{a},{tmp / 'notvideo.avi'}", "--calib", calib],
-                             "notvideo.avi: not a video OpenCV can read"),
-        "missing toml": (["--videos", videos, "--calib", tmp / "nope.toml"], "calibration file does not exist"),
-        "broken toml": (["--videos", videos, "--calib", tmp / "broken.toml"], "broken.toml: not valid TOML"),
-        "camera count": (["--videos", str(a), "--calib", calib], "2 cameras (cam_a, cam_b) but 1 videos given"),
-        "trc markers": (["--videos", videos, "--calib", calib, "--trc", tmp / "short.trc"],
-                        "short.trc: no marker LWrist"),
-        "missing trc": (["--videos", videos, "--calib", calib, "--trc", tmp / "nope.trc"],
-                        "nope.trc: trc file does not exist"),
-        "size": (["--videos", f"{a},{tmp / 'wide.avi'}", "--calib", calib],
-                 "wide.avi: video is 116x128, calibration of camera cam_b says 96x128"),
-        "offset syntax": (["--videos", videos, "--calib", calib, "--offset", "cam_a:3"], "expected CAM:DX,DY"),
-        "offset camera": (["--videos", videos, "--calib", calib, "--offset", "cam_c:1,0"],
-                          "--offset cam_c: no such camera"),
+        "missing video": (
+            ["--videos", f"{a},{tmp / 'nope.mp4'}", "--calib", calib],
+            "nope.mp4: video does not exist",
+        ),
+        "unreadable video": (
+            ["--videos", f"{a},{tmp / 'notvideo.avi'}", "--calib", calib],
+            "notvideo.avi: not a video OpenCV can read",
+        ),
+        "missing toml": (
+            ["--videos", videos, "--calib", tmp / "nope.toml"],
+            "calibration file does not exist",
+        ),
+        "broken toml": (
+            ["--videos", videos, "--calib", tmp / "broken.toml"],
+            "broken.toml: not valid TOML",
+        ),
+        "camera count": (
+            ["--videos", str(a), "--calib", calib],
+            "2 cameras (cam_a, cam_b) but 1 videos given",
+        ),
+        "trc markers": (
+            ["--videos", videos, "--calib", calib, "--trc", tmp / "short.trc"],
+            "short.trc: no marker LWrist",
+        ),
+        "missing trc": (
+            ["--videos", videos, "--calib", calib, "--trc", tmp / "nope.trc"],
+            "nope.trc: trc file does not exist",
+        ),
+        "size": (
+            ["--videos", f"{a},{tmp / 'wide.avi'}", "--calib", calib],
+            "wide.avi: video is 116x128, calibration of camera cam_b says 96x128",
+        ),
+        "offset syntax": (
+            ["--videos", videos, "--calib", calib, "--offset", "cam_a:3"],
+            "expected CAM:DX,DY",
+        ),
+        "offset camera": (
+            ["--videos", videos, "--calib", calib, "--offset", "cam_c:1,0"],
+            "--offset cam_c: no such camera",
+        ),
         "subject": (["--videos", videos, "--calib", calib, "--subject", "12"], "five digits"),
-        "offset too large": (["--videos", videos, "--calib", calib, "--trc", trc, "--offset", "cam_a:40,0"],
-                             "--offset cam_a:40,0: at most 16 pixels"),
+        "offset too large": (
+            ["--videos", videos, "--calib", calib, "--trc", trc, "--offset", "cam_a:40,0"],
+            "--offset cam_a:40,0: at most 16 pixels",
+        ),
     }
 
 
-@pytest.mark.parametrize("case", ["missing video", "unreadable video", "missing toml", "broken toml",
-                                  "camera count", "trc markers", "missing trc", "size", "offset syntax",
-                                  "offset camera", "subject", "offset too large"])
+@pytest.mark.parametrize(
+    "case",
+    [
+        "missing video",
+        "unreadable video",
+        "missing toml",
+        "broken toml",
+        "camera count",
+        "trc markers",
+        "missing trc",
+        "size",
+        "offset syntax",
+        "offset camera",
+        "subject",
+        "offset too large",
+    ],
+)
 def test_bad_input_one_line_exit_2(inputs, capsys, case):
     tmp, _, _ = inputs
     argv, message = _bad_cases(tmp)[case]
@@ -319,8 +480,14 @@ def test_bad_input_one_line_exit_2(inputs, capsys, case):
 
 def test_existing_frames_need_overwrite(inputs, capsys):
     tmp, _, _ = inputs
-    args = ["--videos", f"{tmp / 'cam_a.avi'},{tmp / 'cam_b.avi'}", "--calib", str(tmp / "Calib.toml"),
-            "--out", str(tmp / "o")]
+    args = [
+        "--videos",
+        f"{tmp / 'cam_a.avi'},{tmp / 'cam_b.avi'}",
+        "--calib",
+        str(tmp / "Calib.toml"),
+        "--out",
+        str(tmp / "o"),
+    ]
     assert _run(capsys, *args, "--frames", "3")[0] == 0
     rc, _, err = _run(capsys, *args, "--frames", "2")
     assert rc == 2 and "already holds frames (give --overwrite" in err
@@ -354,9 +521,17 @@ N_FOOTAGE = 5
 def imported(tmp_path_factory):
     out = tmp_path_factory.mktemp("footage")
     notes = []
-    s = import_footage(ImportJob(videos=[DATA / f"cam0{i}.mp4" for i in range(1, 5)],
-                                 calib=DATA / "Calib_qualisys.toml", trc=DATA / "BalancingTrial_0-100.trc",
-                                 out=out, frames=N_FOOTAGE, scale=0.5, notice=notes.append))
+    s = import_footage(
+        ImportJob(
+            videos=[DATA / f"cam0{i}.mp4" for i in range(1, 5)],
+            calib=DATA / "Calib_qualisys.toml",
+            trc=DATA / "BalancingTrial_0-100.trc",
+            out=out,
+            frames=N_FOOTAGE,
+            scale=0.5,
+            notice=notes.append,
+        )
+    )
     return s, notes
 
 
@@ -367,7 +542,11 @@ def _trc_world(names, xyz, mapping=TRC_TO_WORLD, signs=(1, 1, 1)):
 @footage
 def test_footage_sizes_names_and_notices(imported):
     s, notes = imported
-    assert s.cameras == ["cam_01", "cam_02", "cam_03", "cam_04"] and s.frames == N_FOOTAGE and s.fps == 60.0
+    assert (
+        s.cameras == ["cam_01", "cam_02", "cam_03", "cam_04"]
+        and s.frames == N_FOOTAGE
+        and s.fps == 60.0
+    )
     cal = load_calibration(s.calibration_path)
     assert list(cal.cameras) == s.cameras
     seq = MoboSequence(s.root, s.subject, s.walk, s.cameras)
@@ -376,13 +555,18 @@ def test_footage_sizes_names_and_notices(imported):
         assert img.shape == (960, 544, 3) and (cam.width, cam.height) == (544, 960)
     assert len(notes) == 2
     for n, cam in zip(notes, ("cam01.mp4", "cam02.mp4")):
-        assert n.startswith(f"{cam} is 1080x1920, calibration of cam_{cam[3:5]} says 1088x1920") and \
-            "8 columns padded on the right" in n
+        assert (
+            n.startswith(f"{cam} is 1080x1920, calibration of cam_{cam[3:5]} says 1088x1920")
+            and "8 columns padded on the right" in n
+        )
     joints = read_joints(s.joints_path)
     assert joints.positions.shape == (N_FOOTAGE, 15, 3) and np.isfinite(joints.positions).all()
     # the tracker takes the padded frames (its size check refused the raw cam01/cam02)
-    tracker = Tracker(TrackerConfig(model="lower_body", particles=8, measurements=("edge",)),
-                      list(cal.cameras.values()), joints.positions[0])
+    tracker = Tracker(
+        TrackerConfig(model="lower_body", particles=8, measurements=("edge",)),
+        list(cal.cameras.values()),
+        joints.positions[0],
+    )
     tracker.step(seq.frame(0))
 
 
@@ -399,13 +583,20 @@ def test_footage_reprojection_matches_the_toml(imported):
     cal = load_calibration(s.calibration_path)
     joints = read_joints(s.joints_path).positions.reshape(-1, 3)
     names, xyz = read_trc(DATA / "BalancingTrial_0-100.trc")
-    world = xyz[:N_FOOTAGE, :, [2, 0, 1]].reshape(-1, 3)  # the .trc (X, Y, Z) is the world's (Z, X, Y)
+    world = xyz[:N_FOOTAGE, :, [2, 0, 1]].reshape(
+        -1, 3
+    )  # the .trc (X, Y, Z) is the world's (Z, X, Y)
     worst = 0.0
     for name, cam in cal.cameras.items():
         c = toml[name]
         for pts in (world, joints):
-            theirs, _ = cv2.projectPoints(pts, np.array(c["rotation"]), np.array(c["translation"]),
-                                          np.array(c["matrix"]), np.array(c["distortions"]))
+            theirs, _ = cv2.projectPoints(
+                pts,
+                np.array(c["rotation"]),
+                np.array(c["translation"]),
+                np.array(c["matrix"]),
+                np.array(c["distortions"]),
+            )
             theirs = (theirs.reshape(-1, 2) + 0.5) * 0.5 - 0.5
             worst = max(worst, float(np.abs(cam.project(pts) - theirs).max()))
     assert worst < 0.5, worst
@@ -415,12 +606,13 @@ def test_footage_reprojection_matches_the_toml(imported):
 def test_footage_axis_mapping_is_the_one_that_fits():
     """The importer's axis mapping is the only one that fits.
 
-    The world's (x, y, z) = trc (Z, X, Y) is z-up like the calibration and, among the 24 right-handed
-    signed axis permutations the only one that puts every keypoint
-    of all 100 frames in front of and inside all four views.
+    The world's (x, y, z) = trc (Z, X, Y) is z-up like the calibration and, among the 24
+    right-handed signed axis permutations the only one that puts every keypoint of all 100
+    frames in front of and inside all four views.
     """
     cams = read_toml_calibration(DATA / "Calib_qualisys.toml")
-    # the calibration's world is z-up: image 'down' points down in every camera, cameras above the floor
+    # the calibration's world is z-up: image 'down' points down in every camera, cameras above
+    # the floor
     for cam in cams:
         assert cam.rotation[1, 2] < -0.8 and cam.center[2] > 1.0
     names, xyz = read_trc(DATA / "BalancingTrial_0-100.trc")
@@ -432,14 +624,19 @@ def test_footage_axis_mapping_is_the_one_that_fits():
             if np.linalg.det(m) < 0:
                 continue  # a mirror: the .trc and the world are both right-handed
             pts = _trc_world(names, xyz, perm, signs).reshape(-1, 3)
-            inside = all(np.all(cam.depth(pts) > 0) and np.all(cam.in_image(cam.project(pts))) for cam in cams)
+            inside = all(
+                np.all(cam.depth(pts) > 0) and np.all(cam.in_image(cam.project(pts)))
+                for cam in cams
+            )
             if inside:
                 fits.append((perm, signs))
     assert fits == [(TRC_TO_WORLD, (1, 1, 1))], fits
     world = _trc_world(names, xyz)
     feet = world[:, [names.index(m) for m in ("RHeel", "LHeel", "RBigToe", "LBigToe")], 2]
     head = world[:, names.index("Head"), 2]
-    assert -0.05 < feet.min() and np.median(feet) < 0.2 and 1.5 < np.median(head) < 2.0  # floor at z = 0
+    assert (
+        -0.05 < feet.min() and np.median(feet) < 0.2 and 1.5 < np.median(head) < 2.0
+    )  # floor at z = 0
     for cam in cams:  # the head above the ankles in every view
         v_head = cam.project(world[:, names.index("Head")])[:, 1]
         v_ankle = cam.project(world[:, names.index("RAnkle")])[:, 1]
@@ -458,7 +655,9 @@ def test_footage_frames_are_the_videos_padded_on_the_right(imported):
     ok, raw = cap.read()
     cap.release()
     assert ok and raw.shape[1] == 1080
-    got = read_image(s.root / "moboJpg" / s.subject / s.walk / "cam_01" / "im22_00000000.jpg").astype(float)
+    got = read_image(
+        s.root / "moboJpg" / s.subject / s.walk / "cam_01" / "im22_00000000.jpg"
+    ).astype(float)
     diffs = []
     for left in (0, 8):
         padded = cv2.copyMakeBorder(raw, 0, 0, left, 8 - left, cv2.BORDER_REPLICATE)

@@ -30,15 +30,38 @@ def test_replay_node_writes_and_plays_an_imported_sequence(tmp_path, capsys):
     write_video(tmp_path / "cam_a.avi", cams[0], W, H)
     write_video(tmp_path / "cam_b.avi", cams[1], W - 4, H)
     out = tmp_path / "seq"
-    assert main(["import", "--videos", f"{tmp_path / 'cam_a.avi'},{tmp_path / 'cam_b.avi'}", "--calib",
-                 str(tmp_path / "Calib.toml"), "--out", str(out), "--subject", "00007"]) == 0
+    assert (
+        main(
+            [
+                "import",
+                "--videos",
+                f"{tmp_path / 'cam_a.avi'},{tmp_path / 'cam_b.avi'}",
+                "--calib",
+                str(tmp_path / "Calib.toml"),
+                "--out",
+                str(out),
+                "--subject",
+                "00007",
+            ]
+        )
+        == 0
+    )
     capsys.readouterr()
     bag = tmp_path / "bag"
-    args = (["--params-file", str(out / "calibration.yaml")] + ros_param("mobo_root", out)
-            + ros_param("subject", "00007") + ros_param("walk", "trial") + ros_param("fps", 60.0)
-            + ros_param("write_bag", str(bag)) + ros_param("rate", 50.0) + ros_param("exit_at_end", True)
-            + ros_param("publish_clock", False))
-    r = subprocess.run(node_command("replay", args), capture_output=True, text=True, timeout=120, env=os.environ)
+    args = (
+        ["--params-file", str(out / "calibration.yaml")]
+        + ros_param("mobo_root", out)
+        + ros_param("subject", "00007")
+        + ros_param("walk", "trial")
+        + ros_param("fps", 60.0)
+        + ros_param("write_bag", str(bag))
+        + ros_param("rate", 50.0)
+        + ros_param("exit_at_end", True)
+        + ros_param("publish_clock", False)
+    )
+    r = subprocess.run(
+        node_command("replay", args), capture_output=True, text=True, timeout=120, env=os.environ
+    )
     assert r.returncode == 0, r.stdout + r.stderr
     with BagReader(bag) as reader:
         assert reader.image_topics == ["/cam_a/image_raw", "/cam_b/image_raw"]

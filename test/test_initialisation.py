@@ -36,7 +36,10 @@ def test_hull_finds_height_and_position(three_cameras):
     """
     model = build_model("full", BodyShape.from_stature(1.8))
     state = _person(model)
-    masks = [person_masks(model, state[None], cam, 1.0, 0.0, extremities=False)[0] for cam in three_cameras]
+    masks = [
+        person_masks(model, state[None], cam, 1.0, 0.0, extremities=False)[0]
+        for cam in three_cameras
+    ]
     hull = visual_hull(three_cameras, [solid(m) for m in masks])
     geom = model.limb_geometry(state[None])
     crown = float(geom.end[0, model.limb_names.index("head"), 2])
@@ -48,6 +51,7 @@ def test_hull_finds_height_and_position(three_cameras):
 
 def test_no_person_is_a_clear_error(three_cameras):
     from body_tracker.errors import InputError
+
     blank = [np.zeros((c.height, c.width), bool) for c in three_cameras]
     with pytest.raises(InputError, match="auto initialisation"):
         visual_hull(three_cameras, blank)
@@ -79,8 +83,14 @@ def test_auto_initialisation_of_a_synthetic_walk(walk):
     seq = MoboSequence(walk.root, walk.subject, walk.walk, walk.cameras)
     cams = load_calibration(walk.calibration_path).select(walk.cameras)
     truth = read_joints(walk.truth_path).row(0)
-    a = auto_initialise(cams, seq.frame(0), [seq.background(c) for c in walk.cameras], model="walking",
-                        later=[seq.frame(10)], config=TrackerConfig(model="walking", particles=300, seed=0))
+    a = auto_initialise(
+        cams,
+        seq.frame(0),
+        [seq.background(c) for c in walk.cameras],
+        model="walking",
+        later=[seq.frame(10)],
+        config=TrackerConfig(model="walking", particles=300, seed=0),
+    )
     assert a.facing == "travel"
     assert 1.6 < a.stature < 2.0
     err = np.nanmean(np.linalg.norm(a.joints - truth, axis=1)) * 1000
@@ -95,9 +105,31 @@ def test_track_init_auto(walk, tmp_path, capsys):
     11 frames (measured 66 mm; from the true first pose 24 mm).
     """
     out = tmp_path / "auto.csv"
-    rc = main(["track", "--mobo", str(walk.root), "--subject", walk.subject, "--walk", walk.walk,
-               "--cameras", ",".join(walk.cameras), "--calib", str(walk.calibration_path), "--init", "auto",
-               "--out", str(out), "--model", "walking", "--particles", "300", "--threads", "1"])
+    rc = main(
+        [
+            "track",
+            "--mobo",
+            str(walk.root),
+            "--subject",
+            walk.subject,
+            "--walk",
+            walk.walk,
+            "--cameras",
+            ",".join(walk.cameras),
+            "--calib",
+            str(walk.calibration_path),
+            "--init",
+            "auto",
+            "--out",
+            str(out),
+            "--model",
+            "walking",
+            "--particles",
+            "300",
+            "--threads",
+            "1",
+        ]
+    )
     assert rc == 0
     assert "auto initialisation: stature" in capsys.readouterr().err
     ev = evaluate(read_joints(out), read_joints(walk.truth_path))

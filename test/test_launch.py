@@ -14,8 +14,12 @@ LAUNCH = ROOT / "launch" / "body_tracker.launch.py"
 
 
 def _calls(tree, name):
-    return [n for n in ast.walk(tree) if isinstance(n, ast.Call)
-            and (getattr(n.func, "id", None) == name or getattr(n.func, "attr", None) == name)]
+    return [
+        n
+        for n in ast.walk(tree)
+        if isinstance(n, ast.Call)
+        and (getattr(n.func, "id", None) == name or getattr(n.func, "attr", None) == name)
+    ]
 
 
 def _kw(call, key):
@@ -34,12 +38,20 @@ def _declared_parameters(node: str) -> set:
     names = set()
     if node == "tracker":
         from body_tracker.settings import SETTINGS
+
         names |= {s.name for s in SETTINGS}
-    files = [ROOT / "body_tracker" / "nodes" / f"{node}.py", ROOT / "body_tracker" / "nodes" / "common.py"]
+    files = [
+        ROOT / "body_tracker" / "nodes" / f"{node}.py",
+        ROOT / "body_tracker" / "nodes" / "common.py",
+    ]
     for f in files:
         tree = ast.parse(f.read_text())
         for call in _calls(tree, "declare") + _calls(tree, "any_value"):
-            if call.args and isinstance(call.args[0], ast.Constant) and isinstance(call.args[0].value, str):
+            if (
+                call.args
+                and isinstance(call.args[0], ast.Constant)
+                and isinstance(call.args[0].value, str)
+            ):
                 names.add(call.args[0].value)
     return names
 
@@ -55,7 +67,10 @@ def test_the_launch_file_compiles_and_names_real_executables_and_parameters():
     text = LAUNCH.read_text()
     compile(text, str(LAUNCH), "exec")
     tree = ast.parse(text)
-    assert any(isinstance(n, ast.FunctionDef) and n.name == "generate_launch_description" for n in tree.body)
+    assert any(
+        isinstance(n, ast.FunctionDef) and n.name == "generate_launch_description"
+        for n in tree.body
+    )
     declared_args = {c.args[0].value for c in _calls(tree, "DeclareLaunchArgument")}
     used_args = {c.args[0].value for c in _calls(tree, "LaunchConfiguration")}
     assert used_args <= declared_args, used_args - declared_args

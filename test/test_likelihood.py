@@ -6,8 +6,12 @@ from body_tracker.likelihood import DEFAULT_LAMBDAS, DynamicGaussian, merge, nor
 
 
 def test_defaults_are_the_thesis_values():
-    assert {k: DEFAULT_LAMBDAS[k] for k in ("edge", "ridge", "background", "template")} == \
-        {"edge": 0.9, "ridge": 0.9, "background": 0.45, "template": 0.45}
+    assert {k: DEFAULT_LAMBDAS[k] for k in ("edge", "ridge", "background", "template")} == {
+        "edge": 0.9,
+        "ridge": 0.9,
+        "background": 0.45,
+        "template": 0.45,
+    }
 
 
 def test_a_second_look_at_a_frame_does_not_enter_the_window():
@@ -94,7 +98,9 @@ def test_merge_keeps_the_best_particle_best():
 
 def test_normalise_log_survives_extreme_values():
     w = normalise_log(np.array([-1e6, -1e6 - 1.0, -np.inf]))
-    np.testing.assert_allclose(np.exp(w), [1 / (1 + np.exp(-1)), np.exp(-1) / (1 + np.exp(-1)), 0.0])
+    np.testing.assert_allclose(
+        np.exp(w), [1 / (1 + np.exp(-1)), np.exp(-1) / (1 + np.exp(-1)), 0.0]
+    )
 
 
 def test_bad_lambda_is_refused():

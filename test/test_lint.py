@@ -30,18 +30,30 @@ def _python_files() -> list[Path]:
     r = subprocess.run(["git", "ls-files", "*.py"], cwd=REPO, capture_output=True, text=True)
     if r.returncode == 0 and r.stdout.strip():
         return [REPO / p for p in r.stdout.split()]
-    return sorted(p for d in LINTED for p in (REPO / d).rglob("*.py") if ".venv" not in p.parts) + [REPO / "setup.py"]
+    return sorted(
+        p for d in LINTED for p in (REPO / d).rglob("*.py") if ".venv" not in p.parts
+    ) + [REPO / "setup.py"]
 
 
 def test_ruff_finds_nothing():
-    r = subprocess.run([_tool("ruff"), "check", "--no-cache", "--output-format", "concise", *LINTED], cwd=REPO,
-                       capture_output=True, text=True, timeout=300)
+    r = subprocess.run(
+        [_tool("ruff"), "check", "--no-cache", "--output-format", "concise", *LINTED],
+        cwd=REPO,
+        capture_output=True,
+        text=True,
+        timeout=300,
+    )
     assert r.returncode == 0, r.stdout + r.stderr
 
 
 def test_mypy_finds_nothing():
-    r = subprocess.run([sys.executable, "-m", "mypy", "body_tracker"], cwd=REPO,
-                       capture_output=True, text=True, timeout=600)
+    r = subprocess.run(
+        [sys.executable, "-m", "mypy", "body_tracker"],
+        cwd=REPO,
+        capture_output=True,
+        text=True,
+        timeout=600,
+    )
     assert r.returncode == 0, r.stdout + r.stderr
 
 

@@ -50,8 +50,10 @@ def _sweep(scene, name):
     cam, model = scene["cam"], scene["model"]
     proj = project_limbs(cam, model.limb_geometry(scene["states"]))
     frame = M.CameraFrame(Pyramid(scene["img"]), Pyramid(scene["bg"]), 0.1)
-    t0 = M.Template.capture(M.CameraFrame(Pyramid(scene["img"])),
-                            project_limbs(cam, model.limb_geometry(scene["truth"][None])))
+    t0 = M.Template.capture(
+        M.CameraFrame(Pyramid(scene["img"])),
+        project_limbs(cam, model.limb_geometry(scene["truth"][None])),
+    )
     return M.measure(frame, proj, [name], Sampling(), template=t0)[name][0][:, 0]
 
 
@@ -65,7 +67,10 @@ def test_measurement_peaks_at_the_true_limb(scene, name):
     assert v[centre] >= v.max() - (0.05 if name == "coverage" else 0.02)
     far = np.abs(scene["offsets"]) > 0.15
     assert v[centre] > np.percentile(v[far], 90) + 0.02
-    if name not in ("background", "coverage"):  # the others must have a sharp peak: best within 1.5 cm
+    if name not in (
+        "background",
+        "coverage",
+    ):  # the others must have a sharp peak: best within 1.5 cm
         assert abs(scene["offsets"][np.argmax(v)]) <= 0.015
 
 
@@ -92,11 +97,16 @@ def test_far_leg_hides_behind_the_near_one():
     cam = tsai_camera(center=(0.0, -5.0, 0.9), target=(0.0, 0.0, 0.9), kappa1=0.0)
     proj = project_limbs(cam, model.limb_geometry(model.neutral_state()[None]))
     samples = place(proj, area_layout(proj, Sampling()))
-    frac = {name: samples.valid[0][samples.layout.limb == i].mean() for i, name in enumerate(model.limb_names)}
+    frac = {
+        name: samples.valid[0][samples.layout.limb == i].mean()
+        for i, name in enumerate(model.limb_names)
+    }
     # the right leg is nearer (camera at -y); the hanging right hand covers the top of its thigh
     assert frac["right_calf"] > 0.95 and frac["right_thigh"] > 0.8
     assert frac["left_thigh"] < 0.2 and frac["left_calf"] < 0.2
-    _, visible = M.measure(M.CameraFrame(Pyramid(np.zeros((486, 640, 3), np.uint8))), proj, ["edge"])["edge"]
+    _, visible = M.measure(
+        M.CameraFrame(Pyramid(np.zeros((486, 640, 3), np.uint8))), proj, ["edge"]
+    )["edge"]
     assert not visible[0, model.limb_names.index("left_upper_arm")]  # wholly behind the torso
     assert visible[0, model.limb_names.index("right_upper_arm")]
     off = place(proj, area_layout(proj, Sampling()), occlusion=False)
@@ -114,8 +124,12 @@ def test_coverage_counts_the_foreground_inside_the_limbs():
     params[..., [kernels.C1X, kernels.C1Y]] = end - start  # straight axes
     params[..., [kernels.P2X, kernels.P2Y]] = end
     params[..., kernels.H0] = 5.0
-    pts = np.array([[50.0, 20.0], [50.0, 24.0], [50.0, 60.0], [50.0, 63.0], [300.0, 20.0]], np.float32)
-    v = kernels.coverage(params, np.ascontiguousarray(pts[:, 0]), np.ascontiguousarray(pts[:, 1]), 1.0)
+    pts = np.array(
+        [[50.0, 20.0], [50.0, 24.0], [50.0, 60.0], [50.0, 63.0], [300.0, 20.0]], np.float32
+    )
+    v = kernels.coverage(
+        params, np.ascontiguousarray(pts[:, 0]), np.ascontiguousarray(pts[:, 1]), 1.0
+    )
     np.testing.assert_allclose(v, [4 / 5, 2 / 5])
 
 
@@ -147,8 +161,11 @@ def test_gain_exposure_is_invariant_to_half_brightness(scene, name):
     np.testing.assert_allclose(values["gain", "half"], values["gain", "full"], atol=1e-5)
     assert np.abs(values["thesis", "half"] - values["thesis", "full"]).max() > 0.02
     frame = M.CameraFrame(Pyramid(half), bg, 0.1, "gain")
-    np.testing.assert_allclose(frame.exposure.gain, 0.5 * M.CameraFrame(Pyramid(full), bg, 0.1, "gain").exposure.gain,
-                               rtol=1e-6)
+    np.testing.assert_allclose(
+        frame.exposure.gain,
+        0.5 * M.CameraFrame(Pyramid(full), bg, 0.1, "gain").exposure.gain,
+        rtol=1e-6,
+    )
 
 
 def test_exposure_finds_per_channel_gains_despite_the_person(scene):
@@ -158,7 +175,9 @@ def test_exposure_finds_per_channel_gains_despite_the_person(scene):
     are the drift's, because the changed pixels are left out of the second median.
     """
     img = scene["img"].astype(np.float32)
-    cv2.rectangle(img, (100, 60), (260, 420), (250, 20, 200), -1)  # an occluder the background lacks
+    cv2.rectangle(
+        img, (100, 60), (260, 420), (250, 20, 200), -1
+    )  # an occluder the background lacks
     drift = np.array([0.8, 1.0, 1.2], np.float32)  # BGR: blue down, red up
     frame = np.clip(img * drift, 0, 255).astype(np.uint8)
     exp = M.estimate_exposure(Pyramid(frame), Pyramid(scene["bg"]), 0.1)

@@ -62,7 +62,9 @@ class Nodes:
     def start(self, name: str, ros_args: list[str], label: str | None = None) -> subprocess.Popen:
         label = label or name
         log = open(self.tmp / f"{label}.log", "w")
-        p = subprocess.Popen(node_command(name, ros_args), stdout=log, stderr=subprocess.STDOUT, env=os.environ)
+        p = subprocess.Popen(
+            node_command(name, ros_args), stdout=log, stderr=subprocess.STDOUT, env=os.environ
+        )
         self.procs[label] = p
         return p
 
@@ -102,8 +104,14 @@ class Listener:
         self._thread = threading.Thread(target=self.executor.spin, daemon=True)
         self._thread.start()
 
-    def record(self, msg_type, topic: str, depth: int = 100, best_effort: bool = False,
-               transient_local: bool = False) -> list:
+    def record(
+        self,
+        msg_type,
+        topic: str,
+        depth: int = 100,
+        best_effort: bool = False,
+        transient_local: bool = False,
+    ) -> list:
         box = self.received.setdefault(topic, [])
         qos = QoSProfile(depth=depth)
         if best_effort:
@@ -126,13 +134,19 @@ class Listener:
                     return
             for p in procs:
                 if p.poll() is not None:
-                    raise AssertionError(f"a node exited early (status {p.returncode}) while waiting for {what}")
+                    raise AssertionError(
+                        f"a node exited early (status {p.returncode}) while waiting for {what}"
+                    )
             time.sleep(0.05)
         raise AssertionError(f"timed out after {timeout:.0f} s waiting for {what}")
 
     def wait_subscribed(self, topics, timeout: float = 30.0, procs=()):
-        self.wait_for(lambda: all(self.node.count_subscribers(t) > 0 for t in topics), timeout,
-                      f"subscribers on {', '.join(topics)}", procs)
+        self.wait_for(
+            lambda: all(self.node.count_subscribers(t) > 0 for t in topics),
+            timeout,
+            f"subscribers on {', '.join(topics)}",
+            procs,
+        )
 
     def wait_matched(self, topics=(), publishers=(), timeout: float = 30.0, procs=()):
         """Wait until the subscriptions recording ``topics``, and ``publishers``, are matched.
@@ -141,9 +155,15 @@ class Listener:
         message sent in between is lost.
         """
         subs = [self.subscriptions[t] for t in topics]
-        self.wait_for(lambda: all(s.get_publisher_count() > 0 for s in subs)
-                      and all(p.get_subscription_count() > 0 for p in publishers), timeout,
-                      "matched publishers and subscriptions", procs)
+        self.wait_for(
+            lambda: (
+                all(s.get_publisher_count() > 0 for s in subs)
+                and all(p.get_subscription_count() > 0 for p in publishers)
+            ),
+            timeout,
+            "matched publishers and subscriptions",
+            procs,
+        )
 
     def call(self, service: str, timeout: float = 20.0) -> Trigger.Response:
         client = self.node.create_client(Trigger, service)
@@ -169,8 +189,12 @@ def listener():
 
 
 def replay_args(seq, **params) -> list[str]:
-    args = ["--params-file", str(seq.calibration_path)] + ros_param("mobo_root", seq.root) \
-        + ros_param("subject", SUBJECT) + ros_param("walk", WALK)
+    args = (
+        ["--params-file", str(seq.calibration_path)]
+        + ros_param("mobo_root", seq.root)
+        + ros_param("subject", SUBJECT)
+        + ros_param("walk", WALK)
+    )
     for k, v in params.items():
         args += ros_param(k, v)
     return args
@@ -181,6 +205,7 @@ def image_topics(seq, prefix: str = "") -> list[str]:
 
 
 # -- the whole pipeline -----------------------------------------------------------------
+
 
 def test_replay_synchronizer_tracker_publish_stamped_poses(sequence, nodes, listener, tmp_path):
     seq = sequence
@@ -194,22 +219,47 @@ def test_replay_synchronizer_tracker_publish_stamped_poses(sequence, nodes, list
     root = listener.record(PoseStamped, "/body_pose")
     overlay = listener.record(Image, f"/overlay/{cams[1]}/image_raw")
     procs = [
-        nodes.start("synchronizer", ros_param("cameras", cams) + ros_param("queue_size", 30)
-                    + ros_param("wait_for_subscribers", 1)),
-        nodes.start("tracker", ["--params-file", str(seq.calibration_path)]
-                    + ros_param("initial_pose", seq.truth_path) + ros_param("model", "lower_body")
-                    + ros_param("particles", 600) + ros_param("layers", 3)
-                    + ros_param("measurements", ["edge", "background"])
-                    + ros_param("backgrounds", backgrounds) + ros_param("process_every_set", True)
-                    + ros_param("top_k", 5) + ros_param("output_csv", result_csv) + ros_param("seed", 3)
-                    + ros_param("publish_overlays", True)),
-        nodes.start("replay", replay_args(seq, start_paused=True, rate=1.0, wait_for_subscribers=1)),
+        nodes.start(
+            "synchronizer",
+            ros_param("cameras", cams)
+            + ros_param("queue_size", 30)
+            + ros_param("wait_for_subscribers", 1),
+        ),
+        nodes.start(
+            "tracker",
+            ["--params-file", str(seq.calibration_path)]
+            + ros_param("initial_pose", seq.truth_path)
+            + ros_param("model", "lower_body")
+            + ros_param("particles", 600)
+            + ros_param("layers", 3)
+            + ros_param("measurements", ["edge", "background"])
+            + ros_param("backgrounds", backgrounds)
+            + ros_param("process_every_set", True)
+            + ros_param("top_k", 5)
+            + ros_param("output_csv", result_csv)
+            + ros_param("seed", 3)
+            + ros_param("publish_overlays", True),
+        ),
+        nodes.start(
+            "replay", replay_args(seq, start_paused=True, rate=1.0, wait_for_subscribers=1)
+        ),
     ]
     listener.wait_subscribed(image_topics(seq) + image_topics(seq, "/synchronized"), procs=procs)
-    listener.wait_for(lambda: listener.node.count_publishers("/joint_states") > 0, 30, "the tracker", procs)
+    listener.wait_for(
+        lambda: listener.node.count_publishers("/joint_states") > 0, 30, "the tracker", procs
+    )
     assert listener.call("/replay/resume").success
-    listener.wait_for(lambda: len(joints) >= FRAMES and len(particles) >= FRAMES and len(body) >= FRAMES
-                      and len(root) >= FRAMES, 240, f"{FRAMES} JointState and PoseArray messages", procs)
+    listener.wait_for(
+        lambda: (
+            len(joints) >= FRAMES
+            and len(particles) >= FRAMES
+            and len(body) >= FRAMES
+            and len(root) >= FRAMES
+        ),
+        240,
+        f"{FRAMES} JointState and PoseArray messages",
+        procs,
+    )
 
     expected = [round(k * 1e9 / FPS) for k in range(FRAMES)]
     got = [stamp_to_ns(m.header.stamp) for _, m in joints[:FRAMES]]
@@ -219,8 +269,14 @@ def test_replay_synchronizer_tracker_publish_stamped_poses(sequence, nodes, list
     js = joints[-1][1]
     assert js.header.frame_id == "world"
     # joint angles only, named as the URDF's joints; the root pose is body_pose
-    assert js.name == ["right_hip_flexion", "right_knee_flexion", "left_hip_flexion", "left_knee_flexion",
-                       "neck_flexion", "neck_lateral"], js.name
+    assert js.name == [
+        "right_hip_flexion",
+        "right_knee_flexion",
+        "left_hip_flexion",
+        "left_knee_flexion",
+        "neck_flexion",
+        "neck_lateral",
+    ], js.name
     assert len(js.name) == len(js.position) and np.all(np.isfinite(js.position))
     pa = particles[-1][1]
     assert len(pa.poses) == 5 and pa.header.frame_id == "world"
@@ -230,7 +286,7 @@ def test_replay_synchronizer_tracker_publish_stamped_poses(sequence, nodes, list
     assert abs(pa.poses[0].position.x - rp.pose.position.x) < 0.2
     assert abs(pa.poses[0].position.z - rp.pose.position.z) < 0.2
     q = rp.pose.orientation
-    assert abs(q.x ** 2 + q.y ** 2 + q.z ** 2 + q.w ** 2 - 1) < 1e-6
+    assert abs(q.x**2 + q.y**2 + q.z**2 + q.w**2 - 1) < 1e-6
     # lower_body has 9 of the 15 joints: no NaN poses for the arms
     assert len(body[-1][1].poses) == 9
     assert overlay and overlay[-1][1].header.frame_id == f"{cams[1]}_optical_frame"
@@ -238,8 +294,11 @@ def test_replay_synchronizer_tracker_publish_stamped_poses(sequence, nodes, list
     desc = listener.record(String, "/robot_description", depth=1, transient_local=True)
     listener.wait_for(lambda: len(desc) >= 1, 20, "robot_description")
     import xml.etree.ElementTree as ET
+
     urdf = ET.fromstring(desc[0][1].data)
-    assert sorted(j.get("name") for j in urdf.findall("joint") if j.get("type") != "fixed") == sorted(js.name)
+    assert sorted(
+        j.get("name") for j in urdf.findall("joint") if j.get("type") != "fixed"
+    ) == sorted(js.name)
 
     # the tracker closes its CSV on shutdown: stop it, then compare with the truth
     nodes.stop()
@@ -250,18 +309,30 @@ def test_replay_synchronizer_tracker_publish_stamped_poses(sequence, nodes, list
     assert ev.mean_mm <= 40.0, f"mean joint error {ev.mean_mm:.1f} mm over the streamed frames"
     assert ev.max_frame_mm <= 100.0, f"worst frame {ev.max_frame_mm:.1f} mm"
     # the PoseArray of body joints carries the same positions as the CSV
-    last = np.array([[p.position.x, p.position.y, p.position.z] for p in body[FRAMES - 1][1].poses])
+    last = np.array(
+        [[p.position.x, p.position.y, p.position.z] for p in body[FRAMES - 1][1].poses]
+    )
     np.testing.assert_allclose(last, result.positions[FRAMES - 1][: len(last)], atol=1e-6)
 
 
 # -- replay ---------------------------------------------------------------------------
 
+
 def test_replay_writes_a_bag_that_anyreader_reads_back(sequence, nodes, tmp_path):
     from rosbags.highlevel import AnyReader
 
     bag = tmp_path / "seq_bag"
-    p = nodes.start("replay", replay_args(sequence, write_bag=str(bag), storage="mcap", rate=50.0,
-                                          exit_at_end=True, publish_clock=False))
+    p = nodes.start(
+        "replay",
+        replay_args(
+            sequence,
+            write_bag=str(bag),
+            storage="mcap",
+            rate=50.0,
+            exit_at_end=True,
+            publish_clock=False,
+        ),
+    )
     assert p.wait(timeout=120) == 0, nodes.log("replay")
     with AnyReader([bag]) as reader:
         counts = {c.topic: c.msgcount for c in reader.connections}
@@ -276,12 +347,18 @@ def _arrivals(listener, nodes, seq, label, topic, **params) -> list:
     box = listener.record(Image, topic, depth=200)
     for cam in seq.cameras[1:]:  # the replay waits for a subscriber on every image topic
         listener.record(Image, f"/{label}/{cam}/image_raw", depth=200)
-    p = nodes.start("replay", replay_args(seq, start_paused=True, wait_for_subscribers=1, **params)
-                    + ["-r", f"__node:={label}"],
-                    label=label)
-    listener.wait_for(lambda: listener.node.count_publishers(topic) > 0, 30, f"{label} publishing", [p])
-    listener.wait_matched([topic] + [f"/{label}/{cam}/image_raw" for cam in seq.cameras[1:]],
-                          procs=[p])  # discovery both ways before the first frame
+    p = nodes.start(
+        "replay",
+        replay_args(seq, start_paused=True, wait_for_subscribers=1, **params)
+        + ["-r", f"__node:={label}"],
+        label=label,
+    )
+    listener.wait_for(
+        lambda: listener.node.count_publishers(topic) > 0, 30, f"{label} publishing", [p]
+    )
+    listener.wait_matched(
+        [topic] + [f"/{label}/{cam}/image_raw" for cam in seq.cameras[1:]], procs=[p]
+    )  # discovery both ways before the first frame
     assert listener.call(f"/{label}/resume").success
     listener.wait_for(lambda: len(box) >= FRAMES, 60, f"{FRAMES} frames from {label}", [p])
     return [t for t, _ in box]
@@ -291,11 +368,27 @@ def test_rate_two_takes_half_the_time_and_clock_is_published(sequence, nodes, li
     cam = sequence.cameras[0]
     clock = listener.record(Clock, "/clock", depth=1000)
     # fps 5: 1.0 s of bag time from frame 2 to frame 7 (the first arrivals carry start-up latency)
-    t1 = _arrivals(listener, nodes, sequence, "slow", f"/slow/{cam}/image_raw", fps=5.0, rate=1.0,
-                   topic_prefix="slow")
+    t1 = _arrivals(
+        listener,
+        nodes,
+        sequence,
+        "slow",
+        f"/slow/{cam}/image_raw",
+        fps=5.0,
+        rate=1.0,
+        topic_prefix="slow",
+    )
     slow_clock = [stamp_to_ns(m.clock) for _, m in clock]
-    t2 = _arrivals(listener, nodes, sequence, "fast", f"/fast/{cam}/image_raw", fps=5.0, rate=2.0,
-                   topic_prefix="fast")
+    t2 = _arrivals(
+        listener,
+        nodes,
+        sequence,
+        "fast",
+        f"/fast/{cam}/image_raw",
+        fps=5.0,
+        rate=2.0,
+        topic_prefix="fast",
+    )
     # the median gap between frames: one arrival delayed by a busy machine moves a span
     # (and the arrivals after it bunch up), not the median
     gap1, gap2 = np.median(np.diff(t1[2:FRAMES])), np.median(np.diff(t2[2:FRAMES]))
@@ -313,10 +406,22 @@ def test_loop_replays_from_the_start(sequence, nodes, listener):
     box = listener.record(Image, topic, depth=200)
     for other in sequence.cameras[1:]:
         listener.record(Image, f"/looped/{other}/image_raw", depth=200)
-    p = nodes.start("replay", replay_args(sequence, loop=True, rate=4.0, topic_prefix="looped",
-                                          start_paused=True, wait_for_subscribers=1)
-                    + ["-r", "__node:=looped"], label="looped")
-    listener.wait_for(lambda: listener.node.count_publishers(topic) > 0, 30, "the looping replay", [p])
+    p = nodes.start(
+        "replay",
+        replay_args(
+            sequence,
+            loop=True,
+            rate=4.0,
+            topic_prefix="looped",
+            start_paused=True,
+            wait_for_subscribers=1,
+        )
+        + ["-r", "__node:=looped"],
+        label="looped",
+    )
+    listener.wait_for(
+        lambda: listener.node.count_publishers(topic) > 0, 30, "the looping replay", [p]
+    )
     listener.wait_matched([f"/looped/{c}/image_raw" for c in sequence.cameras], procs=[p])
     assert listener.call("/looped/resume").success
     listener.wait_for(lambda: len(box) >= 2 * FRAMES + 2, 60, "a second pass", [p])
@@ -339,8 +444,12 @@ def test_bad_sources_give_one_line_and_nonzero_exit(sequence, tmp_path, case):
         cal = tmp_path / "cal.yaml"
         text = Path(sequence.calibration_path).read_text()
         cal.write_text(text.replace(sequence.cameras[0], "vr99_9"))
-        args = ["--params-file", str(cal)] + ros_param("mobo_root", sequence.root) \
-            + ros_param("subject", SUBJECT) + ros_param("walk", WALK)
+        args = (
+            ["--params-file", str(cal)]
+            + ros_param("mobo_root", sequence.root)
+            + ros_param("subject", SUBJECT)
+            + ros_param("walk", WALK)
+        )
     r = subprocess.run(node_command("replay", args), capture_output=True, text=True, timeout=60)
     assert r.returncode != 0
     err = [line for line in r.stderr.splitlines() if line.strip()]
@@ -354,6 +463,7 @@ def test_bad_sources_give_one_line_and_nonzero_exit(sequence, tmp_path, case):
 
 # -- synchronizer -----------------------------------------------------------------------
 
+
 def _image(stamp_ns: int, width=64, height=48, encoding="bgr8", data=None) -> Image:
     m = Image()
     m.header.stamp.sec, m.header.stamp.nanosec = divmod(int(stamp_ns), 1_000_000_000)
@@ -366,7 +476,9 @@ def _image(stamp_ns: int, width=64, height=48, encoding="bgr8", data=None) -> Im
 def test_a_silent_camera_gives_no_sets_and_a_diagnostic(nodes, listener):
     sets = listener.record(Image, "/synchronized/a/image_raw")
     diags = listener.record(DiagnosticArray, "/diagnostics")
-    p = nodes.start("synchronizer", ros_param("cameras", ["a", "b", "c"]) + ros_param("silent_after", 0.5))
+    p = nodes.start(
+        "synchronizer", ros_param("cameras", ["a", "b", "c"]) + ros_param("silent_after", 0.5)
+    )
     pubs = [listener.node.create_publisher(Image, f"/{c}/image_raw", 10) for c in ("a", "b")]
     listener.wait_subscribed(["/a/image_raw", "/b/image_raw"], procs=[p])
     for k in range(40):
@@ -378,8 +490,14 @@ def test_a_silent_camera_gives_no_sets_and_a_diagnostic(nodes, listener):
         for _, arr in diags:
             for st in arr.status:
                 first = st.message.split(";")[0]  # "no images yet on <topics>"
-                if ("synchronizer" in st.name and st.level != b"\x00" and first.startswith("no images yet on")
-                        and "c/image_raw" in first and "a/image_raw" not in first and "b/image_raw" not in first):
+                if (
+                    "synchronizer" in st.name
+                    and st.level != b"\x00"
+                    and first.startswith("no images yet on")
+                    and "c/image_raw" in first
+                    and "a/image_raw" not in first
+                    and "b/image_raw" not in first
+                ):
                     return True
         return False
 
@@ -390,8 +508,9 @@ def test_a_silent_camera_gives_no_sets_and_a_diagnostic(nodes, listener):
     log = nodes.log("synchronizer")
     # the queues overflowed (40 images, queue_size 10): told once per camera, with the likely cause
     overflow = [line for line in log.splitlines() if "images waiting without a set" in line]
-    assert len(overflow) == 2 and all("WARN" in line and "no images are waiting on c/image_raw" in line
-                                      for line in overflow), log
+    assert len(overflow) == 2 and all(
+        "WARN" in line and "no images are waiting on c/image_raw" in line for line in overflow
+    ), log
     # the silent camera: one WARN line, however long it stays silent
     assert sum("c/image_raw: no images yet" in line for line in log.splitlines()) == 1, log
 
@@ -408,14 +527,22 @@ def test_bad_images_are_logged_once_and_skipped(sequence, nodes, listener):
     cam0 = calib.cameras[cams[0]]
     joints = listener.record(JointState, "/joint_states")
     diags = listener.record(DiagnosticArray, "/diagnostics", depth=200)
-    p = nodes.start("tracker", ["--params-file", str(seq.calibration_path)]
-                    + ros_param("initial_pose", seq.truth_path) + ros_param("model", "lower_body")
-                    + ros_param("particles", 50) + ros_param("measurements", ["edge"])
-                    + ros_param("process_every_set", True))
-    pubs = {c: listener.node.create_publisher(Image, f"/synchronized/{c}/image_raw", 10) for c in cams}
+    p = nodes.start(
+        "tracker",
+        ["--params-file", str(seq.calibration_path)]
+        + ros_param("initial_pose", seq.truth_path)
+        + ros_param("model", "lower_body")
+        + ros_param("particles", 50)
+        + ros_param("measurements", ["edge"])
+        + ros_param("process_every_set", True),
+    )
+    pubs = {
+        c: listener.node.create_publisher(Image, f"/synchronized/{c}/image_raw", 10) for c in cams
+    }
     info = listener.node.create_publisher(CameraInfo, f"/{cams[0]}/camera_info", 10)
-    listener.wait_subscribed([f"/synchronized/{c}/image_raw" for c in cams] + [f"/{cams[0]}/camera_info"],
-                             procs=[p])
+    listener.wait_subscribed(
+        [f"/synchronized/{c}/image_raw" for c in cams] + [f"/{cams[0]}/camera_info"], procs=[p]
+    )
     mobo = MoboSequence(seq.root, SUBJECT, WALK, cams)
     frames = [mobo.frame(k) for k in range(3)]
     w, h = cam0.width, cam0.height
@@ -431,13 +558,17 @@ def test_bad_images_are_logged_once_and_skipped(sequence, nodes, listener):
             if replace is not None and i == 0:
                 msg = replace(stamp(k))
             pubs[c].publish(msg)
-        time.sleep(0.3)  # pacing: a set at a time, as a synchronizer sends them, not a wait for anything
+        time.sleep(
+            0.3
+        )  # pacing: a set at a time, as a synchronizer sends them, not a wait for anything
 
     send_set(0)
     listener.wait_for(lambda: len(joints) >= 1, 60, "the first estimate", [p])
-    bad = [lambda t: _image(t, w, h, encoding="yuv422_weird"),
-           lambda t: _image(t, 320, 240),
-           lambda t: _image(t, w, h, data=bytes(100))]
+    bad = [
+        lambda t: _image(t, w, h, encoding="yuv422_weird"),
+        lambda t: _image(t, 320, 240),
+        lambda t: _image(t, w, h, data=bytes(100)),
+    ]
     k = 1
     for _ in range(2):  # every problem twice: logged once, counted twice
         for make in bad:
@@ -450,7 +581,8 @@ def test_bad_images_are_logged_once_and_skipped(sequence, nodes, listener):
     listener.wait_for(lambda: len(joints) >= 2, 60, "an estimate after the bad images", [p])
     send_set(1)  # a whole set older than the last one joined
 
-    def all_held_back():  # the tracker's /diagnostics (once a second): one old image per camera held
+    # the tracker's /diagnostics (once a second): one old image per camera held
+    def all_held_back():
         for _, arr in reversed(diags):
             for st in arr.status:
                 values = {kv.key: kv.value for kv in st.values}
@@ -469,7 +601,9 @@ def test_bad_images_are_logged_once_and_skipped(sequence, nodes, listener):
     assert sum("yuv422_weird" in line for line in warnings) == 1, log
     assert sum("320x240" in line and topic in line for line in warnings) == 1, log
     assert sum(f"{cams[0]}/camera_info" in line for line in warnings) == 1, log
-    assert sum(("truncated" in line or "bytes" in line) and topic in line for line in warnings) == 1, log
+    assert (
+        sum(("truncated" in line or "bytes" in line) and topic in line for line in warnings) == 1
+    ), log
     assert sum("older" in line for line in warnings) >= 1, log
     assert all(topic in line or "camera_info" in line or "older" in line for line in warnings), log
 
@@ -481,7 +615,9 @@ LOOP_FRAMES = 20  # 0.67 s at 30 fps: shorter than the synchronizer's reset_afte
 
 @pytest.fixture(scope="module")
 def loop_sequence(tmp_path_factory):
-    return synthesize(tmp_path_factory.mktemp("loop_seq"), frames=LOOP_FRAMES, seed=2, subject=SUBJECT, walk=WALK)
+    return synthesize(
+        tmp_path_factory.mktemp("loop_seq"), frames=LOOP_FRAMES, seed=2, subject=SUBJECT, walk=WALK
+    )
 
 
 def _epochs(box) -> list[list[int]]:
@@ -503,17 +639,35 @@ def test_a_looping_replay_gives_outputs_on_every_loop(loop_sequence, nodes, list
     synced = listener.record(Image, f"/synchronized/{cams[0]}/image_raw", depth=1000)
     procs = [
         nodes.start("synchronizer", ros_param("cameras", cams)),
-        nodes.start("tracker", ["--params-file", str(seq.calibration_path)]
-                    + ros_param("initial_pose", seq.truth_path) + ros_param("model", "lower_body")
-                    + ros_param("particles", 20) + ros_param("layers", 1) + ros_param("measurements", ["edge"])
-                    + ros_param("on_time_jump", on_jump)
-                    + ros_param("joint_state_layout", "full" if on_jump == "keep" else "angles")),
-        # half speed: the stamps still go back by 0.63 s a loop, the tracker gets 1.3 s of wall time per loop
-        nodes.start("replay", replay_args(seq, loop=True, rate=0.5, start_paused=True, wait_for_subscribers=1,
-                                          publish_clock=False)),
+        nodes.start(
+            "tracker",
+            ["--params-file", str(seq.calibration_path)]
+            + ros_param("initial_pose", seq.truth_path)
+            + ros_param("model", "lower_body")
+            + ros_param("particles", 20)
+            + ros_param("layers", 1)
+            + ros_param("measurements", ["edge"])
+            + ros_param("on_time_jump", on_jump)
+            + ros_param("joint_state_layout", "full" if on_jump == "keep" else "angles"),
+        ),
+        # half speed: the stamps still go back by 0.63 s a loop, the tracker gets 1.3 s of wall
+        # time per loop
+        nodes.start(
+            "replay",
+            replay_args(
+                seq,
+                loop=True,
+                rate=0.5,
+                start_paused=True,
+                wait_for_subscribers=1,
+                publish_clock=False,
+            ),
+        ),
     ]
     listener.wait_subscribed(image_topics(seq) + image_topics(seq, "/synchronized"), procs=procs)
-    listener.wait_for(lambda: listener.node.count_publishers("/joint_states") > 0, 30, "the tracker", procs)
+    listener.wait_for(
+        lambda: listener.node.count_publishers("/joint_states") > 0, 30, "the tracker", procs
+    )
     assert listener.call("/replay/resume").success
     # five loops with estimates: the tracker neither stalls nor goes dead after time went back
     listener.wait_for(lambda: len(_epochs(joints)) >= 5, 120, "estimates on five loops", procs)
@@ -521,7 +675,8 @@ def test_a_looping_replay_gives_outputs_on_every_loop(loop_sequence, nodes, list
     est, loops = _epochs(joints), _epochs(synced)
     # no loop without estimates (the tracker may be a loop behind the synchronizer when stopped)
     assert len(est) >= len(loops) - 1, ([len(e) for e in est], [len(e) for e in loops])
-    # the synchronizer formed sets all through every loop it saw whole (a busy machine loses a few images)
+    # the synchronizer formed sets all through every loop it saw whole (a busy machine loses a
+    # few images)
     assert all(len(e) >= LOOP_FRAMES // 2 for e in loops[1:-1]), [len(e) for e in loops]
     names = joints[-1][1].name
     assert (names[:6] == ["x", "y", "z", "yaw", "pitch", "roll"]) == (on_jump == "keep"), names
@@ -531,31 +686,45 @@ def test_a_looping_replay_gives_outputs_on_every_loop(loop_sequence, nodes, list
     # said once per reset, then rate-limited: at most three lines in the first minute plus the note
     jumps = [line for line in track_log.splitlines() if "time went back" in line]
     assert 1 <= len(jumps) <= 3, track_log
-    wanted = "re-initialising from the initial pose" if on_jump == "initial_pose" else "keeping the last estimate"
+    wanted = (
+        "re-initialising from the initial pose"
+        if on_jump == "initial_pose"
+        else "keeping the last estimate"
+    )
     assert all(wanted in line for line in jumps)
     assert len([line for line in sync_log.splitlines() if "time went back" in line]) <= 3, sync_log
 
 
 # -- bounded memory -------------------------------------------------------------------
 
+
 def _values(status) -> dict:
     return {kv.key: kv.value for kv in status.values}
 
 
-def test_a_tracker_facing_a_two_camera_synchronizer_stays_bounded_and_names_the_cause(sequence, nodes, listener):
+def test_a_tracker_facing_a_two_camera_synchronizer_stays_bounded_and_names_the_cause(
+    sequence, nodes, listener
+):
     seq = sequence
     cams = list(seq.cameras)
     diags = listener.record(DiagnosticArray, "/diagnostics", depth=1000)
     procs = [
         nodes.start("synchronizer", ros_param("cameras", cams[:2])),  # the third camera forgotten
-        nodes.start("tracker", ["--params-file", str(seq.calibration_path)]
-                    + ros_param("initial_pose", seq.truth_path) + ros_param("model", "lower_body")
-                    + ros_param("particles", 20) + ros_param("measurements", ["edge"])
-                    + ros_param("max_waiting_sets", 5)),
+        nodes.start(
+            "tracker",
+            ["--params-file", str(seq.calibration_path)]
+            + ros_param("initial_pose", seq.truth_path)
+            + ros_param("model", "lower_body")
+            + ros_param("particles", 20)
+            + ros_param("measurements", ["edge"])
+            + ros_param("max_waiting_sets", 5),
+        ),
     ]
     pubs = [listener.node.create_publisher(Image, f"/{c}/image_raw", 10) for c in cams[:2]]
-    listener.wait_subscribed([f"/{c}/image_raw" for c in cams[:2]]
-                             + [f"/synchronized/{c}/image_raw" for c in cams], procs=procs)
+    listener.wait_subscribed(
+        [f"/{c}/image_raw" for c in cams[:2]] + [f"/synchronized/{c}/image_raw" for c in cams],
+        procs=procs,
+    )
     listener.wait_matched(publishers=pubs, procs=procs)
     for k in range(40):
         for pub in pubs:
@@ -565,12 +734,21 @@ def test_a_tracker_facing_a_two_camera_synchronizer_stays_bounded_and_names_the_
     def tracker_status():
         for _, arr in reversed(diags):
             for st in arr.status:
-                # 40 sets sent, at most 5 kept: most are dropped (best effort may lose a few under load)
-                if st.name.startswith("tracker") and int(_values(st).get("waiting_dropped", 0)) >= 15:
+                # 40 sets sent, at most 5 kept: most are dropped (best effort may lose a few
+                # under load)
+                if (
+                    st.name.startswith("tracker")
+                    and int(_values(st).get("waiting_dropped", 0)) >= 15
+                ):
                     return st
         return None
 
-    listener.wait_for(lambda: tracker_status() is not None, 20, "the tracker's diagnostics of dropped sets", procs)
+    listener.wait_for(
+        lambda: tracker_status() is not None,
+        20,
+        "the tracker's diagnostics of dropped sets",
+        procs,
+    )
     st = tracker_status()
     v = _values(st)
     assert int(v["waiting_sets"]) <= 5 and int(v["max_waiting_sets"]) == 5
@@ -578,7 +756,12 @@ def test_a_tracker_facing_a_two_camera_synchronizer_stays_bounded_and_names_the_
     assert missing in st.message and "cameras" in st.message, st.message
     assert st.level != b"\x00"
     # every waiting set seen in the diagnostics stayed within the bound
-    seen = [int(_values(s)["waiting_sets"]) for _, a in diags for s in a.status if s.name.startswith("tracker")]
+    seen = [
+        int(_values(s)["waiting_sets"])
+        for _, a in diags
+        for s in a.status
+        if s.name.startswith("tracker")
+    ]
     assert max(seen) <= 5
     nodes.stop()
     warnings = [line for line in nodes.log("tracker").splitlines() if "max_waiting_sets" in line]
@@ -586,6 +769,7 @@ def test_a_tracker_facing_a_two_camera_synchronizer_stays_bounded_and_names_the_
 
 
 # -- start-up refusals: one line, exit 2, inputs unchanged ----------------------------------
+
 
 def _refused(node: str, args: list[str], *needles, timeout=60) -> str:
     r = subprocess.run(node_command(node, args), capture_output=True, text=True, timeout=timeout)
@@ -599,16 +783,27 @@ def _refused(node: str, args: list[str], *needles, timeout=60) -> str:
 
 
 def _tracker_args(seq, **params) -> list[str]:
-    args = ["--params-file", str(seq.calibration_path)] + ros_param("model", "lower_body") \
-        + ros_param("particles", 10) + ros_param("measurements", ["edge"])
+    args = (
+        ["--params-file", str(seq.calibration_path)]
+        + ros_param("model", "lower_body")
+        + ros_param("particles", 10)
+        + ros_param("measurements", ["edge"])
+    )
     params.setdefault("initial_pose", seq.truth_path)
     for k, v in params.items():
         args += ros_param(k, v)
     return args
 
 
-@pytest.mark.parametrize("case", ["output_csv = initial_pose", "output_csv in a missing directory",
-                                  "output_csv not a joints CSV", "overlay_dir missing"])
+@pytest.mark.parametrize(
+    "case",
+    [
+        "output_csv = initial_pose",
+        "output_csv in a missing directory",
+        "output_csv not a joints CSV",
+        "overlay_dir missing",
+    ],
+)
 def test_tracker_output_paths_are_checked_at_start(sequence, tmp_path, case):
     init = tmp_path / "init.csv"
     init.write_bytes(Path(sequence.truth_path).read_bytes())
@@ -616,13 +811,22 @@ def test_tracker_output_paths_are_checked_at_start(sequence, tmp_path, case):
     notes.write_text("not joints\n")
     before = {p: p.read_bytes() for p in (init, notes)}
     if case == "output_csv = initial_pose":
-        params, needles = {"output_csv": init}, ("output_csv", "same file as parameter 'initial_pose'")
+        params, needles = (
+            {"output_csv": init},
+            ("output_csv", "same file as parameter 'initial_pose'"),
+        )
     elif case == "output_csv in a missing directory":
-        params, needles = {"output_csv": tmp_path / "nope" / "r.csv"}, ("output_csv", "does not exist")
+        params, needles = (
+            {"output_csv": tmp_path / "nope" / "r.csv"},
+            ("output_csv", "does not exist"),
+        )
     elif case == "output_csv not a joints CSV":
         params, needles = {"output_csv": notes}, ("notes.txt", "refusing to append")
     else:
-        params, needles = {"overlay_dir": tmp_path / "no_such_dir"}, ("overlay_dir", "does not exist")
+        params, needles = (
+            {"overlay_dir": tmp_path / "no_such_dir"},
+            ("overlay_dir", "does not exist"),
+        )
     _refused("tracker", _tracker_args(sequence, initial_pose=init, **params), *needles)
     assert {p: p.read_bytes() for p in (init, notes)} == before
 
@@ -638,22 +842,30 @@ def test_duplicate_camera_names_are_one_line(sequence, tmp_path):
     cal = tmp_path / "cal.yaml"
     text = Path(sequence.calibration_path).read_text()
     cams = sequence.cameras
-    cal.write_text(text.replace(f"cameras: [{', '.join(cams)}]", f"cameras: [{cams[0]}, {cams[0]}]"))
+    cal.write_text(
+        text.replace(f"cameras: [{', '.join(cams)}]", f"cameras: [{cams[0]}, {cams[0]}]")
+    )
     assert f"[{cams[0]}, {cams[0]}]" in cal.read_text()
     args = ["--params-file", str(cal)] + ros_param("initial_pose", sequence.truth_path)
     _refused("tracker", args, "twice")
-    _refused("replay", ["--params-file", str(cal)] + ros_param("mobo_root", sequence.root), "twice")
+    _refused(
+        "replay", ["--params-file", str(cal)] + ros_param("mobo_root", sequence.root), "twice"
+    )
 
 
 def test_an_absurd_initial_pose_is_one_line(sequence):
     values = "[" + ", ".join(["1.0e300"] + ["0.0"] * 44) + "]"
-    line = _refused("tracker", _tracker_args(sequence, initial_pose="") + ["-p", f"initial_joints:={values}"],
-                    "initial_joints")
+    line = _refused(
+        "tracker",
+        _tracker_args(sequence, initial_pose="") + ["-p", f"initial_joints:={values}"],
+        "initial_joints",
+    )
     assert "not a plausible position" in line
 
 
 def test_a_bag_that_does_not_match_the_cameras_is_one_line(sequence, tmp_path):
     from body_tracker.bag import write_mobo_bag
+
     cal = load_calibration(sequence.calibration_path)
     seq = MoboSequence(sequence.root, SUBJECT, WALK, list(sequence.cameras))
     bag = tmp_path / "bag"
@@ -664,6 +876,7 @@ def test_a_bag_that_does_not_match_the_cameras_is_one_line(sequence, tmp_path):
 
 def test_message_types_without_a_package_are_skipped_not_a_crash():
     from body_tracker.nodes.replay import _message_class
+
     assert _message_class("sensor_msgs/msg/Image") is Image
     for bad in ("Image", "sensor_msgs/Image", "", None, "a/b/c/d", "no_such_pkg/msg/X"):
         assert _message_class(bad) is None
@@ -671,16 +884,23 @@ def test_message_types_without_a_package_are_skipped_not_a_crash():
 
 def test_exit_at_end_on_a_short_bag_shuts_down_cleanly(sequence, tmp_path):
     from body_tracker.bag import write_mobo_bag
+
     cal = load_calibration(sequence.calibration_path)
     seq = MoboSequence(sequence.root, SUBJECT, WALK, list(sequence.cameras))
     bag = tmp_path / "bag"
     write_mobo_bag(seq, cal, bag, frames=[0])
     for _ in range(4):  # the guard-condition race showed in 7 of 12 runs
-        r = subprocess.run(node_command("replay", ros_param("bag", bag) + ros_param("exit_at_end", True)),
-                           capture_output=True, text=True, timeout=60)
+        r = subprocess.run(
+            node_command("replay", ros_param("bag", bag) + ros_param("exit_at_end", True)),
+            capture_output=True,
+            text=True,
+            timeout=60,
+        )
         out = r.stdout + r.stderr
         assert r.returncode == 0, out
-        assert "guard_condition" not in out and "Traceback" not in out and "context" not in out, out
+        assert "guard_condition" not in out and "Traceback" not in out and "context" not in out, (
+            out
+        )
         assert "playback finished" in out
 
 
@@ -692,10 +912,13 @@ def test_ctrl_c_on_a_playing_replay_shuts_down_cleanly(sequence, nodes, listener
     p.send_signal(signal.SIGINT)
     assert p.wait(timeout=20) == 0
     log = nodes.log("replay")
-    assert "Traceback" not in log and "context is invalid" not in log and "Destroyable" not in log, log
+    assert (
+        "Traceback" not in log and "context is invalid" not in log and "Destroyable" not in log
+    ), log
 
 
 # -- the README's hand-start recipe ----------------------------------------------------------
+
 
 def test_the_readme_recipe_works_as_written(sequence, nodes, listener, tmp_path):
     """The shipped config/tracker.yaml runs the three nodes on a bag.
@@ -705,23 +928,50 @@ def test_the_readme_recipe_works_as_written(sequence, nodes, listener, tmp_path)
     """
     repo = Path(__file__).resolve().parents[1]
     bag = tmp_path / "seq_bag"
-    r = subprocess.run([sys.executable, "-m", "body_tracker.cli", "mobo2bag", "--mobo", str(sequence.root),
-                        "--subject", SUBJECT, "--walk", WALK, "--cameras", ",".join(sequence.cameras),
-                        "--calib", str(sequence.calibration_path), "--out", str(bag)],
-                       capture_output=True, text=True, timeout=120)
+    r = subprocess.run(
+        [
+            sys.executable,
+            "-m",
+            "body_tracker.cli",
+            "mobo2bag",
+            "--mobo",
+            str(sequence.root),
+            "--subject",
+            SUBJECT,
+            "--walk",
+            WALK,
+            "--cameras",
+            ",".join(sequence.cameras),
+            "--calib",
+            str(sequence.calibration_path),
+            "--out",
+            str(bag),
+        ],
+        capture_output=True,
+        text=True,
+        timeout=120,
+    )
     assert r.returncode == 0, r.stderr
     joints = listener.record(JointState, "/joint_states")
     cal = str(sequence.calibration_path)
     procs = [
-        nodes.start("synchronizer",
-                    ros_param("cameras", list(sequence.cameras)) + ros_param("wait_for_subscribers", 1)),
-        nodes.start("tracker", ["--params-file", cal, "--params-file", str(repo / "config" / "tracker.yaml")]
-                    + ros_param("initial_pose", sequence.truth_path) + ros_param("particles", 100)
-                    + ros_param("progress_period", 1.0)),
+        nodes.start(
+            "synchronizer",
+            ros_param("cameras", list(sequence.cameras)) + ros_param("wait_for_subscribers", 1),
+        ),
+        nodes.start(
+            "tracker",
+            ["--params-file", cal, "--params-file", str(repo / "config" / "tracker.yaml")]
+            + ros_param("initial_pose", sequence.truth_path)
+            + ros_param("particles", 100)
+            + ros_param("progress_period", 1.0),
+        ),
         nodes.start("replay", ros_param("bag", bag) + ros_param("wait_for_subscribers", 1)),
     ]
     listener.wait_for(lambda: len(joints) >= 2, 120, "estimates from the recipe", procs)
-    listener.wait_for(lambda: "sets processed" in nodes.log("tracker"), 30, "the tracker's progress line", procs)
+    listener.wait_for(
+        lambda: "sets processed" in nodes.log("tracker"), 30, "the tracker's progress line", procs
+    )
     nodes.stop()
     log = nodes.log("tracker")
     assert "tracking walking" in log and "background left out: no 'backgrounds' given" in log, log
@@ -733,14 +983,21 @@ def test_tf_is_optional_and_camera_frames_are_the_calibrations(sequence):
     import importlib.util
 
     from body_tracker.nodes import tracker as tracker_node
+
     if importlib.util.find_spec("tf2_msgs") is None:
-        assert tracker_node.TFMessage is None  # guarded import: the node runs without it (tests above)
+        assert (
+            tracker_node.TFMessage is None
+        )  # guarded import: the node runs without it (tests above)
     cal = load_calibration(sequence.calibration_path)
     for cam in cal.cameras.values():
         pos, (x, y, z, w) = tracker_node.camera_pose(cam)
         # the optical frame's pose maps camera coordinates back to the world
-        r = np.array([[1 - 2 * (y * y + z * z), 2 * (x * y - z * w), 2 * (x * z + y * w)],
-                      [2 * (x * y + z * w), 1 - 2 * (x * x + z * z), 2 * (y * z - x * w)],
-                      [2 * (x * z - y * w), 2 * (y * z + x * w), 1 - 2 * (x * x + y * y)]])
+        r = np.array(
+            [
+                [1 - 2 * (y * y + z * z), 2 * (x * y - z * w), 2 * (x * z + y * w)],
+                [2 * (x * y + z * w), 1 - 2 * (x * x + z * z), 2 * (y * z - x * w)],
+                [2 * (x * z - y * w), 2 * (y * z + x * w), 1 - 2 * (x * x + y * y)],
+            ]
+        )
         world = np.array([0.3, -0.2, 1.1])
         np.testing.assert_allclose(r @ cam.to_camera(world) + pos, world, atol=1e-9)

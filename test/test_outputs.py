@@ -6,7 +6,12 @@ import pytest
 
 from body_tracker.errors import InputError
 from body_tracker.joints import HEADER, JointsAppender, read_joints
-from body_tracker.paths import check_distinct_outputs, check_output_dir, check_output_file, same_file
+from body_tracker.paths import (
+    check_distinct_outputs,
+    check_output_dir,
+    check_output_file,
+    same_file,
+)
 
 
 def test_appender_writes_the_header_once_and_appends(tmp_path):
@@ -56,7 +61,9 @@ def test_output_checks(tmp_path):
     with pytest.raises(InputError, match="in.csv is not a directory"):
         check_output_file(src / "r.csv", "--out")
     with pytest.raises(InputError, match="lies inside the sequence"):
-        check_output_file(tmp_path / "d" / "x.jpg", "--out", protected_dirs={"the sequence": tmp_path / "d"})
+        check_output_file(
+            tmp_path / "d" / "x.jpg", "--out", protected_dirs={"the sequence": tmp_path / "d"}
+        )
     with pytest.raises(InputError, match="does not exist"):
         check_output_dir(tmp_path / "missing", "overlay_dir", create=False)
     with pytest.raises(InputError, match="both name"):

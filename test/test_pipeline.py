@@ -28,7 +28,9 @@ def test_an_idle_tracker_after_playback_ends_the_wait(tmp_path, capsys):
     csv.write_text("frame,x\n0,1\n1,2\n")
     now = time.monotonic()
     t0 = time.monotonic()
-    assert _wait_for_tracker({"tracker": FakeProcess()}, csv, now, now + 60, 1.0, 10, False) is None
+    assert (
+        _wait_for_tracker({"tracker": FakeProcess()}, csv, now, now + 60, 1.0, 10, False) is None
+    )
     assert 0.9 < time.monotonic() - t0 < 10
     assert "got 2 of 10 frames" in capsys.readouterr().err
 

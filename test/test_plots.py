@@ -9,7 +9,14 @@ import pytest
 
 from body_tracker.body import JOINT_NAMES, build_model
 from body_tracker.joints import JointTrack
-from body_tracker.plots import draw_skeletons, error_plot, joint_errors, views, write_error_plot, write_gif
+from body_tracker.plots import (
+    draw_skeletons,
+    error_plot,
+    joint_errors,
+    views,
+    write_error_plot,
+    write_gif,
+)
 
 
 def test_error_plot_draws_each_joint_and_the_mean(tmp_path):
@@ -79,14 +86,41 @@ def test_write_error_plot(tmp_path):
 def test_track_plots_writes_the_error_plot_and_the_gif(tmp_path):
     from body_tracker.cli import main
     from body_tracker.synth import synthesize
+
     r = synthesize(tmp_path / "seq", frames=3, seed=2)
     out = tmp_path / "plots"
-    rc = main(["track", "--mobo", str(r.root), "--subject", r.subject, "--walk", r.walk,
-               "--cameras", ",".join(r.cameras), "--calib", str(r.calibration_path), "--init", str(r.truth_path),
-               "--out", str(tmp_path / "res.csv"), "--model", "lower_body", "--particles", "30", "--layers", "1",
-               "--quiet", "--plots", str(out)])
+    rc = main(
+        [
+            "track",
+            "--mobo",
+            str(r.root),
+            "--subject",
+            r.subject,
+            "--walk",
+            r.walk,
+            "--cameras",
+            ",".join(r.cameras),
+            "--calib",
+            str(r.calibration_path),
+            "--init",
+            str(r.truth_path),
+            "--out",
+            str(tmp_path / "res.csv"),
+            "--model",
+            "lower_body",
+            "--particles",
+            "30",
+            "--layers",
+            "1",
+            "--quiet",
+            "--plots",
+            str(out),
+        ]
+    )
     assert rc == 0
     assert cv2.imread(str(out / "errors.png")) is not None
     assert (out / "views.gif").stat().st_size > 10000
-    assert sorted(p.name for p in out.glob("eccentricity_*.png")) == ["eccentricity_00001.png",
-                                                                       "eccentricity_00002.png"]
+    assert sorted(p.name for p in out.glob("eccentricity_*.png")) == [
+        "eccentricity_00001.png",
+        "eccentricity_00002.png",
+    ]

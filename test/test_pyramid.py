@@ -8,7 +8,12 @@ from body_tracker.pyramid import EDGE_KAPPA, RIDGE_KAPPA, Pyramid, level_window,
 def test_four_levels_halving(rng):
     pyr = Pyramid((rng.random((486, 640, 3)) * 255).astype(np.uint8))
     assert len(pyr) == 4
-    assert [lv.shape for lv in pyr.levels] == [(486, 640, 3), (243, 320, 3), (122, 160, 3), (61, 80, 3)]
+    assert [lv.shape for lv in pyr.levels] == [
+        (486, 640, 3),
+        (243, 320, 3),
+        (122, 160, 3),
+        (61, 80, 3),
+    ]
     assert all(lv.dtype == np.float32 for lv in pyr.levels)
     # each level is smoother than the one below
     assert np.std(pyr.levels[3]) < np.std(pyr.levels[1]) < np.std(pyr.levels[0])
@@ -29,16 +34,25 @@ def test_level_coordinates_follow_pyrdown():
 def test_upsample_reads_each_level_bilinearly_at_p_over_2_to_the_level(level):
     rng = np.random.default_rng(level)
     img = rng.random((61, 83, 3)).astype(np.float32)
-    box = (37, 21, min(190, (83 << level) - 1), min(170, (61 << level) - 1))  # level-0 pixels, inclusive
+    box = (
+        37,
+        21,
+        min(190, (83 << level) - 1),
+        min(170, (61 << level) - 1),
+    )  # level-0 pixels, inclusive
     x0, y0, x1, y1 = level_window((61 << level, 83 << level), level, box)
     up = upsample(img[y0:y1, x0:x1], (x0, y0), level, box)
-    ys, xs = np.mgrid[box[1]:box[3] + 1, box[0]:box[2] + 1]
-    fx, fy = xs / 2 ** level, ys / 2 ** level
+    ys, xs = np.mgrid[box[1] : box[3] + 1, box[0] : box[2] + 1]
+    fx, fy = xs / 2**level, ys / 2**level
     i, j = np.floor(fx).astype(int), np.floor(fy).astype(int)
     i1, j1 = np.minimum(i + 1, 82), np.minimum(j + 1, 60)
     a, b = (fx - i)[..., None], (fy - j)[..., None]
-    expected = ((1 - a) * (1 - b) * img[j, i] + a * (1 - b) * img[j, i1] + (1 - a) * b * img[j1, i]
-                + a * b * img[j1, i1])
+    expected = (
+        (1 - a) * (1 - b) * img[j, i]
+        + a * (1 - b) * img[j, i1]
+        + (1 - a) * b * img[j1, i]
+        + a * b * img[j1, i1]
+    )
     np.testing.assert_allclose(up, expected, atol=1e-6)
 
 

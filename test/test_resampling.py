@@ -25,7 +25,9 @@ def test_systematic_has_lower_variance_than_multinomial():
     w = rng.dirichlet(np.ones(50))
     var = {}
     for scheme in ("systematic", "multinomial"):
-        c = np.array([np.bincount(resample(scheme, w, 500, rng), minlength=50) for _ in range(300)])
+        c = np.array(
+            [np.bincount(resample(scheme, w, 500, rng), minlength=50) for _ in range(300)]
+        )
         var[scheme] = c.var(axis=0).mean()
     assert var["systematic"] < 0.5 * var["multinomial"]
 

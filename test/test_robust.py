@@ -16,7 +16,9 @@ def test_ground_contact_penalises_a_floating_or_sinking_body():
     states = np.repeat(s[None], 4, axis=0)
     states[1, 2] += 0.33  # floated up, as on the light-step sequence
     states[2, 2] -= 0.1  # sunk into the floor
-    states[3, model.dof_index("right_knee_flexion")] = 1.0  # one foot lifted: the other still stands
+    states[3, model.dof_index("right_knee_flexion")] = (
+        1.0  # one foot lifted: the other still stands
+    )
     lp = g.log_prior(model.limb_geometry(states))
     assert lp[0] > -0.01 and lp[3] > -0.01
     np.testing.assert_allclose(lp[1], -0.5 * (0.33 / 0.05) ** 2, rtol=1e-3)
@@ -33,13 +35,18 @@ def test_ground_contact_penalises_a_floating_or_sinking_body():
 
 def test_loss_rule_counts_views():
     from body_tracker.recovery import LossMonitor, RecoveryConfig
+
     mon = LossMonitor(RecoveryConfig(loss_support=0.4))
     assert mon.update(1, np.array([0.1, 0.1, 0.1])) == ""  # no reference yet: never lost
     mon = LossMonitor(RecoveryConfig(loss_support=0.4))
-    mon.remember(np.array([0.9, 0.25, 0.8]))  # the first frame: one view's support is low all along
+    mon.remember(
+        np.array([0.9, 0.25, 0.8])
+    )  # the first frame: one view's support is low all along
     assert mon.update(1, np.array([0.85, 0.2, 0.8])) == ""  # low, but as low as ever: not lost
     assert mon.update(2, np.array([0.9, 0.05, 0.8])) == ""  # one view off (an occluder): not lost
-    np.testing.assert_array_equal(mon.lost_views(np.array([0.0, 0.2, np.nan])), [True, False, True])
+    np.testing.assert_array_equal(
+        mon.lost_views(np.array([0.0, 0.2, np.nan])), [True, False, True]
+    )
     assert mon.update(3, np.array([0.1, 0.2, 0.05])) == "lost" and mon.due()
     mon.since_spread += 1
     assert mon.update(4, np.array([0.1, 0.2, 0.05])) == "" and not mon.due()
@@ -56,6 +63,7 @@ FORCED_AT, RECOVER_WITHIN, FRAMES = 4, 2, 10
 @pytest.fixture(scope="module")
 def walk(tmp_path_factory):
     from body_tracker.synth import synthesize
+
     return synthesize(tmp_path_factory.mktemp("loss"), frames=FRAMES, seed=1, backgrounds=1)
 
 
@@ -70,10 +78,19 @@ def _track(walk, recovery: bool):
 
     seq = MoboSequence(walk.root, walk.subject, walk.walk, walk.cameras)
     truth = read_joints(walk.truth_path)
-    cfg = TrackerConfig(model="lower_body", particles=250, measurements=("edge", "background"), seed=0,
-                        recovery=RecoveryConfig(enabled=recovery))
-    tracker = Tracker(cfg, load_calibration(walk.calibration_path).select(walk.cameras), truth.positions[0],
-                      [seq.background(c) for c in walk.cameras])
+    cfg = TrackerConfig(
+        model="lower_body",
+        particles=250,
+        measurements=("edge", "background"),
+        seed=0,
+        recovery=RecoveryConfig(enabled=recovery),
+    )
+    tracker = Tracker(
+        cfg,
+        load_calibration(walk.calibration_path).select(walk.cameras),
+        truth.positions[0],
+        [seq.background(c) for c in walk.cameras],
+    )
     estimates, errors = [], []
     for k in range(FRAMES):
         if k == FORCED_AT:
@@ -99,14 +116,20 @@ def test_a_forced_loss_is_detected_and_recovered(walk):
     assert min(est[FORCED_AT].support[0], est[FORCED_AT].support[2]) < 0.1  # the side views see it
     back = [k for k in range(FORCED_AT + 1, FRAMES) if est[k].event == "recovered"]
     assert back and back[0] <= FORCED_AT + RECOVER_WITHIN
-    assert all(e.status == "tracking" for e in est[back[0]:])
-    assert err[FORCED_AT + RECOVER_WITHIN:].max() < 100.0, err
+    assert all(e.status == "tracking" for e in est[back[0] :])
+    assert err[FORCED_AT + RECOVER_WITHIN :].max() < 100.0, err
     # the offline log and its --diagnostics JSON report the loss and the recovery
     import json
 
     from body_tracker.offline import _diagnostics, _watch_note
+
     row = json.loads(json.dumps(_diagnostics(FORCED_AT, est[FORCED_AT])))
-    assert row["event"] == "lost" and row["status"] == "lost" and row["respread"] and len(row["support"]) == 3
+    assert (
+        row["event"] == "lost"
+        and row["status"] == "lost"
+        and row["respread"]
+        and len(row["support"]) == 3
+    )
     assert "LOST" in _watch_note(est[FORCED_AT]) and "recovered" in _watch_note(est[back[0]])
     assert _watch_note(est[1]) == ""
     # without recovery the filter stays lost: the test above can fail
@@ -121,9 +144,12 @@ def test_arms_swing_in_opposition():
     pose: a swing flipped forward-for-back, or a forearm folded up, costs more than the walk.
     """
     from body_tracker.tracker import ArmPosture
+
     model = build_model("walking", limits="anatomical")
-    rs, ls, re = (model.dof_index(n) for n in ("right_shoulder_flexion", "left_shoulder_flexion",
-                                                "right_elbow_flexion"))
+    rs, ls, re = (
+        model.dof_index(n)
+        for n in ("right_shoulder_flexion", "left_shoulder_flexion", "right_elbow_flexion")
+    )
     s0 = model.neutral_state()
     s0[[rs, ls, re]] = [0.3, -0.3, 0.3]
     prior = ArmPosture.of(model, s0, 0.3)

@@ -20,8 +20,23 @@ from body_tracker.tracker import TrackerConfig
 
 REPO = Path(__file__).resolve().parents[1]
 CODE_ONLY = {"sampling", "prior.sigmas"}  # settings.py's docstring gives the reasons
-TRACK = ["track", "--mobo", "m", "--subject", "s", "--walk", "w", "--cameras", "a", "--calib", "c",
-         "--init", "i", "--out", "o"]
+TRACK = [
+    "track",
+    "--mobo",
+    "m",
+    "--subject",
+    "s",
+    "--walk",
+    "w",
+    "--cameras",
+    "a",
+    "--calib",
+    "c",
+    "--init",
+    "i",
+    "--out",
+    "o",
+]
 
 
 def _targets(obj, prefix=""):
@@ -46,7 +61,10 @@ def test_every_config_field_is_a_setting_and_defaults_come_from_the_schema():
             assert value == settings.default_measurements(cfg.model) and default(s.name) == ()
         else:
             assert value == default(s.name), s.name
-    assert dataclasses.asdict(PriorConfig()) == {**settings.section_defaults("prior"), "sigmas": {}}
+    assert dataclasses.asdict(PriorConfig()) == {
+        **settings.section_defaults("prior"),
+        "sigmas": {},
+    }
     assert dataclasses.asdict(RecoveryConfig()) == settings.section_defaults("recovery")
     assert config_from({}) == cfg
 
@@ -68,7 +86,8 @@ def _other_value(s):
     if s.kind is bool:
         return not d
     if s.name == "model":
-        return "full"  # a model whose default measurements are walking's, so that only the model changes
+        # a model whose default measurements are walking's, so that only the model changes
+        return "full"
     if s.choices and s.kind is not list:
         return next(c for c in s.choices if c != d)
     if s.kind is list:
@@ -98,30 +117,52 @@ def test_each_option_sets_its_setting_only(name):
     expected = config_from({name: value})
     assert cfg == expected
     assert settings._get(cfg, s.target) == (tuple(value) if s.kind is list else value)
-    changed = [t.target for t in TRACKER_SETTINGS if settings._get(cfg, t.target) != settings._get(
-        TrackerConfig(), t.target)]
+    changed = [
+        t.target
+        for t in TRACKER_SETTINGS
+        if settings._get(cfg, t.target) != settings._get(TrackerConfig(), t.target)
+    ]
     assert changed == [s.target], changed
 
 
-@pytest.mark.parametrize("name, bad", [("particles", "0"), ("layers", "21"), ("survival", "0"),
-                                       ("lambda_edge", "1.0"), ("exposure", "bright"), ("seed", "-1"),
-                                       ("measurements", "edge,edges"), ("outlier_z", "nan"),
-                                       ("recovery", "maybe"), ("loss_support", "x")])
+@pytest.mark.parametrize(
+    "name, bad",
+    [
+        ("particles", "0"),
+        ("layers", "21"),
+        ("survival", "0"),
+        ("lambda_edge", "1.0"),
+        ("exposure", "bright"),
+        ("seed", "-1"),
+        ("measurements", "edge,edges"),
+        ("outlier_z", "nan"),
+        ("recovery", "maybe"),
+        ("loss_support", "x"),
+    ],
+)
 def test_a_bad_option_is_one_line_naming_it(name, bad):
     flag = settings.setting(name).flag
-    r = subprocess.run([sys.executable, "-m", "body_tracker.cli", *TRACK, flag, bad], capture_output=True,
-                       text=True, timeout=60)
+    r = subprocess.run(
+        [sys.executable, "-m", "body_tracker.cli", *TRACK, flag, bad],
+        capture_output=True,
+        text=True,
+        timeout=60,
+    )
     lines = [line for line in r.stderr.splitlines() if line.strip()]
     assert r.returncode == 2 and len(lines) == 1 and flag in lines[0], r.stderr
     assert "Traceback" not in r.stderr
 
 
 def test_config_validation_names_the_setting():
-    for kwargs, needle in [({"particles": 0}, "particles"), ({"ess_threshold": 1.5}, "ess_threshold"),
-                           ({"prior": PriorConfig(velocity=2.0)}, "prior.velocity"),
-                           ({"recovery": RecoveryConfig(history=0)}, "recovery.history"),
-                           ({"lambdas": {"edge": 1.0}}, "lambdas.edge"), ({"estimate": "median"}, "estimate"),
-                           ({"measurements": ("edge", "edge")}, "measurements")]:
+    for kwargs, needle in [
+        ({"particles": 0}, "particles"),
+        ({"ess_threshold": 1.5}, "ess_threshold"),
+        ({"prior": PriorConfig(velocity=2.0)}, "prior.velocity"),
+        ({"recovery": RecoveryConfig(history=0)}, "recovery.history"),
+        ({"lambdas": {"edge": 1.0}}, "lambdas.edge"),
+        ({"estimate": "median"}, "estimate"),
+        ({"measurements": ("edge", "edge")}, "measurements"),
+    ]:
         with pytest.raises(InputError, match=needle.replace(".", r"\.")):
             TrackerConfig(**kwargs).validate()
     TrackerConfig(outlier_z=math.inf, ground_sigma=math.inf, lambdas={"edge": 0.5}).validate()
@@ -144,7 +185,9 @@ def test_ranges_and_choices():
 
 def test_the_config_file_is_the_generated_one():
     text = (REPO / "config" / "tracker.yaml").read_text()
-    assert text == settings.yaml_text(), "run: python -m body_tracker.settings --yaml > config/tracker.yaml"
+    assert text == settings.yaml_text(), (
+        "run: python -m body_tracker.settings --yaml > config/tracker.yaml"
+    )
     params = yaml.safe_load(text)["/**"]["ros__parameters"]
     assert list(params) == [s.name for s in SETTINGS]
     for s in SETTINGS:
@@ -154,7 +197,9 @@ def test_the_config_file_is_the_generated_one():
 
 def test_the_readme_table_is_the_generated_one():
     section = settings.readme_section((REPO / "README.md").read_text())
-    assert section == settings.markdown_table(), "run: python -m body_tracker.settings --readme README.md"
+    assert section == settings.markdown_table(), (
+        "run: python -m body_tracker.settings --readme README.md"
+    )
     for s in SETTINGS:
         assert f"| `{s.name}` |" in section
 
@@ -167,16 +212,20 @@ class _FakeNode:
 
     def declare_parameter(self, name, default, descriptor):
         from types import SimpleNamespace
+
         self.descriptors[name] = descriptor
         if name in self.given:
             return SimpleNamespace(value=self.given[name])
         # an empty list is declared by its type and has no value
-        return SimpleNamespace(value=default if type(default) in (bool, int, float, str, list) else None)
+        return SimpleNamespace(
+            value=default if type(default) in (bool, int, float, str, list) else None
+        )
 
 
 def test_the_node_declares_every_setting_with_its_schema():
     pytest.importorskip("rclpy")
     from body_tracker.nodes.common import Parameters, declare_setting
+
     node = _FakeNode()
     p = Parameters(node)
     values = {s.name: declare_setting(p, s) for s in SETTINGS}

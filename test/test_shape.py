@@ -11,7 +11,9 @@ from body_tracker.body import build_model
 from body_tracker.shape import LIMITS, fit_shape, foreground, scan_ratios, with_radius_scale
 from body_tracker.tracker import Tracker, TrackerConfig
 
-TRUE_SCALE = np.array([1.35, 1.35, 1.35, 1.35, 0.85, 1.2, 1.1, 1.3, 1.1, 1.3])  # the full model's limbs
+TRUE_SCALE = np.array(
+    [1.35, 1.35, 1.35, 1.35, 0.85, 1.2, 1.1, 1.3, 1.1, 1.3]
+)  # the full model's limbs
 
 
 def _standing(model):
@@ -92,7 +94,9 @@ def test_radius_scale_keeps_kinematics_and_limits(three_cameras):
     s = model.neutral_state()
     np.testing.assert_allclose(wide.joint_positions(s[None]), model.joint_positions(s[None]))
     np.testing.assert_array_equal(wide.low, model.low)
-    np.testing.assert_allclose(wide.limb_geometry(s[None]).radii0, 1.5 * model.limb_geometry(s[None]).radii0)
+    np.testing.assert_allclose(
+        wide.limb_geometry(s[None]).radii0, 1.5 * model.limb_geometry(s[None]).radii0
+    )
     legs = build_model("lower_body", torso=False)
     assert with_radius_scale(legs, 1.2, torso=False).name == legs.name
 
@@ -102,8 +106,13 @@ def test_tracker_fits_the_shape_on_the_first_frame(three_cameras):
     state = _standing(model)
     joints = model.joint_positions(state[None])[0]
     frames, bgs = _scene(model, state, three_cameras, TRUE_SCALE)
-    cfg = TrackerConfig(model="full", particles=20, measurements=("edge", "background"), shape="fit",
-                        recovery=TrackerConfig().recovery)
+    cfg = TrackerConfig(
+        model="full",
+        particles=20,
+        measurements=("edge", "background"),
+        shape="fit",
+        recovery=TrackerConfig().recovery,
+    )
     tr = Tracker(cfg, three_cameras, joints, bgs)
     before = tr.model.limb_geometry(tr.initial_state[None]).radii0.copy()
     tr.step(frames)
@@ -117,6 +126,7 @@ def test_tracker_fits_the_shape_on_the_first_frame(three_cameras):
 
 def test_fit_needs_backgrounds(three_cameras):
     from body_tracker.errors import InputError
+
     model = build_model("full")
     joints = model.joint_positions(_standing(model)[None])[0]
     cfg = TrackerConfig(model="full", particles=10, measurements=("edge",), shape="fit")

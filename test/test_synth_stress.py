@@ -1,5 +1,7 @@
 # SPDX-License-Identifier: BSD-3-Clause
-"""The generator's stress suite (body_tracker/synth/stress.py): each option changes the images as stated.
+"""The generator's stress suite (body_tracker/synth/stress.py).
+
+Each option changes the images as stated.
 
 Every rendered sequence here is seed 3, 2 frames, one background image, so a stressed
 sequence can be compared pixel by pixel with the plain one: options that only restyle
@@ -27,7 +29,9 @@ STEP = 1  # the light step's frame in the occluder sequence
 
 
 def render(tmp_path_factory, name, stress=None, frames=FRAMES):
-    return synthesize(tmp_path_factory.mktemp(name), frames=frames, seed=SEED, backgrounds=1, stress=stress)
+    return synthesize(
+        tmp_path_factory.mktemp(name), frames=frames, seed=SEED, backgrounds=1, stress=stress
+    )
 
 
 @pytest.fixture(scope="module")
@@ -57,7 +61,9 @@ def room2(tmp_path_factory):
 
 
 def frame(seq, cam, k):
-    return cv2.imread(str(seq.root / f"moboJpg/04002/slowWalk/{cam}/im22_{k:08d}.jpg"))[..., ::-1].astype(float)
+    return cv2.imread(str(seq.root / f"moboJpg/04002/slowWalk/{cam}/im22_{k:08d}.jpg"))[
+        ..., ::-1
+    ].astype(float)
 
 
 def frame_bytes(seq, cam, k):
@@ -65,12 +71,18 @@ def frame_bytes(seq, cam, k):
 
 
 def background(seq, cam):
-    return cv2.imread(str(seq.root / f"moboJpg/04002/bgImage/{cam}/backgroundImage22_00000000.jpg"))[..., ::-1] \
-        .astype(float)
+    return cv2.imread(
+        str(seq.root / f"moboJpg/04002/bgImage/{cam}/backgroundImage22_00000000.jpg")
+    )[..., ::-1].astype(float)
 
 
 def silhouette(seq, cam, k):
-    return cv2.imread(str(seq.root / f"moboBgSub/04002/slowWalk/{cam}/sil1{k:04d}.pbm"), cv2.IMREAD_GRAYSCALE) > 127
+    return (
+        cv2.imread(
+            str(seq.root / f"moboBgSub/04002/slowWalk/{cam}/sil1{k:04d}.pbm"), cv2.IMREAD_GRAYSCALE
+        )
+        > 127
+    )
 
 
 def dilate(mask, px):
@@ -82,12 +94,16 @@ def erode(mask, px):
 
 
 def files(seq):
-    return {p.relative_to(seq.root).as_posix(): p.read_bytes() for p in sorted(seq.root.rglob("*")) if p.is_file()}
+    return {
+        p.relative_to(seq.root).as_posix(): p.read_bytes()
+        for p in sorted(seq.root.rglob("*"))
+        if p.is_file()
+    }
 
 
 def box_mask(cam, corners):
     """Pixels whose ray hits the box with these corners (index 4 ix + 2 iy + iz)."""
-    v, u = np.mgrid[0:cam.height, 0:cam.width]
+    v, u = np.mgrid[0 : cam.height, 0 : cam.width]
     dirs = cam.backproject(np.stack([u, v], axis=-1).astype(float))
     centre = corners.mean(axis=0)
     axes = np.stack([corners[4] - corners[0], corners[2] - corners[0], corners[1] - corners[0]])
@@ -103,14 +119,18 @@ def box_mask(cam, corners):
 
 # -- the default ------------------------------------------------------------------------
 
+
 def test_no_stress_is_the_plain_sequence(plain, tmp_path):
-    again = synthesize(tmp_path / "again", frames=FRAMES, seed=SEED, backgrounds=1, stress=Stress())
+    again = synthesize(
+        tmp_path / "again", frames=FRAMES, seed=SEED, backgrounds=1, stress=Stress()
+    )
     assert files(again) == files(plain)
     assert parse_stress() == Stress() and Stress().describe() == ""
     assert synth_stress(build_parser().parse_args(["synth", "out"])) == Stress()
 
 
 # -- light ------------------------------------------------------------------------------
+
 
 def test_light_step_scales_the_whole_frame_from_its_frame_on(plain, occluded):
     others = [c for c in CAMERAS if c != OCCLUDED]
@@ -122,7 +142,9 @@ def test_light_step_scales_the_whole_frame_from_its_frame_on(plain, occluded):
         after, before = frame(occluded, cam, STEP), frame(occluded, cam, STEP - 1)
         away = ~dilate(silhouette(occluded, cam, STEP) | silhouette(occluded, cam, STEP - 1), 12)
         lit = away[..., None] & (before > 40) & (before < 250)
-        assert abs(np.median(after[lit] / before[lit]) - 0.5) < 0.03, cam  # background pixels, frame to frame
+        assert abs(np.median(after[lit] / before[lit]) - 0.5) < 0.03, (
+            cam
+        )  # background pixels, frame to frame
         reference = frame(plain, cam, STEP)
         lit = (reference > 40) & (reference < 250)
         assert abs(np.median(after[lit] / reference[lit]) - 0.5) < 0.03, cam  # the person too
@@ -145,6 +167,7 @@ def test_light_ramp_and_colour_drift_follow_their_gains(plain, ramped):
 
 # -- occluder ---------------------------------------------------------------------------
 
+
 def test_occluder_is_in_its_camera_frames_only_and_in_no_background(plain, occluded):
     calib = occluded.calibration.cameras
     corners = occluded.occluder
@@ -155,7 +178,9 @@ def test_occluder_is_in_its_camera_frames_only_and_in_no_background(plain, occlu
     # it stands between the camera and the walk, clear of the walk
     foot = corners[::2, :2].mean(axis=0)
     walk = occluded.states[:, :2]
-    assert np.linalg.norm(foot - cam.center[:2]) < np.linalg.norm(walk - cam.center[:2], axis=1).max()
+    assert (
+        np.linalg.norm(foot - cam.center[:2]) < np.linalg.norm(walk - cam.center[:2], axis=1).max()
+    )
     assert np.linalg.norm(walk - foot, axis=1).min() > 0.5
     bg = background(occluded, OCCLUDED)
     assert bg.tobytes() == background(plain, OCCLUDED).tobytes()
@@ -167,9 +192,13 @@ def test_occluder_is_in_its_camera_frames_only_and_in_no_background(plain, occlu
         person = dilate(silhouette(plain, OCCLUDED, k), 12)
         on_pole = erode(pole, 3) & ~person  # the pole where the person is not
         assert on_pole.sum() > 500
-        assert np.abs(img - bg).mean(axis=2)[on_pole].mean() > 12.0  # it is there, not in the background
+        assert (
+            np.abs(img - bg).mean(axis=2)[on_pole].mean() > 12.0
+        )  # it is there, not in the background
         # nothing else changes (JPEG blocks touching the pole aside)
-        np.testing.assert_array_equal(img[~dilate(pole, 24)], frame(plain, OCCLUDED, k)[~dilate(pole, 24)])
+        np.testing.assert_array_equal(
+            img[~dilate(pole, 24)], frame(plain, OCCLUDED, k)[~dilate(pole, 24)]
+        )
         # the person's silhouette is what the pole leaves visible
         assert not (sil & ~silhouette(plain, OCCLUDED, k)).any()
         assert not (sil & erode(pole, 1)).any()
@@ -177,14 +206,24 @@ def test_occluder_is_in_its_camera_frames_only_and_in_no_background(plain, occlu
 
 # -- clothing ---------------------------------------------------------------------------
 
+
 def _mean_colour(img, pts):
     """Mean RGB of 5x5 patches around the pixels ``pts``."""
-    return np.concatenate([img[int(round(v)) - 2:int(round(v)) + 3, int(round(u)) - 2:int(round(u)) + 3]
-                           .reshape(-1, 3) for u, v in pts]).mean(axis=0)
+    return np.concatenate(
+        [
+            img[
+                int(round(v)) - 2 : int(round(v)) + 3, int(round(u)) - 2 : int(round(u)) + 3
+            ].reshape(-1, 3)
+            for u, v in pts
+        ]
+    ).mean(axis=0)
 
 
 def same_colour(a, b) -> bool:
-    """Whether RGB means ``a`` and ``b`` are one colour under different shading (within JPEG and noise)."""
+    """Whether RGB means ``a`` and ``b`` are one colour under different shading.
+
+    Within JPEG and noise.
+    """
     b = b * a.sum() / b.sum()
     return bool(np.abs(a - b).max() < max(4.0, 0.06 * a.mean()))
 
@@ -198,7 +237,7 @@ def test_same_colour_clothing_has_one_colour_over_each_limb(plain, same):
 
     def block(atlas, part):
         i = _PARTS.index(part)
-        return atlas[i * _TEX:(i + 1) * _TEX]
+        return atlas[i * _TEX : (i + 1) * _TEX]
 
     for side in ("right", "left"):
         legs = [block(a1, f"{side}_{p}") for p in ("thigh", "knee", "calf")]
@@ -215,15 +254,22 @@ def test_same_colour_clothing_has_one_colour_over_each_limb(plain, same):
     geom = build_model("full", same.shape).limb_geometry(same.states)
     names = build_model("full", same.shape).limb_names
     for cam in same.calibration.cameras.values():
-        side = min(("right", "left"), key=lambda s: np.linalg.norm(
-            geom.start[1, names.index(f"{s}_upper_arm")] - cam.center))
+        side = min(
+            ("right", "left"),
+            key=lambda s: np.linalg.norm(
+                geom.start[1, names.index(f"{s}_upper_arm")] - cam.center
+            ),
+        )
         for seq in (same, plain):
             img = frame(seq, cam.name, 1)
             for upper, lower in (("thigh", "calf"), ("upper_arm", "forearm")):
                 colours = []
                 for limb in (upper, lower):
                     i = names.index(f"{side}_{limb}")
-                    pts = [geom.start[1, i] + f * (geom.end[1, i] - geom.start[1, i]) for f in np.linspace(0.3, 0.7, 5)]
+                    pts = [
+                        geom.start[1, i] + f * (geom.end[1, i] - geom.start[1, i])
+                        for f in np.linspace(0.3, 0.7, 5)
+                    ]
                     colours.append(_mean_colour(img, cam.project(np.array(pts))))
                 if seq is same or upper == "thigh":  # plain trousers are one colour too
                     assert same_colour(*colours), (cam.name, seq is same, upper, colours)
@@ -233,8 +279,11 @@ def test_same_colour_clothing_has_one_colour_over_each_limb(plain, same):
 
 # -- body shape -------------------------------------------------------------------------
 
+
 def test_stature_scales_the_ground_truth():
-    short, tall = (plan_sequence(frames=10, seed=SEED, stress=Stress(stature=h)) for h in (1.55, 1.95))
+    short, tall = (
+        plan_sequence(frames=10, seed=SEED, stress=Stress(stature=h)) for h in (1.55, 1.95)
+    )
     head = JOINT_NAMES.index("head")
     assert short.shape.stature == 1.55 and tall.shape.stature == 1.95
     ratio = tall.joints[:, head, 2].mean() / short.joints[:, head, 2].mean()
@@ -244,13 +293,17 @@ def test_stature_scales_the_ground_truth():
 
 
 def test_build_and_elliptical_torso_change_the_girths():
-    plans = {b: plan_sequence(frames=2, seed=SEED, stress=Stress(build=b)) for b in ("slim", "heavy")}
+    plans = {
+        b: plan_sequence(frames=2, seed=SEED, stress=Stress(build=b)) for b in ("slim", "heavy")
+    }
     plain = plan_sequence(frames=2, seed=SEED)
     for kind in ("torso", "pelvis", "right_thigh", "left_upper_arm", "right_calf", "head"):
         k = kind.split("_", 1)[1] if "_" in kind else kind
         slim, heavy = (plans[b].shape.segments[kind] for b in ("slim", "heavy"))
         assert slim[0] == heavy[0] == plain.shape.segments[kind][0]  # lengths: the drawn ones
-        np.testing.assert_allclose(heavy[1] / slim[1], BUILD_GIRTH["heavy"][k] / BUILD_GIRTH["slim"][k])
+        np.testing.assert_allclose(
+            heavy[1] / slim[1], BUILD_GIRTH["heavy"][k] / BUILD_GIRTH["slim"][k]
+        )
     # outside the drawn overall build 0.92-1.12 (the plain plan drew one in that range)
     torso = plain.shape.segments["torso"][1]
     assert (plans["slim"].shape.segments["torso"][1] <= 0.80 / 0.92 * torso + 1e-12).all()
@@ -266,7 +319,12 @@ def test_build_and_elliptical_torso_change_the_girths():
 
 
 def test_other_body_shape_ground_truth_is_the_rendered_body(tmp_path_factory):
-    seq = render(tmp_path_factory, "shape", Stress(stature=1.92, build="heavy", elliptical_torso=True), frames=1)
+    seq = render(
+        tmp_path_factory,
+        "shape",
+        Stress(stature=1.92, build="heavy", elliptical_torso=True),
+        frames=1,
+    )
     truth = read_joints(seq.truth_path)
     model = build_model("full", seq.shape)
     np.testing.assert_allclose(truth.positions, model.joint_positions(seq.states), atol=2e-6)
@@ -278,8 +336,12 @@ def test_other_body_shape_ground_truth_is_the_rendered_body(tmp_path_factory):
 
 # -- second room ------------------------------------------------------------------------
 
+
 def test_second_room_changes_textures_colours_and_light_only(plain, room2):
-    p0, p2 = plan_sequence(frames=FRAMES, seed=SEED), plan_sequence(frames=FRAMES, seed=SEED, stress=room2.stress)
+    p0, p2 = (
+        plan_sequence(frames=FRAMES, seed=SEED),
+        plan_sequence(frames=FRAMES, seed=SEED, stress=room2.stress),
+    )
     assert p2.person.light.ambient < 0.45 <= p0.person.light.ambient  # harder light
     assert not np.allclose(p2.person.light.colour, p0.person.light.colour)
     np.testing.assert_array_equal(room2.states, plain.states)
@@ -291,21 +353,54 @@ def test_second_room_changes_textures_colours_and_light_only(plain, room2):
         assert np.abs(b0 - b2).mean() > 15.0, cam
         # walls and floor of other texture: the background's fine detail differs
         g0, g2 = (cv2.cvtColor(b.astype(np.uint8), cv2.COLOR_RGB2GRAY) for b in (b0, b2))
-        assert np.abs(cv2.Laplacian(g0, cv2.CV_64F) - cv2.Laplacian(g2, cv2.CV_64F)).mean() > 2.0, cam
+        assert (
+            np.abs(cv2.Laplacian(g0, cv2.CV_64F) - cv2.Laplacian(g2, cv2.CV_64F)).mean() > 2.0
+        ), cam
 
 
 # -- the command line -------------------------------------------------------------------
 
+
 def test_cli_options_make_the_stress():
-    args = build_parser().parse_args([
-        "synth", "out", "--light-step", "30:0.5", "--light-ramp", "5:40:1.5", "--colour-drift", "-0.1",
-        "--occluder", "vr03_7", "--same-colour", "legs,arms", "--stature", "1.6", "--build", "slim",
-        "--elliptical-torso", "--room", "2"])
+    args = build_parser().parse_args(
+        [
+            "synth",
+            "out",
+            "--light-step",
+            "30:0.5",
+            "--light-ramp",
+            "5:40:1.5",
+            "--colour-drift",
+            "-0.1",
+            "--occluder",
+            "vr03_7",
+            "--same-colour",
+            "legs,arms",
+            "--stature",
+            "1.6",
+            "--build",
+            "slim",
+            "--elliptical-torso",
+            "--room",
+            "2",
+        ]
+    )
     stress = synth_stress(args)
-    assert stress == Stress(light_step=(30, 0.5), light_ramp=(5, 40, 1.5), colour_drift=-0.1, occluder="vr03_7",
-                            same_colour=frozenset({"legs", "arms"}), stature=1.6, build="slim",
-                            elliptical_torso=True, room=2)
-    assert synth_stress(build_parser().parse_args(["synth", "out", *stress.describe().split()])) == stress
+    assert stress == Stress(
+        light_step=(30, 0.5),
+        light_ramp=(5, 40, 1.5),
+        colour_drift=-0.1,
+        occluder="vr03_7",
+        same_colour=frozenset({"legs", "arms"}),
+        stature=1.6,
+        build="slim",
+        elliptical_torso=True,
+        room=2,
+    )
+    assert (
+        synth_stress(build_parser().parse_args(["synth", "out", *stress.describe().split()]))
+        == stress
+    )
 
 
 def test_cli_renders_a_stressed_sequence(tmp_path, capsys):
@@ -316,13 +411,27 @@ def test_cli_renders_a_stressed_sequence(tmp_path, capsys):
     assert len(list(Path(out).rglob("*.jpg"))) == 3 + 3 * 3
 
 
-@pytest.mark.parametrize("option, value, needle", [
-    ("--light-step", "5", "FRAME:GAIN"), ("--light-step", "a:0.5", "'a'"), ("--light-step", "3:0", "gain"),
-    ("--light-step", "60:0.5", "frame 60"), ("--light-ramp", "5:3:0.5", "START < END"),
-    ("--light-ramp", "1:2", "START:END:GAIN"), ("--colour-drift", "x", "'x'"), ("--colour-drift", "0.9", "0.9"),
-    ("--occluder", "vr99", "vr99"), ("--same-colour", "legs,feet", "feet"), ("--same-colour", ",", "subset"),
-    ("--stature", "3", "3.0 m"), ("--stature", "nan", "nan"), ("--build", "fat", "fat"), ("--room", "3", "3"),
-    ("--room", "two", "two")])
+@pytest.mark.parametrize(
+    "option, value, needle",
+    [
+        ("--light-step", "5", "FRAME:GAIN"),
+        ("--light-step", "a:0.5", "'a'"),
+        ("--light-step", "3:0", "gain"),
+        ("--light-step", "60:0.5", "frame 60"),
+        ("--light-ramp", "5:3:0.5", "START < END"),
+        ("--light-ramp", "1:2", "START:END:GAIN"),
+        ("--colour-drift", "x", "'x'"),
+        ("--colour-drift", "0.9", "0.9"),
+        ("--occluder", "vr99", "vr99"),
+        ("--same-colour", "legs,feet", "feet"),
+        ("--same-colour", ",", "subset"),
+        ("--stature", "3", "3.0 m"),
+        ("--stature", "nan", "nan"),
+        ("--build", "fat", "fat"),
+        ("--room", "3", "3"),
+        ("--room", "two", "two"),
+    ],
+)
 def test_bad_stress_options_end_with_one_line(tmp_path, capsys, option, value, needle):
     out = tmp_path / "seq"
     assert main(["synth", str(out), option, value]) == 2
@@ -346,10 +455,16 @@ def test_stress_streams_are_independent_of_the_plan():
     assert len(set(draws)) == 3
     plan_rng = np.random.default_rng(np.random.SeedSequence(SEED).spawn(2)[0])
     assert plan_rng.uniform() not in draws
-    a = plan_sequence(frames=2, seed=SEED, stress=Stress(room=2, same_colour=frozenset({"arms"}), occluder="vr03_7"))
+    a = plan_sequence(
+        frames=2,
+        seed=SEED,
+        stress=Stress(room=2, same_colour=frozenset({"arms"}), occluder="vr03_7"),
+    )
     b = plan_sequence(frames=2, seed=SEED, stress=Stress(room=2))
     c = plan_sequence(frames=2, seed=SEED, stress=Stress(occluder="vr03_7"))
     for field in ("direction", "colour", "ambient", "diffuse"):
-        np.testing.assert_array_equal(getattr(a.person.light, field), getattr(b.person.light, field))
+        np.testing.assert_array_equal(
+            getattr(a.person.light, field), getattr(b.person.light, field)
+        )
     np.testing.assert_array_equal(a.scene.occluder.corners(), c.scene.occluder.corners())
     np.testing.assert_array_equal(a.states, b.states)

@@ -72,6 +72,7 @@ def check_invariants(sync, sets):
 
 # -- the policy's classic cases -----------------------------------------------------
 
+
 def test_exact_match_is_emitted_as_soon_as_complete():
     sync = ApproximateTimeSync(3, slop_ns=MS, queue_size=5)
     for k in range(6):
@@ -91,8 +92,15 @@ def test_imperfect_match_picks_the_smallest_sets():
     # A:  a . x b . . c .
     # B:  . A . . . B . C      (time 0..7; slop wide open)
     sync = ApproximateTimeSync(2, slop_ns=100)
-    events = [(0, 0, "a"), (1, 1, "A"), (0, 2, "x"), (0, 3, "b"), (1, 5, "B"), (0, 6, "c"),
-              (1, 7, "C")]
+    events = [
+        (0, 0, "a"),
+        (1, 1, "A"),
+        (0, 2, "x"),
+        (0, 3, "b"),
+        (1, 5, "B"),
+        (0, 6, "c"),
+        (1, 7, "C"),
+    ]
     emitted_at, sets = [], []
     for stream, stamp, payload in events:
         for s in sync.add(stream, stamp, payload):
@@ -143,14 +151,19 @@ def test_slop_is_inclusive():
 
 def test_streams_further_apart_than_slop_give_nothing():
     sync = ApproximateTimeSync(2, slop_ns=5 * MS, queue_size=4)
-    events = round_robin([[(0, k * PERIOD, (0, k)) for k in range(20)],
-                          [(1, k * PERIOD + 10 * MS, (1, k)) for k in range(20)]])
+    events = round_robin(
+        [
+            [(0, k * PERIOD, (0, k)) for k in range(20)],
+            [(1, k * PERIOD + 10 * MS, (1, k)) for k in range(20)],
+        ]
+    )
     assert feed(sync, events) == []
     st = sync.stats
     assert st.superseded[0] + st.superseded[1] + st.overflow[0] + st.overflow[1] >= 38
 
 
 # -- arrival order ------------------------------------------------------------------
+
 
 def test_shuffled_arrival_across_streams_gives_every_true_set(rng):
     n, count = 3, 40
@@ -166,7 +179,9 @@ def test_shuffled_arrival_across_streams_gives_every_true_set(rng):
         sync = ApproximateTimeSync(n, slop_ns=5 * MS, queue_size=count)
         sets = feed(sync, events)
         check_invariants(sync, sets)
-        assert [s.payloads for s in sets] == [tuple((i, k) for i in range(n)) for k in range(count)]
+        assert [s.payloads for s in sets] == [
+            tuple((i, k) for i in range(n)) for k in range(count)
+        ]
 
 
 def test_lagging_stream_within_queue_gives_every_set(rng):
@@ -186,8 +201,12 @@ def test_lagging_stream_within_queue_gives_every_set(rng):
 
 def test_silent_stream_gives_nothing_and_queues_stay_bounded():
     sync = ApproximateTimeSync(3, slop_ns=5 * MS, queue_size=4)
-    events = round_robin([[(0, k * PERIOD, (0, k)) for k in range(50)],
-                          [(1, k * PERIOD, (1, k)) for k in range(50)]])
+    events = round_robin(
+        [
+            [(0, k * PERIOD, (0, k)) for k in range(50)],
+            [(1, k * PERIOD, (1, k)) for k in range(50)],
+        ]
+    )
     assert feed(sync, events) == []
     assert sync.queued == [4, 4, 0]
     st = sync.stats
@@ -199,8 +218,15 @@ def test_silent_stream_gives_nothing_and_queues_stay_bounded():
 def test_silent_stream_that_starts_later_is_picked_up():
     sync = ApproximateTimeSync(2, slop_ns=MS, queue_size=3)
     sets = feed(sync, [(0, k * PERIOD, (0, k)) for k in range(10)], flush=False)
-    sets += feed(sync, round_robin([[(0, k * PERIOD, (0, k)) for k in range(10, 15)],
-                                    [(1, k * PERIOD, (1, k)) for k in range(10, 15)]]))
+    sets += feed(
+        sync,
+        round_robin(
+            [
+                [(0, k * PERIOD, (0, k)) for k in range(10, 15)],
+                [(1, k * PERIOD, (1, k)) for k in range(10, 15)],
+            ]
+        ),
+    )
     check_invariants(sync, sets)
     assert [s.stamp_ns for s in sets] == [k * PERIOD for k in range(10, 15)]
 
@@ -283,11 +309,14 @@ def test_same_input_same_output(rng):
 
 
 def test_bad_arguments():
-    for kwargs in ({"num_streams": 0, "slop_ns": 1}, {"num_streams": 2, "slop_ns": -1},
-                   {"num_streams": 2, "slop_ns": 0.01},
-                   {"num_streams": 2, "slop_ns": 1, "queue_size": 0},
-                   {"num_streams": 2, "slop_ns": 1, "min_period_ns": [1]},
-                   {"num_streams": 2, "slop_ns": 1, "min_period_ns": -1}):
+    for kwargs in (
+        {"num_streams": 0, "slop_ns": 1},
+        {"num_streams": 2, "slop_ns": -1},
+        {"num_streams": 2, "slop_ns": 0.01},
+        {"num_streams": 2, "slop_ns": 1, "queue_size": 0},
+        {"num_streams": 2, "slop_ns": 1, "min_period_ns": [1]},
+        {"num_streams": 2, "slop_ns": 1, "min_period_ns": -1},
+    ):
         with pytest.raises(ValueError):
             ApproximateTimeSync(**kwargs)
     with pytest.raises(ValueError, match="stream index 2"):
@@ -295,6 +324,7 @@ def test_bad_arguments():
 
 
 # -- randomized property test ---------------------------------------------------------
+
 
 def _scenario(rng):
     """Random streams with jitter, drops, bogus out-of-order messages, random arrival.
@@ -338,7 +368,11 @@ def _scenario(rng):
     lag = int(np.ceil((delays.max() - delays.min() + period + 2 * jitter) / period)) + 2
     bound = period - 2 * jitter if rng.random() < 0.5 else 0
     if not bound:
-        gaps = [len(run) for row in present for run in "".join("x" if p else "." for p in row).split("x")]
+        gaps = [
+            len(run)
+            for row in present
+            for run in "".join("x" if p else "." for p in row).split("x")
+        ]
         lag += max(gaps)
     roomy = rng.random() < 0.7
     queue = int(rng.integers(lag + 2, lag + 6)) if roomy else int(rng.integers(1, lag + 2))

@@ -11,8 +11,11 @@ from body_tracker.urdf import angle_dofs, model_urdf, rpy, z_to
 
 
 def _rot_rpy(r, p, y):
-    return rotation_about(np.array([0.0, 0, 1]), y) @ rotation_about(np.array([0.0, 1, 0]), p) \
+    return (
+        rotation_about(np.array([0.0, 0, 1]), y)
+        @ rotation_about(np.array([0.0, 1, 0]), p)
         @ rotation_about(np.array([1.0, 0, 0]), r)
+    )
 
 
 def _nums(text):
@@ -66,15 +69,23 @@ def test_urdf_joints_and_limbs_match_the_model(name, rng):
         geom = model.limb_geometry(state[None])
         for li, limb in enumerate(model.limbs):
             link = "base_link" if limb.joint == 0 else model.joints[limb.joint].name
-            (v,) = [v for v in root.findall(f"link[@name='{link}']/visual") if v.get("name") == limb.name]
+            (v,) = [
+                v
+                for v in root.findall(f"link[@name='{link}']/visual")
+                if v.get("name") == limb.name
+            ]
             lr, lp = pose[link]
             o = v.find("origin")
             centre = lp + lr @ _nums(o.get("xyz"))
             axis = lr @ _rot_rpy(*_nums(o.get("rpy"))) @ np.array([0.0, 0, 1])
-            np.testing.assert_allclose(centre, 0.5 * (geom.start[0, li] + geom.end[0, li]), atol=1e-5)
+            np.testing.assert_allclose(
+                centre, 0.5 * (geom.start[0, li] + geom.end[0, li]), atol=1e-5
+            )
             np.testing.assert_allclose(axis, geom.axis[0, li], atol=1e-5)
             length = float(v.find("geometry/cylinder").get("length"))
-            assert length == pytest.approx(np.linalg.norm(geom.end[0, li] - geom.start[0, li]), abs=1e-5)
+            assert length == pytest.approx(
+                np.linalg.norm(geom.end[0, li] - geom.start[0, li]), abs=1e-5
+            )
 
 
 def test_rotation_helpers(rng):
@@ -93,18 +104,51 @@ def test_the_urdf_command(tmp_path):
     import sys
 
     from body_tracker.synth import synthesize
-    r = subprocess.run([sys.executable, "-m", "body_tracker.cli", "urdf", "--model", "walking"],
-                       capture_output=True, text=True, timeout=60)
+
+    r = subprocess.run(
+        [sys.executable, "-m", "body_tracker.cli", "urdf", "--model", "walking"],
+        capture_output=True,
+        text=True,
+        timeout=60,
+    )
     assert r.returncode == 0, r.stderr
     root = ET.fromstring(r.stdout)
     assert {j.get("name") for j in root.findall("joint")} >= {"right_knee_flexion", "neck_lateral"}
     seq = synthesize(tmp_path / "s", frames=1, seed=1)
     out = tmp_path / "body.urdf"
-    r = subprocess.run([sys.executable, "-m", "body_tracker.cli", "urdf", "--model", "lower_body", "--init",
-                        str(seq.truth_path), "--out", str(out)], capture_output=True, text=True, timeout=60)
+    r = subprocess.run(
+        [
+            sys.executable,
+            "-m",
+            "body_tracker.cli",
+            "urdf",
+            "--model",
+            "lower_body",
+            "--init",
+            str(seq.truth_path),
+            "--out",
+            str(out),
+        ],
+        capture_output=True,
+        text=True,
+        timeout=60,
+    )
     assert r.returncode == 0, r.stderr
     fitted = ET.parse(out).getroot()
     assert "right_hip_flexion" in {j.get("name") for j in fitted.findall("joint")}
-    r = subprocess.run([sys.executable, "-m", "body_tracker.cli", "urdf", "--init", str(seq.truth_path), "--out",
-                        str(seq.truth_path)], capture_output=True, text=True, timeout=60)
+    r = subprocess.run(
+        [
+            sys.executable,
+            "-m",
+            "body_tracker.cli",
+            "urdf",
+            "--init",
+            str(seq.truth_path),
+            "--out",
+            str(seq.truth_path),
+        ],
+        capture_output=True,
+        text=True,
+        timeout=60,
+    )
     assert r.returncode == 2 and "refusing" in r.stderr and "Traceback" not in r.stderr

@@ -26,7 +26,11 @@ from rclpy.exceptions import (
     InvalidParameterValueException,
     ParameterUninitializedException,
 )
-from rclpy.executors import ExternalShutdownException, MultiThreadedExecutor, SingleThreadedExecutor
+from rclpy.executors import (
+    ExternalShutdownException,
+    MultiThreadedExecutor,
+    SingleThreadedExecutor,
+)
 from rclpy.node import Node
 from rclpy.parameter import Parameter
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
@@ -38,22 +42,34 @@ from ..errors import InputError
 from ..settings import Setting
 
 _TYPE_NAMES = {
-    Parameter.Type.BOOL: "a boolean", Parameter.Type.INTEGER: "an integer", Parameter.Type.DOUBLE: "a double",
-    Parameter.Type.STRING: "a string", Parameter.Type.STRING_ARRAY: "a list of strings",
-    Parameter.Type.DOUBLE_ARRAY: "a list of doubles", Parameter.Type.INTEGER_ARRAY: "a list of integers",
+    Parameter.Type.BOOL: "a boolean",
+    Parameter.Type.INTEGER: "an integer",
+    Parameter.Type.DOUBLE: "a double",
+    Parameter.Type.STRING: "a string",
+    Parameter.Type.STRING_ARRAY: "a list of strings",
+    Parameter.Type.DOUBLE_ARRAY: "a list of doubles",
+    Parameter.Type.INTEGER_ARRAY: "a list of integers",
 }
 
 
 def sensor_qos(depth: int = 10) -> QoSProfile:
     """Best effort, volatile: matches reliable and best-effort camera drivers alike."""
-    return QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=depth, reliability=ReliabilityPolicy.BEST_EFFORT,
-                      durability=DurabilityPolicy.VOLATILE)
+    return QoSProfile(
+        history=HistoryPolicy.KEEP_LAST,
+        depth=depth,
+        reliability=ReliabilityPolicy.BEST_EFFORT,
+        durability=DurabilityPolicy.VOLATILE,
+    )
 
 
 def reliable_qos(depth: int = 10) -> QoSProfile:
     """What our nodes publish with: serves reliable and best-effort subscribers."""
-    return QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=depth, reliability=ReliabilityPolicy.RELIABLE,
-                      durability=DurabilityPolicy.VOLATILE)
+    return QoSProfile(
+        history=HistoryPolicy.KEEP_LAST,
+        depth=depth,
+        reliability=ReliabilityPolicy.RELIABLE,
+        durability=DurabilityPolicy.VOLATILE,
+    )
 
 
 class Parameters:
@@ -62,19 +78,36 @@ class Parameters:
     def __init__(self, node: Node):
         self.node = node
 
-    def declare(self, name: str, default, description: str, *, low=None, high=None, choices=None,
-                read_only: bool = True, kind: Parameter.Type | None = None, constraints: str = ""):
+    def declare(
+        self,
+        name: str,
+        default,
+        description: str,
+        *,
+        low=None,
+        high=None,
+        choices=None,
+        read_only: bool = True,
+        kind: Parameter.Type | None = None,
+        constraints: str = "",
+    ):
         kind = kind or _parameter_type(default)
-        desc = ParameterDescriptor(name=name, type=kind.value, description=description, read_only=read_only)
+        desc = ParameterDescriptor(
+            name=name, type=kind.value, description=description, read_only=read_only
+        )
         if choices:
             desc.additional_constraints = "one of: " + ", ".join(choices)
         elif constraints:
             desc.additional_constraints = constraints
         if low is not None or high is not None:
             if kind == Parameter.Type.INTEGER:
-                desc.integer_range = [IntegerRange(from_value=int(low), to_value=int(high), step=0)]
+                desc.integer_range = [
+                    IntegerRange(from_value=int(low), to_value=int(high), step=0)
+                ]
             else:
-                desc.floating_point_range = [FloatingPointRange(from_value=float(low), to_value=float(high), step=0.0)]
+                desc.floating_point_range = [
+                    FloatingPointRange(from_value=float(low), to_value=float(high), step=0.0)
+                ]
         try:
             if isinstance(default, (list, tuple)) and not default:
                 # an empty list has no type of its own: declare the type, default to []
@@ -87,9 +120,14 @@ class Parameters:
             else:
                 value = self.node.declare_parameter(name, default, desc).value
         except InvalidParameterTypeException:
-            raise InputError(f"parameter '{name}': must be {_TYPE_NAMES.get(kind, kind.name)}"
-                             + (" (write doubles with a decimal point, e.g. 1.0)" if kind == Parameter.Type.DOUBLE
-                                else "")) from None
+            raise InputError(
+                f"parameter '{name}': must be {_TYPE_NAMES.get(kind, kind.name)}"
+                + (
+                    " (write doubles with a decimal point, e.g. 1.0)"
+                    if kind == Parameter.Type.DOUBLE
+                    else ""
+                )
+            ) from None
         except InvalidParameterValueException:
             raise InputError(f"parameter '{name}': must lie in [{low}, {high}]") from None
         if choices and value not in choices:
@@ -98,17 +136,26 @@ class Parameters:
 
     def any_value(self, name: str, description: str):
         """A parameter of any type that must be given (calibration keys)."""
-        desc = ParameterDescriptor(name=name, description=description, dynamic_typing=True, read_only=True)
+        desc = ParameterDescriptor(
+            name=name, description=description, dynamic_typing=True, read_only=True
+        )
         try:
             return self.node.declare_parameter(name, None, desc).value
         except ParameterUninitializedException:
             return None
 
 
-_KINDS = {bool: Parameter.Type.BOOL, int: Parameter.Type.INTEGER, float: Parameter.Type.DOUBLE,
-          str: Parameter.Type.STRING}
-_ARRAY_KINDS = {str: Parameter.Type.STRING_ARRAY, float: Parameter.Type.DOUBLE_ARRAY,
-                int: Parameter.Type.INTEGER_ARRAY}
+_KINDS = {
+    bool: Parameter.Type.BOOL,
+    int: Parameter.Type.INTEGER,
+    float: Parameter.Type.DOUBLE,
+    str: Parameter.Type.STRING,
+}
+_ARRAY_KINDS = {
+    str: Parameter.Type.STRING_ARRAY,
+    float: Parameter.Type.DOUBLE_ARRAY,
+    int: Parameter.Type.INTEGER_ARRAY,
+}
 
 
 def declare_setting(params: Parameters, s: Setting):
@@ -121,9 +168,16 @@ def declare_setting(params: Parameters, s: Setting):
     kind = _ARRAY_KINDS[s.item] if is_list else _KINDS[s.kind]
     default = list(s.default) if is_list else s.default
     rng = s.closed_finite_range()
-    value = params.declare(s.name, default, s.description, low=rng[0] if rng else None,
-                           high=rng[1] if rng else None, choices=None if is_list else s.choices or None,
-                           kind=kind, constraints=f"in {s.range_text()}" if s.has_range else "")
+    value = params.declare(
+        s.name,
+        default,
+        s.description,
+        low=rng[0] if rng else None,
+        high=rng[1] if rng else None,
+        choices=None if is_list else s.choices or None,
+        kind=kind,
+        constraints=f"in {s.range_text()}" if s.has_range else "",
+    )
     return s.check(value, f"parameter '{s.name}'")
 
 
@@ -147,11 +201,15 @@ def calibration_from_node(params: Parameters, cameras_default=None) -> Calibrati
     if frame is not None:
         table["world_frame"] = frame
     if not isinstance(table["cameras"], list) or not table["cameras"]:
-        raise InputError("parameter 'cameras': give the camera names (load the calibration with "
-                         "--ros-args --params-file calibration.yaml)")
+        raise InputError(
+            "parameter 'cameras': give the camera names (load the calibration with "
+            "--ros-args --params-file calibration.yaml)"
+        )
     if not all(isinstance(n, str) for n in table["cameras"]):
         raise InputError("parameter 'cameras': must be a list of strings")
-    check_camera_names(table["cameras"], "parameter 'cameras'")  # before declaring '<camera>.*' twice
+    check_camera_names(
+        table["cameras"], "parameter 'cameras'"
+    )  # before declaring '<camera>.*' twice
     for cam in table["cameras"]:
         entry = {}
         for key in ("model", "image_width", "image_height"):
@@ -188,8 +246,10 @@ class OnceLog:
             first = key not in self.counts
             self.counts[key] = self.counts.get(key, 0) + 1
         if first:
-            self.node.get_logger().warning(f"{topic}: {message} (skipped; further '{kind}' problems on this "
-                                           "topic are counted in the diagnostics)")
+            self.node.get_logger().warning(
+                f"{topic}: {message} (skipped; further '{kind}' problems on this "
+                "topic are counted in the diagnostics)"
+            )
 
     def total(self) -> int:
         return sum(self.counts.values())
@@ -236,8 +296,12 @@ class RateLimitedLog:
 def diagnostic(node: Node, name: str, level: int, message: str, values: dict) -> DiagnosticArray:
     arr = DiagnosticArray()
     arr.header.stamp = node.get_clock().now().to_msg()
-    st = DiagnosticStatus(level=bytes([level]), name=f"{node.get_name()}: {name}", message=message,
-                          hardware_id=node.get_fully_qualified_name())
+    st = DiagnosticStatus(
+        level=bytes([level]),
+        name=f"{node.get_name()}: {name}",
+        message=message,
+        hardware_id=node.get_fully_qualified_name(),
+    )
     st.values = [KeyValue(key=str(k), value=str(v)) for k, v in values.items()]
     arr.status = [st]
     return arr
@@ -265,14 +329,19 @@ def run(factory, args=None, threads: int = 2) -> int:
     except InputError as e:
         print(f"{_name(factory)}: error: {e}", file=sys.stderr)
         return 2
-    previous = signal.signal(signal.SIGTERM, _interrupt) if threading.current_thread() is threading.main_thread() \
+    previous = (
+        signal.signal(signal.SIGTERM, _interrupt)
+        if threading.current_thread() is threading.main_thread()
         else None
+    )
     node = None
     executor = None
     code = 0
     try:
         node = factory()
-        executor = MultiThreadedExecutor(num_threads=threads) if threads > 1 else SingleThreadedExecutor()
+        executor = (
+            MultiThreadedExecutor(num_threads=threads) if threads > 1 else SingleThreadedExecutor()
+        )
         executor.add_node(node)
         while rclpy.ok() and not getattr(node, "done", False):
             executor.spin_once(timeout_sec=0.1)
@@ -304,7 +373,9 @@ def _interrupt(signum, frame):
     raise KeyboardInterrupt
 
 
-_RCL_PARAMS = re.compile(r"Couldn't parse params file: '--params-file (.*?)'\. Error: (.*?)(?:, at /|$)")
+_RCL_PARAMS = re.compile(
+    r"Couldn't parse params file: '--params-file (.*?)'\. Error: (.*?)(?:, at /|$)"
+)
 
 
 def _init(args) -> None:
@@ -335,7 +406,9 @@ def _init(args) -> None:
     m = _RCL_PARAMS.search(text)
     if m:
         raise InputError(f"params file {m.group(1)}: cannot be parsed ({m.group(2)})")
-    raise InputError(f"bad --ros-args ({text.splitlines()[0] if text else type(failure).__name__})")
+    raise InputError(
+        f"bad --ros-args ({text.splitlines()[0] if text else type(failure).__name__})"
+    )
 
 
 def _name(factory) -> str:

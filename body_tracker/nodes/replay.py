@@ -74,23 +74,51 @@ class ReplayNode(Node):
         root = p.declare("mobo_root", "", "MoBo root directory to play (instead of a bag)")
         subject = p.any_value("subject", "MoBo subject id (five digits)")
         # '-p subject:=04002' arrives as the integer 4002: MoBo ids have five digits
-        subject = "04002" if subject is None else f"{subject:05d}" if isinstance(subject, int) else str(subject)
+        subject = (
+            "04002"
+            if subject is None
+            else f"{subject:05d}"
+            if isinstance(subject, int)
+            else str(subject)
+        )
         walk = p.declare("walk", "slowWalk", "MoBo walk")
         fps = p.declare("fps", 30.0, "MoBo frame rate", low=0.001, high=10000.0)
         prefix = p.declare("topic_prefix", "", "namespace for the MoBo topics")
-        write_bag = p.declare("write_bag", "", "write the MoBo sequence to this rosbag2, then play it")
-        storage = p.declare("storage", "sqlite3", "storage of write_bag", choices=("sqlite3", "mcap"))
+        write_bag = p.declare(
+            "write_bag", "", "write the MoBo sequence to this rosbag2, then play it"
+        )
+        storage = p.declare(
+            "storage", "sqlite3", "storage of write_bag", choices=("sqlite3", "mcap")
+        )
         overwrite = p.declare("overwrite", False, "replace an existing write_bag")
-        self.rate = p.declare("rate", 1.0, "playback rate (2.0: twice as fast)", low=0.001, high=1000.0)
+        self.rate = p.declare(
+            "rate", 1.0, "playback rate (2.0: twice as fast)", low=0.001, high=1000.0
+        )
         self.loop = p.declare("loop", False, "start again at the end")
-        offset = p.declare("start_offset", 0.0, "seconds into the recording to start at", low=0.0, high=1e9)
-        self.paused = p.declare("start_paused", False, "wait for ~/resume before playing", read_only=True)
+        offset = p.declare(
+            "start_offset", 0.0, "seconds into the recording to start at", low=0.0, high=1e9
+        )
+        self.paused = p.declare(
+            "start_paused", False, "wait for ~/resume before playing", read_only=True
+        )
         self.publish_clock = p.declare("publish_clock", True, "publish the bag time on /clock")
-        clock_hz = p.declare("clock_frequency", 100.0, "/clock messages per second of wall time while playing",
-                             low=1.0, high=10000.0)
-        self.wait_for = p.declare("wait_for_subscribers", 0, "before playing, wait until every image topic has "
-                                  "this many subscribers", low=0, high=1000)
-        self.exit_at_end = p.declare("exit_at_end", False, "shut down when playback ends (unless looping)")
+        clock_hz = p.declare(
+            "clock_frequency",
+            100.0,
+            "/clock messages per second of wall time while playing",
+            low=1.0,
+            high=10000.0,
+        )
+        self.wait_for = p.declare(
+            "wait_for_subscribers",
+            0,
+            "before playing, wait until every image topic has this many subscribers",
+            low=0,
+            high=1000,
+        )
+        self.exit_at_end = p.declare(
+            "exit_at_end", False, "shut down when playback ends (unless looping)"
+        )
         if bool(bag) == bool(root):
             raise InputError("give exactly one of the parameters 'bag' and 'mobo_root'")
 
@@ -99,13 +127,23 @@ class ReplayNode(Node):
             calib = calibration_from_node(p)
             seq = MoboSequence(root, subject, walk, list(calib.cameras))
             if write_bag:
-                summary = write_mobo_bag(seq, calib, write_bag, fps=fps, storage=storage, topic_prefix=prefix,
-                                         overwrite=overwrite)
-                self.get_logger().info(f"wrote {summary.frames} frames to {summary.path} ({storage})")
+                summary = write_mobo_bag(
+                    seq,
+                    calib,
+                    write_bag,
+                    fps=fps,
+                    storage=storage,
+                    topic_prefix=prefix,
+                    overwrite=overwrite,
+                )
+                self.get_logger().info(
+                    f"wrote {summary.frames} frames to {summary.path} ({storage})"
+                )
                 bag = write_bag
             else:
-                self._source = lambda start: mobo_messages(seq, calib, fps, prefix, frames=self._frames_from(
-                    start, len(seq), fps))
+                self._source = lambda start: mobo_messages(
+                    seq, calib, fps, prefix, frames=self._frames_from(start, len(seq), fps)
+                )
                 self._types = {}
                 for c in calib.cameras:
                     image_topic, info_topic = camera_topics(c, prefix)
@@ -113,25 +151,42 @@ class ReplayNode(Node):
                     self._types[info_topic] = (CAMERA_INFO, reliable_qos(10))
                 self._start_ns, self._end_ns = 0, round((len(seq) - 1) * 1e9 / fps)
         if bag:
-            cameras = None if root else p.any_value("cameras", "calibration's camera names: each must have "
-                                                   "its image topic in the bag")
-            if cameras is not None and (not isinstance(cameras, list) or not all(isinstance(c, str) for c in cameras)):
+            cameras = (
+                None
+                if root
+                else p.any_value(
+                    "cameras",
+                    "calibration's camera names: each must have its image topic in the bag",
+                )
+            )
+            if cameras is not None and (
+                not isinstance(cameras, list) or not all(isinstance(c, str) for c in cameras)
+            ):
                 raise InputError("parameter 'cameras': must be a list of camera names")
             self.reader = reader = BagReader(bag)
             check_camera_topics(reader, cameras, prefix)
             self._types = {}
             for name, topic in reader.topics.items():
                 if topic.msgtype is None or _message_class(topic.msgtype) is None:
-                    self.get_logger().warning(f"{bag}: not replaying {name} ({topic.msgtype}: type not installed "
-                                              "or not a 'package/msg/Name')")
+                    self.get_logger().warning(
+                        f"{bag}: not replaying {name} ({topic.msgtype}: type not installed "
+                        "or not a 'package/msg/Name')"
+                    )
                     continue
                 q = topic.playback_qos()
-                self._types[name] = (topic.msgtype, QoSProfile(
-                    history=HistoryPolicy.KEEP_LAST, depth=q.depth,
-                    reliability=ReliabilityPolicy.RELIABLE if q.reliability == "reliable"
-                    else ReliabilityPolicy.BEST_EFFORT,
-                    durability=DurabilityPolicy.TRANSIENT_LOCAL if q.durability == "transient_local"
-                    else DurabilityPolicy.VOLATILE))
+                self._types[name] = (
+                    topic.msgtype,
+                    QoSProfile(
+                        history=HistoryPolicy.KEEP_LAST,
+                        depth=q.depth,
+                        reliability=ReliabilityPolicy.RELIABLE
+                        if q.reliability == "reliable"
+                        else ReliabilityPolicy.BEST_EFFORT,
+                        durability=DurabilityPolicy.TRANSIENT_LOCAL
+                        if q.durability == "transient_local"
+                        else DurabilityPolicy.VOLATILE,
+                    ),
+                )
             if not self._types:
                 raise InputError(f"{bag}: no topic with an installed message type to replay")
             self._start_ns, self._end_ns = self.reader.start_ns, self.reader.end_ns
@@ -139,11 +194,19 @@ class ReplayNode(Node):
             self._source = lambda start: reader.messages(topics, start_ns=start)
         self._first_ns = self._start_ns + round(offset * 1e9)
         if self._first_ns > self._end_ns:
-            raise InputError(f"parameter 'start_offset': {offset} s is past the end of the recording "
-                             f"({(self._end_ns - self._start_ns) / 1e9:.3f} s)")
-        self.publishers_by_topic = {t: self.create_publisher(_message_class(mt), t, qos)
-                                    for t, (mt, qos) in self._types.items()}
-        self.clock_pub = self.create_publisher(Clock, "/clock", reliable_qos(10)) if self.publish_clock else None
+            raise InputError(
+                f"parameter 'start_offset': {offset} s is past the end of the recording "
+                f"({(self._end_ns - self._start_ns) / 1e9:.3f} s)"
+            )
+        self.publishers_by_topic = {
+            t: self.create_publisher(_message_class(mt), t, qos)
+            for t, (mt, qos) in self._types.items()
+        }
+        self.clock_pub = (
+            self.create_publisher(Clock, "/clock", reliable_qos(10))
+            if self.publish_clock
+            else None
+        )
         self.create_service(Trigger, "~/pause", self._pause)
         self.create_service(Trigger, "~/resume", self._resume)
         self._cond = threading.Condition()
@@ -154,8 +217,10 @@ class ReplayNode(Node):
         self._clock_period = 1.0 / clock_hz
         self._thread = threading.Thread(target=self._play, name="replay", daemon=True)
         self._thread.start()
-        self.get_logger().info(f"replaying {len(self._types)} topics from {bag or root} at rate {self.rate}"
-                               + (" (paused: call ~/resume)" if self.paused else ""))
+        self.get_logger().info(
+            f"replaying {len(self._types)} topics from {bag or root} at rate {self.rate}"
+            + (" (paused: call ~/resume)" if self.paused else "")
+        )
 
     @staticmethod
     def _frames_from(start_ns: int, count: int, fps: float):
@@ -205,12 +270,22 @@ class ReplayNode(Node):
             self._publish_clock(self.bag_now_ns)
 
     def _wait_for_subscribers(self) -> bool:
-        images = [pub for topic, pub in self.publishers_by_topic.items() if self._types[topic][0] == IMAGE]
+        images = [
+            pub
+            for topic, pub in self.publishers_by_topic.items()
+            if self._types[topic][0] == IMAGE
+        ]
         told = False
-        while self._running and self.wait_for and min((p.get_subscription_count() for p in images),
-                                                       default=self.wait_for) < self.wait_for:
+        while (
+            self._running
+            and self.wait_for
+            and min((p.get_subscription_count() for p in images), default=self.wait_for)
+            < self.wait_for
+        ):
             if not told:
-                self.get_logger().info(f"waiting for {self.wait_for} subscriber(s) on every image topic")
+                self.get_logger().info(
+                    f"waiting for {self.wait_for} subscriber(s) on every image topic"
+                )
                 told = True
             time.sleep(0.05)
         if self.wait_for and self._running:
@@ -242,7 +317,9 @@ class ReplayNode(Node):
         except InputError as e:
             self.get_logger().error(str(e))
             self.exit_code = 1
-        except Exception as e:  # publishing while the node shuts down, or a bug: one line, no traceback
+        except (
+            Exception
+        ) as e:  # publishing while the node shuts down, or a bug: one line, no traceback
             if not self._running:
                 return
             self.get_logger().error(f"playback stopped: {type(e).__name__}: {e}")

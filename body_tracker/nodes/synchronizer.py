@@ -36,7 +36,17 @@ from ..bag import ns_to_stamp, stamp_to_ns
 from ..errors import InputError
 from ..timesync import ApproximateTimeSync, TimeJumpWatch
 from ..topics import SYNCHRONIZED, camera_topic
-from .common import OK, WARN, OnceLog, Parameters, RateLimitedLog, diagnostic, reliable_qos, run, sensor_qos
+from .common import (
+    OK,
+    WARN,
+    OnceLog,
+    Parameters,
+    RateLimitedLog,
+    diagnostic,
+    reliable_qos,
+    run,
+    sensor_qos,
+)
 
 
 def _topic(prefix: str, camera: str) -> str:
@@ -49,37 +59,87 @@ class SynchronizerNode(Node):
     def __init__(self):
         super().__init__(self.node_name)
         p = Parameters(self)
-        self.cameras = p.declare("cameras", ["vr03_7", "vr05_7", "vr07_7"], "camera names, in order",
-                                 kind=Parameter.Type.STRING_ARRAY)
+        self.cameras = p.declare(
+            "cameras",
+            ["vr03_7", "vr05_7", "vr07_7"],
+            "camera names, in order",
+            kind=Parameter.Type.STRING_ARRAY,
+        )
         if not self.cameras or len(set(self.cameras)) != len(self.cameras):
             raise InputError("parameter 'cameras': give distinct camera names")
-        slop = p.declare("slop", 0.010, "largest spread of stamps in a set, seconds", low=0.0, high=10.0)
-        queue = p.declare("queue_size", 10, "images kept per camera while matching", low=1, high=10000)
-        fps = p.declare("expected_fps", 0.0, "cameras' frame rate if known (emits sets without waiting for "
-                        "the next image); 0: unknown", low=0.0, high=10000.0)
-        jitter = p.declare("expected_jitter", 0.002, "stamp jitter allowed for expected_fps, seconds",
-                           low=0.0, high=1.0)
-        self.reset_after = p.declare("reset_after", 1.0, "a stamp this many seconds older than its topic's "
-                                     "last resets the matcher", low=0.0, high=1e6)
-        jump_images = p.declare("time_jump_images", 2, "this many images in a row on one topic, each older "
-                                "than the topic's last but newer than the one before, mean time went back "
-                                "(a loop shorter than reset_after): the matching restarts", low=1, high=1000)
-        self.silent_after = p.declare("silent_after", 2.0, "seconds without images before a camera is "
-                                      "reported silent", low=0.1, high=1e6)
-        self.wait_for = p.declare("wait_for_subscribers", 0, "hold sets (up to queue_size) until every output "
-                                  "topic has this many subscribers", low=0, high=1000)
+        slop = p.declare(
+            "slop", 0.010, "largest spread of stamps in a set, seconds", low=0.0, high=10.0
+        )
+        queue = p.declare(
+            "queue_size", 10, "images kept per camera while matching", low=1, high=10000
+        )
+        fps = p.declare(
+            "expected_fps",
+            0.0,
+            "cameras' frame rate if known (emits sets without waiting for "
+            "the next image); 0: unknown",
+            low=0.0,
+            high=10000.0,
+        )
+        jitter = p.declare(
+            "expected_jitter",
+            0.002,
+            "stamp jitter allowed for expected_fps, seconds",
+            low=0.0,
+            high=1.0,
+        )
+        self.reset_after = p.declare(
+            "reset_after",
+            1.0,
+            "a stamp this many seconds older than its topic's last resets the matcher",
+            low=0.0,
+            high=1e6,
+        )
+        jump_images = p.declare(
+            "time_jump_images",
+            2,
+            "this many images in a row on one topic, each older "
+            "than the topic's last but newer than the one before, mean time went back "
+            "(a loop shorter than reset_after): the matching restarts",
+            low=1,
+            high=1000,
+        )
+        self.silent_after = p.declare(
+            "silent_after",
+            2.0,
+            "seconds without images before a camera is reported silent",
+            low=0.1,
+            high=1e6,
+        )
+        self.wait_for = p.declare(
+            "wait_for_subscribers",
+            0,
+            "hold sets (up to queue_size) until every output topic has this many subscribers",
+            low=0,
+            high=1000,
+        )
         in_prefix = p.declare("input_prefix", "", "namespace of the camera image topics")
-        out_prefix = p.declare("output_prefix", SYNCHRONIZED, "namespace of the synchronized topics")
+        out_prefix = p.declare(
+            "output_prefix", SYNCHRONIZED, "namespace of the synchronized topics"
+        )
         period = int(max(0.0, 1e9 / fps - 2e9 * jitter)) if fps > 0 else 0
-        self.sync = ApproximateTimeSync(len(self.cameras), round(slop * 1e9), queue, min_period_ns=period)
+        self.sync = ApproximateTimeSync(
+            len(self.cameras), round(slop * 1e9), queue, min_period_ns=period
+        )
         self.inputs = [_topic(in_prefix, c) for c in self.cameras]
-        self.outputs = [self.create_publisher(Image, _topic(out_prefix, c), reliable_qos(queue))
-                        for c in self.cameras]
+        self.outputs = [
+            self.create_publisher(Image, _topic(out_prefix, c), reliable_qos(queue))
+            for c in self.cameras
+        ]
         self.pub_diag = self.create_publisher(DiagnosticArray, "/diagnostics", reliable_qos(10))
         self.problems = OnceLog(self)
         self._lock = threading.Lock()
-        self.watch = TimeJumpWatch(len(self.cameras), confirm=jump_images, reset_after_ns=round(self.reset_after * 1e9),
-                                   hold=max(queue, jump_images))
+        self.watch = TimeJumpWatch(
+            len(self.cameras),
+            confirm=jump_images,
+            reset_after_ns=round(self.reset_after * 1e9),
+            hold=max(queue, jump_images),
+        )
         self.jump_log = RateLimitedLog(self, "info")
         self._overflow_told: set = set()
         self._silent_told: set = set()
@@ -92,30 +152,45 @@ class SynchronizerNode(Node):
         if self.wait_for:
             self.create_timer(0.05, self._flush)
         for i, topic in enumerate(self.inputs):
-            self.create_subscription(Image, topic, lambda m, i=i: self._on_image(i, m), sensor_qos(queue))
+            self.create_subscription(
+                Image, topic, lambda m, i=i: self._on_image(i, m), sensor_qos(queue)
+            )
         self.create_timer(1.0, self._diagnostics)
-        self.get_logger().info(f"matching {', '.join(self.inputs)} within {slop * 1000:.1f} ms "
-                               f"-> {_topic(out_prefix, '<camera>')}")
+        self.get_logger().info(
+            f"matching {', '.join(self.inputs)} within {slop * 1000:.1f} ms "
+            f"-> {_topic(out_prefix, '<camera>')}"
+        )
 
     def _on_image(self, i: int, msg: Image) -> None:
         stamp = stamp_to_ns(msg.header.stamp)
         now = self.get_clock().now().nanoseconds
         if len(msg.data) < msg.step * msg.height:
-            self.problems(self.inputs[i], "truncated", f"image data holds {len(msg.data)} bytes, "
-                          f"step x height is {msg.step * msg.height}")
+            self.problems(
+                self.inputs[i],
+                "truncated",
+                f"image data holds {len(msg.data)} bytes, "
+                f"step x height is {msg.step * msg.height}",
+            )
             return
         with self._lock:
             self._last_seen[i] = now
             verdict = self.watch.offer(i, stamp, msg)
             if verdict.discarded:
-                self.problems(self.inputs[i], "order", "stamp not after the last one on this topic (a stray "
-                              "image: the ones after it were in order)")
+                self.problems(
+                    self.inputs[i],
+                    "order",
+                    "stamp not after the last one on this topic (a stray "
+                    "image: the ones after it were in order)",
+                )
             if verdict.kind == "held":
                 return
             if verdict.kind == "jump":
                 self.sync.reset()
-                self.jump_log(f"{self.inputs[i]}: time went back by {verdict.back_ns / 1e9:.3f} s (a looping "
-                              f"or restarted source); matching afresh (reset {self.watch.jumps})")
+                self.jump_log(
+                    f"{self.inputs[i]}: time went back by {verdict.back_ns / 1e9:.3f} s "
+                    "(a looping "
+                    f"or restarted source); matching afresh (reset {self.watch.jumps})"
+                )
             for k, t, m in verdict.released:
                 self._add(k, t, m)
             self._check_overflow()
@@ -129,8 +204,10 @@ class SynchronizerNode(Node):
                 if self.held_dropped == 1:
                     self.get_logger().warning(
                         f"{self.held_dropped} set dropped while holding sets for subscribers "
-                        f"(wait_for_subscribers {self.wait_for}, queue_size {self._queue}): no tracker "
-                        "subscribed in time; further drops are counted in /diagnostics (held_dropped)")
+                        f"(wait_for_subscribers {self.wait_for}, queue_size {self._queue}): "
+                        "no tracker subscribed in time; "
+                        "further drops are counted in /diagnostics (held_dropped)"
+                    )
             self._pending.append(s)
 
     def _check_overflow(self) -> None:
@@ -140,12 +217,18 @@ class SynchronizerNode(Node):
             if n and k not in self._overflow_told:
                 self._overflow_told.add(k)
                 quiet = [t for t, q in zip(self.inputs, self.sync.queued) if q == 0]
-                cause = (f"no images are waiting on {', '.join(quiet)}" if quiet
-                         else "the cameras' stamps never come within slop of each other")
+                cause = (
+                    f"no images are waiting on {', '.join(quiet)}"
+                    if quiet
+                    else "the cameras' stamps never come within slop of each other"
+                )
                 self.get_logger().warning(
-                    f"{self.inputs[k]}: {self.sync.queue_size} images waiting without a set, dropping the oldest "
-                    f"(likely cause: {cause}; check the cameras and 'slop' {self.sync.slop_ns / 1e9:g} s); "
-                    "further overflow is counted in /diagnostics")
+                    f"{self.inputs[k]}: {self.sync.queue_size} images waiting without a set, "
+                    "dropping the oldest "
+                    f"(likely cause: {cause}; "
+                    f"check the cameras and 'slop' {self.sync.slop_ns / 1e9:g} s); "
+                    "further overflow is counted in /diagnostics"
+                )
 
     SETTLE_NS = 500_000_000  # the graph lists a subscriber before DDS has matched it to our writer
 
@@ -182,12 +265,24 @@ class SynchronizerNode(Node):
             queued = self.sync.queued
             jumps, strays, held = self.watch.jumps, self.watch.strays, self.watch.held
         never = [topic for topic, t in zip(self.inputs, seen) if t is None]
-        quiet = [topic for topic, t in zip(self.inputs, seen) if t is not None and now - t > self.silent_after * 1e9]
-        values = {"sets": st.emitted, "incomplete_instants": st.incomplete_instants, "resets": jumps,
-                  "held_dropped": self.held_dropped, "sets_waiting": len(self._pending),
-                  "images_held_back": held, "stray_images": strays,
-                  "problems": self.problems.total()}
-        for cam, rec, drop, over, q in zip(self.cameras, st.received, st.dropped, st.overflow, queued):
+        quiet = [
+            topic
+            for topic, t in zip(self.inputs, seen)
+            if t is not None and now - t > self.silent_after * 1e9
+        ]
+        values = {
+            "sets": st.emitted,
+            "incomplete_instants": st.incomplete_instants,
+            "resets": jumps,
+            "held_dropped": self.held_dropped,
+            "sets_waiting": len(self._pending),
+            "images_held_back": held,
+            "stray_images": strays,
+            "problems": self.problems.total(),
+        }
+        for cam, rec, drop, over, q in zip(
+            self.cameras, st.received, st.dropped, st.overflow, queued
+        ):
             values[f"{cam}.received"] = rec
             values[f"{cam}.dropped"] = drop
             values[f"{cam}.overflow"] = over
@@ -199,13 +294,20 @@ class SynchronizerNode(Node):
         for topic in (never if started_long_ago else []) + quiet:
             if topic not in self._silent_told:
                 self._silent_told.add(topic)
-                what = "no images yet" if topic in never else f"no images for over {self.silent_after:g} s"
-                self.get_logger().warning(f"{topic}: {what}; no sets can be formed without it (told once per "
-                                          "camera; /diagnostics keeps reporting it)")
+                what = (
+                    "no images yet"
+                    if topic in never
+                    else f"no images for over {self.silent_after:g} s"
+                )
+                self.get_logger().warning(
+                    f"{topic}: {what}; no sets can be formed without it (told once per "
+                    "camera; /diagnostics keeps reporting it)"
+                )
         level, message = OK, f"{st.emitted} sets"
         if never or quiet:
-            parts = (["no images yet on " + ", ".join(never)] if never else []) + \
-                    ([f"silent for over {self.silent_after:g} s: " + ", ".join(quiet)] if quiet else [])
+            parts = (["no images yet on " + ", ".join(never)] if never else []) + (
+                [f"silent for over {self.silent_after:g} s: " + ", ".join(quiet)] if quiet else []
+            )
             level, message = WARN, "; ".join(parts) + ": no sets can be formed"
         self.pub_diag.publish(diagnostic(self, "sets", level, message, values))
 

@@ -94,7 +94,12 @@ def _quaternion(r: np.ndarray) -> tuple[float, float, float, float]:
     tr = np.trace(r)
     if tr > 0:
         s = 2.0 * np.sqrt(tr + 1.0)
-        q[:] = [(r[2, 1] - r[1, 2]) / s, (r[0, 2] - r[2, 0]) / s, (r[1, 0] - r[0, 1]) / s, 0.25 * s]
+        q[:] = [
+            (r[2, 1] - r[1, 2]) / s,
+            (r[0, 2] - r[2, 0]) / s,
+            (r[1, 0] - r[0, 1]) / s,
+            0.25 * s,
+        ]
     else:
         i = int(np.argmax(np.diag(r)))
         j, k = (i + 1) % 3, (i + 2) % 3
@@ -122,7 +127,9 @@ def _transform(parent: str, child: str, position, quaternion, stamp) -> Transfor
     t.header.stamp = stamp
     t.header.frame_id = parent
     t.child_frame_id = child
-    t.transform.translation.x, t.transform.translation.y, t.transform.translation.z = (float(v) for v in position)
+    t.transform.translation.x, t.transform.translation.y, t.transform.translation.z = (
+        float(v) for v in position
+    )
     r = t.transform.rotation
     r.x, r.y, r.z, r.w = (float(v) for v in quaternion)
     return t
@@ -153,14 +160,18 @@ class TrackerNode(Node):
         if not measurements:
             measurements = default_measurements(model)
             if not backgrounds:
-                # The default set must run as configured out of the box: no background image, no
-                # background measurement (a node sees frames one at a time, and a temporal median of
-                # the first frames would hold the person; body-tracker track has the whole sequence).
+                # The default set must run as configured out of the box: no background image,
+                # no background measurement (a node sees frames one at a time, and a temporal
+                # median of the first frames would hold the person; body-tracker track has the
+                # whole sequence).
                 dropped = [m for m in measurements if m in NEEDS_BACKGROUND]
                 measurements = tuple(m for m in measurements if m not in NEEDS_BACKGROUND)
-                self._measurement_note = (f" ({', '.join(dropped)} left out: no 'backgrounds' given)"
-                                          if dropped else "")
-        config = config_from({**{s.name: v[s.name] for s in TRACKER_SETTINGS}, "measurements": measurements})
+                self._measurement_note = (
+                    f" ({', '.join(dropped)} left out: no 'backgrounds' given)" if dropped else ""
+                )
+        config = config_from(
+            {**{s.name: v[s.name] for s in TRACKER_SETTINGS}, "measurements": measurements}
+        )
         self.world_frame = self.calibration.world_frame
         cams = self.calibration.select(list(self.calibration.cameras))
         init_file, init_frame = v["initial_pose"], v["initial_frame"]
@@ -186,9 +197,15 @@ class TrackerNode(Node):
         self.output_csv = v["output_csv"]
         self.overlay_dir = v["overlay_dir"]
         if self.output_csv:
-            check_output_file(self.output_csv, "parameter 'output_csv':", {
-                "parameter 'initial_pose'": init_file or None,
-                **{f"background {k}": b for k, b in enumerate(backgrounds)}}, create_parents=False)
+            check_output_file(
+                self.output_csv,
+                "parameter 'output_csv':",
+                {
+                    "parameter 'initial_pose'": init_file or None,
+                    **{f"background {k}": b for k, b in enumerate(backgrounds)},
+                },
+                create_parents=False,
+            )
         if self.overlay_dir:
             check_output_dir(self.overlay_dir, "parameter 'overlay_dir':", create=False)
         self.fps = v["fps"]
@@ -197,75 +214,132 @@ class TrackerNode(Node):
         prefix = v["input_prefix"]
 
         self.cameras = [c.name for c in cams]
-        self.topics = [camera_topic(c, "image_raw", prefix)
-                       for c in self.cameras]
+        self.topics = [camera_topic(c, "image_raw", prefix) for c in self.cameras]
         self.problems = OnceLog(self)
         self.joint_state_layout = v["joint_state_layout"]
         self.body_frame = v["body_frame"]
         model = self.tracker.model
-        self._js_index = list(range(model.dim)) if self.joint_state_layout == "full" else angle_dofs(model)
+        self._js_index = (
+            list(range(model.dim)) if self.joint_state_layout == "full" else angle_dofs(model)
+        )
         self._known = [i for i, known in enumerate(model.known_joints()) if known]
         self.robot_description = model_urdf(model, base_link=self.body_frame)
         qos = reliable_qos(10)
-        latched = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1, reliability=ReliabilityPolicy.RELIABLE,
-                             durability=DurabilityPolicy.TRANSIENT_LOCAL)
+        latched = QoSProfile(
+            history=HistoryPolicy.KEEP_LAST,
+            depth=1,
+            reliability=ReliabilityPolicy.RELIABLE,
+            durability=DurabilityPolicy.TRANSIENT_LOCAL,
+        )
         self.pub_description = self.create_publisher(String, "robot_description", latched)
         self.pub_description.publish(String(data=self.robot_description))
         self.pub_pose = self.create_publisher(PoseStamped, "body_pose", qos)
-        self.pub_tf = self.create_publisher(TFMessage, "/tf", reliable_qos(100)) if TFMessage else None
+        self.pub_tf = (
+            self.create_publisher(TFMessage, "/tf", reliable_qos(100)) if TFMessage else None
+        )
         if TFMessage is not None:
-            self.pub_tf_static = self.create_publisher(TFMessage, "/tf_static", QoSProfile(
-                history=HistoryPolicy.KEEP_LAST, depth=1, reliability=ReliabilityPolicy.RELIABLE,
-                durability=DurabilityPolicy.TRANSIENT_LOCAL))
-            self.pub_tf_static.publish(TFMessage(transforms=[
-                _transform(self.world_frame, optical_frame(c.name), *camera_pose(c), self.get_clock().now().to_msg())
-                for c in cams]))
+            self.pub_tf_static = self.create_publisher(
+                TFMessage,
+                "/tf_static",
+                QoSProfile(
+                    history=HistoryPolicy.KEEP_LAST,
+                    depth=1,
+                    reliability=ReliabilityPolicy.RELIABLE,
+                    durability=DurabilityPolicy.TRANSIENT_LOCAL,
+                ),
+            )
+            self.pub_tf_static.publish(
+                TFMessage(
+                    transforms=[
+                        _transform(
+                            self.world_frame,
+                            optical_frame(c.name),
+                            *camera_pose(c),
+                            self.get_clock().now().to_msg(),
+                        )
+                        for c in cams
+                    ]
+                )
+            )
         self.pub_joints = self.create_publisher(JointState, "joint_states", qos)
         self.pub_particles = self.create_publisher(PoseArray, "top_particles", qos)
         self.pub_body = self.create_publisher(PoseArray, "body_joints", qos)
         self.pub_markers = self.create_publisher(MarkerArray, "body_markers", qos)
         self.pub_diag = self.create_publisher(DiagnosticArray, "/diagnostics", qos)
-        self.pub_overlays = [self.create_publisher(Image, camera_topic(c, "image_raw", OVERLAY), qos)
-                             for c in self.cameras] \
-            if self.publish_overlays else []
+        self.pub_overlays = (
+            [
+                self.create_publisher(Image, camera_topic(c, "image_raw", OVERLAY), qos)
+                for c in self.cameras
+            ]
+            if self.publish_overlays
+            else []
+        )
         # replaying at any rate must not drop sets: the reader keeps up to max_queued_sets
         depth = min(self.max_queued, 1000) if self.process_every_set else 10
         for i, topic in enumerate(self.topics):
-            self.create_subscription(Image, topic, lambda m, i=i: self._on_image(i, m), reliable_qos(depth))
-            self.create_subscription(CameraInfo, camera_topic(self.cameras[i], "camera_info"),
-                                     lambda m, i=i: self._on_camera_info(i, m), sensor_qos(5))
+            self.create_subscription(
+                Image, topic, lambda m, i=i: self._on_image(i, m), reliable_qos(depth)
+            )
+            self.create_subscription(
+                CameraInfo,
+                camera_topic(self.cameras[i], "camera_info"),
+                lambda m, i=i: self._on_camera_info(i, m),
+                sensor_qos(5),
+            )
 
         self._lock = threading.Condition()
         self._partial: dict = {}  # stamp -> {camera index: Image}, at most max_waiting_sets stamps
         self._ready: collections.deque = collections.deque()  # (epoch, stamp, images)
         self._last_joined = -1
-        self.watch = TimeJumpWatch(len(self.topics), confirm=jump_images, hold=max(jump_images, self.max_waiting))
+        self.watch = TimeJumpWatch(
+            len(self.topics), confirm=jump_images, hold=max(jump_images, self.max_waiting)
+        )
         self.jump_log = RateLimitedLog(self, "info")
-        self._epoch = 0  # time jumps seen by the reader; the worker re-initialises when it sees a newer one
+        self._epoch = (
+            0  # time jumps seen by the reader; the worker re-initialises when it sees a newer one
+        )
         self._worker_epoch = 0
         self._received = [0] * len(self.topics)
         self._incomplete_cause = ""
-        self.stats = {"sets": 0, "skipped": 0, "incomplete": 0, "rejected": 0, "late": 0, "resets": 0,
-                      "waiting_dropped": 0, "queue_dropped": 0}
+        self.stats = {
+            "sets": 0,
+            "skipped": 0,
+            "incomplete": 0,
+            "rejected": 0,
+            "late": 0,
+            "resets": 0,
+            "waiting_dropped": 0,
+            "queue_dropped": 0,
+        }
         self._last_estimate = None
         self._running = True
         self._csv = JointsAppender(self.output_csv) if self.output_csv else None
         self._t0_stamp = None
         self._worker = threading.Thread(target=self._work, name="tracker-steps", daemon=True)
         self._worker.start()
-        self._overlay_files: queue.Queue = queue.Queue(maxsize=8)  # bounded: the steps wait if writing lags
-        self._writer = threading.Thread(target=self._write_overlays, name="tracker-overlays", daemon=True)
+        self._overlay_files: queue.Queue = queue.Queue(
+            maxsize=8
+        )  # bounded: the steps wait if writing lags
+        self._writer = threading.Thread(
+            target=self._write_overlays, name="tracker-overlays", daemon=True
+        )
         self._writer.start()
         self.create_timer(1.0, self._publish_diagnostics)
         progress = v["progress_period"]
         if progress > 0:
             self.create_timer(progress, self._log_progress)
         self.get_logger().info(
-            f"tracking {self.tracker.model.name} ({self.tracker.model.dim} DOF) with {config.particles} particles, "
+            f"tracking {self.tracker.model.name} ({self.tracker.model.dim} DOF) "
+            f"with {config.particles} particles, "
             f"measurements {', '.join(config.measurements)}{self._measurement_note}, "
             f"cameras {', '.join(self.cameras)}; "
             f"listening on {', '.join(self.topics)}"
-            + ("" if TFMessage is not None else "; no TF (tf2_msgs not installed): the root pose is on body_pose"))
+            + (
+                ""
+                if TFMessage is not None
+                else "; no TF (tf2_msgs not installed): the root pose is on body_pose"
+            )
+        )
 
     # -- start-up helpers ---------------------------------------------------------
     @staticmethod
@@ -275,30 +349,41 @@ class TrackerNode(Node):
             try:
                 row = track.row(frame)
             except KeyError:
-                raise InputError(f"parameter 'initial_frame': {path} has no row for frame {frame}") from None
+                raise InputError(
+                    f"parameter 'initial_frame': {path} has no row for frame {frame}"
+                ) from None
             where = f"parameter 'initial_pose' ({path} frame {frame})"
             return check_pose(row, where), where
         if values:
             if len(values) != 3 * len(JOINT_NAMES):
-                raise InputError(f"parameter 'initial_joints': needs {3 * len(JOINT_NAMES)} values "
-                                 f"(15 joints x, y, z; NaN for unknown), not {len(values)}")
-            return check_pose(np.asarray(values, float).reshape(-1, 3), "parameter 'initial_joints'"), \
-                "parameter 'initial_joints'"
+                raise InputError(
+                    f"parameter 'initial_joints': needs {3 * len(JOINT_NAMES)} values "
+                    f"(15 joints x, y, z; NaN for unknown), not {len(values)}"
+                )
+            return check_pose(
+                np.asarray(values, float).reshape(-1, 3), "parameter 'initial_joints'"
+            ), "parameter 'initial_joints'"
         raise InputError("parameter 'initial_pose' (a joints CSV) or 'initial_joints' is required")
 
     @staticmethod
     def _backgrounds(paths, cams):
         if len(paths) != len(cams):
-            raise InputError(f"parameter 'backgrounds': the background measurement needs one image per camera "
-                             f"({len(cams)}), got {len(paths)}")
+            raise InputError(
+                f"parameter 'backgrounds': the background measurement needs one image per camera "
+                f"({len(cams)}), got {len(paths)}"
+            )
         return [read_image(p) for p in paths]
 
     # -- input --------------------------------------------------------------------
     def _on_camera_info(self, i: int, msg: CameraInfo) -> None:
         cam = self.tracker.cameras[i]
         if (msg.width, msg.height) != (cam.width, cam.height):
-            self.problems(camera_topic(self.cameras[i], "camera_info"), "size",
-                          f"CameraInfo is {msg.width}x{msg.height}, the calibration says {cam.width}x{cam.height}")
+            self.problems(
+                camera_topic(self.cameras[i], "camera_info"),
+                "size",
+                f"CameraInfo is {msg.width}x{msg.height}, "
+                f"the calibration says {cam.width}x{cam.height}",
+            )
 
     def _on_image(self, i: int, msg: Image) -> None:
         stamp = stamp_to_ns(msg.header.stamp)
@@ -307,8 +392,12 @@ class TrackerNode(Node):
             verdict = self.watch.offer(i, stamp, msg)
             self.stats["late"] += verdict.discarded
             if verdict.kind == "held":
-                self.problems(self.topics[i], "order", "image older than the last one on this topic (held back: "
-                              "if more such images follow, the source restarted and so does tracking)")
+                self.problems(
+                    self.topics[i],
+                    "order",
+                    "image older than the last one on this topic (held back: "
+                    "if more such images follow, the source restarted and so does tracking)",
+                )
                 return
             if verdict.kind == "jump":
                 self._time_jump(i, verdict.back_ns)
@@ -322,15 +411,22 @@ class TrackerNode(Node):
         self._last_joined = -1
         self._epoch += 1
         self.stats["resets"] += 1
-        what = ("re-initialising from the initial pose" if self.on_time_jump == "initial_pose"
-                else "keeping the last estimate")
-        self.jump_log(f"{self.topics[i]}: time went back by {back_ns / 1e9:.3f} s (a looping or restarted "
-                      f"source); {what} (reset {self.stats['resets']})")
+        what = (
+            "re-initialising from the initial pose"
+            if self.on_time_jump == "initial_pose"
+            else "keeping the last estimate"
+        )
+        self.jump_log(
+            f"{self.topics[i]}: time went back by {back_ns / 1e9:.3f} s (a looping or restarted "
+            f"source); {what} (reset {self.stats['resets']})"
+        )
 
     def _join(self, i: int, stamp: int, msg: Image) -> None:
         if stamp <= self._last_joined:
             self.stats["late"] += 1
-            self.problems(self.topics[i], "late", "image older than the last set joined (its set is gone)")
+            self.problems(
+                self.topics[i], "late", "image older than the last set joined (its set is gone)"
+            )
             return
         entry = self._partial.setdefault(stamp, {})
         entry[i] = msg
@@ -352,9 +448,11 @@ class TrackerNode(Node):
             self.stats["queue_dropped"] += 1
             if self.stats["queue_dropped"] == 1:
                 self.get_logger().warning(
-                    f"{self.max_queued} complete sets wait for a step (max_queued_sets): the tracker falls behind "
-                    "its input, dropping the oldest (lower the replay rate or the particles, or set "
-                    "process_every_set false); further drops are counted in /diagnostics (queue_dropped)")
+                    f"{self.max_queued} complete sets wait for a step (max_queued_sets): "
+                    "the tracker falls behind its input, dropping the oldest "
+                    "(lower the replay rate or the particles, or set process_every_set false); "
+                    "further drops are counted in /diagnostics (queue_dropped)"
+                )
         self._ready.append((self._epoch, stamp, [entry[k] for k in range(len(self.topics))]))
         self._lock.notify()
 
@@ -365,16 +463,25 @@ class TrackerNode(Node):
         missing = [t for k, t in enumerate(self.topics) if k not in have]
         silent = [t for k, t in enumerate(self.topics) if not self._received[k]]
         if silent:
-            cause = (f"nothing ever arrived on {', '.join(silent)}: the synchronizer's cameras probably differ "
-                     f"from the calibration's ({', '.join(self.cameras)}), or its output_prefix from input_prefix")
+            cause = (
+                f"nothing ever arrived on {', '.join(silent)}: "
+                "the synchronizer's cameras probably differ "
+                f"from the calibration's ({', '.join(self.cameras)}), "
+                "or its output_prefix from input_prefix"
+            )
         else:
-            cause = (f"sets miss {', '.join(missing)}: its images came late or not at all (one set's images "
-                     "must carry one common stamp: feed the tracker from the synchronizer)")
+            cause = (
+                f"sets miss {', '.join(missing)}: its images came late or not at all "
+                "(one set's images "
+                "must carry one common stamp: feed the tracker from the synchronizer)"
+            )
         self._incomplete_cause = cause
         if self.stats["waiting_dropped"] == 1:
             self.get_logger().warning(
-                f"{self.max_waiting} incomplete sets waiting (max_waiting_sets), dropping the oldest: {cause}; "
-                "further drops are counted in /diagnostics (waiting_dropped)")
+                f"{self.max_waiting} incomplete sets waiting (max_waiting_sets), "
+                f"dropping the oldest: {cause}; "
+                "further drops are counted in /diagnostics (waiting_dropped)"
+            )
 
     # -- the work -------------------------------------------------------------------
     def _work(self) -> None:
@@ -394,7 +501,9 @@ class TrackerNode(Node):
                 self._process(stamp, msgs)
             except Exception as e:  # a bug must not silently stop tracking: report it, go on
                 self.stats["rejected"] += 1
-                self.get_logger().error(f"set at {stamp / 1e9:.6f} s: step failed: {type(e).__name__}: {e}")
+                self.get_logger().error(
+                    f"set at {stamp / 1e9:.6f} s: step failed: {type(e).__name__}: {e}"
+                )
 
     def _process(self, stamp: int, msgs) -> None:
         images = []
@@ -409,14 +518,21 @@ class TrackerNode(Node):
             est = self.tracker.step(images)
         except InputError as e:
             self.stats["rejected"] += 1
-            topic = self.topics[self.cameras.index(e.camera)] if e.camera in self.cameras else self.topics[0]
+            topic = (
+                self.topics[self.cameras.index(e.camera)]
+                if e.camera in self.cameras
+                else self.topics[0]
+            )
             self.problems(topic, "size", str(e))
             return
         self.stats["sets"] += 1
         self._last_estimate = est
         if est.event == "lost":
-            self.get_logger().warning(f"set {est.index}: lost the person (foreground support "
-                                      + " ".join(f"{v:.2f}" for v in est.support) + "); searching again")
+            self.get_logger().warning(
+                f"set {est.index}: lost the person (foreground support "
+                + " ".join(f"{v:.2f}" for v in est.support)
+                + "); searching again"
+            )
         elif est.event == "recovered":
             self.get_logger().info(f"set {est.index}: recovered the person")
         self._publish(stamp, est, images, msgs[0].header.stamp)
@@ -442,8 +558,19 @@ class TrackerNode(Node):
         root.pose = _pose(pos0[0, 0], rot0[0, 0])
         self.pub_pose.publish(root)
         if self.pub_tf is not None:
-            self.pub_tf.publish(TFMessage(transforms=[_transform(self.world_frame, self.body_frame, pos0[0, 0],
-                                                                 _quaternion(rot0[0, 0]), header_stamp)]))
+            self.pub_tf.publish(
+                TFMessage(
+                    transforms=[
+                        _transform(
+                            self.world_frame,
+                            self.body_frame,
+                            pos0[0, 0],
+                            _quaternion(rot0[0, 0]),
+                            header_stamp,
+                        )
+                    ]
+                )
+            )
 
         rot, pos = model.forward(est.top_states)
         pa = PoseArray()
@@ -453,27 +580,38 @@ class TrackerNode(Node):
 
         bj = PoseArray()
         bj.header = js.header
-        bj.poses = [_pose(est.joints[i]) for i in self._known]  # the joints the model has, in formats.md order
+        bj.poses = [
+            _pose(est.joints[i]) for i in self._known
+        ]  # the joints the model has, in formats.md order
         self.pub_body.publish(bj)
         self.pub_markers.publish(self._markers(est.state, js.header))
 
         if self._csv:
             if self._t0_stamp is None:
                 self._t0_stamp = stamp
-            frame = self.initial_frame + (round((stamp - self._t0_stamp) * self.fps / 1e9) if self.fps > 0
-                                          else est.index)
+            frame = self.initial_frame + (
+                round((stamp - self._t0_stamp) * self.fps / 1e9) if self.fps > 0 else est.index
+            )
             self._csv.write(frame, est.joints)
         if self.pub_overlays or self.overlay_dir:
             others = est.top_states[: self.overlay_particles]
-            tiles = [draw_pose(img, model, cam, est.state, others, cam.name)
-                     for img, cam in zip(images, self.tracker.cameras)]
+            tiles = [
+                draw_pose(img, model, cam, est.state, others, cam.name)
+                for img, cam in zip(images, self.tracker.cameras)
+            ]
             for pub, tile, cam in zip(self.pub_overlays, tiles, self.cameras):
                 msg = Image(**bgr_to_image_fields(tile))
                 msg.header.stamp = header_stamp
-                msg.header.frame_id = optical_frame(cam)  # an image lives in its camera's optical frame
+                msg.header.frame_id = optical_frame(
+                    cam
+                )  # an image lives in its camera's optical frame
                 pub.publish(msg)
-            if self.overlay_dir:  # PNG encoding takes about as long as a step: another thread does it
-                self._overlay_files.put((f"{self.overlay_dir}/overlay_{est.index:05d}.png", np.hstack(tiles)))
+            if (
+                self.overlay_dir
+            ):  # PNG encoding takes about as long as a step: another thread does it
+                self._overlay_files.put(
+                    (f"{self.overlay_dir}/overlay_{est.index:05d}.png", np.hstack(tiles))
+                )
         self._publish_diagnostics(est)
 
     def _markers(self, state, header) -> MarkerArray:
@@ -502,15 +640,23 @@ class TrackerNode(Node):
         est = est or self._last_estimate
         with self._lock:
             values: dict[str, Any] = dict(self.stats)
-            values.update(waiting_sets=len(self._partial), queued_sets=len(self._ready), held_back=self.watch.held,
-                          max_waiting_sets=self.max_waiting)
+            values.update(
+                waiting_sets=len(self._partial),
+                queued_sets=len(self._ready),
+                held_back=self.watch.held,
+                max_waiting_sets=self.max_waiting,
+            )
             cause = self._incomplete_cause
         values["problems"] = self.problems.total()
         level, message = OK, "tracking"
         if est is not None:
-            values.update(ess=f"{est.ess:.1f}", step_ms=f"{est.seconds * 1000:.1f}",
-                          eccentricity=f"{est.eccentricity:.3f}", status=est.status,
-                          support=" ".join(f"{v:.2f}" for v in est.support))
+            values.update(
+                ess=f"{est.ess:.1f}",
+                step_ms=f"{est.seconds * 1000:.1f}",
+                eccentricity=f"{est.eccentricity:.3f}",
+                status=est.status,
+                support=" ".join(f"{v:.2f}" for v in est.support),
+            )
             mon = self.tracker.monitor
             if mon is not None:
                 values.update(losses=mon.losses, recoveries=mon.recoveries)
@@ -535,9 +681,15 @@ class TrackerNode(Node):
         if not st["sets"] and not waiting:
             self.get_logger().info(f"no complete set yet on {', '.join(self.topics)}")
             return
-        tail = f", ESS {est.ess:.0f}, last step {est.seconds * 1000:.0f} ms" if est is not None else ""
-        self.get_logger().info(f"{st['sets']} sets processed, {st['skipped']} skipped (newest kept), "
-                               f"{st['incomplete'] + st['waiting_dropped']} incomplete, {st['resets']} resets{tail}")
+        tail = (
+            f", ESS {est.ess:.0f}, last step {est.seconds * 1000:.0f} ms"
+            if est is not None
+            else ""
+        )
+        self.get_logger().info(
+            f"{st['sets']} sets processed, {st['skipped']} skipped (newest kept), "
+            f"{st['incomplete'] + st['waiting_dropped']} incomplete, {st['resets']} resets{tail}"
+        )
 
     def _write_overlays(self) -> None:
         while True:

@@ -28,10 +28,10 @@ from .io import SynthResult, synthesize
 # internals the tests reach through ``synth.<name>``
 from .person import _FOOT_SEMI, _person_surface  # noqa: F401
 from .plan import (
-           PIXEL_MM,
-           SequencePlan,
-           _fits,  # noqa: F401
-           plan_sequence,
+    PIXEL_MM,
+    SequencePlan,
+    _fits,  # noqa: F401
+    plan_sequence,
 )
 from .render import _View  # noqa: F401
 from .stress import Stress, parse_stress
@@ -42,5 +42,13 @@ from .stress import Stress, parse_stress
 # exactly when it is still what this renderer writes.
 RENDERER_VERSION = 1
 
-__all__ = ["PIXEL_MM", "RENDERER_VERSION", "SequencePlan", "Stress", "SynthResult", "parse_stress", "plan_sequence",
-           "synthesize"]
+__all__ = [
+    "PIXEL_MM",
+    "RENDERER_VERSION",
+    "SequencePlan",
+    "Stress",
+    "SynthResult",
+    "parse_stress",
+    "plan_sequence",
+    "synthesize",
+]

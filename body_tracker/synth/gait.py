@@ -78,18 +78,34 @@ def _draw_gait(rng, stature: float) -> _Gait:
     deg = np.radians
     cadence = (95.0 + 25.0 * (speed - 0.9) / 0.5 + rng.uniform(-5, 5)) * np.sqrt(1.75 / stature)
     return _Gait(
-        speed=speed, cadence=cadence, phase0=rng.uniform(), stance=rng.uniform(0.60, 0.63),
-        flat_from=rng.uniform(0.08, 0.11), heel_off=rng.uniform(0.36, 0.42),
-        heel_pitch=deg(rng.uniform(12, 20)), toe_pitch=deg(rng.uniform(45, 58)),
-        over=rng.uniform(0.2, 0.24), lift=rng.uniform(0.03, 0.06) * stature / 1.75,
+        speed=speed,
+        cadence=cadence,
+        phase0=rng.uniform(),
+        stance=rng.uniform(0.60, 0.63),
+        flat_from=rng.uniform(0.08, 0.11),
+        heel_off=rng.uniform(0.36, 0.42),
+        heel_pitch=deg(rng.uniform(12, 20)),
+        toe_pitch=deg(rng.uniform(45, 58)),
+        over=rng.uniform(0.2, 0.24),
+        lift=rng.uniform(0.03, 0.06) * stature / 1.75,
         step_width=rng.uniform(0.10, 0.15),
-        toe_out=deg(rng.uniform(3, 9)), bob=rng.uniform(0.028, 0.04), sway=rng.uniform(0.012, 0.025),
-        surge=rng.uniform(0.03, 0.07), pelvis_yaw=deg(rng.uniform(2, 4.5)), pelvis_roll=deg(rng.uniform(1.5, 3)),
-        lean=deg(rng.uniform(2, 5)), hip_rotation=deg(rng.uniform(2, 4)), knee_min=deg(rng.uniform(4, 8)),
+        toe_out=deg(rng.uniform(3, 9)),
+        bob=rng.uniform(0.028, 0.04),
+        sway=rng.uniform(0.012, 0.025),
+        surge=rng.uniform(0.03, 0.07),
+        pelvis_yaw=deg(rng.uniform(2, 4.5)),
+        pelvis_roll=deg(rng.uniform(1.5, 3)),
+        lean=deg(rng.uniform(2, 5)),
+        hip_rotation=deg(rng.uniform(2, 4)),
+        knee_min=deg(rng.uniform(4, 8)),
         arm_swing=deg(rng.uniform(19, 25) * (0.85 + 0.3 * (speed - 0.9) / 0.5)),
         arm_offset=deg(rng.uniform(-4, 2)),
-        elbow_base=deg(rng.uniform(9, 14)), elbow_swing=deg(rng.uniform(14, 21)), arm_out=deg(rng.uniform(5, 9)),
-        arm_in=deg(rng.uniform(3, 10)), head_down=deg(rng.uniform(2, 8)), nod=deg(rng.uniform(1, 2.5)),
+        elbow_base=deg(rng.uniform(9, 14)),
+        elbow_swing=deg(rng.uniform(14, 21)),
+        arm_out=deg(rng.uniform(5, 9)),
+        arm_in=deg(rng.uniform(3, 10)),
+        head_down=deg(rng.uniform(2, 8)),
+        nod=deg(rng.uniform(1, 2.5)),
     )
 
 
@@ -100,7 +116,7 @@ def _smooth(x):
 
 def _min_jerk(x):
     x = np.clip(x, 0.0, 1.0)
-    return x ** 3 * (10 - 15 * x + 6 * x * x)
+    return x**3 * (10 - 15 * x + 6 * x * x)
 
 
 class _Rocker:
@@ -124,7 +140,7 @@ class _Rocker:
         """Lowest point of the section in the foot frame (forward, up)."""
         gx, gz = -np.sin(pitch), -np.cos(pitch)  # world down in foot coordinates
         norm = np.sqrt((self.a * gx) ** 2 + (self.c * gz) ** 2)
-        return self.a ** 2 * gx / norm, self.c ** 2 * gz / norm
+        return self.a**2 * gx / norm, self.c**2 * gz / norm
 
     def centre(self, pitch):
         """Foot centre (forward, up) relative to the flat-foot contact point."""
@@ -142,11 +158,18 @@ def _stance_pitch(g: _Gait, q):
 
 
 def _swing_pitch(g: _Gait, tau):
-    return np.where(tau < 0.5, -g.toe_pitch * (1 - _smooth(tau / 0.5)), g.heel_pitch * _smooth((tau - 0.5) / 0.5))
+    return np.where(
+        tau < 0.5,
+        -g.toe_pitch * (1 - _smooth(tau / 0.5)),
+        g.heel_pitch * _smooth((tau - 0.5) / 0.5),
+    )
 
 
 def _pelvis(g: _Gait, t, t_mid: float):
-    """Pelvis path coordinate s, lateral offset, height change, yaw, pitch, roll (relative to the path)."""
+    """Pelvis path coordinate s, lateral offset, height change, yaw, pitch, roll.
+
+    Relative to the path.
+    """
     q = g.phase0 + g.frequency * t  # right leg phase, unwrapped
     w = 2 * np.pi * q
     # highest and slowest when the stance leg is vertical (an inverted pendulum)
@@ -212,8 +235,12 @@ def _foot_frames(g: _Gait, stature: float, path: "_Path", t, t_mid: float):
         s, lat, z, pitch, heading_s, swing = _foot_track(g, stature, t, t_mid, side)
         yaw = path.heading(heading_s) + (1 if side else -1) * g.toe_out
         ankle = np.concatenate([path.point(s, lat), z[:, None]], axis=1)
-        ef = np.stack([np.cos(yaw) * np.cos(pitch), np.sin(yaw) * np.cos(pitch), np.sin(pitch)], axis=1)
-        eu = np.stack([-np.cos(yaw) * np.sin(pitch), -np.sin(yaw) * np.sin(pitch), np.cos(pitch)], axis=1)
+        ef = np.stack(
+            [np.cos(yaw) * np.cos(pitch), np.sin(yaw) * np.cos(pitch), np.sin(pitch)], axis=1
+        )
+        eu = np.stack(
+            [-np.cos(yaw) * np.sin(pitch), -np.sin(yaw) * np.sin(pitch), np.cos(pitch)], axis=1
+        )
         el = np.cross(eu, ef)
         frame = np.stack([-eu, el, ef], axis=2)  # ellipsoid axes: down (sole), left, forward
         centre = ankle + fx * ef - fz * eu
@@ -252,8 +279,12 @@ def _upper_body(g: _Gait, model: BodyModel, t, pitch, roll):
     hip_ext = _outward_sign(model, "right_hip_rotation", "right_knee_flexion")
     for side, offset in (("right", 0.0), ("left", 0.5)):
         w = 2 * np.pi * (q - offset)
-        out[f"{side}_shoulder_flexion"] = g.arm_offset + g.arm_swing * np.cos(w - 2 * np.pi * 0.55) + pitch
-        out[f"{side}_elbow_flexion"] = g.elbow_base + g.elbow_swing * (1 + np.cos(w - 2 * np.pi * 0.6)) / 2
+        out[f"{side}_shoulder_flexion"] = (
+            g.arm_offset + g.arm_swing * np.cos(w - 2 * np.pi * 0.55) + pitch
+        )
+        out[f"{side}_elbow_flexion"] = (
+            g.elbow_base + g.elbow_swing * (1 + np.cos(w - 2 * np.pi * 0.6)) / 2
+        )
         out[f"{side}_shoulder_abduction"] = abd * (g.arm_out + np.radians(1.0) * np.cos(2 * w))
         out[f"{side}_shoulder_rotation"] = -ext * g.arm_in
         out[f"{side}_hip_rotation"] = hip_ext * g.hip_rotation * np.sin(w)
@@ -273,8 +304,12 @@ def _leg_ik(model: BodyModel, states: np.ndarray, ankles: np.ndarray) -> np.ndar
     sides = ("right", "left")
     ia = [JOINT_NAMES.index(f"{sd}_ankle") for sd in sides]
     ih = [JOINT_NAMES.index(f"{sd}_hip") for sd in sides]
-    hip_dofs = np.array([[model.dof_index(f"{sd}_hip_flexion"), model.dof_index(f"{sd}_hip_abduction")]
-                         for sd in sides])
+    hip_dofs = np.array(
+        [
+            [model.dof_index(f"{sd}_hip_flexion"), model.dof_index(f"{sd}_hip_abduction")]
+            for sd in sides
+        ]
+    )
     for k, sd in enumerate(sides):
         l1 = model.shape.segments[f"{sd}_thigh"][0]
         l2 = model.shape.segments[f"{sd}_calf"][0]
@@ -332,7 +367,7 @@ def _pelvis_height(g: _Gait, person: _Person) -> float:
         reach = np.sqrt(l1 * l1 + l2 * l2 + 2 * l1 * l2 * np.cos(g.knee_min))
         hip = joints[:, JOINT_NAMES.index(f"{sd}_hip")]
         dxy2 = np.sum((hip[:, :2] - ankles[:, k, :2]) ** 2, axis=1)
-        bound = min(bound, float(np.min(ankles[:, k, 2] + np.sqrt(reach ** 2 - dxy2) - hip[:, 2])))
+        bound = min(bound, float(np.min(ankles[:, k, 2] + np.sqrt(reach**2 - dxy2) - hip[:, 2])))
     return bound
 
 
@@ -363,8 +398,13 @@ class _Path:
         ang = self.mid_heading + half
         h = self.heading(s)
         lateral = np.asarray(lateral, dtype=float)
-        return np.stack([self.middle[0] + chord * np.cos(ang) - lateral * np.sin(h),
-                         self.middle[1] + chord * np.sin(ang) + lateral * np.cos(h)], axis=-1)
+        return np.stack(
+            [
+                self.middle[0] + chord * np.cos(ang) - lateral * np.sin(h),
+                self.middle[1] + chord * np.sin(ang) + lateral * np.cos(h),
+            ],
+            axis=-1,
+        )
 
 
 def _draw_path(rng, length: float) -> _Path:

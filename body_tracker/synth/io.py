@@ -51,10 +51,21 @@ class SynthResult:
     occluder: np.ndarray | None = None  # (8, 3) corners of the stress option's pole, as countertop
 
 
-def synthesize(out_dir, frames: int = 60, seed: int = 1, subject: str = "04002", walk: str = "slowWalk",
-               cameras=("vr03_7", "vr05_7", "vr07_7"), width: int = 640, height: int = 486, fps: float = 30.0,
-               backgrounds: int = 3, silhouettes: bool = True, jpeg_quality: int = 90,
-               stress: Stress | None = None) -> SynthResult:
+def synthesize(
+    out_dir,
+    frames: int = 60,
+    seed: int = 1,
+    subject: str = "04002",
+    walk: str = "slowWalk",
+    cameras=("vr03_7", "vr05_7", "vr07_7"),
+    width: int = 640,
+    height: int = 486,
+    fps: float = 30.0,
+    backgrounds: int = 3,
+    silhouettes: bool = True,
+    jpeg_quality: int = 90,
+    stress: Stress | None = None,
+) -> SynthResult:
     """Render a synthetic MoBo sequence into ``out_dir`` (see the module docstring).
 
     ``stress`` (:mod:`.stress`) renders a scene the tracker was not tuned for; None or
@@ -63,10 +74,20 @@ def synthesize(out_dir, frames: int = 60, seed: int = 1, subject: str = "04002",
     if backgrounds < 1:
         raise ValueError("backgrounds must be at least 1")
     root = Path(out_dir)
-    plan = plan_sequence(frames=frames, seed=seed, cameras=cameras, width=width, height=height, fps=fps,
-                         stress=stress)
+    plan = plan_sequence(
+        frames=frames,
+        seed=seed,
+        cameras=cameras,
+        width=width,
+        height=height,
+        fps=fps,
+        stress=stress,
+    )
     sensor_rng = np.random.default_rng(np.random.SeedSequence(seed).spawn(2)[1])
-    views = [_View(cam, plan.scene, plan.person.light, sensor_rng) for cam in plan.calibration.cameras.values()]
+    views = [
+        _View(cam, plan.scene, plan.person.light, sensor_rng)
+        for cam in plan.calibration.cameras.values()
+    ]
 
     for view in views:
         for k in range(backgrounds):
@@ -76,12 +97,17 @@ def synthesize(out_dir, frames: int = 60, seed: int = 1, subject: str = "04002",
     heights: dict[str, list[float]] = {v.cam.name: [] for v in views}
     centres, axes = plan.feet
     for k in range(frames):
-        surface = _person_surface(plan.person, plan.states[k:k + 1], centres[k:k + 1], axes[k:k + 1])
+        surface = _person_surface(
+            plan.person, plan.states[k : k + 1], centres[k : k + 1], axes[k : k + 1]
+        )
         for view in views:
             image, mask = view.render(surface, plan.person)
             exposure = plan.stress.exposure(k, frames) if plan.stress.lighting else None
-            _write_jpeg(frame_path(root, subject, walk, view.cam.name, k), view.expose(image, sensor_rng, exposure),
-                        jpeg_quality)
+            _write_jpeg(
+                frame_path(root, subject, walk, view.cam.name, k),
+                view.expose(image, sensor_rng, exposure),
+                jpeg_quality,
+            )
             if silhouettes:
                 _write_pbm(silhouette_path(root, subject, walk, view.cam.name, k), mask)
             rows = np.nonzero(mask.any(axis=1))[0]
@@ -93,17 +119,33 @@ def synthesize(out_dir, frames: int = 60, seed: int = 1, subject: str = "04002",
     joints = plan.joints
     write_joints(truth_path, range(frames), joints)
     return SynthResult(
-        root=root, subject=subject, walk=walk, cameras=list(plan.calibration.cameras), frames=frames,
-        fps=fps, seed=seed, calibration_path=calibration_path, truth_path=truth_path,
-        stature=plan.shape.stature, shape=plan.shape, speed=plan.speed, cadence=plan.cadence, states=plan.states,
-        joints=joints, calibration=plan.calibration, countertop=plan.scene.countertop.corners(),
-        person_height_px={name: float(np.median(h)) for name, h in heights.items()}, stress=plan.stress,
+        root=root,
+        subject=subject,
+        walk=walk,
+        cameras=list(plan.calibration.cameras),
+        frames=frames,
+        fps=fps,
+        seed=seed,
+        calibration_path=calibration_path,
+        truth_path=truth_path,
+        stature=plan.shape.stature,
+        shape=plan.shape,
+        speed=plan.speed,
+        cadence=plan.cadence,
+        states=plan.states,
+        joints=joints,
+        calibration=plan.calibration,
+        countertop=plan.scene.countertop.corners(),
+        person_height_px={name: float(np.median(h)) for name, h in heights.items()},
+        stress=plan.stress,
         occluder=None if plan.scene.occluder is None else plan.scene.occluder.corners(),
     )
 
 
 def _write_jpeg(path: Path, rgb: np.ndarray, quality: int) -> None:
-    ok, data = cv2.imencode(".jpg", np.ascontiguousarray(rgb[..., ::-1]), [cv2.IMWRITE_JPEG_QUALITY, int(quality)])
+    ok, data = cv2.imencode(
+        ".jpg", np.ascontiguousarray(rgb[..., ::-1]), [cv2.IMWRITE_JPEG_QUALITY, int(quality)]
+    )
     if not ok:
         raise RuntimeError(f"{path}: JPEG encoding failed")
     path.parent.mkdir(parents=True, exist_ok=True)

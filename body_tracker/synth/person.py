@@ -71,12 +71,28 @@ class _Light:
 # overall build (0.92-1.12): weight is gained and lost mostly on the trunk and thighs,
 # least on the head.
 BUILD_GIRTH = {
-    "slim": {"torso": 0.80, "pelvis": 0.82, "thigh": 0.82, "upper_arm": 0.82, "calf": 0.86, "forearm": 0.88,
-             "head": 0.97},
-    "heavy": {"torso": 1.30, "pelvis": 1.25, "thigh": 1.22, "upper_arm": 1.18, "calf": 1.12, "forearm": 1.10,
-              "head": 1.05},
+    "slim": {
+        "torso": 0.80,
+        "pelvis": 0.82,
+        "thigh": 0.82,
+        "upper_arm": 0.82,
+        "calf": 0.86,
+        "forearm": 0.88,
+        "head": 0.97,
+    },
+    "heavy": {
+        "torso": 1.30,
+        "pelvis": 1.25,
+        "thigh": 1.22,
+        "upper_arm": 1.18,
+        "calf": 1.12,
+        "forearm": 1.10,
+        "head": 1.05,
+    },
 }
-_ELLIPTICAL = 0.5  # trunk depth / width of the ``elliptical_torso`` option (0.7 in BodyShape.from_stature)
+_ELLIPTICAL = (
+    0.5  # trunk depth / width of the ``elliptical_torso`` option (0.7 in BodyShape.from_stature)
+)
 
 
 def _draw_shape(rng, stress: Stress = NO_STRESS) -> BodyShape:
@@ -95,8 +111,15 @@ def _draw_shape(rng, stress: Stress = NO_STRESS) -> BodyShape:
     build = rng.uniform(0.92, 1.12)
     breadth = rng.normal(1.0, 0.04)
     drop = _FOOT_DROP * stature
-    upright = sum(base.segments[n][0] * length[k] for n, k in
-                  (("right_thigh", "thigh"), ("right_calf", "calf"), ("torso", "torso"), ("head", "head")))
+    upright = sum(
+        base.segments[n][0] * length[k]
+        for n, k in (
+            ("right_thigh", "thigh"),
+            ("right_calf", "calf"),
+            ("torso", "torso"),
+            ("head", "head"),
+        )
+    )
     scale = (stature - drop) / upright
     segments = {}
     for name, (ln, r0, r1) in base.segments.items():
@@ -135,7 +158,9 @@ def _clear_trunk(segments: dict, offsets: dict, stature: float) -> None:
         shoulder[1] = sign * max(abs(shoulder[1]), top + 0.012 * stature)
         offsets[f"{side}_shoulder"] = shoulder
         hip = offsets[f"{side}_hip"].copy()
-        hip[1] = sign * max(abs(hip[1]), float(np.max(segments[f"{side}_thigh"][1])) + 0.003 * stature)
+        hip[1] = sign * max(
+            abs(hip[1]), float(np.max(segments[f"{side}_thigh"][1])) + 0.003 * stature
+        )
         offsets[f"{side}_hip"] = hip
 
 
@@ -145,23 +170,52 @@ def _draw_person(rng, stress: Stress = NO_STRESS, seed: int = 0) -> _Person:
     model = build_model("full", shape)
     elevation = rng.uniform(np.radians(50), np.radians(70))
     azimuth = rng.uniform(0, 2 * np.pi)
-    light = _Light(direction=np.array([np.cos(elevation) * np.cos(azimuth), np.cos(elevation) * np.sin(azimuth),
-                                       np.sin(elevation)]),
-                   colour=np.array([1.0, rng.uniform(0.95, 0.99), rng.uniform(0.88, 0.95)]),
-                   ambient=rng.uniform(0.55, 0.65), diffuse=rng.uniform(0.38, 0.48))
+    light = _Light(
+        direction=np.array(
+            [
+                np.cos(elevation) * np.cos(azimuth),
+                np.cos(elevation) * np.sin(azimuth),
+                np.sin(elevation),
+            ]
+        ),
+        colour=np.array([1.0, rng.uniform(0.95, 0.99), rng.uniform(0.88, 0.95)]),
+        ambient=rng.uniform(0.55, 0.65),
+        diffuse=rng.uniform(0.38, 0.48),
+    )
     clothes = _draw_clothes(rng)
     tex = []
     for name, length, girth in _part_dimensions(model, shape):
         tex.append(_part_texture(rng, name, clothes, length, girth))
     if stress.same_colour:
         _same_colour(tex, clothes, stress.same_colour, stress.rng(seed, "same_colour"))
-    return _Person(shape=shape, model=model, atlas=np.concatenate(tex, axis=0).astype(np.float32), light=light)
+    return _Person(
+        shape=shape, model=model, atlas=np.concatenate(tex, axis=0).astype(np.float32), light=light
+    )
 
 
-_PARTS = ("right_thigh", "right_calf", "left_thigh", "left_calf", "torso", "head",
-          "right_upper_arm", "right_forearm", "left_upper_arm", "left_forearm",
-          "neck", "right_hand", "left_hand", "right_foot", "left_foot",
-          "right_knee", "left_knee", "right_elbow", "left_elbow", "right_shoulder", "left_shoulder")
+_PARTS = (
+    "right_thigh",
+    "right_calf",
+    "left_thigh",
+    "left_calf",
+    "torso",
+    "head",
+    "right_upper_arm",
+    "right_forearm",
+    "left_upper_arm",
+    "left_forearm",
+    "neck",
+    "right_hand",
+    "left_hand",
+    "right_foot",
+    "left_foot",
+    "right_knee",
+    "left_knee",
+    "right_elbow",
+    "left_elbow",
+    "right_shoulder",
+    "left_shoulder",
+)
 _HEAD_FROM = 0.22  # the head is drawn from here along its axis; a narrower neck below
 _NECK = (0.3, 0.65)  # neck length (fraction of head length) and radius (fraction of head radius)
 _CROWN = 0.3  # fraction of the head's length rounded off at the top
@@ -212,21 +266,43 @@ def _draw_clothes(rng) -> dict:
     """Colours and patterns of one person's clothes, skin, hair and shoes."""
     hue = rng.uniform()
     shirt = _hsv(hue, rng.uniform(0.25, 0.75), rng.uniform(0.35, 0.85))
-    second = _hsv((hue + rng.uniform(0.3, 0.7)) % 1.0, rng.uniform(0.2, 0.8), rng.uniform(0.15, 0.95))
-    trousers = [(0.20, 0.26, 0.42), (0.55, 0.48, 0.35), (0.09, 0.09, 0.10), (0.35, 0.35, 0.37),
-                (0.30, 0.32, 0.20), (0.10, 0.12, 0.25)]
+    second = _hsv(
+        (hue + rng.uniform(0.3, 0.7)) % 1.0, rng.uniform(0.2, 0.8), rng.uniform(0.15, 0.95)
+    )
+    trousers = [
+        (0.20, 0.26, 0.42),
+        (0.55, 0.48, 0.35),
+        (0.09, 0.09, 0.10),
+        (0.35, 0.35, 0.37),
+        (0.30, 0.32, 0.20),
+        (0.10, 0.12, 0.25),
+    ]
     skins = np.array([(0.87, 0.70, 0.60), (0.35, 0.23, 0.17)])
-    hairs = [(0.05, 0.04, 0.04), (0.18, 0.11, 0.07), (0.35, 0.22, 0.12), (0.70, 0.58, 0.36), (0.55, 0.55, 0.55)]
-    shoes = [(0.06, 0.06, 0.06), (0.25, 0.15, 0.08), (0.85, 0.85, 0.83), (0.40, 0.40, 0.42), (0.15, 0.20, 0.45)]
+    hairs = [
+        (0.05, 0.04, 0.04),
+        (0.18, 0.11, 0.07),
+        (0.35, 0.22, 0.12),
+        (0.70, 0.58, 0.36),
+        (0.55, 0.55, 0.55),
+    ]
+    shoes = [
+        (0.06, 0.06, 0.06),
+        (0.25, 0.15, 0.08),
+        (0.85, 0.85, 0.83),
+        (0.40, 0.40, 0.42),
+        (0.15, 0.20, 0.45),
+    ]
 
     def jitter(colour):
         return np.clip(np.asarray(colour) * rng.uniform(0.88, 1.12, 3), 0, 1)
 
     s = rng.uniform()
     return {
-        "shirt": shirt, "shirt2": second,
+        "shirt": shirt,
+        "shirt2": second,
         "pattern": ("stripes", "plaid", "print")[rng.integers(3)],
-        "period": rng.uniform(0.03, 0.08), "duty": rng.uniform(0.3, 0.6),
+        "period": rng.uniform(0.03, 0.08),
+        "duty": rng.uniform(0.3, 0.6),
         "trousers": jitter(trousers[rng.integers(len(trousers))]),
         "skin": jitter(skins[0] * (1 - s) + skins[1] * s),
         "hair": jitter(hairs[rng.integers(len(hairs))]),
@@ -274,7 +350,11 @@ def _part_texture(rng, name: str, clothes: dict, length: float, girth: float) ->
 
     def trousers():
         col = fabric(clothes["trousers"], 0.07)
-        around = np.minimum(np.abs(theta - np.pi / 2), np.abs(theta - 3 * np.pi / 2)) * girth / (2 * np.pi)
+        around = (
+            np.minimum(np.abs(theta - np.pi / 2), np.abs(theta - 3 * np.pi / 2))
+            * girth
+            / (2 * np.pi)
+        )
         return np.where((around < 0.004)[..., None], col * 0.7, col)
 
     skin = fabric(clothes["skin"], 0.03)
@@ -297,8 +377,12 @@ def _part_texture(rng, name: str, clothes: dict, length: float, girth: float) ->
         lo = clothes["belt_at"]
         hi = lo + 0.035 / length
         buckle = np.broadcast_to(np.cos(theta) > 0.994, (_TEX, _TEX))
-        belt = np.where(buckle[..., None], np.array([0.75, 0.70, 0.55]), fabric(clothes["belt"], 0.05))
-        return np.where((v < lo)[..., None], trousers(), np.where((v < hi)[..., None], belt, shirt()))
+        belt = np.where(
+            buckle[..., None], np.array([0.75, 0.70, 0.55]), fabric(clothes["belt"], 0.05)
+        )
+        return np.where(
+            (v < lo)[..., None], trousers(), np.where((v < hi)[..., None], belt, shirt())
+        )
     if kind == "foot":
         col = fabric(clothes["shoes"], 0.05)
         col = np.where((np.cos(theta) > 0.72)[..., None], clothes["sole"], col)
@@ -307,11 +391,16 @@ def _part_texture(rng, name: str, clothes: dict, length: float, girth: float) ->
     return _head_texture(clothes, skin, fine, theta, v)
 
 
-_LIMB_GROUPS = {"legs": ("thigh", "knee", "calf"), "arms": ("shoulder", "upper_arm", "elbow", "forearm")}
+_LIMB_GROUPS = {
+    "legs": ("thigh", "knee", "calf"),
+    "arms": ("shoulder", "upper_arm", "elbow", "forearm"),
+}
 
 
 def _same_colour(tex: list, clothes: dict, groups, rng) -> None:
-    """Restyle ``tex`` (textures in _PARTS order): one plain fabric over each limb group in ``groups``.
+    """Restyle ``tex``: one plain fabric over each limb group in ``groups``.
+
+    ``tex`` holds the textures in _PARTS order.
 
     Legs wear the trousers' colour, arms long sleeves of the shirt's main colour, with
     the same low-amplitude weave on every part of the group, no seams, cuffs or hems,
@@ -363,6 +452,7 @@ def _head_texture(clothes, skin, fine, theta, v):
 
 # -- surface -------------------------------------------------------------------------
 
+
 @dataclass
 class _Surface:
     """The person's triangulated surface for one or more frames (fixed topology)."""
@@ -388,7 +478,10 @@ def _tube(start, end, c1, c2, r0, r1, t, dome: float = 0.0):
     theta = 2 * np.pi * np.arange(_AROUND + 1) / _AROUND
     if dome > 0:
         x = np.clip((t - (1 - dome)) / dome, 0.0, 0.995)
-        prof, dprof = np.sqrt(1 - x * x), np.where(t > 1 - dome, -x / np.sqrt(1 - x * x) / dome, 0.0)
+        prof, dprof = (
+            np.sqrt(1 - x * x),
+            np.where(t > 1 - dome, -x / np.sqrt(1 - x * x) / dome, 0.0),
+        )
     else:
         prof, dprof = np.ones_like(t), np.zeros_like(t)
     ra = (r0[0] + (r1[0] - r0[0]) * t) * prof
@@ -403,7 +496,11 @@ def _tube(start, end, c1, c2, r0, r1, t, dome: float = 0.0):
     side = axis_pts[:, :, None, :] + radial
     # normal = dP/dtheta x dP/dt, oriented outwards
     dth = -sin * e1 * ra[None, :, None, None] + cos * e2 * rb[None, :, None, None]
-    dt = d[:, None, None, :] + cos * e1 * dra[None, :, None, None] + sin * e2 * drb[None, :, None, None]
+    dt = (
+        d[:, None, None, :]
+        + cos * e1 * dra[None, :, None, None]
+        + sin * e2 * drb[None, :, None, None]
+    )
     n = np.cross(dth, dt)
     n *= np.sign(np.sum(n * radial, axis=-1, keepdims=True))
     n /= np.linalg.norm(n, axis=-1, keepdims=True)
@@ -415,22 +512,32 @@ def _tube(start, end, c1, c2, r0, r1, t, dome: float = 0.0):
     uv = [np.stack([uu.ravel(), vv.ravel()], axis=1)]
     grid = np.arange(nv).reshape(n_along + 1, _AROUND + 1)
     a, b, c, e = grid[:-1, :-1], grid[:-1, 1:], grid[1:, :-1], grid[1:, 1:]
-    tris = [np.concatenate([np.stack([a, b, e], -1).reshape(-1, 3), np.stack([a, e, c], -1).reshape(-1, 3)])]
+    tris = [
+        np.concatenate(
+            [np.stack([a, b, e], -1).reshape(-1, 3), np.stack([a, e, c], -1).reshape(-1, 3)]
+        )
+    ]
     axis = d / np.linalg.norm(d, axis=-1, keepdims=True)
     base = nv
     u_mid = (theta[:-1] + theta[1:]) / (4 * np.pi)
     for row, sign in ((0, -1.0), (n_along, 1.0)):
         ring = side[:, row]  # (F, A+1, 3)
-        centre = np.repeat(axis_pts[:, row:row + 1], _AROUND, axis=1)
+        centre = np.repeat(axis_pts[:, row : row + 1], _AROUND, axis=1)
         verts += [ring, centre]
         norms.append(np.broadcast_to(sign * axis[:, None, :], (f, 2 * _AROUND + 1, 3)))
-        uv += [np.stack([theta / (2 * np.pi), np.full(_AROUND + 1, t[row])], axis=1),
-               np.stack([u_mid, np.full(_AROUND, t[row])], axis=1)]
+        uv += [
+            np.stack([theta / (2 * np.pi), np.full(_AROUND + 1, t[row])], axis=1),
+            np.stack([u_mid, np.full(_AROUND, t[row])], axis=1),
+        ]
         i = np.arange(_AROUND)
         tris.append(np.stack([base + _AROUND + 1 + i, base + i, base + i + 1], axis=1))
         base += 2 * _AROUND + 1
-    return (np.concatenate(verts, axis=1), np.concatenate(norms, axis=1),
-            np.concatenate(uv), np.concatenate(tris))
+    return (
+        np.concatenate(verts, axis=1),
+        np.concatenate(norms, axis=1),
+        np.concatenate(uv),
+        np.concatenate(tris),
+    )
 
 
 def _ellipsoid(centre, axes, semi):
@@ -442,14 +549,18 @@ def _ellipsoid(centre, axes, semi):
     phi = np.linspace(np.pi, 0.0, _LAT + 1)
     theta = 2 * np.pi * np.arange(_LON + 1) / _LON
     ph, th = np.meshgrid(phi, theta, indexing="ij")
-    s = np.stack([np.sin(ph) * np.cos(th), np.sin(ph) * np.sin(th), np.cos(ph)], axis=-1).reshape(-1, 3)
+    s = np.stack([np.sin(ph) * np.cos(th), np.sin(ph) * np.sin(th), np.cos(ph)], axis=-1).reshape(
+        -1, 3
+    )
     verts = centre[:, None, :] + np.einsum("fij,vj->fvi", axes, s * semi)
     n = np.einsum("fij,vj->fvi", axes, s / semi)
     n /= np.linalg.norm(n, axis=-1, keepdims=True)
     uv = np.stack([th.ravel() / (2 * np.pi), 1.0 - ph.ravel() / np.pi], axis=1)
     grid = np.arange(s.shape[0]).reshape(_LAT + 1, _LON + 1)
     a, b, c, e = grid[:-1, :-1], grid[:-1, 1:], grid[1:, :-1], grid[1:, 1:]
-    tris = np.concatenate([np.stack([a, b, e], -1).reshape(-1, 3), np.stack([a, e, c], -1).reshape(-1, 3)])
+    tris = np.concatenate(
+        [np.stack([a, b, e], -1).reshape(-1, 3), np.stack([a, e, c], -1).reshape(-1, 3)]
+    )
     return verts, n, uv, tris
 
 
@@ -464,18 +575,46 @@ def _person_surface(person: _Person, states, foot_centres, foot_axes) -> _Surfac
         if name == "head":  # rows crowd towards the crown
             i = li[name]
             t = _HEAD_FROM + (1 - _HEAD_FROM) * np.sin(np.linspace(0, np.pi / 2, _ALONG + 3))
-            pieces.append(_tube(g.start[:, i], g.end[:, i], g.cross1[:, i], g.cross2[:, i],
-                                g.radii0[i], g.radii1[i], t, dome=_CROWN))
+            pieces.append(
+                _tube(
+                    g.start[:, i],
+                    g.end[:, i],
+                    g.cross1[:, i],
+                    g.cross2[:, i],
+                    g.radii0[i],
+                    g.radii1[i],
+                    t,
+                    dome=_CROWN,
+                )
+            )
         elif name in li:
             i = li[name]
-            pieces.append(_tube(g.start[:, i], g.end[:, i], g.cross1[:, i], g.cross2[:, i],
-                                g.radii0[i], g.radii1[i], np.linspace(0, 1, _ALONG + 1)))
+            pieces.append(
+                _tube(
+                    g.start[:, i],
+                    g.end[:, i],
+                    g.cross1[:, i],
+                    g.cross2[:, i],
+                    g.radii0[i],
+                    g.radii1[i],
+                    np.linspace(0, 1, _ALONG + 1),
+                )
+            )
         elif name == "neck":
             i = li["head"]
             end = g.start[:, i] + _NECK[0] * (g.end[:, i] - g.start[:, i])
             r = _NECK[1] * g.radii0[i]
-            pieces.append(_tube(g.start[:, i], end, g.cross1[:, i], g.cross2[:, i], r, 0.92 * r,
-                                np.linspace(0, 1, _ALONG + 1)))
+            pieces.append(
+                _tube(
+                    g.start[:, i],
+                    end,
+                    g.cross1[:, i],
+                    g.cross2[:, i],
+                    r,
+                    0.92 * r,
+                    np.linspace(0, 1, _ALONG + 1),
+                )
+            )
         elif name.endswith("_hand"):
             i = li[name.replace("hand", "forearm")]
             axis = g.axis[:, i]
@@ -484,9 +623,13 @@ def _person_surface(person: _Person, states, foot_centres, foot_axes) -> _Surfac
             pieces.append(_ellipsoid(g.end[:, i] + axis * 0.87 * semi[2], frame, semi))
         elif name.endswith("_foot"):
             k = 0 if name.startswith("right") else 1
-            pieces.append(_ellipsoid(foot_centres[:, k], foot_axes[:, k], _FOOT_SEMI * shape.stature))
+            pieces.append(
+                _ellipsoid(foot_centres[:, k], foot_axes[:, k], _FOOT_SEMI * shape.stature)
+            )
         else:
-            upper = {"knee": "thigh", "elbow": "upper_arm", "shoulder": "upper_arm"}[name.split("_", 1)[1]]
+            upper = {"knee": "thigh", "elbow": "upper_arm", "shoulder": "upper_arm"}[
+                name.split("_", 1)[1]
+            ]
             i = li[f"{name.split('_', 1)[0]}_{upper}"]
             at = g.start[:, i] if name.endswith("shoulder") else g.end[:, i]
             frame = np.stack([g.cross1[:, i], g.cross2[:, i], g.axis[:, i]], axis=2)
@@ -500,11 +643,21 @@ def _person_surface(person: _Person, states, foot_centres, foot_axes) -> _Surfac
         tris.append(t + base)
         part.append(np.full(v.shape[1], p))
         base += v.shape[1]
-    return _Surface(np.concatenate(verts, axis=1), np.concatenate(norms, axis=1), np.concatenate(uvs),
-                    np.concatenate(part), np.concatenate(tris))
+    return _Surface(
+        np.concatenate(verts, axis=1),
+        np.concatenate(norms, axis=1),
+        np.concatenate(uvs),
+        np.concatenate(part),
+        np.concatenate(tris),
+    )
 
 
 def _surface_chunks(person: _Person, states, feet, chunk: int = 40):
     centres, axes = feet
     for k in range(0, len(states), chunk):
-        yield k, _person_surface(person, states[k:k + chunk], centres[k:k + chunk], axes[k:k + chunk])
+        yield (
+            k,
+            _person_surface(
+                person, states[k : k + chunk], centres[k : k + chunk], axes[k : k + chunk]
+            ),
+        )

@@ -60,9 +60,15 @@ class SequencePlan:
         return self.model.joint_positions(self.states)
 
 
-def plan_sequence(frames: int = 60, seed: int = 1, cameras=("vr03_7", "vr05_7", "vr07_7"),
-                  width: int = 640, height: int = 486, fps: float = 30.0,
-                  stress: Stress | None = None) -> SequencePlan:
+def plan_sequence(
+    frames: int = 60,
+    seed: int = 1,
+    cameras=("vr03_7", "vr05_7", "vr07_7"),
+    width: int = 640,
+    height: int = 486,
+    fps: float = 30.0,
+    stress: Stress | None = None,
+) -> SequencePlan:
     """Draw the person, gait, path, cameras and scene of a sequence without rendering it.
 
     Deterministic in its arguments; :func:`synthesize` renders exactly this plan.
@@ -92,12 +98,27 @@ def plan_sequence(frames: int = 60, seed: int = 1, cameras=("vr03_7", "vr05_7", 
     scene = _draw_scene(rng, cams, person, states, feet, path)
     _stress_scene(scene, person, stress, seed, cams, states, feet)
     calibration = Calibration(world_frame="world", cameras={c.name: c for c in cams})
-    return SequencePlan(seed=seed, fps=float(fps), width=width, height=height, shape=person.shape,
-                        model=person.model, states=states, feet=feet, calibration=calibration,
-                        speed=gait.speed, cadence=gait.cadence, person=person, scene=scene, stress=stress)
+    return SequencePlan(
+        seed=seed,
+        fps=float(fps),
+        width=width,
+        height=height,
+        shape=person.shape,
+        model=person.model,
+        states=states,
+        feet=feet,
+        calibration=calibration,
+        speed=gait.speed,
+        cadence=gait.cadence,
+        person=person,
+        scene=scene,
+        stress=stress,
+    )
 
 
-def _draw_cameras(rng, names, path: _Path, walk: np.ndarray, stature: float, width: int, height: int):
+def _draw_cameras(
+    rng, names, path: _Path, walk: np.ndarray, stature: float, width: int, height: int
+):
     """Tsai cameras around the walk ``walk`` (pelvis positions, (F, 2)); see the module docstring.
 
     The focal length makes the person 255-295 px tall (245-265 round a circle, where
@@ -112,8 +133,12 @@ def _draw_cameras(rng, names, path: _Path, walk: np.ndarray, stature: float, wid
     h = path.mid_heading
     side = rng.choice([-1.0, 1.0])
     corner_px = np.hypot(width / 2, height / 2)
-    ends = np.concatenate([np.column_stack([walk, np.zeros(len(walk))]),
-                           np.column_stack([walk, np.full(len(walk), stature)])])
+    ends = np.concatenate(
+        [
+            np.column_stack([walk, np.zeros(len(walk))]),
+            np.column_stack([walk, np.full(len(walk), stature)]),
+        ]
+    )
     cams = []
     for k, name in enumerate(names):
         if k == 0:
@@ -121,7 +146,10 @@ def _draw_cameras(rng, names, path: _Path, walk: np.ndarray, stature: float, wid
         elif k == 1:
             az, elev = h + rng.choice([-1.0, 1.0]) * rng.uniform(0.5, 0.95), rng.uniform(0.8, 2.0)
         elif k == 2:
-            az, elev = h + rng.choice([-1.0, 1.0]) * (np.pi - rng.uniform(0.3, 0.7)), rng.uniform(1.9, 2.5)
+            az, elev = (
+                h + rng.choice([-1.0, 1.0]) * (np.pi - rng.uniform(0.3, 0.7)),
+                rng.uniform(1.9, 2.5),
+            )
         else:
             az, elev = rng.uniform(0, 2 * np.pi), rng.uniform(0.8, 2.5)
         dist = rng.uniform(*distance)
@@ -131,25 +159,62 @@ def _draw_cameras(rng, names, path: _Path, walk: np.ndarray, stature: float, wid
         f_mm = float(np.clip(f_px * PIXEL_MM, 6.0, 12.0))
         cx, cy = width / 2 + rng.uniform(-10, 10), height / 2 + rng.uniform(-10, 10)
         fpx = f_mm / PIXEL_MM
-        aim = np.array([width / 2 - cx + rng.uniform(-40, 40), height / 2 - cy + rng.uniform(-25, 25)]) / fpx
+        aim = (
+            np.array(
+                [width / 2 - cx + rng.uniform(-40, 40), height / 2 - cy + rng.uniform(-25, 25)]
+            )
+            / fpx
+        )
         target = np.array([*centre, stature / 2])
         for _ in range(4):
             rot, _ = look_at(pos, target)
             pc = (ends - pos) @ rot.T
             xy = pc[:, :2] / pc[:, 2:]
             offset = (xy.min(axis=0) + xy.max(axis=0)) / 2 - aim
-            target = target + np.linalg.norm(target - pos) * (offset[0] * rot[0] + offset[1] * rot[1])
+            target = target + np.linalg.norm(target - pos) * (
+                offset[0] * rot[0] + offset[1] * rot[1]
+            )
         roll = rng.uniform(-0.035, 0.035)
-        spin = np.array([[np.cos(roll), -np.sin(roll), 0.0], [np.sin(roll), np.cos(roll), 0.0], [0.0, 0.0, 1.0]])
+        spin = np.array(
+            [
+                [np.cos(roll), -np.sin(roll), 0.0],
+                [np.sin(roll), np.cos(roll), 0.0],
+                [0.0, 0.0, 1.0],
+            ]
+        )
         rot = spin @ rot
         trans = -rot @ pos
         r_mm = corner_px * PIXEL_MM
-        kappa = rng.choice([-1.0, 1.0]) * np.exp(rng.uniform(np.log(3.0), np.log(15.0))) / (corner_px * r_mm ** 2)
+        kappa = (
+            rng.choice([-1.0, 1.0])
+            * np.exp(rng.uniform(np.log(3.0), np.log(15.0)))
+            / (corner_px * r_mm**2)
+        )
         rx, ry, rz = angles_zyx(rot)
-        cams.append(TsaiCamera(
-            name, width, height, ncx=float(width), nfx=float(width), dx=PIXEL_MM, dy=PIXEL_MM, dpx=PIXEL_MM,
-            dpy=PIXEL_MM, cx=cx, cy=cy, sx=1.0 + rng.uniform(-0.006, 0.006), f=f_mm, kappa1=float(kappa),
-            tx=trans[0] * 1000, ty=trans[1] * 1000, tz=trans[2] * 1000, rx=rx, ry=ry, rz=rz))
+        cams.append(
+            TsaiCamera(
+                name,
+                width,
+                height,
+                ncx=float(width),
+                nfx=float(width),
+                dx=PIXEL_MM,
+                dy=PIXEL_MM,
+                dpx=PIXEL_MM,
+                dpy=PIXEL_MM,
+                cx=cx,
+                cy=cy,
+                sx=1.0 + rng.uniform(-0.006, 0.006),
+                f=f_mm,
+                kappa1=float(kappa),
+                tx=trans[0] * 1000,
+                ty=trans[1] * 1000,
+                tz=trans[2] * 1000,
+                rx=rx,
+                ry=ry,
+                rz=rz,
+            )
+        )
     return cams
 
 
@@ -169,8 +234,11 @@ def _fits(cams, person, states, feet, width, height) -> bool:
                 if not np.all(np.isfinite(uv)):
                     return False
                 lo, hi = uv.min(axis=1), uv.max(axis=1)
-                if (lo.min(axis=0) < VIEW_MARGIN).any() or hi[:, 0].max() > width - 1 - VIEW_MARGIN \
-                        or hi[:, 1].max() > height - 1 - VIEW_MARGIN:
+                if (
+                    (lo.min(axis=0) < VIEW_MARGIN).any()
+                    or hi[:, 0].max() > width - 1 - VIEW_MARGIN
+                    or hi[:, 1].max() > height - 1 - VIEW_MARGIN
+                ):
                     return False
                 tall = hi[:, 1] - lo[:, 1]
                 if tall.min() < HEIGHT_PX[0] or tall.max() > HEIGHT_PX[1]:

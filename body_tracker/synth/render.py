@@ -63,14 +63,18 @@ def _face_normals(box: _Box, face: np.ndarray) -> np.ndarray:
 
 
 def _fragments(xy: np.ndarray, tris: np.ndarray, width: int, height: int):
-    """Pixel centres (integer coordinates) inside triangles: flat pixel index, triangle, barycentrics.
+    """Pixel centres (integer coordinates) inside triangles.
+
+    Returns flat pixel index, triangle, barycentrics.
 
     Vectorised over all triangles: every triangle's bounding box is expanded into
     candidate pixels with ``np.repeat``, then tested with its edge functions.
     """
     p0, p1, p2 = xy[tris[:, 0]], xy[tris[:, 1]], xy[tris[:, 2]]
     lo = np.maximum(np.ceil(np.minimum(np.minimum(p0, p1), p2)), 0).astype(np.int64)
-    hi = np.minimum(np.floor(np.maximum(np.maximum(p0, p1), p2)), [width - 1, height - 1]).astype(np.int64)
+    hi = np.minimum(np.floor(np.maximum(np.maximum(p0, p1), p2)), [width - 1, height - 1]).astype(
+        np.int64
+    )
     size = hi - lo + 1
     e1, e2 = p1 - p0, p2 - p0
     det = e1[:, 0] * e2[:, 1] - e1[:, 1] * e2[:, 0]
@@ -119,30 +123,40 @@ class _View:
         x, y = cam.pixels_to_normalized(u, v)
         cu, cv_ = self.fx * x + self.cx, self.fy * y + self.cy
         self.ox, self.oy = int(np.floor(cu.min())) - 4, int(np.floor(cv_.min())) - 4
-        self.w1, self.h1 = int(np.ceil(cu.max())) - self.ox + 5, int(np.ceil(cv_.max())) - self.oy + 5
+        self.w1, self.h1 = (
+            int(np.ceil(cu.max())) - self.ox + 5,
+            int(np.ceil(cv_.max())) - self.oy + 5,
+        )
         self.map_x = (cu - self.ox).astype(np.float32)
         self.map_y = (cv_ - self.oy).astype(np.float32)
         colour, depth, floor = self._scene(scene.room, scene.boxes)
         self.depth = depth  # supersampled
         self.scene = cv2.resize(colour, (self.w1, self.h1), interpolation=cv2.INTER_AREA)
-        self.floor = cv2.resize(floor.astype(np.float32), (self.w1, self.h1), interpolation=cv2.INTER_AREA)
+        self.floor = cv2.resize(
+            floor.astype(np.float32), (self.w1, self.h1), interpolation=cv2.INTER_AREA
+        )
         self.static = self._distort(self.scene)  # the background images
         if scene.occluder is not None and scene.occluder_camera == cam.name:
             # the frames see the occluder, the background images (``static``) do not
             colour, self.depth, floor = self._scene(scene.room, scene.boxes + [scene.occluder])
             self.scene = cv2.resize(colour, (self.w1, self.h1), interpolation=cv2.INTER_AREA)
-            self.floor = cv2.resize(floor.astype(np.float32), (self.w1, self.h1), interpolation=cv2.INTER_AREA)
+            self.floor = cv2.resize(
+                floor.astype(np.float32), (self.w1, self.h1), interpolation=cv2.INTER_AREA
+            )
         lz = light.direction[2]
         self.shadow = 0.7 * light.diffuse * lz / (light.ambient + light.diffuse * lz)
         # sensor: noise level, colour balance, vignetting
         self.noise = rng.uniform(2.0, 4.0)
         self.gain = rng.uniform(0.94, 1.06, 3).astype(np.float32)
         half_w, half_h = cam.width / 2, cam.height / 2
-        r2 = ((u - half_w) ** 2 + (v - half_h) ** 2) / (half_w ** 2 + half_h ** 2)
+        r2 = ((u - half_w) ** 2 + (v - half_h) ** 2) / (half_w**2 + half_h**2)
         self.vignette = (1.0 - rng.uniform(0.05, 0.15) * r2).astype(np.float32)[..., None]
 
     def _pixels(self, verts: np.ndarray, scale: int):
-        """Canvas coordinates (at ``scale`` x supersampling; pixel centres at integers) and depth."""
+        """Canvas coordinates and depth.
+
+        At ``scale`` x supersampling; pixel centres at integers.
+        """
         pc = self.cam.to_camera(verts)
         z = pc[..., 2]
         x1 = self.fx * pc[..., 0] / z + self.cx - self.ox
@@ -162,7 +176,9 @@ class _View:
         y = ((np.arange(hs) + 0.5) / ss - 0.5 + self.oy - self.cy) / self.fy
         cam_rays = np.empty((3, hs, ws), dtype=np.float32)
         cam_rays[0], cam_rays[1], cam_rays[2] = x[None, :], y[:, None], 1.0
-        rays = (self.cam.rotation.T.astype(np.float32) @ cam_rays.reshape(3, -1)).reshape(3, hs, ws)
+        rays = (self.cam.rotation.T.astype(np.float32) @ cam_rays.reshape(3, -1)).reshape(
+            3, hs, ws
+        )
         origin = self.cam.center
         t, face, a, b = _cast(room, origin, rays.reshape(3, -1))
         depth, face, a, b = (v.reshape(hs, ws) for v in (t, face, a, b))
@@ -195,12 +211,16 @@ class _View:
             if not on.any():
                 continue
             f = face[block][on]
-            albedo = box.material(f, a[block][on].astype(np.float64), b[block][on].astype(np.float64))
+            albedo = box.material(
+                f, a[block][on].astype(np.float64), b[block][on].astype(np.float64)
+            )
             colour[block][on] = albedo * self.light.shade(_face_normals(box, f))
         return colour, depth, (owner == -1) & (face == 4)
 
     def _distort(self, canvas: np.ndarray) -> np.ndarray:
-        return cv2.remap(canvas, self.map_x, self.map_y, cv2.INTER_LINEAR, borderMode=cv2.BORDER_REPLICATE)
+        return cv2.remap(
+            canvas, self.map_x, self.map_y, cv2.INTER_LINEAR, borderMode=cv2.BORDER_REPLICATE
+        )
 
     def render(self, surf: _Surface, person: _Person):
         """The frame (H, W, 3 float RGB) and the person's silhouette (H, W bool)."""
@@ -269,7 +289,9 @@ class _View:
         canvas[i0:i1, j0:j1] *= dim[..., None]
 
     def expose(self, image: np.ndarray, rng, exposure: np.ndarray | None = None) -> np.ndarray:
-        """Optics and sensor: slight blur, vignetting, colour balance, gain flicker, noise; uint8 RGB.
+        """Optics and sensor: blur, vignetting, colour balance, gain flicker, noise; uint8 RGB.
+
+        The blur is slight.
 
         ``exposure`` (RGB gains) is a change of the scene's light or the camera's auto
         exposure since the background images were taken: it scales the light reaching

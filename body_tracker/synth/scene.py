@@ -47,7 +47,9 @@ class _Box:
 
     def corners(self) -> np.ndarray:
         """(8, 3) world corners, index 4 ix + 2 iy + iz (0 = low side, 1 = high side)."""
-        signs = np.array([[x, y, z] for x in (-1, 1) for y in (-1, 1) for z in (-1, 1)], dtype=float)
+        signs = np.array(
+            [[x, y, z] for x in (-1, 1) for y in (-1, 1) for z in (-1, 1)], dtype=float
+        )
         return self.centre + (signs * self.half) @ self.rotation.T
 
     def footprint_distance(self, xy: np.ndarray) -> np.ndarray:
@@ -55,7 +57,9 @@ class _Box:
         local = (xy - self.centre[:2]) @ self.rotation[:2, :2]
         return np.linalg.norm(np.maximum(np.abs(local) - self.half[:2], 0.0), axis=1)
 
-    def segment_hits(self, origins: np.ndarray, ends: np.ndarray, grow: float = 0.03) -> np.ndarray:
+    def segment_hits(
+        self, origins: np.ndarray, ends: np.ndarray, grow: float = 0.03
+    ) -> np.ndarray:
         """Whether segments origin -> end (N, 3) pass through the box grown by ``grow``."""
         o = (origins - self.centre) @ self.rotation
         d = (ends - origins) @ self.rotation
@@ -93,7 +97,11 @@ def _paint(colour, noise: _Noise, amount: float = 0.03) -> Material:
     colour = np.asarray(colour, dtype=np.float32)
 
     def material(face, a, b):
-        return colour * (1 + amount * noise(a, b, 0.8) + amount * noise(a, b, 4.0, coarse=True))[:, None]
+        return (
+            colour
+            * (1 + amount * noise(a, b, 0.8) + amount * noise(a, b, 4.0, coarse=True))[:, None]
+        )
+
     return material
 
 
@@ -105,8 +113,11 @@ def _picture(image: np.ndarray, front: int, size: tuple, frame) -> Material:
     def material(face, a, b):
         out = np.broadcast_to(frame_colour, (a.size, 3)).copy()
         on = face == front
-        out[on] = _sample(image, a[on] / size[0] * w - 0.5, (1 - b[on] / size[1]) * h - 0.5, wrap=False)
+        out[on] = _sample(
+            image, a[on] / size[0] * w - 0.5, (1 - b[on] / size[1]) * h - 0.5, wrap=False
+        )
         return out
+
     return material
 
 
@@ -123,6 +134,7 @@ def _cabinet(body, top, noise: _Noise, doors: float, top_face: int = 5) -> Mater
         speck = np.clip(noise(a, b, 0.3) - 1.6, 0, 1)[:, None]
         granite = top * (1 + 0.25 * noise(a, b, 0.5))[:, None] + 0.5 * speck
         return np.where((face == top_face)[:, None], granite, out)
+
     return material
 
 
@@ -136,9 +148,14 @@ def _crate(colour, noise: _Noise, size: np.ndarray) -> Material:
         others = np.array([[1, 2], [0, 2], [0, 1]])[axis]
         ea, eb = ext[others[:, 0]], ext[others[:, 1]]
         edge = np.minimum(np.minimum(a, ea - a), np.minimum(b, eb - b))
-        out = colour * (1 + 0.05 * noise(a, b, 0.6))[:, None] * np.where(edge < 0.015, 0.8, 1.0)[:, None]
+        out = (
+            colour
+            * (1 + 0.05 * noise(a, b, 0.6))[:, None]
+            * np.where(edge < 0.015, 0.8, 1.0)[:, None]
+        )
         tape = (face == 5) & (np.abs(b - eb / 2) < 0.025)
         return np.where(tape[:, None], colour * 1.25, out)
+
     return material
 
 
@@ -156,14 +173,23 @@ def _poster(rng, w_m: float, h_m: float) -> np.ndarray:
         else:
             centre = (int(rng.uniform(0, w)), int(rng.uniform(0, h)))
             cv2.circle(img, centre, int(rng.uniform(0.05, 0.3) * w), c, -1)
-    ink = tuple(float(v) for v in (rng.uniform(0, 0.2, 3) if rng.uniform() < 0.6 else rng.uniform(0.8, 1, 3)))
+    ink = tuple(
+        float(v)
+        for v in (rng.uniform(0, 0.2, 3) if rng.uniform() < 0.6 else rng.uniform(0.8, 1, 3))
+    )
     cv2.rectangle(img, (int(0.08 * w), int(0.06 * h)), (int(0.92 * w), int(0.16 * h)), ink, -1)
     y = 0.7 * h
     while y < 0.94 * h:
         x = 0.08 * w
         while x < 0.9 * w:
             word = rng.uniform(0.03, 0.12) * w
-            cv2.rectangle(img, (int(x), int(y)), (int(min(x + word, 0.92 * w)), int(y + 0.012 * h + 2)), ink, -1)
+            cv2.rectangle(
+                img,
+                (int(x), int(y)),
+                (int(min(x + word, 0.92 * w)), int(y + 0.012 * h + 2)),
+                ink,
+                -1,
+            )
             x += word + 0.02 * w
         y += 0.045 * h
     cv2.rectangle(img, (0, 0), (w - 1, h - 1), (0.95, 0.95, 0.95), max(2, w // 60))
@@ -189,8 +215,13 @@ def _bookcase(rng, w_m: float, h_m: float, wood) -> np.ndarray:
             c = tuple(float(v) for v in rng.uniform(0.05, 0.85, 3))
             cv2.rectangle(img, (x, bottom - bh), (min(x + bw, w - board), bottom), c, -1)
             x += bw + 1
-        cv2.rectangle(img, (0, bottom - board // 2), (w - 1, bottom + board // 2),
-                      tuple(float(v) for v in wood), -1)
+        cv2.rectangle(
+            img,
+            (0, bottom - board // 2),
+            (w - 1, bottom + board // 2),
+            tuple(float(v) for v in wood),
+            -1,
+        )
     cv2.rectangle(img, (0, 0), (w - 1, h - 1), tuple(float(v) for v in wood), board)
     return img
 
@@ -201,7 +232,9 @@ def _whiteboard(rng, w_m: float, h_m: float) -> np.ndarray:
     for _ in range(rng.integers(4, 12)):
         steps = rng.normal(0, 0.05 * w, (rng.integers(3, 8), 2))
         pts = np.cumsum(steps, axis=0) + rng.uniform(0.1, 0.9, 2) * (w, h)
-        c = ((0.1, 0.1, 0.5), (0.05, 0.05, 0.05), (0.6, 0.1, 0.1), (0.1, 0.45, 0.15))[rng.integers(4)]
+        c = ((0.1, 0.1, 0.5), (0.05, 0.05, 0.05), (0.6, 0.1, 0.1), (0.1, 0.45, 0.15))[
+            rng.integers(4)
+        ]
         cv2.polylines(img, [pts.astype(np.int32)], False, c, 2)
     cv2.rectangle(img, (0, 0), (w - 1, h - 1), (0.55, 0.55, 0.57), max(3, w // 80))
     return img
@@ -215,7 +248,9 @@ def _door(w_m: float, h_m: float, colour) -> np.ndarray:
     dark = tuple(float(v) * 0.7 for v in colour)
     for y0, y1 in ((0.08, 0.45), (0.55, 0.92)):
         cv2.rectangle(img, (int(0.15 * w), int(y0 * h)), (int(0.85 * w), int(y1 * h)), dark, 3)
-    cv2.rectangle(img, (int(0.78 * w), int(0.5 * h)), (int(0.9 * w), int(0.52 * h)), (0.75, 0.75, 0.72), -1)
+    cv2.rectangle(
+        img, (int(0.78 * w), int(0.5 * h)), (int(0.9 * w), int(0.52 * h)), (0.75, 0.75, 0.72), -1
+    )
     cv2.rectangle(img, (0, 0), (w - 1, h - 1), tuple(v * 0.6 for v in c), max(4, w // 25))
     return img
 
@@ -224,7 +259,9 @@ def _window(rng, w_m: float, h_m: float) -> np.ndarray:
     w, h = int(w_m * 200), int(h_m * 200)
     sky = np.linspace(0.95, 0.75, h)[:, None, None] * np.array([0.85, 0.92, 1.0])
     img = np.broadcast_to(sky, (h, w, 3)).astype(np.float32).copy()
-    frame = tuple(float(v) for v in ((0.92, 0.92, 0.9) if rng.uniform() < 0.5 else (0.25, 0.25, 0.27)))
+    frame = tuple(
+        float(v) for v in ((0.92, 0.92, 0.9) if rng.uniform() < 0.5 else (0.25, 0.25, 0.27))
+    )
     for k in range(1, int(rng.integers(2, 4))):
         cv2.line(img, (int(k * w / 3), 0), (int(k * w / 3), h), frame, max(3, w // 60))
     cv2.line(img, (0, h // 2), (w, h // 2), frame, max(3, w // 60))
@@ -233,15 +270,30 @@ def _window(rng, w_m: float, h_m: float) -> np.ndarray:
 
 
 def _room_material(rng, noise: _Noise) -> Material:
-    """Floor tiles or planks, four painted walls (baseboard, sometimes a dado), a ceiling with lights."""
-    walls = [np.clip(_hsv(rng.uniform(), rng.uniform(0.0, 0.15), rng.uniform(0.6, 0.9)), 0, 1) for _ in range(4)]
-    dado = [(rng.uniform(0.7, 1.1),
-             np.clip(_hsv(rng.uniform(), rng.uniform(0.1, 0.4), rng.uniform(0.3, 0.7)), 0, 1))
-            if rng.uniform() < 0.4 else None for _ in range(4)]
+    """Floor tiles or planks, four painted walls, a ceiling with lights.
+
+    The walls have a baseboard, sometimes a dado.
+    """
+    walls = [
+        np.clip(_hsv(rng.uniform(), rng.uniform(0.0, 0.15), rng.uniform(0.6, 0.9)), 0, 1)
+        for _ in range(4)
+    ]
+    dado = [
+        (
+            rng.uniform(0.7, 1.1),
+            np.clip(_hsv(rng.uniform(), rng.uniform(0.1, 0.4), rng.uniform(0.3, 0.7)), 0, 1),
+        )
+        if rng.uniform() < 0.4
+        else None
+        for _ in range(4)
+    ]
     trim = np.array([0.15, 0.14, 0.13]) if rng.uniform() < 0.5 else np.array([0.9, 0.9, 0.88])
     planks = rng.uniform() < 0.5
-    floor = np.clip(_hsv(rng.uniform(0.05, 0.12), rng.uniform(0.3, 0.6), rng.uniform(0.35, 0.6)), 0, 1) if planks \
+    floor = (
+        np.clip(_hsv(rng.uniform(0.05, 0.12), rng.uniform(0.3, 0.6), rng.uniform(0.35, 0.6)), 0, 1)
+        if planks
         else np.clip(_hsv(rng.uniform(), rng.uniform(0.0, 0.15), rng.uniform(0.45, 0.85)), 0, 1)
+    )
     table = rng.normal(0, 1, (64, 64)).astype(np.float32)
     tile = rng.uniform(0.3, 0.6)
     grout = np.clip(floor * rng.uniform(0.4, 1.4), 0, 1)
@@ -256,7 +308,12 @@ def _room_material(rng, noise: _Noise) -> Material:
             if not on.any():
                 continue
             aa, bb = a[on], b[on]
-            col = walls[f] * (1 + 0.025 * noise(aa, bb, 0.8) + 0.03 * noise(aa, bb, 6.0, coarse=True))[:, None]
+            col = (
+                walls[f]
+                * (1 + 0.025 * noise(aa, bb, 0.8) + 0.03 * noise(aa, bb, 6.0, coarse=True))[
+                    :, None
+                ]
+            )
             dado_f = dado[f]
             if dado_f is not None:
                 height, colour = dado_f
@@ -272,13 +329,15 @@ def _room_material(rng, noise: _Noise) -> Material:
             base = floor * (1 + 0.1 * table[row % 64, col_i % 64])[:, None]
             grain = noise(aa, bb * 20, 1.0)
             col = base * (1 + 0.06 * grain)[:, None]
-            seam = (np.abs(bb / plank_w - np.round(bb / plank_w)) * plank_w < 0.002) | \
-                   (np.abs((aa + shift) / plank_l - np.round((aa + shift) / plank_l)) * plank_l < 0.003)
+            seam = (np.abs(bb / plank_w - np.round(bb / plank_w)) * plank_w < 0.002) | (
+                np.abs((aa + shift) / plank_l - np.round((aa + shift) / plank_l)) * plank_l < 0.003
+            )
         else:
             ix, iy = np.floor(aa / tile).astype(np.int64), np.floor(bb / tile).astype(np.int64)
             col = floor * (1 + 0.06 * table[ix % 64, iy % 64] + 0.03 * noise(aa, bb, 0.8))[:, None]
-            seam = (np.abs(aa / tile - np.round(aa / tile)) * tile < 0.004) | \
-                   (np.abs(bb / tile - np.round(bb / tile)) * tile < 0.004)
+            seam = (np.abs(aa / tile - np.round(aa / tile)) * tile < 0.004) | (
+                np.abs(bb / tile - np.round(bb / tile)) * tile < 0.004
+            )
         out[on] = np.where(seam[:, None], grout if not planks else floor * 0.5, col)
         on = face == 5
         aa, bb = a[on], b[on]
@@ -287,11 +346,15 @@ def _room_material(rng, noise: _Noise) -> Material:
         plaster = 1.6 * ceiling * (1 + 0.02 * noise(aa, bb, 0.8))[:, None]
         out[on] = np.where(lamp[:, None], np.float32(3.0), plaster)
         return out
+
     return material
 
 
 def _person_targets(person: _Person, states, feet) -> np.ndarray:
-    """Points on the person's surface (every 2nd frame, a subset of vertices) for occlusion tests."""
+    """Points on the person's surface for occlusion tests.
+
+    Every 2nd frame, a subset of vertices.
+    """
     pts = []
     for k, surf in _surface_chunks(person, states[::2], (feet[0][::2], feet[1][::2])):
         pts.append(surf.verts[:, ::17].reshape(-1, 3))
@@ -299,7 +362,10 @@ def _person_targets(person: _Person, states, feet) -> np.ndarray:
 
 
 class _Placer:
-    """Accepts boxes that keep off the walk (0.6 m), the cameras (1.2 m) and each other, and hide nothing."""
+    """Accepts boxes that keep off the walk, the cameras and each other, and hide nothing.
+
+    Clearances: 0.6 m from the walk, 1.2 m from the cameras.
+    """
 
     def __init__(self, cams, room: _Box, corridor: np.ndarray, targets: np.ndarray):
         self.cams = cams
@@ -337,8 +403,13 @@ class _Placer:
 
     def accept(self, box: _Box, clearance: float = 0.6) -> bool:
         cams_xy = np.array([c.center[:2] for c in self.cams])
-        if not self.inside_room(box) or box.footprint_distance(self.corridor).min() < clearance \
-                or box.footprint_distance(cams_xy).min() < 1.2 or self.overlaps(box) or self.hides(box):
+        if (
+            not self.inside_room(box)
+            or box.footprint_distance(self.corridor).min() < clearance
+            or box.footprint_distance(cams_xy).min() < 1.2
+            or self.overlaps(box)
+            or self.hides(box)
+        ):
             return False
         self.floor_boxes.append(box)
         return True
@@ -355,27 +426,43 @@ def _draw_scene(rng, cams, person: _Person, states, feet, path: _Path) -> _Scene
     # each wall 2.8-4.2 m beyond the walk, or just behind the cameras on its side
     cam_local = np.array([(c.center[:2] - centre) @ rot for c in cams])
     walk_local = (corridor - centre) @ rot
-    hi = np.maximum(np.maximum(cam_local.max(axis=0), 0.0) + rng.uniform(0.8, 1.6, 2),
-                    walk_local.max(axis=0) + rng.uniform(2.8, 4.2, 2))
-    lo = np.minimum(np.minimum(cam_local.min(axis=0), 0.0) - rng.uniform(0.8, 1.6, 2),
-                    walk_local.min(axis=0) - rng.uniform(2.8, 4.2, 2))
+    hi = np.maximum(
+        np.maximum(cam_local.max(axis=0), 0.0) + rng.uniform(0.8, 1.6, 2),
+        walk_local.max(axis=0) + rng.uniform(2.8, 4.2, 2),
+    )
+    lo = np.minimum(
+        np.minimum(cam_local.min(axis=0), 0.0) - rng.uniform(0.8, 1.6, 2),
+        walk_local.min(axis=0) - rng.uniform(2.8, 4.2, 2),
+    )
     half = np.array([*((hi - lo) / 2), rng.uniform(1.4, 1.7)])
     mid = centre + rot @ ((hi + lo) / 2)
-    room = _Box(np.array([mid[0], mid[1], half[2]]), yaw, half, _room_material(rng, noise), inside=True)
+    room = _Box(
+        np.array([mid[0], mid[1], half[2]]), yaw, half, _room_material(rng, noise), inside=True
+    )
     targets = _person_targets(person, states, feet)
     placer = _Placer(cams, room, corridor, targets)
     countertop = _place_countertop(rng, placer, noise, cams[0], corridor, path)
     top = countertop.corners()[1::2]
     grid = np.linspace(0.1, 0.9, 5)
-    placer.targets = np.concatenate([targets, (top[0] + grid[:, None, None] * (top[2] - top[0])
-                                               + grid[None, :, None] * (top[1] - top[0])).reshape(-1, 3)])
+    placer.targets = np.concatenate(
+        [
+            targets,
+            (
+                top[0]
+                + grid[:, None, None] * (top[2] - top[0])
+                + grid[None, :, None] * (top[1] - top[0])
+            ).reshape(-1, 3),
+        ]
+    )
     boxes = [countertop]
     boxes += _wall_items(rng, placer, noise, room)
     boxes += _floor_clutter(rng, placer, noise, cams, corridor)
     return _Scene(room=room, boxes=boxes, countertop=countertop)
 
 
-def _place_countertop(rng, placer: _Placer, noise: _Noise, side_cam, corridor, path: _Path) -> _Box:
+def _place_countertop(
+    rng, placer: _Placer, noise: _Noise, side_cam, corridor, path: _Path
+) -> _Box:
     """A long countertop beyond the walk as the side camera sees it, parallel to the walk."""
     body = np.clip(_hsv(rng.uniform(), rng.uniform(0.0, 0.15), rng.uniform(0.78, 0.92)), 0, 1)
     top = np.clip(_hsv(rng.uniform(), rng.uniform(0.0, 0.3), rng.uniform(0.06, 0.14)), 0, 1)
@@ -386,10 +473,18 @@ def _place_countertop(rng, placer: _Placer, noise: _Noise, side_cam, corridor, p
     for attempt in range(400):
         reach = edge + rng.uniform(0.9, 1.9) + attempt * 0.005
         along = rng.uniform(-1.0, 1.0)
-        pos = centre + reach * away + along * np.array([np.cos(path.mid_heading), np.sin(path.mid_heading)])
+        pos = (
+            centre
+            + reach * away
+            + along * np.array([np.cos(path.mid_heading), np.sin(path.mid_heading)])
+        )
         half = np.array([rng.uniform(1.2, 1.9), 0.3, rng.uniform(0.43, 0.47)])
-        box = _Box(np.array([pos[0], pos[1], half[2]]), path.mid_heading + rng.uniform(-0.1, 0.1), half,
-                   _cabinet(body, top, noise, rng.uniform(0.45, 0.6)))
+        box = _Box(
+            np.array([pos[0], pos[1], half[2]]),
+            path.mid_heading + rng.uniform(-0.1, 0.1),
+            half,
+            _cabinet(body, top, noise, rng.uniform(0.45, 0.6)),
+        )
         if placer.accept(box):
             return box
     raise RuntimeError("no place for the countertop")
@@ -398,29 +493,42 @@ def _place_countertop(rng, placer: _Placer, noise: _Noise, side_cam, corridor, p
 def _wall_items(rng, placer: _Placer, noise: _Noise, room: _Box) -> list:
     """Posters, whiteboards, doors, windows, bookcases and shelves along the four walls."""
     out = []
-    wood = np.clip(_hsv(rng.uniform(0.05, 0.1), rng.uniform(0.4, 0.7), rng.uniform(0.3, 0.6)), 0, 1)
+    wood = np.clip(
+        _hsv(rng.uniform(0.05, 0.1), rng.uniform(0.4, 0.7), rng.uniform(0.3, 0.6)), 0, 1
+    )
     for wall in range(4):
         axis, sign = wall // 2, 1.0 if wall % 2 else -1.0
         along_axis = 1 - axis
         length = room.half[along_axis]
         cursor = -length + rng.uniform(0.2, 1.0)
         while True:
-            kind = ("poster", "poster", "whiteboard", "door", "window", "bookcase", "shelf")[rng.integers(7)]
-            width = {"poster": rng.uniform(0.5, 1.1), "whiteboard": rng.uniform(1.5, 2.4), "door": 0.9,
-                     "window": rng.uniform(1.2, 2.0), "bookcase": rng.uniform(0.8, 1.6),
-                     "shelf": rng.uniform(1.5, 3.0)}[kind]
+            kind = ("poster", "poster", "whiteboard", "door", "window", "bookcase", "shelf")[
+                rng.integers(7)
+            ]
+            width = {
+                "poster": rng.uniform(0.5, 1.1),
+                "whiteboard": rng.uniform(1.5, 2.4),
+                "door": 0.9,
+                "window": rng.uniform(1.2, 2.0),
+                "bookcase": rng.uniform(0.8, 1.6),
+                "shelf": rng.uniform(1.5, 3.0),
+            }[kind]
             if cursor + width > length - 0.2:
                 break
             mid = cursor + width / 2
             cursor += width + rng.uniform(0.3, 1.5)
             placed = []
-            for depth, z0, height, span, shift, material in _wall_item(rng, kind, width, wood, noise):
+            for depth, z0, height, span, shift, material in _wall_item(
+                rng, kind, width, wood, noise
+            ):
                 local = np.zeros(3)
                 local[axis] = sign * (room.half[axis] - depth / 2)
                 local[along_axis] = mid + shift
                 half = np.zeros(3)
                 half[axis], half[along_axis], half[2] = depth / 2, span / 2, height / 2
-                centre = np.array([*(room.centre[:2] + room.rotation[:2, :2] @ local[:2]), z0 + height / 2])
+                centre = np.array(
+                    [*(room.centre[:2] + room.rotation[:2, :2] @ local[:2]), z0 + height / 2]
+                )
                 placed.append(_Box(centre, room.yaw, half, material(axis, -sign, half)))
             if kind in ("bookcase", "shelf"):
                 if not placer.accept(placed[0], clearance=0.4):
@@ -435,15 +543,19 @@ def _wall_items(rng, placer: _Placer, noise: _Noise, room: _Box) -> list:
 
 
 def _wall_item(rng, kind: str, width: float, wood, noise: _Noise):
-    """The boxes of one wall item: (depth, bottom, height, width, shift along the wall, material factory).
+    """The boxes of one wall item.
+
+    Each is (depth, bottom, height, width, shift along the wall, material factory).
 
     A material factory takes (wall axis, inward sign, half extents) and returns the
     box's material, so pictures land on the face looking into the room.
     """
+
     def picture(image, frame):
         def make(axis, inward, half):
             front = 2 * axis + (1 if inward > 0 else 0)
             return _picture(image, front, (2 * half[1 - axis], 2 * half[2]), frame)
+
         return make
 
     def flat(colour):
@@ -451,21 +563,48 @@ def _wall_item(rng, kind: str, width: float, wood, noise: _Noise):
 
     if kind == "poster":
         height = width * rng.uniform(1.2, 1.5)
-        return [(0.01, rng.uniform(1.5, 1.8) - height / 2, height, width, 0.0,
-                 picture(_poster(rng, width, height), (0.9, 0.9, 0.9)))]
+        return [
+            (
+                0.01,
+                rng.uniform(1.5, 1.8) - height / 2,
+                height,
+                width,
+                0.0,
+                picture(_poster(rng, width, height), (0.9, 0.9, 0.9)),
+            )
+        ]
     if kind == "whiteboard":
         height = rng.uniform(1.0, 1.2)
-        return [(0.03, 0.9, height, width, 0.0, picture(_whiteboard(rng, width, height), (0.55, 0.55, 0.57)))]
+        return [
+            (
+                0.03,
+                0.9,
+                height,
+                width,
+                0.0,
+                picture(_whiteboard(rng, width, height), (0.55, 0.55, 0.57)),
+            )
+        ]
     if kind == "door":
         colour = np.clip(_hsv(rng.uniform(), rng.uniform(0.1, 0.5), rng.uniform(0.3, 0.8)), 0, 1)
         return [(0.04, 0.0, 2.05, width, 0.0, picture(_door(width, 2.05, colour), colour * 0.6))]
     if kind == "window":
         height = rng.uniform(1.0, 1.3)
-        return [(0.02, rng.uniform(0.9, 1.1), height, width, 0.0,
-                 picture(_window(rng, width, height), (0.9, 0.9, 0.88)))]
+        return [
+            (
+                0.02,
+                rng.uniform(0.9, 1.1),
+                height,
+                width,
+                0.0,
+                picture(_window(rng, width, height), (0.9, 0.9, 0.88)),
+            )
+        ]
     if kind == "bookcase":
         height = rng.uniform(1.6, 2.1)
-        return [(0.35, 0.0, height, width, 0.0, picture(_bookcase(rng, width, height, wood), wood))]
+        return [
+            (0.35, 0.0, height, width, 0.0, picture(_bookcase(rng, width, height, wood), wood))
+        ]
     z = rng.uniform(1.6, 2.0)
     items = [(0.25, z, 0.03, width, 0.0, flat(wood))]
     x = -width / 2 + rng.uniform(0.05, 0.3)
@@ -473,8 +612,16 @@ def _wall_item(rng, kind: str, width: float, wood, noise: _Noise):
         span = rng.uniform(0.1, 0.4)
         if x + span > width / 2 - 0.05:
             return items
-        items.append((rng.uniform(0.1, 0.22), z + 0.03, rng.uniform(0.08, 0.3), span, x + span / 2,
-                      flat(rng.uniform(0.1, 0.9, 3))))
+        items.append(
+            (
+                rng.uniform(0.1, 0.22),
+                z + 0.03,
+                rng.uniform(0.08, 0.3),
+                span,
+                x + span / 2,
+                flat(rng.uniform(0.1, 0.9, 3)),
+            )
+        )
         x += span + rng.uniform(0.02, 0.4)
 
 
@@ -502,12 +649,17 @@ def _floor_clutter(rng, placer: _Placer, noise: _Noise, cams, corridor) -> list:
 
 def _clutter_item(rng, kind: str, pos, yaw: float, noise: _Noise) -> list:
     """The boxes of one piece of clutter; the first is its whole footprint."""
+
     def box(centre_xy, z0, half, material):
-        return _Box(np.array([centre_xy[0], centre_xy[1], z0 + half[2]]), yaw, np.asarray(half), material)
+        return _Box(
+            np.array([centre_xy[0], centre_xy[1], z0 + half[2]]), yaw, np.asarray(half), material
+        )
 
     if kind == "crate":
         half = rng.uniform([0.15, 0.15, 0.12], [0.35, 0.35, 0.3])
-        colour = np.clip(_hsv(rng.uniform(0.07, 0.1), rng.uniform(0.35, 0.55), rng.uniform(0.45, 0.7)), 0, 1)
+        colour = np.clip(
+            _hsv(rng.uniform(0.07, 0.1), rng.uniform(0.35, 0.55), rng.uniform(0.45, 0.7)), 0, 1
+        )
         boxes = [box(pos, 0.0, half, _crate(colour, noise, half))]
         if rng.uniform() < 0.5:
             h2 = half * rng.uniform(0.6, 0.9, 3)
@@ -522,21 +674,28 @@ def _clutter_item(rng, kind: str, pos, yaw: float, noise: _Noise) -> list:
         return [box(pos, 0.0, half, _paint(rng.uniform(0.1, 0.8, 3), noise))]
     half = np.array([rng.uniform(0.5, 0.8), rng.uniform(0.35, 0.45), 0.02])
     height = rng.uniform(0.7, 0.76)
-    wood = np.clip(_hsv(rng.uniform(0.05, 0.1), rng.uniform(0.3, 0.6), rng.uniform(0.35, 0.75)), 0, 1)
+    wood = np.clip(
+        _hsv(rng.uniform(0.05, 0.1), rng.uniform(0.3, 0.6), rng.uniform(0.35, 0.75)), 0, 1
+    )
     c, s = np.cos(yaw), np.sin(yaw)
     boxes = [box(pos, height - 0.04, half, _paint(wood, noise, 0.05))]
     for sx in (-1, 1):
         for sy in (-1, 1):
             lx, ly = sx * (half[0] - 0.04), sy * (half[1] - 0.04)
             leg = pos + np.array([c * lx - s * ly, s * lx + c * ly])
-            boxes.append(box(leg, 0.0, [0.02, 0.02, (height - 0.04) / 2], _paint((0.15, 0.15, 0.16), noise)))
+            boxes.append(
+                box(leg, 0.0, [0.02, 0.02, (height - 0.04) / 2], _paint((0.15, 0.15, 0.16), noise))
+            )
     return boxes
 
 
 # ----------------------------------------------------------------------------------
 # stress options (stress.py): the second room and the occluder
 
-def _stress_scene(scene: _Scene, person: _Person, stress: Stress, seed: int, cams, states, feet) -> None:
+
+def _stress_scene(
+    scene: _Scene, person: _Person, stress: Stress, seed: int, cams, states, feet
+) -> None:
     """Apply the scene's stress options to a drawn plan, each from its own stream."""
     if stress.room == 2:
         rng = stress.rng(seed, "room")
@@ -551,24 +710,43 @@ def _stress_scene(scene: _Scene, person: _Person, stress: Stress, seed: int, cam
 
 
 def _room2_light(rng) -> _Light:
-    """A lower, harder key light (less ambient) of another colour: cool daylight or warm tungsten."""
+    """A lower, harder key light (less ambient) of another colour.
+
+    Cool daylight or warm tungsten.
+    """
     elevation = rng.uniform(np.radians(32), np.radians(45))
     azimuth = rng.uniform(0, 2 * np.pi)
     if rng.uniform() < 0.5:
         colour = np.array([rng.uniform(0.82, 0.9), rng.uniform(0.92, 0.97), 1.0])
     else:
         colour = np.array([1.0, rng.uniform(0.8, 0.86), rng.uniform(0.62, 0.7)])
-    return _Light(direction=np.array([np.cos(elevation) * np.cos(azimuth), np.cos(elevation) * np.sin(azimuth),
-                                      np.sin(elevation)]),
-                  colour=colour, ambient=rng.uniform(0.32, 0.42), diffuse=rng.uniform(0.62, 0.75))
+    return _Light(
+        direction=np.array(
+            [
+                np.cos(elevation) * np.cos(azimuth),
+                np.cos(elevation) * np.sin(azimuth),
+                np.sin(elevation),
+            ]
+        ),
+        colour=colour,
+        ambient=rng.uniform(0.32, 0.42),
+        diffuse=rng.uniform(0.62, 0.75),
+    )
 
 
 def _room2_material(rng, noise: _Noise) -> Material:
     """Brick on two facing walls, striped wallpaper on the others, carpet or a chequered floor."""
-    brick = np.clip(_hsv(rng.uniform(0.0, 0.06), rng.uniform(0.45, 0.7), rng.uniform(0.45, 0.7)), 0, 1)
-    mortar = np.clip(_hsv(rng.uniform(0.08, 0.14), rng.uniform(0.05, 0.2), rng.uniform(0.7, 0.85)), 0, 1)
+    brick = np.clip(
+        _hsv(rng.uniform(0.0, 0.06), rng.uniform(0.45, 0.7), rng.uniform(0.45, 0.7)), 0, 1
+    )
+    mortar = np.clip(
+        _hsv(rng.uniform(0.08, 0.14), rng.uniform(0.05, 0.2), rng.uniform(0.7, 0.85)), 0, 1
+    )
     hue = rng.uniform()
-    paper = [np.clip(_hsv(hue, rng.uniform(0.3, 0.6), value), 0, 1) for value in rng.uniform([0.45, 0.7], [0.6, 0.9])]
+    paper = [
+        np.clip(_hsv(hue, rng.uniform(0.3, 0.6), value), 0, 1)
+        for value in rng.uniform([0.45, 0.7], [0.6, 0.9])
+    ]
     stripe = rng.uniform(0.06, 0.15)  # width of one wallpaper stripe, metres
     brick_axis = int(rng.integers(2))  # walls 2 axis, 2 axis + 1 are brick
     table = rng.normal(0, 1, (64, 64)).astype(np.float32)
@@ -577,7 +755,9 @@ def _room2_material(rng, noise: _Noise) -> Material:
     tile = rng.uniform(0.35, 0.6)
     dark = np.array([0.1, 0.1, 0.11]) * rng.uniform(0.8, 1.2)
     light = np.array([0.85, 0.85, 0.82]) * rng.uniform(0.9, 1.05)
-    trim = np.clip(_hsv(rng.uniform(0.05, 0.1), rng.uniform(0.4, 0.7), rng.uniform(0.2, 0.45)), 0, 1)
+    trim = np.clip(
+        _hsv(rng.uniform(0.05, 0.1), rng.uniform(0.4, 0.7), rng.uniform(0.2, 0.45)), 0, 1
+    )
     ceiling = np.array([0.88, 0.88, 0.9])
     panel = rng.uniform(1.2, 2.0)
     course, length, joint = 0.075, 0.22, 0.01  # brick course height, brick length, mortar joint
@@ -593,17 +773,28 @@ def _room2_material(rng, noise: _Noise) -> Material:
                 row = np.floor(bb / course).astype(np.int64)
                 shifted = aa + (row % 2) * (length / 2)
                 col_i = np.floor(shifted / length).astype(np.int64)
-                col = brick * (1 + 0.12 * table[row % 64, col_i % 64] + 0.05 * noise(aa, bb, 0.5))[:, None]
+                col = (
+                    brick
+                    * (1 + 0.12 * table[row % 64, col_i % 64] + 0.05 * noise(aa, bb, 0.5))[:, None]
+                )
                 gap = (bb % course < joint) | (shifted % length < joint)
-                col = np.where(gap[:, None], mortar * (1 + 0.04 * noise(aa, bb, 0.3))[:, None], col)
+                col = np.where(
+                    gap[:, None], mortar * (1 + 0.04 * noise(aa, bb, 0.3))[:, None], col
+                )
             else:
                 band = (aa / stripe) % 1.0 < 0.5
-                col = np.where(band[:, None], paper[0], paper[1]) * (1 + 0.02 * noise(aa, bb, 0.8))[:, None]
+                col = (
+                    np.where(band[:, None], paper[0], paper[1])
+                    * (1 + 0.02 * noise(aa, bb, 0.8))[:, None]
+                )
             out[on] = np.where((bb < 0.12)[:, None], trim, col)
         on = face == 4
         aa, bb = a[on], b[on]
         if carpet:
-            col = floor * (1 + 0.15 * noise(aa, bb, 0.6) + 0.05 * noise(aa, bb, 3.0, coarse=True))[:, None]
+            col = (
+                floor
+                * (1 + 0.15 * noise(aa, bb, 0.6) + 0.05 * noise(aa, bb, 3.0, coarse=True))[:, None]
+            )
         else:
             odd = (np.floor(aa / tile) + np.floor(bb / tile)) % 2 == 1
             col = np.where(odd[:, None], dark, light) * (1 + 0.03 * noise(aa, bb, 0.8))[:, None]
@@ -615,6 +806,7 @@ def _room2_material(rng, noise: _Noise) -> Material:
         plaster = 1.5 * ceiling * (1 + 0.02 * noise(aa, bb, 0.8))[:, None]
         out[on] = np.where(lamp[:, None], np.float32(3.0), plaster)
         return out
+
     return material
 
 
@@ -634,12 +826,19 @@ def _place_occluder(rng, cam, scene: _Scene, corridor: np.ndarray, pelvis: np.nd
         side = rng.uniform(0.08, 0.14)
         pos = cam_xy + rng.uniform(0.25, 0.75) * (target - cam_xy)
         yaw = float(np.arctan2(*(target - cam_xy)[::-1])) + rng.uniform(-0.3, 0.3)
-        pole = _Box(np.array([pos[0], pos[1], 0.001 + height / 2]), yaw, np.array([side / 2, side / 2, height / 2]),
-                    _paint(colour, noise, 0.04))
+        pole = _Box(
+            np.array([pos[0], pos[1], 0.001 + height / 2]),
+            yaw,
+            np.array([side / 2, side / 2, height / 2]),
+            _paint(colour, noise, 0.04),
+        )
         local = (pole.corners()[:, :2] - room.centre[:2]) @ room.rotation[:2, :2]
-        if np.linalg.norm(pos - cam_xy) < 1.0 or pole.footprint_distance(corridor).min() < 0.5 \
-                or not np.all(np.abs(local) < room.half[:2] - 0.05) \
-                or any(b.footprint_distance(pos[None])[0] < side + 0.05 for b in scene.boxes):
+        if (
+            np.linalg.norm(pos - cam_xy) < 1.0
+            or pole.footprint_distance(corridor).min() < 0.5
+            or not np.all(np.abs(local) < room.half[:2] - 0.05)
+            or any(b.footprint_distance(pos[None])[0] < side + 0.05 for b in scene.boxes)
+        ):
             continue
         return pole
     raise RuntimeError(f"no place for an occluder in front of {cam.name}")

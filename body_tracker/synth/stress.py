@@ -64,7 +64,9 @@ class Stress:
     @property
     def lighting(self) -> bool:
         """Whether the exposure changes during the sequence."""
-        return self.light_step is not None or self.light_ramp is not None or self.colour_drift != 0.0
+        return (
+            self.light_step is not None or self.light_ramp is not None or self.colour_drift != 0.0
+        )
 
     def rng(self, seed: int, option: str) -> np.random.Generator:
         """The random stream of one option (see the module docstring)."""
@@ -77,39 +79,53 @@ class Stress:
             gain *= self.light_step[1]
         if self.light_ramp is not None:
             start, end, target = self.light_ramp
-            gain *= 1.0 + (target - 1.0) * float(np.clip((frame - start) / (end - start), 0.0, 1.0))
+            gain *= 1.0 + (target - 1.0) * float(
+                np.clip((frame - start) / (end - start), 0.0, 1.0)
+            )
         t = frame / max(frames - 1, 1)
         drift = np.array([1.0 + self.colour_drift * t, 1.0, 1.0 - self.colour_drift * t])
         return (gain * drift).astype(np.float32)
 
     def check(self, frames: int, cameras) -> None:
-        """Raise InputError naming the option if it does not fit a sequence of ``frames`` frames."""
+        """Raise InputError naming the option if it does not fit ``frames`` frames."""
         if self.light_step is not None:
             frame, gain = self.light_step
             if not 0 <= frame < frames:
-                raise InputError(f"--light-step: frame {frame} is not in the sequence's frames 0-{frames - 1}")
+                raise InputError(
+                    f"--light-step: frame {frame} is not in the sequence's frames 0-{frames - 1}"
+                )
             _check_gain("--light-step", gain)
         if self.light_ramp is not None:
             start, end, gain = self.light_ramp
             if not 0 <= start < end:
                 raise InputError(f"--light-ramp: expected 0 <= START < END, not {start}:{end}")
             if start >= frames:
-                raise InputError(f"--light-ramp: START {start} is not in the sequence's frames 0-{frames - 1}")
+                raise InputError(
+                    f"--light-ramp: START {start} is not in the sequence's frames 0-{frames - 1}"
+                )
             _check_gain("--light-ramp", gain)
         if not -0.5 <= self.colour_drift <= 0.5:
             raise InputError(f"--colour-drift: {self.colour_drift} is outside -0.5..0.5")
         if self.occluder is not None and self.occluder not in list(cameras):
-            raise InputError(f"--occluder: no camera {self.occluder!r} (the cameras are {', '.join(cameras)})")
+            raise InputError(
+                f"--occluder: no camera {self.occluder!r} (the cameras are {', '.join(cameras)})"
+            )
         unknown = set(self.same_colour) - set(LIMB_GROUPS)
         if unknown:
-            raise InputError(f"--same-colour: expected a subset of {','.join(LIMB_GROUPS)}, not "
-                             f"{','.join(sorted(unknown))}")
+            raise InputError(
+                f"--same-colour: expected a subset of {','.join(LIMB_GROUPS)}, not "
+                f"{','.join(sorted(unknown))}"
+            )
         if self.stature is not None and not STATURE_RANGE[0] <= self.stature <= STATURE_RANGE[1]:
-            raise InputError(f"--stature: {self.stature} m is outside {STATURE_RANGE[0]}-{STATURE_RANGE[1]} m")
+            raise InputError(
+                f"--stature: {self.stature} m is outside {STATURE_RANGE[0]}-{STATURE_RANGE[1]} m"
+            )
         if self.build is not None and self.build not in BUILDS:
             raise InputError(f"--build: expected one of {', '.join(BUILDS)}, not {self.build!r}")
         if self.room not in ROOMS:
-            raise InputError(f"--room: expected one of {', '.join(map(str, ROOMS))}, not {self.room}")
+            raise InputError(
+                f"--room: expected one of {', '.join(map(str, ROOMS))}, not {self.room}"
+            )
 
     def describe(self) -> str:
         """The options as ``body-tracker synth`` arguments ('' for the default)."""
@@ -123,7 +139,9 @@ class Stress:
         if self.occluder is not None:
             out.append(f"--occluder {self.occluder}")
         if self.same_colour:
-            out.append("--same-colour " + ",".join(g for g in LIMB_GROUPS if g in self.same_colour))
+            out.append(
+                "--same-colour " + ",".join(g for g in LIMB_GROUPS if g in self.same_colour)
+            )
         if self.stature is not None:
             out.append(f"--stature {self.stature:g}")
         if self.build is not None:
@@ -147,7 +165,9 @@ def _number(option: str, text: str, kind=float):
     try:
         value = kind(text)
     except ValueError:
-        raise InputError(f"{option}: {text!r} is not {'an integer' if kind is int else 'a number'}") from None
+        raise InputError(
+            f"{option}: {text!r} is not {'an integer' if kind is int else 'a number'}"
+        ) from None
     if kind is float and not np.isfinite(value):
         raise InputError(f"{option}: {text!r} is not a finite number")
     return value
@@ -160,9 +180,17 @@ def _fields(option: str, text: str, form: str, kinds) -> tuple:
     return tuple(_number(option, p, k) for p, k in zip(parts, kinds))
 
 
-def parse_stress(light_step: str | None = None, light_ramp: str | None = None, colour_drift: str | None = None,
-                 occluder: str | None = None, same_colour: str | None = None, stature: str | None = None,
-                 build: str | None = None, elliptical_torso: bool = False, room: str | None = None) -> Stress:
+def parse_stress(
+    light_step: str | None = None,
+    light_ramp: str | None = None,
+    colour_drift: str | None = None,
+    occluder: str | None = None,
+    same_colour: str | None = None,
+    stature: str | None = None,
+    build: str | None = None,
+    elliptical_torso: bool = False,
+    room: str | None = None,
+) -> Stress:
     """A :class:`Stress` from the command line's texts; InputError names a malformed option.
 
     Whether the values fit the sequence (frame numbers, camera names) is
@@ -172,15 +200,22 @@ def parse_stress(light_step: str | None = None, light_ramp: str | None = None, c
     if same_colour is not None:
         items = [t.strip() for t in same_colour.split(",") if t.strip()]
         if not items:
-            raise InputError(f"--same-colour: expected a comma-separated subset of {','.join(LIMB_GROUPS)}")
+            raise InputError(
+                f"--same-colour: expected a comma-separated subset of {','.join(LIMB_GROUPS)}"
+            )
         groups = frozenset(items)
     return Stress(
-        light_step=None if light_step is None else _fields("--light-step", light_step, "FRAME:GAIN", (int, float)),
-        light_ramp=None if light_ramp is None else _fields("--light-ramp", light_ramp, "START:END:GAIN",
-                                                           (int, int, float)),
+        light_step=None
+        if light_step is None
+        else _fields("--light-step", light_step, "FRAME:GAIN", (int, float)),
+        light_ramp=None
+        if light_ramp is None
+        else _fields("--light-ramp", light_ramp, "START:END:GAIN", (int, int, float)),
         colour_drift=0.0 if colour_drift is None else _number("--colour-drift", colour_drift),
-        occluder=occluder, same_colour=groups,
+        occluder=occluder,
+        same_colour=groups,
         stature=None if stature is None else _number("--stature", stature),
-        build=build, elliptical_torso=elliptical_torso,
+        build=build,
+        elliptical_torso=elliptical_torso,
         room=1 if room is None else _number("--room", room, int),
     )

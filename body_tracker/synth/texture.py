@@ -18,7 +18,7 @@ def _periodic_noise(rng, h: int, w: int, sigma: float) -> np.ndarray:
     pad = int(np.ceil(3 * sigma)) + 1
     big = np.pad(n, pad, mode="wrap")
     big = cv2.GaussianBlur(big, (0, 0), sigma, borderType=cv2.BORDER_REFLECT)
-    out = big[pad:pad + h, pad:pad + w]
+    out = big[pad : pad + h, pad : pad + w]
     return (out - out.mean()) / (out.std() + 1e-9)
 
 
@@ -35,5 +35,6 @@ def _sample(image: np.ndarray, x: np.ndarray, y: np.ndarray, wrap: bool = True) 
         ys = (np.clip(y0, 0, h - 1), np.clip(y0 + 1, 0, h - 1))
     if image.ndim == 3:
         fx, fy = fx[:, None], fy[:, None]
-    return ((image[ys[0], xs[0]] * (1 - fx) + image[ys[0], xs[1]] * fx) * (1 - fy)
-            + (image[ys[1], xs[0]] * (1 - fx) + image[ys[1], xs[1]] * fx) * fy)
+    return (image[ys[0], xs[0]] * (1 - fx) + image[ys[0], xs[1]] * fx) * (1 - fy) + (
+        image[ys[1], xs[0]] * (1 - fx) + image[ys[1], xs[1]] * fx
+    ) * fy
