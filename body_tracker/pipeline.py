@@ -250,11 +250,7 @@ def run_pipeline(
         + ros_param("exit_after", frames)
         + ros_param("output_csv", result_csv)
         + ros_param("overlay_dir", overlays)
-        + ros_param("seed", seed)
-        # one core for the replay and the synchronizer: starved of it, the synchronizer's
-        # best-effort image subscriptions (what camera drivers publish to) lose images, and
-        # with them whole sets
-        + ros_param("threads", max(1, (os.cpu_count() or 2) - 1)),
+        + ros_param("seed", seed),  # threads: the node's default leaves the other nodes a core
         "replay": ["--params-file", str(calib_path)]
         + ros_param("mobo_root", data)
         + ros_param("subject", subject)

@@ -34,6 +34,7 @@ import argparse
 from collections.abc import Mapping
 from dataclasses import dataclass
 import math
+import os
 import sys
 from typing import TYPE_CHECKING, Any
 
@@ -212,6 +213,16 @@ def default_measurements(model: str) -> tuple[str, ...]:
 TEMPER = {"full": 0.3}
 
 
+def node_threads() -> int:
+    """What ``threads`` 0 means in the tracker node: a core fewer than the machine has.
+
+    The node shares the cores with the synchronizer and the camera drivers or a replay;
+    starved, the synchronizer's best-effort image subscriptions lose images, and with
+    them whole sets (README, *Speed*).
+    """
+    return max(1, (os.cpu_count() or 1) - 1)
+
+
 def default_temper(model: str) -> float:
     """The likelihood's power in the final weights when none is set."""
     return TEMPER.get(model, 1.0)
@@ -308,7 +319,8 @@ SETTINGS: tuple[Setting, ...] = (
         "threads",
         int,
         0,
-        "threads of the compiled sample loops (0: one per core); numba's setting is per process",
+        "threads of the compiled loops and the map threads (0: one per core; in the tracker "
+        "node one fewer, for the nodes that share the cores); numba's setting is per process",
         "threads",
         low=0,
         high=1024,

@@ -35,8 +35,8 @@
     top_k: 10
     # seed: random seed of the filter [0, 2147483647]
     seed: 0
-    # threads: threads of the compiled sample loops (0: one per core); numba's setting is per process
-    # [0, 1024]
+    # threads: threads of the compiled loops and the map threads (0: one per core; in the tracker node
+    # one fewer, for the nodes that share the cores); numba's setting is per process [0, 1024]
     threads: 0
     # position_sigma: prior: metres per frame, world position [0, 10]
     position_sigma: 0.02

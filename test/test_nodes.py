@@ -966,8 +966,13 @@ def test_the_readme_recipe_works_as_written(sequence, nodes, listener, tmp_path)
             + ros_param("particles", 100)
             + ros_param("progress_period", 1.0),
         ),
-        nodes.start("replay", ros_param("bag", bag) + ros_param("wait_for_subscribers", 1)),
     ]
+    # the bag plays in about a second, and the tracker (newest set kept) estimates only a
+    # few of its sets: our joint_states reader must be matched before the first one
+    listener.wait_matched(["/joint_states"], procs=procs)
+    procs.append(
+        nodes.start("replay", ros_param("bag", bag) + ros_param("wait_for_subscribers", 1))
+    )
     listener.wait_for(lambda: len(joints) >= 2, 120, "estimates from the recipe", procs)
     listener.wait_for(
         lambda: "sets processed" in nodes.log("tracker"), 30, "the tracker's progress line", procs

@@ -329,8 +329,9 @@ def run(factory, args=None, threads: int = 2) -> int:
     except InputError as e:
         print(f"{_name(factory)}: error: {e}", file=sys.stderr)
         return 2
+    _STOP.clear()
     previous = (
-        signal.signal(signal.SIGTERM, _interrupt)
+        {sig: signal.signal(sig, _interrupt) for sig in (signal.SIGINT, signal.SIGTERM)}
         if threading.current_thread() is threading.main_thread()
         else None
     )
@@ -351,6 +352,12 @@ def run(factory, args=None, threads: int = 2) -> int:
         code = 2
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
+    except RuntimeError:
+        # a signal that arrives while rclpy converts a call's arguments (taking a message)
+        # surfaces as pybind11's "Unable to convert call argument" instead of the
+        # KeyboardInterrupt its handler raised: a stop, not a failure
+        if not _STOP.is_set():
+            raise
     finally:
         try:
             if node is not None:
@@ -365,11 +372,16 @@ def run(factory, args=None, threads: int = 2) -> int:
             pass
         rclpy.try_shutdown()
         if previous is not None:
-            signal.signal(signal.SIGTERM, previous)
+            for sig, handler in previous.items():
+                signal.signal(sig, handler)
     return code
 
 
+_STOP = threading.Event()  # a stop signal arrived (see run)
+
+
 def _interrupt(signum, frame):
+    _STOP.set()
     raise KeyboardInterrupt
 
 

@@ -68,7 +68,7 @@ from ..measurements import NEEDS_BACKGROUND
 from ..mobo import read_image
 from ..overlay import draw_pose
 from ..paths import check_output_dir, check_output_file
-from ..settings import SETTINGS, TRACKER_SETTINGS, config_from, default_measurements
+from ..settings import SETTINGS, TRACKER_SETTINGS, config_from, default_measurements, node_threads
 from ..timesync import TimeJumpWatch
 from ..topics import OVERLAY, camera_topic
 from ..tracker import Tracker
@@ -172,6 +172,8 @@ class TrackerNode(Node):
         config = config_from(
             {**{s.name: v[s.name] for s in TRACKER_SETTINGS}, "measurements": measurements}
         )
+        if config.threads == 0:  # automatic: leave a core to the nodes beside this one
+            config.threads = node_threads()
         self.world_frame = self.calibration.world_frame
         cams = self.calibration.select(list(self.calibration.cameras))
         init_file, init_frame = v["initial_pose"], v["initial_frame"]
