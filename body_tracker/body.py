@@ -235,7 +235,8 @@ class BodyModel:
         self._radii0 = np.array([lb.radii0 for lb in self.limbs])
         self._radii1 = np.array([lb.radii1 for lb in self.limbs])
         ext = np.array([lb.extent for lb in self.limbs], dtype=float).reshape(-1, 2)
-        self._extent = ext
+        self._extent_ends = (np.ascontiguousarray(ext[:, 0]), np.ascontiguousarray(ext[:, 1]))
+        self._whole_extent = (np.zeros(len(self.limbs)), np.ones(len(self.limbs)))
         r0, r1 = self._radii0, self._radii1
         self._cyl_radii0 = r0 + ext[:, :1] * (r1 - r0)
         self._cyl_radii1 = (r0 + ext[:, 1:] * (r1 - r0)) * np.array(
@@ -300,18 +301,18 @@ class BodyModel:
         at its ends, ignoring a limb's ``extent`` (the synthetic renderer draws the
         neck and the crown on the head's segment itself).
         """
+        from .kernels import limb_axes
+
         rot, pos = self.forward(states)
         idx, frame = self._limb_frames
-        # the limbs' axis (times length) and cross-section axes in the world, (N, L, 3) each
-        along, cross1, cross2 = np.einsum("nlij,lkj->knli", rot[:, idx], frame)
-        joint = pos[:, idx]
         if whole:
-            start, end, radii0, radii1 = joint, joint + along, self._radii0, self._radii1
+            ext0, ext1 = self._whole_extent
+            radii0, radii1 = self._radii0, self._radii1
         else:
-            ext = self._extent
-            start = joint + ext[:, 0, None] * along
-            end = joint + ext[:, 1, None] * along
+            ext0, ext1 = self._extent_ends
             radii0, radii1 = self._cyl_radii0, self._cyl_radii1
+        # the limbs' axis ends and cross-section axes in the world, (N, L, 3) each
+        start, end, cross1, cross2 = limb_axes(rot, pos, idx, frame, ext0, ext1)
         return LimbGeometry(
             start=start, end=end, cross1=cross1, cross2=cross2, radii0=radii0, radii1=radii1
         )
@@ -330,7 +331,7 @@ class BodyModel:
                 ],
                 dtype=float,
             ).reshape(len(self.limbs), 3, 3)
-            self._frames = ([lb.joint for lb in self.limbs], frame)
+            self._frames = (np.array([lb.joint for lb in self.limbs], np.int64), frame)
         return self._frames
 
     def joint_positions(self, states: np.ndarray) -> np.ndarray:

@@ -56,6 +56,7 @@ def set_threads(count: int = 0) -> int:
 # Columns of LimbProjection.params.
 P0X, P0Y, C1X, C1Y, C2X, C2Y, H0, DH, NX, NY, Z0, ZC1, ZC2, R0, DR, P2X, P2Y, Z2, VIEW = range(19)
 N_PARAMS = 19
+SLAB = 13  # columns of _slabs's rows: the t range, the slab's coefficients and limits
 
 
 @njit(cache=True)
@@ -283,7 +284,17 @@ def _project(cam, kind, px, py, pz):
         f, k, sx, dpx, dpy, cx, cy = cam[12], cam[13], cam[14], cam[15], cam[16], cam[17], cam[18]
         ru = math.sqrt(x * x + y * y) * f
         factor = 1.0
-        if k != 0.0 and ru > 1e-12:  # Ru = Rd (1 + k Rd^2) solved as in camera.distort_radius
+        w = k * ru * ru
+        if k != 0.0 and ru > 1e-12 and abs(w) < 0.05:
+            # Ru = Rd (1 + k Rd^2) as g = Rd / Ru: w g^3 + g - 1 = 0.  Start from its series
+            # 1 - w + 3 w^2 (relative error under 12 |w|^3); Newton's error falls as
+            # 0.15 e^2 here, so three steps reach the rounding of camera.distort_radius.
+            g = 1.0 - w + 3.0 * w * w
+            for _ in range(3):
+                g2 = g * g
+                g -= (g * (1.0 + w * g2) - 1.0) / (1.0 + 3.0 * w * g2)
+            factor = g
+        elif k != 0.0 and ru > 1e-12:  # camera.distort_radius's closed form
             a = 1.0 / math.sqrt(3.0 * abs(k))
             b = 1.5 * ru * math.sqrt(3.0 * abs(k))
             if k > 0.0:
@@ -474,7 +485,44 @@ def _search(t, j0, j1, value, right):
 
 
 @njit(cache=True, inline="always")
-def _mark_hidden(pn, lk, n, k, count, t, s, j0, j1, cand, band, span, hidden):
+def _slabs(pn, n, k, count, cand, band, span, slab):
+    """Per candidate i of limb k, slab[i]: what _mark_hidden needs for any run of k.
+
+    A run's samples lie within the axis's bulge (and 1 pixel) of the straight line
+    q + t e, q = p0 + s h0 n, e = p2 - p0 + s dh n.  In candidate m's chord frame (u
+    along, v across, both over the chord's length, as _slab measures them) that line is
+    u = U0 + s U1 + t (E0 + s E1) and v = V0 + s V1 + t (F0 + s F1).  Row i holds the
+    candidate's span, U0, U1, E0, E1, V0, V1, F0, F1, and the limits -reach,
+    length + reach and half_m + reach (in pixels times 1 / length).
+    """
+    pk = pn[k]
+    reach = 0.25 * math.sqrt(pk[C2X] * pk[C2X] + pk[C2Y] * pk[C2Y]) + 1.0
+    ex, ey = pk[P2X] - pk[P0X], pk[P2Y] - pk[P0Y]
+    hx, hy = pk[H0] * pk[NX], pk[H0] * pk[NY]
+    gx, gy = pk[DH] * pk[NX], pk[DH] * pk[NY]
+    for i in range(count):
+        m = cand[n, k, i]
+        pm = pn[m]
+        dx, dy, inv = band[n, m, 0], band[n, m, 1], band[n, m, 2]
+        rx, ry = pk[P0X] - pm[P0X], pk[P0Y] - pm[P0Y]
+        row = slab[i]
+        row[0] = span[n, k, i, 0]
+        row[1] = span[n, k, i, 1]
+        row[2] = (rx * dx + ry * dy) * inv
+        row[3] = (hx * dx + hy * dy) * inv
+        row[4] = (ex * dx + ey * dy) * inv
+        row[5] = (gx * dx + gy * dy) * inv
+        row[6] = (rx * dy - ry * dx) * inv
+        row[7] = (hx * dy - hy * dx) * inv
+        row[8] = (ex * dy - ey * dx) * inv
+        row[9] = (gx * dy - gy * dx) * inv
+        row[10] = -reach
+        row[11] = 1.0 / inv + reach
+        row[12] = max(abs(pm[H0]), abs(pm[H0] + pm[DH])) + reach
+
+
+@njit(cache=True, inline="always")
+def _mark_hidden(pn, lk, n, k, count, t, s, j0, j1, cand, band, slab, hidden):
     """Mark the samples of one run that another limb hides.
 
     hidden[j - j0] for the samples j of one run [j0, j1) of limb k (one s, t
@@ -490,29 +538,15 @@ def _mark_hidden(pn, lk, n, k, count, t, s, j0, j1, cand, band, span, hidden):
             hidden[j - j0] = False
         return
     sr = s[j0]
-    ax, cx, ay, cy, h0, dh, nx, ny = lk[0], lk[2], lk[3], lk[5], lk[6], lk[7], lk[8], lk[9]
     z0, zc1, zc2, r0, dr = lk[10], lk[11], lk[12], lk[13], lk[14]
-    qx, qy = ax + sr * h0 * nx, ay + sr * h0 * ny
-    ex = pn[k, P2X] - ax + sr * dh * nx
-    ey = pn[k, P2Y] - ay + sr * dh * ny
-    reach = 0.25 * math.sqrt(cx * cx + cy * cy) + 1.0
     for j in range(j0, j1):
         hidden[j - j0] = False
     for i in range(count):
         m = cand[n, k, i]
         band_m = band[n, m]
-        lo, hi = _slab(
-            span[n, k, i, 0],
-            span[n, k, i, 1],
-            qx,
-            qy,
-            ex,
-            ey,
-            pn[m],
-            band_m,
-            reach,
-            max(abs(pn[m, H0]), abs(pn[m, H0] + pn[m, DH])),
-        )
+        sp = slab[i]
+        lo, hi = _clip(sp[0], sp[1], sp[2] + sr * sp[3], sp[4] + sr * sp[5], sp[10], sp[11])
+        lo, hi = _clip(lo, hi, sp[6] + sr * sp[7], sp[8] + sr * sp[9], -sp[12], sp[12])
         if not lo <= hi:
             continue
         for j in range(_search(t, j0, j1, lo, False), _search(t, j0, j1, hi, True)):
@@ -571,12 +605,14 @@ def place(
     for n in prange(n_part):
         pn = params[n]
         hidden = np.empty(longest, np.bool_)  # _mark_hidden sets each run's part
+        slab = np.empty((n_limbs, SLAB))  # _slabs sets each limb's candidates' rows
         for k in range(n_limbs):
             lk = _limb(pn, k)
             count = n_cand[n, k] if occlusion else 0
+            _slabs(pn, n, k, count, cand, band, span, slab)
             for r in range(limb_runs[k], limb_runs[k + 1]):
                 j0, j1 = runs[r], runs[r + 1]
-                _mark_hidden(pn, lk, n, k, count, t, s, j0, j1, cand, band, span, hidden)
+                _mark_hidden(pn, lk, n, k, count, t, s, j0, j1, cand, band, slab, hidden)
                 for j in range(j0, j1):
                     x, y, valid[n, j] = _visible(
                         lk, t[j], s[j], hidden[j - j0], margin, xmax, ymax
@@ -625,6 +661,7 @@ def edge_sums(
     for n in prange(n_part):
         pn = params[n]
         hidden = np.empty(longest, np.bool_)  # _mark_hidden sets each run's part
+        slab = np.empty((n_limbs, SLAB))  # _slabs sets each limb's candidates' rows
         for k in range(n_limbs):
             lk = _limb(pn, k)
             nx, ny = pn[k, NX], pn[k, NY]
@@ -636,11 +673,12 @@ def edge_sums(
             )  # the silhouette lines converge
             bin_neg = _orientation_bin(nx + taper * ny, ny - taper * nx, bounds)
             count = n_cand[n, k] if occlusion else 0
+            _slabs(pn, n, k, count, cand, band, span, slab)
             acc = 0.0
             cnt = 0
             for r in range(limb_runs[k], limb_runs[k + 1]):
                 j0, j1 = runs[r], runs[r + 1]
-                _mark_hidden(pn, lk, n, k, count, t, s, j0, j1, cand, band, span, hidden)
+                _mark_hidden(pn, lk, n, k, count, t, s, j0, j1, cand, band, slab, hidden)
                 for j in range(j0, j1):
                     x, y, ok = _visible(lk, t[j], s[j], hidden[j - j0], margin, xmax, ymax)
                     if not ok:
@@ -706,6 +744,7 @@ def area_sums(
     for n in prange(n_part):
         pn = params[n]
         hidden = np.empty(longest, np.bool_)  # _mark_hidden sets each run's part
+        slab = np.empty((n_limbs, SLAB))  # _slabs sets each limb's candidates' rows
         for k in range(n_limbs):
             lk = _limb(pn, k)
             ridge_off = (
@@ -714,6 +753,7 @@ def area_sums(
                 else 0
             )
             count = n_cand[n, k] if occlusion else 0
+            _slabs(pn, n, k, count, cand, band, span, slab)
             cnt = 0
             fg_acc = 0.0
             ridge_acc = 0.0
@@ -721,7 +761,7 @@ def area_sums(
             tpl_cnt = 0
             for r in range(limb_runs[k], limb_runs[k + 1]):
                 j0, j1 = runs[r], runs[r + 1]
-                _mark_hidden(pn, lk, n, k, count, t, s, j0, j1, cand, band, span, hidden)
+                _mark_hidden(pn, lk, n, k, count, t, s, j0, j1, cand, band, slab, hidden)
                 for j in range(j0, j1):
                     x, y, ok = _visible(lk, t[j], s[j], hidden[j - j0], margin, xmax, ymax)
                     if not ok:
@@ -1022,3 +1062,41 @@ def forward_kinematics(states, parent, n_axes, axis, axis_dof, rest, translation
                             + rot[p, q, r, 2] * tmp[2, c]
                         )
     return rot, pos
+
+
+@njit(**_FAST)
+def limb_axes(rot, pos, joint, frame, ext0, ext1):
+    """Each limb's axis ends and cross-section axes in the world, (N, L, 3) each, contiguous.
+
+    Limb l hangs from joint ``joint[l]``: its world axis (times length) and cross-section
+    axes are that joint's rotation of ``frame[l]`` (rows: axis x length, cross1, cross2), and
+    its axis runs from ext0[l] to ext1[l] of the axis from the joint's origin
+    (body.BodyModel.limb_geometry's definitions).
+    """
+    n, n_limbs = rot.shape[0], joint.shape[0]
+    start = np.empty((n, n_limbs, 3))
+    end = np.empty((n, n_limbs, 3))
+    cross1 = np.empty((n, n_limbs, 3))
+    cross2 = np.empty((n, n_limbs, 3))
+    for p in prange(n):
+        for k in range(n_limbs):
+            j = joint[k]
+            for r in range(3):
+                along = (
+                    rot[p, j, r, 0] * frame[k, 0, 0]
+                    + rot[p, j, r, 1] * frame[k, 0, 1]
+                    + rot[p, j, r, 2] * frame[k, 0, 2]
+                )
+                cross1[p, k, r] = (
+                    rot[p, j, r, 0] * frame[k, 1, 0]
+                    + rot[p, j, r, 1] * frame[k, 1, 1]
+                    + rot[p, j, r, 2] * frame[k, 1, 2]
+                )
+                cross2[p, k, r] = (
+                    rot[p, j, r, 0] * frame[k, 2, 0]
+                    + rot[p, j, r, 1] * frame[k, 2, 1]
+                    + rot[p, j, r, 2] * frame[k, 2, 2]
+                )
+                start[p, k, r] = pos[p, j, r] + ext0[k] * along
+                end[p, k, r] = pos[p, j, r] + ext1[k] * along
+    return start, end, cross1, cross2

@@ -290,3 +290,29 @@ def forward(model, states: np.ndarray):
             rot[:, j] = prot @ local
             pos[:, j] = pos[:, joint.parent] + prot @ joint.offset
     return rot, pos
+
+
+def limb_geometry(model, states: np.ndarray, whole: bool = False):
+    """BodyModel.limb_geometry in numpy: (start, end, cross1, cross2), (N, L, 3) each.
+
+    A limb's world axis and cross-section axes are its joint's rotation of the limb's
+    direction (times length), cross1 and direction x cross1; its axis runs over the
+    limb's extent of that axis from the joint (``whole``: all of it).
+    """
+    rot, pos = forward(model, states)
+    out = ([], [], [], [])
+    for lb in model.limbs:
+        r, p = rot[:, lb.joint], pos[:, lb.joint]
+        along = r @ (np.asarray(lb.direction, float) * lb.length)
+        lo, hi = (0.0, 1.0) if whole else lb.extent
+        for part, value in zip(
+            out,
+            (
+                p + lo * along,
+                p + hi * along,
+                r @ np.asarray(lb.cross1, float),
+                r @ np.cross(lb.direction, lb.cross1),
+            ),
+        ):
+            part.append(value)
+    return tuple(np.stack(part, axis=1) for part in out)

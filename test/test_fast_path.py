@@ -228,3 +228,20 @@ def test_forward_kinematics_equal_the_reference(name):
     ref_rot, ref_pos = ref.forward(model, states)
     np.testing.assert_allclose(rot, ref_rot, atol=1e-12)
     np.testing.assert_allclose(pos, ref_pos, atol=1e-12)
+
+
+@pytest.mark.parametrize("whole", [False, True])
+@pytest.mark.parametrize("name", ["walking", "lower_body", "full", "single_limb"])
+def test_limb_geometry_equals_the_reference(name, whole):
+    model = build_model(name)
+    rng = np.random.default_rng(4)
+    states = model.neutral_state()[None] + rng.normal(0, 1, (40, model.dim)) * np.where(
+        model.is_angle, 0.8, 0.3
+    )
+    geom = model.limb_geometry(states, whole=whole)
+    for got, want in zip(
+        (geom.start, geom.end, geom.cross1, geom.cross2),
+        ref.limb_geometry(model, states, whole),
+    ):
+        assert got.flags.c_contiguous
+        np.testing.assert_allclose(got, want, atol=1e-12)
