@@ -12,6 +12,8 @@ asserts that the fast path gives the same numbers.
 
 from __future__ import annotations
 
+import weakref
+
 import numpy as np
 
 from body_tracker.body import rotation_about
@@ -127,19 +129,38 @@ def _per_channel(values, inverse, parts):
     return values if inverse is None else values * np.tile(inverse, parts)
 
 
-def edge_value(pyr, ix, iy, b, contrast=None):
+# Whole-image steered levels, computed once per pyramid, orientation and contrast: the
+# same images every call would compute again.
+_STEERED: weakref.WeakKeyDictionary = weakref.WeakKeyDictionary()
+
+
+def _steered(pyr, key, make):
+    images = _STEERED.setdefault(pyr, {})
+    if key not in images:
+        images[key] = make()
+    return images[key]
+
+
+def _edge_images(pyr, b, contrast):
     c, s = _angle(b)
-    total = np.zeros(ix.size)
     inv = None if contrast is None else 1.0 / np.asarray(contrast, float)
-    for lv, g in enumerate(pyr.gradients):
+    out = []
+    for g in pyr.gradients:
         g = _per_channel(g, inv, 2)
         ch = g.shape[2] // 2
-        steered = np.abs(c * g[..., :ch] + s * g[..., ch:]).max(axis=2)[..., None] / EDGE_KAPPA
+        out.append(np.abs(c * g[..., :ch] + s * g[..., ch:]).max(axis=2)[..., None] / EDGE_KAPPA)
+    return out
+
+
+def edge_value(pyr, ix, iy, b, contrast=None):
+    key = ("edge", b, None if contrast is None else tuple(np.asarray(contrast, float).ravel()))
+    total = np.zeros(ix.size)
+    for lv, steered in enumerate(_steered(pyr, key, lambda: _edge_images(pyr, b, contrast))):
         total += bilinear(steered, ix / 2**lv, iy / 2**lv)[:, 0]
     return total / len(pyr)
 
 
-def ridge_value(pyr, ix, iy, b, level, contrast=None):
+def _ridge_image(pyr, b, level, contrast):
     c, s = _angle(b)
     hs = _per_channel(
         pyr.hessians[level], None if contrast is None else 1.0 / np.asarray(contrast, float), 3
@@ -148,9 +169,18 @@ def ridge_value(pyr, ix, iy, b, level, contrast=None):
     steered = np.abs(
         c * c * hs[..., :ch] + s * s * hs[..., ch : 2 * ch] + 2 * c * s * hs[..., 2 * ch :]
     )
-    return bilinear(steered.max(axis=2)[..., None] / RIDGE_KAPPA, ix / 2**level, iy / 2**level)[
-        :, 0
-    ]
+    return steered.max(axis=2)[..., None] / RIDGE_KAPPA
+
+
+def ridge_value(pyr, ix, iy, b, level, contrast=None):
+    key = (
+        "ridge",
+        b,
+        level,
+        None if contrast is None else tuple(np.asarray(contrast, float).ravel()),
+    )
+    image = _steered(pyr, key, lambda: _ridge_image(pyr, b, level, contrast))
+    return bilinear(image, ix / 2**level, iy / 2**level)[:, 0]
 
 
 def foreground_value(pyr, bg, ix, iy, threshold, gain=None):

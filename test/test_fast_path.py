@@ -75,9 +75,22 @@ def scene():
     return dict(model=model, states=states, image=texture, background=bg)
 
 
-@pytest.mark.parametrize("cam", CAMERAS, ids=lambda c: c.name)
+# strong Tsai distortion: |k Ru^2| passes 0.05 inside the image, so both of the kernel's ways to
+# undistort (Newton's steps, the closed form) meet the reference's closed form
+WIDE = [
+    tsai_camera("wide+", (0.3, -4.5, 1.0), kappa1=5e-3),
+    tsai_camera("wide-", (0.3, -4.5, 1.0), kappa1=-5e-3),
+]
+
+
+@pytest.mark.parametrize("cam", CAMERAS + WIDE, ids=lambda c: c.name)
 def test_limb_parameters_follow_the_camera_model(scene, cam):
     geom = scene["model"].limb_geometry(scene["states"])
+    if cam in WIDE:  # the scene meets both ways
+        p = cam.to_camera(np.concatenate([geom.start, geom.end]).reshape(-1, 3))
+        p = p[p[:, 2] > 0]
+        w = np.abs(cam.kappa1) * (np.hypot(p[:, 0], p[:, 1]) / p[:, 2] * cam.f) ** 2
+        assert (w < 0.05).any() and (w > 0.05).any()
     proj = project_limbs(cam, geom)
     lb = ref.limbs(cam, geom)
     np.testing.assert_allclose(proj.start_px, lb["px"][0], atol=1e-9)

@@ -37,22 +37,30 @@ def _cast(box: _Box, origin: np.ndarray, dirs: np.ndarray):
     d[np.abs(d) < 1e-12] = 1e-12
     half = box.half.astype(np.float32)[:, None]
     t1, t2 = (-half - o) / d, (half - o) / d
+    # the least (greatest) of three rows and the first row holding it, as argmin (argmax)
+    # would give, without numpy's slow strided reductions
     if box.inside:
         far = np.maximum(t1, t2)
-        axis = far.argmin(axis=0)
-        t = far.min(axis=0)
+        axis, t = _first_extreme(far, np.less_equal, np.minimum)
         sign = 1.0
     else:
         near = np.minimum(t1, t2)
-        axis = near.argmax(axis=0)
-        t = near.max(axis=0)
-        t[(t > np.maximum(t1, t2).min(axis=0)) | (t <= 1e-6)] = np.inf
+        axis, t = _first_extreme(near, np.greater_equal, np.maximum)
+        far = np.maximum(t1, t2)
+        t[(t > np.minimum(np.minimum(far[0], far[1]), far[2])) | (t <= 1e-6)] = np.inf
         sign = -1.0
     local = o + np.where(np.isfinite(t), t, 0.0) * d + half
     d_axis = np.where(axis == 0, d[0], np.where(axis == 1, d[1], d[2]))
     a = np.where(axis == 0, local[1], local[0])
     b = np.where(axis == 2, local[1], local[2])
     return t, 2 * axis + (sign * d_axis > 0), a, b
+
+
+def _first_extreme(rows: np.ndarray, wins, pick):
+    """Index of the first of three rows that ``wins`` (<= for least) per column, and its value."""
+    a, b, c = rows
+    axis = np.where(wins(a, b) & wins(a, c), 0, np.where(wins(b, c), 1, 2))
+    return axis, pick(pick(a, b), c)
 
 
 def _face_normals(box: _Box, face: np.ndarray) -> np.ndarray:
@@ -214,7 +222,8 @@ class _View:
             albedo = box.material(
                 f, a[block][on].astype(np.float64), b[block][on].astype(np.float64)
             )
-            colour[block][on] = albedo * self.light.shade(_face_normals(box, f))
+            # six faces, six shades: each pixel takes its face's
+            colour[block][on] = albedo * self.light.shade(_face_normals(box, np.arange(6)))[f]
         return colour, depth, (owner == -1) & (face == 4)
 
     def _distort(self, canvas: np.ndarray) -> np.ndarray:
