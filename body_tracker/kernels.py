@@ -725,14 +725,13 @@ def area_sums(
     """Per-limb sums of the area measurements over the visible interior samples.
 
     Per-limb sums over each particle's visible interior samples of: the foreground
-    map (if given), the ridge map of the limb's level at the limb normal's orientation
-    (if given) and template agreement 1 - mean |colour - reference| (if given; counted
-    only where the reference was visible).
+    map (unless None), the ridge map of the limb's level at the limb normal's orientation
+    (unless None) and template agreement 1 - mean |colour - reference| (unless
+    ``colours`` is None; counted only where the reference was visible).  A None map is
+    known when the loop compiles: each combination gets its own loop, with no test per
+    sample for the measurements it does not take.
     """
     n_part, n_limbs = params.shape[0], params.shape[1]
-    use_fg = foreground.size > 0
-    use_ridge = ridge_maps.size > 0
-    use_tpl = colours.size > 0
     plane = rw * rh
     bins = bounds.shape[0]
     counts = np.zeros((n_part, n_limbs), np.int64)
@@ -747,11 +746,11 @@ def area_sums(
         slab = np.empty((n_limbs, SLAB))  # _slabs sets each limb's candidates' rows
         for k in range(n_limbs):
             lk = _limb(pn, k)
-            ridge_off = (
-                (ridge_level[k] * plane * bins + _orientation_bin(pn[k, NX], pn[k, NY], bounds))
-                if use_ridge
-                else 0
-            )
+            ridge_off = 0
+            if ridge_maps is not None:
+                ridge_off = ridge_level[k] * plane * bins + _orientation_bin(
+                    pn[k, NX], pn[k, NY], bounds
+                )
             count = n_cand[n, k] if occlusion else 0
             _slabs(pn, n, k, count, cand, band, span, slab)
             cnt = 0
@@ -768,11 +767,11 @@ def area_sums(
                         continue
                     q = _pixel(x, y, x0, y0, rw, rh)
                     cnt += 1
-                    if use_fg:
+                    if foreground is not None:
                         fg_acc += foreground[q]
-                    if use_ridge:
+                    if ridge_maps is not None:
                         ridge_acc += ridge_maps[ridge_off + q * bins]
-                    if use_tpl and reference_ok[j]:
+                    if colours is not None and reference_ok[j]:
                         d = 0.0
                         for c in range(channels):
                             d += abs(colours[q * channels + c] - reference[j * channels + c])
