@@ -725,13 +725,16 @@ def area_sums(
     """Per-limb sums of the area measurements over the visible interior samples.
 
     Per-limb sums over each particle's visible interior samples of: the foreground
-    map (unless None), the ridge map of the limb's level at the limb normal's orientation
-    (unless None) and template agreement 1 - mean |colour - reference| (unless
-    ``colours`` is None; counted only where the reference was visible).  A None map is
-    known when the loop compiles: each combination gets its own loop, with no test per
-    sample for the measurements it does not take.
+    map (if not empty), the ridge map of the limb's level at the limb normal's orientation
+    (if not empty) and template agreement 1 - mean |colour - reference| (if ``colours``
+    is not empty; counted only where the reference was visible).  ``ridge_maps`` and
+    ``colours`` may also be None, which the compiler knows: that loop has no test per
+    sample for them (measurements.measure passes None for edge + background alone).
     """
     n_part, n_limbs = params.shape[0], params.shape[1]
+    use_fg = foreground.size > 0
+    use_ridge = ridge_maps is not None and ridge_maps.size > 0
+    use_tpl = colours is not None and colours.size > 0
     plane = rw * rh
     bins = bounds.shape[0]
     counts = np.zeros((n_part, n_limbs), np.int64)
@@ -747,7 +750,7 @@ def area_sums(
         for k in range(n_limbs):
             lk = _limb(pn, k)
             ridge_off = 0
-            if ridge_maps is not None:
+            if ridge_maps is not None and use_ridge:
                 ridge_off = ridge_level[k] * plane * bins + _orientation_bin(
                     pn[k, NX], pn[k, NY], bounds
                 )
@@ -767,11 +770,11 @@ def area_sums(
                         continue
                     q = _pixel(x, y, x0, y0, rw, rh)
                     cnt += 1
-                    if foreground is not None:
+                    if use_fg:
                         fg_acc += foreground[q]
-                    if ridge_maps is not None:
+                    if ridge_maps is not None and use_ridge:
                         ridge_acc += ridge_maps[ridge_off + q * bins]
-                    if colours is not None and reference_ok[j]:
+                    if colours is not None and use_tpl and reference_ok[j]:
                         d = 0.0
                         for c in range(channels):
                             d += abs(colours[q * channels + c] - reference[j * channels + c])

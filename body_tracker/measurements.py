@@ -572,15 +572,14 @@ def measure(
         out["edge"] = _mean(sums, counts)
     if "area" in wanted:
         lay = area_layout(proj, sampling)
-        # a measurement not taken passes None: the compiled loop then leaves it out
-        fg = frame.map("foreground").ravel() if "background" in names else None
-        ridge_maps, levels = None, np.zeros(proj.n_limbs, np.int64)
+        fg = frame.map("foreground").ravel() if "background" in names else _EMPTY
+        ridge_maps, levels = _EMPTY, np.zeros(proj.n_limbs, np.int64)
         if "ridge" in names:
             per_limb = ridge_levels(proj.extents()[1], LEVELS)
             used = sorted(set(per_limb.tolist()))
             ridge_maps = np.concatenate([frame.map("ridge", lv).ravel() for lv in used])
             levels = np.array([used.index(lv) for lv in per_limb], np.int64)
-        colours, channels, ref, ref_ok = None, 1, _EMPTY, np.zeros(lay.size, bool)
+        colours, channels, ref, ref_ok = _EMPTY, 1, _EMPTY, np.zeros(lay.size, bool)
         if "template" in names:
             if template is None:
                 raise ValueError("the template measurement needs the first frame's template")
@@ -588,6 +587,10 @@ def measure(
             colours, channels = c.ravel(), c.shape[2]
             ref, ref_ok = template.lookup(lay)
             ref = np.ascontiguousarray(ref).ravel()
+        if "ridge" not in names and "template" not in names:
+            # the common case, background alone: a loop compiled without the other two (one
+            # more compiled loop, not one per combination)
+            ridge_maps = colours = None
         counts, fg_s, ridge_s, tpl_s, tpl_n = kernels.area_sums(
             params,
             *lay.runs_args,

@@ -167,6 +167,32 @@ def test_measurements_equal_the_reference(scene, cam, exposure):
     )  # seen and unseen limbs both occur
 
 
+@pytest.mark.parametrize("cam", CAMERAS[::3], ids=lambda c: c.name)
+def test_background_alone_equals_the_reference(scene, cam):
+    """Edge + background alone runs the interior loop compiled without ridge and template."""
+    model, states = scene["model"], scene["states"]
+    pyr, bg = Pyramid(scene["image"]), Pyramid(scene["background"])
+    geom = model.limb_geometry(states)
+    proj = project_limbs(cam, geom)
+    names = ("edge", "background")
+    fast = M.measure(M.CameraFrame(pyr, bg, 0.12), proj, names, Sampling(), True)
+    slow = ref.measure(
+        cam,
+        geom,
+        pyr,
+        bg,
+        names,
+        edge_layout(proj, Sampling()),
+        area_layout(proj, Sampling()),
+        0.12,
+        None,
+    )
+    for name in names:
+        np.testing.assert_array_equal(fast[name][1], slow[name][1], err_msg=name)
+        np.testing.assert_allclose(fast[name][0], slow[name][0], atol=TOL, err_msg=name)
+    assert fast["background"][0].max() > 0.5  # the foreground is read
+
+
 def test_template_capture_reads_the_first_frame(scene):
     cam, model = CAMERAS[0], scene["model"]
     pyr = Pyramid(scene["image"])

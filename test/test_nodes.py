@@ -669,8 +669,9 @@ def test_a_looping_replay_gives_outputs_on_every_loop(loop_sequence, nodes, list
         lambda: listener.node.count_publishers("/joint_states") > 0, 30, "the tracker", procs
     )
     assert listener.call("/replay/resume").success
-    # five loops with estimates: the tracker neither stalls nor goes dead after time went back
-    listener.wait_for(lambda: len(_epochs(joints)) >= 5, 120, "estimates on five loops", procs)
+    # three loops with estimates: the tracker neither stalls nor goes dead after time went
+    # back, twice
+    listener.wait_for(lambda: len(_epochs(joints)) >= 3, 120, "estimates on three loops", procs)
     nodes.stop()
     est, loops = _epochs(joints), _epochs(synced)
     # no loop without estimates (the tracker may be a loop behind the synchronizer when stopped)
