@@ -788,40 +788,81 @@ def area_sums(
     return counts, fg_sums, ridge_sums, tpl_sums, tpl_counts
 
 
+COVER_CELL = 16.0  # pixels: the grid coverage files the foreground points in
+
+
+@njit(cache=True, nogil=True)
+def _point_grid(px, py, cell):
+    """The points filed by grid cell: origin, size, cell starts (CSR) and point order."""
+    n_pts = px.size
+    gx0, gy0 = math.floor(px.min()), math.floor(py.min())
+    nx = int((px.max() - gx0) // cell) + 1
+    ny = int((py.max() - gy0) // cell) + 1
+    key = np.empty(n_pts, np.int64)
+    for q in range(n_pts):
+        key[q] = int((py[q] - gy0) // cell) * nx + int((px[q] - gx0) // cell)
+    order = np.argsort(key, kind="mergesort")
+    starts = np.zeros(nx * ny + 1, np.int64)
+    for q in range(n_pts):
+        starts[key[q] + 1] += 1
+    for c in range(nx * ny):
+        starts[c + 1] += starts[c]
+    return gx0, gy0, nx, ny, starts, order
+
+
 @njit(**_FAST)
 def coverage(params, px, py, margin):
-    """Fraction (N,) of the points (px, py) inside some limb's straight band (+ margin)."""
+    """Fraction (N,) of the points (px, py) inside some limb's straight band (+ margin).
+
+    Each limb tests only the points filed in the grid cells its box (+ margin) overlaps,
+    and a point once covered is not tested again: the cost follows the points near each
+    limb, not all points times all limbs.
+    """
     n_part, n_limbs = params.shape[0], params.shape[1]
     n_pts = px.size
     out = np.zeros(n_part)
+    if n_pts == 0:
+        return out
+    gx0, gy0, nx, ny, starts, order = _point_grid(px, py, COVER_CELL)
     all_boxes = np.empty((n_part, n_limbs, 4))
+    seen = np.zeros((n_part, n_pts), np.bool_)
     for n in prange(n_part):
         pn = params[n]
         boxes = all_boxes[n]
         _boxes(pn, boxes)
+        hit = seen[n]
         covered = 0
-        for q in range(n_pts):
-            x, y = px[q], py[q]
-            for m in range(n_limbs):
-                if (
-                    x < boxes[m, 0] - margin
-                    or x > boxes[m, 2] + margin
-                    or y < boxes[m, 1] - margin
-                    or y > boxes[m, 3] + margin
-                ):
-                    continue
-                dx = pn[m, P2X] - pn[m, P0X]
-                dy = pn[m, P2Y] - pn[m, P0Y]
-                length = max(math.sqrt(dx * dx + dy * dy), 1e-6)
-                rx = x - pn[m, P0X]
-                ry = y - pn[m, P0Y]
-                u = (rx * dx + ry * dy) / (length * length)
-                if u < 0.0 or u > 1.0:
-                    continue
-                if abs(rx * dy - ry * dx) / length <= pn[m, H0] + u * pn[m, DH] + margin:
-                    covered += 1
-                    break
-        out[n] = covered / n_pts if n_pts else 0.0
+        for m in range(n_limbs):
+            bx0, by0 = boxes[m, 0] - margin, boxes[m, 1] - margin
+            bx1, by1 = boxes[m, 2] + margin, boxes[m, 3] + margin
+            if not (bx0 <= bx1 and by0 <= by1):
+                continue  # no box (a limb not finite)
+            fx0, fx1 = (bx0 - gx0) / COVER_CELL, (bx1 - gx0) / COVER_CELL
+            fy0, fy1 = (by0 - gy0) / COVER_CELL, (by1 - gy0) / COVER_CELL
+            if fx1 < 0.0 or fy1 < 0.0 or fx0 >= nx or fy0 >= ny:
+                continue  # clamped before the cast: a box may lie far off
+            cx0, cx1 = int(max(fx0, 0.0)), int(min(fx1, nx - 1.0))
+            cy0, cy1 = int(max(fy0, 0.0)), int(min(fy1, ny - 1.0))
+            dx = pn[m, P2X] - pn[m, P0X]
+            dy = pn[m, P2Y] - pn[m, P0Y]
+            length = max(math.sqrt(dx * dx + dy * dy), 1e-6)
+            for cy in range(cy0, cy1 + 1):
+                for i in range(starts[cy * nx + cx0], starts[cy * nx + cx1 + 1]):
+                    q = order[i]
+                    if hit[q]:
+                        continue
+                    x, y = px[q], py[q]
+                    if x < bx0 or x > bx1 or y < by0 or y > by1:
+                        continue
+                    rx = x - pn[m, P0X]
+                    ry = y - pn[m, P0Y]
+                    u = (rx * dx + ry * dy) / (length * length)
+                    if u < 0.0 or u > 1.0:
+                        continue
+                    if abs(rx * dy - ry * dx) / length <= pn[m, H0] + u * pn[m, DH] + margin:
+                        hit[q] = True
+                        covered += 1
+        out[n] = covered / n_pts
     return out
 
 
