@@ -128,6 +128,27 @@ def test_positions_and_visibility_equal_the_reference(scene, cam, occlusion):
         assert hidden == 0
 
 
+def _equal_to_the_reference(frame, cam, geom, proj, names, template=None, gain=False):
+    """Assert the fast path's measurements of ``frame`` equal the reference's; return them."""
+    fast = M.measure(frame, proj, names, Sampling(), True, template)
+    slow = ref.measure(
+        cam,
+        geom,
+        frame.pyramid,
+        frame.background,
+        names,
+        edge_layout(proj, Sampling()),
+        area_layout(proj, Sampling()),
+        0.12,
+        template,
+        exposure=frame.exposure if gain else None,
+    )
+    for name in names:
+        np.testing.assert_array_equal(fast[name][1], slow[name][1], err_msg=name)
+        np.testing.assert_allclose(fast[name][0], slow[name][0], atol=TOL, err_msg=name)
+    return fast
+
+
 @pytest.mark.parametrize("exposure", M.EXPOSURES)
 @pytest.mark.parametrize("cam", CAMERAS, ids=lambda c: c.name)
 def test_measurements_equal_the_reference(scene, cam, exposure):
@@ -146,22 +167,7 @@ def test_measurements_equal_the_reference(scene, cam, exposure):
     if exposure == "gain":
         assert np.ptp(frame.exposure.gain) > 0.2 and np.ptp(frame.exposure.contrast) > 0.2
     names = ("edge", "ridge", "background", "template")
-    fast = M.measure(frame, proj, names, Sampling(), True, template)
-    slow = ref.measure(
-        cam,
-        geom,
-        pyr,
-        bg,
-        names,
-        edge_layout(proj, Sampling()),
-        area_layout(proj, Sampling()),
-        0.12,
-        template,
-        exposure=frame.exposure if exposure == "gain" else None,
-    )
-    for name in names:
-        np.testing.assert_array_equal(fast[name][1], slow[name][1], err_msg=name)
-        np.testing.assert_allclose(fast[name][0], slow[name][0], atol=TOL, err_msg=name)
+    fast = _equal_to_the_reference(frame, cam, geom, proj, names, template, exposure == "gain")
     assert (
         fast["edge"][1][:-1].any() and not fast["edge"][1].all()
     )  # seen and unseen limbs both occur
@@ -174,22 +180,8 @@ def test_background_alone_equals_the_reference(scene, cam):
     pyr, bg = Pyramid(scene["image"]), Pyramid(scene["background"])
     geom = model.limb_geometry(states)
     proj = project_limbs(cam, geom)
-    names = ("edge", "background")
-    fast = M.measure(M.CameraFrame(pyr, bg, 0.12), proj, names, Sampling(), True)
-    slow = ref.measure(
-        cam,
-        geom,
-        pyr,
-        bg,
-        names,
-        edge_layout(proj, Sampling()),
-        area_layout(proj, Sampling()),
-        0.12,
-        None,
-    )
-    for name in names:
-        np.testing.assert_array_equal(fast[name][1], slow[name][1], err_msg=name)
-        np.testing.assert_allclose(fast[name][0], slow[name][0], atol=TOL, err_msg=name)
+    frame = M.CameraFrame(pyr, bg, 0.12)
+    fast = _equal_to_the_reference(frame, cam, geom, proj, ("edge", "background"))
     assert fast["background"][0].max() > 0.5  # the foreground is read
 
 
