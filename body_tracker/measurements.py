@@ -573,13 +573,15 @@ def measure(
     if "area" in wanted:
         lay = area_layout(proj, sampling)
         fg = frame.map("foreground").ravel() if "background" in names else _EMPTY
-        ridge_maps, levels = _EMPTY, np.zeros(proj.n_limbs, np.int64)
+        ridge_maps: np.ndarray | None = _EMPTY
+        levels = np.zeros(proj.n_limbs, np.int64)
         if "ridge" in names:
             per_limb = ridge_levels(proj.extents()[1], LEVELS)
             used = sorted(set(per_limb.tolist()))
             ridge_maps = np.concatenate([frame.map("ridge", lv).ravel() for lv in used])
             levels = np.array([used.index(lv) for lv in per_limb], np.int64)
-        colours, channels, ref, ref_ok = _EMPTY, 1, _EMPTY, np.zeros(lay.size, bool)
+        colours: np.ndarray | None = _EMPTY
+        channels, ref, ref_ok = 1, _EMPTY, np.zeros(lay.size, bool)
         if "template" in names:
             if template is None:
                 raise ValueError("the template measurement needs the first frame's template")

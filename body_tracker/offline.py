@@ -21,6 +21,7 @@ import numpy as np
 from . import plots
 from .calibration import load_calibration
 from .errors import InputError
+from .initialisation import AUTO, TRAVEL_FRAMES
 from .joints import check_pose, read_joints, write_joints
 from .measurements import NEEDS_BACKGROUND
 from .mobo import MoboSequence, temporal_median
@@ -75,9 +76,6 @@ def _initial_row(path: Path, start: int) -> tuple[np.ndarray, str]:
     return check_pose(row, where), where
 
 
-AUTO = "auto"  # --init auto: the initial pose from the foreground (initialisation.py)
-
-
 def _auto_initial(job: TrackJob, cameras, seq: MoboSequence, backgrounds, stop: int):
     """Return the initial pose found automatically, with a note of where it came from.
 
@@ -106,9 +104,6 @@ def _auto_initial(job: TrackJob, cameras, seq: MoboSequence, backgrounds, stop: 
     return check_pose(
         a.joints, "the auto initialisation"
     ), f"auto initialisation of frame {job.start}"
-
-
-TRAVEL_FRAMES = 10
 
 
 def _backgrounds(seq: MoboSequence) -> tuple[list, dict]:

@@ -599,7 +599,8 @@ SETTINGS: tuple[Setting, ...] = (
         "initial_pose",
         str,
         "",
-        "joints CSV holding the initial pose (or give initial_joints)",
+        "joints CSV holding the initial pose (or give initial_joints), or 'auto': found from "
+        "the foreground of the first sets (needs backgrounds; initialisation.py)",
         group="node",
         cli=None,
         reason=_NODE,

@@ -118,7 +118,8 @@
     spread_angle: 0.2
 
     # the node's own
-    # initial_pose: joints CSV holding the initial pose (or give initial_joints)
+    # initial_pose: joints CSV holding the initial pose (or give initial_joints), or 'auto': found from the
+    # foreground of the first sets (needs backgrounds; initialisation.py)
     initial_pose: ""
     # initial_frame: row (frame) of initial_pose to start from [0, 1000000000]
     initial_frame: 0

@@ -1007,3 +1007,65 @@ def test_tf_is_optional_and_camera_frames_are_the_calibrations(sequence):
         )
         world = np.array([0.3, -0.2, 1.1])
         np.testing.assert_allclose(r @ cam.to_camera(world) + pos, world, atol=1e-9)
+
+
+# -- initial_pose auto ----------------------------------------------------------------
+
+
+@pytest.fixture(scope="module")
+def auto_sequence(tmp_path_factory):
+    """A walk one set longer than the auto initialisation holds (its first and its 11th)."""
+    return synthesize(tmp_path_factory.mktemp("auto_seq"), frames=12, seed=1)
+
+
+def test_initial_pose_auto_tracks_from_the_first_set(auto_sequence, nodes, listener, tmp_path):
+    """The tracker finds the person in the first sets, then tracks every set it held.
+
+    Bound as for ``track --init auto`` on a synthetic walk: 110 mm mean (offline 66 mm).
+    """
+    seq = auto_sequence
+    cams = list(seq.cameras)
+    mobo = MoboSequence(seq.root, SUBJECT, WALK, cams)
+    result_csv = tmp_path / "auto.csv"
+    joints = listener.record(JointState, "/joint_states", depth=100)
+    procs = [
+        nodes.start(
+            "synchronizer",
+            ros_param("cameras", cams)
+            + ros_param("queue_size", 30)
+            + ros_param("wait_for_subscribers", 1),
+        ),
+        nodes.start(
+            "tracker",
+            ["--params-file", str(seq.calibration_path)]
+            + ros_param("initial_pose", "auto")
+            + ros_param("model", "walking")
+            + ros_param("particles", 300)
+            + ros_param("backgrounds", [str(mobo.background_files(c)[0]) for c in cams])
+            + ros_param("process_every_set", True)
+            + ros_param("max_queued_sets", 20)
+            + ros_param("output_csv", result_csv),
+        ),
+        nodes.start(
+            "replay", replay_args(seq, start_paused=True, rate=0.5, wait_for_subscribers=1)
+        ),
+    ]
+    listener.wait_subscribed(image_topics(seq) + image_topics(seq, "/synchronized"), procs=procs)
+    listener.wait_for(
+        lambda: listener.node.count_publishers("/joint_states") > 0, 30, "the tracker", procs
+    )
+    assert listener.call("/replay/resume").success
+    listener.wait_for(lambda: len(joints) >= 12, 240, "12 JointState messages", procs)
+    nodes.stop()
+    got = [stamp_to_ns(m.header.stamp) for _, m in joints]
+    assert got[:12] == [round(k * 1e9 / FPS) for k in range(12)]  # from the first set on
+    log = nodes.log("tracker")
+    assert "auto initialisation: stature" in log and "Traceback" not in log, log
+    ev = evaluate(read_joints(result_csv), read_joints(seq.truth_path))
+    assert ev.frames == 12 and ev.mean_mm < 110.0, ev.mean_mm
+
+
+def test_initial_pose_auto_without_backgrounds_is_one_line(sequence):
+    _refused(
+        "tracker", _tracker_args(sequence, initial_pose="auto"), "initial_pose", "backgrounds"
+    )

@@ -60,9 +60,10 @@ except ImportError:
     TFMessage = None
 
 from ..bag import optical_frame, stamp_to_ns
-from ..body import JOINT_NAMES
+from ..body import JOINT_NAMES, build_model
 from ..errors import InputError
 from ..imagemsg import ImageError, bgr_to_image_fields, image_to_bgr
+from ..initialisation import AUTO, TRAVEL_FRAMES, auto_initialise
 from ..joints import JointsAppender, check_pose, read_joints
 from ..measurements import NEEDS_BACKGROUND
 from ..mobo import read_image
@@ -177,18 +178,33 @@ class TrackerNode(Node):
         self.world_frame = self.calibration.world_frame
         cams = self.calibration.select(list(self.calibration.cameras))
         init_file, init_frame = v["initial_pose"], v["initial_frame"]
-        joints0, where = self._initial_joints(init_file, init_frame, v["initial_joints"])
-        needs_bg = any(m in NEEDS_BACKGROUND for m in config.measurements)
+        self.auto = init_file == AUTO
+        if self.auto:
+            if not backgrounds:
+                raise InputError(
+                    "parameter 'initial_pose': auto finds the person in the foreground and "
+                    "needs 'backgrounds' (one image per camera)"
+                )
+            joints0, where = None, "the auto initialisation"
+        else:
+            joints0, where = self._initial_joints(init_file, init_frame, v["initial_joints"])
+        needs_bg = self.auto or any(m in NEEDS_BACKGROUND for m in config.measurements)
         bg_images = self._backgrounds(backgrounds, cams) if needs_bg else None
+        self._config, self._cams, self._bg_images = config, cams, bg_images
+        self._joints0 = joints0
+        self._auto_sets: list = []  # the first sets, held while the auto initialisation waits
 
         def new_tracker():
+            if self._joints0 is None:
+                raise RuntimeError("no tracker before the initial pose is known")
             try:
-                return Tracker(config, cams, joints0, bg_images, init_source=where)
+                return Tracker(config, cams, self._joints0, bg_images, init_source=where)
             except ValueError as e:  # the body fit on a pose it cannot use
                 raise InputError(f"{where}: cannot fit the body model to it ({e})") from None
 
         self._new_tracker = new_tracker
-        self.tracker = new_tracker()
+        # with initial_pose auto the tracker starts once the first sets have come
+        self.tracker = new_tracker() if joints0 is not None else None
         self.on_time_jump = v["on_time_jump"]
         jump_images = v["time_jump_images"]
         self.max_waiting = v["max_waiting_sets"]
@@ -203,7 +219,7 @@ class TrackerNode(Node):
                 self.output_csv,
                 "parameter 'output_csv':",
                 {
-                    "parameter 'initial_pose'": init_file or None,
+                    "parameter 'initial_pose'": None if self.auto else (init_file or None),
                     **{f"background {k}": b for k, b in enumerate(backgrounds)},
                 },
                 create_parents=False,
@@ -220,7 +236,11 @@ class TrackerNode(Node):
         self.problems = OnceLog(self)
         self.joint_state_layout = v["joint_state_layout"]
         self.body_frame = v["body_frame"]
-        model = self.tracker.model
+        model = (
+            self.tracker.model
+            if self.tracker is not None
+            else build_model(config.model, limits=config.joint_limits)
+        )
         self._js_index = (
             list(range(model.dim)) if self.joint_state_layout == "full" else angle_dofs(model)
         )
@@ -331,7 +351,7 @@ class TrackerNode(Node):
         if progress > 0:
             self.create_timer(progress, self._log_progress)
         self.get_logger().info(
-            f"tracking {self.tracker.model.name} ({self.tracker.model.dim} DOF) "
+            f"tracking {model.name} ({model.dim} DOF) "
             f"with {config.particles} particles, "
             f"measurements {', '.join(config.measurements)}{self._measurement_note}, "
             f"cameras {', '.join(self.cameras)}; "
@@ -378,7 +398,7 @@ class TrackerNode(Node):
 
     # -- input --------------------------------------------------------------------
     def _on_camera_info(self, i: int, msg: CameraInfo) -> None:
-        cam = self.tracker.cameras[i]
+        cam = self._cams[i]
         if (msg.width, msg.height) != (cam.width, cam.height):
             self.problems(
                 camera_topic(self.cameras[i], "camera_info"),
@@ -498,7 +518,7 @@ class TrackerNode(Node):
                 if epoch != self._worker_epoch:
                     self._worker_epoch = epoch
                     self._t0_stamp = None
-                    if self.on_time_jump == "initial_pose":
+                    if self.on_time_jump == "initial_pose" and self._joints0 is not None:
                         self.tracker = self._new_tracker()
                 self._process(stamp, msgs)
             except Exception as e:  # a bug must not silently stop tracking: report it, go on
@@ -516,8 +536,59 @@ class TrackerNode(Node):
                 self.stats["rejected"] += 1
                 self.problems(topic, e.kind, str(e))
                 return
+        if self.tracker is None:
+            self._auto_initialise(stamp, msgs, images)
+            return
+        self._track(stamp, msgs, images)
+
+    def _active(self) -> Tracker:
+        """The tracker; there is one once the initial pose is known (initial_pose auto)."""
+        if self.tracker is None:
+            raise RuntimeError("no tracker before the initial pose is known")
+        return self.tracker
+
+    def _auto_initialise(self, stamp: int, msgs, images) -> None:
+        """Hold the first sets; with enough, find the initial pose and track them all.
+
+        As ``body-tracker track --init auto``: the pose from the first set's foreground,
+        the direction of travel from the set TRAVEL_FRAMES later.
+        """
+        self._auto_sets.append((stamp, msgs, images))
+        if len(self._auto_sets) == 1:
+            self.get_logger().info(
+                f"auto initialisation: holding the first {TRAVEL_FRAMES + 1} sets"
+            )
+        if len(self._auto_sets) <= TRAVEL_FRAMES:
+            return
+        held, self._auto_sets = self._auto_sets, []
+        cfg = self._config
         try:
-            est = self.tracker.step(images)
+            found = auto_initialise(
+                self._cams,
+                held[0][2],
+                list(self._bg_images or ()),
+                model=cfg.model,
+                later=[held[-1][2]],
+                config=cfg,
+            )
+            self._joints0 = check_pose(found.joints, "the auto initialisation")
+            self.tracker = self._new_tracker()
+        except (InputError, ValueError) as e:  # no person found yet: try the next sets
+            self.get_logger().warning(f"auto initialisation failed ({e}); trying the next sets")
+            return
+        self.get_logger().info(
+            f"auto initialisation: stature {found.stature:.2f} m, yaw "
+            f"{np.degrees(found.yaw):.0f} deg (facing by {found.facing}), model/foreground "
+            f"overlap {found.score:.2f}; tracking from the first held set"
+        )
+        self.robot_description = model_urdf(self._active().model, base_link=self.body_frame)
+        self.pub_description.publish(String(data=self.robot_description))
+        for item in held:
+            self._track(*item)
+
+    def _track(self, stamp: int, msgs, images) -> None:
+        try:
+            est = self._active().step(images)
         except InputError as e:
             self.stats["rejected"] += 1
             topic = (
@@ -546,7 +617,7 @@ class TrackerNode(Node):
 
     # -- output ---------------------------------------------------------------------
     def _publish(self, stamp: int, est, images, header_stamp) -> None:
-        model = self.tracker.model
+        model = self._active().model
         js = JointState()
         js.header.stamp = header_stamp
         js.header.frame_id = self.world_frame
@@ -599,7 +670,7 @@ class TrackerNode(Node):
             others = est.top_states[: self.overlay_particles]
             tiles = [
                 draw_pose(img, model, cam, est.state, others, cam.name)
-                for img, cam in zip(images, self.tracker.cameras)
+                for img, cam in zip(images, self._active().cameras)
             ]
             for pub, tile, cam in zip(self.pub_overlays, tiles, self.cameras):
                 msg = Image(**bgr_to_image_fields(tile))
@@ -617,9 +688,9 @@ class TrackerNode(Node):
         self._publish_diagnostics(est)
 
     def _markers(self, state, header) -> MarkerArray:
-        geom = self.tracker.model.limb_geometry(state[None])
+        geom = self._active().model.limb_geometry(state[None])
         out = MarkerArray()
-        for li, limb in enumerate(self.tracker.model.limbs):
+        for li, limb in enumerate(self._active().model.limbs):
             a, b = geom.start[0, li], geom.end[0, li]
             axis = (b - a) / np.linalg.norm(b - a)
             # rotation taking z to the limb axis, x to its first cross-section axis
@@ -659,7 +730,7 @@ class TrackerNode(Node):
                 status=est.status,
                 support=" ".join(f"{v:.2f}" for v in est.support),
             )
-            mon = self.tracker.monitor
+            mon = self._active().monitor
             if mon is not None:
                 values.update(losses=mon.losses, recoveries=mon.recoveries)
             if est.status == "lost":
