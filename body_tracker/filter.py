@@ -108,6 +108,7 @@ class ParticleFilter:
         self.states = s
         self.previous = s.copy()
         self.log_weights = np.full(self.n, -np.log(self.n))
+        self.prior.reset(state)
 
     def step(self, log_likelihood, top_k: int = 10) -> Estimate:
         """One frame.
@@ -137,13 +138,14 @@ class ParticleFilter:
             pick = resample(self.resampling, w, self.n, self.rng)
             parents = parents[pick]
             scale = self.anneal_scale**layer
-            noise = self.rng.standard_normal(moved.shape) * self.prior.noise_sigma * scale
-            moved = self.model.clip(moved[pick] + noise)
+            moved = self.prior.perturb(moved[pick], scale, self.rng)
             carried = np.full(self.n, -np.log(self.n))
             ll = self._evaluate(log_likelihood, moved, layer)
         self.log_weights = normalise_log(carried + self.final_exponent(carried, ll) * ll)
         self.previous, self.states = parents, moved
-        return self.estimate(top_k)
+        est = self.estimate(top_k)
+        self.prior.observe(est.mean)  # the adaptive noise and the stance foot follow it
+        return est
 
     def final_exponent(self, carried: np.ndarray, ll: np.ndarray) -> float:
         """Return the exponent of the likelihood in the final weights.
