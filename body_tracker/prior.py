@@ -11,25 +11,31 @@ reflection (body.BodyModel.clip).
 Beyond the thesis, two parts follow the published estimate (the filter hands each
 frame's estimate to :meth:`TemporalPrior.observe`):
 
-- Adaptive noise (``adapt_gain`` > 0).  Each degree of freedom's sigma follows how much
-  of the estimate's motion the drift does not predict: the innovation
-  e_t = step_t - velocity * step_t-1 of the estimate, whose running RMS r (an
-  exponential mean of e^2 over about ``adapt_frames`` frames) is what the diffusion has
-  to cover.  sigma_t = clip(adapt_gain * r, adapt_floor * sigma, adapt_ceiling * sigma),
-  with sigma the configured one (where r starts, so the first frames diffuse as without
-  adaptation).  A joint that moves gets wider noise, one that keeps still narrower, so
-  the same particles search where the motion is; the floor keeps a still joint that
-  starts moving reachable, and the ceiling bounds the feedback of a noisy estimate
-  (wide noise, a jittery estimate, wider noise).
+- Adaptive noise (``adapt_gain`` > 0).  Each degree of freedom's sigma follows the
+  estimate's recent speed: v = |phi_t - phi_t-W| / W over the last W = ``adapt_frames``
+  estimates, sigma_t = clip(adapt_gain * v, adapt_floor * sigma, adapt_ceiling * sigma)
+  with sigma the configured one (until W estimates are seen, sigma itself).  A joint
+  that moves gets wider noise, one that keeps still narrower, so the same particles
+  search where the motion is.  The speed is the net travel over W frames, not the RMS
+  of single steps: the estimate jitters from frame to frame by about half the
+  diffusion's sigma whether the joint moves or not, so a per-step RMS feeds the noise
+  back into itself (measured on the capture: every sigma at its ceiling within 15
+  frames), while the jitter's share of a W-frame travel is about 1/W of it.  The floor
+  keeps a still joint that starts moving reachable; the ceiling bounds the noise.
 - A planted stance foot (``stance_share`` > 0, models with both ankles and a root
   position).  A foot on the floor does not move: the stance foot is the lower ankle of
   the last estimate, planted unless it moved more than ``stance_speed`` between the
   last two estimates (a foot sliding on a treadmill, a shuffle).  For a random
-  ``stance_share`` of the particles the root position is shifted after each diffusion
-  (every annealing layer's too) so that the stance ankle stays where it was in that
-  particle before the diffusion: the noise of the leg's joints then moves the body
-  about the foot, as a person standing on it moves, instead of moving the foot.  The
-  other particles diffuse freely, so a wrong stance foot or a step is not ruled out.
+  ``stance_share`` of the particles, after each diffusion (every annealing layer's
+  too), the stance ankle is put back where it is held: each particle's own ankle
+  before the step (``stance_anchor: particle``) or the estimate's ankle when that foot
+  became the stance foot (``landing``).  With ``stance_method: leg`` the stance leg's
+  hip flexion, abduction and knee flexion are solved for it (:meth:`solve_leg`) and
+  the root is shifted by what the leg cannot reach; with ``root`` the whole body is
+  shifted.  Shifting the root alone turns the leg's angular noise into the body's
+  (0.08 rad at the hip moves a 0.9 m leg's far end by 7 cm, three times the root's
+  position sigma), so every planted particle's upper body diffuses far more than the
+  free ones'.  The free particles keep a wrong stance foot or a step possible.
 """
 
 from __future__ import annotations
@@ -43,6 +49,9 @@ from .errors import InputError
 from .settings import check_config, default
 
 ANKLES = ("right_ankle", "left_ankle")
+IK_STEP = 1e-4  # radians: the finite difference of the leg's Jacobian
+IK_DAMPING = 1e-3  # square metres per square radian: keeps a straight knee's step bounded
+IK_MAX_STEP = 0.2  # radians per Gauss-Newton iteration and joint
 
 
 @dataclass
@@ -56,12 +65,14 @@ class PriorConfig:
     velocity: float = default(
         "velocity"
     )  # 0: pure diffusion (the thesis); 1: full constant velocity
-    adapt_gain: float = default("adapt_gain")  # sigma per RMS of the estimate's innovation
-    adapt_frames: float = default("adapt_frames")  # frames of the running RMS
+    adapt_gain: float = default("adapt_gain")  # sigma per speed of the estimate (per frame)
+    adapt_frames: int = default("adapt_frames")  # frames the speed is measured over
     adapt_floor: float = default("adapt_floor")  # least sigma, times the configured sigma
     adapt_ceiling: float = default("adapt_ceiling")  # largest sigma, times the configured
     stance_share: float = default("stance_share")  # particles whose stance foot is planted
     stance_speed: float = default("stance_speed")  # metres per frame a planted foot moves at most
+    stance_anchor: str = default("stance_anchor")  # where the foot is held: particle, landing
+    stance_method: str = default("stance_method")  # how: leg (its angles) or root (shifted)
     sigmas: dict = field(
         default_factory=dict
     )  # per-DOF overrides by name (code-only: settings.py)
@@ -112,17 +123,26 @@ class TemporalPrior:
             if all(n in model.keypoints for n in ANKLES)
             else None
         )
+        self._leg_dofs = [
+            np.array(
+                [
+                    names.index(f"{side}_{j}")
+                    for j in ("hip_flexion", "hip_abduction", "knee_flexion")
+                    if f"{side}_{j}" in names
+                ]
+            )
+            for side in ("right", "left")
+        ]
 
     # -- what the prior remembers of the estimates -------------------------------------
     def reset(self, state: np.ndarray | None = None) -> None:
         """Forget the estimates seen; ``state`` (if given) is the first (filter.initialise)."""
         self.last: np.ndarray | None = None
-        self.last_step = np.zeros(self.model.dim)
-        # mean square innovation; starts where adapt_gain * RMS is the configured sigma
-        gain = self.config.adapt_gain
-        self.mean_square = (self.sigma / gain) ** 2 if gain > 0 else np.zeros(self.model.dim)
+        self.history: list[np.ndarray] = []  # the last adapt_frames + 1 estimates
+        self.speed: np.ndarray | None = None  # (D,) per frame, once the history is full
         self.stance: int | None = None  # index into ANKLES of the planted foot
         self._feet: np.ndarray | None = None  # (2, 3) ankles of the last estimate
+        self.anchor: np.ndarray | None = None  # (3,) the stance ankle where it landed
         if state is not None:
             self.observe(state)
 
@@ -130,19 +150,20 @@ class TemporalPrior:
         """Take the frame's published estimate (D,): adapt the noise and pick the stance foot."""
         c = self.config
         state = np.asarray(state, dtype=float)
-        if self.last is not None:
-            step = self.step_of(state, self.last)
-            if c.adapt_gain > 0:
-                e = step - c.velocity * self.last_step
-                a = 1.0 / c.adapt_frames
-                self.mean_square = (1.0 - a) * self.mean_square + a * e * e
-            self.last_step = step
         self.last = state.copy()
+        if c.adapt_gain > 0:
+            self.history = [*self.history[-c.adapt_frames :], self.last]
+            if len(self.history) > c.adapt_frames:
+                travel = self.step_of(self.history[-1], self.history[0])
+                self.speed = np.abs(travel) / c.adapt_frames
         if c.stance_share > 0 and self._ankles is not None and self._root is not None:
             feet = self.feet(state[None], 0)[0], self.feet(state[None], 1)[0]
             low = int(np.argmin([f[2] for f in feet]))
             moved = np.linalg.norm(feet[low] - self._feet[low]) if self._feet is not None else 0.0
-            self.stance = low if moved <= c.stance_speed else None
+            stance = low if moved <= c.stance_speed else None
+            if stance is None or stance != self.stance:
+                self.anchor = None if stance is None else feet[stance].copy()
+            self.stance = stance
             self._feet = np.array(feet)
 
     def feet(self, states: np.ndarray, which: int) -> np.ndarray:
@@ -157,10 +178,10 @@ class TemporalPrior:
     def adapted_sigma(self) -> np.ndarray:
         """Per-DOF sigma of one step before the recovery scale (configured, if not adapting)."""
         c = self.config
-        if c.adapt_gain <= 0:
+        if c.adapt_gain <= 0 or self.speed is None:
             return self.sigma
         return np.clip(
-            c.adapt_gain * np.sqrt(self.mean_square),
+            c.adapt_gain * self.speed,
             c.adapt_floor * self.sigma,
             c.adapt_ceiling * self.sigma,
         )
@@ -204,6 +225,48 @@ class TemporalPrior:
             np.flatnonzero(rng.random(len(after)) < share) if share < 1 else np.arange(len(after))
         )
         if len(pick):
-            shift = self.feet(before[pick], self.stance) - self.feet(after[pick], self.stance)
-            after[pick[:, None], self._root[None]] += shift
+            held = (
+                self.anchor[None]
+                if self.config.stance_anchor == "landing" and self.anchor is not None
+                else self.feet(before[pick], self.stance)
+            )
+            moved = after[pick]
+            if self.config.stance_method == "leg":
+                moved = self.solve_leg(moved, held, self.stance)
+            # the root takes what the leg cannot reach (all of it with the root method)
+            moved[:, self._root] += held - self.feet(moved, self.stance)
+            after[pick] = moved
         return after
+
+    def solve_leg(
+        self, states: np.ndarray, target: np.ndarray, which: int, iterations: int = 4
+    ) -> np.ndarray:
+        """``states`` with leg ``which``'s hip and knee angles set to put its ankle at ``target``.
+
+        Damped Gauss-Newton over the particles at once on the hip's flexion (and
+        abduction, where the model has it) and the knee's flexion, kept within their
+        limits (the hip's rotation and the rest of the body stay as they are); a target out
+        of the leg's reach is approached as closely as the limits let.
+        """
+        dofs = self._leg_dofs[which]
+        x = np.array(states, dtype=float, copy=True)
+        lo, hi = self.model.low[dofs], self.model.high[dofs]
+        eye = IK_DAMPING * np.eye(len(dofs))
+        best, best_miss = x.copy(), np.full(len(x), np.inf)
+        for k in range(iterations + 1):
+            foot = self.feet(x, which)
+            miss = np.linalg.norm(target - foot, axis=-1)
+            better = miss < best_miss  # keep each particle's closest iterate
+            best[better], best_miss[better] = x[better], miss[better]
+            if k == iterations:
+                break
+            jac = np.empty((len(x), 3, len(dofs)))
+            for a, d in enumerate(dofs):
+                moved = x.copy()
+                moved[:, d] += IK_STEP
+                jac[:, :, a] = (self.feet(moved, which) - foot) / IK_STEP
+            jt = jac.transpose(0, 2, 1)
+            dq = np.linalg.solve(jt @ jac + eye, jt @ (target - foot)[..., None])[..., 0]
+            dq = np.clip(dq, -IK_MAX_STEP, IK_MAX_STEP)  # a linearisation holds that far
+            x[:, dofs] = np.clip(x[:, dofs] + dq, lo, hi)
+        return best

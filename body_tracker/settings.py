@@ -376,20 +376,20 @@ SETTINGS: tuple[Setting, ...] = (
         "adapt_gain",
         float,
         0.0,
-        "prior: adaptive noise, each DOF's sigma this many times the running RMS of the "
-        "estimate's unpredicted step (0: off, the configured sigmas)",
+        "prior: adaptive noise, each DOF's sigma this many times the estimate's recent "
+        "speed per frame (0: off, the configured sigmas)",
         "prior.adapt_gain",
         low=0.0,
         high=100.0,
     ),
     Setting(
         "adapt_frames",
-        float,
-        10.0,
-        "prior: frames the adaptive noise's running RMS spans",
+        int,
+        10,
+        "prior: frames over which the adaptive noise measures the estimate's speed",
         "prior.adapt_frames",
-        low=1.0,
-        high=10_000.0,
+        low=1,
+        high=1000,
     ),
     Setting(
         "adapt_floor",
@@ -427,6 +427,24 @@ SETTINGS: tuple[Setting, ...] = (
         "prior.stance_speed",
         low=0.0,
         high=math.inf,
+    ),
+    Setting(
+        "stance_anchor",
+        str,
+        "particle",
+        "prior: where a planted foot is held: particle (each particle's ankle before the "
+        "step) or landing (the estimate's ankle when it became the stance foot)",
+        "prior.stance_anchor",
+        choices=("particle", "landing"),
+    ),
+    Setting(
+        "stance_method",
+        str,
+        "leg",
+        "prior: how a planted foot is held: leg (the stance leg's hip and knee angles "
+        "solved for it) or root (the whole body shifted)",
+        "prior.stance_method",
+        choices=("leg", "root"),
     ),
     # -- measurements and likelihoods ----------------------------------------------------
     Setting(

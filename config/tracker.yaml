@@ -49,11 +49,11 @@
     # velocity: prior: damped constant velocity (0: pure diffusion, the thesis; 1: full constant
     # velocity) [0, 1]
     velocity: 0.5
-    # adapt_gain: prior: adaptive noise, each DOF's sigma this many times the running RMS of the
-    # estimate's unpredicted step (0: off, the configured sigmas) [0, 100]
+    # adapt_gain: prior: adaptive noise, each DOF's sigma this many times the estimate's recent speed per
+    # frame (0: off, the configured sigmas) [0, 100]
     adapt_gain: 0.0
-    # adapt_frames: prior: frames the adaptive noise's running RMS spans [1, 10000]
-    adapt_frames: 10.0
+    # adapt_frames: prior: frames over which the adaptive noise measures the estimate's speed [1, 1000]
+    adapt_frames: 10
     # adapt_floor: prior: adaptive noise at least this times the configured sigma [0, 1]
     adapt_floor: 0.5
     # adapt_ceiling: prior: adaptive noise at most this times the configured sigma [1, 100]
@@ -64,6 +64,12 @@
     # stance_speed: prior: metres per frame the estimate's stance ankle may move and still be planted [0,
     # inf]
     stance_speed: 0.03
+    # stance_anchor: prior: where a planted foot is held: particle (each particle's ankle before the step) or
+    # landing (the estimate's ankle when it became the stance foot) (one of particle, landing)
+    stance_anchor: particle
+    # stance_method: prior: how a planted foot is held: leg (the stance leg's hip and knee angles solved for
+    # it) or root (the whole body shifted) (one of leg, root)
+    stance_method: leg
     # measurements: subset of edge, ridge, background, template, coverage (empty: the thesis's four for
     # walking and full, else edge and background; the node leaves out background and coverage
     # while 'backgrounds' is empty)

@@ -107,41 +107,47 @@ def test_off_by_default_the_prior_is_the_plain_diffusion():
     np.testing.assert_array_equal(prior.noise_sigma, prior.sigma)
 
 
-def test_adaptive_sigma_rises_after_large_steps_and_falls_back():
+def test_adaptive_sigma_rises_while_a_joint_moves_and_falls_back():
     model = _model()
-    c = PriorConfig(adapt_gain=2.0, adapt_frames=5.0, adapt_floor=0.5, adapt_ceiling=2.0)
+    c = PriorConfig(adapt_gain=2.0, adapt_frames=5, adapt_floor=0.5, adapt_ceiling=2.0)
     prior = TemporalPrior(model, c)
     state = model.neutral_state()
     prior.reset(state)
-    np.testing.assert_allclose(prior.noise_sigma, prior.sigma)  # starts at the configured
     elbow, knee = model.dof_index("right_elbow_flexion"), model.dof_index("left_knee_flexion")
-    rising = []
-    for t in range(1, 16):  # the elbow swings by 0.3 rad a frame, back and forth
-        s = state.copy()
-        s[elbow] = 0.8 + 0.3 * (-1) ** t
+    s = state.copy()
+    for t in range(1, 5):  # until five frames are seen: the configured sigma
+        s[elbow] += 0.1  # the elbow bends by 0.1 rad a frame
         prior.observe(s)
-        rising.append(prior.noise_sigma[elbow])
-    assert rising[-1] == pytest.approx(2.0 * prior.sigma[elbow])  # up to the ceiling
+        np.testing.assert_array_equal(prior.noise_sigma, prior.sigma)
+    for t in range(5, 12):
+        s[elbow] += 0.1
+        prior.observe(s)
+    assert prior.noise_sigma[elbow] == pytest.approx(2.0 * prior.sigma[elbow])  # the ceiling
     assert prior.noise_sigma[knee] == pytest.approx(0.5 * prior.sigma[knee])  # still: the floor
-    for _ in range(60):  # the elbow keeps still
+    s[elbow] += 0.03  # 0.03 rad a frame: gain 2 gives 0.06 rad, between floor and ceiling
+    prior.observe(s)
+    for t in range(5):
+        s[elbow] += 0.03
+        prior.observe(s)
+    assert prior.noise_sigma[elbow] == pytest.approx(0.06)
+    for _ in range(5):  # the elbow keeps still
         prior.observe(s)
     assert prior.noise_sigma[elbow] == pytest.approx(0.5 * prior.sigma[elbow])
     prior.scale = 3.0  # recovery's widening still applies on top
     assert prior.noise_sigma[elbow] == pytest.approx(1.5 * prior.sigma[elbow])
 
 
-def test_adaptive_noise_follows_the_unpredicted_step_only():
-    """Steady motion is the drift's: with full velocity it does not widen the noise."""
+def test_frame_to_frame_jitter_does_not_widen_the_noise():
+    """An estimate that jitters about a still pose is not a moving joint."""
     model = _model()
-    prior = TemporalPrior(model, PriorConfig(adapt_gain=2.0, velocity=1.0, adapt_frames=3.0))
+    prior = TemporalPrior(model, PriorConfig(adapt_gain=2.0, adapt_frames=10))
     state = model.neutral_state()
     prior.reset(state)
-    x = model.dof_index("x")
-    for t in range(1, 20):
-        s = state.copy()
-        s[x] += 0.1 * t  # 10 cm a frame, steadily
-        prior.observe(s)
-    assert prior.noise_sigma[x] == pytest.approx(0.5 * prior.sigma[x])
+    rng = np.random.default_rng(10)
+    for t in range(30):  # half a sigma of jitter on every DOF each frame, about a still pose
+        prior.observe(state + 0.5 * prior.sigma * rng.choice([-1, 1], model.dim))
+    # single steps of up to a sigma; gain 2 on their RMS would give twice the sigma
+    np.testing.assert_allclose(prior.noise_sigma, 0.5 * prior.sigma)  # the floor
 
 
 def test_same_seed_same_particles():
@@ -178,3 +184,38 @@ def test_models_without_two_feet_are_never_planted():
     prior = TemporalPrior(model, PriorConfig(stance_share=1.0))
     prior.reset(model.neutral_state())
     assert prior.stance is None
+
+
+def test_the_leg_method_moves_the_body_less_than_shifting_the_root():
+    """The stance leg's angles take the plant; the root keeps its own (small) noise."""
+    model = _model()
+    state = _standing_on_left(model)
+    state[model.dof_index("left_knee_flexion")] = 0.3  # a slightly bent stance knee
+    root = [model.dof_index(n) for n in ("x", "y", "z")]
+    moved = {}
+    for method in ("leg", "root"):
+        prior = TemporalPrior(model, PriorConfig(stance_share=1.0, stance_method=method))
+        prior.reset(state)
+        rng = np.random.default_rng(11)
+        before = _particles(model, state, 500, rng, spread=0.02)
+        after = prior.propagate(before, before, rng)
+        np.testing.assert_allclose(prior.feet(after, 1), prior.feet(before, 1), atol=1e-9)
+        moved[method] = np.sqrt(np.mean(np.sum((after[:, root] - before[:, root]) ** 2, axis=1)))
+    # the root's noise alone: 2 cm per axis, 3.5 cm in all
+    assert moved["leg"] < 0.045 < 0.07 < moved["root"]
+
+
+def test_solve_leg_reaches_a_target_within_reach():
+    model = _model()
+    prior = TemporalPrior(model, PriorConfig(stance_share=1.0))
+    state = _standing_on_left(model)
+    state[model.dof_index("left_knee_flexion")] = 0.4
+    target = prior.feet(state[None], 1)[0] + np.array([0.05, 0.03, -0.02])
+    out = prior.solve_leg(state[None], target, 1, iterations=8)
+    np.testing.assert_allclose(prior.feet(out, 1)[0], target, atol=1e-4)
+    changed = np.flatnonzero(out[0] != state)
+    assert set(model.dof_names[i] for i in changed) <= {
+        "left_hip_flexion",
+        "left_hip_abduction",
+        "left_knee_flexion",
+    }
