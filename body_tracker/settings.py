@@ -555,16 +555,6 @@ SETTINGS: tuple[Setting, ...] = (
         high=math.inf,
     ),
     Setting(
-        "ground_height",
-        str,
-        "floor",
-        "where the ground prior keeps the lower ankle: floor (the ankle's height above "
-        "z = 0) or initial (the lower ankle's height in the initial pose: a raised floor, "
-        "a treadmill)",
-        "ground_height",
-        choices=("floor", "initial"),
-    ),
-    Setting(
         "arm_sigma",
         float,
         0.3,

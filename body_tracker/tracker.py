@@ -93,7 +93,6 @@ class TrackerConfig:
     static_weights: bool = default("static_weights")
     joint_limits: str = default("joint_limits")
     ground_sigma: float = default("ground_sigma")
-    ground_height: str = default("ground_height")
     arm_sigma: float = default("arm_sigma")
     recovery: RecoveryConfig = field(default_factory=RecoveryConfig)
     view_weights: bool = default("view_weights")
@@ -179,11 +178,7 @@ class Tracker:
             where=init_source,
             limits=config.joint_limits,
         )
-        self.ground = GroundContact.of(
-            self.model,
-            config.ground_sigma,
-            self.initial_state if config.ground_height == "initial" else None,
-        )
+        self.ground = GroundContact.of(self.model, config.ground_sigma)
         # the arm posture prior assumes walking arms: the walking model's (the full model is
         # for other motion, where arms reach and wave)
         self.arms = (
@@ -490,16 +485,11 @@ class GroundContact:
     sigma: float
 
     @classmethod
-    def of(cls, model, sigma: float, initial_state=None):
-        """The prior of ``model``; its height: the lower ankle of ``initial_state``, if given."""
+    def of(cls, model, sigma: float):
         calves = tuple(i for i, n in enumerate(model.limb_names) if n.endswith("_calf"))
         if not (0 < sigma < np.inf) or len(calves) != 2 or "z" not in model.dof_names:
             return None
-        height = ANKLE_HEIGHT * model.shape.stature
-        if initial_state is not None:  # the floor the person stands on at the first frame
-            ends = model.limb_geometry(np.asarray(initial_state, float)[None]).end
-            height = float(np.min(ends[0, list(calves), 2]))
-        return cls(calves, height, float(sigma))
+        return cls(calves, ANKLE_HEIGHT * model.shape.stature, float(sigma))
 
     def log_prior(self, geom) -> np.ndarray:
         low = np.min(geom.end[:, list(self.calves), 2], axis=1)

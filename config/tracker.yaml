@@ -106,10 +106,6 @@
     # ground_sigma: metres: the lower ankle stays near its height above the floor z = 0 (0 or inf: off) [0,
     # inf]
     ground_sigma: 0.05
-    # ground_height: where the ground prior keeps the lower ankle: floor (the ankle's height above z = 0) or
-    # initial (the lower ankle's height in the initial pose: a raised floor, a treadmill) (one
-    # of floor, initial)
-    ground_height: floor
     # arm_sigma: radians: the arms swing in opposition about their initial pose (walking model; 0 or inf:
     # off) [0, inf]
     arm_sigma: 0.3

@@ -33,23 +33,6 @@ def test_ground_contact_penalises_a_floating_or_sinking_body():
         TrackerConfig(joint_limits="loose").validate()
 
 
-def test_ground_height_from_the_initial_pose_follows_a_raised_floor():
-    model = build_model("full", limits="anatomical")
-    s = model.neutral_state()
-    s[model.dof_index("z")] += 0.08  # standing on a treadmill 8 cm above z = 0
-    s[model.dof_index("left_knee_flexion")] = 0.5  # the left foot lifted
-    g = GroundContact.of(model, 0.05, s)
-    assert g.height == pytest.approx(ANKLE_HEIGHT * model.shape.stature + 0.08)
-    states = np.repeat(s[None], 2, axis=0)
-    states[1, model.dof_index("z")] -= 0.08  # back down to z = 0: now it sinks
-    lp = g.log_prior(model.limb_geometry(states))
-    assert lp[0] == pytest.approx(0.0, abs=1e-12)
-    np.testing.assert_allclose(lp[1], -0.5 * (0.08 / 0.05) ** 2, rtol=1e-6)
-    assert GroundContact.of(model, 0.05).log_prior(model.limb_geometry(states))[1] > -1e-9
-    with pytest.raises(InputError, match="ground_height"):
-        TrackerConfig(ground_height="ceiling").validate()
-
-
 def test_loss_rule_counts_views():
     from body_tracker.recovery import LossMonitor, RecoveryConfig
 
