@@ -24,8 +24,11 @@ frame's estimate to :meth:`TemporalPrior.observe`):
   keeps a still joint that starts moving reachable; the ceiling bounds the noise.
 - A planted stance foot (``stance_share`` > 0, models with both ankles and a root
   position).  A foot on the floor does not move: the stance foot is the lower ankle of
-  the last estimate, planted unless it moved more than ``stance_speed`` between the
-  last two estimates (a foot sliding on a treadmill, a shuffle).  For a random
+  the last estimate, planted only while the other ankle is at least ``stance_margin``
+  higher (not in double support, where either foot may be taking the weight: planting
+  the foot that is about to lift keeps it the lower one, and so planted, for good) and
+  unless it moved more than ``stance_speed`` between the last two estimates (a foot
+  sliding on a treadmill, a shuffle).  For a random
   ``stance_share`` of the particles, after each diffusion (every annealing layer's
   too), the stance ankle is put back where it is held: each particle's own ankle
   before the step (``stance_anchor: particle``) or the estimate's ankle when that foot
@@ -71,6 +74,7 @@ class PriorConfig:
     adapt_ceiling: float = default("adapt_ceiling")  # largest sigma, times the configured
     stance_share: float = default("stance_share")  # particles whose stance foot is planted
     stance_speed: float = default("stance_speed")  # metres per frame a planted foot moves at most
+    stance_margin: float = default("stance_margin")  # metres the other ankle is higher at least
     stance_anchor: str = default("stance_anchor")  # where the foot is held: particle, landing
     stance_method: str = default("stance_method")  # how: leg (its angles) or root (shifted)
     sigmas: dict = field(
@@ -160,7 +164,8 @@ class TemporalPrior:
             feet = self.feet(state[None], 0)[0], self.feet(state[None], 1)[0]
             low = int(np.argmin([f[2] for f in feet]))
             moved = np.linalg.norm(feet[low] - self._feet[low]) if self._feet is not None else 0.0
-            stance = low if moved <= c.stance_speed else None
+            clear = feet[1 - low][2] - feet[low][2] >= c.stance_margin
+            stance = low if clear and moved <= c.stance_speed else None
             if stance is None or stance != self.stance:
                 self.anchor = None if stance is None else feet[stance].copy()
             self.stance = stance

@@ -429,6 +429,16 @@ SETTINGS: tuple[Setting, ...] = (
         high=math.inf,
     ),
     Setting(
+        "stance_margin",
+        float,
+        0.05,
+        "prior: metres the other ankle must be higher than the stance ankle for it to be "
+        "planted (not in double support)",
+        "prior.stance_margin",
+        low=0.0,
+        high=math.inf,
+    ),
+    Setting(
         "stance_anchor",
         str,
         "particle",

@@ -64,6 +64,9 @@
     # stance_speed: prior: metres per frame the estimate's stance ankle may move and still be planted [0,
     # inf]
     stance_speed: 0.03
+    # stance_margin: prior: metres the other ankle must be higher than the stance ankle for it to be planted
+    # (not in double support) [0, inf]
+    stance_margin: 0.05
     # stance_anchor: prior: where a planted foot is held: particle (each particle's ankle before the step) or
     # landing (the estimate's ankle when it became the stance foot) (one of particle, landing)
     stance_anchor: particle

@@ -219,3 +219,17 @@ def test_solve_leg_reaches_a_target_within_reach():
         "left_hip_abduction",
         "left_knee_flexion",
     }
+
+
+def test_no_foot_is_planted_in_double_support():
+    model = _model()
+    prior = TemporalPrior(model, PriorConfig(stance_share=1.0, stance_margin=0.05))
+    state = model.neutral_state()  # both feet on the floor
+    prior.reset(state)
+    assert prior.stance is None
+    state[model.dof_index("right_knee_flexion")] = 0.3  # the right heel rises 2 cm: still both
+    prior.observe(state)
+    assert prior.stance is None
+    state[model.dof_index("right_knee_flexion")] = 0.8  # now clearly in the air
+    prior.observe(state)
+    assert prior.stance == 1
