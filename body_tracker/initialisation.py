@@ -246,8 +246,15 @@ def _search(
     from .tracker import Tracker
 
     # the pelvis height is the hull's (floor plus the template's legs): searched freely, a
-    # crouch with bent knees fits the silhouettes about as well (and sits too low)
-    prior = replace(config.prior, sigmas={**config.prior.sigmas, "z": Z_SIGMA})
+    # crouch with bent knees fits the silhouettes about as well (and sits too low); the
+    # prior's adaptive noise and stance foot are off: the rounds search one frame, there
+    # is no motion to follow
+    prior = replace(
+        config.prior,
+        sigmas={**config.prior.sigmas, "z": Z_SIGMA},
+        adapt_gain=0.0,
+        stance_share=0.0,
+    )
     cfg = replace(
         config,
         model=model_name,

@@ -11,17 +11,20 @@ reflection (body.BodyModel.clip).
 Beyond the thesis, two parts follow the published estimate (the filter hands each
 frame's estimate to :meth:`TemporalPrior.observe`):
 
-- Adaptive noise (``adapt_gain`` > 0).  Each degree of freedom's sigma follows the
-  estimate's recent speed: v = |phi_t - phi_t-W| / W over the last W = ``adapt_frames``
-  estimates, sigma_t = clip(adapt_gain * v, adapt_floor * sigma, adapt_ceiling * sigma)
-  with sigma the configured one (until W estimates are seen, sigma itself).  A joint
-  that moves gets wider noise, one that keeps still narrower, so the same particles
-  search where the motion is.  The speed is the net travel over W frames, not the RMS
-  of single steps: the estimate jitters from frame to frame by about half the
-  diffusion's sigma whether the joint moves or not, so a per-step RMS feeds the noise
-  back into itself (measured on the capture: every sigma at its ceiling within 15
-  frames), while the jitter's share of a W-frame travel is about 1/W of it.  The floor
-  keeps a still joint that starts moving reachable; the ceiling bounds the noise.
+- Adaptive noise (``adapt_gain`` > 0; by default on for the full model only, see
+  settings.default_adapt_gain).  Each degree of freedom's sigma follows the estimate's
+  recent speed: v = |phi_t - phi_t-W| / W over the last W = ``adapt_frames``
+  estimates, sigma_t = clip(adapt_gain * v, adapt_floor * sigma, adapt_ceiling *
+  sigma) with sigma the configured one (until W estimates are seen, sigma itself).  A
+  joint that keeps still gets narrower noise (down to the floor), one that moves fast
+  wider (up to the ceiling), so the same particles search where the motion is.  The
+  default ceiling 1 only narrows: widening measured worse on the capture.  The speed
+  is the net travel over W frames, not the RMS of single steps: the estimate jitters
+  from frame to frame by about half the diffusion's sigma whether the joint moves or
+  not, so a per-step RMS feeds the noise back into itself (measured on the capture:
+  every sigma at its ceiling within 15 frames), while the jitter's share of a W-frame
+  travel is about 1/W of it.  The floor keeps a still joint that starts moving
+  reachable; the ceiling bounds the noise.
 - A planted stance foot (``stance_share`` > 0, models with both ankles and a root
   position).  A foot on the floor does not move: the stance foot is the lower ankle of
   the last estimate, planted only while the other ankle is at least ``stance_margin``
@@ -49,7 +52,7 @@ import numpy as np
 
 from .body import BodyModel, wrap_angle
 from .errors import InputError
-from .settings import check_config, default
+from .settings import check_config, default, default_adapt_gain
 
 ANKLES = ("right_ankle", "left_ankle")
 IK_STEP = 1e-4  # radians: the finite difference of the leg's Jacobian
@@ -105,6 +108,8 @@ class TemporalPrior:
             sig[model.dof_index(name)] = float(value)
         self.sigma = sig
         self.scale = 1.0  # widens the noise for a while after a loss (recovery.py)
+        # negative: the model's (settings.default_adapt_gain)
+        self.adapt_gain = c.adapt_gain if c.adapt_gain >= 0 else default_adapt_gain(model.name)
         self.model = model
         self.reset()
 
@@ -155,7 +160,7 @@ class TemporalPrior:
         c = self.config
         state = np.asarray(state, dtype=float)
         self.last = state.copy()
-        if c.adapt_gain > 0:
+        if self.adapt_gain > 0:
             self.history = [*self.history[-c.adapt_frames :], self.last]
             if len(self.history) > c.adapt_frames:
                 travel = self.step_of(self.history[-1], self.history[0])
@@ -183,10 +188,10 @@ class TemporalPrior:
     def adapted_sigma(self) -> np.ndarray:
         """Per-DOF sigma of one step before the recovery scale (configured, if not adapting)."""
         c = self.config
-        if c.adapt_gain <= 0 or self.speed is None:
+        if self.adapt_gain <= 0 or self.speed is None:
             return self.sigma
         return np.clip(
-            c.adapt_gain * self.speed,
+            self.adapt_gain * self.speed,
             c.adapt_floor * self.sigma,
             c.adapt_ceiling * self.sigma,
         )

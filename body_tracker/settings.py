@@ -228,6 +228,18 @@ def default_temper(model: str) -> float:
     return TEMPER.get(model, 1.0)
 
 
+# The prior's adaptive noise gain by body model where ``adapt_gain`` is negative: the full
+# model (a person balancing and moving the arms, 60 frames/s) is better with the noise of
+# still joints narrowed (README, "Beyond the thesis"); the walking models keep the
+# configured sigmas, with which the synthetic suite was measured.
+ADAPT_GAIN = {"full": 2.0}
+
+
+def default_adapt_gain(model: str) -> float:
+    """The prior's adaptive noise gain when none is set (0: off)."""
+    return ADAPT_GAIN.get(model, 0.0)
+
+
 _NODE = "the node's own input, output or timing (offline: the job's options)"
 
 SETTINGS: tuple[Setting, ...] = (
@@ -375,11 +387,13 @@ SETTINGS: tuple[Setting, ...] = (
     Setting(
         "adapt_gain",
         float,
-        0.0,
+        -1.0,
         "prior: adaptive noise, each DOF's sigma this many times the estimate's recent "
-        "speed per frame (0: off, the configured sigmas)",
+        "speed per frame (0: off, the configured sigmas; negative: by model, "
+        + ", ".join(f"{m} {v}" for m, v in ADAPT_GAIN.items())
+        + ", the others 0)",
         "prior.adapt_gain",
-        low=0.0,
+        low=-1.0,
         high=100.0,
     ),
     Setting(
@@ -403,7 +417,7 @@ SETTINGS: tuple[Setting, ...] = (
     Setting(
         "adapt_ceiling",
         float,
-        2.0,
+        1.0,
         "prior: adaptive noise at most this times the configured sigma",
         "prior.adapt_ceiling",
         low=1.0,

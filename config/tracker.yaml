@@ -50,14 +50,15 @@
     # velocity) [0, 1]
     velocity: 0.5
     # adapt_gain: prior: adaptive noise, each DOF's sigma this many times the estimate's recent speed per
-    # frame (0: off, the configured sigmas) [0, 100]
-    adapt_gain: 0.0
+    # frame (0: off, the configured sigmas; negative: by model, full 2.0, the others 0) [-1,
+    # 100]
+    adapt_gain: -1.0
     # adapt_frames: prior: frames over which the adaptive noise measures the estimate's speed [1, 1000]
     adapt_frames: 10
     # adapt_floor: prior: adaptive noise at least this times the configured sigma [0, 1]
     adapt_floor: 0.5
     # adapt_ceiling: prior: adaptive noise at most this times the configured sigma [1, 100]
-    adapt_ceiling: 2.0
+    adapt_ceiling: 1.0
     # stance_share: prior: share of the particles whose stance foot (the estimate's lower ankle) stays
     # planted through the diffusion (0: off) [0, 1]
     stance_share: 0.0

@@ -7,6 +7,7 @@ import pytest
 from body_tracker.body import build_model
 from body_tracker.filter import ParticleFilter
 from body_tracker.prior import PriorConfig, TemporalPrior
+from body_tracker.settings import ADAPT_GAIN
 
 
 def _model():
@@ -92,9 +93,9 @@ def test_a_sliding_foot_is_not_planted_and_then_nothing_is_drawn():
     assert prior.stance == 1
 
 
-def test_off_by_default_the_prior_is_the_plain_diffusion():
+def test_without_adaptation_or_stance_the_prior_is_the_plain_diffusion():
     model = _model()
-    prior = TemporalPrior(model)
+    prior = TemporalPrior(model, PriorConfig(adapt_gain=0.0))
     rng = np.random.default_rng(8)
     s = _particles(model, model.neutral_state(), 40, rng)
     p = _particles(model, model.neutral_state(), 40, rng)
@@ -170,7 +171,7 @@ def test_same_seed_same_particles():
     "kw, name",
     [
         (dict(stance_share=1.5), "prior.stance_share"),
-        (dict(adapt_gain=-1.0), "prior.adapt_gain"),
+        (dict(adapt_gain=-2.0), "prior.adapt_gain"),
         (dict(adapt_ceiling=0.5), "prior.adapt_ceiling"),
     ],
 )
@@ -233,3 +234,20 @@ def test_no_foot_is_planted_in_double_support():
     state[model.dof_index("right_knee_flexion")] = 0.8  # now clearly in the air
     prior.observe(state)
     assert prior.stance == 1
+
+
+def test_by_default_the_full_model_narrows_the_noise_of_still_joints_only():
+    walking = TemporalPrior(build_model("walking", limits="anatomical"))
+    assert walking.adapt_gain == 0.0 and walking.config.stance_share == 0.0
+    model = _model()
+    prior = TemporalPrior(model)
+    assert prior.adapt_gain == ADAPT_GAIN["full"] > 0
+    state = model.neutral_state()
+    prior.reset(state)
+    elbow = model.dof_index("right_elbow_flexion")
+    for t in range(12):  # the elbow bends fast, the rest keeps still
+        state[elbow] += 0.2
+        prior.observe(state)
+    assert prior.noise_sigma[elbow] == pytest.approx(prior.sigma[elbow])  # never wider
+    others = np.arange(model.dim) != elbow
+    np.testing.assert_allclose(prior.noise_sigma[others], 0.5 * prior.sigma[others])
