@@ -228,6 +228,18 @@ def default_temper(model: str) -> float:
     return TEMPER.get(model, 1.0)
 
 
+# The prior's adaptive noise gain by body model where ``adapt_gain`` is negative: the full
+# model (a person balancing and moving the arms, 60 frames/s) is better with the noise of
+# still joints narrowed (README, "Beyond the thesis"); the walking models keep the
+# configured sigmas, with which the synthetic suite was measured.
+ADAPT_GAIN = {"full": 2.0}
+
+
+def default_adapt_gain(model: str) -> float:
+    """The prior's adaptive noise gain when none is set (0: off)."""
+    return ADAPT_GAIN.get(model, 0.0)
+
+
 _NODE = "the node's own input, output or timing (offline: the job's options)"
 
 SETTINGS: tuple[Setting, ...] = (
@@ -371,6 +383,92 @@ SETTINGS: tuple[Setting, ...] = (
         "prior.velocity",
         low=0.0,
         high=1.0,
+    ),
+    Setting(
+        "adapt_gain",
+        float,
+        -1.0,
+        "prior: adaptive noise, each DOF's sigma this many times the estimate's recent "
+        "speed per frame (0: off, the configured sigmas; negative: by model, "
+        + ", ".join(f"{m} {v}" for m, v in ADAPT_GAIN.items())
+        + ", the others 0)",
+        "prior.adapt_gain",
+        low=-1.0,
+        high=100.0,
+    ),
+    Setting(
+        "adapt_frames",
+        int,
+        10,
+        "prior: frames over which the adaptive noise measures the estimate's speed",
+        "prior.adapt_frames",
+        low=1,
+        high=1000,
+    ),
+    Setting(
+        "adapt_floor",
+        float,
+        0.5,
+        "prior: adaptive noise at least this times the configured sigma",
+        "prior.adapt_floor",
+        low=0.0,
+        high=1.0,
+    ),
+    Setting(
+        "adapt_ceiling",
+        float,
+        1.0,
+        "prior: adaptive noise at most this times the configured sigma",
+        "prior.adapt_ceiling",
+        low=1.0,
+        high=100.0,
+    ),
+    Setting(
+        "stance_share",
+        float,
+        0.0,
+        "prior: share of the particles whose stance foot (the estimate's lower ankle) "
+        "stays planted through the diffusion (0: off)",
+        "prior.stance_share",
+        low=0.0,
+        high=1.0,
+    ),
+    Setting(
+        "stance_speed",
+        float,
+        0.03,
+        "prior: metres per frame the estimate's stance ankle may move and still be planted",
+        "prior.stance_speed",
+        low=0.0,
+        high=math.inf,
+    ),
+    Setting(
+        "stance_margin",
+        float,
+        0.05,
+        "prior: metres the other ankle must be higher than the stance ankle for it to be "
+        "planted (not in double support)",
+        "prior.stance_margin",
+        low=0.0,
+        high=math.inf,
+    ),
+    Setting(
+        "stance_anchor",
+        str,
+        "particle",
+        "prior: where a planted foot is held: particle (each particle's ankle before the "
+        "step) or landing (the estimate's ankle when it became the stance foot)",
+        "prior.stance_anchor",
+        choices=("particle", "landing"),
+    ),
+    Setting(
+        "stance_method",
+        str,
+        "leg",
+        "prior: how a planted foot is held: leg (the stance leg's hip and knee angles "
+        "solved for it) or root (the whole body shifted)",
+        "prior.stance_method",
+        choices=("leg", "root"),
     ),
     # -- measurements and likelihoods ----------------------------------------------------
     Setting(
