@@ -203,8 +203,17 @@ def _number(v: float) -> str:
 
 
 def default_measurements(model: str) -> tuple[str, ...]:
-    """The measurements used when none are named: the thesis's four for walking and full."""
-    return tuple(THESIS_MEASUREMENTS) if model in ("walking", "full") else ("edge", "background")
+    """The measurements used when none are named.
+
+    walking: the thesis's four and coverage (the two-sided silhouette: on the synthetic
+    stress suite 30.3 against 34.8 mm over 15 sequences, the worst frames 53-97 against
+    126-129 mm after a light drop behind a pole; README, "Accuracy"); full: the thesis's
+    four (coverage was worse on the real capture, 96.9 against 80.2 mm); the others edge
+    and background (coverage would nearly double their cost per particle for 2 mm).
+    """
+    if model == "walking":
+        return tuple(THESIS_MEASUREMENTS) + ("coverage",)
+    return tuple(THESIS_MEASUREMENTS) if model == "full" else ("edge", "background")
 
 
 # The final weights' power by body model where ``temper`` is 0: the full model (arms that
@@ -475,9 +484,9 @@ SETTINGS: tuple[Setting, ...] = (
         "measurements",
         list,
         (),
-        "subset of " + ", ".join(MEASUREMENTS) + " (empty: the thesis's four "
-        "for walking and full, else edge and background; the node leaves out background "
-        "and coverage while 'backgrounds' is empty)",
+        "subset of " + ", ".join(MEASUREMENTS) + " (empty: the thesis's four and "
+        "coverage for walking, the four for full, else edge and background; the node "
+        "leaves out background and coverage while 'backgrounds' is empty)",
         "measurements",
         choices=MEASUREMENTS,
     ),

@@ -74,9 +74,9 @@
     # stance_method: prior: how a planted foot is held: leg (the stance leg's hip and knee angles solved for
     # it) or root (the whole body shifted) (one of leg, root)
     stance_method: leg
-    # measurements: subset of edge, ridge, background, template, coverage (empty: the thesis's four for
-    # walking and full, else edge and background; the node leaves out background and coverage
-    # while 'backgrounds' is empty)
+    # measurements: subset of edge, ridge, background, template, coverage (empty: the thesis's four and
+    # coverage for walking, the four for full, else edge and background; the node leaves out
+    # background and coverage while 'backgrounds' is empty)
     measurements: []
     # lambda_edge: lambda of the edge likelihood (§3.1.3) (0, 1)
     lambda_edge: 0.9

@@ -122,7 +122,11 @@ def test_each_option_sets_its_setting_only(name):
         for t in TRACKER_SETTINGS
         if settings._get(cfg, t.target) != settings._get(TrackerConfig(), t.target)
     ]
-    assert changed == [s.target], changed
+    # an empty measurements setting means the model's own set, which follows the model
+    follows = ["measurements"] if name == "model" else []
+    assert changed in ([s.target], [s.target] + follows), changed
+    if follows:
+        assert cfg.measurements == settings.default_measurements(value)
 
 
 @pytest.mark.parametrize(
