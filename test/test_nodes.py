@@ -200,6 +200,25 @@ def replay_args(seq, **params) -> list[str]:
     return args
 
 
+def _synchronizer(nodes, cams):
+    """A synchronizer that queues 30 sets and waits for one subscriber."""
+    return nodes.start(
+        "synchronizer",
+        ros_param("cameras", cams)
+        + ros_param("queue_size", 30)
+        + ros_param("wait_for_subscribers", 1),
+    )
+
+
+def _play_when_ready(listener, seq, procs) -> None:
+    """Resume a paused replay once the graph is matched and the tracker publishes."""
+    listener.wait_subscribed(image_topics(seq) + image_topics(seq, "/synchronized"), procs=procs)
+    listener.wait_for(
+        lambda: listener.node.count_publishers("/joint_states") > 0, 30, "the tracker", procs
+    )
+    assert listener.call("/replay/resume").success
+
+
 def image_topics(seq, prefix: str = "") -> list[str]:
     return [f"{prefix}/{c}/image_raw" for c in seq.cameras]
 
@@ -219,12 +238,7 @@ def test_replay_synchronizer_tracker_publish_stamped_poses(sequence, nodes, list
     root = listener.record(PoseStamped, "/body_pose")
     overlay = listener.record(Image, f"/overlay/{cams[1]}/image_raw")
     procs = [
-        nodes.start(
-            "synchronizer",
-            ros_param("cameras", cams)
-            + ros_param("queue_size", 30)
-            + ros_param("wait_for_subscribers", 1),
-        ),
+        _synchronizer(nodes, cams),
         nodes.start(
             "tracker",
             ["--params-file", str(seq.calibration_path)]
@@ -244,11 +258,7 @@ def test_replay_synchronizer_tracker_publish_stamped_poses(sequence, nodes, list
             "replay", replay_args(seq, start_paused=True, rate=1.0, wait_for_subscribers=1)
         ),
     ]
-    listener.wait_subscribed(image_topics(seq) + image_topics(seq, "/synchronized"), procs=procs)
-    listener.wait_for(
-        lambda: listener.node.count_publishers("/joint_states") > 0, 30, "the tracker", procs
-    )
-    assert listener.call("/replay/resume").success
+    _play_when_ready(listener, seq, procs)
     listener.wait_for(
         lambda: (
             len(joints) >= FRAMES
@@ -664,11 +674,7 @@ def test_a_looping_replay_gives_outputs_on_every_loop(loop_sequence, nodes, list
             ),
         ),
     ]
-    listener.wait_subscribed(image_topics(seq) + image_topics(seq, "/synchronized"), procs=procs)
-    listener.wait_for(
-        lambda: listener.node.count_publishers("/joint_states") > 0, 30, "the tracker", procs
-    )
-    assert listener.call("/replay/resume").success
+    _play_when_ready(listener, seq, procs)
     # three loops with estimates: the tracker neither stalls nor goes dead after time went
     # back, twice
     listener.wait_for(lambda: len(_epochs(joints)) >= 3, 120, "estimates on three loops", procs)
@@ -980,7 +986,10 @@ def test_the_readme_recipe_works_as_written(sequence, nodes, listener, tmp_path)
     )
     nodes.stop()
     log = nodes.log("tracker")
-    assert "tracking walking" in log and "background left out: no 'backgrounds' given" in log, log
+    assert (
+        "tracking walking" in log
+        and "(background, coverage left out: no 'backgrounds' given)" in log
+    ), log
     assert "sets processed" in log  # progress
     assert "Traceback" not in log + nodes.log("replay") + nodes.log("synchronizer")
 
@@ -1029,12 +1038,7 @@ def test_initial_pose_auto_tracks_from_the_first_set(auto_sequence, nodes, liste
     result_csv = tmp_path / "auto.csv"
     joints = listener.record(JointState, "/joint_states", depth=100)
     procs = [
-        nodes.start(
-            "synchronizer",
-            ros_param("cameras", cams)
-            + ros_param("queue_size", 30)
-            + ros_param("wait_for_subscribers", 1),
-        ),
+        _synchronizer(nodes, cams),
         nodes.start(
             "tracker",
             ["--params-file", str(seq.calibration_path)]
@@ -1050,11 +1054,7 @@ def test_initial_pose_auto_tracks_from_the_first_set(auto_sequence, nodes, liste
             "replay", replay_args(seq, start_paused=True, rate=0.5, wait_for_subscribers=1)
         ),
     ]
-    listener.wait_subscribed(image_topics(seq) + image_topics(seq, "/synchronized"), procs=procs)
-    listener.wait_for(
-        lambda: listener.node.count_publishers("/joint_states") > 0, 30, "the tracker", procs
-    )
-    assert listener.call("/replay/resume").success
+    _play_when_ready(listener, seq, procs)
     listener.wait_for(lambda: len(joints) >= 12, 240, "12 JointState messages", procs)
     nodes.stop()
     got = [stamp_to_ns(m.header.stamp) for _, m in joints]
