@@ -231,6 +231,8 @@ def _cmd_track(args) -> int:
         + (f"; backgrounds {notes}" if notes else "")
         + f"; wrote {args.out}"
     )
+    if s.check:
+        print(s.check)
     return 0
 
 

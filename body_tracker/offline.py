@@ -21,6 +21,7 @@ import numpy as np
 from . import plots
 from .calibration import load_calibration
 from .errors import InputError
+from .fitting import fit_pose
 from .initialisation import AUTO, TRAVEL_FRAMES
 from .joints import check_pose, read_joints, write_joints
 from .measurements import NEEDS_BACKGROUND
@@ -61,6 +62,7 @@ class TrackSummary:
     fps: float
     mean_ess: float
     backgrounds: dict = field(default_factory=dict)  # camera -> "bgImage" | "temporal median"
+    check: str = ""  # the likelihood check's summary line (diagnostics with a reference)
 
 
 def _initial_row(path: Path, start: int) -> tuple[np.ndarray, str]:
@@ -190,7 +192,8 @@ def track(job: TrackJob) -> TrackSummary:
         if d is not None:
             Path(d).mkdir(parents=True, exist_ok=True)
     diag = open(job.diagnostics, "w") if job.diagnostics else None
-    reference = _reference(job) if job.plots is not None else None
+    reference = _reference(job) if job.plots is not None or diag else None
+    checks: list[dict] = []  # the likelihood check of each frame (with diagnostics)
     pictures = []
     frames, rows, ess, seconds = [], [], [], 0.0
     try:
@@ -203,7 +206,12 @@ def track(job: TrackJob) -> TrackSummary:
             if est.index:
                 ess.append(est.ess)
             if diag:
-                diag.write(json.dumps(_diagnostics(k, est)) + "\n")
+                record = _diagnostics(k, est)
+                row = _row(reference, k)
+                if row is not None and est.index:
+                    checks.append(likelihood_check(tracker, images, est, row))
+                    record["check"] = checks[-1]
+                diag.write(json.dumps(record) + "\n")
             if job.overlays is not None and (k - job.start) % max(job.overlay_every, 1) == 0:
                 _write_overlays(job, tracker, est, images, k)
             if job.plots is not None:
@@ -242,6 +250,7 @@ def track(job: TrackJob) -> TrackSummary:
         fps=steps / max(seconds, 1e-9),
         mean_ess=float(np.mean(ess)) if ess else float("nan"),
         backgrounds=source,
+        check=_check_summary(checks) if checks else "",
     )
 
 
@@ -300,6 +309,39 @@ def _watch_note(est: FrameEstimate) -> str:
     if est.respread:
         parts.append("particles re-spread around the foreground")
     return ("  " + "; ".join(parts)) if parts else ""
+
+
+def likelihood_check(tracker: Tracker, images, est: FrameEstimate, reference) -> dict:
+    """Whether the tracker's likelihood prefers the reference's pose to its own estimate.
+
+    The model is fitted to the reference joints (15, 3) of this frame (from the
+    estimate, so joints the reference lacks keep the estimate's angles), and both states
+    are scored as the filter scores its particles (measurements, mappings as this frame
+    left them, and the priors): ``gap`` > 0 means the reference-fitted pose scores
+    higher.  ``fit_mm`` is how close the model gets to the reference, ``estimate_mm``
+    how far the estimate is from it (mean over the joints both have).
+    """
+    fitted = fit_pose(tracker.model, reference, x0=est.state)
+    ll = tracker.log_likelihood(np.stack([fitted, est.state]), tracker.frames(images), layer=1)
+
+    def off(state) -> float:
+        d = np.linalg.norm(tracker.model.joint_positions(state[None])[0] - reference, axis=1)
+        return float(np.nanmean(d) * 1000.0)
+
+    return {"gap": float(ll[0] - ll[1]), "fit_mm": off(fitted), "estimate_mm": off(est.state)}
+
+
+def _check_summary(checks: list[dict], wrong_mm: float = 50.0) -> str:
+    """One line: where the estimate is off, how often the likelihood prefers the reference."""
+    wrong = [c for c in checks if c["estimate_mm"] > wrong_mm]
+    prefer = sum(c["gap"] > 0 for c in wrong)
+    fit = np.mean([c["fit_mm"] for c in checks])
+    return (
+        f"likelihood check: the reference-fitted pose ({fit:.1f} mm from the reference) "
+        f"scores above the estimate in {prefer} of the {len(wrong)} "
+        f"frames where the estimate is over {wrong_mm:.0f} mm off "
+        f"({sum(c['gap'] > 0 for c in checks)} of all {len(checks)} frames)"
+    )
 
 
 def _diagnostics(k: int, est: FrameEstimate) -> dict:

@@ -7,6 +7,7 @@ import shutil
 import subprocess
 import sys
 
+import numpy as np
 import pytest
 
 from body_tracker.synth import synthesize
@@ -352,3 +353,45 @@ def test_an_init_file_without_the_start_frame_is_refused(seq, tmp_path):
         "--init",
         "no row for frame 0",
     )
+
+
+def test_diagnostics_hold_the_likelihood_check(seq, tmp_path):
+    """With a reference, each frame's diagnostics say whether its fitted pose scores higher."""
+    out, diag = tmp_path / "r.csv", tmp_path / "d.jsonl"
+    extra = ["--model", "lower_body", "--particles", "200", "--layers", "1"]
+    r = cli(*track_args(seq, out, extra=extra + ["--diagnostics", diag]))
+    assert r.returncode == 0, r.stderr
+    assert "likelihood check: the reference-fitted pose" in r.stdout
+    records = [json.loads(line) for line in diag.read_text().splitlines()]
+    checks = [rec["check"] for rec in records if "check" in rec]
+    assert [rec["frame"] for rec in records if "check" in rec] == list(range(1, 6))
+    for c in checks:
+        # the model fits the synthetic person's joints closely; the estimate is near them
+        assert c["fit_mm"] < 15.0 and c["estimate_mm"] < 60.0 and np.isfinite(c["gap"]), c
+
+
+def test_the_likelihood_prefers_the_pose_on_the_images(seq):
+    """The check itself: a pose 0.25 m beside the person scores lower than the person's."""
+    from body_tracker.calibration import load_calibration
+    from body_tracker.joints import read_joints
+    from body_tracker.mobo import MoboSequence
+    from body_tracker.offline import likelihood_check
+    from body_tracker.tracker import Tracker, TrackerConfig
+
+    mobo = MoboSequence(seq.root, SUBJECT, WALK, seq.cameras)
+    truth = read_joints(seq.truth_path)
+    cams = load_calibration(seq.calibration_path).select(seq.cameras)
+    bgs = [mobo.background(c) for c in seq.cameras]
+    config = TrackerConfig(model="lower_body", particles=100, layers=1, threads=1)
+    tracker = Tracker(config, cams, truth.row(0), bgs)
+    tracker.step(mobo.frame(0))
+    images = mobo.frame(1)
+    est = tracker.step(images)
+    aside = truth.row(1) + np.array([0.25, 0.0, 0.0])
+    on_person = likelihood_check(tracker, images, est, truth.row(1))
+    beside = likelihood_check(tracker, images, est, aside)
+    assert on_person["fit_mm"] < 15.0 and beside["fit_mm"] < 15.0
+    assert beside["estimate_mm"] > 200.0 and beside["gap"] < 0.0, beside
+    # the estimate is near the person: against the truth-fitted pose it may win or lose,
+    # but by far less than the pose beside the person loses
+    assert on_person["gap"] > beside["gap"] + 5.0, (on_person, beside)
