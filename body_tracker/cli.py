@@ -509,7 +509,11 @@ def build_parser() -> argparse.ArgumentParser:
         default=None,
         help="reference joints CSV for errors.png (default: --init when it holds later frames)",
     )
-    t.add_argument("--diagnostics", default=None, help="JSON-lines file of per-frame diagnostics")
+    t.add_argument(
+        "--diagnostics",
+        default=None,
+        help="JSON-lines file of per-frame diagnostics (with a reference: the likelihood check)",
+    )
     t.add_argument("--quiet", action="store_true")
     add_tracker_options(t)
     _one_line_errors(t)

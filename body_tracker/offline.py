@@ -322,13 +322,23 @@ def likelihood_check(tracker: Tracker, images, est: FrameEstimate, reference) ->
     how far the estimate is from it (mean over the joints both have).
     """
     fitted = fit_pose(tracker.model, reference, x0=est.state)
-    ll = tracker.log_likelihood(np.stack([fitted, est.state]), tracker.frames(images), layer=1)
+    parts = tracker.log_likelihood_parts(
+        np.stack([fitted, est.state]), tracker.frames(images), layer=1
+    )
+    # log_likelihood normalises each measurement over the particles before summing: a
+    # constant per measurement, so the gap between two states is the sum of the parts' gaps
+    gaps = {name: float(v[0] - v[1]) for name, v in parts.items()}
 
     def off(state) -> float:
         d = np.linalg.norm(tracker.model.joint_positions(state[None])[0] - reference, axis=1)
         return float(np.nanmean(d) * 1000.0)
 
-    return {"gap": float(ll[0] - ll[1]), "fit_mm": off(fitted), "estimate_mm": off(est.state)}
+    return {
+        "gap": sum(gaps.values()),
+        "parts": gaps,
+        "fit_mm": off(fitted),
+        "estimate_mm": off(est.state),
+    }
 
 
 def _check_summary(checks: list[dict], wrong_mm: float = 50.0) -> str:
@@ -336,11 +346,15 @@ def _check_summary(checks: list[dict], wrong_mm: float = 50.0) -> str:
     wrong = [c for c in checks if c["estimate_mm"] > wrong_mm]
     prefer = sum(c["gap"] > 0 for c in wrong)
     fit = np.mean([c["fit_mm"] for c in checks])
+    parts = ", ".join(
+        f"{name} {np.mean([c['parts'][name] for c in wrong]):+.1f}" for name in checks[0]["parts"]
+    )
     return (
         f"likelihood check: the reference-fitted pose ({fit:.1f} mm from the reference) "
         f"scores above the estimate in {prefer} of the {len(wrong)} "
         f"frames where the estimate is over {wrong_mm:.0f} mm off "
         f"({sum(c['gap'] > 0 for c in checks)} of all {len(checks)} frames)"
+        + (f"; mean log-likelihood gap there by part: {parts}" if wrong else "")
     )
 
 

@@ -452,19 +452,34 @@ class Tracker:
 
         Annealing layers after the first (``layer`` > 0) re-use the frame's first mapping.
         """
+        parts = self.log_likelihood_parts(states, frames, layer)
+        merged = merge([parts[m] for m in self.config.measurements])
+        for prior in PRIORS:
+            if prior in parts:
+                merged = merged + parts[prior]
+        return merged
+
+    def log_likelihood_parts(self, states: np.ndarray, frames, layer: int = 0) -> dict:
+        """What :meth:`log_likelihood` merges: name -> (N,) log-likelihood.
+
+        Each measurement's weighted sum over cameras and limbs (not yet normalised),
+        and the ground and arm priors where they are on.
+        """
         geom = self.model.limb_geometry(states)
-        per_measure = []
+        parts = {}
         for m, (values, visible, e) in self.measure(states, frames, geom).items():
             ll = self.mappings[m].observe(
                 values, visible, learn=self._learn and layer == 0
             )  # (C, N, L)
-            per_measure.append(np.sum(e * ll, axis=(0, 2)))
-        merged = merge(per_measure)
+            parts[m] = np.sum(e * ll, axis=(0, 2))
         if self.ground is not None:
-            merged = merged + self.ground.log_prior(geom)
+            parts["ground"] = self.ground.log_prior(geom)
         if self.arms is not None:
-            merged = merged + self.arms.log_prior(states)
-        return merged
+            parts["arms"] = self.arms.log_prior(states)
+        return parts
+
+
+PRIORS = ("ground", "arms")  # the priors log_likelihood adds to the merged measurements
 
 
 @dataclass(frozen=True)
