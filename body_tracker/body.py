@@ -18,7 +18,9 @@ Four models share one set of joints and limbs:
   (§4.5.1 "tracking modulo arms": the head stops the legs creeping up the body);
   ``torso=False`` gives the legs alone with a pelvis block.
 - ``single_limb``: one calf whose root is the knee (§4.1).
-- ``full``: 3-DOF hips and shoulders for motion other than walking.
+- ``full``: 3-DOF hips and shoulders for motion other than walking, and a foot with
+  a 1-DOF ankle on each calf (:func:`foot_segment`): the foot's pixels are then the
+  model's, not clutter that pulls the calf's far end.
 
 Forward kinematics is vectorised over particles: every function takes states of
 shape (N, D) and loops only over the (few) joints.
@@ -71,7 +73,16 @@ STATIC_WEIGHTS = {
     "calf": 10.0,
     "upper_arm": 0.5,
     "forearm": 15.0,
+    "foot": 10.0,  # no thesis value: the calf's, the other extremity of the leg
 }
+
+# The foot, as fractions of stature (Winter's anthropometry: foot length 0.152, ankle
+# height 0.039, foot breadth 0.055; the heel a quarter of the foot behind the ankle).
+FOOT_LENGTH = 0.152
+ANKLE_HEIGHT = 0.039
+FOOT_BREADTH = 0.055
+HEEL_BACK = 0.035  # heel behind the ankle
+TOE_HEIGHT = 0.020  # height of the foot at the toes
 
 
 @dataclass(frozen=True)
@@ -189,6 +200,23 @@ class BodyShape:
             "left_shoulder": np.array([0.0, 0.112, 0.275]) * h,
         }
         return cls(stature=h, segments=seg, offsets=offsets)
+
+
+def foot_segment(stature: float) -> tuple:
+    """The foot of a standing person: (heel offset, length, radii at the heel, radii at the toes).
+
+    The foot is a tapered cylinder whose axis runs from the heel, half the ankle's height
+    above the sole, to the toes, half the toes' height above it, so that its lower edge,
+    the sole, is flat at the ankle's height below the ankle with the calf upright.  The
+    heel offset is from the ankle in the calf's frame (x forward, z along the calf
+    upwards); radii are (across, up), the cylinder's cross1 (the body's left) and cross2.
+    """
+    h = float(stature)
+    heel = np.array([-HEEL_BACK, 0.0, -0.5 * ANKLE_HEIGHT]) * h
+    toe = np.array([FOOT_LENGTH - HEEL_BACK, 0.0, -ANKLE_HEIGHT + 0.5 * TOE_HEIGHT]) * h
+    radii0 = np.array([0.36 * FOOT_BREADTH, 0.5 * ANKLE_HEIGHT]) * h
+    radii1 = np.array([0.5 * FOOT_BREADTH, 0.5 * TOE_HEIGHT]) * h
+    return heel, toe - heel, radii0, radii1
 
 
 def rotation_about(axis: np.ndarray, angle: np.ndarray) -> np.ndarray:
@@ -369,7 +397,7 @@ class BodyModel:
         s = np.zeros(self.dim)
         if "z" in self.dof_names:
             leg = self.shape.segments["right_thigh"][0] + self.shape.segments["right_calf"][0]
-            s[self.dof_index("z")] = leg + 0.039 * self.shape.stature
+            s[self.dof_index("z")] = leg + ANKLE_HEIGHT * self.shape.stature
         return self.clip(s)
 
 
@@ -397,6 +425,9 @@ _LIMITS = {
     "elbow_flexion": (-0.05, 2.6),
     "neck_flexion": (-0.7, 0.9),
     "neck_lateral": (-0.6, 0.6),
+    # the thesis's model has no feet: the clinical range (dorsiflexion 20 deg, plantar
+    # flexion 50 deg), a little wider
+    "ankle_flexion": (-0.9, 0.5),
 }
 
 # Ranges a person obeys.  ``full`` (any motion): the active ranges of motion of the
@@ -533,6 +564,42 @@ def _legs(b: _Builder, root: int, hip_dofs: int):
         b.key(f"{side}_ankle", knee, [0.0, 0.0, -b.shape.segments[f"{side}_calf"][0]])
 
 
+def _foot(b: _Builder, side: str):
+    """A foot on the calf: a 1-DOF ankle, a fixed joint at the heel, a limb to the toes.
+
+    The ankle sits at the calf's far end (the CSV's ankle); positive flexion lifts the toes
+    (dorsiflexion).  The limb is named ``{side}_sole`` (kind ``foot``); its shape comes from
+    the stature (:func:`foot_segment`) unless the shape gives a segment of that name.  The
+    joints CSV has no toe: fitted to it, the ankle keeps its neutral angle (fitting.py).
+    """
+    calf = b.shape.segments[f"{side}_calf"][0]
+    heel, axis, r0, r1 = foot_segment(b.shape.stature)
+    name = f"{side}_sole"
+    if name in b.shape.segments:
+        length, r0, r1 = b.shape.segments[name]
+        axis = axis / np.linalg.norm(axis) * length
+    b.joint(
+        f"{side}_ankle",
+        f"{side}_knee",
+        [0.0, 0.0, -calf],
+        [(-_Y, b.dof(f"{side}_ankle_flexion", limits=b.limits["ankle_flexion"]))],
+    )
+    foot = b.joint(f"{side}_foot", f"{side}_ankle", heel, [])
+    direction = axis / np.linalg.norm(axis)
+    b.limbs.append(
+        Limb(
+            name,
+            "foot",
+            foot,
+            direction,
+            float(np.linalg.norm(axis)),
+            np.asarray(r0, float),
+            np.asarray(r1, float),
+            _cross_axis(direction),
+        )
+    )
+
+
 HEAD_EXTENT = (0.25, 0.9)  # chin to near the crown, as fractions of base of neck -> crown
 HEAD_FAR_SCALE = 0.8
 
@@ -623,6 +690,9 @@ def build_model(
             _torso_and_head(b, root)
         if name != "lower_body":
             _arms(b, root, 3 if name == "full" else 1)
+        if name == "full":  # last: the other limbs and degrees of freedom keep their indices
+            for side in ("right", "left"):
+                _foot(b, side)
     else:
         raise ValueError(f"unknown body model {name!r}; expected one of {', '.join(MODEL_NAMES)}")
     model_name = name if (name != "lower_body" or torso) else "lower_body_legs"

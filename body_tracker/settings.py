@@ -257,7 +257,7 @@ SETTINGS: tuple[Setting, ...] = (
         "model",
         str,
         "walking",
-        "body model: walking (16 DOF, Table 1.1), lower_body, full (24 DOF), single_limb",
+        "body model: walking (16 DOF, Table 1.1), lower_body, full (26 DOF), single_limb",
         "model",
         choices=MODEL_NAMES,
     ),

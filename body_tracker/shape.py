@@ -235,9 +235,8 @@ def with_radius_scale(
     """
     scale = np.broadcast_to(np.asarray(scale, float), (len(model.limbs),))
     seg = dict(model.shape.segments)
-    for limb, s in zip(model.limbs, scale):
-        length, r0, r1 = seg[limb.name]
-        seg[limb.name] = (length, np.asarray(r0) * s, np.asarray(r1) * s)
+    for limb, s in zip(model.limbs, scale):  # the limb's own size: a foot may have no segment
+        seg[limb.name] = (limb.length, limb.radii0 * s, limb.radii1 * s)
     shape = replace(model.shape, segments=seg)
     name = model.name
     if name == "lower_body_legs":

@@ -8,7 +8,7 @@
   ros__parameters:
 
     # the filter (also body-tracker track's options)
-    # model: body model: walking (16 DOF, Table 1.1), lower_body, full (24 DOF), single_limb (one of
+    # model: body model: walking (16 DOF, Table 1.1), lower_body, full (26 DOF), single_limb (one of
     # walking, lower_body, single_limb, full)
     model: walking
     # legs_only: lower_body without torso and head (pelvis, thighs, calves)

@@ -9,6 +9,7 @@ from body_tracker.body import (
     STATIC_WEIGHTS,
     BodyShape,
     build_model,
+    foot_segment,
     rotation_about,
 )
 
@@ -44,7 +45,7 @@ def test_walking_model_is_table_1_1():
         ("lower_body", True, 12, 6, 9),
         ("lower_body", False, 10, 5, 7),
         ("single_limb", True, 5, 1, 2),
-        ("full", True, 24, 10, 15),
+        ("full", True, 26, 12, 15),
     ],
 )
 def test_other_models(name, torso, dim, limbs, known):
@@ -225,3 +226,62 @@ def test_anatomical_limits_are_narrower_and_keep_a_walk():
     assert walk.clip(s[None])[0, k] <= 1.6
     with pytest.raises(ValueError, match="joint limits"):
         joint_limits("walking", "loose")
+
+
+def test_the_full_models_feet_stand_on_their_soles_and_follow_the_calves():
+    """Winter's foot: 0.152 of stature long, the sole 0.039 below the ankle, heel 0.035 behind.
+
+    The foot turns with the calf (knee flexion tips the toes down, hip rotation turns
+    them out) and about its 1-DOF ankle (positive flexion lifts the toes); the other
+    models have no feet.
+    """
+    h = 1.8
+    m = build_model("full", BodyShape.from_stature(h))
+    assert m.dim == 26 and m.dof_names[-2:] == ("right_ankle_flexion", "left_ankle_flexion")
+    for other in ("walking", "lower_body"):
+        assert not any(n.endswith("_sole") for n in build_model(other).limb_names)
+    s = m.neutral_state()
+    g = m.limb_geometry(s[None])
+    a = JOINT_NAMES.index("right_ankle")
+    ankle = m.joint_positions(s[None])[0, a]
+    f = m.limb_names.index("right_sole")
+    foot = m.joints[m.limbs[f].joint]
+    assert m.limbs[f].kind == "foot" and foot.name == "right_foot" and not foot.axes
+    assert m.joints[foot.parent].name == "right_ankle"
+    _, pos = m.forward(s[None])
+    np.testing.assert_allclose(pos[0, foot.parent], ankle)  # the CSV's ankle is the ankle joint
+    start, end = g.start[0, f], g.end[0, f]
+    # the sole (the cylinder's lower edge) is flat on the floor at both ends
+    sole = [p[2] - r[1] for p, r in ((start, g.radii0[f]), (end, g.radii1[f]))]
+    np.testing.assert_allclose(sole, 0.0, atol=1e-3 * h)
+    assert ankle[2] == pytest.approx(0.039 * h)
+    assert start[0] - ankle[0] == pytest.approx(-0.035 * h)  # the heel behind the ankle
+    assert end[0] - ankle[0] == pytest.approx((0.152 - 0.035) * h)  # the toes in front
+    assert abs(start[1] - ankle[1]) < 1e-12 and abs(end[1] - ankle[1]) < 1e-12
+    assert 2 * g.radii1[f][0] == pytest.approx(0.055 * h)  # the foot's breadth at the toes
+    _, axis, _, _ = foot_segment(h)
+    assert m.limbs[f].length == pytest.approx(np.linalg.norm(axis))
+
+    def toe_from_ankle(state):
+        geo = m.limb_geometry(state[None])
+        return geo.end[0, f] - m.joint_positions(state[None])[0, a]
+
+    bent = s.copy()
+    bent[m.dof_index("right_knee_flexion")] = 1.0
+    d = toe_from_ankle(bent)
+    assert d[2] < -0.1 * h  # the calf points back, the toes down
+    np.testing.assert_allclose(np.linalg.norm(d), np.linalg.norm(toe_from_ankle(s)))
+    turned = s.copy()
+    turned[m.dof_index("right_hip_rotation")] = 0.5
+    assert toe_from_ankle(turned)[1] < -0.05 * h  # the right foot turns out, to the right
+    lifted = s.copy()
+    lifted[m.dof_index("right_ankle_flexion")] = 0.3
+    d0, d1 = toe_from_ankle(s), toe_from_ankle(lifted)
+    np.testing.assert_allclose(d1, rotation_about(np.array([0.0, -1, 0]), 0.3) @ d0, atol=1e-12)
+    assert d1[2] > d0[2] + 0.02 * h
+    np.testing.assert_allclose(m.joint_positions(lifted[None]), m.joint_positions(s[None]))
+    # the left foot moves with nothing of the right leg
+    lf = m.limb_names.index("left_sole")
+    np.testing.assert_allclose(m.limb_geometry(bent[None]).end[0, lf], g.end[0, lf])
+    lo, hi = m.low[m.dof_index("left_ankle_flexion")], m.high[m.dof_index("left_ankle_flexion")]
+    assert -1.0 < lo < -0.8 and 0.3 < hi < 0.6

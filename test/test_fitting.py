@@ -53,6 +53,16 @@ def test_fit_reproduces_the_initial_joints(model, torso, rng):
     assert np.isnan(got[~known]).all()
 
 
+def test_the_full_models_ankles_keep_their_neutral_angle(rng):
+    """The joints CSV has no toes: fitting it leaves the ankles at their neutral angle."""
+    joints = _walker_joints(rng)
+    m, state = fit_body("full", joints)
+    for side in ("right", "left"):
+        assert state[m.dof_index(f"{side}_ankle_flexion")] == 0.0
+    got = m.joint_positions(state[None])[0]
+    assert np.max(np.linalg.norm(got - joints, axis=1)) < 1e-4
+
+
 def test_stature_scales_the_radii(rng):
     joints = _walker_joints(rng)
     m, _ = fit_body("walking", joints)

@@ -12,8 +12,8 @@ from body_tracker.shape import LIMITS, fit_shape, foreground, scan_ratios, with_
 from body_tracker.tracker import Tracker, TrackerConfig
 
 TRUE_SCALE = np.array(
-    [1.35, 1.35, 1.35, 1.35, 0.85, 1.2, 1.1, 1.3, 1.1, 1.3]
-)  # the full model's limbs
+    [1.35, 1.35, 1.35, 1.35, 0.85, 1.2, 1.1, 1.3, 1.1, 1.3, 1.2, 1.2]
+)  # the full model's limbs (the feet last)
 
 
 def _standing(model):
@@ -97,6 +97,9 @@ def test_radius_scale_keeps_kinematics_and_limits(three_cameras):
     np.testing.assert_allclose(
         wide.limb_geometry(s[None]).radii0, 1.5 * model.limb_geometry(s[None]).radii0
     )
+    # every limb keeps its axis, the feet (no segment of their own in the shape) included
+    np.testing.assert_allclose(wide.limb_geometry(s[None]).end, model.limb_geometry(s[None]).end)
+    assert "right_sole" in wide.limb_names
     legs = build_model("lower_body", torso=False)
     assert with_radius_scale(legs, 1.2, torso=False).name == legs.name
 

@@ -55,6 +55,16 @@ def test_urdf_joints_and_limbs_match_the_model(name, rng):
     assert len(names) == len(set(names)) and "base_link" in names
     visuals = root.findall("link/visual")
     assert sorted(v.get("name") for v in visuals) == sorted(model.limb_names)
+    if name == "full":  # the feet: a revolute ankle on each calf, the foot's link fixed to it
+        by_child = {j.find("child").get("link"): j for j in root.findall("joint")}
+        for side in ("right", "left"):
+            ankle, foot = by_child[f"{side}_ankle"], by_child[f"{side}_foot"]
+            assert ankle.get("name") == f"{side}_ankle_flexion"
+            assert ankle.get("type") == "revolute"
+            assert ankle.find("parent").get("link") == f"{side}_knee"
+            assert foot.get("type") == "fixed"
+            assert foot.find("parent").get("link") == f"{side}_ankle"
+            assert root.find(f"link[@name='{side}_foot']/visual").get("name") == f"{side}_sole"
     for _ in range(3):
         state = model.clip(model.neutral_state() + rng.normal(0, 0.4, model.dim))
         for k in range(model.dim):
