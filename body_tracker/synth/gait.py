@@ -372,7 +372,7 @@ def _pelvis_height(g: _Gait, person: _Person) -> float:
 
 
 def _walk(g: _Gait, person: _Person, path: "_Path", t, z0: float):
-    """Model states (F, 24) and feet (centres, axes) of the person walking ``path``."""
+    """Model states (F, D) and feet (centres, axes) of the person walking ``path``."""
     t_mid = (t[0] + t[-1]) / 2
     states = _root_and_upper(g, person.model, path, t, t_mid, z0)
     ankles, centres, axes = _foot_frames(g, person.stature, path, t, t_mid)

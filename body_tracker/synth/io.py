@@ -42,7 +42,7 @@ class SynthResult:
     shape: BodyShape  # build_model("full", shape) reproduces the rendered limbs and joints
     speed: float  # mean walking speed, m/s
     cadence: float  # steps per minute
-    states: np.ndarray  # (frames, 24) ``full`` model states that were rendered
+    states: np.ndarray  # (frames, D) ``full`` model states that were rendered
     joints: np.ndarray  # (frames, 15, 3) ground truth, as in truth_path
     calibration: Calibration
     countertop: np.ndarray  # (8, 3) corners of the countertop box, index = 4ix + 2iy + iz
