@@ -490,10 +490,10 @@ def _slabs(pn, n, k, count, cand, band, span, slab):
 
     A run's samples lie within the axis's bulge (and 1 pixel) of the straight line
     q + t e, q = p0 + s h0 n, e = p2 - p0 + s dh n.  In candidate m's chord frame (u
-    along, v across, both over the chord's length, as _slab measures them) that line is
+    along, v across, in pixels, as _slab measures them) that line is
     u = U0 + s U1 + t (E0 + s E1) and v = V0 + s V1 + t (F0 + s F1).  Row i holds the
     candidate's span, U0, U1, E0, E1, V0, V1, F0, F1, and the limits -reach,
-    length + reach and half_m + reach (in pixels times 1 / length).
+    length + reach (for u) and half_m + reach (for |v|), in pixels.
     """
     pk = pn[k]
     reach = 0.25 * math.sqrt(pk[C2X] * pk[C2X] + pk[C2Y] * pk[C2Y]) + 1.0

@@ -574,6 +574,7 @@ class TrackerNode(Node):
             self._joints0 = check_pose(found.joints, "the auto initialisation")
             self.tracker = self._new_tracker()
         except (InputError, ValueError) as e:  # no person found yet: try the next sets
+            self._joints0 = None
             self.get_logger().warning(f"auto initialisation failed ({e}); trying the next sets")
             return
         self.get_logger().info(
