@@ -346,16 +346,18 @@ def _check_summary(checks: list[dict], wrong_mm: float = 50.0) -> str:
     wrong = [c for c in checks if c["estimate_mm"] > wrong_mm]
     prefer = sum(c["gap"] > 0 for c in wrong)
     fit = np.mean([c["fit_mm"] for c in checks])
-    parts = ", ".join(
-        f"{name} {np.mean([c['parts'][name] for c in wrong]):+.1f}" for name in checks[0]["parts"]
-    )
-    return (
+    line = (
         f"likelihood check: the reference-fitted pose ({fit:.1f} mm from the reference) "
         f"scores above the estimate in {prefer} of the {len(wrong)} "
         f"frames where the estimate is over {wrong_mm:.0f} mm off "
         f"({sum(c['gap'] > 0 for c in checks)} of all {len(checks)} frames)"
-        + (f"; mean log-likelihood gap there by part: {parts}" if wrong else "")
     )
+    if not wrong:
+        return line
+    parts = ", ".join(
+        f"{name} {np.mean([c['parts'][name] for c in wrong]):+.1f}" for name in wrong[0]["parts"]
+    )
+    return line + f"; mean log-likelihood gap there by part: {parts}"
 
 
 def _diagnostics(k: int, est: FrameEstimate) -> dict:

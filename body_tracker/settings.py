@@ -205,11 +205,11 @@ def _number(v: float) -> str:
 def default_measurements(model: str) -> tuple[str, ...]:
     """The measurements used when none are named.
 
-    walking: the thesis's four and coverage (the two-sided silhouette: on the synthetic
-    stress suite 30.3 against 34.8 mm over 15 sequences, the worst frames 53-97 against
-    126-129 mm after a light drop behind a pole; README, "Accuracy"); full: the thesis's
-    four (coverage was worse on the real capture, 96.9 against 80.2 mm); the others edge
-    and background (coverage would nearly double their cost per particle for 2 mm).
+    walking: the thesis's four and coverage (the two-sided silhouette holds the arms and
+    survives a light drop behind a pole on the synthetic stress suite; README,
+    "Accuracy"); full: the thesis's four (coverage read worse on the real capture); the
+    others edge and background (coverage would nearly double their cost per particle for
+    little gain).
     """
     if model == "walking":
         return tuple(THESIS_MEASUREMENTS) + ("coverage",)
