@@ -81,7 +81,10 @@ Notes on the thesis text:
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from dataclasses import dataclass
+from functools import partial
+import threading
 
 import numpy as np
 
@@ -188,13 +191,12 @@ def _gradient_scale(img: np.ndarray) -> np.ndarray:
     return np.array([np.percentile(plane, 90) for plane in np.moveaxis(mag, -1, 0).reshape(c, -1)])
 
 
-def estimate_exposure(
+def estimate_gain(
     frame: Pyramid, reference: Pyramid, threshold: float = 0.12, level: int = EXPOSURE_LEVEL
-) -> Exposure:
-    """Gain and contrast of a frame against its reference.
+) -> np.ndarray:
+    """Per-channel gain (C,) of a frame against its reference (see the module docstring).
 
-    Per-channel gain and contrast of ``frame`` relative to ``reference`` (see the module
-    docstring); a channel without enough usable pixels keeps gain 1.
+    A channel without enough usable pixels keeps gain 1.
     """
     lv = min(level, len(frame) - 1, len(reference) - 1)
     img, ref = frame.levels[lv], reference.levels[lv]
@@ -219,13 +221,31 @@ def estimate_exposure(
     # occluders and other changed pixels no longer pull the median
     same = np.abs(img_c / gain[:, None, None] - ref_c).max(axis=0) <= threshold
     medians(usable & same[None])
+    return gain
+
+
+def estimate_contrast(
+    frame: Pyramid, reference: Pyramid, level: int = EXPOSURE_LEVEL
+) -> np.ndarray:
+    """Per-channel contrast (C,) of a frame against its reference: gradient scales' ratio."""
+    lv = min(level, len(frame) - 1, len(reference) - 1)
+    img, ref = frame.levels[lv], reference.levels[lv]
     s_img = _gradient_scale(img)
     s_ref = reference.memo(
         ("gradient_scale", lv), lambda: _gradient_scale(ref)
     )  # the reference stays
     contrast = np.where(s_ref > 1e-6, s_img / np.maximum(s_ref, 1e-6), 1.0)
-    contrast = np.where(contrast > 1e-3, contrast, 1.0)
-    return Exposure(gain.astype(np.float32), contrast.astype(np.float32))
+    return np.where(contrast > 1e-3, contrast, 1.0).astype(np.float32)
+
+
+def estimate_exposure(
+    frame: Pyramid, reference: Pyramid, threshold: float = 0.12, level: int = EXPOSURE_LEVEL
+) -> Exposure:
+    """Gain and contrast of a frame against its reference (estimate_gain, estimate_contrast)."""
+    return Exposure(
+        estimate_gain(frame, reference, threshold, level),
+        estimate_contrast(frame, reference, level),
+    )
 
 
 class CameraFrame:
@@ -256,7 +276,8 @@ class CameraFrame:
         self.threshold = float(threshold)
         self.exposure_mode = exposure
         self.reference = reference if reference is not None else background
-        self._exposure: Exposure | None = None
+        self._exposure: dict[str, np.ndarray] = {}  # "gain", "contrast": estimated on first use
+        self._exposure_lock = threading.Lock()  # map tasks of one frame run in several threads
         self._box: tuple[int, int, int, int] | None = None  # (x0, y0, x1, y1) inclusive
         self._maps: dict = {}
         self._points: np.ndarray | None = None
@@ -264,18 +285,26 @@ class CameraFrame:
     @property
     def exposure(self) -> Exposure:
         """The frame's gain and contrast against the reference (identity for "thesis")."""
-        if self._exposure is None:
-            if self.exposure_mode == "thesis" or self.reference is None:
-                self._exposure = Exposure.identity(self.pyramid.channels)
-            else:
-                self._exposure = estimate_exposure(self.pyramid, self.reference, self.threshold)
-        return self._exposure
+        return Exposure(self._estimate("gain"), self._estimate("contrast"))
+
+    def _estimate(self, what: str) -> np.ndarray:
+        """The frame's gain or contrast (C,), each estimated once, when first asked for."""
+        with self._exposure_lock:
+            if what not in self._exposure:
+                if self.exposure_mode == "thesis" or self.reference is None:
+                    v = np.ones(self.pyramid.channels, np.float32)
+                elif what == "gain":
+                    v = estimate_gain(self.pyramid, self.reference, self.threshold)
+                else:
+                    v = estimate_contrast(self.pyramid, self.reference)
+                self._exposure[what] = v
+            return self._exposure[what]
 
     def _inverse(self, what: str):
         """Per-channel factors (C,) that undo the frame's gain or contrast, or None."""
         if self.exposure_mode == "thesis":
             return None
-        v = getattr(self.exposure, what)
+        v = self._estimate(what)
         return None if np.all(v == 1.0) else (1.0 / v).astype(np.float32)
 
     @property
@@ -497,28 +526,38 @@ def _mean(sums: np.ndarray, counts: np.ndarray):
     return np.clip(np.where(visible, sums / np.maximum(counts, 1), 0.0), 0.0, 1.0), visible
 
 
-def prepare(frame: CameraFrame, proj: LimbProjection, names) -> None:
-    """Build what measuring ``proj`` with ``names`` reads.
+def map_tasks(frame: CameraFrame, proj: LimbProjection, names) -> list[Callable[[], object]]:
+    """What measuring ``proj`` with ``names`` reads, as tasks that build it.
 
-    Build the maps (and foreground points) that measuring ``proj`` with ``names`` reads,
-    over a region holding all of its samples.  :func:`measure` calls it; calling it first,
-    for several cameras at once in threads (numpy and OpenCV release the GIL), spreads a
-    frame's fixed cost over the cores.
+    The maps (and foreground points) that measuring ``proj`` with ``names`` reads, over a
+    region holding all of its samples, one task each; the region is set here, before any
+    task runs.  The tasks of one frame may run in different threads at once (numpy, OpenCV
+    and the map kernels release the GIL; the frame's gain and contrast are estimated once,
+    under a lock): the tracker runs all cameras' tasks together, which spreads a frame's
+    fixed cost over the cores more evenly than one task per camera.
     """
     samples = {TABLE[m].samples for m in names}
     if samples & {"edge", "area"}:
         frame.cover(region(proj))
+    tasks: list[Callable[[], object]] = []
     if "edge" in samples:
-        frame.map("edge")
+        tasks.append(partial(frame.map, "edge"))
     if "background" in names:
-        frame.map("foreground")
+        tasks.append(partial(frame.map, "foreground"))
     if "ridge" in names:
         for lv in sorted(set(ridge_levels(proj.extents()[1], LEVELS).tolist())):
-            frame.map("ridge", lv)
+            tasks.append(partial(frame.map, "ridge", lv))
     if "template" in names:
-        frame.map("colours")
+        tasks.append(partial(frame.map, "colours"))
     if "coverage" in names:
-        frame.foreground_points()
+        tasks.append(frame.foreground_points)
+    return tasks
+
+
+def prepare(frame: CameraFrame, proj: LimbProjection, names) -> None:
+    """Build what measuring ``proj`` with ``names`` reads (map_tasks), here and now."""
+    for task in map_tasks(frame, proj, names):
+        task()
 
 
 def measure(

@@ -26,6 +26,7 @@ from __future__ import annotations
 
 from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass, field
+from itertools import zip_longest
 import time
 from typing import Any
 
@@ -45,8 +46,8 @@ from .measurements import (
     TABLE,
     CameraFrame,
     Template,
+    map_tasks,
     measure,
-    prepare,
     warm_up,
 )
 from .prior import PriorConfig, TemporalPrior
@@ -162,11 +163,12 @@ class Tracker:
         if not cameras:
             raise InputError("no cameras given")
         threads = set_threads(config.threads)
-        # the frame's maps of the cameras are built side by side (numpy, OpenCV and the map
-        # loops release the GIL); the sample loops run one at a time, each over all threads
+        # the frame's pyramids and maps are built side by side, one task per camera and map
+        # (numpy, OpenCV and the map loops release the GIL); the sample loops run one at a
+        # time, each over all threads
         self._pool = (
-            ThreadPoolExecutor(min(threads, len(cameras)), thread_name_prefix="body-tracker-maps")
-            if threads > 1 and len(cameras) > 1
+            ThreadPoolExecutor(threads, thread_name_prefix="body-tracker-maps")
+            if threads > 1
             else None
         )
         self.config = config
@@ -409,6 +411,14 @@ class Tracker:
             return [fn(*a) for a in zip(*args)]
         return list(self._pool.map(fn, *args))
 
+    def _run(self, tasks) -> None:
+        """Run the tasks (callables without arguments), in the map threads where there are some."""
+        if self._pool is None:
+            for task in tasks:
+                task()
+        else:
+            list(self._pool.map(lambda task: task(), tasks))
+
     def _start(self, frames) -> None:
         self.filter.initialise(self.initial_state)
         if "template" in self.config.measurements:
@@ -426,7 +436,9 @@ class Tracker:
         static = self.model.static_weights if cfg.static_weights else np.ones(n_limbs)
         out: dict[str, tuple[list, list, list]] = {m: ([], [], []) for m in cfg.measurements}
         projs = [project_limbs(cam, geom) for cam in self.cameras]
-        self._each(lambda frame, proj: prepare(frame, proj, cfg.measurements), frames, projs)
+        # every camera's maps, the largest first: the first task of each camera, then the second
+        per_camera = [map_tasks(f, p, cfg.measurements) for f, p in zip(frames, projs)]
+        self._run([t for group in zip_longest(*per_camera) for t in group if t is not None])
         for c, (proj, frame) in enumerate(zip(projs, frames)):
             if cfg.view_weights:
                 e = view_weights(static, proj.view_cosine)

@@ -224,7 +224,7 @@ def test_maps_grow_with_the_particles_and_keep_their_values(scene):
 
 
 def test_maps_built_in_threads_give_the_same_estimates(scene):
-    """With two threads the cameras' maps are built side by side: the same numbers."""
+    """With two threads the maps (one task per map, all cameras together) give the same numbers."""
     from body_tracker.tracker import Tracker, TrackerConfig
 
     model = scene["model"]
