@@ -189,9 +189,18 @@ def annealing_exponent(
     The largest beta in (0, 1] whose weights exp(carried + beta * ll) keep an effective
     sample size of at least ``target_ess`` (bisection: the ESS falls as beta grows).
     """
+    n = carried.size
 
     def ess(beta):
-        return effective_sample_size(np.exp(normalise_log(carried + beta * ll)))
+        # the effective sample size of exp(carried + beta * ll), normalised: the constant
+        # cancels in (sum w)^2 / sum w^2, so only the largest log weight is taken out
+        x = carried + beta * ll
+        top = np.max(x)
+        if not np.isfinite(top):
+            return float(n)  # normalise_log's uniform weights
+        w = np.exp(x - top)
+        s = w.sum()
+        return float(s * s / np.dot(w, w))
 
     if ess(1.0) >= target_ess:
         return 1.0
