@@ -248,6 +248,39 @@ def test_maps_built_in_threads_give_the_same_estimates(scene):
     np.testing.assert_array_equal(np.array(runs[0]), np.array(runs[1]))
 
 
+def test_each_frame_estimates_its_gain_and_contrast_once(scene, monkeypatch):
+    """The map tasks of one frame share its exposure: one estimate per camera and frame."""
+    from body_tracker.tracker import Tracker, TrackerConfig
+
+    calls = {"gain": 0, "contrast": 0}
+    for what in calls:
+        real = getattr(M, f"estimate_{what}")
+
+        def counted(*args, _real=real, _what=what, **kwargs):
+            calls[_what] += 1
+            return _real(*args, **kwargs)
+
+        monkeypatch.setattr(M, f"estimate_{what}", counted)
+    joints = scene["model"].joint_positions(scene["states"][:1])[0]
+    cfg = TrackerConfig(
+        model="walking",
+        particles=40,
+        layers=2,
+        seed=1,
+        threads=2,
+        measurements=("edge", "ridge", "background", "template", "coverage"),
+    )
+    tracker = Tracker(cfg, CAMERAS, joints, [scene["background"]] * len(CAMERAS))
+    frames = 3
+    for _ in range(frames):
+        tracker.step([scene["image"]] * len(CAMERAS))
+    # every frame's background maps need the gain (the first frame's too: its template and
+    # the loss watch's support); the edge and ridge maps, which need the contrast, are first
+    # read on the second frame; the filter's layers and the loss watch share each estimate
+    cams = len(CAMERAS)
+    assert calls == {"gain": frames * cams, "contrast": (frames - 1) * cams}
+
+
 @pytest.mark.parametrize("name", ["walking", "lower_body", "full", "single_limb"])
 def test_forward_kinematics_equal_the_reference(name):
     model = build_model(name)
