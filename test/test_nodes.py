@@ -733,30 +733,32 @@ def test_a_tracker_facing_a_two_camera_synchronizer_stays_bounded_and_names_the_
         procs=procs,
     )
     listener.wait_matched(publishers=pubs, procs=procs)
-    for k in range(40):
-        for pub in pubs:
-            pub.publish(_image(k * 33_333_333))
-        time.sleep(0.02)  # pacing: the cameras' frame rate, not a wait for anything
 
     def tracker_status():
-        for _, arr in reversed(diags):
-            for st in arr.status:
-                # 40 sets sent, at most 5 kept: most are dropped (best effort may lose a few
-                # under load)
-                if (
-                    st.name.startswith("tracker")
-                    and int(_values(st).get("waiting_dropped", 0)) >= 15
-                ):
-                    return st
+        with listener.lock:
+            for _, arr in reversed(diags):
+                for st in arr.status:
+                    # at most 5 sets kept: most of those sent are dropped
+                    if (
+                        st.name.startswith("tracker")
+                        and int(_values(st).get("waiting_dropped", 0)) >= 15
+                    ):
+                        return st
         return None
 
-    listener.wait_for(
-        lambda: tracker_status() is not None,
-        20,
-        "the tracker's diagnostics of dropped sets",
-        procs,
-    )
+    # sets at the cameras' frame rate until the tracker reports 15 dropped: best effort
+    # loses some on a loaded machine, so the count sent is not fixed
+    deadline = time.monotonic() + 40
+    k = 0
+    while tracker_status() is None and time.monotonic() < deadline:
+        for pub in pubs:
+            pub.publish(_image(k * 33_333_333))
+        k += 1
+        time.sleep(0.02)  # pacing: the cameras' frame rate, not a wait for anything
+        for p in procs:
+            assert p.poll() is None, f"a node exited early (status {p.returncode})"
     st = tracker_status()
+    assert st is not None, f"no diagnostics of 15 dropped sets after {k} sets"
     v = _values(st)
     assert int(v["waiting_sets"]) <= 5 and int(v["max_waiting_sets"]) == 5
     missing = f"synchronized/{cams[2]}/image_raw"
