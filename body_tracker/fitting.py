@@ -13,7 +13,6 @@ as the model allows.
 from __future__ import annotations
 
 import numpy as np
-from scipy.optimize import least_squares
 
 from .body import JOINT_NAMES, BodyModel, BodyShape, build_model, rotation_about
 from .camera import angles_zyx
@@ -174,6 +173,8 @@ def fit_pose(model: BodyModel, joints: np.ndarray, x0: np.ndarray | None = None)
 
     lo = np.where(np.isfinite(model.low), model.low, -np.inf)[free]
     hi = np.where(np.isfinite(model.high), model.high, np.inf)[free]
+    from scipy.optimize import least_squares  # scipy's import is slow: only a fit needs it
+
     sol = least_squares(
         residual, x0[free], bounds=(lo, hi), x_scale=1.0, xtol=1e-10, ftol=1e-12, gtol=1e-12
     )

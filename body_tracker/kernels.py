@@ -17,20 +17,80 @@ plain reference implementation of the same definitions and assert equality.
 
 from __future__ import annotations
 
+from functools import update_wrapper
 import math
 import os
+import threading
 from typing import Any
 
-import numba
-from numba import njit, prange
 import numpy as np
 
-# numba's own thread pool, not OpenMP's: OpenMP threads spin at each loop's end, which on a
-# machine whose cores other processes also use (the replay and synchronizer nodes, say)
-# made steps slower, not faster.  NUMBA_THREADING_LAYER still decides.
-_CONFIG: Any = numba.config  # set at import from the environment: attributes the stubs do not list
-if "NUMBA_THREADING_LAYER" not in os.environ:
-    _CONFIG.THREADING_LAYER = "workqueue"
+# numba is imported, and these loops are compiled (or loaded from numba's cache), when one
+# of them is first called, not when this module is imported: the synchronizer and replay
+# nodes and the commands that never track import the module's names and constants
+# without paying for numba's import.  Until then ``prange`` is ``range``: numba reads the
+# name when it compiles, by which time it is numba's.
+prange = range
+_PENDING: list = []  # the loops in definition order, until they are compiled
+_NUMBA: Any = None
+_LOCK = threading.RLock()
+
+
+def _numba() -> Any:
+    """numba, imported once, with this package's threading layer."""
+    global _NUMBA
+    with _LOCK:
+        if _NUMBA is None:
+            import numba
+
+            # numba's own thread pool, not OpenMP's: OpenMP threads spin at each loop's
+            # end, which on a machine whose cores other processes also use (the replay and
+            # synchronizer nodes, say) made steps slower, not faster.
+            # NUMBA_THREADING_LAYER still decides.
+            config: Any = numba.config  # attributes the stubs do not list
+            if "NUMBA_THREADING_LAYER" not in os.environ:
+                config.THREADING_LAYER = "workqueue"
+            _NUMBA = numba
+        return _NUMBA
+
+
+def _compile_all() -> None:
+    """Replace every pending loop by numba's compiled function (once, in definition order)."""
+    global prange
+    with _LOCK:
+        if not _PENDING:
+            return
+        numba = _numba()
+        prange = numba.prange
+        here = globals()
+        for loop in _PENDING:
+            here[loop.name] = numba.njit(**loop.options)(loop.__wrapped__)
+        _PENDING.clear()
+
+
+class _Loop:
+    """A loop numba compiles on the first call of any loop here (see the note above)."""
+
+    def __init__(self, fn, options: dict):
+        update_wrapper(self, fn)
+        self.name = fn.__name__
+        self.options = options
+
+    def __call__(self, *args: Any) -> Any:
+        _compile_all()
+        return globals()[self.name](*args)
+
+
+def njit(**options):
+    """numba.njit(**options), applied when the loops are first called."""
+
+    def wrap(fn) -> Any:
+        loop = _Loop(fn, options)
+        _PENDING.append(loop)
+        return loop
+
+    return wrap
+
 
 # The per-sample loops: no Python division checks, and floating-point contraction and
 # reassociation allowed (not "no NaNs": NaN positions of limbs behind a camera must fail
@@ -47,7 +107,8 @@ _FAST: dict[str, Any] = dict(
 
 def set_threads(count: int = 0) -> int:
     """Threads the parallel loops use (0: one per core, as numba starts with); returns it."""
-    most = int(_CONFIG.NUMBA_NUM_THREADS)
+    numba = _numba()
+    most = int(numba.config.NUMBA_NUM_THREADS)
     count = most if count <= 0 else min(int(count), most)
     numba.set_num_threads(count)
     return count
