@@ -340,9 +340,20 @@ def run(factory, args=None, threads: int = 2) -> int:
     code = 0
     try:
         node = factory()
-        executor = (
-            MultiThreadedExecutor(num_threads=threads) if threads > 1 else SingleThreadedExecutor()
-        )
+        # a stop signal while the executor is built would leave a half-built executor, whose
+        # finaliser (rclpy's Executor.__del__) then fails at exit: the signal waits until it
+        # is whole
+        _HOLD.set()
+        try:
+            executor = (
+                MultiThreadedExecutor(num_threads=threads)
+                if threads > 1
+                else SingleThreadedExecutor()
+            )
+        finally:
+            _HOLD.clear()
+        if _STOP.is_set():
+            raise KeyboardInterrupt
         executor.add_node(node)
         while rclpy.ok() and not getattr(node, "done", False):
             executor.spin_once(timeout_sec=0.1)
@@ -378,11 +389,13 @@ def run(factory, args=None, threads: int = 2) -> int:
 
 
 _STOP = threading.Event()  # a stop signal arrived (see run)
+_HOLD = threading.Event()  # set while a stop signal must not interrupt (see run)
 
 
 def _interrupt(signum, frame):
     _STOP.set()
-    raise KeyboardInterrupt
+    if not _HOLD.is_set():
+        raise KeyboardInterrupt
 
 
 _RCL_PARAMS = re.compile(
