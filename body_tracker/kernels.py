@@ -55,7 +55,10 @@ def _numba() -> Any:
 
 
 def _compile_all() -> None:
-    """Replace every pending loop by numba's compiled function (once, in definition order)."""
+    """Replace every pending loop by numba's dispatcher (once, in definition order).
+
+    Each dispatcher compiles its loop, or loads it from numba's cache, on its own first call.
+    """
     global prange
     with _LOCK:
         if not _PENDING:

@@ -309,3 +309,23 @@ def test_limb_geometry_equals_the_reference(name, whole):
     ):
         assert got.flags.c_contiguous
         np.testing.assert_allclose(got, want, atol=1e-12)
+
+
+def test_the_schema_and_command_line_import_without_numba_or_the_optimiser():
+    """The schema, the command line and the light nodes' modules start without them.
+
+    numba is imported when a loop is first called, scipy.optimize by the fit that needs it.
+    """
+    import subprocess
+    import sys
+
+    code = (
+        "import sys, body_tracker.settings, body_tracker.cli, body_tracker.measurements\n"
+        "heavy = [m for m in ('numba', 'scipy.optimize') if m in sys.modules]\n"
+        "assert not heavy, heavy\n"
+        "from body_tracker import kernels\n"
+        "kernels.set_threads(1)\n"
+        "assert 'numba' in sys.modules\n"
+    )
+    r = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=120)
+    assert r.returncode == 0, r.stderr
