@@ -374,6 +374,13 @@ def _arrivals(listener, nodes, seq, label, topic, **params) -> list:
     return [t for t, _ in box]
 
 
+def _pace(times) -> float:
+    """Seconds per frame of arrivals: the median slope over all pairs (Theil-Sen)."""
+    t = np.asarray(times, float)
+    i, j = np.triu_indices(len(t), k=1)
+    return float(np.median((t[j] - t[i]) / (j - i)))
+
+
 def test_rate_two_takes_half_the_time_and_clock_is_published(sequence, nodes, listener):
     cam = sequence.cameras[0]
     clock = listener.record(Clock, "/clock", depth=1000)
@@ -399,9 +406,11 @@ def test_rate_two_takes_half_the_time_and_clock_is_published(sequence, nodes, li
         rate=2.0,
         topic_prefix="fast",
     )
-    # the median gap between frames: one arrival delayed by a busy machine moves a span
-    # (and the arrivals after it bunch up), not the median
-    gap1, gap2 = np.median(np.diff(t1[2:FRAMES])), np.median(np.diff(t2[2:FRAMES]))
+    # the gap between frames as the median slope over all pairs of arrivals (Theil-Sen): an
+    # arrival delayed by a busy machine, and the ones that bunch up after it while the
+    # replay catches up with its schedule, change few of the long pairs' slopes; the
+    # median of the single gaps could be taken over by a bunch
+    gap1, gap2 = _pace(t1[2:FRAMES]), _pace(t2[2:FRAMES])
     assert 0.16 < gap1 < 0.28, gap1  # 5 frames/s of bag time at rate 1
     assert 0.35 < gap2 / gap1 < 0.65, (gap1, gap2)
     # /clock carried the bag time while the slow replay played, monotonic, within the bag
