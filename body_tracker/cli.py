@@ -13,7 +13,8 @@
     body-tracker background --mobo ROOT --subject S --walk W --cameras A,B --calib CAL.yaml
                             --joints JOINTS.csv [--out ROOT] [--count N] [--overwrite]
     body-tracker import --videos A.mp4,B.mp4,... --calib Calib.toml --out OUT [--trc T.trc]
-                        [--subject S] [--walk W] [--offset CAM:DX,DY] [--frames N] [--scale F]
+                        [--subject S] [--walk W] [--offset CAM:DX,DY] [--sync CAM:N]
+                        [--frames N] [--scale F]
     body-tracker bench [--threads 1,2] [--frames 4] [--quick] [--json]
     body-tracker urdf [--model M] [--init JOINTS.csv] [--out FILE]
 
@@ -348,9 +349,10 @@ def _positive_float(text: str) -> float:
 
 
 def _cmd_import(args) -> int:
-    from .importer import ImportJob, import_footage, parse_offset
+    from .importer import ImportJob, import_footage, parse_offset, parse_sync
 
     offsets = dict(parse_offset(o) for o in args.offset)
+    sync = parse_sync(args.sync)
     s = import_footage(
         ImportJob(
             videos=args.videos,
@@ -360,6 +362,7 @@ def _cmd_import(args) -> int:
             subject=args.subject,
             walk=args.walk,
             offsets=offsets,
+            sync=sync,
             frames=args.frames,
             scale=args.scale,
             overwrite=args.overwrite,
@@ -585,6 +588,14 @@ def build_parser() -> argparse.ArgumentParser:
         default=[],
         metavar="CAM:DX,DY",
         help="video pixel (0,0) is calibration pixel (DX,DY) for camera CAM (default 0,0)",
+    )
+    im.add_argument(
+        "--sync",
+        action="append",
+        default=[],
+        metavar="CAM:N",
+        help="camera CAM's video frame N is sequence frame 0 (default 0: the videos and the "
+        ".trc's first row start together); comma-separated or repeated",
     )
     im.add_argument("--frames", type=_positive_int, default=None, help="import at most N frames")
     im.add_argument(

@@ -4,8 +4,8 @@
 The work behind ``body-tracker import``.  Inputs as Pose2Sim (and many capture
 systems) leave them:
 
-- one video per camera (anything ``cv2.VideoCapture`` decodes), all synchronised:
-  frame k of every video is the same instant;
+- one video per camera (anything ``cv2.VideoCapture`` decodes), synchronised: frame k
+  of every video is the same instant, unless ``--sync`` says where each starts;
 - ``Calib.toml``: per camera a section with ``name``, ``size`` [width, height],
   ``matrix`` (K), ``distortions`` (OpenCV's k1 k2 p1 p2 [k3 ...]), ``rotation``
   (Rodrigues) and ``translation`` (metres), world to camera as ``cv2.projectPoints``
@@ -39,9 +39,18 @@ Rules:
 - The .trc is Y-up (OpenSim's convention); the calibration's world frame is z-up, as
   the tracker needs: a .trc point (X, Y, Z) is the world point (Z, X, Y) (checked on
   the shared capture by reprojection, test/test_import.py).  The i-th data row is
-  frame i.  Joints: pelvis is the midpoint of RHip and LHip, thorax is Neck, head is
+  sequence frame i.  Joints: pelvis is the midpoint of RHip and LHip, thorax is Neck, head is
   Head, the others by name (RKnee is right_knee, ...).  Units ``mm`` are converted
   to metres.
+- Synchronisation (``--sync``).  Sequence frame k of camera c is its video frame
+  k + s_c; s_c is 0 unless ``--sync CAM:N`` gives it, so a camera whose recording
+  started N frames before the others' (or before the .trc's first row) is aligned
+  by ``--sync CAM:N``.  Cameras that are not frame-locked (consumer cameras,
+  separate recorders) and keypoints whose first row is a later instant than the
+  videos' first frame need it: on the shared capture the peer's keypoints, drawn on
+  each view's foreground, fit cam_01, cam_02 and cam_04's video frame r + 1 and
+  cam_03's frame r + 2 best for the .trc's row r (``scripts/sync_check.py``; README,
+  *Offline commands*).  The sequence ends where the first camera's video ends.
 """
 
 from __future__ import annotations
@@ -103,6 +112,9 @@ class ImportJob:
     offsets: dict = field(
         default_factory=dict
     )  # camera name -> (dx, dy): video (0,0) at calibration (dx, dy)
+    sync: dict = field(
+        default_factory=dict
+    )  # camera name -> its video frame that is sequence frame 0 (default 0)
     frames: int | None = None  # import at most this many frames
     scale: float = 1.0
     overwrite: bool = False
@@ -121,6 +133,7 @@ class ImportSummary:
     calibration_path: Path
     joints_path: Path | None
     notices: list
+    sync: dict = field(default_factory=dict)  # camera name -> its first video frame
 
 
 # -- the calibration -------------------------------------------------------------------
@@ -392,6 +405,9 @@ def import_footage(job: ImportJob) -> ImportSummary:
     unknown = [c for c in job.offsets if c not in names]
     if unknown:
         raise InputError(f"--offset {unknown[0]}: no such camera (cameras: {', '.join(names)})")
+    unknown = [c for c in job.sync if c not in names]
+    if unknown:
+        raise InputError(f"--sync {unknown[0]}: no such camera (cameras: {', '.join(names)})")
     trc = None
     if job.trc is not None:
         trc = read_trc(job.trc)
@@ -426,9 +442,13 @@ def import_footage(job: ImportJob) -> ImportSummary:
             )
         counts = []
         for o, (w, h), cam in zip(opened, sizes, cameras):
+            # video frames, numbered as in the video until the starts are known
+            last = None
+            if job.frames is not None:
+                last = job.frames + job.sync.get(cam.name, 0)
             n = 0
             for img in o.frames():
-                if job.frames is not None and n >= job.frames:
+                if last is not None and n >= last:
                     break
                 if (w, h) != (cam.width, cam.height):
                     img = cv2.resize(
@@ -446,17 +466,26 @@ def import_footage(job: ImportJob) -> ImportSummary:
     finally:
         for o in opened:
             o.close()
-    frames = min(counts)
+    starts = {c.name: job.sync.get(c.name, 0) for c in cameras}
+    for cam, n in zip(cameras, counts):
+        if starts[cam.name] >= n:
+            raise InputError(f"--sync {cam.name}:{starts[cam.name]}: its video has {n} frames")
+    lengths = [n - starts[cam.name] for cam, n in zip(cameras, counts)]
+    frames = min(lengths)
+    if job.frames is not None:
+        frames = min(frames, job.frames)
     if len(set(counts)) > 1:
         # frame k of every camera must be the same instant: keep the common part only
         notice(
             "the videos have different frame counts ("
-            + ", ".join(f"{v.name}: {n}" for v, n in zip(videos, counts))
+            + ", ".join(
+                f"{v.name}: {n}" + (f" from frame {starts[c.name]}" if starts[c.name] else "")
+                for v, c, n in zip(videos, cameras, counts)
+            )
             + f"): keeping frames 0..{frames - 1}"
         )
-        for cam, n in zip(cameras, counts):
-            for k in range(frames, n):
-                frame_path(root, job.subject, job.walk, cam.name, k).unlink()
+    for cam, n in zip(cameras, counts):
+        _renumber(root, job.subject, job.walk, cam.name, n, starts[cam.name], frames)
 
     calibration_path = root / "calibration.yaml"
     save_calibration(calibration_path, Calibration("world", {c.name: c for c in out_cams}))
@@ -472,6 +501,7 @@ def import_footage(job: ImportJob) -> ImportSummary:
         write_joints(joints_path, np.arange(len(rows)), rows)
         _check_keypoints(out_cams, rows, job.trc, notice)
     return ImportSummary(
+        sync=starts,
         root=root,
         subject=job.subject,
         walk=job.walk,
@@ -483,6 +513,17 @@ def import_footage(job: ImportJob) -> ImportSummary:
         joints_path=joints_path,
         notices=notices,
     )
+
+
+def _renumber(root, subject, walk, camera: str, count: int, start: int, frames: int) -> None:
+    """Video frames 0..count-1 on disk become sequence frames 0..frames-1 (video k + start)."""
+    for k in range(count):
+        if k < start or k >= start + frames:
+            frame_path(root, subject, walk, camera, k).unlink()
+        elif start:
+            frame_path(root, subject, walk, camera, k).rename(
+                frame_path(root, subject, walk, camera, k - start)
+            )
 
 
 def _check_keypoints(cameras, joints, trc_path, notice) -> None:
@@ -502,6 +543,27 @@ def _check_keypoints(cameras, joints, trc_path, notice) -> None:
                 f"{trc_path}: only {100 * inside.mean():.0f}% of the joints project inside camera "
                 f"{cam.name}: is it the .trc of these videos?"
             )
+
+
+def parse_sync(texts) -> dict:
+    """['CAM:N', ...] (each may be comma-separated) -> {CAM: N}."""
+    starts: dict = {}
+    for text in texts:
+        for part in text.split(","):
+            cam, sep, rest = part.partition(":")
+            try:
+                if not sep or not cam:
+                    raise ValueError
+                n = int(rest)
+                if n < 0:
+                    raise ValueError
+            except ValueError:
+                raise InputError(
+                    f"--sync {part!r}: expected CAM:N (N >= 0, the camera's video frame that "
+                    "is sequence frame 0)"
+                ) from None
+            starts[cam] = n
+    return starts
 
 
 def parse_offset(text: str) -> tuple[str, tuple[int, int]]:

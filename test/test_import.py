@@ -340,6 +340,68 @@ def test_different_frame_counts_keep_the_common_part(tmp_path):
     ]
 
 
+def test_sync_starts_each_camera_at_its_frame(tmp_path, capsys):
+    """--sync CAM:N: a camera that started recording N frames early is aligned."""
+    cams = _cameras()
+    write_toml(tmp_path / "Calib.toml", cams)
+    write_video(tmp_path / "cam_a.avi", cams[0], W, H)
+    _write_late_video(tmp_path / "cam_b.avi", cams[1], early=2)
+
+    def imported(out, *more):
+        videos = f"{tmp_path / 'cam_a.avi'},{tmp_path / 'cam_b.avi'}"
+        calib = str(tmp_path / "Calib.toml")
+        return _run(capsys, "--videos", videos, "--calib", calib, "--out", str(out), *more)
+
+    rc, _, err = imported(tmp_path / "o", "--sync", "cam_b:2")
+    assert rc == 0, err
+    cal = load_calibration(tmp_path / "o/calibration.yaml")
+    seq = MoboSequence(tmp_path / "o", "00001", "trial", list(cal.cameras))
+    assert len(seq) == FRAMES  # cam_b's video has FRAMES + 2 frames
+    for k in range(FRAMES):
+        for ci, cam in enumerate(cal.cameras.values()):
+            assert np.linalg.norm(_blob(seq.frame(k)[ci]) - cam.project(_point(k))) < 0.6
+    # --frames counts sequence frames
+    rc, _, err = imported(tmp_path / "p", "--sync", "cam_b:2", "--frames", "3")
+    seq = MoboSequence(tmp_path / "p", "00001", "trial", ["cam_a", "cam_b"])
+    assert rc == 0 and len(seq) == 3
+    assert np.linalg.norm(_blob(seq.frame(2)[1]) - cams[1].project(_point(2))) < 0.6
+    # a start past the video's end is refused, naming the camera and its length
+    rc, _, err = imported(tmp_path / "q", "--sync", "cam_a:6")
+    assert rc == 2 and err.strip() == (
+        f"body-tracker: error: --sync cam_a:6: its video has {FRAMES} frames"
+    )
+    assert not (tmp_path / "q/calibration.yaml").exists()
+    # without --sync, cam_b's frame k shows instant k - 2: the convention matters
+    rc, _, err = imported(tmp_path / "r")
+    seq = MoboSequence(tmp_path / "r", "00001", "trial", ["cam_a", "cam_b"])
+    assert rc == 0 and np.linalg.norm(_blob(seq.frame(4)[1]) - cams[1].project(_point(2))) < 0.6
+
+
+def _write_late_video(path: Path, cam: OpenCVCamera, early: int) -> None:
+    """The blob video of a camera that started ``early`` frames before the others."""
+    write_video(path, cam, W, H, frames=FRAMES + early)
+    cap = cv2.VideoCapture(str(path))
+    imgs = []
+    while True:
+        ok, img = cap.read()
+        if not ok:
+            break
+        imgs.append(img)
+    cap.release()
+    # frame k + early shows instant k: the first frames repeat instant 0's background
+    out = cv2.VideoWriter(str(path), cv2.VideoWriter_fourcc(*"MJPG"), 60.0, (W, H))
+    for k in range(FRAMES + early):
+        out.write(imgs[max(k - early, 0)] if k >= early else _plain(imgs[0]))
+    out.release()
+
+
+def _plain(img: np.ndarray) -> np.ndarray:
+    """The frame without its blob (the blob's pixels set to the image's median)."""
+    out = img.copy()
+    out[img.min(axis=2) > 200] = np.median(img.reshape(-1, 3), axis=0)
+    return out
+
+
 def test_imported_sequence_plays_through_mobo2bag(inputs, capsys):
     tmp, _, _ = inputs
     out = tmp / "seq"
@@ -445,6 +507,14 @@ def _bad_cases(tmp: Path):
             "--offset cam_c: no such camera",
         ),
         "subject": (["--videos", videos, "--calib", calib, "--subject", "12"], "five digits"),
+        "sync syntax": (
+            ["--videos", videos, "--calib", calib, "--sync", "cam_a:-1"],
+            "--sync 'cam_a:-1': expected CAM:N",
+        ),
+        "sync camera": (
+            ["--videos", videos, "--calib", calib, "--sync", "cam_c:1"],
+            "--sync cam_c: no such camera",
+        ),
         "offset too large": (
             ["--videos", videos, "--calib", calib, "--trc", trc, "--offset", "cam_a:40,0"],
             "--offset cam_a:40,0: at most 16 pixels",
@@ -466,6 +536,8 @@ def _bad_cases(tmp: Path):
         "offset syntax",
         "offset camera",
         "subject",
+        "sync syntax",
+        "sync camera",
         "offset too large",
     ],
 )
