@@ -25,7 +25,9 @@ averaged in the map:
   directions.
 - ``background``: fraction of interior samples that differ from the background image
   by more than a threshold (max over channels of |I - B|, the difference interpolated
-  at each level, then thresholded), averaged over the four levels.
+  at each level, then thresholded), averaged over the four levels; pixels a frame
+  holds as the person's (``held``: where an estimated background still shows the
+  person, see :mod:`body_tracker.tracker`) count as foreground at every level.
 - ``template``: 1 - mean |I_t - I_t0| over colour channels and levels on the interior,
   where I_t0 is the same limb point, in the limb's (a, b) coordinates, in the first
   frame.
@@ -86,6 +88,7 @@ from dataclasses import dataclass
 from functools import partial
 import threading
 
+import cv2
 import numpy as np
 
 from . import kernels
@@ -266,6 +269,7 @@ class CameraFrame:
         threshold: float = 0.12,
         exposure: str = "thesis",
         reference: Pyramid | None = None,
+        held: np.ndarray | None = None,
     ):
         if exposure not in EXPOSURES:
             raise ValueError(
@@ -276,6 +280,9 @@ class CameraFrame:
         self.threshold = float(threshold)
         self.exposure_mode = exposure
         self.reference = reference if reference is not None else background
+        # (H, W) bool or None: pixels that count as foreground whatever the background says
+        # (where an estimated background holds the person who stood there: tracker.GHOSTS)
+        self.held = held
         self._exposure: dict[str, np.ndarray] = {}  # "gain", "contrast": estimated on first use
         self._exposure_lock = threading.Lock()  # map tasks of one frame run in several threads
         self._box: tuple[int, int, int, int] | None = None  # (x0, y0, x1, y1) inclusive
@@ -422,7 +429,11 @@ class CameraFrame:
                 lv,
                 np.float32(self.threshold),
             )
-        return total / np.float32(len(self.pyramid))
+        total /= np.float32(len(self.pyramid))
+        if self.held is not None:
+            bx0, by0, bx1, by1 = self.box
+            total[self.held[by0 : by1 + 1, bx0 : bx1 + 1]] = 1.0
+        return total
 
     def _colours(self, _level):
         return np.concatenate(
@@ -466,7 +477,13 @@ class CameraFrame:
         inv = self._inverse("gain")
         if inv is not None:
             img = img * inv
-        return _channel_max(np.abs(img - bg.levels[level])) > self.threshold
+        mask = _channel_max(np.abs(img - bg.levels[level])) > self.threshold
+        if self.held is not None:
+            h, w = mask.shape
+            mask |= cv2.resize(
+                self.held.astype(np.uint8), (w, h), interpolation=cv2.INTER_AREA
+            ).astype(bool)
+        return mask
 
 
 _BUILDERS = {

@@ -185,7 +185,14 @@ def track(job: TrackJob) -> TrackSummary:
     ):
         backgrounds = None
     try:
-        tracker = Tracker(job.config, cameras, joints0, backgrounds, init_source=where)
+        tracker = Tracker(
+            job.config,
+            cameras,
+            joints0,
+            backgrounds,
+            init_source=where,
+            estimated=[source.get(c) == "temporal median" for c in job.cameras],
+        )
     except ValueError as e:  # the body fit on a pose it cannot use
         raise InputError(f"{where}: cannot fit the body model to it ({e})") from None
     for d in (job.overlays, job.plots):
@@ -244,6 +251,9 @@ def track(job: TrackJob) -> TrackSummary:
     if job.plots is not None:
         _write_plots(job, frames, np.array(rows), reference, pictures)
     steps = max(len(frames) - 1, 1)
+    for cam, share in zip(job.cameras, tracker.held_share):
+        if share is not None:
+            source[cam] += f" ({share:.2f} of the initial silhouette held as the person)"
     return TrackSummary(
         frames=len(frames),
         seconds=seconds,

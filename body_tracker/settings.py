@@ -554,6 +554,17 @@ SETTINGS: tuple[Setting, ...] = (
         choices=EXPOSURES,
     ),
     Setting(
+        "ghost",
+        str,
+        "background",
+        "a background estimated from the sequence (temporal median): background: taken as "
+        "it is (the thesis); person: its pixels that still show the person at the initial "
+        "pose count as foreground until the estimate leaves them (a person who stays in "
+        "place: treadmill, balance)",
+        "ghost",
+        choices=("person", "background"),
+    ),
+    Setting(
         "static_weights",
         bool,
         False,

@@ -33,6 +33,7 @@ from typing import Any
 import cv2
 import numpy as np
 
+from .background import person_masks
 from .camera import Camera
 from .diagnostics import eccentricity_area, effective_sample_size
 from .errors import InputError
@@ -84,6 +85,7 @@ class TrackerConfig:
     outlier_z: float = default("outlier_z")
     background_threshold: float = default("background_threshold")
     exposure: str = default("exposure")
+    ghost: str = default("ghost")
     sampling: Sampling = field(default_factory=Sampling)  # code-only (settings.py says why)
     prior: PriorConfig = field(default_factory=PriorConfig)
     resampling: str = default("resampling")
@@ -158,6 +160,7 @@ class Tracker:
         backgrounds: list[np.ndarray | None] | None = None,
         *,
         init_source: str = "initial pose",
+        estimated: list[bool] | None = None,
     ):
         config.validate()
         if not cameras:
@@ -234,6 +237,11 @@ class Tracker:
             self.background_images = [
                 self._checked(b, cam, "background") for b, cam in zip(backgrounds, self.cameras)
             ]
+        # per camera: its background was estimated from the sequence with the person in it
+        # (a temporal median), so it may hold a ghost of the person (GHOSTS)
+        self.estimated = list(estimated) if estimated is not None else [False] * len(cameras)
+        self.held: list[np.ndarray | None] = [None] * len(self.cameras)  # set at the first frame
+        self.held_share: list[float | None] = [None] * len(self.cameras)
         self.shape_fit: ShapeFit | None = None  # once the radii were fitted to the first frame
         self.monitor = (
             LossMonitor(config.recovery)
@@ -288,6 +296,8 @@ class Tracker:
         t0 = time.perf_counter()
         if self.frames_seen == 0 and self.config.shape == "fit":
             self._fit_shape(images)
+        if self.frames_seen == 0 and self.config.ghost == "person":
+            self._hold_ghosts(images)
         frames = self.frames(images)
         watch: dict[str, Any] = {}  # the loss watch's fields of FrameEstimate
         if self.frames_seen == 0:
@@ -305,6 +315,7 @@ class Tracker:
                 est, watch = self._watch(frames, est)
         self.frames_seen += 1
         state = self._published(est)
+        self._release_ghosts(state)
         w = self.filter.weights
         return FrameEstimate(
             index=self.frames_seen - 1,
@@ -381,9 +392,42 @@ class Tracker:
             # reference
             self.references = [bg if bg is not None else p for bg, p in zip(bgs, pyramids)]
         return [
-            CameraFrame(p, bg, self.config.background_threshold, self.config.exposure, ref)
-            for p, bg, ref in zip(pyramids, bgs, self.references)
+            CameraFrame(p, bg, self.config.background_threshold, self.config.exposure, ref, held)
+            for p, bg, ref, held in zip(pyramids, bgs, self.references, self.held)
         ]
+
+    def _hold_ghosts(self, images) -> None:
+        """Where an estimated background shows the person of the first frame: held as foreground.
+
+        See GHOSTS.  Sets :attr:`held` (per camera, a level-0 mask or None) and
+        :attr:`held_share` (the share of the model's silhouette held).
+        """
+        if self.background_pyramids is None:
+            return
+        for ci, (cam, img) in enumerate(zip(self.cameras, images)):
+            if not self.estimated[ci]:
+                continue
+            person = person_masks(
+                self.model,
+                self.initial_state[None],
+                cam,
+                radius_scale=1.0,
+                margin_px=0.0,
+                extremities=False,
+            )[0]
+            frame = self._checked(img, cam, "frame").astype(np.int16)
+            same = np.abs(frame - self.background_images[ci].astype(np.int16)).max(axis=2)
+            held = person & (same <= self.config.background_threshold * 255)
+            self.held[ci] = held
+            self.held_share[ci] = float(held.sum() / max(person.sum(), 1))
+
+    def _release_ghosts(self, state: np.ndarray) -> None:
+        """Held pixels the estimate has left are the scene's again (see GHOSTS), for good."""
+        for ci, held in enumerate(self.held):
+            if held is None or not held.any():
+                continue
+            near = person_masks(self.model, state[None], self.cameras[ci])[0]  # widened
+            self.held[ci] = held & near
 
     def _fit_shape(self, images) -> None:
         """Limb radii from the first frame's silhouettes (shape.py); needs backgrounds."""
@@ -490,6 +534,34 @@ class Tracker:
             parts["arms"] = self.arms.log_prior(states)
         return parts
 
+
+GHOSTS = ("person", "background")
+"""What an estimated background's ghost of the person counts as (``ghost``).
+
+A background estimated from the sequence itself (the temporal median, when no image of
+the empty scene exists) shows the person wherever the person stood for more than half
+the frames: on the shared treadmill capture the torso, shorts and the leg the person
+stands on.  Background subtraction then calls the person's pixels there background, and
+the background measurement pushes the limbs off them: the standing leg lifts and flies
+off (README, *Offline commands*).  With ``ghost: person`` the pixels of the first
+frame that lie inside the body model's silhouette at the initial pose (a pose known to
+a fraction of a limb's width: unwidened, the model is narrower than the person) and
+that the background does not tell from the frame (no channel differs by more than the
+background threshold) are held as the person's: foreground in every later frame, in
+the background and coverage measurements, until the estimate leaves them: a held
+pixel outside the estimate's widened silhouette (background.person_masks: the radii
+x1.6, discs for hands, feet and hair) is the scene's again, for good.  ``background``
+takes the estimate as it is (the thesis).  It changes nothing for a background image
+of the empty scene (a sequence's bgImage, the node's ``backgrounds``).
+
+Assumed: a person who stays in place (a treadmill, a balance test), and an estimate
+that stays on the person (an estimate that loses a limb releases the ghost under it,
+and that limb's pixels read as before).  Not the default: where the person walks off,
+the pixels held at the start (also the person's colours that match the scene there,
+which the median cannot tell from a ghost: 0.22-0.36 of the model's silhouette on a
+synthetic walk) pull a weak estimate back to them, and an estimate that stays there
+does not release them.
+"""
 
 PRIORS = ("ground", "arms")  # the priors log_likelihood adds to the merged measurements
 

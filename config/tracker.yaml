@@ -100,6 +100,11 @@
     # exposure: gain: frames brought to the background's (or first frame's) exposure before measuring;
     # thesis: measured as they are (one of gain, thesis)
     exposure: gain
+    # ghost: a background estimated from the sequence (temporal median): background: taken as it is
+    # (the thesis); person: its pixels that still show the person at the initial pose count as
+    # foreground until the estimate leaves them (a person who stays in place: treadmill,
+    # balance) (one of person, background)
+    ghost: background
     # static_weights: the thesis's static limb weights (Tables 3.2, 3.3); false: every limb alike
     static_weights: false
     # view_weights: weigh each limb per camera by how well it is seen (§3.2.1); false: static limb weights

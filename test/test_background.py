@@ -24,6 +24,7 @@ from body_tracker.cli import main
 from body_tracker.joints import JointTrack, read_joints
 from body_tracker.mobo import MoboSequence, read_image, silhouette_path
 from body_tracker.synth import synthesize
+from body_tracker.tracker import Tracker, TrackerConfig
 
 FRAMES = 16
 
@@ -151,3 +152,78 @@ def seq_shape(synth):
     return read_image(
         MoboSequence(synth.root, synth.subject, synth.walk, synth.cameras).frame_files(0)[0]
     ).shape
+
+
+def _ghost_setup(synth):
+    """Cameras, frame 0, the true backgrounds and ones that hold the person of frame 0.
+
+    The ghosted background is the true one with the rendered person of frame 0 pasted
+    in: what the temporal median shows where a person stood for most of the frames.
+    """
+    seq = MoboSequence(synth.root, synth.subject, synth.walk, synth.cameras)
+    cal = load_calibration(synth.calibration_path)
+    cams = [cal.cameras[n] for n in synth.cameras]
+    frame0 = seq.frame(0)
+    true, ghosted = [], []
+    for ci, name in enumerate(synth.cameras):
+        sil = read_image(silhouette_path(synth.root, synth.subject, synth.walk, name, 0), 0) > 0
+        bg = seq.background(name)
+        g = bg.copy()
+        g[sil] = frame0[ci][sil]
+        true.append(bg)
+        ghosted.append(g)
+    return cams, frame0, true, ghosted
+
+
+def test_a_ghost_in_an_estimated_background_is_held_as_the_person(synth):
+    """ghost: person, on a background that shows the person standing where frame 0 has them.
+
+    Bounds: the held share of the model's silhouette is over 0.8 with the ghost (the
+    pasted person covers the narrower model; a few of its pixels match the scene anyway);
+    held pixels read 1 in the background map; the initial pose's background measurement
+    is higher with them held than with the ghost taken as background (by 0.2 of its
+    range); an estimate 2.5 m above releases all but 5 % of them.
+    """
+    cams, frame0, true, ghosted = _ghost_setup(synth)
+    truth = read_joints(synth.truth_path).positions
+    cfg = dict(model="walking", particles=20, layers=1, threads=1, measurements=("background",))
+
+    def started(backgrounds, ghost, estimated):
+        tr = Tracker(
+            TrackerConfig(ghost=ghost, **cfg),
+            cams,
+            truth[0],
+            backgrounds,
+            estimated=[estimated] * len(cams),
+        )
+        tr.step(frame0)
+        return tr
+
+    held = started(ghosted, "person", True)
+    assert all(s > 0.8 for s in held.held_share), held.held_share
+    as_is = started(ghosted, "background", True)
+    assert as_is.held == [None] * len(cams) and as_is.held_share == [None] * len(cams)
+    image = started(ghosted, "person", False)  # an image of the empty scene: taken as it is
+    assert image.held == [None] * len(cams)
+
+    state = held.initial_state[None]
+    geom = held.model.limb_geometry(state)
+    frames_held, frames_as_is = held.frames(frame0), as_is.frames(frame0)
+    v_held = held.measure(state, frames_held, geom)["background"][0]
+    v_as_is = as_is.measure(state, frames_as_is, geom)["background"][0]
+    for ci in range(len(cams)):
+        assert v_held[ci].mean() > v_as_is[ci].mean() + 0.2, (ci, v_held[ci], v_as_is[ci])
+        f = frames_held[ci]
+        x0, y0, x1, y1 = f.box
+        assert np.all(f.map("foreground")[held.held[ci][y0 : y1 + 1, x0 : x1 + 1]] == 1.0)
+    before = [h.sum() for h in held.held]
+    held._release_ghosts(held.initial_state)  # the estimate where it was: all stay held
+    assert [h.sum() for h in held.held] == before
+
+    # once the estimate has left them, held pixels are the scene's again
+    away = held.initial_state.copy()
+    away[held.model.dof_index("z")] += 2.5  # above the head: off the person in every view
+    held._release_ghosts(away)
+    assert all(h.sum() < 0.05 * s for h, s in zip(held.held, before)), [
+        (h.sum(), s) for h, s in zip(held.held, before)
+    ]
