@@ -560,7 +560,8 @@ SETTINGS: tuple[Setting, ...] = (
         "a background estimated from the sequence (temporal median): background: taken as "
         "it is (the thesis); person: its pixels that still show the person at the initial "
         "pose count as foreground until the estimate leaves them (a person who stays in "
-        "place: treadmill, balance)",
+        "place: treadmill, balance; offline track only: the node's backgrounds are images "
+        "of the empty scene)",
         "ghost",
         choices=("person", "background"),
     ),

@@ -103,7 +103,8 @@
     # ghost: a background estimated from the sequence (temporal median): background: taken as it is
     # (the thesis); person: its pixels that still show the person at the initial pose count as
     # foreground until the estimate leaves them (a person who stays in place: treadmill,
-    # balance) (one of person, background)
+    # balance; offline track only: the node's backgrounds are images of the empty scene) (one
+    # of person, background)
     ghost: background
     # static_weights: the thesis's static limb weights (Tables 3.2, 3.3); false: every limb alike
     static_weights: false
