@@ -38,6 +38,11 @@ from .topics import SYNCHRONIZED, camera_topic
 
 NODES = ("synchronizer", "tracker", "replay")
 FPS = 30.0  # MoBo's frame rate, at which the replay stamps and plays the sequence
+# seconds the three nodes may take to start and connect: the first start after an install
+# imports numpy, scipy, OpenCV and numba from a cold disk and loads the tracker's loops (a
+# fresh clone's first demo took over 60 s on a 2-core machine); a node that exits instead
+# is reported at once
+CONNECT_TIMEOUT = 300.0
 
 
 @dataclass
@@ -267,7 +272,7 @@ def run_pipeline(
             procs[name] = subprocess.Popen(
                 node_command(name, args[name]), env=env, stdout=log, stderr=subprocess.STDOUT
             )
-        _wait_for_graph(cameras, domain, 60.0, procs)
+        _wait_for_graph(cameras, domain, CONNECT_TIMEOUT, procs)
         started = time.monotonic()
         if not quiet:
             print(
