@@ -50,7 +50,8 @@ Rules:
   videos' first frame need it: on the shared capture the peer's keypoints, drawn on
   each view's foreground, fit cam_01, cam_02 and cam_04's video frame r + 1 and
   cam_03's frame r + 2 best for the .trc's row r (``scripts/sync_check.py``; README,
-  *Offline commands*).  The sequence ends where the first camera's video ends.
+  *Offline commands*).  The sequence ends with the camera whose video, from its start,
+  is shortest.
 """
 
 from __future__ import annotations
