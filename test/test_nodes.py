@@ -928,8 +928,9 @@ def test_ctrl_c_on_a_playing_replay_shuts_down_cleanly(sequence, nodes, listener
     p = nodes.start("replay", replay_args(sequence, loop=True, rate=2.0))
     listener.wait_for(lambda: len(box) >= 3, 60, "images from the replay", [p])
     p.send_signal(signal.SIGINT)
-    assert p.wait(timeout=20) == 0
+    code = p.wait(timeout=20)
     log = nodes.log("replay")
+    assert code == 0, log
     assert (
         "Traceback" not in log and "context is invalid" not in log and "Destroyable" not in log
     ), log

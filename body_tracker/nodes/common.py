@@ -316,13 +316,16 @@ def run(factory, args=None, threads: int = 2) -> int:
     An InputError while the node starts (a bad parameter, a missing bag) and arguments
     rcl cannot parse (a broken params file) are one line on stderr and status 2.
 
-    Shutdown order matters: rclpy's own signal handler would invalidate the context
-    while the node's threads (the replay's player, the tracker's worker) still publish
-    ("publisher's context is invalid").  So SIGINT and SIGTERM become a
-    KeyboardInterrupt here, the node's ``close()`` stops and joins its threads, and only
-    then are the node and the context destroyed.  A node ends itself by setting
-    ``done`` (``exit_at_end``, ``exit_after``), never by shutting the context down from
-    another thread while the executor waits on it.
+    A stop signal only sets a flag that the spin loop reads (within 0.1 s).  It never
+    raises: an exception thrown into the main thread at an arbitrary point could leave
+    a node half built, its threads running and never joined (a daemon thread still
+    inside rclpy or OpenCV when the interpreter exits aborts the process), or surface
+    inside rclpy's own calls.  A signal while the node is built waits until it is whole,
+    then the node is closed like any other.  Shutdown order: the node's ``close()``
+    stops and joins its threads, then the executor, the node and the context are
+    destroyed (rclpy's own handler would invalidate the context while those threads
+    still publish).  A node ends itself by setting ``done`` (``exit_at_end``,
+    ``exit_after``).  A second stop signal ends the process at once (status 130).
     """
     try:
         _init(args)
@@ -340,47 +343,27 @@ def run(factory, args=None, threads: int = 2) -> int:
     code = 0
     try:
         node = factory()
-        # a stop signal while the executor is built would leave a half-built executor, whose
-        # finaliser (rclpy's Executor.__del__) then fails at exit: the signal waits until it
-        # is whole
-        _HOLD.set()
-        try:
-            executor = (
-                MultiThreadedExecutor(num_threads=threads)
-                if threads > 1
-                else SingleThreadedExecutor()
-            )
-        finally:
-            _HOLD.clear()
-        if _STOP.is_set():
-            raise KeyboardInterrupt
+        executor = (
+            MultiThreadedExecutor(num_threads=threads) if threads > 1 else SingleThreadedExecutor()
+        )
         executor.add_node(node)
-        while rclpy.ok() and not getattr(node, "done", False):
+        while not _STOP.is_set() and rclpy.ok() and not getattr(node, "done", False):
             executor.spin_once(timeout_sec=0.1)
         code = getattr(node, "exit_code", 0)
     except InputError as e:
         print(f"{_name(factory)}: error: {e}", file=sys.stderr)
         code = 2
-    except (KeyboardInterrupt, ExternalShutdownException):
+    except ExternalShutdownException:
         pass
-    except RuntimeError:
-        # a signal that arrives while rclpy converts a call's arguments (taking a message)
-        # surfaces as pybind11's "Unable to convert call argument" instead of the
-        # KeyboardInterrupt its handler raised: a stop, not a failure
-        if not _STOP.is_set():
-            raise
     finally:
-        try:
-            if node is not None:
-                close = getattr(node, "close", None)
-                if close is not None:
-                    close()
-            if executor is not None:
-                executor.shutdown(timeout_sec=5.0)
-            if node is not None:
-                node.destroy_node()
-        except KeyboardInterrupt:  # a second Ctrl-C while closing: go
-            pass
+        if node is not None:
+            close = getattr(node, "close", None)
+            if close is not None:
+                close()
+        if executor is not None:
+            executor.shutdown(timeout_sec=5.0)
+        if node is not None:
+            node.destroy_node()
         rclpy.try_shutdown()
         if previous is not None:
             for sig, handler in previous.items():
@@ -389,13 +372,13 @@ def run(factory, args=None, threads: int = 2) -> int:
 
 
 _STOP = threading.Event()  # a stop signal arrived (see run)
-_HOLD = threading.Event()  # set while a stop signal must not interrupt (see run)
 
 
 def _interrupt(signum, frame):
+    if _STOP.is_set():  # the second one: the user wants out now
+        os.write(2, b"stopped at once (a second stop signal)\n")
+        os._exit(130)
     _STOP.set()
-    if not _HOLD.is_set():
-        raise KeyboardInterrupt
 
 
 _RCL_PARAMS = re.compile(
