@@ -936,6 +936,50 @@ def test_ctrl_c_on_a_playing_replay_shuts_down_cleanly(sequence, nodes, listener
     ), log
 
 
+_BUILT_WHILE_STOPPED = """
+import os, signal, sys, threading, time
+from rclpy.node import Node
+from body_tracker.nodes.common import run
+
+class Worker(Node):
+    def __init__(self):
+        super().__init__("stop_while_built")
+        self.running = True
+        self.thread = threading.Thread(target=self.work, daemon=True)
+        self.thread.start()
+        os.kill(os.getpid(), signal.SIGINT)  # a stop signal while the node is still built
+        time.sleep(0.3)
+        print("built", flush=True)
+
+    def work(self):
+        while self.running:
+            time.sleep(0.01)
+
+    def close(self):
+        self.running = False
+        self.thread.join()
+        print("closed", flush=True)
+
+sys.exit(run(Worker, args=[]))
+"""
+
+
+def test_a_stop_signal_while_a_node_is_built_lets_it_finish_and_close(tmp_path):
+    """The signal waits until the node is whole; the node's close() then joins its threads.
+
+    (A KeyboardInterrupt thrown into the constructor left the node's thread running
+    unjoined; a daemon thread still inside rclpy or OpenCV at exit aborts the process.)
+    """
+    script = tmp_path / "stop_while_built.py"
+    script.write_text(_BUILT_WHILE_STOPPED)
+    out = subprocess.run(
+        [sys.executable, str(script)], capture_output=True, text=True, timeout=60, env=os.environ
+    )
+    assert out.returncode == 0, out.stdout + out.stderr
+    assert out.stdout.split() == ["built", "closed"], out.stdout + out.stderr
+    assert "Traceback" not in out.stderr, out.stderr
+
+
 # -- the README's hand-start recipe ----------------------------------------------------------
 
 
