@@ -12,8 +12,12 @@ foreground, without a hand-made or keypoint-detected initial pose.
    voxels are the floor, its height the stature, the mean of its voxels at pelvis height
    the body's position.
 2. **Which way.**  Where later frames are given and the hull's waist moves more than
-   ``TRAVEL`` metres over them (and the later hull is as tall: a poor foreground breaks
-   hulls), the person faces the way they move (walking forwards).  Otherwise the
+   ``TRAVEL`` metres by one of them (the nearest that does, and the later hull is as
+   tall: a poor foreground breaks hulls), the person faces the way they move (walking
+   forwards).  The offline ``track`` gives the frames ``TRAVEL_FRAMES`` and
+   ``LONG_TRAVEL_FRAMES`` later (a person who moves slowly, or a high frame rate: the
+   shared capture at 60 frames/s moves 0.07 m in 10 frames, 0.18 m in 20); the node the
+   first (it holds the sets until then).  Otherwise the
    standing template is scored at ``YAWS`` headings by its silhouettes' overlap with the
    foreground (the hull's own cross-section is no guide with three or four views, which
    carve it as much as the body does); front and back look alike, so the feet decide
@@ -59,6 +63,7 @@ SPREAD = 0.35  # radians, the first round's spread of the joint angles
 ROUNDS = 8  # search rounds on the first frame (each an annealed filter step)
 AUTO = "auto"  # the initial pose setting that asks for this module (--init, initial_pose)
 TRAVEL_FRAMES = 10  # the direction of travel: the hull's move over this many frames
+LONG_TRAVEL_FRAMES = 20  # ... or this many, where the person moved less than TRAVEL by then
 RESTARTS = 3  # searches per candidate (seeds), the best overlap kept
 STATURE_RANGE = (1.2, 2.2)  # plausible statures, metres
 Z_SIGMA = 0.004  # metres per round: the search's noise on the pelvis height
@@ -284,6 +289,25 @@ def _search(
     return tr.model, est.mean
 
 
+def _travel(hull: Hull, cameras, images, backgrounds, threshold: float) -> np.ndarray:
+    """The hull's waist move (2,) in metres from ``hull`` to the hull of ``images``.
+
+    Zero where the later hull cannot be carved or is not as tall (a hull broken by a
+    poor foreground moves without the person).
+    """
+    masks = [
+        solid(foreground(np.asarray(i), np.asarray(b), threshold))
+        for i, b in zip(images, backgrounds)
+    ]
+    try:
+        then = visual_hull(cameras, masks, centre=None)
+    except InputError:
+        return np.zeros(2)
+    if abs(then.height - hull.height) > 0.1 * hull.height:
+        return np.zeros(2)
+    return then.band(*WAIST)[:, :2].mean(axis=0) - hull.band(*WAIST)[:, :2].mean(axis=0)
+
+
 def auto_initialise(
     cameras: list[Camera],
     images: list,
@@ -298,8 +322,9 @@ def auto_initialise(
 ) -> AutoInit:
     """Find the initial pose, stature and heading of the person from the foreground.
 
-    The initial pose from the foreground of ``images`` (one per camera); ``later``: a
-    few later sets of images for the direction of travel.  ``config``: the tracker's
+    The initial pose from the foreground of ``images`` (one per camera); ``later``: later
+    sets of images, nearest first, for the direction of travel (the first set by which
+    the hull moved more than ``TRAVEL`` gives it).  ``config``: the tracker's
     :class:`~body_tracker.tracker.TrackerConfig` (particles, layers, seed, limits).
     """
     from dataclasses import replace
@@ -314,22 +339,12 @@ def auto_initialise(
     yaw0 = hull_yaw(hull)
     template = build_model(model, BodyShape.from_stature(stature), limits=config.joint_limits)
     facing, candidates = "search", None
-    if later:
-        last = [
-            solid(foreground(np.asarray(i), np.asarray(b), thr))
-            for i, b in zip(later[-1], backgrounds)
-        ]
-        try:
-            then = visual_hull(cameras, last, centre=None)
-            # a hull broken by a poor foreground moves without the person
-            moved = then.band(*WAIST)[:, :2].mean(axis=0) - hull.band(*WAIST)[:, :2].mean(axis=0)
-            if abs(then.height - hull.height) > 0.1 * hull.height:
-                moved = np.zeros(2)
-        except InputError:
-            moved = np.zeros(2)
+    for images_then in later or []:
+        moved = _travel(hull, cameras, images_then, backgrounds, thr)
         if np.linalg.norm(moved) > TRAVEL:
             candidates = [float(np.arctan2(moved[1], moved[0]))]
             facing = "travel"
+            break
     if candidates is None:
         # the standing template's overlap at YAWS headings picks the axis; front and back
         # look alike, so both are searched

@@ -22,7 +22,7 @@ from . import plots
 from .calibration import load_calibration
 from .errors import InputError
 from .fitting import fit_pose
-from .initialisation import AUTO, TRAVEL_FRAMES
+from .initialisation import AUTO, LONG_TRAVEL_FRAMES, TRAVEL_FRAMES
 from .joints import check_pose, read_joints, write_joints
 from .measurements import NEEDS_BACKGROUND
 from .mobo import MoboSequence, temporal_median
@@ -81,13 +81,14 @@ def _initial_row(path: Path, start: int) -> tuple[np.ndarray, str]:
 def _auto_initial(job: TrackJob, cameras, seq: MoboSequence, backgrounds, stop: int):
     """Return the initial pose found automatically, with a note of where it came from.
 
-    The initial pose found from the first frame's foreground (and a frame up to
-    ``TRAVEL_FRAMES`` later for the direction of travel).
+    The initial pose found from the first frame's foreground (and the frames up to
+    ``TRAVEL_FRAMES`` and ``LONG_TRAVEL_FRAMES`` later for the direction of travel).
     """
     from .initialisation import auto_initialise
 
-    later_k = min(job.start + TRAVEL_FRAMES, stop - 1, len(seq) - 1)
-    later = [seq.frame(later_k)] if later_k > job.start else None
+    last = min(stop, len(seq)) - 1
+    ks = sorted({min(job.start + n, last) for n in (TRAVEL_FRAMES, LONG_TRAVEL_FRAMES)})
+    later = [seq.frame(k) for k in ks if k > job.start] or None
     a = auto_initialise(
         cameras,
         seq.frame(job.start),

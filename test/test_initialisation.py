@@ -78,7 +78,8 @@ def test_auto_initialisation_of_a_synthetic_walk(walk):
 
     Bound: the pose found from the foreground of frame 0 (and frame 10 for the way the
     person walks) within 90 mm mean of the truth (measured 73 mm; the standing template
-    it starts from is 300-400 mm off).
+    it starts from is 300-400 mm off).  The later sets are tried nearest first: the first
+    here (frame 0 again) has not moved, so frame 10 gives the direction.
     """
     seq = MoboSequence(walk.root, walk.subject, walk.walk, walk.cameras)
     cams = load_calibration(walk.calibration_path).select(walk.cameras)
@@ -88,7 +89,7 @@ def test_auto_initialisation_of_a_synthetic_walk(walk):
         seq.frame(0),
         [seq.background(c) for c in walk.cameras],
         model="walking",
-        later=[seq.frame(10)],
+        later=[seq.frame(0), seq.frame(10)],
         config=TrackerConfig(model="walking", particles=300, seed=0),
     )
     assert a.facing == "travel"
