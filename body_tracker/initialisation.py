@@ -14,10 +14,10 @@ foreground, without a hand-made or keypoint-detected initial pose.
 2. **Which way.**  Where later frames are given and the hull's waist moves more than
    ``TRAVEL`` metres by one of them (the nearest that does, and the later hull is as
    tall: a poor foreground breaks hulls), the person faces the way they move (walking
-   forwards).  The offline ``track`` gives the frames ``TRAVEL_FRAMES`` and
+   forwards).  The offline ``track`` and the node give the frames ``TRAVEL_FRAMES`` and
    ``LONG_TRAVEL_FRAMES`` later (a person who moves slowly, or a high frame rate: the
-   shared capture at 60 frames/s moves 0.07 m in 10 frames, 0.18 m in 20); the node the
-   first (it holds the sets until then).  Otherwise the
+   shared capture at 60 frames/s moves 0.07 m in 10 frames, 0.18 m in 20); the node
+   holds its sets only until the first where the person has moved enough by then.  Otherwise the
    standing template is scored at ``YAWS`` headings by its silhouettes' overlap with the
    foreground (the hull's own cross-section is no guide with three or four views, which
    carve it as much as the body does); front and back look alike, so the feet decide
@@ -306,6 +306,25 @@ def _travel(hull: Hull, cameras, images, backgrounds, threshold: float) -> np.nd
     if abs(then.height - hull.height) > 0.1 * hull.height:
         return np.zeros(2)
     return then.band(*WAIST)[:, :2].mean(axis=0) - hull.band(*WAIST)[:, :2].mean(axis=0)
+
+
+def has_travelled(cameras, images, later_images, backgrounds, threshold: float) -> bool:
+    """Whether the person's hull moved more than ``TRAVEL`` from ``images`` to ``later_images``.
+
+    False where the first hull cannot be carved (no person found yet) or the later one is
+    not as tall.  The node asks this of its first and 11th sets to know whether it must
+    hold sets until the ``LONG_TRAVEL_FRAMES``-th for the direction of travel.
+    """
+    masks = [
+        solid(foreground(np.asarray(i), np.asarray(b), threshold))
+        for i, b in zip(images, backgrounds)
+    ]
+    try:
+        hull = visual_hull(cameras, masks)
+    except InputError:
+        return False
+    moved = _travel(hull, cameras, later_images, backgrounds, threshold)
+    return bool(np.linalg.norm(moved) > TRAVEL)
 
 
 def auto_initialise(

@@ -11,7 +11,13 @@ from body_tracker.body import BodyShape, build_model
 from body_tracker.calibration import load_calibration
 from body_tracker.cli import main
 from body_tracker.evaluation import evaluate
-from body_tracker.initialisation import auto_initialise, silhouette_iou, solid, visual_hull
+from body_tracker.initialisation import (
+    auto_initialise,
+    has_travelled,
+    silhouette_iou,
+    solid,
+    visual_hull,
+)
 from body_tracker.joints import read_joints
 from body_tracker.mobo import MoboSequence
 from body_tracker.synth import synthesize
@@ -96,6 +102,18 @@ def test_auto_initialisation_of_a_synthetic_walk(walk):
     assert 1.6 < a.stature < 2.0
     err = np.nanmean(np.linalg.norm(a.joints - truth, axis=1)) * 1000
     assert err < 90.0, err
+
+
+@pytest.mark.slow
+def test_has_travelled_tells_a_walk_from_a_person_in_place(walk):
+    """At its 11th set the node asks whether the hull moved over TRAVEL since the first."""
+    seq = MoboSequence(walk.root, walk.subject, walk.walk, walk.cameras)
+    cams = load_calibration(walk.calibration_path).select(walk.cameras)
+    bgs = [seq.background(c) for c in walk.cameras]
+    assert has_travelled(cams, seq.frame(0), seq.frame(10), bgs, 0.12)
+    assert not has_travelled(cams, seq.frame(0), seq.frame(0), bgs, 0.12)
+    blank = [np.asarray(b) for b in bgs]  # no person in the first set: not yet
+    assert not has_travelled(cams, blank, seq.frame(10), bgs, 0.12)
 
 
 @pytest.mark.slow

@@ -10,6 +10,8 @@ from __future__ import annotations
 
 import os
 from pathlib import Path
+import re
+import shutil
 import signal
 import subprocess
 import sys
@@ -1119,6 +1121,65 @@ def test_initial_pose_auto_tracks_from_the_first_set(auto_sequence, nodes, liste
     assert "auto initialisation: stature" in log and "Traceback" not in log, log
     ev = evaluate(read_joints(result_csv), read_joints(seq.truth_path))
     assert ev.frames == 12 and ev.mean_mm < 110.0, ev.mean_mm
+
+
+@pytest.fixture(scope="module")
+def standing_then_walking(tmp_path_factory, auto_sequence):
+    """The auto sequence's first frame held for 11 frames, then its walk: 22 frames."""
+    root = tmp_path_factory.mktemp("stand_walk")
+    shutil.copytree(auto_sequence.root, root, dirs_exist_ok=True)
+    mobo = MoboSequence(root, SUBJECT, WALK, list(auto_sequence.cameras))
+    for cam in auto_sequence.cameras:
+        files = mobo.files[cam]
+        images = [f.read_bytes() for f in files]
+        for f in files:
+            f.unlink()
+        for k in range(22):
+            name = re.sub(r"\d{8}(?=\.)", f"{k:08d}", files[0].name)
+            (files[0].parent / name).write_bytes(images[max(0, k - 10)])
+    return root
+
+
+def test_initial_pose_auto_holds_more_sets_for_a_person_who_stands_first(
+    auto_sequence, standing_then_walking, nodes, listener
+):
+    """Not moved by the 11th set: the tracker holds 21, faces the way the person then walks."""
+    seq, root = auto_sequence, standing_then_walking
+    cams = list(seq.cameras)
+    mobo = MoboSequence(root, SUBJECT, WALK, cams)
+    assert len(mobo) == 22
+    joints = listener.record(JointState, "/joint_states", depth=100)
+    args = ["--params-file", str(seq.calibration_path)] + ros_param("mobo_root", root)
+    procs = [
+        _synchronizer(nodes, cams),
+        nodes.start(
+            "tracker",
+            ["--params-file", str(seq.calibration_path)]
+            + ros_param("initial_pose", "auto")
+            + ros_param("model", "walking")
+            + ros_param("particles", 100)
+            + ros_param("backgrounds", [str(mobo.background_files(c)[0]) for c in cams])
+            + ros_param("process_every_set", True)
+            + ros_param("max_queued_sets", 30),
+        ),
+        nodes.start(
+            "replay",
+            args
+            + ros_param("subject", SUBJECT)
+            + ros_param("walk", WALK)
+            + ros_param("start_paused", True)
+            + ros_param("rate", 0.5)
+            + ros_param("wait_for_subscribers", 1),
+        ),
+    ]
+    _play_when_ready(listener, seq, procs)
+    listener.wait_for(lambda: len(joints) >= 22, 300, "22 JointState messages", procs)
+    nodes.stop()
+    got = [stamp_to_ns(m.header.stamp) for _, m in joints]
+    assert got[:22] == [round(k * 1e9 / FPS) for k in range(22)]  # from the first set on
+    log = nodes.log("tracker")
+    assert "moved little in 10 sets: holding the first 21" in log, log
+    assert "(facing by travel)" in log and "Traceback" not in log, log
 
 
 def test_initial_pose_auto_without_backgrounds_is_one_line(sequence):

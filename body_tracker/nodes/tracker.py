@@ -63,7 +63,13 @@ from ..bag import optical_frame, stamp_to_ns
 from ..body import JOINT_NAMES, build_model
 from ..errors import InputError
 from ..imagemsg import ImageError, bgr_to_image_fields, image_to_bgr
-from ..initialisation import AUTO, TRAVEL_FRAMES, auto_initialise
+from ..initialisation import (
+    AUTO,
+    LONG_TRAVEL_FRAMES,
+    TRAVEL_FRAMES,
+    auto_initialise,
+    has_travelled,
+)
 from ..joints import JointsAppender, check_pose, read_joints
 from ..measurements import NEEDS_BACKGROUND
 from ..mobo import read_image
@@ -551,24 +557,39 @@ class TrackerNode(Node):
         """Hold the first sets; with enough, find the initial pose and track them all.
 
         As ``body-tracker track --init auto``: the pose from the first set's foreground,
-        the direction of travel from the set TRAVEL_FRAMES later.
+        the direction of travel from the set TRAVEL_FRAMES later, or LONG_TRAVEL_FRAMES
+        later where the person had not moved enough by the first (only then are the
+        sets up to that one held too).
         """
         self._auto_sets.append((stamp, msgs, images))
-        if len(self._auto_sets) == 1:
+        sets, cfg = self._auto_sets, self._config
+        backgrounds = list(self._bg_images or ())
+        if len(sets) == 1:
             self.get_logger().info(
                 f"auto initialisation: holding the first {TRAVEL_FRAMES + 1} sets"
             )
-        if len(self._auto_sets) <= TRAVEL_FRAMES:
+        if len(sets) <= TRAVEL_FRAMES:
             return
-        held, self._auto_sets = self._auto_sets, []
-        cfg = self._config
+        if len(sets) == TRAVEL_FRAMES + 1:
+            if not has_travelled(
+                self._cams, sets[0][2], sets[-1][2], backgrounds, cfg.background_threshold
+            ):
+                self.get_logger().info(
+                    f"auto initialisation: the person moved little in {TRAVEL_FRAMES} sets: "
+                    f"holding the first {LONG_TRAVEL_FRAMES + 1}"
+                )
+                return
+        elif len(sets) <= LONG_TRAVEL_FRAMES:
+            return
+        held, self._auto_sets = sets, []
+        later = [held[TRAVEL_FRAMES][2]] + ([held[-1][2]] if len(held) > TRAVEL_FRAMES + 1 else [])
         try:
             found = auto_initialise(
                 self._cams,
                 held[0][2],
-                list(self._bg_images or ()),
+                backgrounds,
                 model=cfg.model,
-                later=[held[-1][2]],
+                later=later,
                 config=cfg,
             )
             self._joints0 = check_pose(found.joints, "the auto initialisation")
