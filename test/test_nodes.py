@@ -1079,6 +1079,32 @@ def test_tf_is_optional_and_camera_frames_are_the_calibrations(sequence):
 # -- initial_pose auto ----------------------------------------------------------------
 
 
+def _auto_tracker(nodes, seq, mobo, **params):
+    """A tracker node with initial_pose auto on the walking model, every set processed."""
+    args = (
+        ["--params-file", str(seq.calibration_path)]
+        + ros_param("initial_pose", "auto")
+        + ros_param("model", "walking")
+        + ros_param("backgrounds", [str(mobo.background_files(c)[0]) for c in mobo.cameras])
+        + ros_param("process_every_set", True)
+    )
+    for k, v in params.items():
+        args += ros_param(k, v)
+    return nodes.start("tracker", args)
+
+
+def _tracked_from_the_first_set(nodes, listener, seq, procs, joints, n, timeout) -> str:
+    """Play, wait for ``n`` JointStates, stop; they are the first ``n`` sets'; the log."""
+    _play_when_ready(listener, seq, procs)
+    listener.wait_for(lambda: len(joints) >= n, timeout, f"{n} JointState messages", procs)
+    nodes.stop()
+    got = [stamp_to_ns(m.header.stamp) for _, m in joints]
+    assert got[:n] == [round(k * 1e9 / FPS) for k in range(n)]  # from the first set on
+    log = nodes.log("tracker")
+    assert "Traceback" not in log, log
+    return log
+
+
 @pytest.fixture(scope="module")
 def auto_sequence(tmp_path_factory):
     """A walk one set longer than the auto initialisation holds (its first and its 11th)."""
@@ -1097,28 +1123,13 @@ def test_initial_pose_auto_tracks_from_the_first_set(auto_sequence, nodes, liste
     joints = listener.record(JointState, "/joint_states", depth=100)
     procs = [
         _synchronizer(nodes, cams),
-        nodes.start(
-            "tracker",
-            ["--params-file", str(seq.calibration_path)]
-            + ros_param("initial_pose", "auto")
-            + ros_param("model", "walking")
-            + ros_param("particles", 300)
-            + ros_param("backgrounds", [str(mobo.background_files(c)[0]) for c in cams])
-            + ros_param("process_every_set", True)
-            + ros_param("max_queued_sets", 20)
-            + ros_param("output_csv", result_csv),
-        ),
+        _auto_tracker(nodes, seq, mobo, particles=300, max_queued_sets=20, output_csv=result_csv),
         nodes.start(
             "replay", replay_args(seq, start_paused=True, rate=0.5, wait_for_subscribers=1)
         ),
     ]
-    _play_when_ready(listener, seq, procs)
-    listener.wait_for(lambda: len(joints) >= 12, 240, "12 JointState messages", procs)
-    nodes.stop()
-    got = [stamp_to_ns(m.header.stamp) for _, m in joints]
-    assert got[:12] == [round(k * 1e9 / FPS) for k in range(12)]  # from the first set on
-    log = nodes.log("tracker")
-    assert "auto initialisation: stature" in log and "Traceback" not in log, log
+    log = _tracked_from_the_first_set(nodes, listener, seq, procs, joints, 12, 240)
+    assert "auto initialisation: stature" in log, log
     ev = evaluate(read_joints(result_csv), read_joints(seq.truth_path))
     assert ev.frames == 12 and ev.mean_mm < 110.0, ev.mean_mm
 
@@ -1152,16 +1163,7 @@ def test_initial_pose_auto_holds_more_sets_for_a_person_who_stands_first(
     args = ["--params-file", str(seq.calibration_path)] + ros_param("mobo_root", root)
     procs = [
         _synchronizer(nodes, cams),
-        nodes.start(
-            "tracker",
-            ["--params-file", str(seq.calibration_path)]
-            + ros_param("initial_pose", "auto")
-            + ros_param("model", "walking")
-            + ros_param("particles", 100)
-            + ros_param("backgrounds", [str(mobo.background_files(c)[0]) for c in cams])
-            + ros_param("process_every_set", True)
-            + ros_param("max_queued_sets", 30),
-        ),
+        _auto_tracker(nodes, seq, mobo, particles=100, max_queued_sets=30),
         nodes.start(
             "replay",
             args
@@ -1172,14 +1174,9 @@ def test_initial_pose_auto_holds_more_sets_for_a_person_who_stands_first(
             + ros_param("wait_for_subscribers", 1),
         ),
     ]
-    _play_when_ready(listener, seq, procs)
-    listener.wait_for(lambda: len(joints) >= 22, 300, "22 JointState messages", procs)
-    nodes.stop()
-    got = [stamp_to_ns(m.header.stamp) for _, m in joints]
-    assert got[:22] == [round(k * 1e9 / FPS) for k in range(22)]  # from the first set on
-    log = nodes.log("tracker")
+    log = _tracked_from_the_first_set(nodes, listener, seq, procs, joints, 22, 300)
     assert "moved little in 10 sets: holding the first 21" in log, log
-    assert "(facing by travel)" in log and "Traceback" not in log, log
+    assert "(facing by travel)" in log, log
 
 
 def test_initial_pose_auto_without_backgrounds_is_one_line(sequence):
