@@ -1,0 +1,64 @@
+# SPDX-License-Identifier: BSD-3-Clause
+"""The automatic start on real footage (../shared/data/pose2sim_balancing).
+
+The capture runs at 60 frames/s and its person moves slowly: 0.07 m in the first 10
+frames, under the 0.15 m the direction of travel needs, so the start looks 20 frames
+ahead (initialisation.LONG_TRAVEL_FRAMES).  Without that it started facing backwards (the
+feet cue, on a background that still shows the standing leg).  Skips cleanly where
+../shared is absent.
+"""
+
+from pathlib import Path
+import re
+
+import numpy as np
+import pytest
+
+from body_tracker.body import JOINT_NAMES
+from body_tracker.cli import main
+from body_tracker.evaluation import evaluate
+from body_tracker.importer import ImportJob, import_footage
+from body_tracker.joints import read_joints
+
+DATA = Path(__file__).resolve().parents[1].parent / "shared" / "data" / "pose2sim_balancing"
+pytestmark = [
+    pytest.mark.skipif(
+        not (DATA / "Calib_qualisys.toml").is_file(), reason=f"real footage not present at {DATA}"
+    ),
+    pytest.mark.slow,
+]
+IN_STEP = {"cam_01": 1, "cam_02": 1, "cam_03": 2, "cam_04": 1}  # README: scripts/sync_check.py
+
+
+def test_the_automatic_start_faces_the_way_the_person_moves(tmp_path, capsys):
+    """``track --init auto`` faces the peer's way and tracks the first 21 frames.
+
+    Bounds: the start's heading within 45 deg of the peer's (the hips' normal at its first
+    row; measured 25 deg: -6 against 19), told by travel; the first 21 frames within
+    250 mm mean of the peer (measured 148; started facing backwards 383 mm over 11).
+    """
+    s = import_footage(
+        ImportJob(
+            videos=[str(DATA / f"cam0{k}.mp4") for k in range(1, 5)],
+            calib=DATA / "Calib_qualisys.toml",
+            out=tmp_path / "seq",
+            trc=DATA / "BalancingTrial_0-100.trc",
+            scale=0.5,
+            sync=IN_STEP,
+        )
+    )
+    out = tmp_path / "auto.csv"
+    args = ["track", "--mobo", str(s.root), "--subject", s.subject, "--walk", s.walk]
+    args += ["--cameras", ",".join(s.cameras), "--calib", str(s.calibration_path)]
+    args += ["--init", "auto", "--model", "full", "--frames", "21", "--out", str(out)]
+    assert main(args) == 0
+    said = re.search(r"yaw (-?\d+) deg \(facing by (\w+)\)", capsys.readouterr().err)
+    assert said is not None
+    peer = read_joints(s.joints_path)
+    hips = peer.positions[0, [JOINT_NAMES.index("right_hip"), JOINT_NAMES.index("left_hip")]]
+    left = hips[1] - hips[0]
+    facing = np.degrees(np.arctan2(-left[0], left[1]))  # the body's left, turned back 90 deg
+    off = (float(said.group(1)) - facing + 180.0) % 360.0 - 180.0
+    assert said.group(2) == "travel" and abs(off) < 45.0, (said.group(0), facing)
+    ev = evaluate(read_joints(out), peer)
+    assert ev.frames == 21 and ev.mean_mm < 250.0, ev.mean_mm
