@@ -8,25 +8,18 @@ feet cue, on a background that still shows the standing leg).  Skips cleanly whe
 ../shared is absent.
 """
 
-from pathlib import Path
 import re
 
+from capture import footage, import_capture
 import numpy as np
 import pytest
 
 from body_tracker.body import JOINT_NAMES
 from body_tracker.cli import main
 from body_tracker.evaluation import evaluate
-from body_tracker.importer import ImportJob, import_footage
 from body_tracker.joints import read_joints
 
-DATA = Path(__file__).resolve().parents[1].parent / "shared" / "data" / "pose2sim_balancing"
-pytestmark = [
-    pytest.mark.skipif(
-        not (DATA / "Calib_qualisys.toml").is_file(), reason=f"real footage not present at {DATA}"
-    ),
-    pytest.mark.slow,
-]
+pytestmark = [footage, pytest.mark.slow]
 IN_STEP = {"cam_01": 1, "cam_02": 1, "cam_03": 2, "cam_04": 1}  # README: scripts/sync_check.py
 
 
@@ -37,16 +30,7 @@ def test_the_automatic_start_faces_the_way_the_person_moves(tmp_path, capsys):
     row; measured 25 deg: -6 against 19), told by travel; the first 21 frames within
     250 mm mean of the peer (measured 148; started facing backwards 383 mm over 11).
     """
-    s = import_footage(
-        ImportJob(
-            videos=[str(DATA / f"cam0{k}.mp4") for k in range(1, 5)],
-            calib=DATA / "Calib_qualisys.toml",
-            out=tmp_path / "seq",
-            trc=DATA / "BalancingTrial_0-100.trc",
-            scale=0.5,
-            sync=IN_STEP,
-        )
-    )
+    s = import_capture(tmp_path / "seq", sync=IN_STEP)
     out = tmp_path / "auto.csv"
     args = ["track", "--mobo", str(s.root), "--subject", s.subject, "--walk", s.walk]
     args += ["--cameras", ",".join(s.cameras), "--calib", str(s.calibration_path)]

@@ -7,40 +7,24 @@ at the first pose masked out (the peer's first row only).  Skips cleanly where .
 is absent.
 """
 
-from pathlib import Path
-
+from capture import footage, import_capture
 import numpy as np
 import pytest
 
 from body_tracker.background import write_backgrounds
 from body_tracker.calibration import load_calibration
 from body_tracker.fitting import fit_body
-from body_tracker.importer import ImportJob, import_footage
 from body_tracker.joints import read_joints, write_joints
 from body_tracker.mobo import MoboSequence
 from body_tracker.shape import LIMITS, fit_shape, foreground, scan_ratios, with_radius_scale
 
-DATA = Path(__file__).resolve().parents[1].parent / "shared" / "data" / "pose2sim_balancing"
-pytestmark = [
-    pytest.mark.skipif(
-        not (DATA / "Calib_qualisys.toml").is_file(), reason=f"real footage not present at {DATA}"
-    ),
-    pytest.mark.slow,
-]
+pytestmark = [footage, pytest.mark.slow]
 
 
 @pytest.fixture(scope="module")
 def capture(tmp_path_factory):
     out = tmp_path_factory.mktemp("capture")
-    s = import_footage(
-        ImportJob(
-            videos=[str(DATA / f"cam0{k}.mp4") for k in range(1, 5)],
-            calib=DATA / "Calib_qualisys.toml",
-            out=out / "seq",
-            trc=DATA / "BalancingTrial_0-100.trc",
-            scale=0.5,
-        )
-    )
+    s = import_capture(out / "seq")
     first = read_joints(s.joints_path)
     init = out / "init.csv"
     write_joints(init, [0], first.positions[:1])
