@@ -15,14 +15,14 @@ foreground, without a hand-made or keypoint-detected initial pose.
    ``TRAVEL`` metres by one of them (the nearest that does, and the later hull is as
    tall: a poor foreground breaks hulls), the person faces the way they move (walking
    forwards).  The offline ``track`` and the node give the frames ``TRAVEL_FRAMES`` and
-   ``LONG_TRAVEL_FRAMES`` later (a person who moves slowly, or a high frame rate: the
-   shared capture at 60 frames/s moves 0.07 m in 10 frames, 0.18 m in 20); the node
-   holds its sets only until the first where the person has moved enough by then.  Otherwise the
-   standing template is scored at ``YAWS`` headings by its silhouettes' overlap with the
-   foreground (the hull's own cross-section is no guide with three or four views, which
-   carve it as much as the body does); front and back look alike, so the feet decide
-   (they reach further forward of the shins than back: :func:`feet_forward`), else
-   the heading and its opposite are both searched.
+   ``LONG_TRAVEL_FRAMES`` later (for a person who moves slowly, or a camera at a high
+   frame rate: README, *Automatic initialisation*); the node holds its sets only until
+   the first where the person has moved enough by then.
+   Otherwise the standing template is scored at ``YAWS`` headings by its silhouettes'
+   overlap with the foreground (the hull's own cross-section is no guide with three or
+   four views, which carve it as much as the body does); front and back look alike, so
+   the feet decide (they reach further forward of the shins than back:
+   :func:`feet_forward`), else the heading and its opposite are both searched.
 3. **The pose.**  From each candidate, a standing pose of a body of that stature, a wide
    annealed search on the first frame: the particle filter with the tracker's likelihood
    (edge, background and coverage), its particles spread widely (``SPREAD``) and its
