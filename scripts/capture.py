@@ -70,35 +70,23 @@ def import_once(data: Path, cache: Path) -> Path:
 
 
 def track_command(root: Path, seed: int, out: Path, frames: int | None, extra: list) -> list:
-    cmd = [
-        sys.executable,
-        "-m",
-        "body_tracker.cli",
-        "track",
-        "--mobo",
-        root,
-        "--subject",
-        SUBJECT,
-        "--walk",
-        WALK,
-        "--cameras",
-        ",".join(SYNC),
-        "--calib",
-        root / "calibration.yaml",
-        "--init",
-        root / "joints.csv",
-        "--model",
-        "full",
-        "--threads",
-        "1",
-        "--seed",
-        seed,
-        "--out",
-        out,
-        "--quiet",
-    ]
+    options = {
+        "--mobo": root,
+        "--subject": SUBJECT,
+        "--walk": WALK,
+        "--cameras": ",".join(SYNC),
+        "--calib": root / "calibration.yaml",
+        "--init": root / "joints.csv",
+        "--model": "full",
+        "--threads": 1,
+        "--seed": seed,
+        "--out": out,
+    }
     if frames is not None:
-        cmd += ["--frames", frames]
+        options["--frames"] = frames
+    cmd = [sys.executable, "-m", "body_tracker.cli", "track", "--quiet"]
+    for flag, value in options.items():
+        cmd += [flag, value]
     return [str(c) for c in cmd + extra]
 
 
