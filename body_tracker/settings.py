@@ -221,6 +221,13 @@ def default_measurements(model: str) -> tuple[str, ...]:
 # the walking models are better with plain weighting (README, "Real footage").
 TEMPER = {"full": 0.3}
 
+# The particles by body model where ``particles`` is 0: the full model's 26 degrees of
+# freedom (a person balancing, reaching, waving) lose a limb for good on fewer runs with
+# twice the walking models' count, at twice the time per frame (README, "Real footage");
+# the walking models keep the count the synthetic suite was measured with.
+PARTICLES = {"full": 2000}
+DEFAULT_PARTICLES = 1000
+
 
 def node_threads() -> int:
     """What ``threads`` 0 means in the tracker node: a core fewer than the machine has.
@@ -230,6 +237,11 @@ def node_threads() -> int:
     them whole sets (README, *Speed*).
     """
     return max(1, (os.cpu_count() or 1) - 1)
+
+
+def default_particles(model: str) -> int:
+    """The number of particles when none is set."""
+    return PARTICLES.get(model, DEFAULT_PARTICLES)
 
 
 def default_temper(model: str) -> float:
@@ -277,7 +289,15 @@ SETTINGS: tuple[Setting, ...] = (
         choices=JOINT_LIMITS,
     ),
     # -- the filter -------------------------------------------------------------------
-    Setting("particles", int, 1000, "number of particles", "particles", low=1, high=1_000_000),
+    Setting(
+        "particles",
+        int,
+        0,
+        "number of particles (0: by model, full 2000, the others 1000)",
+        "particles",
+        low=0,
+        high=1_000_000,
+    ),
     Setting(
         "layers",
         int,

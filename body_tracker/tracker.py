@@ -61,7 +61,14 @@ from .recovery import (
     respread,
     triangulate_foreground,
 )
-from .settings import check_config, default, default_measurements, default_temper, section_defaults
+from .settings import (
+    check_config,
+    default,
+    default_measurements,
+    default_particles,
+    default_temper,
+    section_defaults,
+)
 from .shape import ShapeFit, fit_shape, with_radius_scale
 from .weights import view_weights
 
@@ -75,7 +82,7 @@ class TrackerConfig:
 
     model: str = default("model")
     legs_only: bool = default("legs_only")  # lower_body without torso and head (§4.5.1)
-    particles: int = default("particles")
+    particles: int = default("particles")  # 0: by model (settings.default_particles)
     measurements: tuple = default(
         "measurements"
     )  # empty: the model's default set (settings.default_measurements)
@@ -110,6 +117,11 @@ class TrackerConfig:
 
     def __post_init__(self) -> None:
         self.measurements = tuple(self.measurements) or default_measurements(self.model)
+
+    @property
+    def effective_particles(self) -> int:
+        """The number of particles of the filter."""
+        return int(self.particles) if self.particles > 0 else default_particles(self.model)
 
     @property
     def effective_temper(self) -> float:
@@ -194,7 +206,7 @@ class Tracker:
         self.rng = np.random.default_rng(config.seed)
         self.filter = ParticleFilter(
             TemporalPrior(self.model, config.prior),
-            config.particles,
+            config.effective_particles,
             self.rng,
             resampling=config.resampling,
             ess_threshold=config.ess_threshold,

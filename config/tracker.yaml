@@ -16,8 +16,8 @@
     # joint_limits: anatomical: ranges a person obeys (a walking knee to 1.6 rad); thesis: the thesis's (one
     # of anatomical, thesis)
     joint_limits: anatomical
-    # particles: number of particles [1, 1000000]
-    particles: 1000
+    # particles: number of particles (0: by model, full 2000, the others 1000) [0, 1000000]
+    particles: 0
     # layers: annealing layers per frame (1: plain CONDENSATION, as in the thesis) [1, 20]
     layers: 3
     # survival: annealing: fraction of particles effectively kept per layer (0, 1]

@@ -132,7 +132,7 @@ def test_each_option_sets_its_setting_only(name):
 @pytest.mark.parametrize(
     "name, bad",
     [
-        ("particles", "0"),
+        ("particles", "-1"),
         ("layers", "21"),
         ("survival", "0"),
         ("lambda_edge", "1.0"),
@@ -159,7 +159,7 @@ def test_a_bad_option_is_one_line_naming_it(name, bad):
 
 def test_config_validation_names_the_setting():
     for kwargs, needle in [
-        ({"particles": 0}, "particles"),
+        ({"particles": -1}, "particles"),
         ({"ess_threshold": 1.5}, "ess_threshold"),
         ({"prior": PriorConfig(velocity=2.0)}, "prior.velocity"),
         ({"recovery": RecoveryConfig(history=0)}, "recovery.history"),
@@ -174,6 +174,15 @@ def test_config_validation_names_the_setting():
         RecoveryConfig(noise=0.5).validate()
 
 
+def test_particles_zero_is_the_models_own_count():
+    """0 particles: the full model's 2000 (it loses a limb on fewer runs), the others' 1000."""
+    assert TrackerConfig(model="full").effective_particles == 2000
+    for model in ("walking", "lower_body", "single_limb"):
+        assert TrackerConfig(model=model).effective_particles == 1000
+    assert TrackerConfig(model="full", particles=300).effective_particles == 300
+    assert settings.setting("particles").default == 0
+
+
 def test_ranges_and_choices():
     s = settings.setting("survival")
     assert s.range_text() == "(0, 1]" and s.check(1.0) == 1.0
@@ -181,7 +190,7 @@ def test_ranges_and_choices():
         with pytest.raises(InputError, match="^survival: "):
             s.check(bad)
     assert settings.setting("outlier_z").check(math.inf) == math.inf
-    assert settings.setting("particles").closed_finite_range() == (1, 1_000_000)
+    assert settings.setting("particles").closed_finite_range() == (0, 1_000_000)
     assert settings.setting("outlier_z").closed_finite_range() is None
     with pytest.raises(InputError, match="integer"):
         settings.setting("particles").check(2.5)

@@ -358,7 +358,7 @@ class TrackerNode(Node):
             self.create_timer(progress, self._log_progress)
         self.get_logger().info(
             f"tracking {model.name} ({model.dim} DOF) "
-            f"with {config.particles} particles, "
+            f"with {config.effective_particles} particles, "
             f"measurements {', '.join(config.measurements)}{self._measurement_note}, "
             f"cameras {', '.join(self.cameras)}; "
             f"listening on {', '.join(self.topics)}"
