@@ -55,6 +55,8 @@ from .shape import foreground
 VOXEL = 0.03  # metres
 HALF_BOX = (1.3, 1.3, 1.4)  # half extents of the hull's box around the centroid point, metres
 TRAVEL = 0.15  # metres the hull must move to give the facing direction
+STAY = 0.5  # metres: a person whose foreground moves less, at the median, stays in place
+STAY_FRAMES = 25  # frames sampled over a sequence to tell whether the person stays in place
 WAIST = (0.50, 0.58)  # fractions of the height: the hull's position (above the hanging hands)
 FEET, SHINS = 0.04, (0.12, 0.22)  # fractions of the height: feet and shins
 FOOT_REACH, FOOT_SHIFT = 0.3, 0.02  # metres
@@ -325,6 +327,44 @@ def has_travelled(cameras, images, later_images, backgrounds, threshold: float) 
         return False
     moved = _travel(hull, cameras, later_images, backgrounds, threshold)
     return bool(np.linalg.norm(moved) > TRAVEL)
+
+
+def foreground_moves(cameras, images, later_sets, backgrounds, threshold: float) -> np.ndarray:
+    """(K,) metres: how far the foreground's centre moved from ``images`` to each later set.
+
+    The centre is where the rays through the views' foreground centroids meet (each
+    view's foreground closed and filled, :func:`solid`); the move is horizontal.  NaN
+    where fewer than two views of a set see any foreground.
+    """
+
+    def centre(imgs):
+        masks = [
+            solid(foreground(np.asarray(i), np.asarray(b), threshold))
+            for i, b in zip(imgs, backgrounds)
+        ]
+        return _ray_meet(cameras, masks)
+
+    first = centre(images)
+    moves = np.full(len(later_sets), np.nan)
+    if first is None:
+        return moves
+    for k, imgs in enumerate(later_sets):
+        c = centre(imgs)
+        if c is not None:
+            moves[k] = float(np.linalg.norm((c - first)[:2]))
+    return moves
+
+
+def stays_in_place(moves: np.ndarray) -> bool:
+    """Whether the person stays in place, given :func:`foreground_moves` over a sequence.
+
+    True when, in more than half of the sets that see the person, the foreground's centre
+    is within ``STAY`` of where it was (a treadmill, a balance test: the temporal median
+    then shows the person, GHOSTS in tracker.py).  A walker leaves that circle within
+    half a second.
+    """
+    seen = moves[np.isfinite(moves)]
+    return bool(seen.size > 0 and np.median(seen) < STAY)
 
 
 def auto_initialise(

@@ -10,7 +10,7 @@ its frames (the thesis's future work, §5.1).
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 import json
 from pathlib import Path
 import sys
@@ -63,6 +63,7 @@ class TrackSummary:
     mean_ess: float
     backgrounds: dict = field(default_factory=dict)  # camera -> "bgImage" | "temporal median"
     check: str = ""  # the likelihood check's summary line (diagnostics with a reference)
+    ghost: str = ""  # the ghost setting as decided (auto becomes person or background)
 
 
 def _initial_row(path: Path, start: int) -> tuple[np.ndarray, str]:
@@ -107,6 +108,39 @@ def _auto_initial(job: TrackJob, cameras, seq: MoboSequence, backgrounds, stop: 
     return check_pose(
         a.joints, "the auto initialisation"
     ), f"auto initialisation of frame {job.start}"
+
+
+def _ghost(job: TrackJob, cameras, seq: MoboSequence, backgrounds, source: dict) -> str:
+    """The ``ghost`` setting decided: ``auto`` becomes person or background (GHOSTS)."""
+    from .background import sample_frames
+    from .initialisation import STAY, STAY_FRAMES, foreground_moves, stays_in_place
+
+    cfg = job.config
+    if cfg.ghost != "auto":
+        return cfg.ghost
+    if str(job.init) == AUTO or backgrounds is None:
+        return "background"
+    if not any(source.get(c) == "temporal median" for c in job.cameras):
+        return "background"
+    later = [k for k in sample_frames(len(seq), STAY_FRAMES) if k != job.start]
+    moves = foreground_moves(
+        cameras,
+        seq.frame(job.start),
+        [seq.frame(k) for k in later],
+        backgrounds,
+        cfg.background_threshold,
+    )
+    ghost = "person" if stays_in_place(moves) else "background"
+    if job.progress:
+        seen = moves[np.isfinite(moves)]
+        moved = f"{np.median(seen):.2f} m" if seen.size else "not seen"
+        print(
+            f"ghost: {ghost} (a temporal median background; the person's foreground "
+            f"moved {moved} from frame {job.start} at the median of {len(later)} "
+            f"sampled frames, {STAY} m or more is travel)",
+            file=sys.stderr,
+        )
+    return ghost
 
 
 def _backgrounds(seq: MoboSequence) -> tuple[list, dict]:
@@ -185,9 +219,10 @@ def track(job: TrackJob) -> TrackSummary:
         and job.config.shape != "fit"
     ):
         backgrounds = None
+    config = replace(job.config, ghost=_ghost(job, cameras, seq, backgrounds, source))
     try:
         tracker = Tracker(
-            job.config,
+            config,
             cameras,
             joints0,
             backgrounds,
@@ -262,6 +297,7 @@ def track(job: TrackJob) -> TrackSummary:
         mean_ess=float(np.mean(ess)) if ess else float("nan"),
         backgrounds=source,
         check=_check_summary(checks) if checks else "",
+        ghost=config.ghost,
     )
 
 

@@ -576,14 +576,15 @@ SETTINGS: tuple[Setting, ...] = (
     Setting(
         "ghost",
         str,
-        "background",
+        "auto",
         "a background estimated from the sequence (temporal median): background: taken as "
         "it is (the thesis); person: its pixels that still show the person at the initial "
         "pose count as foreground until the estimate leaves them (a person who stays in "
-        "place: treadmill, balance; offline track only: the node's backgrounds are images "
-        "of the empty scene)",
+        "place: treadmill, balance); auto: person where the person stays in place and the "
+        "initial pose is given, else background (offline track only: the node's "
+        "backgrounds are images of the empty scene)",
         "ghost",
-        choices=("person", "background"),
+        choices=("auto", "person", "background"),
     ),
     Setting(
         "static_weights",

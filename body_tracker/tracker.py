@@ -547,7 +547,7 @@ class Tracker:
         return parts
 
 
-GHOSTS = ("person", "background")
+GHOSTS = ("auto", "person", "background")
 """What an estimated background's ghost of the person counts as (``ghost``).
 
 A background estimated from the sequence itself (the temporal median, when no image of
@@ -568,11 +568,16 @@ of the empty scene (a sequence's bgImage, the node's ``backgrounds``).
 
 Assumed: a person who stays in place (a treadmill, a balance test), and an estimate
 that stays on the person (an estimate that loses a limb releases the ghost under it,
-and that limb's pixels read as before).  Not the default: where the person walks off,
-the pixels held at the start (also the person's colours that match the scene there,
-which the median cannot tell from a ghost: 0.22-0.36 of the model's silhouette on a
-synthetic walk) pull a weak estimate back to them, and an estimate that stays there
-does not release them.
+and that limb's pixels read as before).  Where the person walks off, the pixels held
+at the start (also the person's colours that match the scene there, which the median
+cannot tell from a ghost: a fifth to a third of the model's silhouette on a synthetic
+walk) pull a weak estimate back to them, and an estimate that stays there does not
+release them.  So ``auto`` (the default) is decided by the offline ``track`` before its
+first frame: ``person`` where the person stays in place
+(:func:`initialisation.stays_in_place` over frames sampled from the whole sequence, the
+median's own frames) and the initial pose is given (an automatic start is 10-20 cm off:
+its silhouette holds the wrong pixels), else ``background``.  A tracker told ``auto``
+and nothing more (the node) takes it as ``background``.
 """
 
 PRIORS = ("ground", "arms")  # the priors log_likelihood adds to the merged measurements

@@ -103,9 +103,10 @@
     # ghost: a background estimated from the sequence (temporal median): background: taken as it is
     # (the thesis); person: its pixels that still show the person at the initial pose count as
     # foreground until the estimate leaves them (a person who stays in place: treadmill,
-    # balance; offline track only: the node's backgrounds are images of the empty scene) (one
-    # of person, background)
-    ghost: background
+    # balance); auto: person where the person stays in place and the initial pose is given,
+    # else background (offline track only: the node's backgrounds are images of the empty
+    # scene) (one of auto, person, background)
+    ghost: auto
     # static_weights: the thesis's static limb weights (Tables 3.2, 3.3); false: every limb alike
     static_weights: false
     # view_weights: weigh each limb per camera by how well it is seen (§3.2.1); false: static limb weights

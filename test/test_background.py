@@ -227,3 +227,82 @@ def test_a_ghost_in_an_estimated_background_is_held_as_the_person(synth):
     assert all(h.sum() < 0.05 * s for h, s in zip(held.held, before)), [
         (h.sum(), s) for h, s in zip(held.held, before)
     ]
+
+
+@pytest.fixture(scope="module")
+def walk10(tmp_path_factory):
+    """16 frames of a walk at 10 frames/s: the walker covers about 1.5 m."""
+    return synthesize(tmp_path_factory.mktemp("walk10"), frames=16, seed=1, fps=10.0)
+
+
+def _median_only(synth, root, order):
+    """A MoBo sequence of ``synth``'s frames in ``order``, with no background images.
+
+    Its backgrounds are then the temporal median of its own frames.
+    """
+    import shutil
+
+    from body_tracker.mobo import frame_path
+
+    for cam in synth.cameras:
+        for k, src in enumerate(order):
+            dst = frame_path(root, synth.subject, synth.walk, cam, k)
+            dst.parent.mkdir(parents=True, exist_ok=True)
+            shutil.copyfile(frame_path(synth.root, synth.subject, synth.walk, cam, src), dst)
+    return root
+
+
+def _decided(synth, root, init=None, ghost="auto"):
+    """The ghost setting a one-frame offline ``track`` of ``root`` decided."""
+    from body_tracker.offline import TrackJob, track
+
+    job = TrackJob(
+        mobo=root,
+        subject=synth.subject,
+        walk=synth.walk,
+        cameras=list(synth.cameras),
+        calib=synth.calibration_path,
+        init=synth.truth_path if init is None else init,
+        out=root / "result.csv",
+        config=TrackerConfig(model="walking", particles=20, layers=1, threads=1, ghost=ghost),
+        frames=1,
+        progress=False,
+    )
+    return track(job).ghost
+
+
+def test_ghost_auto_holds_the_person_only_where_the_person_stays(walk10, tmp_path):
+    """ghost: auto decides by whether the person stays in place over the sequence.
+
+    The walk itself (the walker leaves the start within half a second) takes its median as
+    it is; the same frames shuffled among the first four (the person within 0.3 m of the
+    start: a walk on the spot) hold the person.  An image of the empty scene, an explicit
+    setting and an automatic start are never overridden.
+    """
+    from body_tracker.initialisation import AUTO
+    from body_tracker.offline import TrackJob, _ghost
+
+    walk = _median_only(walk10, tmp_path / "walk", range(16))
+    spot = _median_only(walk10, tmp_path / "spot", [0, 1, 2, 3, 2, 1] * 2 + [0, 1, 2, 3])
+    assert _decided(walk10, walk) == "background"
+    assert _decided(walk10, spot) == "person"
+    assert _decided(walk10, walk10.root) == "background"  # bgImage: nothing to decide
+    assert _decided(walk10, spot, ghost="background") == "background"
+    assert _decided(walk10, walk, ghost="person") == "person"
+
+    seq = MoboSequence(spot, walk10.subject, walk10.walk, walk10.cameras)
+    cal = load_calibration(walk10.calibration_path)
+    job = TrackJob(
+        mobo=spot,
+        subject=walk10.subject,
+        walk=walk10.walk,
+        cameras=list(walk10.cameras),
+        calib=walk10.calibration_path,
+        init=AUTO,
+        out=tmp_path / "r.csv",
+        config=TrackerConfig(model="walking"),
+        progress=False,
+    )
+    source = {c: "temporal median" for c in walk10.cameras}
+    # an automatic start is 10-20 cm off: its silhouette would hold the wrong pixels
+    assert _ghost(job, cal.select(walk10.cameras), seq, seq.frame(5), source) == "background"

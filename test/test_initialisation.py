@@ -12,10 +12,13 @@ from body_tracker.calibration import load_calibration
 from body_tracker.cli import main
 from body_tracker.evaluation import evaluate
 from body_tracker.initialisation import (
+    STAY,
     auto_initialise,
+    foreground_moves,
     has_travelled,
     silhouette_iou,
     solid,
+    stays_in_place,
     visual_hull,
 )
 from body_tracker.joints import read_joints
@@ -114,6 +117,34 @@ def test_has_travelled_tells_a_walk_from_a_person_in_place(walk):
     assert not has_travelled(cams, seq.frame(0), seq.frame(0), bgs, 0.12)
     blank = [np.asarray(b) for b in bgs]  # no person in the first set: not yet
     assert not has_travelled(cams, blank, seq.frame(10), bgs, 0.12)
+
+
+def test_foreground_moves_follow_the_walker(walk):
+    """The foreground's centre moves with the person's pelvis; none where nobody is seen.
+
+    Bound: within 0.1 m of the true pelvis's horizontal move (the centre is the whole
+    silhouette's, arms and legs swinging; measured 0.01-0.03 m).
+    """
+    seq = MoboSequence(walk.root, walk.subject, walk.walk, walk.cameras)
+    cams = load_calibration(walk.calibration_path).select(walk.cameras)
+    bgs = [seq.background(c) for c in walk.cameras]
+    truth = read_joints(walk.truth_path)
+    later = [5, 10]
+    moves = foreground_moves(cams, seq.frame(0), [seq.frame(k) for k in later] + [bgs], bgs, 0.12)
+    pelvis = [np.linalg.norm((truth.row(k)[0] - truth.row(0)[0])[:2]) for k in later]
+    np.testing.assert_allclose(moves[:2], pelvis, atol=0.1)
+    assert np.isnan(moves[2])  # the empty scene: nobody seen
+    assert np.all(np.isnan(foreground_moves(cams, bgs, [seq.frame(5)], bgs, 0.12)))
+
+
+def test_stays_in_place_is_the_median_move_under_stay():
+    """More than half of the sets that see the person within STAY of the start."""
+    near, far = 0.5 * STAY, 2.0 * STAY
+    assert stays_in_place(np.array([near, near, far]))
+    assert not stays_in_place(np.array([near, far, far]))
+    assert stays_in_place(np.array([near, np.nan, np.nan]))  # unseen sets do not count
+    assert not stays_in_place(np.array([np.nan, np.nan]))  # nobody seen: nothing held
+    assert not stays_in_place(np.array([]))
 
 
 @pytest.mark.slow
