@@ -252,11 +252,11 @@ def _median_only(synth, root, order):
     return root
 
 
-def _decided(synth, root, init=None, ghost="auto"):
-    """The ghost setting a one-frame offline ``track`` of ``root`` decided."""
-    from body_tracker.offline import TrackJob, track
+def _job(synth, root, init=None, ghost="auto"):
+    """A one-frame offline ``track`` job of ``root`` (initial pose: the truth's first row)."""
+    from body_tracker.offline import TrackJob
 
-    job = TrackJob(
+    return TrackJob(
         mobo=root,
         subject=synth.subject,
         walk=synth.walk,
@@ -268,7 +268,13 @@ def _decided(synth, root, init=None, ghost="auto"):
         frames=1,
         progress=False,
     )
-    return track(job).ghost
+
+
+def _decided(synth, root, ghost="auto"):
+    """The ghost setting a one-frame offline ``track`` of ``root`` decided."""
+    from body_tracker.offline import track
+
+    return track(_job(synth, root, ghost=ghost)).ghost
 
 
 def test_ghost_auto_holds_the_person_only_where_the_person_stays(walk10, tmp_path):
@@ -280,7 +286,7 @@ def test_ghost_auto_holds_the_person_only_where_the_person_stays(walk10, tmp_pat
     setting and an automatic start are never overridden.
     """
     from body_tracker.initialisation import AUTO
-    from body_tracker.offline import TrackJob, _ghost
+    from body_tracker.offline import _ghost
 
     walk = _median_only(walk10, tmp_path / "walk", range(16))
     spot = _median_only(walk10, tmp_path / "spot", [0, 1, 2, 3, 2, 1] * 2 + [0, 1, 2, 3])
@@ -292,17 +298,7 @@ def test_ghost_auto_holds_the_person_only_where_the_person_stays(walk10, tmp_pat
 
     seq = MoboSequence(spot, walk10.subject, walk10.walk, walk10.cameras)
     cal = load_calibration(walk10.calibration_path)
-    job = TrackJob(
-        mobo=spot,
-        subject=walk10.subject,
-        walk=walk10.walk,
-        cameras=list(walk10.cameras),
-        calib=walk10.calibration_path,
-        init=AUTO,
-        out=tmp_path / "r.csv",
-        config=TrackerConfig(model="walking"),
-        progress=False,
-    )
+    job = _job(walk10, spot, init=AUTO)
     source = {c: "temporal median" for c in walk10.cameras}
     # an automatic start is 10-20 cm off: its silhouette would hold the wrong pixels
     assert _ghost(job, cal.select(walk10.cameras), seq, seq.frame(5), source) == "background"
