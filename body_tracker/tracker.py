@@ -570,13 +570,13 @@ Assumed: a person who stays in place (a treadmill, a balance test), and an estim
 that stays on the person (an estimate that loses a limb releases the ghost under it,
 and that limb's pixels read as before).  Where the person walks off, the pixels held
 at the start (also the person's colours that match the scene there, which the median
-cannot tell from a ghost: a fifth to a third of the model's silhouette on a synthetic
-walk) pull a weak estimate back to them, and an estimate that stays there does not
-release them.  So ``auto`` (the default) is decided by the offline ``track`` before its
-first frame: ``person`` where the person stays in place
-(:func:`initialisation.stays_in_place` over frames sampled from the whole sequence, the
-median's own frames) and the initial pose is given (an automatic start is 10-20 cm off:
-its silhouette holds the wrong pixels), else ``background``.  A tracker told ``auto``
+cannot tell from a ghost; README, *Offline commands*) pull a weak estimate back to
+them, and an estimate that stays there does not release them.  So ``auto`` (the
+default) is decided by the offline ``track`` before its first frame: ``person`` where
+the person stays in place (:func:`initialisation.stays_in_place` over frames sampled
+from the whole sequence, the median's own frames) and the initial pose is given (an
+automatic start is looser than a given pose: its silhouette would hold the wrong
+pixels), else ``background``.  A tracker told ``auto``
 and nothing more (the node) takes it as ``background``.
 """
 
