@@ -365,24 +365,42 @@ def likelihood_check(tracker: Tracker, images, est: FrameEstimate, reference) ->
     estimate, so joints the reference lacks keep the estimate's angles), and both states
     are scored as the filter scores its particles (measurements, mappings as this frame
     left them, and the priors): ``gap`` > 0 means the reference-fitted pose scores
-    higher.  ``fit_mm`` is how close the model gets to the reference, ``estimate_mm``
-    how far the estimate is from it (mean over the joints both have).
+    higher.  ``parts`` splits the gap by measurement and prior, ``limbs`` each
+    measurement's gap by limb (summed over the cameras) and ``cameras`` by camera (summed
+    over the limbs), so that a view or a limb that disagrees with the reference shows.
+    ``fit_mm`` is how close the model gets to the reference, ``estimate_mm`` how far the
+    estimate is from it (mean over the joints both have).
     """
     fitted = fit_pose(tracker.model, reference, x0=est.state)
-    parts = tracker.log_likelihood_parts(
+    terms = tracker.log_likelihood_terms(
         np.stack([fitted, est.state]), tracker.frames(images), layer=1
     )
     # log_likelihood normalises each measurement over the particles before summing: a
     # constant per measurement, so the gap between two states is the sum of the parts' gaps
-    gaps = {name: float(v[0] - v[1]) for name, v in parts.items()}
+    gap = {name: t[:, 0] - t[:, 1] if t.ndim == 3 else t[0] - t[1] for name, t in terms.items()}
+    parts = {name: float(np.sum(g)) for name, g in gap.items()}
+    limbs = tracker.model.limb_names
+    cams = [cam.name for cam in tracker.cameras]
+    by_limb = {
+        m: {limb: float(v) for limb, v in zip(limbs, g.sum(axis=0))}
+        for m, g in gap.items()
+        if g.ndim == 2
+    }
+    by_camera = {
+        m: {cam: float(v) for cam, v in zip(cams, g.sum(axis=1))}
+        for m, g in gap.items()
+        if g.ndim == 2
+    }
 
     def off(state) -> float:
         d = np.linalg.norm(tracker.model.joint_positions(state[None])[0] - reference, axis=1)
         return float(np.nanmean(d) * 1000.0)
 
     return {
-        "gap": sum(gaps.values()),
-        "parts": gaps,
+        "gap": sum(parts.values()),
+        "parts": parts,
+        "limbs": by_limb,
+        "cameras": by_camera,
         "fit_mm": off(fitted),
         "estimate_mm": off(est.state),
     }
@@ -404,7 +422,26 @@ def _check_summary(checks: list[dict], wrong_mm: float = 50.0) -> str:
     parts = ", ".join(
         f"{name} {np.mean([c['parts'][name] for c in wrong]):+.1f}" for name in wrong[0]["parts"]
     )
-    return line + f"; mean log-likelihood gap there by part: {parts}"
+    return line + f"; mean log-likelihood gap there by part: {parts}; " + _most_against(wrong)
+
+
+def _most_against(checks: list[dict], count: int = 3) -> str:
+    """The measurements' limbs and cameras that, on average, prefer the estimate the most."""
+
+    def mean_of(key: str) -> dict:
+        return {
+            (m, name): float(np.mean([c[key][m][name] for c in checks]))
+            for m, values in checks[0][key].items()
+            for name in values
+        }
+
+    text = []
+    for key, what in (("limbs", "limbs"), ("cameras", "views")):
+        worst = sorted(mean_of(key).items(), key=lambda kv: kv[1])[:count]
+        text.append(
+            f"{what} most against it: " + ", ".join(f"{m} {n} {v:+.1f}" for (m, n), v in worst)
+        )
+    return "; ".join(text)
 
 
 def _diagnostics(k: int, est: FrameEstimate) -> dict:

@@ -34,6 +34,7 @@ import cv2
 import numpy as np
 
 from .background import person_masks
+from .body import ANKLE_HEIGHT
 from .camera import Camera
 from .diagnostics import eccentricity_area, effective_sample_size
 from .errors import InputError
@@ -533,18 +534,29 @@ class Tracker:
         Each measurement's weighted sum over cameras and limbs (not yet normalised),
         and the ground and arm priors where they are on.
         """
+        return {
+            name: np.sum(t, axis=(0, 2)) if t.ndim == 3 else t
+            for name, t in self.log_likelihood_terms(states, frames, layer).items()
+        }
+
+    def log_likelihood_terms(self, states: np.ndarray, frames, layer: int = 0) -> dict:
+        """:meth:`log_likelihood_parts` before the sums: per camera and limb.
+
+        Measurement name -> (C, N, L) weighted log-likelihood of each limb in each
+        camera; ``ground`` and ``arms`` -> (N,), where they are on.
+        """
         geom = self.model.limb_geometry(states)
-        parts = {}
+        terms = {}
         for m, (values, visible, e) in self.measure(states, frames, geom).items():
             ll = self.mappings[m].observe(
                 values, visible, learn=self._learn and layer == 0
             )  # (C, N, L)
-            parts[m] = np.sum(e * ll, axis=(0, 2))
+            terms[m] = e * ll
         if self.ground is not None:
-            parts["ground"] = self.ground.log_prior(geom)
+            terms["ground"] = self.ground.log_prior(geom)
         if self.arms is not None:
-            parts["arms"] = self.arms.log_prior(states)
-        return parts
+            terms["arms"] = self.arms.log_prior(states)
+        return terms
 
 
 GHOSTS = ("auto", "person", "background")
@@ -611,9 +623,6 @@ class GroundContact:
         low = np.min(geom.end[:, list(self.calves), 2], axis=1)
         z = (low - self.height) / self.sigma
         return -0.5 * z * z
-
-
-ANKLE_HEIGHT = 0.039  # of stature
 
 
 @dataclass(frozen=True)

@@ -368,10 +368,17 @@ def test_diagnostics_hold_the_likelihood_check(seq, tmp_path):
     for c in checks:
         # the model fits the synthetic person's joints closely; the estimate is near them
         assert c["fit_mm"] < 15.0 and c["estimate_mm"] < 60.0 and np.isfinite(c["gap"]), c
+        # the breakdowns add up to each measurement's part
+        for m, by_limb in c["limbs"].items():
+            assert set(by_limb) >= {"left_thigh", "right_calf"}
+            assert sum(by_limb.values()) == pytest.approx(c["parts"][m], abs=1e-6)
+            assert list(c["cameras"][m]) == list(seq.cameras)
+            assert sum(c["cameras"][m].values()) == pytest.approx(c["parts"][m], abs=1e-6)
 
 
 def test_the_likelihood_prefers_the_pose_on_the_images(seq):
     """The check itself: a pose 0.25 m beside the person scores lower than the person's."""
+    from body_tracker.body import JOINT_NAMES
     from body_tracker.calibration import load_calibration
     from body_tracker.joints import read_joints
     from body_tracker.mobo import MoboSequence
@@ -395,3 +402,19 @@ def test_the_likelihood_prefers_the_pose_on_the_images(seq):
     # the estimate is near the person: against the truth-fitted pose it may win or lose,
     # but by far less than the pose beside the person loses
     assert on_person["gap"] > beside["gap"] + 5.0, (on_person, beside)
+    # one foot put 0.2 m forward: against the person's own pose, its leg is what loses
+    foot = truth.row(1).copy()
+    foot[JOINT_NAMES.index("left_ankle")] += np.array([0.2, 0.0, 0.0])
+    moved = likelihood_check(tracker, images, est, foot)
+
+    def per_limb(check):
+        return {
+            limb: sum(check["limbs"][m][limb] for m in check["limbs"])
+            for limb in check["limbs"]["edge"]
+        }
+
+    now, before = per_limb(moved), per_limb(on_person)
+    change = {limb: now[limb] - before[limb] for limb in now}
+    worst = min(change, key=change.get)
+    assert worst in ("left_calf", "left_thigh") and change[worst] < -1.0, change
+    assert abs(change["right_calf"]) < 0.2 * abs(change[worst]), change

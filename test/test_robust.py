@@ -4,9 +4,9 @@
 import numpy as np
 import pytest
 
-from body_tracker.body import build_model
+from body_tracker.body import ANKLE_HEIGHT, build_model
 from body_tracker.errors import InputError
-from body_tracker.tracker import ANKLE_HEIGHT, GroundContact, TrackerConfig
+from body_tracker.tracker import GroundContact, TrackerConfig
 
 
 def test_ground_contact_penalises_a_floating_or_sinking_body():
