@@ -22,6 +22,13 @@ unwidened silhouette (where the person surely is) that the background explains
 the intensity range), averaged over the sampled frames.  Where the person wears the
 background's colours it is not 0 even for a perfect background, so read it against
 the plain median's figure (:func:`ghost_fraction` of ``temporal_median``).
+
+Where no frame shows the scene behind the person, :func:`colour_ghost` finds the ghost
+in an estimated background by colour instead: the pixels near the person whose colour
+the first frame says is the person's (its colours inside the body model's silhouette
+against the scene's around it), connected to where the person stands.  There the
+background cannot tell the person from the scene, and the foreground is told by the
+frame's colour alone (:class:`ColourGhost`; tracker.GHOSTS says when it is used).
 """
 
 from __future__ import annotations
@@ -37,6 +44,8 @@ from .fitting import fit_body, fit_pose
 from .projection import project_limbs
 
 RADIUS_SCALE = 1.6
+COLOUR_BINS = 16  # per channel, of the colour models of :func:`colour_ghost`
+GHOST_COLOUR = 0.7  # P(person | colour) of a background pixel above which it shows the person
 EXTREMITY_M = {"calf": 0.16, "forearm": 0.11, "head": 0.08}  # disc radius at the far end, metres
 GHOST_WARNING = 0.5  # ghost fraction above which a command warns
 
@@ -167,6 +176,89 @@ def ghost_fraction(
         diff = np.abs(img.astype(np.int16) - bg).max(axis=2)
         shares.append(float(np.mean(diff[core] <= threshold * 255)))
     return float(np.mean(shares)) if shares else float("nan")
+
+
+@dataclass(frozen=True)
+class ColourGhost:
+    """Where an estimated background shows the person, and the person's colours.
+
+    ``mask`` (H, W) bool: the background's pixels that show the person; ``lut``
+    (B, B, B) float32: P(person | colour) of a colour quantised to B levels per channel
+    (the first frame's colours inside the person's silhouette against the scene's
+    around it, equal priors).  Assumed: the light stays as it was in the first frame
+    (the colours are read as the camera gives them).
+    """
+
+    mask: np.ndarray
+    lut: np.ndarray
+
+    def person(self, pixels: np.ndarray) -> np.ndarray:
+        """P(person) (P,) of float colours in [0, 1] (P, 3), in the frame's channel order."""
+        q = _quantised(np.rint(pixels * np.float32(255.0)))
+        return self.lut[q[:, 0], q[:, 1], q[:, 2]]
+
+    @property
+    def share(self) -> float:
+        return float(self.mask.mean())
+
+
+def _quantised(values: np.ndarray) -> np.ndarray:
+    """uint8-range colours (..., 3) -> bin indices (..., 3) of COLOUR_BINS per channel."""
+    q = (np.asarray(values, np.float32) * np.float32(COLOUR_BINS / 256.0)).astype(np.int32)
+    return np.clip(q, 0, COLOUR_BINS - 1)
+
+
+def _colour_histogram(pixels: np.ndarray) -> np.ndarray:
+    """Normalised colour histogram (B, B, B) of uint8 pixels (P, 3), half a count per bin."""
+    q = _quantised(pixels)
+    h = np.zeros((COLOUR_BINS,) * 3, np.float64)
+    np.add.at(h, (q[:, 0], q[:, 1], q[:, 2]), 1.0)
+    h += 0.5
+    return h / h.sum()
+
+
+def colour_ghost(
+    frame: np.ndarray,
+    background: np.ndarray,
+    person: np.ndarray,
+    wide: np.ndarray,
+    threshold: float = GHOST_COLOUR,
+) -> ColourGhost | None:
+    """The ghost of the person in an estimated ``background``, found by colour.
+
+    ``frame`` and ``background`` (H, W, 3) uint8 of one camera; ``person`` (H, W) bool:
+    where the person surely is in ``frame`` (the body model's unwidened silhouette at a
+    known pose); ``wide``: where the person may be (:func:`person_masks`' widened
+    silhouette).  The scene's colours are the frame's around the person: outside
+    ``wide`` in its bounding box grown by half its width to each side and a quarter of
+    its height up and down (the region the person is searched in).  A background pixel
+    of that region is the ghost where P(person | its colour) > ``threshold``, after an
+    opening (5 px) and only in the connected parts that touch ``wide`` (a person-coloured
+    thing of the scene elsewhere is not).  None where the person or the scene is not
+    seen.
+    """
+    ys, xs = np.nonzero(wide)
+    if xs.size == 0 or not person.any():
+        return None
+    h, w = person.shape
+    bw, bh = int(xs.max() - xs.min()), int(ys.max() - ys.min())
+    near = np.zeros_like(person)
+    near[max(0, ys.min() - bh // 4) : ys.max() + bh // 4 + 1,
+         max(0, xs.min() - bw // 2) : xs.max() + bw // 2 + 1] = True  # fmt: skip
+    scene = near & ~wide
+    if not scene.any():
+        return None
+    hp, hs = _colour_histogram(frame[person]), _colour_histogram(frame[scene])
+    lut = (hp / (hp + hs)).astype(np.float32)
+    q = _quantised(background)
+    ghost = (near & (lut[q[..., 0], q[..., 1], q[..., 2]] > threshold)).astype(np.uint8)
+    kernel = cv2.getStructuringElement(cv2.MORPH_ELLIPSE, (5, 5))
+    ghost = cv2.morphologyEx(ghost, cv2.MORPH_OPEN, kernel)
+    count, labels = cv2.connectedComponents(ghost, connectivity=8)
+    keep = np.zeros(count, bool)
+    keep[np.unique(labels[wide & (ghost > 0)])] = True
+    keep[0] = False
+    return ColourGhost(mask=keep[labels], lut=lut)
 
 
 def sample_frames(total: int, count: int) -> list[int]:

@@ -92,6 +92,7 @@ import cv2
 import numpy as np
 
 from . import kernels
+from .background import ColourGhost
 from .projection import (
     LimbProjection,
     Sampling,
@@ -270,6 +271,7 @@ class CameraFrame:
         exposure: str = "thesis",
         reference: Pyramid | None = None,
         held: np.ndarray | None = None,
+        ghost: ColourGhost | None = None,
     ):
         if exposure not in EXPOSURES:
             raise ValueError(
@@ -283,6 +285,9 @@ class CameraFrame:
         # (H, W) bool or None: pixels that count as foreground whatever the background says
         # (where an estimated background holds the person who stood there: tracker.GHOSTS)
         self.held = held
+        # where an estimated background shows the person: foreground by colour there
+        # (background.colour_ghost; tracker.GHOSTS)
+        self.ghost = ghost
         self._exposure: dict[str, np.ndarray] = {}  # "gain", "contrast": estimated on first use
         self._exposure_lock = threading.Lock()  # map tasks of one frame run in several threads
         self._box: tuple[int, int, int, int] | None = None  # (x0, y0, x1, y1) inclusive
@@ -430,8 +435,13 @@ class CameraFrame:
                 np.float32(self.threshold),
             )
         total /= np.float32(len(self.pyramid))
+        bx0, by0, bx1, by1 = self.box
+        if self.ghost is not None:
+            there = self.ghost.mask[by0 : by1 + 1, bx0 : bx1 + 1]
+            if there.any():
+                colours = self.pyramid.levels[0][by0 : by1 + 1, bx0 : bx1 + 1][there]
+                total[there] = self.ghost.person(colours)
         if self.held is not None:
-            bx0, by0, bx1, by1 = self.box
             total[self.held[by0 : by1 + 1, bx0 : bx1 + 1]] = 1.0
         return total
 

@@ -287,9 +287,12 @@ def track(job: TrackJob) -> TrackSummary:
     if job.plots is not None:
         _write_plots(job, frames, np.array(rows), reference, pictures)
     steps = max(len(frames) - 1, 1)
-    for cam, share in zip(job.cameras, tracker.held_share):
+    for cam, share, ghost in zip(job.cameras, tracker.held_share, tracker.colour_ghosts):
         if share is not None:
-            source[cam] += f" ({share:.2f} of the initial silhouette held as the person)"
+            by_colour = "" if ghost is None else f", {ghost.share:.3f} of the image by colour"
+            source[cam] += (
+                f" ({share:.2f} of the initial silhouette held as the person{by_colour})"
+            )
     return TrackSummary(
         frames=len(frames),
         seconds=seconds,

@@ -579,9 +579,10 @@ SETTINGS: tuple[Setting, ...] = (
         "auto",
         "a background estimated from the sequence (temporal median): background: taken as "
         "it is (the thesis); person: its pixels that still show the person at the initial "
-        "pose count as foreground until the estimate leaves them (a person who stays in "
-        "place: treadmill, balance); auto: person where the person stays in place and the "
-        "initial pose is given, else background (offline track only: the node's "
+        "pose count as foreground until the estimate leaves them, and where it shows the "
+        "person in the first frame's colours, foreground is told by colour (a person who "
+        "stays in place: treadmill, balance); auto: person where the person stays in place "
+        "and the initial pose is given, else background (offline track only: the node's "
         "backgrounds are images of the empty scene)",
         "ghost",
         choices=("auto", "person", "background"),

@@ -33,7 +33,7 @@ from typing import Any
 import cv2
 import numpy as np
 
-from .background import person_masks
+from .background import ColourGhost, colour_ghost, person_masks
 from .body import ANKLE_HEIGHT
 from .camera import Camera
 from .diagnostics import eccentricity_area, effective_sample_size
@@ -255,6 +255,8 @@ class Tracker:
         self.estimated = list(estimated) if estimated is not None else [False] * len(cameras)
         self.held: list[np.ndarray | None] = [None] * len(self.cameras)  # set at the first frame
         self.held_share: list[float | None] = [None] * len(self.cameras)
+        # per camera: where the background shows the person, told by colour (GHOSTS)
+        self.colour_ghosts: list[ColourGhost | None] = [None] * len(self.cameras)
         self.shape_fit: ShapeFit | None = None  # once the radii were fitted to the first frame
         self.monitor = (
             LossMonitor(config.recovery)
@@ -405,15 +407,20 @@ class Tracker:
             # reference
             self.references = [bg if bg is not None else p for bg, p in zip(bgs, pyramids)]
         return [
-            CameraFrame(p, bg, self.config.background_threshold, self.config.exposure, ref, held)
-            for p, bg, ref, held in zip(pyramids, bgs, self.references, self.held)
+            CameraFrame(
+                p, bg, self.config.background_threshold, self.config.exposure, ref, held, ghost
+            )
+            for p, bg, ref, held, ghost in zip(
+                pyramids, bgs, self.references, self.held, self.colour_ghosts
+            )
         ]
 
     def _hold_ghosts(self, images) -> None:
         """Where an estimated background shows the person of the first frame: held as foreground.
 
-        See GHOSTS.  Sets :attr:`held` (per camera, a level-0 mask or None) and
-        :attr:`held_share` (the share of the model's silhouette held).
+        See GHOSTS.  Sets :attr:`held` (per camera, a level-0 mask or None),
+        :attr:`held_share` (the share of the model's silhouette held) and
+        :attr:`colour_ghosts` (where the background shows the person, by colour).
         """
         if self.background_pyramids is None:
             return
@@ -433,6 +440,12 @@ class Tracker:
             held = person & (same <= self.config.background_threshold * 255)
             self.held[ci] = held
             self.held_share[ci] = float(held.sum() / max(person.sum(), 1))
+            self.colour_ghosts[ci] = colour_ghost(
+                frame.astype(np.uint8),
+                self.background_images[ci],
+                person,
+                person_masks(self.model, self.initial_state[None], cam)[0],
+            )
 
     def _release_ghosts(self, state: np.ndarray) -> None:
         """Held pixels the estimate has left are the scene's again (see GHOSTS), for good."""
@@ -574,22 +587,31 @@ that the background does not tell from the frame (no channel differs by more tha
 background threshold) are held as the person's: foreground in every later frame, in
 the background and coverage measurements, until the estimate leaves them: a held
 pixel outside the estimate's widened silhouette (background.person_masks: the radii
-x1.6, discs for hands, feet and hair) is the scene's again, for good.  ``background``
+x1.6, discs for hands, feet and hair) is the scene's again, for good.  The median also
+holds the person where they stood most of the time, which need not be the first frame's
+pose (on the capture: leaning, a leg stretched back), and where the person stands on
+that ghost later, the frame matches it: the person's skin against the ghost's skin.  So
+``person`` also finds the ghost by colour (background.colour_ghost: the background's
+pixels near the person whose colour the first frame says is the person's, in the parts
+that touch the person's widened silhouette) and there tells foreground by the frame's
+colour alone, P(person | colour) from the first frame's colours inside the model's
+silhouette against the scene's around it (held pixels still read 1).  ``background``
 takes the estimate as it is (the thesis).  It changes nothing for a background image
 of the empty scene (a sequence's bgImage, the node's ``backgrounds``).
 
-Assumed: a person who stays in place (a treadmill, a balance test), and an estimate
-that stays on the person (an estimate that loses a limb releases the ghost under it,
-and that limb's pixels read as before).  Where the person walks off, the pixels held
-at the start (also the person's colours that match the scene there, which the median
-cannot tell from a ghost; README, *Offline commands*) pull a weak estimate back to
-them, and an estimate that stays there does not release them.  So ``auto`` (the
-default) is decided by the offline ``track`` before its first frame: ``person`` where
-the person stays in place (:func:`initialisation.stays_in_place` over frames sampled
-from the whole sequence, the median's own frames) and the initial pose is given (an
-automatic start is looser than a given pose: its silhouette would hold the wrong
-pixels), else ``background``.  A tracker told ``auto``
-and nothing more (the node) takes it as ``background``.
+Assumed: a person who stays in place (a treadmill, a balance test), colours of the
+person that the scene around them does not share (by colour, a shirt the colour of the
+wall is scene), the light of the first frame, and an estimate that stays on the person
+(an estimate that loses a limb releases the ghost under it, and that limb's pixels read
+as before). Where the person walks off, the pixels held at the start (also the person's
+colours that match the scene there, which the median cannot tell from a ghost; README,
+*Offline commands*) pull a weak estimate back to them, and an estimate that stays there
+does not release them. So ``auto`` (the default) is decided by the offline ``track``
+before its first frame: ``person`` where the person stays in place
+(:func:`initialisation.stays_in_place` over frames sampled from the whole sequence, the
+median's own frames) and the initial pose is given (an automatic start is looser than a
+given pose: its silhouette would hold the wrong pixels), else ``background``. A tracker
+told ``auto`` and nothing more (the node) takes it as ``background``.
 """
 
 PRIORS = ("ground", "arms")  # the priors log_likelihood adds to the merged measurements

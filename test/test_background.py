@@ -11,6 +11,7 @@ import numpy as np
 import pytest
 
 from body_tracker.background import (
+    colour_ghost,
     estimate_background,
     ghost_fraction,
     joints_for_frames,
@@ -227,6 +228,83 @@ def test_a_ghost_in_an_estimated_background_is_held_as_the_person(synth):
     assert all(h.sum() < 0.05 * s for h, s in zip(held.held, before)), [
         (h.sum(), s) for h, s in zip(held.held, before)
     ]
+
+
+def test_colour_ghost_is_the_person_coloured_part_that_touches_the_person():
+    """By colour: the ghost beside the person is found, a person-coloured thing apart is not.
+
+    A grey scene with a skin-coloured person; the estimated background shows the same
+    person 20 px to the right (a ghost) and has a skin-coloured patch of the scene 20 px
+    clear of the person's widened silhouette.  Bounds: the ghost's pixels 0.9 found, the
+    patch's none, no grey pixel; P(person | colour) over 0.9 for the skin, under 0.1 for
+    the grey.
+    """
+    rng = np.random.default_rng(3)
+    grey, skin = np.array([120, 125, 130]), np.array([150, 180, 230])
+    scene = np.clip(grey + rng.normal(0, 6, (200, 200, 3)), 0, 255).astype(np.uint8)
+    scene[60:140, 42:52] = skin  # part of the scene, in every frame
+    person = np.zeros((200, 200), bool)
+    person[50:150, 80:120] = True
+    wide = np.zeros_like(person)
+    wide[40:160, 72:128] = True
+    frame = scene.copy()
+    frame[person] = skin
+    background = scene.copy()
+    background[50:150, 100:140] = skin  # the ghost: where the person stood most of the time
+    ghost = colour_ghost(frame, background, person, wide)
+    assert ghost is not None
+    shown = np.zeros_like(person)
+    shown[50:150, 100:140] = True
+    assert ghost.mask[shown].mean() > 0.9
+    assert not ghost.mask[60:140, 42:52].any()  # the scene's own patch, apart from the person
+    assert not ghost.mask[~shown].any()
+    p = ghost.person(np.array([skin, grey], np.float32) / 255.0)
+    assert p[0] > 0.9 and p[1] < 0.1, p
+
+
+def test_a_ghost_by_colour_reads_the_person_where_they_stand_on_it(synth):
+    """ghost: person, on a background holding the person of a later frame.
+
+    The ghosted background is the true one with the rendered person of frame 3 pasted in
+    (the temporal median of a person who stood there most of the time).  Bounds: the
+    colour ghost covers over 0.6 of that pasted silhouette and under 0.02 of the rest of
+    the image; in frame 3, where the person stands on the ghost, the foreground map reads
+    over 0.7 on average there with the ghost told by colour, under 0.2 taken as it is.
+    """
+    seq = MoboSequence(synth.root, synth.subject, synth.walk, synth.cameras)
+    cal = load_calibration(synth.calibration_path)
+    cams = [cal.cameras[n] for n in synth.cameras]
+    frame0, frame3 = seq.frame(0), seq.frame(3)
+    sils, ghosted = [], []
+    for ci, name in enumerate(synth.cameras):
+        sil = read_image(silhouette_path(synth.root, synth.subject, synth.walk, name, 3), 0) > 0
+        g = seq.background(name).copy()
+        g[sil] = frame3[ci][sil]
+        sils.append(sil)
+        ghosted.append(g)
+    truth = read_joints(synth.truth_path).positions
+    cfg = dict(model="walking", particles=20, layers=1, threads=1, measurements=("background",))
+    trackers = {}
+    for ghost in ("person", "background"):
+        tr = Tracker(
+            TrackerConfig(ghost=ghost, **cfg), cams, truth[0], ghosted, estimated=[True] * 3
+        )
+        tr.step(frame0)
+        trackers[ghost] = tr
+    by_colour, as_is = trackers["person"], trackers["background"]
+    assert as_is.colour_ghosts == [None] * len(cams)
+    for ci, (g, sil) in enumerate(zip(by_colour.colour_ghosts, sils)):
+        assert g is not None
+        assert g.mask[sil].mean() > 0.6, (ci, g.mask[sil].mean())
+        assert g.mask[~sil].mean() < 0.02, (ci, g.mask[~sil].mean())
+    for tr, low, high in ((by_colour, 0.7, 1.0), (as_is, 0.0, 0.2)):
+        for f, sil, g in zip(tr.frames(frame3), sils, by_colour.colour_ghosts):
+            ys, xs = np.nonzero(sil)
+            f.cover((xs.min(), ys.min(), xs.max(), ys.max()))
+            x0, y0, x1, y1 = f.box
+            there = (sil & g.mask)[y0 : y1 + 1, x0 : x1 + 1]
+            mean = float(f.map("foreground")[there].mean())
+            assert low <= mean <= high, (tr.config.ghost, mean)
 
 
 @pytest.fixture(scope="module")
