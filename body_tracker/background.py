@@ -240,7 +240,6 @@ def colour_ghost(
     ys, xs = np.nonzero(wide)
     if xs.size == 0 or not person.any():
         return None
-    h, w = person.shape
     bw, bh = int(xs.max() - xs.min()), int(ys.max() - ys.min())
     near = np.zeros_like(person)
     near[max(0, ys.min() - bh // 4) : ys.max() + bh // 4 + 1,
