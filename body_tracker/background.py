@@ -78,8 +78,12 @@ def person_masks(
     radius_scale: float = RADIUS_SCALE,
     margin_px: float | None = None,
     extremities: bool = True,
+    limbs: np.ndarray | None = None,
 ) -> np.ndarray:
-    """(F, H, W) bool: where the person may be in each of ``states`` (F, D)."""
+    """(F, H, W) bool: where the person may be in each of ``states`` (F, D).
+
+    ``limbs`` (L,) bool: draw only these limbs (default: all).
+    """
     h, w = camera.height, camera.width
     if margin_px is None:
         margin_px = max(2.0, 0.006 * h)
@@ -95,7 +99,7 @@ def person_masks(
     if extremities:
         for li, limb in enumerate(model.limbs):
             r = next((m for k, m in EXTREMITY_M.items() if limb.name.endswith(k)), None)
-            if r is not None:
+            if r is not None and (limbs is None or limbs[li]):
                 ends.append((li, r))
     # the far end's image scale, for the discs
     scale = camera.pixels_per_metre(geom.end) if ends else np.empty(0)
@@ -106,8 +110,8 @@ def person_masks(
         kernel = cv2.getStructuringElement(cv2.MORPH_ELLIPSE, (2 * k + 1, 2 * k + 1))
     for f in range(len(states)):  # one raster per frame, not per particle: not a hot path
         m = masks[f]
-        for quad in quads[f]:
-            if np.all(np.isfinite(quad)):
+        for li, quad in enumerate(quads[f]):
+            if (limbs is None or limbs[li]) and np.all(np.isfinite(quad)):
                 cv2.fillConvexPoly(m, np.round(quad * 16).astype(np.int32), 1, cv2.LINE_8, shift=4)
         for li, r in ends:
             c, s = b[f, li], scale[f, li]

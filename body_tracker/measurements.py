@@ -477,7 +477,9 @@ class CameraFrame:
         """Foreground of the whole frame at one pyramid level.
 
         (H_level, W_level) bool: where the whole frame at pyramid ``level`` differs from
-        the background by more than the threshold (max over channels).
+        the background by more than the threshold (max over channels); where the
+        background shows the person (``ghost``), where the frame's colour is the
+        person's; held pixels always.
         """
         pyr, bg = self.pyramid, self.background
         if bg is None:
@@ -488,8 +490,16 @@ class CameraFrame:
         if inv is not None:
             img = img * inv
         mask = _channel_max(np.abs(img - bg.levels[level])) > self.threshold
+        h, w = mask.shape
+        if self.ghost is not None and self.ghost.mask.any():
+            # where the background shows the person, the frame's colour tells (as in the map)
+            there = self.ghost.mask
+            seen = np.zeros(there.shape, np.uint8)
+            seen[there] = self.ghost.person(self.pyramid.levels[0][there]) > 0.5
+            ghost = cv2.resize(there.astype(np.uint8), (w, h), interpolation=cv2.INTER_AREA)
+            person = cv2.resize(seen, (w, h), interpolation=cv2.INTER_AREA)
+            mask = np.where(ghost > 0, person > 0, mask)
         if self.held is not None:
-            h, w = mask.shape
             mask |= cv2.resize(
                 self.held.astype(np.uint8), (w, h), interpolation=cv2.INTER_AREA
             ).astype(bool)

@@ -272,7 +272,7 @@ def track(job: TrackJob) -> TrackSummary:
                     )
                 )
             if job.progress and (
-                est.index % 10 == 0 or k == stop - 1 or est.event or est.respread
+                est.index % 10 == 0 or k == stop - 1 or est.event or est.respread or est.searched
             ):
                 print(
                     f"frame {k}: ESS {est.ess:7.1f}  {est.seconds * 1000:7.1f} ms"
@@ -358,6 +358,8 @@ def _watch_note(est: FrameEstimate) -> str:
         parts.append("recovered the person")
     if est.respread:
         parts.append("particles re-spread around the foreground")
+    if est.searched:
+        parts.append("searched again: " + ", ".join(est.searched))
     return ("  " + "; ".join(parts)) if parts else ""
 
 
@@ -457,6 +459,7 @@ def _diagnostics(k: int, est: FrameEstimate) -> dict:
         "status": est.status,
         "event": est.event,
         "respread": est.respread,
+        "searched": list(est.searched),
         "support": [None if not np.isfinite(v) else float(v) for v in est.support],
     }
 

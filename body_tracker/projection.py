@@ -139,6 +139,15 @@ class LimbProjection:
         p = self.params
         return p[..., [P0X, P0Y]] + 0.5 * p[..., [C1X, C1Y]] + 0.25 * p[..., [C2X, C2Y]]
 
+    def points_px(self, t) -> np.ndarray:
+        """Pixels (..., T, 2) of each projected axis at the fractions ``t`` (T,) of its length."""
+        t = np.asarray(t, float)[:, None]
+        p = self.params
+        p0, c1, c2 = (
+            p[..., [x, y]][..., None, :] for x, y in ((P0X, P0Y), (C1X, C1Y), (C2X, C2Y))
+        )
+        return p0 + t * c1 + t**2 * c2
+
     @property
     def normal(self) -> np.ndarray:
         return self.params[..., [NX, NY]]

@@ -261,6 +261,19 @@ def default_adapt_gain(model: str) -> float:
     return ADAPT_GAIN.get(model, 0.0)
 
 
+# The limb search by body model where ``limb_search`` is auto: the full model's arms reach
+# and wave (the capture: an arm raised while the estimate's hangs, a forearm pointing the
+# wrong way), and are searched again (README, "Real footage"); the walking models' arms
+# swing about their initial pose (the arm posture prior), and the synthetic suite was
+# measured without it.
+LIMB_SEARCH = {"full": "arms"}
+
+
+def default_limb_search(model: str) -> str:
+    """The limb search's chains (recovery.LIMB_SEARCHES) where ``limb_search`` is auto."""
+    return LIMB_SEARCH.get(model, "off")
+
+
 _NODE = "the node's own input, output or timing (offline: the job's options)"
 
 SETTINGS: tuple[Setting, ...] = (
@@ -725,6 +738,18 @@ SETTINGS: tuple[Setting, ...] = (
         "recovery.spread_position",
         low=0.0,
         high=math.inf,
+    ),
+    Setting(
+        "limb_search",
+        str,
+        "auto",
+        "search again for an arm or leg the estimate left: each frame, poses of each arm "
+        "(and forearm) drawn within the joint limits are scored by the foreground the rest "
+        "of the body leaves unexplained; where one explains much more than the estimate's, "
+        "part of the particles take it (arms; limbs: the legs too; off; auto: by model, "
+        "full arms, the others off)",
+        "recovery.limb_search",
+        choices=("auto", "off", "arms", "limbs"),
     ),
     Setting(
         "spread_angle",

@@ -58,13 +58,17 @@ from .pyramid import Pyramid
 from .recovery import (
     LossMonitor,
     RecoveryConfig,
+    find_lost_chains,
     foreground_support,
+    move_to_chains,
     respread,
+    search_chains,
     triangulate_foreground,
 )
 from .settings import (
     check_config,
     default,
+    default_limb_search,
     default_measurements,
     default_particles,
     default_temper,
@@ -162,6 +166,7 @@ class FrameEstimate:
         default_factory=lambda: np.zeros(0)
     )  # (C,) foreground support per camera
     respread: bool = False  # particles were re-spread around the foreground at this frame
+    searched: tuple = ()  # chains moved to foreground their estimate left (recovery.py)
 
 
 class Tracker:
@@ -205,6 +210,9 @@ class Tracker:
             else None
         )
         self.rng = np.random.default_rng(config.seed)
+        # the limb search draws from its own stream: where it finds nothing, the filter's
+        # draws are those of a run without it
+        self.search_rng = np.random.default_rng([config.seed, 1])
         self.filter = ParticleFilter(
             TemporalPrior(self.model, config.prior),
             config.effective_particles,
@@ -269,6 +277,7 @@ class Tracker:
             None  # per camera: the image whose exposure frames are brought to
         )
         self.frames_seen = 0
+        self.last_state: np.ndarray | None = None  # the last published state
         self._warm_up()
 
     def _warm_up(self) -> None:
@@ -325,11 +334,14 @@ class Tracker:
                 self.monitor.remember(support)
                 watch = dict(support=support)
         else:
+            searched = self._search_limbs(frames)
             est = self._step(frames)
             if self.monitor is not None:
                 est, watch = self._watch(frames, est)
+            watch["searched"] = searched
         self.frames_seen += 1
         state = self._published(est)
+        self.last_state = state
         self._release_ghosts(state)
         w = self.filter.weights
         return FrameEstimate(
@@ -355,6 +367,18 @@ class Tracker:
         return self.filter.step(
             lambda states, layer: self.log_likelihood(states, frames, layer), self.config.top_k
         )
+
+    def _search_limbs(self, frames) -> tuple:
+        """Arms or legs the last estimate left, searched again on this frame (recovery.py)."""
+        kind = self.config.recovery.limb_search
+        chains = search_chains(default_limb_search(self.config.model) if kind == "auto" else kind)
+        if not chains or self.background_pyramids is None or self.last_state is None:
+            return ()
+        found = find_lost_chains(
+            self.model, self.cameras, frames, self.last_state, chains, self.search_rng
+        )
+        move_to_chains(self.filter, self.model, found, self.search_rng)
+        return tuple(c.name for c in found)
 
     def _watch(self, frames, est):
         """Loss detection and recovery after a frame's step (recovery.py)."""

@@ -147,6 +147,12 @@
     spread_fraction: 0.5
     # spread_position: metres: the re-spread's noise on the root's x and y [0, inf]
     spread_position: 0.15
+    # limb_search: search again for an arm or leg the estimate left: each frame, poses of each arm (and
+    # forearm) drawn within the joint limits are scored by the foreground the rest of the body
+    # leaves unexplained; where one explains much more than the estimate's, part of the
+    # particles take it (arms; limbs: the legs too; off; auto: by model, full arms, the others
+    # off) (one of auto, off, arms, limbs)
+    limb_search: auto
     # spread_angle: radians: the re-spread's noise on the joints and yaw [0, inf]
     spread_angle: 0.2
 

@@ -7,6 +7,7 @@ against the plain one, on a synthetic sequence whose true background is known.
 
 from __future__ import annotations
 
+import cv2
 import numpy as np
 import pytest
 
@@ -269,7 +270,8 @@ def test_a_ghost_by_colour_reads_the_person_where_they_stand_on_it(synth):
     (the temporal median of a person who stood there most of the time).  Bounds: the
     colour ghost covers over 0.6 of that pasted silhouette and under 0.02 of the rest of
     the image; in frame 3, where the person stands on the ghost, the foreground map reads
-    over 0.7 on average there with the ghost told by colour, under 0.2 taken as it is.
+    over 0.7 on average there with the ghost told by colour, under 0.2 taken as it is,
+    and so does the whole frame's foreground mask at pyramid level 2.
     """
     seq = MoboSequence(synth.root, synth.subject, synth.walk, synth.cameras)
     cal = load_calibration(synth.calibration_path)
@@ -305,6 +307,13 @@ def test_a_ghost_by_colour_reads_the_person_where_they_stand_on_it(synth):
             there = (sil & g.mask)[y0 : y1 + 1, x0 : x1 + 1]
             mean = float(f.map("foreground")[there].mean())
             assert low <= mean <= high, (tr.config.ghost, mean)
+            # the whole frame's foreground mask (the loss recovery's, the limb search's) too
+            m2 = f.foreground_mask(2)
+            small = cv2.resize(
+                (sil & g.mask).astype(np.uint8), m2.shape[::-1], interpolation=cv2.INTER_AREA
+            )
+            share = float(m2[small > 0].mean())
+            assert low <= share <= high, (tr.config.ghost, share)
 
 
 @pytest.fixture(scope="module")

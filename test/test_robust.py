@@ -4,7 +4,7 @@
 import numpy as np
 import pytest
 
-from body_tracker.body import ANKLE_HEIGHT, build_model
+from body_tracker.body import ANKLE_HEIGHT, JOINT_NAMES, build_model
 from body_tracker.errors import InputError
 from body_tracker.tracker import GroundContact, TrackerConfig
 
@@ -162,3 +162,173 @@ def test_arms_swing_in_opposition():
     assert lp[2] < lp[0] - 5 and lp[3] < lp[0] - 5
     assert ArmPosture.of(model, s0, 0.0) is None and ArmPosture.of(model, s0, np.inf) is None
     assert ArmPosture.of(build_model("lower_body"), np.zeros(12), 0.3) is None
+
+
+class _Foreground:
+    """A stand-in for a CameraFrame whose foreground is a given level-0 silhouette."""
+
+    def __init__(self, mask: np.ndarray):
+        self.mask = mask
+
+    def foreground_mask(self, level: int = 2) -> np.ndarray:
+        import cv2
+
+        h, w = self.mask.shape
+        size = (-(-w // 2**level), -(-h // 2**level))
+        return cv2.resize(self.mask.astype(np.uint8), size, interpolation=cv2.INTER_AREA) > 0
+
+
+def _raised_right_arm(model):
+    """A standing person with the right arm raised sideways, and the same with it hanging."""
+    person = model.neutral_state()
+    person[model.dof_index("yaw")] = 0.4
+    person[model.dof_index("right_shoulder_abduction")] = 1.4
+    person[model.dof_index("right_elbow_flexion")] = 0.3
+    hanging = person.copy()
+    hanging[model.dof_index("right_shoulder_abduction")] = 0.1
+    hanging[model.dof_index("right_elbow_flexion")] = 0.1
+    return person, hanging
+
+
+def test_limb_search_finds_an_arm_the_estimate_left(three_cameras):
+    """An arm raised while the estimate's hangs is found, and only that arm.
+
+    The silhouettes of a person with the right arm raised; an estimate with it hanging
+    (inside the torso's widened silhouette): the right arm's drawn poses put at least
+    SEARCH_GAIN more of their samples on unexplained foreground than the estimate's
+    (measured 0.6-0.7 over five seeds), the left arm (where the person's is) is not
+    found, and from the person's own pose nothing is.  A forearm raised above the elbow
+    while the estimate's points straight on is found as the forearm alone.
+    """
+    from body_tracker.background import person_masks
+    from body_tracker.body import BodyShape
+    from body_tracker.recovery import SEARCH_GAIN, SEARCH_TOP, find_lost_chains, search_chains
+    from body_tracker.settings import default_limb_search
+
+    model = build_model("full", BodyShape.from_stature(1.75))
+    person, hanging = _raised_right_arm(model)
+    frames = [
+        _Foreground(person_masks(model, person[None], cam, 1.0, 0.0)[0]) for cam in three_cameras
+    ]
+    rng = np.random.default_rng(0)
+    found = find_lost_chains(model, three_cameras, frames, hanging, search_chains("arms"), rng)
+    assert [c.name for c in found] == ["right_arm"]
+    arm = found[0]
+    assert arm.gain >= SEARCH_GAIN and arm.states.shape == (SEARCH_TOP, model.dim)
+    moved = [model.dof_names[i] for i in arm.dofs]
+    assert moved == [
+        "right_shoulder_flexion",
+        "right_shoulder_abduction",
+        "right_shoulder_rotation",
+        "right_elbow_flexion",
+    ]
+    rest = np.setdiff1d(np.arange(model.dim), arm.dofs)
+    assert np.array_equal(arm.states[:, rest], np.repeat(hanging[None, rest], SEARCH_TOP, 0))
+    # the best drawn pose lifts the arm: its wrist well above the hanging one
+    joints = model.joint_positions(np.stack([hanging, arm.states[0]]))
+    wrist = JOINT_NAMES.index("right_wrist")
+    assert joints[1, wrist, 2] - joints[0, wrist, 2] > 0.3
+    assert not find_lost_chains(model, three_cameras, frames, person, search_chains("limbs"), rng)
+    # the forearm alone: raised above the elbow in the person, straight on in the estimate
+    person[model.dof_index("right_shoulder_rotation")] = 1.0
+    person[model.dof_index("right_elbow_flexion")] = 1.4
+    straight = person.copy()
+    straight[model.dof_index("right_elbow_flexion")] = 0.0
+    frames = [
+        _Foreground(person_masks(model, person[None], cam, 1.0, 0.0)[0]) for cam in three_cameras
+    ]
+    found = find_lost_chains(model, three_cameras, frames, straight, search_chains("arms"), rng)
+    assert [c.name for c in found] == ["right_forearm"]
+    assert [model.dof_names[i] for i in found[0].dofs] == [
+        "right_shoulder_rotation",
+        "right_elbow_flexion",
+    ]
+    assert not find_lost_chains(model, three_cameras, frames, person, search_chains("arms"), rng)
+    assert search_chains("off") == ()
+    assert default_limb_search("full") == "arms" and default_limb_search("walking") == "off"
+    with pytest.raises(ValueError, match="limb_search"):
+        search_chains("hands")
+
+
+def test_limb_search_moves_part_of_the_particles(three_cameras):
+    """The found arm's poses go to SEARCH_SHARE of the particles, their other joints kept.
+
+    After the move: the weights are even; SEARCH_SHARE of the particles have the right
+    arm within 5 sigma (SEARCH_NOISE) of one of the poses found, the others keep the arm
+    they had; no particle's other degrees of freedom change (the particles are resampled
+    first, so each is one of the old ones but for the arm).
+    """
+    from body_tracker.body import BodyShape
+    from body_tracker.filter import ParticleFilter
+    from body_tracker.prior import PriorConfig, TemporalPrior
+    from body_tracker.recovery import (
+        SEARCH_NOISE,
+        SEARCH_SHARE,
+        FoundChain,
+        move_to_chains,
+    )
+
+    model = build_model("full", BodyShape.from_stature(1.75))
+    person, hanging = _raised_right_arm(model)
+    rng = np.random.default_rng(1)
+    f = ParticleFilter(TemporalPrior(model, PriorConfig()), 400, rng)
+    f.initialise(hanging, spread=np.where(model.is_angle, 0.02, 0.01))
+    old = f.states.copy()
+    arm = ("right_shoulder_", "right_elbow_")
+    dofs = np.array([i for i, n in enumerate(model.dof_names) if n.startswith(arm)])
+    found = FoundChain("right_arm", dofs, np.repeat(person[None], 3, 0), gain=0.7)
+    move_to_chains(f, model, [found], rng)
+    assert np.allclose(f.weights, 1.0 / f.n)
+    near = np.all(np.abs(f.states[:, dofs] - person[dofs]) < 5 * SEARCH_NOISE, axis=1)
+    assert near.sum() == round(SEARCH_SHARE * f.n)
+    rest = np.setdiff1d(np.arange(model.dim), dofs)
+    for s in f.states:
+        assert np.any(np.all(old[:, rest] == s[rest], axis=1))
+    assert np.array_equal(f.previous[near], f.states[near])  # no velocity
+
+
+def test_the_tracker_raises_an_arm_it_left_hanging(three_cameras):
+    """End to end: the tracker started with the right arm hanging finds it raised.
+
+    Flat-coloured silhouettes of a person with the right arm raised on a plain background;
+    the tracker (full model, 300 particles) starts from the same pose with the arm hanging.
+    With the limb search (the full model's default) the arm is searched again at the
+    first step after the start and the estimate's right wrist rises by over 0.3 m within
+    three frames (the raised wrist is 0.48 m above the hanging one; measured 0.43);
+    without it, it stays within 0.15 m of where it hung (measured 0.06).
+    """
+    from body_tracker.background import person_masks
+    from body_tracker.body import BodyShape
+    from body_tracker.recovery import RecoveryConfig
+    from body_tracker.tracker import Tracker
+
+    model = build_model("full", BodyShape.from_stature(1.75))
+    person, hanging = _raised_right_arm(model)
+    backgrounds, images = [], []
+    for cam in three_cameras:
+        bg = np.full((cam.height, cam.width, 3), 90, np.uint8)
+        img = bg.copy()
+        img[person_masks(model, person[None], cam, 1.0, 0.0)[0]] = (200, 150, 120)
+        backgrounds.append(bg)
+        images.append(img)
+    wrist = JOINT_NAMES.index("right_wrist")
+    start = model.joint_positions(hanging[None])[0]
+    rises = {}
+    for search in ("auto", "off"):
+        cfg = TrackerConfig(
+            model="full",
+            particles=300,
+            layers=2,
+            threads=1,
+            seed=0,
+            recovery=RecoveryConfig(limb_search=search),
+        )
+        tr = Tracker(cfg, three_cameras, start, backgrounds)
+        found = [tr.step(images).searched for _ in range(4)]
+        assert tr.last_state is not None
+        rises[search] = float(
+            model.joint_positions(tr.last_state[None])[0, wrist, 2] - start[wrist, 2]
+        )
+        if search == "auto":
+            assert found[0] == () and "right_arm" in found[1], found
+    assert rises["auto"] > 0.3 and abs(rises["off"]) < 0.15, rises

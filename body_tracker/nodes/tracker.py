@@ -630,6 +630,8 @@ class TrackerNode(Node):
             )
         elif est.event == "recovered":
             self.get_logger().info(f"set {est.index}: recovered the person")
+        if est.searched:  # the limb search moved particles (recovery.py)
+            self.get_logger().debug(f"set {est.index}: searched again: {', '.join(est.searched)}")
         self._publish(stamp, est, images, msgs[0].header.stamp)
         if self.exit_after and self.stats["sets"] >= self.exit_after:
             self.get_logger().info(f"processed {self.stats['sets']} sets; exiting (exit_after)")
