@@ -257,7 +257,8 @@ def colour_ghost(
     ghost = (near & (lut[q[..., 0], q[..., 1], q[..., 2]] > threshold)).astype(np.uint8)
     kernel = cv2.getStructuringElement(cv2.MORPH_ELLIPSE, (5, 5))
     ghost = cv2.morphologyEx(ghost, cv2.MORPH_OPEN, kernel)
-    count, labels = cv2.connectedComponents(ghost, connectivity=8)
+    count, found = cv2.connectedComponents(ghost, connectivity=8)
+    labels = np.asarray(found, dtype=np.int32)
     keep = np.zeros(count, bool)
     keep[np.unique(labels[wide & (ghost > 0)])] = True
     keep[0] = False

@@ -217,7 +217,7 @@ def draw_skeletons(
         for p in px:
             if np.all(np.isfinite(p)):
                 cv2.circle(
-                    out, tuple(int(v) for v in np.round(p)), thick + 2, colour, -1, cv2.LINE_AA
+                    out, (int(round(p[0])), int(round(p[1]))), thick + 2, colour, -1, cv2.LINE_AA
                 )
     if label:
         cv2.putText(out, label, (8, 22), cv2.FONT_HERSHEY_SIMPLEX, 0.6, (0, 0, 0), 3, cv2.LINE_AA)

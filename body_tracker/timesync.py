@@ -457,7 +457,8 @@ class TimeJumpWatch:
             for h in self._held:
                 h.clear()
             for s, t, _ in released:
-                self.last[s] = t if self.last[s] is None else max(self.last[s], t)
+                prev = self.last[s]
+                self.last[s] = t if prev is None else max(prev, t)
             return JumpVerdict("jump", released, back_ns=back, discarded=discarded)
         return JumpVerdict("held", [], back_ns=back, discarded=discarded)
 
