@@ -8,6 +8,7 @@
     body-tracker track --mobo ROOT --subject S --walk W --cameras A,B,C --calib CAL.yaml
                        --init JOINTS.csv --out RESULT.csv [--model M] [--particles N]
                        [--measurements edge,ridge,background,template] [--frames N] [--seed S]
+                       [--passes N]
                        [tracker settings: python -m body_tracker.settings --markdown]
     body-tracker eval RESULT.csv TRUTH.csv [--json]
     body-tracker background --mobo ROOT --subject S --walk W --cameras A,B --calib CAL.yaml
@@ -223,12 +224,14 @@ def _cmd_track(args) -> int:
         truth=Path(args.truth) if args.truth else None,
         diagnostics=Path(args.diagnostics) if args.diagnostics else None,
         progress=not args.quiet,
+        passes=args.passes,
     )
     s = track(job)
     notes = ", ".join(f"{c}: {src}" for c, src in s.backgrounds.items())
     print(
         f"tracked {s.frames} frames in {s.seconds:.1f} s ({s.fps:.2f} frames/s), "
         f"mean ESS {s.mean_ess:.1f}"
+        + (f", {s.passes} passes" if s.passes > 1 else "")
         + (f"; backgrounds {notes}" if notes else "")
         + f"; wrote {args.out}"
     )
@@ -516,6 +519,15 @@ def build_parser() -> argparse.ArgumentParser:
         "--diagnostics",
         default=None,
         help="JSON-lines file of per-frame diagnostics (with a reference: the likelihood check)",
+    )
+    t.add_argument(
+        "--passes",
+        type=_positive_int,
+        default=1,
+        help=(
+            "tracking passes; each after the first starts again on the temporal medians "
+            "masked at the previous pass's estimates (README, Automatic initialisation)"
+        ),
     )
     t.add_argument("--quiet", action="store_true")
     add_tracker_options(t)

@@ -6,6 +6,12 @@ Reads the frames, the calibration and the initial pose, builds a
 CSV, optionally with overlay pictures and eccentricity plots.  Backgrounds come from
 the sequence's bgImage directory; a camera without one gets the temporal median of
 its frames (the thesis's future work, §5.1).
+
+Passes (``--passes``, :func:`_passes`; one by default).  A person who never leaves
+the scene stays in the temporal median.  From known joints the tracker holds that ghost
+as the person (``ghost: person``); a later pass instead starts again (automatically,
+with ``--init auto``) on the medians with the person masked out at the previous pass's
+estimates (:func:`_refined_backgrounds`), and the last pass gives the result.
 """
 
 from __future__ import annotations
@@ -30,6 +36,9 @@ from .overlay import draw_pose, eccentricity_plot
 from .paths import check_distinct_outputs, check_output_dir, check_output_file
 from .tracker import FrameEstimate, Tracker, TrackerConfig
 
+REFINE_FRAMES = 49  # frames sampled for a background masked at a pass's estimates
+REFINED = "temporal median masked at the previous pass's estimates"
+
 
 @dataclass
 class TrackJob:
@@ -53,6 +62,7 @@ class TrackJob:
     plot_height: int = 240  # rows of each view in the GIF
     diagnostics: Path | None = None  # JSON lines, one per frame
     progress: bool = True
+    passes: int = 1  # tracking passes (_passes)
 
 
 @dataclass
@@ -64,6 +74,7 @@ class TrackSummary:
     backgrounds: dict = field(default_factory=dict)  # camera -> "bgImage" | "temporal median"
     check: str = ""  # the likelihood check's summary line (diagnostics with a reference)
     ghost: str = ""  # the ghost setting as decided (auto becomes person or background)
+    passes: int = 1  # tracking passes made (the last one's estimates are the result)
 
 
 def _initial_row(path: Path, start: int) -> tuple[np.ndarray, str]:
@@ -110,11 +121,29 @@ def _auto_initial(job: TrackJob, cameras, seq: MoboSequence, backgrounds, stop: 
     ), f"auto initialisation of frame {job.start}"
 
 
-def _ghost(job: TrackJob, cameras, seq: MoboSequence, backgrounds, source: dict) -> str:
-    """The ``ghost`` setting decided: ``auto`` becomes person or background (GHOSTS)."""
+def _person_stays(job: TrackJob, cameras, seq: MoboSequence, backgrounds) -> tuple[bool, str]:
+    """Whether the person stays in place over the sequence, and the move it was told by."""
     from .background import sample_frames
     from .initialisation import STAY, STAY_FRAMES, foreground_moves, stays_in_place
 
+    later = [k for k in sample_frames(len(seq), STAY_FRAMES) if k != job.start]
+    moves = foreground_moves(
+        cameras,
+        seq.frame(job.start),
+        [seq.frame(k) for k in later],
+        backgrounds,
+        job.config.background_threshold,
+    )
+    seen = moves[np.isfinite(moves)]
+    moved = f"{np.median(seen):.2f} m" if seen.size else "not seen"
+    return stays_in_place(moves), (
+        f"a temporal median background; the person's foreground moved {moved} from frame "
+        f"{job.start} at the median of {len(later)} sampled frames, {STAY} m or more is travel"
+    )
+
+
+def _ghost(job: TrackJob, cameras, seq: MoboSequence, backgrounds, source: dict) -> str:
+    """The ``ghost`` setting decided: ``auto`` becomes person or background (GHOSTS)."""
     cfg = job.config
     if cfg.ghost != "auto":
         return cfg.ghost
@@ -122,25 +151,27 @@ def _ghost(job: TrackJob, cameras, seq: MoboSequence, backgrounds, source: dict)
         return "background"
     if not any(source.get(c) == "temporal median" for c in job.cameras):
         return "background"
-    later = [k for k in sample_frames(len(seq), STAY_FRAMES) if k != job.start]
-    moves = foreground_moves(
-        cameras,
-        seq.frame(job.start),
-        [seq.frame(k) for k in later],
-        backgrounds,
-        cfg.background_threshold,
-    )
-    ghost = "person" if stays_in_place(moves) else "background"
+    stays, why = _person_stays(job, cameras, seq, backgrounds)
+    ghost = "person" if stays else "background"
     if job.progress:
-        seen = moves[np.isfinite(moves)]
-        moved = f"{np.median(seen):.2f} m" if seen.size else "not seen"
-        print(
-            f"ghost: {ghost} (a temporal median background; the person's foreground "
-            f"moved {moved} from frame {job.start} at the median of {len(later)} "
-            f"sampled frames, {STAY} m or more is travel)",
-            file=sys.stderr,
-        )
+        print(f"ghost: {ghost} ({why})", file=sys.stderr)
     return ghost
+
+
+def _passes(job: TrackJob, source: dict) -> int:
+    """How many passes the job makes (``job.passes``), refused where a second has nothing to do.
+
+    Each pass after the first starts again on the temporal medians masked at the previous
+    pass's estimates (:func:`_refined_backgrounds`); a camera with a bgImage keeps it.
+    """
+    if job.passes < 1:
+        raise InputError(f"--passes {job.passes}: at least 1")
+    if job.passes > 1 and not any(s == "temporal median" for s in source.values()):
+        raise InputError(
+            f"--passes {job.passes}: no camera's background is a temporal median "
+            "(a later pass only estimates those again)"
+        )
+    return job.passes
 
 
 def _backgrounds(seq: MoboSequence) -> tuple[list, dict]:
@@ -204,60 +235,103 @@ def track(job: TrackJob) -> TrackSummary:
     auto = str(job.init) == AUTO
     backgrounds: list | None = None
     source: dict[str, str] = {}
-    if (
-        auto
-        or any(m in NEEDS_BACKGROUND for m in job.config.measurements)
-        or job.config.shape == "fit"
-    ):
+    uses_background = (
+        any(m in NEEDS_BACKGROUND for m in job.config.measurements) or job.config.shape == "fit"
+    )
+    if auto or uses_background:
         backgrounds, source = _backgrounds(seq)
-    if auto:
-        joints0, where = _auto_initial(job, cameras, seq, backgrounds, stop)
-    else:
-        joints0, where = _initial_row(job.init, job.start)
-    if (
-        not any(m in NEEDS_BACKGROUND for m in job.config.measurements)
-        and job.config.shape != "fit"
-    ):
-        backgrounds = None
-    config = replace(job.config, ghost=_ghost(job, cameras, seq, backgrounds, source))
-    try:
-        tracker = Tracker(
-            config,
-            cameras,
-            joints0,
-            backgrounds,
-            init_source=where,
-            estimated=[source.get(c) == "temporal median" for c in job.cameras],
+    passes = _passes(job, source)
+    seconds, summary = 0.0, None
+    for p in range(passes):
+        last = p == passes - 1
+        if passes > 1 and job.progress:
+            print(f"pass {p + 1} of {passes}", file=sys.stderr)
+        if auto:
+            joints0, where = _auto_initial(job, cameras, seq, backgrounds, stop)
+        else:
+            joints0, where = _initial_row(job.init, job.start)
+        used = backgrounds if uses_background else None
+        config = replace(job.config, ghost=_ghost(job, cameras, seq, used, source))
+        try:
+            tracker = Tracker(
+                config,
+                cameras,
+                joints0,
+                used,
+                init_source=where,
+                estimated=[source.get(c) == "temporal median" for c in job.cameras],
+            )
+        except ValueError as e:  # the body fit on a pose it cannot use
+            raise InputError(f"{where}: cannot fit the body model to it ({e})") from None
+        run = _run_pass(job, tracker, seq, stop, outputs=last)
+        seconds += run.seconds
+        if not last:
+            assert backgrounds is not None  # passes > 1 only with estimated backgrounds
+            backgrounds, source = _refined_backgrounds(job, tracker, seq, run, backgrounds, source)
+            continue
+        for cam, share, colour in zip(job.cameras, tracker.held_share, tracker.colour_ghosts):
+            if share is not None:
+                by_colour = (
+                    "" if colour is None else f", {colour.share:.3f} of the image by colour"
+                )
+                source[cam] += (
+                    f" ({share:.2f} of the initial silhouette held as the person{by_colour})"
+                )
+        steps = max(len(run.frames) - 1, 1) * passes
+        summary = TrackSummary(
+            frames=len(run.frames),
+            seconds=seconds,
+            fps=steps / max(seconds, 1e-9),
+            mean_ess=float(np.mean(run.ess)) if run.ess else float("nan"),
+            backgrounds=source,
+            check=_check_summary(run.checks) if run.checks else "",
+            ghost=config.ghost,
+            passes=passes,
         )
-    except ValueError as e:  # the body fit on a pose it cannot use
-        raise InputError(f"{where}: cannot fit the body model to it ({e})") from None
-    for d in (job.overlays, job.plots):
+    assert summary is not None  # passes >= 1
+    return summary
+
+
+@dataclass
+class _Pass:
+    frames: list  # frame indices tracked
+    rows: list  # (15, 3) joints per frame
+    states: list  # the published states per frame
+    ess: list
+    seconds: float
+    checks: list  # the likelihood check per frame (diagnostics with a reference)
+
+
+def _run_pass(job: TrackJob, tracker: Tracker, seq: MoboSequence, stop: int, outputs: bool):
+    """Track frames ``job.start`` to ``stop``; with ``outputs``, write what the job asks for."""
+    for d in (job.overlays, job.plots) if outputs else ():
         if d is not None:
             Path(d).mkdir(parents=True, exist_ok=True)
-    diag = open(job.diagnostics, "w") if job.diagnostics else None
-    reference = _reference(job) if job.plots is not None or diag else None
-    checks: list[dict] = []  # the likelihood check of each frame (with diagnostics)
+    diag = open(job.diagnostics, "w") if outputs and job.diagnostics else None
+    reference = _reference(job) if outputs and (job.plots is not None or diag) else None
+    run = _Pass([], [], [], [], 0.0, [])
     pictures = []
-    frames, rows, ess, seconds = [], [], [], 0.0
     try:
         for k in range(job.start, stop):
             images = seq.frame(k)
             est = tracker.step(images)
-            frames.append(k)
-            rows.append(est.joints)
-            seconds += est.seconds
+            run.frames.append(k)
+            run.rows.append(est.joints)
+            run.states.append(est.state)
+            run.seconds += est.seconds
             if est.index:
-                ess.append(est.ess)
+                run.ess.append(est.ess)
             if diag:
                 record = _diagnostics(k, est)
                 row = _row(reference, k)
                 if row is not None and est.index:
-                    checks.append(likelihood_check(tracker, images, est, row))
-                    record["check"] = checks[-1]
+                    run.checks.append(likelihood_check(tracker, images, est, row))
+                    record["check"] = run.checks[-1]
                 diag.write(json.dumps(record) + "\n")
-            if job.overlays is not None and (k - job.start) % max(job.overlay_every, 1) == 0:
+            every = max(job.overlay_every, 1)
+            if outputs and job.overlays is not None and (k - job.start) % every == 0:
                 _write_overlays(job, tracker, est, images, k)
-            if job.plots is not None:
+            if outputs and job.plots is not None:
                 if est.index:
                     img = eccentricity_plot({f"frame {k}": est.weights})
                     cv2.imwrite(str(Path(job.plots) / f"eccentricity_{k:05d}.png"), img)
@@ -282,26 +356,48 @@ def track(job: TrackJob) -> TrackSummary:
     finally:
         if diag:
             diag.close()
-    job.out.parent.mkdir(parents=True, exist_ok=True)
-    write_joints(job.out, frames, np.array(rows))
-    if job.plots is not None:
-        _write_plots(job, frames, np.array(rows), reference, pictures)
-    steps = max(len(frames) - 1, 1)
-    for cam, share, ghost in zip(job.cameras, tracker.held_share, tracker.colour_ghosts):
-        if share is not None:
-            by_colour = "" if ghost is None else f", {ghost.share:.3f} of the image by colour"
-            source[cam] += (
-                f" ({share:.2f} of the initial silhouette held as the person{by_colour})"
+    if outputs:
+        job.out.parent.mkdir(parents=True, exist_ok=True)
+        write_joints(job.out, run.frames, np.array(run.rows))
+        if job.plots is not None:
+            _write_plots(job, run.frames, np.array(run.rows), reference, pictures)
+    return run
+
+
+def _refined_backgrounds(job: TrackJob, tracker: Tracker, seq, run: _Pass, backgrounds, source):
+    """The temporal medians estimated again with the person masked at a pass's estimates.
+
+    Each camera whose background is a temporal median gets the median of REFINE_FRAMES
+    frames sampled over the pass, the body model posed at the pass's estimate of each
+    masked out (:func:`background.estimate_background`); bgImage backgrounds stay.
+    """
+    from .background import estimate_background, sample_frames
+    from .mobo import read_image
+
+    picks = sample_frames(len(run.frames), REFINE_FRAMES)
+    states = np.array([run.states[i] for i in picks])
+    images, out = list(backgrounds), dict(source)
+    for ci, cam in enumerate(job.cameras):
+        if source.get(cam) != "temporal median":
+            continue
+        frames = [read_image(seq.frame_files(run.frames[i])[ci]) for i in picks]
+        est = estimate_background(
+            frames,
+            tracker.cameras[ci],
+            tracker.model,
+            states,
+            threshold=job.config.background_threshold,
+            indices=[run.frames[i] for i in picks],
+        )
+        images[ci] = est.image
+        out[cam] = REFINED
+        if job.progress:
+            print(
+                f"{cam}: background masked at the pass's estimates of {len(picks)} frames "
+                f"(ghost {est.ghost:.2f}, {100 * est.unseen:.1f}% never seen, inpainted)",
+                file=sys.stderr,
             )
-    return TrackSummary(
-        frames=len(frames),
-        seconds=seconds,
-        fps=steps / max(seconds, 1e-9),
-        mean_ess=float(np.mean(ess)) if ess else float("nan"),
-        backgrounds=source,
-        check=_check_summary(checks) if checks else "",
-        ghost=config.ghost,
-    )
+    return images, out
 
 
 def _reference(job: TrackJob):

@@ -389,3 +389,73 @@ def test_ghost_auto_holds_the_person_only_where_the_person_stays(walk10, tmp_pat
     source = {c: "temporal median" for c in walk10.cameras}
     # an automatic start is 10-20 cm off: its silhouette would hold the wrong pixels
     assert _ghost(job, cal.select(walk10.cameras), seq, seq.frame(5), source) == "background"
+
+
+def test_a_second_pass_tracks_on_the_medians_masked_at_the_first_ones_estimates(walk10, tmp_path):
+    """``track --passes 2`` on the walk on the spot: the result comes from the second pass.
+
+    Its backgrounds are the medians masked at the first pass's estimates (the summary
+    says so and the ghost is not held: there is nothing left to hold); more than one pass
+    with no temporal median to estimate again, or fewer than one, is refused.
+    """
+    from body_tracker.errors import InputError
+    from body_tracker.offline import REFINED, track
+
+    spot = _median_only(walk10, tmp_path / "spot", [0, 1, 2, 3, 2, 1] * 2 + [0, 1, 2, 3])
+    job = _job(walk10, spot)
+    job.frames, job.passes = 4, 2
+    s = track(job)
+    assert s.passes == 2 and s.frames == 4 and s.ghost == "background"
+    assert s.backgrounds == {c: REFINED for c in walk10.cameras}
+    assert len(read_joints(job.out).frames) == 4
+    job.passes = 1
+    assert track(job).ghost == "person"  # one pass: the median's ghost held as the person
+    for root, passes, said in ((walk10.root, 2, "no camera's background"), (spot, 0, "1")):
+        job = _job(walk10, root)
+        job.passes = passes
+        with pytest.raises(InputError, match=f"--passes {passes}: .*{said}"):
+            track(job)
+
+
+def test_a_pass_masks_the_person_out_of_the_medians_for_the_next(walk10, tmp_path):
+    """The medians estimated again at a pass's estimates lose the ghost of the person.
+
+    On the walk on the spot (its median shows the walker), the backgrounds masked at the
+    true poses of the tracked frames are closer to the empty scene than the plain median
+    where the person ever stood (measured mean absolute difference 3.0-7.6 against
+    13.3-25.4 grey levels); a background image of the empty scene is kept as it is.
+    """
+    from types import SimpleNamespace
+
+    from body_tracker.background import person_masks, posed_states
+    from body_tracker.offline import REFINED, _backgrounds, _Pass, _refined_backgrounds
+
+    spot = _median_only(walk10, tmp_path / "spot", [0, 1, 2, 3, 2, 1] * 2 + [0, 1, 2, 3])
+    order = [0, 1, 2, 3, 2, 1] * 2 + [0, 1, 2, 3]
+    seq = MoboSequence(spot, walk10.subject, walk10.walk, walk10.cameras)
+    images, source = _backgrounds(seq)
+    truth = read_joints(walk10.truth_path)
+    model, states = posed_states("walking", truth.positions[order])
+    cams = load_calibration(walk10.calibration_path).select(walk10.cameras)
+    tracker = SimpleNamespace(model=model, cameras=cams)
+    run = _Pass(
+        frames=list(range(len(order))),
+        rows=[],
+        states=list(states),
+        ess=[],
+        seconds=0.0,
+        checks=[],
+    )
+    job = _job(walk10, spot)
+    refined, said = _refined_backgrounds(job, tracker, seq, run, images, source)
+    empty = MoboSequence(walk10.root, walk10.subject, walk10.walk, walk10.cameras)
+    for ci, (cam, camera) in enumerate(zip(walk10.cameras, cams)):
+        assert said[cam] == REFINED
+        where = person_masks(model, states[:4], camera, 1.0, 0.0).any(axis=0)
+        scene = empty.background(cam).astype(float)
+        before = np.abs(images[ci].astype(float) - scene)[where].mean()
+        after = np.abs(refined[ci].astype(float) - scene)[where].mean()
+        assert after < 0.6 * before, (cam, before, after)
+    kept = {c: "bgImage" for c in walk10.cameras}
+    again, said = _refined_backgrounds(job, tracker, seq, run, images, kept)
+    assert said == kept and all(a is b for a, b in zip(again, images))

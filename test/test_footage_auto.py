@@ -28,7 +28,8 @@ def test_the_automatic_start_faces_the_way_the_person_moves(tmp_path, capsys):
 
     Bounds: the start's heading within 45 deg of the peer's (the hips' normal at its first
     row; measured 25 deg: -6 against 19), told by travel; the first 21 frames within
-    250 mm mean of the peer (measured 148; started facing backwards 383 mm over 11).
+    250 mm mean of the peer (measured 148; started facing backwards 383 mm over 11; with
+    ``--passes 2`` 128).
     """
     s = import_capture(tmp_path / "seq", sync=IN_STEP)
     out = tmp_path / "auto.csv"
