@@ -66,7 +66,7 @@ ROUNDS = 8  # search rounds on the first frame (each an annealed filter step)
 AUTO = "auto"  # the initial pose setting that asks for this module (--init, initial_pose)
 TRAVEL_FRAMES = 10  # the direction of travel: the hull's move over this many frames
 LONG_TRAVEL_FRAMES = 20  # ... or this many, where the person moved less than TRAVEL by then
-RESTARTS = 3  # searches per candidate (seeds), the best overlap kept
+RESTARTS = 6  # searches per candidate (seeds), the best overlap kept
 STATURE_RANGE = (1.2, 2.2)  # plausible statures, metres
 Z_SIGMA = 0.004  # metres per round: the search's noise on the pelvis height
 

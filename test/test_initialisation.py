@@ -86,7 +86,8 @@ def test_auto_initialisation_of_a_synthetic_walk(walk):
     """The automatic initialisation finds the first pose of a synthetic walk.
 
     Bound: the pose found from the foreground of frame 0 (and frame 10 for the way the
-    person walks) within 90 mm mean of the truth (measured 73 mm; the standing template
+    person walks) within 90 mm mean of the truth (measured 38 mm, 58 with three restarts
+    instead of the six now; the standing template
     it starts from is 300-400 mm off).  The later sets are tried nearest first: the first
     here (frame 0 again) has not moved, so frame 10 gives the direction.
     """
@@ -152,7 +153,7 @@ def test_track_init_auto(walk, tmp_path, capsys):
     """``track --init auto`` tracks a synthetic walk from the foreground alone.
 
     ``track --init auto`` starts without an initial pose; bound: 110 mm mean over the
-    11 frames (measured 66 mm; from the true first pose 24 mm).
+    11 frames (measured 53 mm; from the true first pose 24 mm).
     """
     out = tmp_path / "auto.csv"
     rc = main(
