@@ -23,6 +23,11 @@ the intensity range), averaged over the sampled frames.  Where the person wears 
 background's colours it is not 0 even for a perfect background, so read it against
 the plain median's figure (:func:`ghost_fraction` of ``temporal_median``).
 
+Without any joints, :func:`stable_background` takes each pixel's value that the most
+frames show while the pixel keeps still: the scene is still when uncovered, a person's
+pixels change as they sway, so where the person stays for most of the frames it sees the
+scene the median cannot (what the person holds still and uniformly coloured can stay).
+
 Where no frame shows the scene behind the person, :func:`colour_ghost` finds the ghost
 in an estimated background by colour instead: the pixels near the person whose colour
 the first frame says is the person's (its colours inside the body model's silhouette
@@ -263,6 +268,80 @@ def colour_ghost(
     keep[np.unique(labels[wide & (ghost > 0)])] = True
     keep[0] = False
     return ColourGhost(mask=keep[labels], lut=lut)
+
+
+STILL_TOLERANCE = 4  # intensity levels of 255: a still pixel's least tolerance (see below)
+
+
+def _within(images, lo: np.ndarray, hi: np.ndarray) -> np.ndarray:
+    """(H, W) uint8 255 where every channel of ``images`` lies in [lo, hi]."""
+    return cv2.inRange(images, lo, hi)
+
+
+def stable_background(frames, count: int = 25, tolerance: int = STILL_TOLERANCE) -> np.ndarray:
+    """A background as the value each pixel shows most often while it keeps still.
+
+    The temporal median takes the value a pixel shows more than half the time; where a
+    person stands in one place for more than half the frames (a treadmill, a balance
+    test), that is the person, and the median holds a ghost of them.  The scene differs
+    from the person in another way: it is still.  Its pixels change between consecutive
+    frames by no more than the camera's noise and come back to the same value whenever
+    the person uncovers them, while a person's pixels change as the body sways and turns
+    and spread over many values.  So ``count`` pairs of consecutive frames are sampled
+    over the sequence; a sample is *still* at a pixel where its pair agrees there within
+    the tolerance in every channel; each pixel's background is the mean of the still
+    samples that agree with the sampled value most still samples agree with.  The
+    tolerance is ``tolerance`` levels, or twice the median frame-to-frame change (most
+    pixels show the scene: the camera's noise) where the camera is noisier, at most four
+    times ``tolerance``.  Where no sample is still at a pixel (the pixel never keeps
+    still) it is the median of the samples.  What the person holds still and uniformly
+    coloured (dark shorts) can stay; read :func:`ghost_fraction` against the median's.
+
+    ``frames``: a sequence of (H, W, 3) uint8 images or a lazy one with ``len``.
+    """
+    n = len(frames)
+    if n == 0:
+        raise ValueError("no frames")
+    firsts = sample_frames(max(n - 1, 1), count)
+    samples = []
+    for k in firsts:
+        samples += [
+            np.ascontiguousarray(frames[k]),
+            np.ascontiguousarray(frames[min(k + 1, n - 1)]),
+        ]
+    changes = np.stack(
+        [cv2.absdiff(samples[i], samples[i + 1]).max(axis=2) for i in range(0, len(samples), 2)]
+    )
+    tol = int(np.clip(2 * np.median(changes), tolerance, 4 * tolerance))
+    still = [np.where(c <= tol, 255, 0).astype(np.uint8) for c in changes for _ in (0, 1)]
+    h, w = samples[0].shape[:2]
+    bound = np.full(samples[0].shape, tol, np.uint8)  # saturating: lo >= 0, hi <= 255
+
+    def agreeing(ref: np.ndarray):
+        lo, hi = cv2.subtract(ref, bound), cv2.add(ref, bound)
+        for img, s in zip(samples, still):
+            yield img, cv2.bitwise_and(_within(img, lo, hi), s)
+
+    best = np.zeros((h, w), np.uint8)
+    pick = np.zeros((h, w), np.intp)
+    for i in range(0, len(samples), 2):  # a candidate value per sampled pair (its first frame)
+        votes = np.zeros((h, w), np.uint8)
+        for _, agree in agreeing(samples[i]):
+            cv2.add(votes, 1, dst=votes, mask=agree)
+        better = votes > best
+        best[better], pick[better] = votes[better], i
+    stack = np.stack(samples)
+    ref = np.take_along_axis(stack, pick[None, :, :, None].repeat(3, axis=3), 0)[0]
+    total = np.zeros((h, w, 3), np.float32)
+    members = np.zeros((h, w), np.float32)
+    for img, agree in agreeing(ref):
+        cv2.accumulate(img, total, mask=agree)
+        cv2.add(members, 1.0, dst=members, mask=agree)
+    out = total / np.maximum(members, 1.0)[..., None]
+    never = members == 0
+    if never.any():
+        out[never] = np.median(stack[:, never], axis=0)
+    return np.clip(np.round(out), 0, 255).astype(np.uint8)
 
 
 def sample_frames(total: int, count: int) -> list[int]:

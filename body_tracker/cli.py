@@ -225,6 +225,7 @@ def _cmd_track(args) -> int:
         diagnostics=Path(args.diagnostics) if args.diagnostics else None,
         progress=not args.quiet,
         passes=args.passes,
+        background_estimate=args.background_estimate,
     )
     s = track(job)
     notes = ", ".join(f"{c}: {src}" for c, src in s.backgrounds.items())
@@ -527,6 +528,16 @@ def build_parser() -> argparse.ArgumentParser:
         help=(
             "tracking passes; each after the first starts again on the temporal medians "
             "masked at the previous pass's estimates (README, Automatic initialisation)"
+        ),
+    )
+    t.add_argument(
+        "--background-estimate",
+        choices=("auto", "median", "stable"),  # offline.ESTIMATES
+        default="auto",
+        help=(
+            "a camera without a bgImage: the temporal median of its frames, or the value "
+            "each pixel shows most often while it keeps still (stable); auto: stable with "
+            "--init auto, else median"
         ),
     )
     t.add_argument("--quiet", action="store_true")

@@ -29,7 +29,8 @@ foreground, without a hand-made or keypoint-detected initial pose.
    noise narrowed round by round over ``ROUNDS`` rounds, ``RESTARTS`` times with other
    seeds.  Of the searches, the one whose model silhouette overlaps the foreground best
    (intersection over union, mean over views) wins (a better overlap came with a better
-   pose on a synthetic walk; README).
+   pose on a synthetic walk; README), among those with both feet near the floor
+   (:func:`feet_grounded`) where any has them.
 
 It starts from an upright person, standing or walking, feet near the floor, arms below
 the shoulders, alone in the foreground, with a background image per camera.  It does
@@ -47,7 +48,7 @@ import cv2
 import numpy as np
 
 from .background import person_masks
-from .body import BodyShape, build_model
+from .body import JOINT_NAMES, BodyShape, build_model
 from .camera import Camera
 from .errors import InputError
 from .shape import foreground
@@ -67,8 +68,12 @@ AUTO = "auto"  # the initial pose setting that asks for this module (--init, ini
 TRAVEL_FRAMES = 10  # the direction of travel: the hull's move over this many frames
 LONG_TRAVEL_FRAMES = 20  # ... or this many, where the person moved less than TRAVEL by then
 RESTARTS = 6  # searches per candidate (seeds), the best overlap kept
+FOOT_LIFT = 0.35  # metres: a start's higher ankle at most this far above the hull's floor
 STATURE_RANGE = (1.2, 2.2)  # plausible statures, metres
 Z_SIGMA = 0.004  # metres per round: the search's noise on the pelvis height
+# the search's rounds carry this share of a particle's last move into the next (momentum
+# over one frame's rounds, not motion; the tracker's own velocity is by model)
+SEARCH_VELOCITY = 0.5
 
 
 @dataclass
@@ -231,6 +236,21 @@ def silhouette_iou(model, state, cameras, masks) -> float:
     return float(np.mean(out))
 
 
+def feet_grounded(model, state, hull: Hull) -> bool:
+    """Whether both ankles of ``state`` are within ``FOOT_LIFT`` of the hull's floor.
+
+    The start assumes feet near the floor (a person standing or walking: a swinging foot
+    is lifted well under ``FOOT_LIFT``).  A search that lifts a leg far off the floor
+    has put it where the foreground is not the person's leg: a ghost in the background,
+    or the other leg's place.  Models without ankles pass.
+    """
+    ankles = [JOINT_NAMES.index(n) for n in ("right_ankle", "left_ankle") if n in model.keypoints]
+    if not ankles:
+        return True
+    z = model.joint_positions(np.asarray(state)[None])[0][ankles, 2]
+    return bool(np.all(z - hull.floor <= FOOT_LIFT))
+
+
 def _standing_state(model, hull: Hull, yaw: float) -> np.ndarray:
     s = model.neutral_state()  # z: the pelvis of a person standing on z = 0
     centre = hull.band(*WAIST)
@@ -263,6 +283,7 @@ def _search(
         sigmas={**config.prior.sigmas, "z": Z_SIGMA},
         adapt_gain=0.0,
         stance_share=0.0,
+        velocity=SEARCH_VELOCITY,
     )
     cfg = replace(
         config,
@@ -427,13 +448,14 @@ def auto_initialise(
             cfg = replace(config, seed=config.seed + r)
             m, state = _search(model, guess, cameras, images, backgrounds, cfg, rounds)
             score = silhouette_iou(m, state, cameras, masks)
-            if best is None or score > best[0]:
-                best = (score, m, state, yaw)
+            grounded = feet_grounded(m, state, hull)
+            if best is None or (grounded, score) > best[:2]:
+                best = (grounded, score, m, state, yaw)
     if best is None:
         raise ValueError(
             f"no initial pose was searched (restarts={restarts}; at least 1 is needed)"
         )
-    score, m, state, yaw = best
+    _, score, m, state, yaw = best
     return AutoInit(
         joints=m.joint_positions(state[None])[0],
         state=state,

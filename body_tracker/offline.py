@@ -4,8 +4,9 @@
 Reads the frames, the calibration and the initial pose, builds a
 :class:`~body_tracker.tracker.Tracker`, runs it over the frames and writes the joints
 CSV, optionally with overlay pictures and eccentricity plots.  Backgrounds come from
-the sequence's bgImage directory; a camera without one gets the temporal median of
-its frames (the thesis's future work, §5.1).
+the sequence's bgImage directory; a camera without one gets a background estimated from
+its frames (the thesis's future work, §5.1): the temporal median, or the still-pixel mode
+(:func:`background.stable_background`; ``--background-estimate``, :func:`_estimate`).
 
 Passes (``--passes``, :func:`_passes`; one by default).  A person who never leaves
 the scene stays in the temporal median.  From known joints the tracker holds that ghost
@@ -38,6 +39,10 @@ from .tracker import FrameEstimate, Tracker, TrackerConfig
 
 REFINE_FRAMES = 49  # frames sampled for a background masked at a pass's estimates
 REFINED = "temporal median masked at the previous pass's estimates"
+# how a camera without a bgImage gets its background (--background-estimate) -> its source label
+ESTIMATES = {"median": "temporal median", "stable": "still-pixel mode"}
+ESTIMATED = frozenset(ESTIMATES.values())
+STILL = ESTIMATES["stable"]
 
 
 @dataclass
@@ -63,6 +68,7 @@ class TrackJob:
     diagnostics: Path | None = None  # JSON lines, one per frame
     progress: bool = True
     passes: int = 1  # tracking passes (_passes)
+    background_estimate: str = "auto"  # a missing background: ESTIMATES, or auto (_estimate)
 
 
 @dataclass
@@ -137,8 +143,9 @@ def _person_stays(job: TrackJob, cameras, seq: MoboSequence, backgrounds) -> tup
     seen = moves[np.isfinite(moves)]
     moved = f"{np.median(seen):.2f} m" if seen.size else "not seen"
     return stays_in_place(moves), (
-        f"a temporal median background; the person's foreground moved {moved} from frame "
-        f"{job.start} at the median of {len(later)} sampled frames, {STAY} m or more is travel"
+        f"a background estimated from the frames; the person's foreground moved {moved} "
+        f"from frame {job.start} at the median of {len(later)} sampled frames, {STAY} m or "
+        "more is travel"
     )
 
 
@@ -147,9 +154,11 @@ def _ghost(job: TrackJob, cameras, seq: MoboSequence, backgrounds, source: dict)
     cfg = job.config
     if cfg.ghost != "auto":
         return cfg.ghost
-    if str(job.init) == AUTO or backgrounds is None:
+    if backgrounds is None or not any(source.get(c) in ESTIMATED for c in job.cameras):
         return "background"
-    if not any(source.get(c) == "temporal median" for c in job.cameras):
+    if str(job.init) == AUTO and not any(source.get(c) == STILL for c in job.cameras):
+        # an automatic start on the temporal median, drawn onto its ghost, is 13-20 cm
+        # off: its silhouette would hold the wrong pixels (README, Automatic initialisation)
         return "background"
     stays, why = _person_stays(job, cameras, seq, backgrounds)
     ghost = "person" if stays else "background"
@@ -166,7 +175,7 @@ def _passes(job: TrackJob, source: dict) -> int:
     """
     if job.passes < 1:
         raise InputError(f"--passes {job.passes}: at least 1")
-    if job.passes > 1 and not any(s == "temporal median" for s in source.values()):
+    if job.passes > 1 and not any(s in ESTIMATED for s in source.values()):
         raise InputError(
             f"--passes {job.passes}: no camera's background is a temporal median "
             "(a later pass only estimates those again)"
@@ -174,13 +183,34 @@ def _passes(job: TrackJob, source: dict) -> int:
     return job.passes
 
 
-def _backgrounds(seq: MoboSequence) -> tuple[list, dict]:
+def _estimate(job: TrackJob) -> str:
+    """How a missing background is estimated: ``job.background_estimate``, auto decided.
+
+    ``auto``: the still-pixel mode for an automatic start, whose foreground must show the
+    person alone (the median's ghost of a person who stays drew the search onto it); the
+    temporal median where the initial pose is given, whose ghost the tracker holds as the
+    person (``ghost``) and which measured as well or better there (README, *Real footage*).
+    """
+    if job.background_estimate == "auto":
+        return "stable" if str(job.init) == AUTO else "median"
+    if job.background_estimate not in ESTIMATES:
+        raise InputError(
+            f"--background-estimate {job.background_estimate!r}: expected auto or one of "
+            f"{', '.join(ESTIMATES)}"
+        )
+    return job.background_estimate
+
+
+def _backgrounds(seq: MoboSequence, estimate: str = "median") -> tuple[list, dict]:
     images, source = [], {}
     for ci, cam in enumerate(seq.cameras):
         bg = seq.background(cam)
         if bg is None:
-            bg = temporal_median(_CameraFrames(seq, ci))
-            source[cam] = "temporal median"
+            from .background import stable_background
+
+            frames = _CameraFrames(seq, ci)
+            bg = stable_background(frames) if estimate == "stable" else temporal_median(frames)
+            source[cam] = ESTIMATES[estimate]
         else:
             source[cam] = "bgImage"
         images.append(bg)
@@ -239,7 +269,7 @@ def track(job: TrackJob) -> TrackSummary:
         any(m in NEEDS_BACKGROUND for m in job.config.measurements) or job.config.shape == "fit"
     )
     if auto or uses_background:
-        backgrounds, source = _backgrounds(seq)
+        backgrounds, source = _backgrounds(seq, _estimate(job))
     passes = _passes(job, source)
     seconds, summary = 0.0, None
     for p in range(passes):
@@ -259,7 +289,7 @@ def track(job: TrackJob) -> TrackSummary:
                 joints0,
                 used,
                 init_source=where,
-                estimated=[source.get(c) == "temporal median" for c in job.cameras],
+                estimated=[source.get(c) in ESTIMATED for c in job.cameras],
             )
         except ValueError as e:  # the body fit on a pose it cannot use
             raise InputError(f"{where}: cannot fit the body model to it ({e})") from None
@@ -378,7 +408,7 @@ def _refined_backgrounds(job: TrackJob, tracker: Tracker, seq, run: _Pass, backg
     states = np.array([run.states[i] for i in picks])
     images, out = list(backgrounds), dict(source)
     for ci, cam in enumerate(job.cameras):
-        if source.get(cam) != "temporal median":
+        if source.get(cam) not in ESTIMATED:
             continue
         frames = [read_image(seq.frame_files(run.frames[i])[ci]) for i in picks]
         est = estimate_background(

@@ -52,7 +52,7 @@ import numpy as np
 
 from .body import BodyModel, wrap_angle
 from .errors import InputError
-from .settings import check_config, default, default_adapt_gain
+from .settings import check_config, default, default_adapt_gain, default_velocity
 
 ANKLES = ("right_ankle", "left_ankle")
 IK_STEP = 1e-4  # radians: the finite difference of the leg's Jacobian
@@ -70,7 +70,7 @@ class PriorConfig:
     neck_sigma: float = default("neck_sigma")  # radians per frame, the neck's joints
     velocity: float = default(
         "velocity"
-    )  # 0: pure diffusion (the thesis); 1: full constant velocity
+    )  # 0: pure diffusion (the thesis); 1: full constant velocity; negative: by model
     adapt_gain: float = default("adapt_gain")  # sigma per speed of the estimate (per frame)
     adapt_frames: int = default("adapt_frames")  # frames the speed is measured over
     adapt_floor: float = default("adapt_floor")  # least sigma, times the configured sigma
@@ -110,6 +110,8 @@ class TemporalPrior:
         self.scale = 1.0  # widens the noise for a while after a loss (recovery.py)
         # negative: the model's (settings.default_adapt_gain)
         self.adapt_gain = c.adapt_gain if c.adapt_gain >= 0 else default_adapt_gain(model.name)
+        # negative: the model's (settings.default_velocity)
+        self.velocity = c.velocity if c.velocity >= 0 else default_velocity(model.name)
         self.model = model
         self.reset()
 
@@ -212,9 +214,7 @@ class TemporalPrior:
         self, states: np.ndarray, previous: np.ndarray, rng: np.random.Generator
     ) -> np.ndarray:
         """One frame's step of every particle: drift, diffusion, joint limits, stance foot."""
-        drift = (
-            self.config.velocity * self.step_of(states, previous) if self.config.velocity else 0.0
-        )
+        drift = self.velocity * self.step_of(states, previous) if self.velocity else 0.0
         noise = rng.standard_normal(states.shape) * self.noise_sigma
         return self.plant(states, self.model.clip(states + drift + noise), rng)
 

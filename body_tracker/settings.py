@@ -261,6 +261,20 @@ def default_adapt_gain(model: str) -> float:
     return ADAPT_GAIN.get(model, 0.0)
 
 
+# The prior's damped constant velocity by body model where ``velocity`` is negative: a
+# particle's own last step, carried on, follows a person who walks steadily, but
+# overshoots one who balances and sways (the full model on the capture is better and
+# steadier from run to run with a quarter of it; README, "Real footage"); the walking
+# models keep the half with which the synthetic suite was measured.
+VELOCITY = {"full": 0.25}
+DEFAULT_VELOCITY = 0.5
+
+
+def default_velocity(model: str) -> float:
+    """The prior's velocity when none is set."""
+    return VELOCITY.get(model, DEFAULT_VELOCITY)
+
+
 # The limb search by body model where ``limb_search`` is auto: the full model's arms reach
 # and wave (the capture: an arm raised while the estimate's hangs, a forearm pointing the
 # wrong way), and are searched again (README, "Real footage"); the walking models' arms
@@ -419,11 +433,13 @@ SETTINGS: tuple[Setting, ...] = (
     Setting(
         "velocity",
         float,
-        0.5,
+        -1.0,
         "prior: damped constant velocity (0: pure diffusion, the thesis; 1: full "
-        "constant velocity)",
+        "constant velocity; negative: by model, "
+        + ", ".join(f"{m} {v}" for m, v in VELOCITY.items())
+        + f", the others {DEFAULT_VELOCITY})",
         "prior.velocity",
-        low=0.0,
+        low=-1.0,
         high=1.0,
     ),
     Setting(
@@ -590,12 +606,13 @@ SETTINGS: tuple[Setting, ...] = (
         "ghost",
         str,
         "auto",
-        "a background estimated from the sequence (temporal median): background: taken as "
+        "a background estimated from the sequence (offline track): background: taken as "
         "it is (the thesis); person: its pixels that still show the person at the initial "
         "pose count as foreground until the estimate leaves them, and where it shows the "
         "person in the first frame's colours, foreground is told by colour (a person who "
         "stays in place: treadmill, balance); auto: person where the person stays in place "
-        "and the initial pose is given, else background (offline track only: the node's "
+        "and the initial pose is given or found on the still-pixel mode, else background "
+        "(offline track only: the node's "
         "backgrounds are images of the empty scene)",
         "ghost",
         choices=("auto", "person", "background"),

@@ -601,27 +601,28 @@ GHOSTS = ("auto", "person", "background")
 
 A background estimated from the sequence itself (the temporal median, when no image of
 the empty scene exists) shows the person wherever the person stood for more than half
-the frames: on the shared treadmill capture the torso, shorts and the leg the person
-stands on.  Background subtraction then calls the person's pixels there background, and
-the background measurement pushes the limbs off them: the standing leg lifts and flies
-off (README, *Offline commands*).  With ``ghost: person`` the pixels of the first
-frame that lie inside the body model's silhouette at the initial pose (a pose known to
-a fraction of a limb's width: unwidened, the model is narrower than the person) and
-that the background does not tell from the frame (no channel differs by more than the
-background threshold) are held as the person's: foreground in every later frame, in
-the background and coverage measurements, until the estimate leaves them: a held
-pixel outside the estimate's widened silhouette (background.person_masks: the radii
-x1.6, discs for hands, feet and hair) is the scene's again, for good.  The median also
-holds the person where they stood most of the time, which need not be the first frame's
-pose (on the capture: leaning, a leg stretched back), and where the person stands on
-that ghost later, the frame matches it: the person's skin against the ghost's skin.  So
-``person`` also finds the ghost by colour (background.colour_ghost: the background's
-pixels near the person whose colour the first frame says is the person's, in the parts
-that touch the person's widened silhouette) and there tells foreground by the frame's
-colour alone, P(person | colour) from the first frame's colours inside the model's
-silhouette against the scene's around it (held pixels still read 1).  ``background``
-takes the estimate as it is (the thesis).  It changes nothing for a background image
-of the empty scene (a sequence's bgImage, the node's ``backgrounds``).
+the frames (the still-pixel mode, background.stable_background, shows less of them): on
+the shared treadmill capture the torso, shorts and the leg the person stands on.
+Background subtraction then calls the person's pixels there background, and the
+background measurement pushes the limbs off them: the standing leg lifts and flies off
+(README, *Offline commands*). With ``ghost: person`` the pixels of the first frame that
+lie inside the body model's silhouette at the initial pose (a pose known to a fraction
+of a limb's width: unwidened, the model is narrower than the person) and that the
+background does not tell from the frame (no channel differs by more than the background
+threshold) are held as the person's: foreground in every later frame, in the background
+and coverage measurements, until the estimate leaves them: a held pixel outside the
+estimate's widened silhouette (background.person_masks: the radii x1.6, discs for hands,
+feet and hair) is the scene's again, for good. The median also holds the person where
+they stood most of the time, which need not be the first frame's pose (on the capture:
+leaning, a leg stretched back), and where the person stands on that ghost later, the
+frame matches it: the person's skin against the ghost's skin. So ``person`` also finds
+the ghost by colour (background.colour_ghost: the background's pixels near the person
+whose colour the first frame says is the person's, in the parts that touch the person's
+widened silhouette) and there tells foreground by the frame's colour alone, P(person |
+colour) from the first frame's colours inside the model's silhouette against the scene's
+around it (held pixels still read 1). ``background`` takes the estimate as it is (the
+thesis). It changes nothing for a background image of the empty scene (a sequence's
+bgImage, the node's ``backgrounds``).
 
 Assumed: a person who stays in place (a treadmill, a balance test), colours of the
 person that the scene around them does not share (by colour, a shirt the colour of the
@@ -633,8 +634,9 @@ colours that match the scene there, which the median cannot tell from a ghost; R
 does not release them. So ``auto`` (the default) is decided by the offline ``track``
 before its first frame: ``person`` where the person stays in place
 (:func:`initialisation.stays_in_place` over frames sampled from the whole sequence, the
-median's own frames) and the initial pose is given (an automatic start is looser than a
-given pose: its silhouette would hold the wrong pixels), else ``background``. A tracker
+median's own frames) and the initial pose is given or found by the automatic start on
+the still-pixel mode (an automatic start on the median is drawn onto its ghost: its
+silhouette would hold the wrong pixels), else ``background``. A tracker
 told ``auto`` and nothing more (the node) takes it as ``background``.
 """
 

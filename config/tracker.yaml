@@ -47,8 +47,8 @@
     # neck_sigma: prior: radians per frame, the neck's joints (the head rides the torso) [0, 3.2]
     neck_sigma: 0.03
     # velocity: prior: damped constant velocity (0: pure diffusion, the thesis; 1: full constant
-    # velocity) [0, 1]
-    velocity: 0.5
+    # velocity; negative: by model, full 0.25, the others 0.5) [-1, 1]
+    velocity: -1.0
     # adapt_gain: prior: adaptive noise, each DOF's sigma this many times the estimate's recent speed per
     # frame (0: off, the configured sigmas; negative: by model, full 2.0, the others 0) [-1,
     # 100]
@@ -100,13 +100,13 @@
     # exposure: gain: frames brought to the background's (or first frame's) exposure before measuring;
     # thesis: measured as they are (one of gain, thesis)
     exposure: gain
-    # ghost: a background estimated from the sequence (temporal median): background: taken as it is
+    # ghost: a background estimated from the sequence (offline track): background: taken as it is
     # (the thesis); person: its pixels that still show the person at the initial pose count as
     # foreground until the estimate leaves them, and where it shows the person in the first
     # frame's colours, foreground is told by colour (a person who stays in place: treadmill,
-    # balance); auto: person where the person stays in place and the initial pose is given,
-    # else background (offline track only: the node's backgrounds are images of the empty
-    # scene) (one of auto, person, background)
+    # balance); auto: person where the person stays in place and the initial pose is given or
+    # found on the still-pixel mode, else background (offline track only: the node's
+    # backgrounds are images of the empty scene) (one of auto, person, background)
     ghost: auto
     # static_weights: the thesis's static limb weights (Tables 3.2, 3.3); false: every limb alike
     static_weights: false

@@ -20,6 +20,7 @@ from body_tracker.background import (
     person_masks,
     posed_states,
     sample_frames,
+    stable_background,
 )
 from body_tracker.calibration import load_calibration
 from body_tracker.cli import main
@@ -99,6 +100,73 @@ def test_masked_median_is_closer_to_the_true_background(synth):
         excess.append(ghost_fraction(plain, frames, cores) - est.ghost)
         assert est.unseen < 0.05
     assert max(excess) > 0.1, excess
+
+
+def _swaying_person(rng, frames=40, share=0.6):
+    """A static textured scene with camera noise and a textured "person" that sways in place.
+
+    The person (a shaded, speckled rectangle) stands at one place in the first ``share``
+    of the frames, swaying by a few pixels from frame to frame, and at another after that:
+    the median of the frames shows it at the first place.  Returns (frames, scene, where).
+    """
+    h, w = 60, 80
+    scene = cv2.GaussianBlur(rng.integers(0, 256, (h, w, 3), dtype=np.uint8), (0, 0), 1.5)
+    scene = cv2.normalize(scene, None, 20, 235, cv2.NORM_MINMAX)
+    yy, xx = np.mgrid[0:30, 0:16]
+    body = np.stack([120 + 3 * xx + 2 * yy, 90 + 4 * yy, 60 + 6 * xx], axis=2)
+    body = np.clip(body + rng.normal(0, 12, body.shape), 0, 255)  # skin, shading, speckle
+    where = np.zeros((h, w), bool)
+    out = []
+    for k in range(frames):
+        img = scene.astype(float)
+        if k < share * frames:
+            x0, y0 = 20 + int(round(3 * np.sin(1.3 * k))), 15 + int(round(2 * np.cos(0.9 * k)))
+            where[y0 : y0 + 30, x0 : x0 + 16] = True
+        else:
+            x0, y0 = 58, 15
+        img[y0 : y0 + 30, x0 : x0 + 16] = body
+        out.append(np.clip(img + rng.normal(0, 0.8, img.shape), 0, 255).round().astype(np.uint8))
+    return out, scene, where
+
+
+def test_stable_background_sees_the_scene_behind_a_person_who_stays(rng):
+    """The still-pixel mode against the median, where a swaying person stays 60 % of the time.
+
+    Bounds: where the person stood (the median holds them there: mean difference from the
+    scene over 40 grey levels), the stable background differs from the scene by under 4
+    levels on average (measured over five seeds: 0.05-0.11 against the median's 48-59);
+    elsewhere both are the scene within 2 levels.
+    """
+    frames, scene, where = _swaying_person(rng)
+    stable = stable_background(frames, count=19).astype(float)
+    median = np.median(np.stack(frames), axis=0)
+    err = lambda img, m: np.abs(img - scene.astype(float)).max(axis=2)[m].mean()  # noqa: E731
+    covered = where & (
+        np.mean([np.abs(f.astype(float) - scene).max(axis=2) > 30 for f in frames], axis=0) > 0.5
+    )
+    assert covered.sum() > 100
+    assert err(median, covered) > 40, err(median, covered)
+    assert err(stable, covered) < 4, err(stable, covered)
+    elsewhere = ~where
+    elsewhere[:, 55:] = False  # the person's second place
+    assert err(stable, elsewhere) < 2 and err(median, elsewhere) < 2
+
+
+def test_stable_background_falls_back_to_the_median_where_nothing_keeps_still(rng):
+    """Pixels never still take the median of the samples; a still pair gives its own value.
+
+    Consecutive frames differ by 30 grey levels or more (over the tolerance), except
+    frames 4 and 5, which agree in the left half of the image.
+    """
+    n = 12
+    frames = [rng.integers(0, 6, (8, 10, 3)) + (37 * k) % 200 for k in range(n)]
+    frames[5][:, :5] = frames[4][:, :5]
+    frames = [f.astype(np.uint8) for f in frames]
+    got = stable_background(frames, count=n - 1)
+    samples = np.stack([frames[k + d] for k in range(n - 1) for d in (0, 1)])
+    np.testing.assert_array_equal(got[:, 5:], np.round(np.median(samples, axis=0))[:, 5:])
+    np.testing.assert_array_equal(got[:, :5], frames[4][:, :5])
+    np.testing.assert_array_equal(stable_background(frames[:1]), frames[0])  # its own background
 
 
 def test_joints_rows_are_held_until_the_next_one():
@@ -369,8 +437,8 @@ def test_ghost_auto_holds_the_person_only_where_the_person_stays(walk10, tmp_pat
 
     The walk itself (the walker leaves the start within half a second) takes its median as
     it is; the same frames shuffled among the first four (the person within 0.3 m of the
-    start: a walk on the spot) hold the person.  An image of the empty scene, an explicit
-    setting and an automatic start are never overridden.
+    start: a walk on the spot) hold the person.  An image of the empty scene and an explicit
+    setting are never overridden, nor an automatic start on the temporal median.
     """
     from body_tracker.initialisation import AUTO
     from body_tracker.offline import _ghost
@@ -387,8 +455,35 @@ def test_ghost_auto_holds_the_person_only_where_the_person_stays(walk10, tmp_pat
     cal = load_calibration(walk10.calibration_path)
     job = _job(walk10, spot, init=AUTO)
     source = {c: "temporal median" for c in walk10.cameras}
-    # an automatic start is 10-20 cm off: its silhouette would hold the wrong pixels
+    # an automatic start on the median is 13-20 cm off: its silhouette would hold the
+    # wrong pixels; on the still-pixel mode (the automatic start's default) it holds them
     assert _ghost(job, cal.select(walk10.cameras), seq, seq.frame(5), source) == "background"
+    still = {c: "still-pixel mode" for c in walk10.cameras}
+    assert _ghost(job, cal.select(walk10.cameras), seq, seq.frame(5), still) == "person"
+
+
+def test_the_background_estimate_is_chosen_by_the_start(walk10, tmp_path):
+    """``--background-estimate``: auto takes the still-pixel mode for an automatic start only.
+
+    A one-frame track of the walk on the spot with ``stable`` says so per camera and still
+    holds the person (the ghost decision reads any estimated background); an unknown
+    estimate is refused in one line naming the option.
+    """
+    from body_tracker.errors import InputError
+    from body_tracker.initialisation import AUTO
+    from body_tracker.offline import _estimate, track
+
+    spot = _median_only(walk10, tmp_path / "spot", [0, 1, 2, 3, 2, 1] * 2 + [0, 1, 2, 3])
+    job = _job(walk10, spot)
+    assert _estimate(job) == "median"
+    assert _estimate(_job(walk10, spot, init=AUTO)) == "stable"
+    job.background_estimate = "stable"
+    s = track(job)
+    assert all(s.backgrounds[c].startswith("still-pixel mode (") for c in walk10.cameras)
+    assert s.ghost == "person"
+    job.background_estimate = "mode"
+    with pytest.raises(InputError, match="--background-estimate 'mode'"):
+        track(job)
 
 
 def test_a_second_pass_tracks_on_the_medians_masked_at_the_first_ones_estimates(walk10, tmp_path):

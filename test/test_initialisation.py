@@ -12,8 +12,11 @@ from body_tracker.calibration import load_calibration
 from body_tracker.cli import main
 from body_tracker.evaluation import evaluate
 from body_tracker.initialisation import (
+    FOOT_LIFT,
     STAY,
+    Hull,
     auto_initialise,
+    feet_grounded,
     foreground_moves,
     has_travelled,
     silhouette_iou,
@@ -74,6 +77,26 @@ def test_overlap_is_one_for_the_model_itself(three_cameras):
     moved = state.copy()
     moved[0] += 0.3
     assert silhouette_iou(model, moved, three_cameras, masks) < 0.7
+
+
+def test_a_start_keeps_both_feet_near_the_floor():
+    """A standing or walking start has both ankles within FOOT_LIFT of the hull's floor.
+
+    A leg lifted to the hip (the search put it on a ghost in the background) is not
+    grounded; neither is a body floating above the floor.
+    """
+    model = build_model("full", BodyShape.from_stature(1.75))
+    state = model.neutral_state()
+    hull = Hull(points=np.zeros((1, 3)), floor=0.0, top=1.75)
+    assert feet_grounded(model, state, hull)
+    walking = state.copy()  # mid-swing: thigh forward, knee bent
+    walking[model.dof_index("right_hip_flexion")] = 0.4
+    walking[model.dof_index("right_knee_flexion")] = 0.9
+    assert feet_grounded(model, walking, hull)
+    raised = state.copy()
+    raised[model.dof_index("right_hip_flexion")] = 1.5
+    assert not feet_grounded(model, raised, hull)
+    assert not feet_grounded(model, state, Hull(hull.points, -FOOT_LIFT - 0.1, 1.75))
 
 
 @pytest.fixture(scope="module")

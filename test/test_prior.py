@@ -101,7 +101,7 @@ def test_without_adaptation_or_stance_the_prior_is_the_plain_diffusion():
     p = _particles(model, model.neutral_state(), 40, rng)
     out = prior.propagate(s, p, np.random.default_rng(9))
     noise = np.random.default_rng(9).standard_normal(s.shape) * prior.sigma
-    expected = model.clip(s + prior.config.velocity * prior.step_of(s, p) + noise)
+    expected = model.clip(s + prior.velocity * prior.step_of(s, p) + noise)
     np.testing.assert_array_equal(out, expected)
     prior.observe(model.neutral_state())
     prior.observe(model.neutral_state() + 0.3)
