@@ -177,7 +177,7 @@ def _passes(job: TrackJob, source: dict) -> int:
         raise InputError(f"--passes {job.passes}: at least 1")
     if job.passes > 1 and not any(s in ESTIMATED for s in source.values()):
         raise InputError(
-            f"--passes {job.passes}: no camera's background is a temporal median "
+            f"--passes {job.passes}: no camera's background is estimated from the frames "
             "(a later pass only estimates those again)"
         )
     return job.passes
@@ -395,9 +395,9 @@ def _run_pass(job: TrackJob, tracker: Tracker, seq: MoboSequence, stop: int, out
 
 
 def _refined_backgrounds(job: TrackJob, tracker: Tracker, seq, run: _Pass, backgrounds, source):
-    """The temporal medians estimated again with the person masked at a pass's estimates.
+    """The backgrounds estimated again with the person masked at a pass's estimates.
 
-    Each camera whose background is a temporal median gets the median of REFINE_FRAMES
+    Each camera whose background is estimated from the frames gets the median of REFINE_FRAMES
     frames sampled over the pass, the body model posed at the pass's estimate of each
     masked out (:func:`background.estimate_background`); bgImage backgrounds stay.
     """
