@@ -29,13 +29,15 @@ foreground, without a hand-made or keypoint-detected initial pose.
    noise narrowed round by round over ``ROUNDS`` rounds, ``RESTARTS`` times with other
    seeds.  Of the searches, the one whose model silhouette overlaps the foreground best
    (intersection over union, mean over views) wins (a better overlap came with a better
-   pose on a synthetic walk; README), among those with both feet near the floor
-   (:func:`feet_grounded`) where any has them.
+   pose on a synthetic walk; README), among those that stand (both feet near the floor,
+   :func:`feet_grounded`, and both thighs hanging, :func:`thighs_hanging`) where any
+   does.
 
-It starts from an upright person, standing or walking, feet near the floor, arms below
-the shoulders, alone in the foreground, with a background image per camera.  It does
-not start from a person lying, sitting, bent over or reaching up, nor with a second
-person or a large moving object in the foreground.  A person standing still and
+It starts from an upright person, standing or walking, feet near the floor, thighs
+within ``THIGH_TILT`` of the vertical, arms below the shoulders, alone in the
+foreground, with a background image per camera.  It does not start from a person
+lying, sitting, bent over, reaching up or with a knee raised, nor with a second person
+or a large moving object in the foreground.  A person standing still and
 symmetric is ambiguous front to back (the silhouettes agree); the search then keeps
 whichever scored better.
 """
@@ -63,12 +65,13 @@ FEET, SHINS = 0.04, (0.12, 0.22)  # fractions of the height: feet and shins
 FOOT_REACH, FOOT_SHIFT = 0.3, 0.02  # metres
 YAWS = 24  # headings the standing template is scored at when the person does not walk
 SPREAD = 0.35  # radians, the first round's spread of the joint angles
-ROUNDS = 8  # search rounds on the first frame (each an annealed filter step)
+ROUNDS = 24  # search rounds on the first frame (each an annealed filter step)
 AUTO = "auto"  # the initial pose setting that asks for this module (--init, initial_pose)
 TRAVEL_FRAMES = 10  # the direction of travel: the hull's move over this many frames
 LONG_TRAVEL_FRAMES = 20  # ... or this many, where the person moved less than TRAVEL by then
 RESTARTS = 6  # searches per candidate (seeds), the best overlap kept
 FOOT_LIFT = 0.35  # metres: a start's higher ankle at most this far above the hull's floor
+THIGH_TILT = 45.0  # degrees: a start's thighs at most this far from hanging straight down
 STATURE_RANGE = (1.2, 2.2)  # plausible statures, metres
 Z_SIGMA = 0.004  # metres per round: the search's noise on the pelvis height
 # the search's rounds carry this share of a particle's last move into the next (momentum
@@ -249,6 +252,27 @@ def feet_grounded(model, state, hull: Hull) -> bool:
         return True
     z = model.joint_positions(np.asarray(state)[None])[0][ankles, 2]
     return bool(np.all(z - hull.floor <= FOOT_LIFT))
+
+
+def thighs_hanging(model, state) -> bool:
+    """Whether both thighs of ``state`` are within ``THIGH_TILT`` degrees of straight down.
+
+    The start assumes a person standing or walking, whose thighs swing well within
+    ``THIGH_TILT`` of the vertical.  A search that raises a thigh further (the knee
+    folded up in front, as if sitting) has fitted the leg to what is not the person's leg:
+    a ghost of the hips or shorts left in the background.  Models without thighs pass.
+    """
+    pairs = [
+        (JOINT_NAMES.index(f"{s}_hip"), JOINT_NAMES.index(f"{s}_knee"))
+        for s in ("right", "left")
+        if f"{s}_hip" in model.keypoints and f"{s}_knee" in model.keypoints
+    ]
+    if not pairs:
+        return True
+    j = model.joint_positions(np.asarray(state)[None])[0]
+    thighs = np.array([j[knee] - j[hip] for hip, knee in pairs])
+    down = -thighs[:, 2] / np.maximum(np.linalg.norm(thighs, axis=1), 1e-9)
+    return bool(np.all(down >= np.cos(np.radians(THIGH_TILT))))
 
 
 def _standing_state(model, hull: Hull, yaw: float) -> np.ndarray:
@@ -448,9 +472,9 @@ def auto_initialise(
             cfg = replace(config, seed=config.seed + r)
             m, state = _search(model, guess, cameras, images, backgrounds, cfg, rounds)
             score = silhouette_iou(m, state, cameras, masks)
-            grounded = feet_grounded(m, state, hull)
-            if best is None or (grounded, score) > best[:2]:
-                best = (grounded, score, m, state, yaw)
+            standing = feet_grounded(m, state, hull) and thighs_hanging(m, state)
+            if best is None or (standing, score) > best[:2]:
+                best = (standing, score, m, state, yaw)
     if best is None:
         raise ValueError(
             f"no initial pose was searched (restarts={restarts}; at least 1 is needed)"

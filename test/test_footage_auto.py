@@ -28,9 +28,10 @@ def test_the_automatic_start_faces_the_way_the_person_moves(tmp_path, capsys):
 
     Bounds: the start's heading within 45 deg of the peer's (the hips' normal at its first
     row; measured 5 deg: 14 against 19; -6 on the temporal median), told by travel; the
-    first 21 frames within 150 mm mean of the peer (measured 97 on the still-pixel mode,
-    the automatic start's background; 148 on the temporal median, 128 there with
-    ``--passes 2``; started facing backwards 383 mm over 11).
+    first 21 frames within 110 mm mean of the peer (measured 67 with the 24 search rounds
+    and the thighs hanging, tracker seeds 0-7 of the whole run 60-70 over these frames; 97
+    with 8 rounds; 148 on the temporal median, 128 there with ``--passes 2``; started
+    facing backwards 383 mm over 11).
     """
     s = import_capture(tmp_path / "seq", sync=IN_STEP)
     out = tmp_path / "auto.csv"
@@ -47,4 +48,4 @@ def test_the_automatic_start_faces_the_way_the_person_moves(tmp_path, capsys):
     off = (float(said.group(1)) - facing + 180.0) % 360.0 - 180.0
     assert said.group(2) == "travel" and abs(off) < 45.0, (said.group(0), facing)
     ev = evaluate(read_joints(out), peer)
-    assert ev.frames == 21 and ev.mean_mm < 150.0, ev.mean_mm
+    assert ev.frames == 21 and ev.mean_mm < 110.0, ev.mean_mm

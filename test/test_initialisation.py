@@ -14,6 +14,7 @@ from body_tracker.evaluation import evaluate
 from body_tracker.initialisation import (
     FOOT_LIFT,
     STAY,
+    THIGH_TILT,
     Hull,
     auto_initialise,
     feet_grounded,
@@ -22,6 +23,7 @@ from body_tracker.initialisation import (
     silhouette_iou,
     solid,
     stays_in_place,
+    thighs_hanging,
     visual_hull,
 )
 from body_tracker.joints import read_joints
@@ -99,6 +101,34 @@ def test_a_start_keeps_both_feet_near_the_floor():
     assert not feet_grounded(model, state, Hull(hull.points, -FOOT_LIFT - 0.1, 1.75))
 
 
+def test_a_start_keeps_both_thighs_hanging():
+    """A standing or walking start has both thighs within THIGH_TILT of straight down.
+
+    A stride (the thigh 0.4 rad forward, the other 0.3 back) passes, whatever the heading;
+    a thigh raised past THIGH_TILT with the knee folded back under it (the foot still near
+    the floor: a leg fitted to a ghost of the shorts) does not, forward or back.
+    """
+    model = build_model("full", BodyShape.from_stature(1.75))
+    state = _person(model)
+    assert thighs_hanging(model, state)
+    stride = state.copy()
+    stride[model.dof_index("right_hip_flexion")] = 0.4
+    stride[model.dof_index("right_knee_flexion")] = 0.9
+    stride[model.dof_index("left_hip_flexion")] = -0.3
+    assert thighs_hanging(model, stride)
+    tilt = np.radians(THIGH_TILT)
+    for sign in (1.0, -1.0):
+        folded = state.copy()
+        folded[model.dof_index("left_hip_flexion")] = sign * (tilt + 0.1)
+        folded[model.dof_index("left_knee_flexion")] = tilt + 0.1  # the shin hangs down
+        assert not thighs_hanging(model, folded)
+        hull = Hull(points=np.zeros((1, 3)), floor=0.0, top=1.75)
+        if sign > 0:
+            assert feet_grounded(model, folded, hull)  # the foot alone does not tell
+    limb = build_model("single_limb", BodyShape.from_stature(1.75))  # no hip: passes
+    assert thighs_hanging(limb, limb.neutral_state())
+
+
 @pytest.fixture(scope="module")
 def walk(tmp_path_factory):
     return synthesize(tmp_path_factory.mktemp("auto"), frames=11, seed=1)
@@ -109,8 +139,8 @@ def test_auto_initialisation_of_a_synthetic_walk(walk):
     """The automatic initialisation finds the first pose of a synthetic walk.
 
     Bound: the pose found from the foreground of frame 0 (and frame 10 for the way the
-    person walks) within 90 mm mean of the truth (measured 38 mm, 58 with three restarts
-    instead of the six now; the standing template
+    person walks) within 90 mm mean of the truth (measured 43 mm with the 24 search rounds
+    now, 38 with 8, 58 with three restarts instead of the six; the standing template
     it starts from is 300-400 mm off).  The later sets are tried nearest first: the first
     here (frame 0 again) has not moved, so frame 10 gives the direction.
     """
@@ -176,7 +206,7 @@ def test_track_init_auto(walk, tmp_path, capsys):
     """``track --init auto`` tracks a synthetic walk from the foreground alone.
 
     ``track --init auto`` starts without an initial pose; bound: 110 mm mean over the
-    11 frames (measured 53 mm; from the true first pose 24 mm).
+    11 frames (measured 59 mm, 53 with 8 search rounds; from the true first pose 24 mm).
     """
     out = tmp_path / "auto.csv"
     rc = main(
