@@ -104,7 +104,7 @@ def test_a_start_keeps_both_feet_near_the_floor():
 def test_a_start_keeps_both_thighs_hanging():
     """A standing or walking start has both thighs within THIGH_TILT of straight down.
 
-    A stride (the thigh 0.4 rad forward, the other 0.3 back) passes, whatever the heading;
+    A stride (the thigh 0.4 rad forward, the other 0.3 back) passes on a body turned 0.7 rad;
     a thigh raised past THIGH_TILT with the knee folded back under it (the foot still near
     the floor: a leg fitted to a ghost of the shorts) does not, forward or back.
     """
