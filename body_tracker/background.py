@@ -344,6 +344,47 @@ def stable_background(frames, count: int = 25, tolerance: int = STILL_TOLERANCE)
     return np.clip(np.round(out), 0, 255).astype(np.uint8)
 
 
+# how a background missing from the input is estimated from the frames
+METHODS = {"median": "temporal median", "stable": "still-pixel mode"}
+
+
+def estimate_method(auto: bool) -> str:
+    """The default estimate of a missing background (a key of ``METHODS``).
+
+    The still-pixel mode for an automatic start, whose foreground must show the person
+    alone (the median's ghost of a person who stays draws the search onto it); the
+    temporal median where the initial pose is given, whose ghost the tracker holds as the
+    person (``ghost``), and which measured as well or better there (README, *Real footage*).
+    """
+    return "stable" if auto else "median"
+
+
+def backgrounds_from_sets(sets, method: str, count: int = 25) -> list[np.ndarray]:
+    """Each camera's background estimated from image sets by ``method`` (``METHODS``).
+
+    ``sets``: at least two sets of images, one per camera, in time order (consecutive
+    sets: the still-pixel mode compares each sampled set with the next).
+    """
+    if len(sets) < 2:
+        raise ValueError(f"a background estimate needs at least 2 sets, got {len(sets)}")
+    return [
+        estimate_from_frames([s[ci] for s in sets], method, count) for ci in range(len(sets[0]))
+    ]
+
+
+def estimate_from_frames(frames, method: str, count: int = 25) -> np.ndarray:
+    """One camera's background from its ``frames`` (a list or a lazy sequence) by ``method``."""
+    from .mobo import temporal_median
+
+    if method == "stable":
+        return stable_background(frames, count=count)
+    if method == "median":
+        return temporal_median(frames, count=count)
+    raise ValueError(
+        f"unknown background estimate {method!r}; expected one of {', '.join(METHODS)}"
+    )
+
+
 def sample_frames(total: int, count: int) -> list[int]:
     return [
         int(k) for k in np.unique(np.linspace(0, total - 1, min(count, total)).round().astype(int))

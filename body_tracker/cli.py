@@ -35,6 +35,7 @@ from .background import RADIUS_SCALE
 from .body import MODEL_NAMES
 from .errors import InputError
 from .settings import TRACKER_SETTINGS, Setting, config_from, default
+from .smoothing import SMOOTH
 from .tracker import TrackerConfig
 
 PROG = "body-tracker"
@@ -226,6 +227,7 @@ def _cmd_track(args) -> int:
         progress=not args.quiet,
         passes=args.passes,
         background_estimate=args.background_estimate,
+        smooth=args.smooth,
     )
     s = track(job)
     notes = ", ".join(f"{c}: {src}" for c, src in s.backgrounds.items())
@@ -349,6 +351,16 @@ def _positive_float(text: str) -> float:
         raise argparse.ArgumentTypeError(f"{text!r} is not a number") from None
     if not v > 0 or v == float("inf"):
         raise argparse.ArgumentTypeError(f"must be a positive number, not {text}")
+    return v
+
+
+def _non_negative_float(text: str) -> float:
+    try:
+        v = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"{text!r} is not a number") from None
+    if not v >= 0 or v == float("inf"):
+        raise argparse.ArgumentTypeError(f"must be a number >= 0, not {text}")
     return v
 
 
@@ -528,6 +540,16 @@ def build_parser() -> argparse.ArgumentParser:
         help=(
             "tracking passes; each after the first starts again on the temporal medians "
             "masked at the previous pass's estimates (README, Automatic initialisation)"
+        ),
+    )
+    t.add_argument(
+        "--smooth",
+        type=_non_negative_float,
+        default=SMOOTH,
+        metavar="FRAMES",
+        help=(
+            "the written joints averaged over time, both ways, by a Gaussian of this many "
+            f"frames (0: each frame's estimate as it is; default {SMOOTH:g})"
         ),
     )
     t.add_argument(

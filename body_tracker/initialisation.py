@@ -412,6 +412,17 @@ def stays_in_place(moves: np.ndarray) -> bool:
     return bool(seen.size > 0 and np.median(seen) < STAY)
 
 
+def person_stays(cameras, images, later_sets, backgrounds, threshold: float) -> tuple[bool, str]:
+    """Whether the person stays in place from ``images`` over ``later_sets``, and the move.
+
+    :func:`stays_in_place` over :func:`foreground_moves`; the second value is the median
+    move in words ("0.32 m", or "not seen" where no later set sees the person).
+    """
+    moves = foreground_moves(cameras, images, later_sets, backgrounds, threshold)
+    seen = moves[np.isfinite(moves)]
+    return stays_in_place(moves), (f"{np.median(seen):.2f} m" if seen.size else "not seen")
+
+
 def auto_initialise(
     cameras: list[Camera],
     images: list,

@@ -26,21 +26,23 @@ import cv2
 import numpy as np
 
 from . import plots
+from .background import METHODS, estimate_from_frames, estimate_method
 from .calibration import load_calibration
 from .errors import InputError
 from .fitting import fit_pose
 from .initialisation import AUTO, LONG_TRAVEL_FRAMES, TRAVEL_FRAMES
 from .joints import check_pose, read_joints, write_joints
 from .measurements import NEEDS_BACKGROUND
-from .mobo import MoboSequence, temporal_median
+from .mobo import MoboSequence
 from .overlay import draw_pose, eccentricity_plot
 from .paths import check_distinct_outputs, check_output_dir, check_output_file
+from .smoothing import SMOOTH, smooth_track
 from .tracker import FrameEstimate, Tracker, TrackerConfig
 
 REFINE_FRAMES = 49  # frames sampled for a background masked at a pass's estimates
 REFINED = "temporal median masked at the previous pass's estimates"
 # how a camera without a bgImage gets its background (--background-estimate) -> its source label
-ESTIMATES = {"median": "temporal median", "stable": "still-pixel mode"}
+ESTIMATES = METHODS
 ESTIMATED = frozenset(ESTIMATES.values())
 STILL = ESTIMATES["stable"]
 
@@ -69,6 +71,8 @@ class TrackJob:
     progress: bool = True
     passes: int = 1  # tracking passes (_passes)
     background_estimate: str = "auto"  # a missing background: ESTIMATES, or auto (_estimate)
+    smooth: float = SMOOTH  # frames: the written joints' Gaussian over time (smoothing.py;
+    # the node publishes each frame's estimate as it comes)
 
 
 @dataclass
@@ -130,19 +134,17 @@ def _auto_initial(job: TrackJob, cameras, seq: MoboSequence, backgrounds, stop: 
 def _person_stays(job: TrackJob, cameras, seq: MoboSequence, backgrounds) -> tuple[bool, str]:
     """Whether the person stays in place over the sequence, and the move it was told by."""
     from .background import sample_frames
-    from .initialisation import STAY, STAY_FRAMES, foreground_moves, stays_in_place
+    from .initialisation import STAY, STAY_FRAMES, person_stays
 
     later = [k for k in sample_frames(len(seq), STAY_FRAMES) if k != job.start]
-    moves = foreground_moves(
+    stays, moved = person_stays(
         cameras,
         seq.frame(job.start),
         [seq.frame(k) for k in later],
         backgrounds,
         job.config.background_threshold,
     )
-    seen = moves[np.isfinite(moves)]
-    moved = f"{np.median(seen):.2f} m" if seen.size else "not seen"
-    return stays_in_place(moves), (
+    return stays, (
         f"a background estimated from the frames; the person's foreground moved {moved} "
         f"from frame {job.start} at the median of {len(later)} sampled frames, {STAY} m or "
         "more is travel"
@@ -186,13 +188,10 @@ def _passes(job: TrackJob, source: dict) -> int:
 def _estimate(job: TrackJob) -> str:
     """How a missing background is estimated: ``job.background_estimate``, auto decided.
 
-    ``auto``: the still-pixel mode for an automatic start, whose foreground must show the
-    person alone (the median's ghost of a person who stays drew the search onto it); the
-    temporal median where the initial pose is given, whose ghost the tracker holds as the
-    person (``ghost``) and which measured as well or better there (README, *Real footage*).
+    ``auto``: :func:`background.estimate_method`'s rule.
     """
     if job.background_estimate == "auto":
-        return "stable" if str(job.init) == AUTO else "median"
+        return estimate_method(str(job.init) == AUTO)
     if job.background_estimate not in ESTIMATES:
         raise InputError(
             f"--background-estimate {job.background_estimate!r}: expected auto or one of "
@@ -206,10 +205,7 @@ def _backgrounds(seq: MoboSequence, estimate: str = "median") -> tuple[list, dic
     for ci, cam in enumerate(seq.cameras):
         bg = seq.background(cam)
         if bg is None:
-            from .background import stable_background
-
-            frames = _CameraFrames(seq, ci)
-            bg = stable_background(frames) if estimate == "stable" else temporal_median(frames)
+            bg = estimate_from_frames(_CameraFrames(seq, ci), estimate)
             source[cam] = ESTIMATES[estimate]
         else:
             source[cam] = "bgImage"
@@ -387,10 +383,11 @@ def _run_pass(job: TrackJob, tracker: Tracker, seq: MoboSequence, stop: int, out
         if diag:
             diag.close()
     if outputs:
+        rows = smooth_track(np.array(run.rows), job.smooth)
         job.out.parent.mkdir(parents=True, exist_ok=True)
-        write_joints(job.out, run.frames, np.array(run.rows))
+        write_joints(job.out, run.frames, rows)
         if job.plots is not None:
-            _write_plots(job, run.frames, np.array(run.rows), reference, pictures)
+            _write_plots(job, run.frames, rows, reference, pictures)
     return run
 
 

@@ -612,8 +612,8 @@ SETTINGS: tuple[Setting, ...] = (
         "person in the first frame's colours, foreground is told by colour (a person who "
         "stays in place: treadmill, balance); auto: person where the person stays in place "
         "and the initial pose is given or found on the still-pixel mode, else background "
-        "(offline track only: the node's "
-        "backgrounds are images of the empty scene)",
+        "(offline track, and the node with background_sets: its "
+        "backgrounds are otherwise images of the empty scene)",
         "ghost",
         choices=("auto", "person", "background"),
     ),
@@ -783,7 +783,8 @@ SETTINGS: tuple[Setting, ...] = (
         str,
         "",
         "joints CSV holding the initial pose (or give initial_joints), or 'auto': found from "
-        "the foreground of the first sets (needs backgrounds; initialisation.py)",
+        "the foreground of the first sets (needs backgrounds or background_sets; "
+        "initialisation.py)",
         group="node",
         cli=None,
         reason=_NODE,
@@ -815,10 +816,24 @@ SETTINGS: tuple[Setting, ...] = (
         (),
         "one background image file per camera, in the calibration's camera "
         "order (an empty scene); needed by the background and coverage measurements "
-        "(the node has no temporal median)",
+        "(or background_sets)",
         group="node",
         cli=None,
         reason=_NODE,
+    ),
+    Setting(
+        "background_sets",
+        int,
+        0,
+        "without backgrounds: hold this many of the first sets and estimate each camera's "
+        "background from them (the still-pixel mode: the person must uncover the scene "
+        "behind them while they are held), then track from the first (0: no background, "
+        "background and coverage left out)",
+        low=0,
+        high=100_000,
+        group="node",
+        cli=None,
+        reason="offline: the whole sequence gives the background (--background-estimate)",
     ),
     Setting(
         "output_csv",

@@ -105,8 +105,9 @@
     # foreground until the estimate leaves them, and where it shows the person in the first
     # frame's colours, foreground is told by colour (a person who stays in place: treadmill,
     # balance); auto: person where the person stays in place and the initial pose is given or
-    # found on the still-pixel mode, else background (offline track only: the node's
-    # backgrounds are images of the empty scene) (one of auto, person, background)
+    # found on the still-pixel mode, else background (offline track, and the node with
+    # background_sets: its backgrounds are otherwise images of the empty scene) (one of auto,
+    # person, background)
     ghost: auto
     # static_weights: the thesis's static limb weights (Tables 3.2, 3.3); false: every limb alike
     static_weights: false
@@ -158,16 +159,20 @@
 
     # the node's own
     # initial_pose: joints CSV holding the initial pose (or give initial_joints), or 'auto': found from the
-    # foreground of the first sets (needs backgrounds; initialisation.py)
+    # foreground of the first sets (needs backgrounds or background_sets; initialisation.py)
     initial_pose: ""
     # initial_frame: row (frame) of initial_pose to start from [0, 1000000000]
     initial_frame: 0
     # initial_joints: 45 doubles: the 15 joints x, y, z (alternative to initial_pose)
     initial_joints: []
     # backgrounds: one background image file per camera, in the calibration's camera order (an empty
-    # scene); needed by the background and coverage measurements (the node has no temporal
-    # median)
+    # scene); needed by the background and coverage measurements (or background_sets)
     backgrounds: []
+    # background_sets: without backgrounds: hold this many of the first sets and estimate each camera's
+    # background from them (the still-pixel mode: the person must uncover the scene behind
+    # them while they are held), then track from the first (0: no background, background and
+    # coverage left out) [0, 100000]
+    background_sets: 0
     # output_csv: also append the estimated joints to this CSV (a new file gets the header; an existing
     # joints CSV is appended to; any other file is refused)
     output_csv: ""

@@ -12,8 +12,10 @@ import numpy as np
 import pytest
 
 from body_tracker.background import (
+    backgrounds_from_sets,
     colour_ghost,
     estimate_background,
+    estimate_method,
     ghost_fraction,
     joints_for_frames,
     masked_median,
@@ -25,7 +27,7 @@ from body_tracker.background import (
 from body_tracker.calibration import load_calibration
 from body_tracker.cli import main
 from body_tracker.joints import JointTrack, read_joints
-from body_tracker.mobo import MoboSequence, read_image, silhouette_path
+from body_tracker.mobo import MoboSequence, read_image, silhouette_path, temporal_median
 from body_tracker.synth import synthesize
 from body_tracker.tracker import Tracker, TrackerConfig
 
@@ -167,6 +169,27 @@ def test_stable_background_falls_back_to_the_median_where_nothing_keeps_still(rn
     np.testing.assert_array_equal(got[:, 5:], np.round(np.median(samples, axis=0))[:, 5:])
     np.testing.assert_array_equal(got[:, :5], frames[4][:, :5])
     np.testing.assert_array_equal(stable_background(frames[:1]), frames[0])  # its own background
+
+
+def test_backgrounds_from_held_sets_are_each_cameras_estimate(rng):
+    """The node's background_sets: sets of images (one per camera) give one estimate each."""
+    cams = [_swaying_person(rng, frames=20) for _ in range(2)]
+    sets = [[cams[0][0][k], cams[1][0][k]] for k in range(20)]
+    stable = backgrounds_from_sets(sets, "stable")
+    median = backgrounds_from_sets(sets, "median")
+    for ci, (frames, scene, where) in enumerate(cams):
+        np.testing.assert_array_equal(stable[ci], stable_background(frames, count=19))
+        np.testing.assert_array_equal(median[ci], temporal_median(frames))
+    with pytest.raises(ValueError, match="at least 2 sets"):
+        backgrounds_from_sets(sets[:1], "median")
+    with pytest.raises(ValueError, match="unknown background estimate 'mode'"):
+        backgrounds_from_sets(sets, "mode")
+
+
+def test_the_estimate_follows_the_start():
+    """The still-pixel mode for an automatic start, the temporal median for a given pose."""
+    assert estimate_method(auto=True) == "stable"
+    assert estimate_method(auto=False) == "median"
 
 
 def test_joints_rows_are_held_until_the_next_one():

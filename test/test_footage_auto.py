@@ -28,8 +28,9 @@ def test_the_automatic_start_faces_the_way_the_person_moves(tmp_path, capsys):
 
     Bounds: the start's heading within 45 deg of the peer's (the hips' normal at its first
     row; measured 5 deg: 14 against 19; -6 on the temporal median), told by travel; the
-    first 21 frames within 110 mm mean of the peer (measured 67 with the 24 search rounds
-    and the thighs hanging, tracker seeds 0-7 of the whole run 60-70 over these frames; 97
+    first 21 frames within 110 mm mean of the peer (measured 66, 67 before the written
+    joints were smoothed, with the 24 search rounds and the thighs hanging, tracker seeds
+    0-7 of the whole run 60-70 over these frames; 97
     with 8 rounds; 148 on the temporal median, 128 there with ``--passes 2``; started
     facing backwards 383 mm over 11).
     """

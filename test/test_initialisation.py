@@ -206,7 +206,8 @@ def test_track_init_auto(walk, tmp_path, capsys):
     """``track --init auto`` tracks a synthetic walk from the foreground alone.
 
     ``track --init auto`` starts without an initial pose; bound: 110 mm mean over the
-    11 frames (measured 59 mm, 53 with 8 search rounds; from the true first pose 24 mm).
+    11 frames (measured 58 mm, 59 before the written joints were smoothed, 53 with 8
+    search rounds; from the true first pose 24 mm).
     """
     out = tmp_path / "auto.csv"
     rc = main(

@@ -1179,6 +1179,94 @@ def test_initial_pose_auto_holds_more_sets_for_a_person_who_stands_first(
     assert "(facing by travel)" in log, log
 
 
+# -- background_sets -----------------------------------------------------------------
+
+
+def _estimating_tracker(nodes, seq, **params):
+    """A walking-model tracker with no backgrounds, every set processed."""
+    args = (
+        ["--params-file", str(seq.calibration_path)]
+        + ros_param("model", "walking")
+        + ros_param("process_every_set", True)
+    )
+    for k, v in params.items():
+        args += ros_param(k, v)
+    return nodes.start("tracker", args)
+
+
+def test_background_sets_estimate_the_backgrounds_then_track_every_set(
+    auto_sequence, nodes, listener, tmp_path
+):
+    """No background images: the first 12 sets give them, then every set is tracked.
+
+    From the ground truth's first row: the temporal median of the held walk; 12 sets span
+    0.37 s, too short to tell whether the person stays, so the ghost is taken as it is.
+    Measured 27 mm (tracker seed 0, 300 particles); ``track`` with the sequence's
+    background images 32 mm.  Bound: 60 mm.
+    """
+    seq = auto_sequence
+    cams = list(seq.cameras)
+    result_csv = tmp_path / "bgsets.csv"
+    joints = listener.record(JointState, "/joint_states", depth=100)
+    procs = [
+        _synchronizer(nodes, cams),
+        _estimating_tracker(
+            nodes,
+            seq,
+            initial_pose=str(seq.truth_path),
+            background_sets=12,
+            particles=300,
+            max_queued_sets=20,
+            output_csv=result_csv,
+        ),
+        nodes.start(
+            "replay", replay_args(seq, start_paused=True, rate=0.5, wait_for_subscribers=1)
+        ),
+    ]
+    log = _tracked_from_the_first_set(nodes, listener, seq, procs, joints, 12, 240)
+    assert "holding the first 12 sets" in log, log
+    assert "backgrounds estimated from 12 sets (temporal median); ghost: background" in log, log
+    assert "too short to tell whether the person stays" in log, log
+    ev = evaluate(read_joints(result_csv), read_joints(seq.truth_path))
+    assert ev.frames == 12 and ev.mean_mm < 60.0, ev.mean_mm
+
+
+def test_initial_pose_auto_with_background_sets(auto_sequence, nodes, listener, tmp_path):
+    """``initial_pose: auto`` without background images: estimated first, then the search.
+
+    Measured 68 mm, against 64 with the background images (the first auto test above);
+    bound as there: 110 mm.
+    """
+    seq = auto_sequence
+    cams = list(seq.cameras)
+    result_csv = tmp_path / "auto_bgsets.csv"
+    joints = listener.record(JointState, "/joint_states", depth=100)
+    procs = [
+        _synchronizer(nodes, cams),
+        _estimating_tracker(
+            nodes,
+            seq,
+            initial_pose="auto",
+            background_sets=12,
+            particles=300,
+            max_queued_sets=20,
+            output_csv=result_csv,
+        ),
+        nodes.start(
+            "replay", replay_args(seq, start_paused=True, rate=0.5, wait_for_subscribers=1)
+        ),
+    ]
+    log = _tracked_from_the_first_set(nodes, listener, seq, procs, joints, 12, 300)
+    assert "backgrounds estimated from 12 sets (still-pixel mode)" in log, log
+    assert "auto initialisation: stature" in log, log
+    ev = evaluate(read_joints(result_csv), read_joints(seq.truth_path))
+    assert ev.frames == 12 and ev.mean_mm < 110.0, ev.mean_mm
+
+
+def test_one_background_set_is_one_line(sequence):
+    _refused("tracker", _tracker_args(sequence, background_sets=1), "background_sets", "2")
+
+
 def test_initial_pose_auto_without_backgrounds_is_one_line(sequence):
     _refused(
         "tracker", _tracker_args(sequence, initial_pose="auto"), "initial_pose", "backgrounds"

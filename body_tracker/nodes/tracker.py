@@ -40,8 +40,10 @@ Each restart is logged, the first three and then at most one a minute.
 from __future__ import annotations
 
 import collections
+from dataclasses import replace
 import queue
 import threading
+from types import SimpleNamespace
 from typing import Any
 
 import cv2
@@ -59,16 +61,21 @@ try:  # TF only where tf2_msgs is installed (a ROS install; not among PyPI's ros
 except ImportError:
     TFMessage = None
 
+from ..background import METHODS, backgrounds_from_sets, estimate_method, sample_frames
 from ..bag import optical_frame, stamp_to_ns
 from ..body import JOINT_NAMES, build_model
 from ..errors import InputError
+from ..fitting import fit_body
 from ..imagemsg import ImageError, bgr_to_image_fields, image_to_bgr
 from ..initialisation import (
     AUTO,
     LONG_TRAVEL_FRAMES,
+    STAY,
+    STAY_FRAMES,
     TRAVEL_FRAMES,
     auto_initialise,
     has_travelled,
+    person_stays,
 )
 from ..joints import JointsAppender, check_pose, read_joints
 from ..measurements import NEEDS_BACKGROUND
@@ -150,6 +157,12 @@ def _pose(position, rotation=None) -> Pose:
     return p
 
 
+# seconds the held sets of background_sets must span before the node tells whether the
+# person stays in place (ghost: auto): a walker leaves initialisation.STAY within about a
+# second, and a held second of walking can look like staying
+STAY_SPAN = 2.0
+
+
 class TrackerNode(Node):
     node_name = "tracker"
 
@@ -162,15 +175,19 @@ class TrackerNode(Node):
         # every setting of the schema (body_tracker.settings), declared and checked in one place
         v = {s.name: declare_setting(p, s) for s in SETTINGS}
         model, backgrounds = v["model"], list(v["backgrounds"])
+        bg_sets = 0 if backgrounds else v["background_sets"]  # images given: nothing to estimate
+        if bg_sets == 1:
+            raise InputError(
+                "parameter 'background_sets': 0 (off) or at least 2 (the still-pixel mode "
+                "compares consecutive sets)"
+            )
         measurements = v["measurements"]
         self._measurement_note = ""
         if not measurements:
             measurements = default_measurements(model)
-            if not backgrounds:
-                # The default set must run as configured out of the box: no background image,
-                # no background measurement (a node sees frames one at a time, and a temporal
-                # median of the first frames would hold the person; body-tracker track has the
-                # whole sequence).
+            if not backgrounds and not bg_sets:
+                # The default set must run as configured out of the box: no background image
+                # and none to estimate (background_sets 0), no background measurement.
                 dropped = [m for m in measurements if m in NEEDS_BACKGROUND]
                 measurements = tuple(m for m in measurements if m not in NEEDS_BACKGROUND)
                 self._measurement_note = (
@@ -186,17 +203,21 @@ class TrackerNode(Node):
         init_file, init_frame = v["initial_pose"], v["initial_frame"]
         self.auto = init_file == AUTO
         if self.auto:
-            if not backgrounds:
+            if not backgrounds and not bg_sets:
                 raise InputError(
                     "parameter 'initial_pose': auto finds the person in the foreground and "
-                    "needs 'backgrounds' (one image per camera)"
+                    "needs 'backgrounds' (one image per camera) or 'background_sets'"
                 )
             joints0, where = None, "the auto initialisation"
         else:
             joints0, where = self._initial_joints(init_file, init_frame, v["initial_joints"])
         needs_bg = self.auto or any(m in NEEDS_BACKGROUND for m in config.measurements)
-        bg_images = self._backgrounds(backgrounds, cams) if needs_bg else None
+        # sets still to hold before the backgrounds are estimated from them (background_sets)
+        self._bg_wanted = bg_sets if needs_bg else 0
+        self._bg_held: list = []
+        bg_images = self._backgrounds(backgrounds, cams) if needs_bg and not bg_sets else None
         self._config, self._cams, self._bg_images = config, cams, bg_images
+        self._estimated = [False] * len(cams)  # per camera: background estimated from the sets
         self._joints0 = joints0
         self._auto_sets: list = []  # the first sets, held while the auto initialisation waits
 
@@ -204,13 +225,26 @@ class TrackerNode(Node):
             if self._joints0 is None:
                 raise RuntimeError("no tracker before the initial pose is known")
             try:
-                return Tracker(config, cams, self._joints0, bg_images, init_source=where)
+                return Tracker(
+                    self._config,
+                    cams,
+                    self._joints0,
+                    self._bg_images,
+                    init_source=where,
+                    estimated=self._estimated,
+                )
             except ValueError as e:  # the body fit on a pose it cannot use
                 raise InputError(f"{where}: cannot fit the body model to it ({e})") from None
 
         self._new_tracker = new_tracker
-        # with initial_pose auto the tracker starts once the first sets have come
-        self.tracker = new_tracker() if joints0 is not None else None
+        # with initial_pose auto, or backgrounds to estimate, the tracker starts once the
+        # first sets have come; a given pose the body cannot fit is refused now all the same
+        if joints0 is not None and self._bg_wanted:
+            try:
+                fit_body(config.model, joints0, where=where, limits=config.joint_limits)
+            except ValueError as e:
+                raise InputError(f"{where}: cannot fit the body model to it ({e})") from None
+        self.tracker = new_tracker() if joints0 is not None and not self._bg_wanted else None
         self.on_time_jump = v["on_time_jump"]
         jump_images = v["time_jump_images"]
         self.max_waiting = v["max_waiting_sets"]
@@ -524,7 +558,12 @@ class TrackerNode(Node):
                 if epoch != self._worker_epoch:
                     self._worker_epoch = epoch
                     self._t0_stamp = None
-                    if self.on_time_jump == "initial_pose" and self._joints0 is not None:
+                    self._bg_held = []  # the backgrounds are estimated from one run of sets
+                    if (
+                        self.on_time_jump == "initial_pose"
+                        and self._joints0 is not None
+                        and not self._bg_wanted
+                    ):
                         self.tracker = self._new_tracker()
                 self._process(stamp, msgs)
             except Exception as e:  # a bug must not silently stop tracking: report it, go on
@@ -542,10 +581,81 @@ class TrackerNode(Node):
                 self.stats["rejected"] += 1
                 self.problems(topic, e.kind, str(e))
                 return
+        if self._bg_wanted:
+            self._hold_for_backgrounds(stamp, msgs, images)
+            return
+        self._after_backgrounds(stamp, msgs, images)
+
+    def _after_backgrounds(self, stamp: int, msgs, images) -> None:
         if self.tracker is None:
             self._auto_initialise(stamp, msgs, images)
             return
         self._track(stamp, msgs, images)
+
+    def _hold_for_backgrounds(self, stamp: int, msgs, images) -> None:
+        """Hold the first ``background_sets`` sets; with them, estimate each camera's background.
+
+        As ``body-tracker track`` estimates a missing background (offline.py), from the held
+        sets instead of the whole sequence: the still-pixel mode for ``initial_pose: auto``,
+        the temporal median where the pose is given, and ``ghost: auto`` decided by whether
+        the person stays in place over them.  Then every held set is tracked (or searched
+        by the auto initialisation) in order, and the node goes on live.
+        """
+        for topic, cam, img in zip(self.topics, self._cams, images):
+            if img.shape[:2] != (cam.height, cam.width):
+                self.stats["rejected"] += 1
+                self.problems(
+                    topic,
+                    "size",
+                    f"image is {img.shape[1]}x{img.shape[0]}, "
+                    f"the calibration says {cam.width}x{cam.height}",
+                )
+                return
+        held = self._bg_held
+        # held: the decoded images and the header its outputs are stamped with, not the messages
+        held.append((stamp, [SimpleNamespace(header=msgs[0].header)], images))
+        if len(held) == 1:
+            self.get_logger().info(
+                f"estimating the backgrounds: holding the first {self._bg_wanted} sets "
+                "(background_sets; the person must uncover the scene behind them meanwhile)"
+            )
+        if len(held) < self._bg_wanted:
+            return
+        self._bg_held, self._bg_wanted = [], 0
+        sets = [imgs for _, _, imgs in held]
+        method = estimate_method(self.auto)
+        self._bg_images = backgrounds_from_sets(sets, method)
+        self._estimated = [True] * len(self._cams)
+        cfg = self._config
+        ghost, why = cfg.ghost, "as set"
+        span = (held[-1][0] - held[0][0]) / 1e9
+        if ghost == "auto" and span < STAY_SPAN:
+            ghost = "background"
+            why = (
+                f"the held sets span {span:.2f} s, under {STAY_SPAN:g} s: too short to tell "
+                "whether the person stays in place"
+            )
+        elif ghost == "auto":
+            later = [sets[k] for k in sample_frames(len(sets), STAY_FRAMES) if k]
+            stays, moved = person_stays(
+                self._cams, sets[0], later, self._bg_images, cfg.background_threshold
+            )
+            ghost = "person" if stays else "background"
+            why = (
+                f"the person's foreground moved {moved} from the first held set at the median "
+                f"of {len(later)} sampled sets, {STAY} m or more is travel"
+            )
+        self._config = replace(cfg, ghost=ghost)
+        self.get_logger().info(
+            f"backgrounds estimated from {len(sets)} sets ({METHODS[method]}); "
+            f"ghost: {ghost} ({why})"
+        )
+        if self._joints0 is not None:
+            self.tracker = self._new_tracker()
+            self.robot_description = model_urdf(self.tracker.model, base_link=self.body_frame)
+            self.pub_description.publish(String(data=self.robot_description))
+        for item in held:
+            self._after_backgrounds(*item)
 
     def _active(self) -> Tracker:
         """The tracker; there is one once the initial pose is known (initial_pose auto)."""
@@ -759,6 +869,9 @@ class TrackerNode(Node):
                 values.update(losses=mon.losses, recoveries=mon.recoveries)
             if est.status == "lost":
                 level, message = WARN, "lost the person: searching around the foreground"
+        elif self._bg_held:
+            level = OK
+            message = f"estimating the backgrounds: {len(self._bg_held)} of {self._bg_wanted} held"
         else:
             level, message = WARN, "waiting for synchronized image sets"
         if self.problems.total():
