@@ -29,6 +29,17 @@ final layer's log-likelihood by a fixed factor; ``target_ess`` (a fraction of N,
 off) lowers the final exponent, as the annealing layers do theirs, until the weights
 keep that effective sample size.  ``temper=1, target_ess=0`` is plain importance
 weighting.
+
+Islands (beyond the thesis; Verge, Dubarry, Del Moral and Moulines, Statistics and
+Computing 2015).  On real footage the likelihood has several near-equal modes (an arm
+raised or hanging, a leg in front or behind), and one filter's resampling picks one of
+them by chance, frame after frame: runs that differ only by their seed end up far apart,
+and the mean of several such runs is better than any of them.  With ``islands`` K > 1
+the N particles are K groups of N / K that never mix: each is resampled, annealed and
+tempered within itself as a filter of its own, its weights sum to 1 / K, and the
+estimate (the weighted mean over all particles) is the mean of the K islands' means.
+The likelihood is still evaluated once for all N particles.  ``islands=1`` is the one
+filter above, draw for draw.
 """
 
 from __future__ import annotations
@@ -65,9 +76,12 @@ class ParticleFilter:
         anneal_scale: float = 0.5,
         temper: float = 1.0,
         target_ess: float = 0.0,
+        islands: int = 1,
     ):
         if particles < 1:
             raise ValueError("need at least one particle")
+        if not 1 <= islands <= particles:
+            raise ValueError(f"islands must lie in [1, particles], got {islands}")
         if layers < 1:
             raise ValueError("need at least one layer")
         if not 0.0 < survival <= 1.0 or not 0.0 < anneal_scale <= 1.0:
@@ -82,6 +96,10 @@ class ParticleFilter:
         self.prior = prior
         self.model = prior.model
         self.n = int(particles)
+        self.islands = int(islands)
+        # each island's particles: contiguous slices of near-equal size
+        bounds = np.linspace(0, self.n, self.islands + 1).round().astype(int)
+        self._slices = [slice(int(a), int(b)) for a, b in zip(bounds[:-1], bounds[1:])]
         self.rng = rng
         self.resampling = resampling
         self.ess_threshold = float(ess_threshold)
@@ -107,8 +125,31 @@ class ParticleFilter:
             s = self.model.clip(s + self.rng.standard_normal(s.shape) * spread)
         self.states = s
         self.previous = s.copy()
-        self.log_weights = np.full(self.n, -np.log(self.n))
+        self.log_weights = self._uniform()
         self.prior.reset(state)
+
+    def _uniform(self) -> np.ndarray:
+        """Log weights, uniform within each island, each island's summing to 1 / islands."""
+        if self.islands == 1:
+            return np.full(self.n, -np.log(self.n))
+        out = np.empty(self.n)
+        for sl in self._slices:
+            out[sl] = -np.log(sl.stop - sl.start) - np.log(self.islands)
+        return out
+
+    def _within(self, log_w: np.ndarray, sl: slice) -> np.ndarray:
+        """An island's log weights renormalised to sum to 1 (the whole set: as they are)."""
+        return log_w if self.islands == 1 else normalise_log(log_w[sl])
+
+    def _resample(self, log_w: np.ndarray) -> np.ndarray:
+        """Ancestor indices, each island resampled from its own weights."""
+        if self.islands == 1:
+            return resample(self.resampling, np.exp(log_w), self.n, self.rng)
+        idx = np.empty(self.n, dtype=np.intp)
+        for sl in self._slices:
+            w = np.exp(normalise_log(log_w[sl]))
+            idx[sl] = sl.start + resample(self.resampling, w, sl.stop - sl.start, self.rng)
+        return idx
 
     def step(self, log_likelihood, top_k: int = 10) -> Estimate:
         """One frame.
@@ -118,10 +159,9 @@ class ParticleFilter:
         """
         if not len(self.states):
             raise RuntimeError("initialise the filter before stepping it")
-        w = self.weights
-        if effective_sample_size(w) < self.ess_threshold * self.n + 1e-9:
-            idx = resample(self.resampling, w, self.n, self.rng)
-            carried = np.full(self.n, -np.log(self.n))
+        if self._needs_resampling():
+            idx = self._resample(self.log_weights)
+            carried = self._uniform()
         else:
             idx = np.arange(self.n)
             carried = self.log_weights
@@ -129,23 +169,45 @@ class ParticleFilter:
         moved = self.prior.propagate(parents, grand, self.rng)
         ll = self._evaluate(log_likelihood, moved, 0)
         for layer in range(1, self.layers):
-            beta = (
-                annealing_exponent(carried, ll, self.survival * self.n)
-                if np.isfinite(ll).any()
-                else 1.0
-            )
-            w = np.exp(normalise_log(carried + beta * ll))
-            pick = resample(self.resampling, w, self.n, self.rng)
+            tempered = np.empty(self.n)
+            for sl in self._slices:
+                c, v = self._within(carried, sl), ll[sl]
+                size = sl.stop - sl.start
+                beta = (
+                    annealing_exponent(c, v, self.survival * size) if np.isfinite(v).any() else 1.0
+                )
+                tempered[sl] = c + beta * v
+            pick = self._resample(tempered if self.islands > 1 else normalise_log(tempered))
             parents = parents[pick]
             scale = self.anneal_scale**layer
             moved = self.prior.perturb(moved[pick], scale, self.rng)
-            carried = np.full(self.n, -np.log(self.n))
+            carried = self._uniform()
             ll = self._evaluate(log_likelihood, moved, layer)
-        self.log_weights = normalise_log(carried + self.final_exponent(carried, ll) * ll)
+        final = np.empty(self.n)
+        for sl in self._slices:
+            c, v = self._within(carried, sl), ll[sl]
+            final[sl] = normalise_log(c + self.final_exponent(c, v) * v)
+        if self.islands > 1:
+            final -= np.log(self.islands)
+        self.log_weights = final
         self.previous, self.states = parents, moved
         est = self.estimate(top_k)
         self.prior.observe(est.mean)  # the adaptive noise and the stance foot follow it
         return est
+
+    def _needs_resampling(self) -> bool:
+        """Whether the weights are resampled before this step (``ess_threshold``).
+
+        With islands, where any island's effective sample size is below the threshold
+        (all are resampled then, each within itself).
+        """
+        if self.islands == 1:
+            return effective_sample_size(self.weights) < self.ess_threshold * self.n + 1e-9
+        return any(
+            effective_sample_size(np.exp(normalise_log(self.log_weights[sl])))
+            < self.ess_threshold * (sl.stop - sl.start) + 1e-9
+            for sl in self._slices
+        )
 
     def final_exponent(self, carried: np.ndarray, ll: np.ndarray) -> float:
         """Return the exponent of the likelihood in the final weights.
@@ -155,7 +217,7 @@ class ParticleFilter:
         """
         beta = self.temper
         if self.target_ess > 0 and np.isfinite(ll).any():
-            beta *= annealing_exponent(carried, beta * ll, self.target_ess * self.n)
+            beta *= annealing_exponent(carried, beta * ll, self.target_ess * carried.size)
         return beta
 
     def _evaluate(self, log_likelihood, states: np.ndarray, layer: int) -> np.ndarray:

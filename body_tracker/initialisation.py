@@ -318,6 +318,7 @@ def _search(
         shape="stature",
         temper=1.0,
         target_ess=0.0,
+        islands=1,  # one pose: the mean of islands on different poses is none of them
     )
     tr = Tracker(cfg, cameras, joints, backgrounds, init_source="the foreground hull")
     frames = tr.frames(images)

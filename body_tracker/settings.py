@@ -681,6 +681,16 @@ SETTINGS: tuple[Setting, ...] = (
         high=1.0,
     ),
     Setting(
+        "islands",
+        int,
+        1,
+        "particles in this many groups that never mix, each resampled and weighed as a "
+        "filter of its own; the estimate is their mean (1: one filter)",
+        "islands",
+        low=1,
+        high=64,
+    ),
+    Setting(
         "shape",
         str,
         "stature",
@@ -826,9 +836,9 @@ SETTINGS: tuple[Setting, ...] = (
         int,
         0,
         "without backgrounds: hold this many of the first sets and estimate each camera's "
-        "background from them (the still-pixel mode: the person must uncover the scene "
-        "behind them while they are held), then track from the first (0: no background, "
-        "background and coverage left out)",
+        "background from them (the temporal median, with initial_pose auto the still-pixel "
+        "mode; the person must uncover the scene behind them while they are held), then "
+        "track from the first (0: no background, background and coverage left out)",
         low=0,
         high=100_000,
         group="node",

@@ -118,6 +118,7 @@ class TrackerConfig:
     threads: int = default("threads")
     temper: float = default("temper")  # 0: by model (settings.default_temper)
     target_ess: float = default("target_ess")
+    islands: int = default("islands")
     shape: str = default("shape")
 
     def __post_init__(self) -> None:
@@ -136,6 +137,11 @@ class TrackerConfig:
     def validate(self) -> None:
         """Refuse bad values with a message naming the setting."""
         check_config(self)
+        if self.islands > self.effective_particles:
+            raise InputError(
+                f"islands: {self.islands} is more than the particles "
+                f"({self.effective_particles}); each island needs one at least"
+            )
         unknown = [m for m in self.lambdas if m not in MEASUREMENTS]
         if unknown:
             raise InputError(
@@ -224,6 +230,7 @@ class Tracker:
             anneal_scale=config.anneal_scale,
             temper=config.effective_temper,
             target_ess=config.target_ess,
+            islands=config.islands,
         )
         self.mappings = {
             m: DynamicGaussian(

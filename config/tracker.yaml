@@ -128,6 +128,9 @@
     # target_ess: final weights tempered further to keep this fraction of the particles effective (0: off)
     # [0, 1]
     target_ess: 0.0
+    # islands: particles in this many groups that never mix, each resampled and weighed as a filter of
+    # its own; the estimate is their mean (1: one filter) [1, 64]
+    islands: 1
     # shape: limb radii: stature proportions, or fit to the first frame's silhouettes (needs
     # backgrounds) (one of stature, fit)
     shape: stature
@@ -169,9 +172,9 @@
     # scene); needed by the background and coverage measurements (or background_sets)
     backgrounds: []
     # background_sets: without backgrounds: hold this many of the first sets and estimate each camera's
-    # background from them (the still-pixel mode: the person must uncover the scene behind
-    # them while they are held), then track from the first (0: no background, background and
-    # coverage left out) [0, 100000]
+    # background from them (the temporal median, with initial_pose auto the still-pixel mode;
+    # the person must uncover the scene behind them while they are held), then track from the
+    # first (0: no background, background and coverage left out) [0, 100000]
     background_sets: 0
     # output_csv: also append the estimated joints to this CSV (a new file gets the header; an existing
     # joints CSV is appended to; any other file is refused)

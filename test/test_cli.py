@@ -189,11 +189,17 @@ def test_unwritable_output(seq, tmp_path):
         ("--loss-support", "1.5"),
         ("--exposure", "auto"),
         ("--joint-limits", "loose"),
+        ("--islands", "0"),
     ],
 )
 def test_bad_tracker_settings_name_the_setting(seq, tmp_path, option, value):
     r = cli(*track_args(seq, tmp_path / "r.csv", extra=[option, value, "--model", "lower_body"]))
     one_line_error(r, option)
+
+
+def test_more_islands_than_particles_is_one_line(seq, tmp_path):
+    extra = ["--particles", "10", "--islands", "20", "--model", "lower_body"]
+    one_line_error(cli(*track_args(seq, tmp_path / "r.csv", extra=extra)), "islands", "(10)")
 
 
 # -- outputs never destroy inputs -------------------------------------------------------

@@ -99,3 +99,55 @@ def test_annealing_exponent_keeps_the_asked_effective_sample_size():
     ess = effective_sample_size(np.exp(normalise_log(flat + beta * ll)))
     assert abs(ess - 500) < 5
     assert annealing_exponent(flat, np.zeros(1000), 500) == 1.0
+
+
+def _bimodal(states, layer):
+    """Two equal modes along x, 0.3 m apart: a filter's resampling picks one by chance."""
+    x = states[:, 0]
+    return np.logaddexp(-0.5 * ((x - 0.15) / 0.02) ** 2, -0.5 * ((x + 0.15) / 0.02) ** 2)
+
+
+def _islands_filter(islands, seed=0, particles=400, layers=2):
+    model = build_model("single_limb")
+    pf = ParticleFilter(
+        TemporalPrior(model, PriorConfig(position_sigma=0.05)),
+        particles,
+        np.random.default_rng(seed),
+        layers=layers,
+        islands=islands,
+    )
+    pf.initialise(model.neutral_state())
+    return pf
+
+
+def test_islands_never_mix_and_each_weighs_one_over_k():
+    pf = _islands_filter(4)
+    pf.states[:, 1] = np.repeat(100.0 * np.arange(4), 100)  # y tags each island, 100 m apart
+    pf.previous = pf.states.copy()  # no velocity from the tags
+    for _ in range(5):
+        est = pf.step(_bimodal)
+    tags = np.round(pf.states[:, 1] / 100.0).reshape(4, 100)
+    assert np.all(tags == np.arange(4.0)[:, None])  # every particle descends from its island
+    sums = pf.weights.reshape(4, 100).sum(axis=1)
+    np.testing.assert_allclose(sums, 0.25, atol=1e-12)
+    means = [
+        pf.weights[k * 100 : (k + 1) * 100] @ pf.states[k * 100 : (k + 1) * 100] * 4
+        for k in range(4)
+    ]
+    np.testing.assert_allclose(est.mean[:3], np.mean(means, axis=0)[:3], atol=1e-12)
+
+
+def test_one_island_is_the_filter_draw_for_draw():
+    a = _islands_filter(1, seed=3)
+    model = build_model("single_limb")
+    c = ParticleFilter(
+        TemporalPrior(model, PriorConfig(position_sigma=0.05)),
+        400,
+        np.random.default_rng(3),
+        layers=2,
+    )
+    c.initialise(model.neutral_state())
+    for _ in range(3):
+        ea, ec = a.step(_bimodal), c.step(_bimodal)
+    np.testing.assert_array_equal(ea.mean, ec.mean)
+    np.testing.assert_array_equal(a.log_weights, c.log_weights)

@@ -179,6 +179,7 @@ class Listener:
 
     def close(self):
         self.executor.shutdown()
+        self._thread.join(timeout=10)  # spinning on a destroyed node raises in the thread
         self.node.destroy_node()
         rclpy.try_shutdown()
 
@@ -1182,16 +1183,35 @@ def test_initial_pose_auto_holds_more_sets_for_a_person_who_stands_first(
 # -- background_sets -----------------------------------------------------------------
 
 
-def _estimating_tracker(nodes, seq, **params):
-    """A walking-model tracker with no backgrounds, every set processed."""
+def _tracked_without_backgrounds(nodes, listener, seq, tmp_path, initial_pose, timeout):
+    """Replay ``seq`` to a walking-model tracker given no backgrounds but background_sets 12.
+
+    Every set processed, 300 particles; returns the tracker's log and the evaluation of
+    what it wrote against the ground truth.
+    """
+    cams = list(seq.cameras)
+    result_csv = tmp_path / "result.csv"
+    joints = listener.record(JointState, "/joint_states", depth=100)
     args = (
         ["--params-file", str(seq.calibration_path)]
         + ros_param("model", "walking")
         + ros_param("process_every_set", True)
+        + ros_param("initial_pose", initial_pose)
+        + ros_param("background_sets", 12)
+        + ros_param("particles", 300)
+        + ros_param("max_queued_sets", 20)
+        + ros_param("output_csv", result_csv)
     )
-    for k, v in params.items():
-        args += ros_param(k, v)
-    return nodes.start("tracker", args)
+    procs = [
+        _synchronizer(nodes, cams),
+        nodes.start("tracker", args),
+        nodes.start(
+            "replay", replay_args(seq, start_paused=True, rate=0.5, wait_for_subscribers=1)
+        ),
+    ]
+    log = _tracked_from_the_first_set(nodes, listener, seq, procs, joints, 12, timeout)
+    assert "holding the first 12 sets" in log, log
+    return log, evaluate(read_joints(result_csv), read_joints(seq.truth_path))
 
 
 def test_background_sets_estimate_the_backgrounds_then_track_every_set(
@@ -1205,29 +1225,9 @@ def test_background_sets_estimate_the_backgrounds_then_track_every_set(
     background images 32 mm.  Bound: 60 mm.
     """
     seq = auto_sequence
-    cams = list(seq.cameras)
-    result_csv = tmp_path / "bgsets.csv"
-    joints = listener.record(JointState, "/joint_states", depth=100)
-    procs = [
-        _synchronizer(nodes, cams),
-        _estimating_tracker(
-            nodes,
-            seq,
-            initial_pose=str(seq.truth_path),
-            background_sets=12,
-            particles=300,
-            max_queued_sets=20,
-            output_csv=result_csv,
-        ),
-        nodes.start(
-            "replay", replay_args(seq, start_paused=True, rate=0.5, wait_for_subscribers=1)
-        ),
-    ]
-    log = _tracked_from_the_first_set(nodes, listener, seq, procs, joints, 12, 240)
-    assert "holding the first 12 sets" in log, log
+    log, ev = _tracked_without_backgrounds(nodes, listener, seq, tmp_path, seq.truth_path, 240)
     assert "backgrounds estimated from 12 sets (temporal median); ghost: background" in log, log
     assert "too short to tell whether the person stays" in log, log
-    ev = evaluate(read_joints(result_csv), read_joints(seq.truth_path))
     assert ev.frames == 12 and ev.mean_mm < 60.0, ev.mean_mm
 
 
@@ -1237,29 +1237,9 @@ def test_initial_pose_auto_with_background_sets(auto_sequence, nodes, listener, 
     Measured 68 mm, against 64 with the background images (the first auto test above);
     bound as there: 110 mm.
     """
-    seq = auto_sequence
-    cams = list(seq.cameras)
-    result_csv = tmp_path / "auto_bgsets.csv"
-    joints = listener.record(JointState, "/joint_states", depth=100)
-    procs = [
-        _synchronizer(nodes, cams),
-        _estimating_tracker(
-            nodes,
-            seq,
-            initial_pose="auto",
-            background_sets=12,
-            particles=300,
-            max_queued_sets=20,
-            output_csv=result_csv,
-        ),
-        nodes.start(
-            "replay", replay_args(seq, start_paused=True, rate=0.5, wait_for_subscribers=1)
-        ),
-    ]
-    log = _tracked_from_the_first_set(nodes, listener, seq, procs, joints, 12, 300)
+    log, ev = _tracked_without_backgrounds(nodes, listener, auto_sequence, tmp_path, "auto", 300)
     assert "backgrounds estimated from 12 sets (still-pixel mode)" in log, log
     assert "auto initialisation: stature" in log, log
-    ev = evaluate(read_joints(result_csv), read_joints(seq.truth_path))
     assert ev.frames == 12 and ev.mean_mm < 110.0, ev.mean_mm
 
 
