@@ -60,6 +60,10 @@ HALF_BOX = (1.3, 1.3, 1.4)  # half extents of the hull's box around the centroid
 TRAVEL = 0.15  # metres the hull must move to give the facing direction
 STAY = 0.5  # metres: a person whose foreground moves less, at the median, stays in place
 STAY_FRAMES = 25  # frames sampled over a sequence to tell whether the person stays in place
+# seconds held sets must span to tell whether the person stays (the node's background_sets):
+# a walker leaves STAY within about a second, and a held second of walking can look like
+# staying
+STAY_SPAN = 2.0
 WAIST = (0.50, 0.58)  # fractions of the height: the hull's position (above the hanging hands)
 FEET, SHINS = 0.04, (0.12, 0.22)  # fractions of the height: feet and shins
 FOOT_REACH, FOOT_SHIFT = 0.3, 0.02  # metres
@@ -422,6 +426,34 @@ def person_stays(cameras, images, later_sets, backgrounds, threshold: float) -> 
     moves = foreground_moves(cameras, images, later_sets, backgrounds, threshold)
     seen = moves[np.isfinite(moves)]
     return stays_in_place(moves), (f"{np.median(seen):.2f} m" if seen.size else "not seen")
+
+
+def held_ghost(
+    ghost: str, cameras, sets, span: float, backgrounds, threshold: float
+) -> tuple[str, str]:
+    """The ``ghost`` setting for backgrounds estimated from held ``sets``, and why.
+
+    ``auto`` becomes ``person`` where the person stays in place over the sets
+    (:func:`person_stays` from the first to ``STAY_FRAMES`` sampled others), else
+    ``background``; sets spanning under ``STAY_SPAN`` seconds (``span``) cannot tell a
+    walker from a person who stays, and take ``background``.  A setting other than
+    ``auto`` is kept.  (The tracker node's ``background_sets``.)
+    """
+    from .background import sample_frames
+
+    if ghost != "auto":
+        return ghost, "as set"
+    if span < STAY_SPAN:
+        return "background", (
+            f"the held sets span {span:.2f} s, under {STAY_SPAN:g} s: too short to tell "
+            "whether the person stays in place"
+        )
+    later = [sets[k] for k in sample_frames(len(sets), STAY_FRAMES) if k]
+    stays, moved = person_stays(cameras, sets[0], later, backgrounds, threshold)
+    return ("person" if stays else "background"), (
+        f"the person's foreground moved {moved} from the first held set at the median of "
+        f"{len(later)} sampled sets, {STAY} m or more is travel"
+    )
 
 
 def auto_initialise(

@@ -14,12 +14,14 @@ from body_tracker.evaluation import evaluate
 from body_tracker.initialisation import (
     FOOT_LIFT,
     STAY,
+    STAY_SPAN,
     THIGH_TILT,
     Hull,
     auto_initialise,
     feet_grounded,
     foreground_moves,
     has_travelled,
+    held_ghost,
     silhouette_iou,
     solid,
     stays_in_place,
@@ -189,6 +191,27 @@ def test_foreground_moves_follow_the_walker(walk):
     np.testing.assert_allclose(moves[:2], pelvis, atol=0.1)
     assert np.isnan(moves[2])  # the empty scene: nobody seen
     assert np.all(np.isnan(foreground_moves(cams, bgs, [seq.frame(5)], bgs, 0.12)))
+
+
+def test_the_ghost_of_held_sets_is_told_by_their_span_and_the_persons_move(walk):
+    """The node's background_sets: ``ghost: auto`` decided over the held sets.
+
+    Twelve copies of frame 0 over 3 s: the person stays, the ghost is held as the person;
+    over 1 s the sets are too short to tell; a person gone from the later sets (the empty
+    scene) is not seen to stay; a setting other than auto is kept.
+    """
+    seq = MoboSequence(walk.root, walk.subject, walk.walk, walk.cameras)
+    cams = load_calibration(walk.calibration_path).select(walk.cameras)
+    bgs = [seq.background(c) for c in walk.cameras]
+    still = [seq.frame(0)] * 12
+    ghost, why = held_ghost("auto", cams, still, 3.0, bgs, 0.1)
+    assert ghost == "person" and "moved 0.00 m" in why, why
+    ghost, why = held_ghost("auto", cams, still, STAY_SPAN - 1.0, bgs, 0.1)
+    assert ghost == "background" and "too short" in why, why
+    gone = [seq.frame(0)] + [bgs] * 11
+    ghost, why = held_ghost("auto", cams, gone, 3.0, bgs, 0.1)
+    assert ghost == "background" and "not seen" in why, why
+    assert held_ghost("person", cams, gone, 0.5, bgs, 0.1) == ("person", "as set")
 
 
 def test_stays_in_place_is_the_median_move_under_stay():

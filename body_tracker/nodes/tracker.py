@@ -61,7 +61,7 @@ try:  # TF only where tf2_msgs is installed (a ROS install; not among PyPI's ros
 except ImportError:
     TFMessage = None
 
-from ..background import METHODS, backgrounds_from_sets, estimate_method, sample_frames
+from ..background import METHODS, backgrounds_from_sets, estimate_method
 from ..bag import optical_frame, stamp_to_ns
 from ..body import JOINT_NAMES, build_model
 from ..errors import InputError
@@ -70,12 +70,10 @@ from ..imagemsg import ImageError, bgr_to_image_fields, image_to_bgr
 from ..initialisation import (
     AUTO,
     LONG_TRAVEL_FRAMES,
-    STAY,
-    STAY_FRAMES,
     TRAVEL_FRAMES,
     auto_initialise,
     has_travelled,
-    person_stays,
+    held_ghost,
 )
 from ..joints import JointsAppender, check_pose, read_joints
 from ..measurements import NEEDS_BACKGROUND
@@ -155,12 +153,6 @@ def _pose(position, rotation=None) -> Pose:
     if rotation is not None:
         p.orientation.x, p.orientation.y, p.orientation.z, p.orientation.w = _quaternion(rotation)
     return p
-
-
-# seconds the held sets of background_sets must span before the node tells whether the
-# person stays in place (ghost: auto): a walker leaves initialisation.STAY within about a
-# second, and a held second of walking can look like staying
-STAY_SPAN = 2.0
 
 
 class TrackerNode(Node):
@@ -627,24 +619,10 @@ class TrackerNode(Node):
         self._bg_images = backgrounds_from_sets(sets, method)
         self._estimated = [True] * len(self._cams)
         cfg = self._config
-        ghost, why = cfg.ghost, "as set"
         span = (held[-1][0] - held[0][0]) / 1e9
-        if ghost == "auto" and span < STAY_SPAN:
-            ghost = "background"
-            why = (
-                f"the held sets span {span:.2f} s, under {STAY_SPAN:g} s: too short to tell "
-                "whether the person stays in place"
-            )
-        elif ghost == "auto":
-            later = [sets[k] for k in sample_frames(len(sets), STAY_FRAMES) if k]
-            stays, moved = person_stays(
-                self._cams, sets[0], later, self._bg_images, cfg.background_threshold
-            )
-            ghost = "person" if stays else "background"
-            why = (
-                f"the person's foreground moved {moved} from the first held set at the median "
-                f"of {len(later)} sampled sets, {STAY} m or more is travel"
-            )
+        ghost, why = held_ghost(
+            cfg.ghost, self._cams, sets, span, self._bg_images, cfg.background_threshold
+        )
         self._config = replace(cfg, ghost=ghost)
         self.get_logger().info(
             f"backgrounds estimated from {len(sets)} sets ({METHODS[method]}); "
