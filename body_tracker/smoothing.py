@@ -5,9 +5,10 @@ The filter publishes each frame's estimate from that frame and the ones before i
 estimate jitters from frame to frame by the particles' spread.  Offline, where the whole
 sequence has been tracked, each joint coordinate can be averaged with its neighbours in
 time both ways: a Gaussian of ``sigma`` frames (``body-tracker track --smooth``), the
-sequence's ends held (mirrored samples would bend a trajectory that leaves the end
-moving).  Joints a model lacks (NaN in every frame) stay NaN; a joint missing in some
-frames is averaged over the frames that have it, and stays missing where it was.
+kernel's samples beyond either end of the sequence taking the end's value (within three
+sigmas of an end, a joint that moves there lags a little).  Joints a model lacks (NaN
+in every frame) stay NaN; a joint missing in some frames is averaged over the frames
+that have it, and stays missing where it was.
 
 A live node cannot do this without waiting for later frames, so the node publishes the
 unsmoothed estimates (README, *Offline commands*).
