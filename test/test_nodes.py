@@ -90,6 +90,10 @@ def nodes(tmp_path):
     n = Nodes(tmp_path)
     yield n
     n.stop()
+    # pytest shows this only for a failing test: what each node said last
+    for label in n.procs:
+        tail = n.log(label).splitlines()[-15:]
+        print(f"--- {label}.log, last {len(tail)} lines:", *tail, sep="\n")
 
 
 class Listener:
@@ -315,6 +319,9 @@ def test_replay_synchronizer_tracker_publish_stamped_poses(sequence, nodes, list
 
     # the tracker closes its CSV on shutdown: stop it, then compare with the truth
     nodes.stop()
+    sync_log = nodes.log("synchronizer")
+    for cam in cams:  # the replay publishes reliably: nothing it sends is lost on the way
+        assert f"{cam}/image_raw: subscribed reliable (every publisher offers it)" in sync_log
     result = read_joints(result_csv)
     assert len(result) == FRAMES
     ev = evaluate(result, read_joints(seq.truth_path))
@@ -493,6 +500,72 @@ def _image(stamp_ns: int, width=64, height=48, encoding="bgr8", data=None) -> Im
     m.step = width * 3
     m.data = bytes(width * height * 3) if data is None else data
     return m
+
+
+@pytest.mark.parametrize(
+    "mode, offered, asked",
+    [
+        ("auto", [], None),  # no publisher yet: subscribe when one comes
+        ("auto", ["reliable", "reliable"], "reliable"),
+        ("auto", ["reliable", "best_effort"], "best_effort"),
+        ("best_effort", ["reliable"], "best_effort"),
+        ("reliable", [], "reliable"),
+        ("reliable", ["best_effort"], "reliable"),  # asked for: it matches nothing, as told
+    ],
+)
+def test_input_reliability_follows_what_the_publishers_offer(mode, offered, asked):
+    from body_tracker.nodes.common import input_reliability
+
+    policy = {"reliable": ReliabilityPolicy.RELIABLE, "best_effort": ReliabilityPolicy.BEST_EFFORT}
+    got = input_reliability(mode, [policy[o] for o in offered])
+    assert got == (None if asked is None else policy[asked])
+    with pytest.raises(ValueError, match="not one of auto, best_effort, reliable"):
+        input_reliability("sometimes", [])
+
+
+def test_the_synchronizer_subscribes_as_reliably_as_its_publishers_offer(nodes, listener):
+    """Reliable where every publisher is, best effort where one is not, and again on a change.
+
+    A best-effort subscription to a reliable replay loses images when the subscriber or
+    the socket falls behind (UDP without shared memory, a busy machine): whole sets lost.
+    """
+    sets = listener.record(Image, "/synchronized/a/image_raw")
+    p = nodes.start("synchronizer", ros_param("cameras", ["a", "b"]))
+    best_effort = QoSProfile(depth=10, reliability=ReliabilityPolicy.BEST_EFFORT)
+    pubs = [
+        listener.node.create_publisher(Image, "/a/image_raw", 10),
+        listener.node.create_publisher(Image, "/b/image_raw", best_effort),
+    ]
+    said = {
+        "a": "a/image_raw: subscribed reliable (every publisher offers it)",
+        "b": "b/image_raw: subscribed best effort (a publisher offers nothing more)",
+    }
+    listener.wait_for(
+        lambda: all(line in nodes.log("synchronizer") for line in said.values()),
+        30,
+        "the synchronizer's subscriptions",
+        [p],
+    )
+    stamp = iter(range(0, 10**12, 33_333_333))
+
+    def sets_come(n: int, what: str) -> None:
+        goal = len(sets) + n
+        deadline = time.monotonic() + 30
+        while len(sets) < goal and time.monotonic() < deadline:
+            t = next(stamp)
+            for pub in pubs:
+                pub.publish(_image(t))
+            time.sleep(0.05)  # pacing: the cameras' frame rate
+        assert len(sets) >= goal, f"{what}: {len(sets)} sets"
+
+    sets_come(5, "reliable a, best-effort b")
+    # a best-effort driver joins a's topic: a reliable request would not match it
+    pubs.append(listener.node.create_publisher(Image, "/a/image_raw", best_effort))
+    again = "a/image_raw: subscribed best effort (a publisher offers nothing more) again"
+    listener.wait_for(lambda: again in nodes.log("synchronizer"), 30, "a's new subscription", [p])
+    sets_come(5, "after a's change")
+    nodes.stop()
+    assert "Traceback" not in nodes.log("synchronizer")
 
 
 def test_a_silent_camera_gives_no_sets_and_a_diagnostic(nodes, listener):

@@ -52,24 +52,53 @@ _TYPE_NAMES = {
 }
 
 
-def sensor_qos(depth: int = 10) -> QoSProfile:
-    """Best effort, volatile: matches reliable and best-effort camera drivers alike."""
+def volatile_qos(reliability: ReliabilityPolicy, depth: int) -> QoSProfile:
+    """Keep last ``depth``, volatile, with ``reliability``."""
     return QoSProfile(
         history=HistoryPolicy.KEEP_LAST,
         depth=depth,
-        reliability=ReliabilityPolicy.BEST_EFFORT,
+        reliability=reliability,
         durability=DurabilityPolicy.VOLATILE,
     )
+
+
+def sensor_qos(depth: int = 10) -> QoSProfile:
+    """Best effort, volatile: matches reliable and best-effort camera drivers alike."""
+    return volatile_qos(ReliabilityPolicy.BEST_EFFORT, depth)
+
+
+INPUT_RELIABILITY = ("auto", "best_effort", "reliable")
+
+
+def input_reliability(mode: str, offered) -> ReliabilityPolicy | None:
+    """The reliability to subscribe a camera topic with, given its publishers' (``offered``).
+
+    ``best_effort`` matches every publisher, but an image lost on the way (a busy
+    subscriber, UDP without room in its socket) loses its whole set; ``reliable`` loses
+    none and matches only reliable publishers.  ``auto`` asks reliable while every
+    publisher offers it (the replay node, a bag's playback, most drivers' default QoS)
+    and best effort once one does not (a sensor-data driver); None while the topic has
+    no publisher yet (subscribe when one appears).
+    """
+    if mode == "reliable":
+        return ReliabilityPolicy.RELIABLE
+    if mode == "best_effort":
+        return ReliabilityPolicy.BEST_EFFORT
+    if mode != "auto":
+        raise ValueError(
+            f"input reliability {mode!r} is not one of {', '.join(INPUT_RELIABILITY)}"
+        )
+    offered = list(offered)
+    if not offered:
+        return None
+    if all(r == ReliabilityPolicy.RELIABLE for r in offered):
+        return ReliabilityPolicy.RELIABLE
+    return ReliabilityPolicy.BEST_EFFORT
 
 
 def reliable_qos(depth: int = 10) -> QoSProfile:
     """What our nodes publish with: serves reliable and best-effort subscribers."""
-    return QoSProfile(
-        history=HistoryPolicy.KEEP_LAST,
-        depth=depth,
-        reliability=ReliabilityPolicy.RELIABLE,
-        durability=DurabilityPolicy.VOLATILE,
-    )
+    return volatile_qos(ReliabilityPolicy.RELIABLE, depth)
 
 
 class Parameters:

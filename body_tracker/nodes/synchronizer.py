@@ -2,9 +2,11 @@
 """The synchronizer node: time-aligned image sets from N cameras.
 
 Subscribes ``<input_prefix>/<camera>/image_raw`` for each name in ``cameras`` (three by
-default) with sensor-data QoS, matches them with the approximate-time policy of
-:mod:`body_tracker.timesync` (one image per camera, stamps within ``slop`` seconds,
-bounded queues, each image used once, sets never crossing in time) and republishes
+default), reliable while every publisher on the topic is and best effort otherwise
+(``input_reliability``, :func:`body_tracker.nodes.common.input_reliability`), matches
+them with the approximate-time policy of :mod:`body_tracker.timesync` (one image per
+camera, stamps within ``slop`` seconds, bounded queues, each image used once, sets
+never crossing in time) and republishes
 every set on ``<output_prefix>/<camera>/image_raw`` with one common stamp, so the
 tracker can join them exactly.  ``/diagnostics`` reports sets, drops per camera,
 incomplete instants and cameras that have gone silent.
@@ -30,6 +32,7 @@ import threading
 from diagnostic_msgs.msg import DiagnosticArray
 from rclpy.node import Node
 from rclpy.parameter import Parameter
+from rclpy.qos import ReliabilityPolicy
 from sensor_msgs.msg import Image
 
 from ..bag import ns_to_stamp, stamp_to_ns
@@ -37,15 +40,17 @@ from ..errors import InputError
 from ..timesync import ApproximateTimeSync, TimeJumpWatch
 from ..topics import SYNCHRONIZED, camera_topic
 from .common import (
+    INPUT_RELIABILITY,
     OK,
     WARN,
     OnceLog,
     Parameters,
     RateLimitedLog,
     diagnostic,
+    input_reliability,
     reliable_qos,
     run,
-    sensor_qos,
+    volatile_qos,
 )
 
 
@@ -118,6 +123,16 @@ class SynchronizerNode(Node):
             low=0,
             high=1000,
         )
+        self.input_mode = p.declare(
+            "input_reliability",
+            "auto",
+            "QoS reliability of the camera subscriptions: auto (reliable while every "
+            "publisher on the topic offers it, as the replay node and bag playback do; "
+            "best effort once one does not), best_effort (matches every driver; an image "
+            "lost on the way loses its set), reliable (loses none; matches only reliable "
+            "publishers)",
+            choices=INPUT_RELIABILITY,
+        )
         in_prefix = p.declare("input_prefix", "", "namespace of the camera image topics")
         out_prefix = p.declare(
             "output_prefix", SYNCHRONIZED, "namespace of the synchronized topics"
@@ -151,15 +166,51 @@ class SynchronizerNode(Node):
         self._subscribed_since = None
         if self.wait_for:
             self.create_timer(0.05, self._flush)
-        for i, topic in enumerate(self.inputs):
-            self.create_subscription(
-                Image, topic, lambda m, i=i: self._on_image(i, m), sensor_qos(queue)
-            )
+        self._subs: list = [None] * len(self.inputs)
+        self._reliability: list = [None] * len(self.inputs)  # what each subscription asks
+        self._incomplete_told = False
+        self._subscribe_inputs()
+        if self.input_mode == "auto":  # publishers come and go: follow what they offer
+            self.create_timer(0.5, self._subscribe_inputs)
         self.create_timer(1.0, self._diagnostics)
         self.get_logger().info(
             f"matching {', '.join(self.inputs)} within {slop * 1000:.1f} ms "
             f"-> {_topic(out_prefix, '<camera>')}"
         )
+
+    def _subscribe_inputs(self) -> None:
+        """Subscribe each camera topic with the reliability its publishers call for.
+
+        With ``input_reliability`` auto a topic without publishers is subscribed once one
+        appears, and a subscription is made again when what they offer changes (a
+        best-effort driver joins a reliable replay's topic); images in flight then are lost.
+        """
+        for i, topic in enumerate(self.inputs):
+            offered = (
+                [e.qos_profile.reliability for e in self.get_publishers_info_by_topic(topic)]
+                if self.input_mode == "auto"
+                else []
+            )
+            want = input_reliability(self.input_mode, offered)
+            if want is None or want == self._reliability[i]:
+                continue
+            if self._subs[i] is not None:
+                self.destroy_subscription(self._subs[i])
+            self._subs[i] = self.create_subscription(
+                Image,
+                topic,
+                lambda m, i=i: self._on_image(i, m),
+                volatile_qos(want, self._queue),
+            )
+            before, self._reliability[i] = self._reliability[i], want
+            if self.input_mode == "auto":
+                why = (
+                    "reliable (every publisher offers it)"
+                    if want == ReliabilityPolicy.RELIABLE
+                    else "best effort (a publisher offers nothing more)"
+                )
+                again = "" if before is None else " again: what its publishers offer changed"
+                self.get_logger().info(f"{topic}: subscribed {why}{again}")
 
     def _on_image(self, i: int, msg: Image) -> None:
         stamp = stamp_to_ns(msg.header.stamp)
@@ -303,6 +354,24 @@ class SynchronizerNode(Node):
                     f"{topic}: {what}; no sets can be formed without it (told once per "
                     "camera; /diagnostics keeps reporting it)"
                 )
+        if st.incomplete_instants and not self._incomplete_told:
+            self._incomplete_told = True
+            best_effort = [
+                t
+                for t, r in zip(self.inputs, self._reliability)
+                if r == ReliabilityPolicy.BEST_EFFORT
+            ]
+            self.get_logger().warning(
+                "an instant without a whole set: an image of it never came "
+                + (
+                    f"(a camera skipped a frame, or one of the best-effort subscriptions "
+                    f"{', '.join(best_effort)} lost it; input_reliability reliable keeps "
+                    "every image a reliable publisher sends)"
+                    if best_effort
+                    else "(a camera skipped a frame)"
+                )
+                + "; told once, /diagnostics counts them (incomplete_instants)"
+            )
         level, message = OK, f"{st.emitted} sets"
         if never or quiet:
             parts = (["no images yet on " + ", ".join(never)] if never else []) + (
