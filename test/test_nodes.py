@@ -27,6 +27,7 @@ rclpy = pytest.importorskip("rclpy")
 
 from diagnostic_msgs.msg import DiagnosticArray  # noqa: E402
 from geometry_msgs.msg import PoseArray, PoseStamped  # noqa: E402
+from rclpy.event_handler import PublisherEventCallbacks  # noqa: E402
 from rclpy.executors import SingleThreadedExecutor  # noqa: E402
 from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy  # noqa: E402
 from rosgraph_msgs.msg import Clock  # noqa: E402
@@ -559,8 +560,20 @@ def test_the_synchronizer_subscribes_as_reliably_as_its_publishers_offer(nodes, 
         assert len(sets) >= goal, f"{what}: {len(sets)} sets"
 
     sets_come(5, "reliable a, best-effort b")
+    pubs[0].publish(_image(next(stamp)))  # an instant b never sends: told once, with why
+    sets_come(3, "after the incomplete instant")
+    told = "of the best-effort subscriptions b/image_raw lost it"
+    listener.wait_for(lambda: told in nodes.log("synchronizer"), 10, "the incomplete set", [p])
     # a best-effort driver joins a's topic: a reliable request would not match it
-    pubs.append(listener.node.create_publisher(Image, "/a/image_raw", best_effort))
+    pubs.append(
+        listener.node.create_publisher(
+            Image,
+            "/a/image_raw",
+            best_effort,
+            # until the synchronizer follows, its reliable request does not match: expected
+            event_callbacks=PublisherEventCallbacks(incompatible_qos=lambda _event: None),
+        )
+    )
     again = "a/image_raw: subscribed best effort (a publisher offers nothing more) again"
     listener.wait_for(lambda: again in nodes.log("synchronizer"), 30, "a's new subscription", [p])
     sets_come(5, "after a's change")

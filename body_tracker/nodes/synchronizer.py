@@ -30,6 +30,7 @@ import collections
 import threading
 
 from diagnostic_msgs.msg import DiagnosticArray
+from rclpy.event_handler import SubscriptionEventCallbacks
 from rclpy.node import Node
 from rclpy.parameter import Parameter
 from rclpy.qos import ReliabilityPolicy
@@ -201,6 +202,13 @@ class SynchronizerNode(Node):
                 topic,
                 lambda m, i=i: self._on_image(i, m),
                 volatile_qos(want, self._queue),
+                # auto: a publisher this subscription cannot match is followed within the
+                # poll, not warned about by rclpy (reliable: its warning says what is wrong)
+                event_callbacks=(
+                    SubscriptionEventCallbacks(incompatible_qos=lambda _event: None)
+                    if self.input_mode == "auto"
+                    else None
+                ),
             )
             before, self._reliability[i] = self._reliability[i], want
             if self.input_mode == "auto":
@@ -354,7 +362,13 @@ class SynchronizerNode(Node):
                     f"{topic}: {what}; no sets can be formed without it (told once per "
                     "camera; /diagnostics keeps reporting it)"
                 )
-        if st.incomplete_instants and not self._incomplete_told:
+        # an instant left incomplete, not explained by an overflow or a camera never heard
+        if (
+            st.incomplete_instants
+            and not self._incomplete_told
+            and not self._overflow_told
+            and not never
+        ):
             self._incomplete_told = True
             best_effort = [
                 t
