@@ -106,7 +106,8 @@ class Listener:
         self.executor = SingleThreadedExecutor()
         self.executor.add_node(self.node)
         self.lock = threading.Lock()
-        self.received: dict = {}
+        self.received: dict = {}  # topic -> [(arrival, message)]
+        self.sent: dict = {}  # topic -> [when its publisher sent each message]
         self.subscriptions: dict = {}  # topic -> the subscription recording it
         self._thread = threading.Thread(target=self.executor.spin, daemon=True)
         self._thread.start()
@@ -120,15 +121,17 @@ class Listener:
         transient_local: bool = False,
     ) -> list:
         box = self.received.setdefault(topic, [])
+        sent = self.sent.setdefault(topic, [])
         qos = QoSProfile(depth=depth)
         if best_effort:
             qos.reliability = ReliabilityPolicy.BEST_EFFORT
         if transient_local:
             qos.durability = DurabilityPolicy.TRANSIENT_LOCAL
 
-        def keep(msg):
+        def keep(msg, info):
             with self.lock:
                 box.append((time.monotonic(), msg))
+                sent.append(info["source_timestamp"] / 1e9)  # the publisher's clock, seconds
 
         self.subscriptions[topic] = self.node.create_subscription(msg_type, topic, keep, qos)
         return box
@@ -382,7 +385,8 @@ def _arrivals(listener, nodes, seq, label, topic, **params) -> list:
     )  # discovery both ways before the first frame
     assert listener.call(f"/{label}/resume").success
     listener.wait_for(lambda: len(box) >= FRAMES, 60, f"{FRAMES} frames from {label}", [p])
-    return [t for t, _ in box]
+    # when the replay sent them: a busy test process takes them late, in a bunch
+    return list(listener.sent[topic])
 
 
 def _pace(times) -> float:
@@ -395,7 +399,7 @@ def _pace(times) -> float:
 def test_rate_two_takes_half_the_time_and_clock_is_published(sequence, nodes, listener):
     cam = sequence.cameras[0]
     clock = listener.record(Clock, "/clock", depth=1000)
-    # fps 5: 1.0 s of bag time from frame 2 to frame 7 (the first arrivals carry start-up latency)
+    # fps 5: 1.4 s of bag time from frame 0 to frame 7
     t1 = _arrivals(
         listener,
         nodes,
@@ -417,11 +421,13 @@ def test_rate_two_takes_half_the_time_and_clock_is_published(sequence, nodes, li
         rate=2.0,
         topic_prefix="fast",
     )
-    # the gap between frames as the median slope over all pairs of arrivals (Theil-Sen): an
-    # arrival delayed by a busy machine, and the ones that bunch up after it while the
-    # replay catches up with its schedule, change few of the long pairs' slopes; the
+    # the gap between frames as the median slope over all pairs of send times (Theil-Sen):
+    # a frame the replay sent late on a busy machine, and the ones that bunch up after it
+    # while it catches up with its schedule, change few of the long pairs' slopes; the
     # median of the single gaps could be taken over by a bunch
-    gap1, gap2 = _pace(t1[2:FRAMES]), _pace(t2[2:FRAMES])
+    # every frame from the first: the schedule starts when the first frame is ready (the
+    # first frames no longer come in a burst, making up for opening the source)
+    gap1, gap2 = _pace(t1[:FRAMES]), _pace(t2[:FRAMES])
     assert 0.16 < gap1 < 0.28, gap1  # 5 frames/s of bag time at rate 1
     assert 0.35 < gap2 / gap1 < 0.65, (gap1, gap2)
     # /clock carried the bag time while the slow replay played, monotonic, within the bag

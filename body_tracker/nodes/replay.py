@@ -299,11 +299,16 @@ class ReplayNode(Node):
             if not self._wait_for_subscribers():
                 return
             while True:
-                anchor = [time.monotonic(), self._first_ns]  # wall time of bag time anchor[1]
+                anchor: list = []  # [wall time of bag time anchor[1], anchor[1]]
                 for msg in self._source(self._first_ns):
                     pub = self.publishers_by_topic.get(msg.topic)
                     if pub is None:
                         continue
+                    if not anchor:
+                        # the schedule starts once the first message is ready: opening the
+                        # source and decoding its first frames would otherwise be made up for
+                        # by a burst of the frames after them
+                        anchor[:] = [time.monotonic(), self._first_ns]
                     if not self._wait_until(msg.log_time_ns, anchor):
                         return
                     self.bag_now_ns = msg.log_time_ns
