@@ -583,6 +583,18 @@ def test_the_synchronizer_subscribes_as_reliably_as_its_publishers_offer(nodes, 
     again = "a/image_raw: subscribed best effort (a publisher offers nothing more) again"
     listener.wait_for(lambda: again in nodes.log("synchronizer"), 30, "a's new subscription", [p])
     sets_come(5, "after a's change")
+    diags = listener.record(DiagnosticArray, "/diagnostics")
+
+    def subscriptions():
+        for _, arr in list(diags):
+            for st in arr.status:
+                v = {kv.key: kv.value for kv in st.values}
+                if "a.subscription" in v:
+                    return v["a.subscription"], v["b.subscription"]
+        return None
+
+    listener.wait_for(lambda: subscriptions() is not None, 10, "the synchronizer's diagnostics")
+    assert subscriptions() == ("best_effort", "best_effort")
     nodes.stop()
     assert "Traceback" not in nodes.log("synchronizer")
 

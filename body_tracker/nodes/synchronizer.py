@@ -329,7 +329,7 @@ class SynchronizerNode(Node):
             for topic, t in zip(self.inputs, seen)
             if t is not None and now - t > self.silent_after * 1e9
         ]
-        values = {
+        values: dict = {
             "sets": st.emitted,
             "incomplete_instants": st.incomplete_instants,
             "resets": jumps,
@@ -339,6 +339,12 @@ class SynchronizerNode(Node):
             "stray_images": strays,
             "problems": self.problems.total(),
         }
+        names = {
+            ReliabilityPolicy.RELIABLE: "reliable",
+            ReliabilityPolicy.BEST_EFFORT: "best_effort",
+        }
+        for cam, r in zip(self.cameras, self._reliability):
+            values[f"{cam}.subscription"] = names.get(r, "none yet")
         for cam, rec, drop, over, q in zip(
             self.cameras, st.received, st.dropped, st.overflow, queued
         ):
