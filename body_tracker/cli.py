@@ -35,7 +35,7 @@ from .background import RADIUS_SCALE
 from .body import MODEL_NAMES
 from .errors import InputError
 from .settings import TRACKER_SETTINGS, Setting, config_from, default
-from .smoothing import SMOOTH
+from .smoothing import BACKWARD, SMOOTH
 from .tracker import TrackerConfig
 
 PROG = "body-tracker"
@@ -228,6 +228,7 @@ def _cmd_track(args) -> int:
         passes=args.passes,
         background_estimate=args.background_estimate,
         smooth=args.smooth,
+        backward=args.backward == "on",
     )
     s = track(job)
     notes = ", ".join(f"{c}: {src}" for c, src in s.backgrounds.items())
@@ -235,6 +236,7 @@ def _cmd_track(args) -> int:
         f"tracked {s.frames} frames in {s.seconds:.1f} s ({s.fps:.2f} frames/s), "
         f"mean ESS {s.mean_ess:.1f}"
         + (f", {s.passes} passes" if s.passes > 1 else "")
+        + (", forward and backward" if s.backward else "")
         + (f"; backgrounds {notes}" if notes else "")
         + f"; wrote {args.out}"
     )
@@ -550,6 +552,17 @@ def build_parser() -> argparse.ArgumentParser:
         help=(
             "the written joints averaged over time, both ways, by a Gaussian of this many "
             f"frames (0: each frame's estimate as it is; default {SMOOTH:g})"
+        ),
+    )
+    t.add_argument(
+        "--backward",
+        choices=("on", "off"),
+        default="on" if BACKWARD else "off",
+        help=(
+            "on: the frames tracked again from the last back to the first (starting from "
+            "the forward estimate of the last), and each joint written as the two passes' "
+            "mean weighted by their particles' spread (about twice the time); off: the "
+            f"forward pass alone, as the node tracks (default {'on' if BACKWARD else 'off'})"
         ),
     )
     t.add_argument(

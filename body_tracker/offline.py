@@ -13,6 +13,11 @@ the scene stays in the temporal median.  From known joints the tracker holds tha
 as the person (``ghost: person``); a later pass instead starts again (automatically,
 with ``--init auto``) on the medians with the person masked out at the previous pass's
 estimates (:func:`_refined_backgrounds`), and the last pass gives the result.
+
+The backward pass (``--backward``, on by default; :func:`_backward_pass`): after the last
+pass, its frames are tracked again from the last back to the first, starting from the
+last pass's estimate of the last frame, and the joints written are the two passes'
+estimates combined frame by frame (:func:`smoothing.two_way`), then smoothed over time.
 """
 
 from __future__ import annotations
@@ -36,7 +41,7 @@ from .measurements import NEEDS_BACKGROUND
 from .mobo import MoboSequence
 from .overlay import draw_pose, eccentricity_plot
 from .paths import check_distinct_outputs, check_output_dir, check_output_file
-from .smoothing import SMOOTH, smooth_track
+from .smoothing import BACKWARD, SMOOTH, smooth_track, two_way
 from .tracker import FrameEstimate, Tracker, TrackerConfig
 
 REFINE_FRAMES = 49  # frames sampled for a background masked at a pass's estimates
@@ -73,18 +78,20 @@ class TrackJob:
     background_estimate: str = "auto"  # a missing background: ESTIMATES, or auto (_estimate)
     smooth: float = SMOOTH  # frames: the written joints' Gaussian over time (smoothing.py;
     # the node publishes each frame's estimate as it comes)
+    backward: bool = BACKWARD  # a backward pass over the frames, combined with the forward
 
 
 @dataclass
 class TrackSummary:
     frames: int
     seconds: float
-    fps: float
+    fps: float  # filter steps per second over all the passes (forward and backward)
     mean_ess: float
     backgrounds: dict = field(default_factory=dict)  # camera -> "bgImage" | "temporal median"
     check: str = ""  # the likelihood check's summary line (diagnostics with a reference)
     ghost: str = ""  # the ghost setting as decided (auto becomes person or background)
     passes: int = 1  # tracking passes made (the last one's estimates are the result)
+    backward: bool = False  # the last pass's frames were tracked back as well (--backward)
 
 
 def _initial_row(path: Path, start: int) -> tuple[np.ndarray, str]:
@@ -278,23 +285,24 @@ def track(job: TrackJob) -> TrackSummary:
             joints0, where = _initial_row(job.init, job.start)
         used = backgrounds if uses_background else None
         config = replace(job.config, ghost=_ghost(job, cameras, seq, used, source))
+        estimated = [source.get(c) in ESTIMATED for c in job.cameras]
         try:
             tracker = Tracker(
-                config,
-                cameras,
-                joints0,
-                used,
-                init_source=where,
-                estimated=[source.get(c) in ESTIMATED for c in job.cameras],
+                config, cameras, joints0, used, init_source=where, estimated=estimated
             )
         except ValueError as e:  # the body fit on a pose it cannot use
             raise InputError(f"{where}: cannot fit the body model to it ({e})") from None
-        run = _run_pass(job, tracker, seq, stop, outputs=last)
+        run = _run_pass(job, tracker, seq, list(range(job.start, stop)), outputs=last)
         seconds += run.seconds
         if not last:
             assert backgrounds is not None  # passes > 1 only with estimated backgrounds
             backgrounds, source = _refined_backgrounds(job, tracker, seq, run, backgrounds, source)
             continue
+        backward = None
+        if job.backward and len(run.frames) > 1:
+            backward = _backward_pass(job, config, cameras, used, estimated, seq, run)
+            seconds += backward.seconds
+        _write_result(job, run, _combined(run, backward))
         for cam, share, colour in zip(job.cameras, tracker.held_share, tracker.colour_ghosts):
             if share is not None:
                 by_colour = (
@@ -303,7 +311,7 @@ def track(job: TrackJob) -> TrackSummary:
                 source[cam] += (
                     f" ({share:.2f} of the initial silhouette held as the person{by_colour})"
                 )
-        steps = max(len(run.frames) - 1, 1) * passes
+        steps = max(len(run.frames) - 1, 1) * (passes + (backward is not None))
         summary = TrackSummary(
             frames=len(run.frames),
             seconds=seconds,
@@ -313,6 +321,7 @@ def track(job: TrackJob) -> TrackSummary:
             check=_check_summary(run.checks) if run.checks else "",
             ghost=config.ghost,
             passes=passes,
+            backward=backward is not None,
         )
     assert summary is not None  # passes >= 1
     return summary
@@ -320,30 +329,38 @@ def track(job: TrackJob) -> TrackSummary:
 
 @dataclass
 class _Pass:
-    frames: list  # frame indices tracked
+    frames: list  # frame indices tracked, in the order tracked
     rows: list  # (15, 3) joints per frame
     states: list  # the published states per frame
     ess: list
     seconds: float
     checks: list  # the likelihood check per frame (diagnostics with a reference)
+    spreads: list = field(default_factory=list)  # (15,) each joint's particle spread, m^2
+    pictures: list = field(default_factory=list)  # the views of each frame (--plots)
 
 
-def _run_pass(job: TrackJob, tracker: Tracker, seq: MoboSequence, stop: int, outputs: bool):
-    """Track frames ``job.start`` to ``stop``; with ``outputs``, write what the job asks for."""
+def _run_pass(
+    job: TrackJob, tracker: Tracker, seq: MoboSequence, order: list[int], outputs: bool
+) -> _Pass:
+    """Track the frames ``order`` in that order.
+
+    With ``outputs``, the pictures and diagnostics the job asks for (the joints are
+    written by :func:`_write_result`).
+    """
     for d in (job.overlays, job.plots) if outputs else ():
         if d is not None:
             Path(d).mkdir(parents=True, exist_ok=True)
     diag = open(job.diagnostics, "w") if outputs and job.diagnostics else None
     reference = _reference(job) if outputs and (job.plots is not None or diag) else None
     run = _Pass([], [], [], [], 0.0, [])
-    pictures = []
     try:
-        for k in range(job.start, stop):
+        for k in order:
             images = seq.frame(k)
             est = tracker.step(images)
             run.frames.append(k)
             run.rows.append(est.joints)
             run.states.append(est.state)
+            run.spreads.append(tracker.joint_spread())
             run.seconds += est.seconds
             if est.index:
                 run.ess.append(est.ess)
@@ -361,7 +378,7 @@ def _run_pass(job: TrackJob, tracker: Tracker, seq: MoboSequence, stop: int, out
                 if est.index:
                     img = eccentricity_plot({f"frame {k}": est.weights})
                     cv2.imwrite(str(Path(job.plots) / f"eccentricity_{k:05d}.png"), img)
-                pictures.append(
+                run.pictures.append(
                     plots.views(
                         images,
                         tracker.cameras,
@@ -372,7 +389,7 @@ def _run_pass(job: TrackJob, tracker: Tracker, seq: MoboSequence, stop: int, out
                     )
                 )
             if job.progress and (
-                est.index % 10 == 0 or k == stop - 1 or est.event or est.respread or est.searched
+                est.index % 10 == 0 or k == order[-1] or est.event or est.respread or est.searched
             ):
                 print(
                     f"frame {k}: ESS {est.ess:7.1f}  {est.seconds * 1000:7.1f} ms"
@@ -382,13 +399,59 @@ def _run_pass(job: TrackJob, tracker: Tracker, seq: MoboSequence, stop: int, out
     finally:
         if diag:
             diag.close()
-    if outputs:
-        rows = smooth_track(np.array(run.rows), job.smooth)
-        job.out.parent.mkdir(parents=True, exist_ok=True)
-        write_joints(job.out, run.frames, rows)
-        if job.plots is not None:
-            _write_plots(job, run.frames, rows, reference, pictures)
     return run
+
+
+def _backward_pass(
+    job: TrackJob, config: TrackerConfig, cameras, backgrounds, estimated, seq, forward: _Pass
+) -> _Pass:
+    """The frames of ``forward`` tracked again from its last frame back to its first.
+
+    The backward pass starts from the forward pass's estimate of the last frame (its
+    template, held ghost and mappings learnt there) and tracks the frames in reverse;
+    its random draws come from the seed's own second stream.
+    """
+    if job.progress:
+        print("backward pass", file=sys.stderr)
+    tracker = Tracker(
+        replace(config, seed=_backward_seed(config.seed)),
+        cameras,
+        forward.rows[-1],
+        backgrounds,
+        init_source=f"the forward pass's estimate of frame {forward.frames[-1]}",
+        estimated=estimated,
+    )
+    return _run_pass(job, tracker, seq, forward.frames[::-1], outputs=False)
+
+
+def _backward_seed(seed: int) -> int:
+    """The backward pass's seed: another stream than the forward pass's, fixed by it."""
+    return int(np.random.SeedSequence([seed, 2]).generate_state(1)[0] & 0x7FFFFFFF)
+
+
+def _combined(forward: _Pass, backward: _Pass | None) -> np.ndarray:
+    """(F, 15, 3) the joints of the frames in order.
+
+    The two passes combined (:func:`smoothing.two_way`), or the forward pass's alone.
+    """
+    rows = np.array(forward.rows)
+    if backward is None:
+        return rows
+    return two_way(
+        rows,
+        np.array(backward.rows[::-1]),
+        np.array(forward.spreads),
+        np.array(backward.spreads[::-1]),
+    )
+
+
+def _write_result(job: TrackJob, run: _Pass, rows: np.ndarray) -> None:
+    """The joints CSV (``rows`` smoothed over time) and the plots of a job's last pass."""
+    rows = smooth_track(rows, job.smooth)
+    job.out.parent.mkdir(parents=True, exist_ok=True)
+    write_joints(job.out, run.frames, rows)
+    if job.plots is not None:
+        _write_plots(job, run.frames, rows, _reference(job), run.pictures)
 
 
 def _refined_backgrounds(job: TrackJob, tracker: Tracker, seq, run: _Pass, backgrounds, source):

@@ -367,6 +367,17 @@ class Tracker:
             **watch,
         )
 
+    def joint_spread(self) -> np.ndarray:
+        """(15,) how widely the particles place each joint now.
+
+        The weighted mean squared distance (m^2) of the particles' joint from their
+        weighted mean joint; NaN where the model has no such joint.
+        """
+        w = self.filter.weights
+        joints = self.model.joint_positions(self.filter.states)  # (N, 15, 3)
+        centre = np.einsum("n,njk->jk", w, joints)
+        return np.einsum("n,nj->j", w, np.sum((joints - centre) ** 2, axis=-1))
+
     def _published(self, est):
         return est.mean if self.config.estimate == "mean" else est.best
 

@@ -9,7 +9,7 @@ import pytest
 
 from body_tracker.joints import read_joints
 from body_tracker.offline import TrackJob, track
-from body_tracker.smoothing import smooth_track
+from body_tracker.smoothing import smooth_track, two_way
 from body_tracker.synth import synthesize
 from body_tracker.tracker import TrackerConfig
 
@@ -49,23 +49,29 @@ def test_a_bad_sigma_is_refused(sigma):
         smooth_track(np.zeros((3, 15, 3)), sigma)
 
 
-@pytest.mark.slow
-def test_track_writes_the_smoothed_estimates(tmp_path):
-    """The written CSV is the frames' estimates smoothed; ``smooth`` 0 writes them as they are."""
+def _walk_job(tmp_path, out, **kw):
+    """An 8-frame synthetic walk and a quick job tracking it, the estimates unsmoothed."""
     seq = synthesize(tmp_path / "seq", frames=8, seed=2, subject="04002", walk="slowWalk")
     cfg = TrackerConfig(model="lower_body", particles=150, layers=1, seed=3, threads=1)
-    base = TrackJob(
+    job = TrackJob(
         mobo=Path(seq.root),
         subject="04002",
         walk="slowWalk",
         cameras=list(seq.cameras),
         calib=Path(seq.calibration_path),
         init=Path(seq.truth_path),
-        out=tmp_path / "raw.csv",
+        out=out,
         config=cfg,
         progress=False,
         smooth=0.0,
     )
+    return seq, replace(job, **kw)
+
+
+@pytest.mark.slow
+def test_track_writes_the_smoothed_estimates(tmp_path):
+    """The written CSV is the frames' estimates smoothed; ``smooth`` 0 writes them as they are."""
+    seq, base = _walk_job(tmp_path, tmp_path / "raw.csv")
     track(base)
     track(replace(base, out=tmp_path / "smooth.csv", smooth=1.5))
     raw, smooth = read_joints(tmp_path / "raw.csv"), read_joints(tmp_path / "smooth.csv")
@@ -74,3 +80,78 @@ def test_track_writes_the_smoothed_estimates(tmp_path):
         smooth.positions, smooth_track(raw.positions, 1.5), atol=2e-6, equal_nan=True
     )
     assert not np.allclose(smooth.positions, raw.positions, atol=1e-4, equal_nan=True)
+
+
+def test_two_way_weighs_each_joint_by_the_passes_spreads():
+    f = np.zeros((4, 2, 3))
+    b = np.ones((4, 2, 3))
+    assert np.allclose(two_way(f, b), 0.5)  # without spreads, the plain mean
+    vf = np.full((4, 2), 1.0)  # spreads wide enough that the passes agree (the gate: below)
+    vb = np.full((4, 2), 1.0)
+    vb[0, 0] = 3.0  # the backward pass is three times as spread: it counts a third as much
+    out = two_way(f, b, vf, vb)
+    assert (
+        np.allclose(out[0, 0], 0.25) and np.allclose(out[1:], 0.5) and np.allclose(out[0, 1], 0.5)
+    )
+    # a spread of zero (every particle on one joint) is floored, not an infinite weight
+    vf[2, 1] = 0.0
+    assert np.all(np.isfinite(two_way(f, b, vf, vb)))
+
+
+def test_two_way_takes_a_joint_one_pass_lacks_from_the_other():
+    f = np.zeros((3, 2, 3))
+    b = np.ones((3, 2, 3))
+    f[1, 0] = np.nan
+    b[:, 1] = np.nan
+    f[2, 1] = np.nan  # both lack it there
+    out = two_way(f, b, np.full((3, 2), 1.0), np.full((3, 2), 1.0))
+    assert np.allclose(out[1, 0], 1.0) and np.allclose(out[[0, 1], 1], 0.0)
+    assert np.all(np.isnan(out[2, 1])) and np.allclose(out[[0, 2], 0], 0.5)
+
+
+def test_two_way_refuses_passes_of_different_shapes():
+    with pytest.raises(ValueError, match="shape"):
+        two_way(np.zeros((3, 2, 3)), np.zeros((4, 2, 3)))
+
+
+@pytest.mark.slow
+def test_track_backward_runs_the_frames_back_and_combines_the_passes(tmp_path, capsys):
+    """``backward`` tracks the frames again from the last back to the first.
+
+    It starts from the forward estimate of the last frame and writes the two passes
+    combined; off, the forward pass alone is written.
+    """
+    seq, base = _walk_job(tmp_path, tmp_path / "forward.csv", backward=False)
+    track(base)
+    track(replace(base, out=tmp_path / "both.csv", backward=True, progress=True))
+    log = capsys.readouterr().err
+    back = log[log.index("backward pass") :]
+    frames = [
+        int(line.split()[1].rstrip(":"))
+        for line in back.splitlines()[1:]
+        if line.startswith("frame ")
+    ]
+    assert frames[0] == 7 and frames[-1] == 0 and frames == sorted(frames, reverse=True), back
+    fwd, both = read_joints(tmp_path / "forward.csv"), read_joints(tmp_path / "both.csv")
+    truth = read_joints(seq.truth_path)
+    assert np.array_equal(fwd.frames, both.frames)
+    known = np.isfinite(fwd.positions)
+    # the first frame: the forward pass is sure of the initial pose, so it decides
+    assert np.nanmax(np.abs(both.row(0) - truth.row(0))) < 0.02
+    # the last frame: the backward pass starts from the forward estimate there
+    assert np.nanmax(np.abs(both.row(7) - fwd.row(7))) < 0.02
+    # in between, the backward pass moves the written joints
+    assert not np.allclose(both.positions[known], fwd.positions[known], atol=1e-4)
+
+
+def test_two_way_keeps_the_forward_pass_where_the_passes_hold_different_modes():
+    f = np.zeros((3, 2, 3))
+    b = np.zeros((3, 2, 3))
+    b[:, 0, 0] = [0.01, 0.2, 0.39]  # 0.2 m apart is five sigmas of 0.04 m: another mode
+    var = np.full((3, 2), 0.02**2)  # each pass's spread 0.02 m, sum of variances 0.04^2 / 2
+    out = two_way(f, b, var, var)
+    assert np.allclose(out[0, 0], [0.005, 0, 0])  # close: the mean
+    assert np.allclose(out[1:, 0], 0.0)  # apart: the forward pass's
+    assert np.allclose(out[:, 1], 0.0)
+    # the gate is the squared distance against the sum of the variances
+    assert np.allclose(two_way(f, b, var, var, gate=200.0)[1, 0], [0.1, 0, 0])
