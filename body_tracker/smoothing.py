@@ -72,15 +72,15 @@ def two_way(
     ``forward`` and ``backward`` (F, J, 3) are the two passes' estimates of the same
     frames, in frame order.  With the passes' particle spreads ``var_forward`` and
     ``var_backward`` (F, J: the weighted mean squared distance of the particles' joint
-    from the estimate, m^2), each joint is their inverse-variance weighted mean: the
-    pass that is surer of a joint at a frame counts more (the Gaussian form of
-    two-filter smoothing; Briers, Doucet and Maskell 2010), each spread floored at
-    ``VAR_FLOOR``.  Where the two estimates of a joint lie further apart than ``gate``
-    times the sum of their spreads (squared distance; 16: four standard deviations),
-    the passes hold different modes (one has lost that limb) and a mean of the two
-    would be neither: the forward pass's estimate is kept there, the one that started
-    from the given initial pose.  Without spreads, the plain mean.  A joint one pass
-    lacks takes the other's value; one both lack stays NaN.
+    from their weighted mean, m^2; :meth:`Tracker.joint_spread`), each joint is their
+    inverse-variance weighted mean: the pass that is surer of a joint at a frame counts
+    more (the Gaussian form of two-filter smoothing; Briers, Doucet and Maskell 2010),
+    each spread floored at ``VAR_FLOOR``.  Where the two estimates of a joint lie
+    further apart than ``gate`` times the sum of their spreads (squared distance; 16:
+    four standard deviations), the passes hold different modes (one has lost that limb)
+    and a mean of the two would be neither: the forward pass's estimate is kept there,
+    the one that started from the given initial pose.  Without spreads, the plain mean.
+    A joint one pass lacks takes the other's value; one both lack stays NaN.
     """
     f, b = np.asarray(forward, float), np.asarray(backward, float)
     if f.shape != b.shape:
