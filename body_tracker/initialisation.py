@@ -50,7 +50,7 @@ import cv2
 import numpy as np
 
 from .background import person_masks
-from .body import JOINT_NAMES, BodyShape, build_model
+from .body import ANKLE_HEIGHT, JOINT_NAMES, BodyShape, build_model
 from .camera import Camera
 from .errors import InputError
 from .shape import foreground
@@ -111,6 +111,18 @@ class AutoInit:
     score: float  # intersection over union of model and foreground, mean over views
     facing: str  # how the front was told from the back: "travel", "feet" or "search"
     hull: Hull
+
+    @property
+    def ground_height(self) -> float:
+        """The lower ankle's height for the ground contact prior of a tracker started here.
+
+        The hull's floor plus the ankle's height over the sole: the stature is measured
+        from that floor, so the body of that stature stands on it.  Not the found pose's
+        own lower ankle: where the hull reaches below the soles (its cone under a foot,
+        down to z = 0), the stature is too tall by as much, and a floor at the soles
+        would hold that body up by as much again.
+        """
+        return self.hull.floor + ANKLE_HEIGHT * self.stature
 
 
 def solid(mask: np.ndarray, close_px: int | None = None, dilate_px: int = 1) -> np.ndarray:

@@ -108,10 +108,11 @@ def _initial_row(path: Path, start: int) -> tuple[np.ndarray, str]:
 
 
 def _auto_initial(job: TrackJob, cameras, seq: MoboSequence, backgrounds, stop: int):
-    """Return the initial pose found automatically, with a note of where it came from.
+    """The initial pose found automatically, a note of where it came from, its floor.
 
     The initial pose found from the first frame's foreground (and the frames up to
-    ``TRAVEL_FRAMES`` and ``LONG_TRAVEL_FRAMES`` later for the direction of travel).
+    ``TRAVEL_FRAMES`` and ``LONG_TRAVEL_FRAMES`` later for the direction of travel), and
+    the ground contact prior's height for it (:attr:`AutoInit.ground_height`).
     """
     from .initialisation import auto_initialise
 
@@ -133,9 +134,8 @@ def _auto_initial(job: TrackJob, cameras, seq: MoboSequence, backgrounds, stop: 
             f"{a.facing}), model/foreground overlap {a.score:.2f}",
             file=sys.stderr,
         )
-    return check_pose(
-        a.joints, "the auto initialisation"
-    ), f"auto initialisation of frame {job.start}"
+    where = f"auto initialisation of frame {job.start}"
+    return check_pose(a.joints, "the auto initialisation"), where, a.ground_height
 
 
 def _person_stays(job: TrackJob, cameras, seq: MoboSequence, backgrounds) -> tuple[bool, str]:
@@ -279,8 +279,9 @@ def track(job: TrackJob) -> TrackSummary:
         last = p == passes - 1
         if passes > 1 and job.progress:
             print(f"pass {p + 1} of {passes}", file=sys.stderr)
+        ground = None  # the ground prior's height: from the initial pose (GroundContact.of)
         if auto:
-            joints0, where = _auto_initial(job, cameras, seq, backgrounds, stop)
+            joints0, where, ground = _auto_initial(job, cameras, seq, backgrounds, stop)
         else:
             joints0, where = _initial_row(job.init, job.start)
         used = backgrounds if uses_background else None
@@ -288,7 +289,13 @@ def track(job: TrackJob) -> TrackSummary:
         estimated = [source.get(c) in ESTIMATED for c in job.cameras]
         try:
             tracker = Tracker(
-                config, cameras, joints0, used, init_source=where, estimated=estimated
+                config,
+                cameras,
+                joints0,
+                used,
+                init_source=where,
+                estimated=estimated,
+                ground_height=ground,
             )
         except ValueError as e:  # the body fit on a pose it cannot use
             raise InputError(f"{where}: cannot fit the body model to it ({e})") from None
@@ -300,7 +307,7 @@ def track(job: TrackJob) -> TrackSummary:
             continue
         backward = None
         if job.backward and len(run.frames) > 1:
-            backward = _backward_pass(job, config, cameras, used, estimated, seq, run)
+            backward = _backward_pass(job, config, cameras, used, estimated, seq, run, tracker)
             seconds += backward.seconds
         _write_result(job, run, _combined(run, backward))
         for cam, share, colour in zip(job.cameras, tracker.held_share, tracker.colour_ghosts):
@@ -403,14 +410,24 @@ def _run_pass(
 
 
 def _backward_pass(
-    job: TrackJob, config: TrackerConfig, cameras, backgrounds, estimated, seq, forward: _Pass
+    job: TrackJob,
+    config: TrackerConfig,
+    cameras,
+    backgrounds,
+    estimated,
+    seq,
+    forward: _Pass,
+    forward_tracker: Tracker,
 ) -> _Pass:
     """The frames of ``forward`` tracked again from its last frame back to its first.
 
     The backward pass starts from the forward pass's estimate of the last frame (its
     template, held ghost and mappings learnt there) and tracks the frames in reverse;
-    its random draws come from the seed's own second stream.
+    its random draws come from the seed's own second stream.  Its ground contact prior
+    keeps the forward pass's floor (where the initial pose stands, better known than
+    wherever the last frame's lower ankle is).
     """
+    ground = forward_tracker.ground
     if job.progress:
         print("backward pass", file=sys.stderr)
     tracker = Tracker(
@@ -420,6 +437,7 @@ def _backward_pass(
         backgrounds,
         init_source=f"the forward pass's estimate of frame {forward.frames[-1]}",
         estimated=estimated,
+        ground_height=None if ground is None else ground.height,
     )
     return _run_pass(job, tracker, seq, forward.frames[::-1], outputs=False)
 

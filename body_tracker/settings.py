@@ -646,7 +646,8 @@ SETTINGS: tuple[Setting, ...] = (
         "ground_sigma",
         float,
         0.05,
-        "metres: the lower ankle stays near its height above the floor z = 0 (0 or inf: off)",
+        "metres: the lower ankle stays near its height over the floor: z = 0, or where the "
+        "initial pose stands where its lower ankle is over 3 cm off that height (0 or inf: off)",
         "ground_sigma",
         low=0.0,
         high=math.inf,

@@ -185,7 +185,15 @@ class Tracker:
         *,
         init_source: str = "initial pose",
         estimated: list[bool] | None = None,
+        ground_height: float | None = None,
     ):
+        """A tracker of the person in ``initial_joints`` (the first frame's pose).
+
+        ``ground_height``: the lower ankle's height for the ground contact prior
+        (:class:`GroundContact`; another pass over the same sequence keeps the first
+        pass's floor, the automatic start gives its hull's); by default from the
+        initial pose (:meth:`GroundContact.of`).
+        """
         config.validate()
         if not cameras:
             raise InputError("no cameras given")
@@ -207,7 +215,9 @@ class Tracker:
             where=init_source,
             limits=config.joint_limits,
         )
-        self.ground = GroundContact.of(self.model, config.ground_sigma)
+        self.ground = GroundContact.of(
+            self.model, config.ground_sigma, self.initial_state, ground_height
+        )
         # the arm posture prior assumes walking arms: the walking model's (the full model is
         # for other motion, where arms reach and wave)
         self.arms = (
@@ -658,6 +668,9 @@ silhouette would hold the wrong pixels), else ``background``. A tracker
 told ``auto`` and nothing more (the node) takes it as ``background``.
 """
 
+# metres: an initial pose's lower ankle this far from its height over z = 0 stands on
+# another floor (GroundContact)
+FLOOR_TOLERANCE = 0.03
 PRIORS = ("ground", "arms")  # the priors log_likelihood adds to the merged measurements
 
 
@@ -665,25 +678,46 @@ PRIORS = ("ground", "arms")  # the priors log_likelihood adds to the merged meas
 class GroundContact:
     """The ground contact prior.
 
-    A walking person stands on the floor: the lower ankle stays at its height above
-    the floor z = 0 of the calibration's world frame (0.039 of stature, Winter's
-    anthropometry: the ankle joint's height over the sole).  The log-prior of a state is
-    -(z_ankle - h)^2 / (2 sigma^2) for the lower of the two ankles (the calves' far ends).
+    A walking person stands on the floor: the lower ankle stays at a height h over it.
+    The log-prior of a state is -(z_ankle - h)^2 / (2 sigma^2) for the lower of the two
+    ankles (the calves' far ends).  h is ``ANKLE_HEIGHT`` of stature (0.039, Winter's
+    anthropometry: the ankle joint's height over the sole) over the calibration's z = 0,
+    unless the initial pose's lower ankle stands more than ``FLOOR_TOLERANCE`` off that
+    height: then the floor is where the initial pose stands, and h is that ankle's
+    height.  A treadmill's belt, a stage or a calibration board laid on the floor put
+    the sole centimetres above or below z = 0, and a prior that pulls the stance ankle
+    down to z = 0 straightens its knee; within the tolerance, the initial pose's own
+    error (a keypoint's, a hand-made pose's) and the ankle's anatomical spread say
+    nothing about the floor.  The automatic start gives its hull's floor instead
+    (:attr:`~body_tracker.initialisation.AutoInit.ground_height`).
 
-    Assumed: the world frame's z = 0 is the floor, and one foot is on it (walking,
-    standing; not a jump, stairs or a person lying down).
+    Assumed: one foot is on the floor in the initial pose and every later frame (walking,
+    standing; not a jump, stairs or a person lying down), and the floor is level.
     """
 
     calves: tuple  # limb indices of the two calves
-    height: float  # metres above the floor
+    height: float  # metres: the lower ankle's z
     sigma: float
 
     @classmethod
-    def of(cls, model, sigma: float):
+    def of(cls, model, sigma: float, state: np.ndarray | None = None, height=None):
+        """The prior of ``model``, its height from ``state`` (the initial pose) or given.
+
+        ``height``: the lower ankle's z (another pass of the same person on the same
+        floor); else the lower ankle of ``state`` where it is more than
+        ``FLOOR_TOLERANCE`` off the height over z = 0.
+        """
         calves = tuple(i for i, n in enumerate(model.limb_names) if n.endswith("_calf"))
         if not (0 < sigma < np.inf) or len(calves) != 2 or "z" not in model.dof_names:
             return None
-        return cls(calves, ANKLE_HEIGHT * model.shape.stature, float(sigma))
+        if height is None:
+            height = ANKLE_HEIGHT * model.shape.stature
+            if state is not None:
+                geom = model.limb_geometry(np.asarray(state, dtype=float)[None])
+                ankle = float(np.min(geom.end[0, list(calves), 2]))
+                if abs(ankle - height) > FLOOR_TOLERANCE:
+                    height = ankle
+        return cls(calves, float(height), float(sigma))
 
     def log_prior(self, geom) -> np.ndarray:
         low = np.min(geom.end[:, list(self.calves), 2], axis=1)

@@ -116,8 +116,9 @@
     view_weights: true
     # occlusion: test samples for self-occlusion; false: ignore it
     occlusion: true
-    # ground_sigma: metres: the lower ankle stays near its height above the floor z = 0 (0 or inf: off) [0,
-    # inf]
+    # ground_sigma: metres: the lower ankle stays near its height over the floor: z = 0, or where the
+    # initial pose stands where its lower ankle is over 3 cm off that height (0 or inf: off)
+    # [0, inf]
     ground_sigma: 0.05
     # arm_sigma: radians: the arms swing in opposition about their initial pose (walking model; 0 or inf:
     # off) [0, inf]

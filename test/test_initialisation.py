@@ -103,6 +103,31 @@ def test_a_start_keeps_both_feet_near_the_floor():
     assert not feet_grounded(model, state, Hull(hull.points, -FOOT_LIFT - 0.1, 1.75))
 
 
+def test_an_automatic_start_stands_on_its_hulls_floor():
+    """The ground prior's height for a found start: the hull's floor plus the ankle's height.
+
+    The stature is measured from the hull's floor, so the ground is there too, whether
+    the hull's lowest voxels lie on z = 0 or on a raised floor.
+    """
+    from body_tracker.body import ANKLE_HEIGHT
+    from body_tracker.initialisation import AutoInit
+
+    model = build_model("full", BodyShape.from_stature(1.7))
+    state = model.neutral_state()
+    for floor in (0.0, 0.3):
+        found = AutoInit(
+            joints=model.joint_positions(state[None])[0],
+            state=state,
+            model=model,
+            stature=1.7,
+            yaw=0.0,
+            score=1.0,
+            facing="travel",
+            hull=Hull(points=np.zeros((1, 3)), floor=floor, top=floor + 1.7),
+        )
+        assert found.ground_height == pytest.approx(floor + ANKLE_HEIGHT * 1.7)
+
+
 def test_a_start_keeps_both_thighs_hanging():
     """A standing or walking start has both thighs within THIGH_TILT of straight down.
 

@@ -1,12 +1,13 @@
 # SPDX-License-Identifier: BSD-3-Clause
 """Priors a person obeys (the ground) and loss detection with recovery (issue 8)."""
 
+from conftest import tsai_camera
 import numpy as np
 import pytest
 
 from body_tracker.body import ANKLE_HEIGHT, JOINT_NAMES, build_model
 from body_tracker.errors import InputError
-from body_tracker.tracker import GroundContact, TrackerConfig
+from body_tracker.tracker import FLOOR_TOLERANCE, GroundContact, Tracker, TrackerConfig
 
 
 def test_ground_contact_penalises_a_floating_or_sinking_body():
@@ -31,6 +32,40 @@ def test_ground_contact_penalises_a_floating_or_sinking_body():
         TrackerConfig(ground_sigma=-1.0).validate()
     with pytest.raises(InputError, match="joint_limits"):
         TrackerConfig(joint_limits="loose").validate()
+
+
+def test_ground_contact_stands_where_the_initial_pose_stands():
+    """A treadmill's belt or a stage: the floor is the initial pose's, not z = 0."""
+    model = build_model("full", limits="anatomical")
+    s = model.neutral_state()
+    raised = s.copy()
+    raised[model.dof_index("z")] += 0.08  # on a belt 8 cm above the calibration's z = 0
+    g = GroundContact.of(model, 0.05, raised)
+    assert g.height == pytest.approx(ANKLE_HEIGHT * model.shape.stature + 0.08, abs=1e-9)
+    lp = g.log_prior(model.limb_geometry(np.stack([raised, s])))
+    assert lp[0] == pytest.approx(0.0, abs=1e-12)  # standing on the belt costs nothing
+    np.testing.assert_allclose(lp[1], -0.5 * (0.08 / 0.05) ** 2, rtol=1e-6)
+    # a foot lifted in the initial pose: the other (lower) ankle gives the floor
+    lifted = raised.copy()
+    lifted[model.dof_index("right_knee_flexion")] = 1.0
+    assert GroundContact.of(model, 0.05, lifted).height == pytest.approx(g.height, abs=1e-9)
+    # an ankle within the tolerance of its height over z = 0: the pose's own error
+    near = s.copy()
+    near[model.dof_index("z")] += 0.8 * FLOOR_TOLERANCE
+    nominal = ANKLE_HEIGHT * model.shape.stature
+    assert GroundContact.of(model, 0.05, near).height == pytest.approx(nominal)
+    low = s.copy()
+    low[model.dof_index("z")] -= 1.5 * FLOOR_TOLERANCE  # a floor below z = 0
+    assert GroundContact.of(model, 0.05, low).height == pytest.approx(
+        nominal - 1.5 * FLOOR_TOLERANCE, abs=1e-9
+    )
+    # another pass of the same person keeps the first pass's floor
+    assert GroundContact.of(model, 0.05, s, height=g.height).height == g.height
+    # the tracker takes it from its initial joints
+    joints = model.joint_positions(raised[None])[0]
+    config = TrackerConfig(model="full", measurements=("edge",), particles=10, threads=1)
+    tr = Tracker(config, [tsai_camera()], joints)
+    assert tr.ground.height == pytest.approx(g.height, abs=2e-3)
 
 
 def test_loss_rule_counts_views():

@@ -115,15 +115,29 @@ def test_two_way_refuses_passes_of_different_shapes():
 
 
 @pytest.mark.slow
-def test_track_backward_runs_the_frames_back_and_combines_the_passes(tmp_path, capsys):
+def test_track_backward_runs_the_frames_back_and_combines_the_passes(
+    tmp_path, capsys, monkeypatch
+):
     """``backward`` tracks the frames again from the last back to the first.
 
-    It starts from the forward estimate of the last frame and writes the two passes
-    combined; off, the forward pass alone is written.
+    It starts from the forward estimate of the last frame, on the forward pass's floor,
+    and writes the two passes combined; off, the forward pass alone is written.
     """
+    from body_tracker import offline
+
+    made = []
+
+    class Recorded(offline.Tracker):
+        def __init__(self, *args, **kwargs):
+            super().__init__(*args, **kwargs)
+            made.append(self)
+
     seq, base = _walk_job(tmp_path, tmp_path / "forward.csv", backward=False)
     track(base)
+    monkeypatch.setattr(offline, "Tracker", Recorded)
     track(replace(base, out=tmp_path / "both.csv", backward=True, progress=True))
+    forward_tracker, backward_tracker = made
+    assert backward_tracker.ground.height == forward_tracker.ground.height
     log = capsys.readouterr().err
     back = log[log.index("backward pass") :]
     frames = [

@@ -211,6 +211,7 @@ class TrackerNode(Node):
         self._config, self._cams, self._bg_images = config, cams, bg_images
         self._estimated = [False] * len(cams)  # per camera: background estimated from the sets
         self._joints0 = joints0
+        self._ground_height = None  # the ground prior's: the initial pose's, or auto's hull
         self._auto_sets: list = []  # the first sets, held while the auto initialisation waits
 
         def new_tracker():
@@ -224,6 +225,7 @@ class TrackerNode(Node):
                     self._bg_images,
                     init_source=where,
                     estimated=self._estimated,
+                    ground_height=self._ground_height,
                 )
             except ValueError as e:  # the body fit on a pose it cannot use
                 raise InputError(f"{where}: cannot fit the body model to it ({e})") from None
@@ -681,9 +683,10 @@ class TrackerNode(Node):
                 config=cfg,
             )
             self._joints0 = check_pose(found.joints, "the auto initialisation")
+            self._ground_height = found.ground_height
             self.tracker = self._new_tracker()
         except (InputError, ValueError) as e:  # no person found yet: try the next sets
-            self._joints0 = None
+            self._joints0 = self._ground_height = None
             self.get_logger().warning(f"auto initialisation failed ({e}); trying the next sets")
             return
         self.get_logger().info(
