@@ -700,6 +700,16 @@ SETTINGS: tuple[Setting, ...] = (
         "shape",
         choices=SHAPES,
     ),
+    Setting(
+        "torso_scale",
+        float,
+        1.0,
+        "the torso's radii (width and depth) times this over the stature proportions "
+        "(1: the proportions; more for a person whose trunk is wider)",
+        "torso_scale",
+        low=0.5,
+        high=2.0,
+    ),
     # -- loss detection and recovery (recovery.py) ------------------------------------------
     Setting(
         "recovery",

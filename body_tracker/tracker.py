@@ -120,6 +120,7 @@ class TrackerConfig:
     target_ess: float = default("target_ess")
     islands: int = default("islands")
     shape: str = default("shape")
+    torso_scale: float = default("torso_scale")
 
     def __post_init__(self) -> None:
         self.measurements = tuple(self.measurements) or default_measurements(self.model)
@@ -215,6 +216,13 @@ class Tracker:
             where=init_source,
             limits=config.joint_limits,
         )
+        if config.torso_scale != 1.0:
+            self.model = with_radius_scale(
+                self.model,
+                [config.torso_scale if lb.kind == "torso" else 1.0 for lb in self.model.limbs],
+                torso=not config.legs_only,
+                limits=config.joint_limits,
+            )
         self.ground = GroundContact.of(
             self.model, config.ground_sigma, self.initial_state, ground_height
         )

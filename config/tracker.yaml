@@ -135,6 +135,9 @@
     # shape: limb radii: stature proportions, or fit to the first frame's silhouettes (needs
     # backgrounds) (one of stature, fit)
     shape: stature
+    # torso_scale: the torso's radii (width and depth) times this over the stature proportions (1: the
+    # proportions; more for a person whose trunk is wider) [0.5, 2]
+    torso_scale: 1.0
     # recovery: detect a lost person (body off the foreground in most views) and search again around the
     # foreground
     recovery: true

@@ -149,3 +149,28 @@ def test_fit_with_backgrounds_but_no_background_measurement(three_cameras):
     tr = Tracker(cfg, three_cameras, joints, bgs)
     tr.step(frames)
     assert tr.shape_fit is not None and tr.background_pyramids is None
+
+
+def test_torso_scale_widens_the_torso_only(three_cameras):
+    """``torso_scale`` multiplies the torso's radii and nothing else: limbs, pose, joints kept."""
+    model = build_model("full")
+    state = _standing(model)
+    joints = model.joint_positions(state[None])[0]
+
+    def tracker(scale):
+        cfg = TrackerConfig(model="full", particles=10, measurements=("edge",), torso_scale=scale)
+        return Tracker(cfg, three_cameras, joints)
+
+    plain, wide = tracker(1.0), tracker(1.3)
+    g0 = plain.model.limb_geometry(plain.initial_state[None])
+    g1 = wide.model.limb_geometry(wide.initial_state[None])
+    torso = plain.model.limb_names.index("torso")
+    expect = np.where(np.arange(len(plain.model.limbs)) == torso, 1.3, 1.0)[:, None]
+    np.testing.assert_allclose(g1.radii0, g0.radii0 * expect)
+    np.testing.assert_allclose(g1.radii1, g0.radii1 * expect)
+    np.testing.assert_allclose(g1.end, g0.end)
+    np.testing.assert_allclose(wide.initial_state, plain.initial_state)
+    from body_tracker.errors import InputError
+
+    with pytest.raises((InputError, ValueError), match="torso_scale"):
+        TrackerConfig(torso_scale=0.1).validate()
