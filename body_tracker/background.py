@@ -49,6 +49,9 @@ from .fitting import fit_body, fit_pose
 from .projection import project_limbs
 
 RADIUS_SCALE = 1.6
+# foreground: some channel of the frame differs from the background by more than this share
+# of the intensity range (nu of thesis §2.2.3; the background_threshold setting's default)
+FOREGROUND_THRESHOLD = 0.08
 COLOUR_BINS = 16  # per channel, of the colour models of :func:`colour_ghost`
 GHOST_COLOUR = 0.7  # P(person | colour) of a background pixel above which it shows the person
 EXTREMITY_M = {"calf": 0.16, "forearm": 0.11, "head": 0.08}  # disc radius at the far end, metres
@@ -174,7 +177,10 @@ def masked_median(frames: list, masks: np.ndarray, rows_per_chunk: int = 64, min
 
 
 def ghost_fraction(
-    background: np.ndarray, frames: list, cores: np.ndarray, threshold: float = 0.12
+    background: np.ndarray,
+    frames: list,
+    cores: np.ndarray,
+    threshold: float = FOREGROUND_THRESHOLD,
 ) -> float:
     """Mean over frames of the share of ``cores`` (F, H, W) the background explains."""
     shares = []
@@ -399,7 +405,7 @@ def estimate_background(
     *,
     radius_scale: float = RADIUS_SCALE,
     margin_px: float | None = None,
-    threshold: float = 0.12,
+    threshold: float = FOREGROUND_THRESHOLD,
     min_seen: int = 1,
     indices=None,
 ) -> MaskedBackground:
@@ -456,7 +462,7 @@ def write_backgrounds(
     count: int = 25,
     model_name: str = "full",
     radius_scale: float = RADIUS_SCALE,
-    threshold: float = 0.12,
+    threshold: float = FOREGROUND_THRESHOLD,
     overwrite: bool = False,
 ) -> list[CameraBackground]:
     """Estimate and write the backgrounds of a sequence with the person present.

@@ -92,7 +92,7 @@ import cv2
 import numpy as np
 
 from . import kernels
-from .background import ColourGhost
+from .background import FOREGROUND_THRESHOLD, ColourGhost
 from .projection import (
     LimbProjection,
     Sampling,
@@ -196,7 +196,10 @@ def _gradient_scale(img: np.ndarray) -> np.ndarray:
 
 
 def estimate_gain(
-    frame: Pyramid, reference: Pyramid, threshold: float = 0.12, level: int = EXPOSURE_LEVEL
+    frame: Pyramid,
+    reference: Pyramid,
+    threshold: float = FOREGROUND_THRESHOLD,
+    level: int = EXPOSURE_LEVEL,
 ) -> np.ndarray:
     """Per-channel gain (C,) of a frame against its reference (see the module docstring).
 
@@ -243,7 +246,10 @@ def estimate_contrast(
 
 
 def estimate_exposure(
-    frame: Pyramid, reference: Pyramid, threshold: float = 0.12, level: int = EXPOSURE_LEVEL
+    frame: Pyramid,
+    reference: Pyramid,
+    threshold: float = FOREGROUND_THRESHOLD,
+    level: int = EXPOSURE_LEVEL,
 ) -> Exposure:
     """Gain and contrast of a frame against its reference (estimate_gain, estimate_contrast)."""
     return Exposure(
@@ -267,7 +273,7 @@ class CameraFrame:
         self,
         pyramid: Pyramid,
         background: Pyramid | None = None,
-        threshold: float = 0.12,
+        threshold: float = FOREGROUND_THRESHOLD,
         exposure: str = "thesis",
         reference: Pyramid | None = None,
         held: np.ndarray | None = None,
@@ -714,7 +720,7 @@ def warm_up(
     names=MEASUREMENTS,
     sampling: Sampling | None = None,
     occlusion: bool = True,
-    threshold: float = 0.12,
+    threshold: float = FOREGROUND_THRESHOLD,
 ) -> None:
     """Load (or compile) the sample loops that ``names`` use.
 

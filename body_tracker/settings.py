@@ -40,6 +40,7 @@ from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
+from .background import FOREGROUND_THRESHOLD
 from .body import JOINT_LIMITS, MODEL_NAMES
 from .errors import InputError
 from .likelihood import DEFAULT_LAMBDAS
@@ -584,7 +585,7 @@ SETTINGS: tuple[Setting, ...] = (
     Setting(
         "background_threshold",
         float,
-        0.12,
+        FOREGROUND_THRESHOLD,
         "background subtraction threshold (nu of §2.2.3) on intensities in [0, 1]",
         "background_threshold",
         low=0.0,

@@ -42,6 +42,7 @@ from dataclasses import dataclass, field, replace
 import cv2
 import numpy as np
 
+from .background import FOREGROUND_THRESHOLD
 from .body import BodyModel, build_model
 from .camera import Camera
 from .kernels import C1X, C1Y, C2X, C2Y, P0X, P0Y
@@ -184,7 +185,7 @@ def fit_shape(
     cameras: list,
     images: list,
     backgrounds: list,
-    threshold: float = 0.12,
+    threshold: float = FOREGROUND_THRESHOLD,
 ) -> ShapeFit:
     """Fit a radius scale per limb to the silhouettes of one frame with the person at a known pose.
 

@@ -96,7 +96,7 @@
     # (0, inf]
     outlier_z: 2.0
     # background_threshold: background subtraction threshold (nu of §2.2.3) on intensities in [0, 1] (0, 1)
-    background_threshold: 0.12
+    background_threshold: 0.08
     # exposure: gain: frames brought to the background's (or first frame's) exposure before measuring;
     # thesis: measured as they are (one of gain, thesis)
     exposure: gain

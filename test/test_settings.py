@@ -104,6 +104,27 @@ def _as_cli(s, value):
     return [s.flag, ",".join(value) if s.kind is list else str(value)]
 
 
+def test_the_foreground_threshold_has_one_default():
+    """Every function that thresholds the foreground defaults to the setting's value."""
+    import inspect
+
+    from body_tracker import background, measurements, shape
+
+    functions = (
+        background.ghost_fraction,
+        background.estimate_background,
+        background.write_backgrounds,
+        measurements.estimate_gain,
+        measurements.estimate_exposure,
+        measurements.CameraFrame.__init__,
+        measurements.warm_up,
+        shape.fit_shape,
+    )
+    for fn in functions:
+        got = inspect.signature(fn).parameters["threshold"].default
+        assert got == default("background_threshold"), fn.__qualname__
+
+
 def test_no_options_give_the_default_config():
     assert tracker_config(build_parser().parse_args(TRACK)) == TrackerConfig()
 
