@@ -11,7 +11,7 @@ from capture import footage, import_capture
 import numpy as np
 import pytest
 
-from body_tracker.background import write_backgrounds
+from body_tracker.background import FOREGROUND_THRESHOLD, write_backgrounds
 from body_tracker.calibration import load_calibration
 from body_tracker.fitting import fit_body
 from body_tracker.joints import read_joints, write_joints
@@ -37,10 +37,11 @@ def test_fitted_widths_match_the_silhouettes(capture):
 
     Bounds: after the fit, each limb's (left and right pooled) silhouette / model width,
     the median over views of each view's median, within 0.8-1.25 where six scan lines
-    count and the fit did not stop at its limits (measured 0.99-1.00: thighs, calves, head,
-    forearms; the upper arms, whose silhouettes merge with the torso's, read 0.6 and stop
-    at 0.8); before it, the head and calves at least 15 % narrower than the person
-    (measured 1.56 and 1.23).
+    count and the fit did not stop at its limits (measured 0.97-1.13: thighs 1.13, calves,
+    head, forearms and soles 0.97-1.03; the upper arms, whose silhouettes merge with the
+    torso's, give 3 lines and are left as they are); before it, the head and calves at
+    least 15 % narrower than the person (measured 1.69 and 1.32).  The silhouettes are
+    the fit's own: the foreground at the default threshold.
     """
     s, joints = capture
     cams = load_calibration(s.calibration_path).select(s.cameras)
@@ -49,7 +50,8 @@ def test_fitted_widths_match_the_silhouettes(capture):
     model, state = fit_body("full", joints, limits="anatomical")
     fit = fit_shape(model, state, cams, images, bgs)
     fitted = with_radius_scale(model, fit.scale, limits="anatomical")
-    masks = [foreground(i, b, 0.12) for i, b in zip(images, bgs)]
+    # the silhouettes by the fit's own rule (its default threshold)
+    masks = [foreground(i, b, FOREGROUND_THRESHOLD) for i, b in zip(images, bgs)]
 
     names = model.limb_names
 
