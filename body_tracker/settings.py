@@ -284,6 +284,20 @@ def default_velocity(model: str) -> float:
 LIMB_SEARCH = {"full": "arms"}
 
 
+# The islands by body model where ``islands`` is 0: the full model's likelihood has
+# near-equal modes on real footage (the capture's runs of different seeds take different
+# paths, and the mean of two runs beats either), and two islands of its particles, their
+# estimate the mean of the two, track it better at the same particles and time (README,
+# "Beyond the thesis"); the walking models keep one filter, with which the synthetic suite
+# was measured.
+ISLANDS = {"full": 2}
+
+
+def default_islands(model: str) -> int:
+    """The number of islands where ``islands`` is 0."""
+    return ISLANDS.get(model, 1)
+
+
 def default_limb_search(model: str) -> str:
     """The limb search's chains (recovery.LIMB_SEARCHES) where ``limb_search`` is auto."""
     return LIMB_SEARCH.get(model, "off")
@@ -685,11 +699,13 @@ SETTINGS: tuple[Setting, ...] = (
     Setting(
         "islands",
         int,
-        1,
+        0,
         "particles in this many groups that never mix, each resampled and weighed as a "
-        "filter of its own; the estimate is their mean (1: one filter)",
+        "filter of its own; the estimate is their mean (1: one filter; 0: by model, "
+        + ", ".join(f"{m} {v}" for m, v in ISLANDS.items())
+        + ", the others 1)",
         "islands",
-        low=1,
+        low=0,
         high=64,
     ),
     Setting(

@@ -68,6 +68,7 @@ from .recovery import (
 from .settings import (
     check_config,
     default,
+    default_islands,
     default_limb_search,
     default_measurements,
     default_particles,
@@ -118,7 +119,7 @@ class TrackerConfig:
     threads: int = default("threads")
     temper: float = default("temper")  # 0: by model (settings.default_temper)
     target_ess: float = default("target_ess")
-    islands: int = default("islands")
+    islands: int = default("islands")  # 0: by model (settings.default_islands)
     shape: str = default("shape")
     torso_scale: float = default("torso_scale")
 
@@ -135,12 +136,19 @@ class TrackerConfig:
         """The power of the likelihood in the final weights (filter.py)."""
         return float(self.temper) if self.temper > 0 else default_temper(self.model)
 
+    @property
+    def effective_islands(self) -> int:
+        """The number of islands of the filter (filter.py); by model, at most one a particle."""
+        if self.islands > 0:
+            return int(self.islands)
+        return min(default_islands(self.model), self.effective_particles)
+
     def validate(self) -> None:
         """Refuse bad values with a message naming the setting."""
         check_config(self)
-        if self.islands > self.effective_particles:
+        if self.effective_islands > self.effective_particles:
             raise InputError(
-                f"islands: {self.islands} is more than the particles "
+                f"islands: {self.effective_islands} is more than the particles "
                 f"({self.effective_particles}); each island needs one at least"
             )
         unknown = [m for m in self.lambdas if m not in MEASUREMENTS]
@@ -248,7 +256,7 @@ class Tracker:
             anneal_scale=config.anneal_scale,
             temper=config.effective_temper,
             target_ess=config.target_ess,
-            islands=config.islands,
+            islands=config.effective_islands,
         )
         self.mappings = {
             m: DynamicGaussian(

@@ -189,7 +189,7 @@ def test_unwritable_output(seq, tmp_path):
         ("--loss-support", "1.5"),
         ("--exposure", "auto"),
         ("--joint-limits", "loose"),
-        ("--islands", "0"),
+        ("--islands", "-1"),
     ],
 )
 def test_bad_tracker_settings_name_the_setting(seq, tmp_path, option, value):

@@ -204,6 +204,18 @@ def test_particles_zero_is_the_models_own_count():
     assert settings.setting("particles").default == 0
 
 
+def test_islands_zero_is_the_models_own_count():
+    """0 islands: two for the full model (near-equal modes on real footage), one otherwise."""
+    assert TrackerConfig(model="full").effective_islands == settings.ISLANDS["full"] == 2
+    for model in ("walking", "lower_body", "single_limb"):
+        assert TrackerConfig(model=model).effective_islands == 1
+    assert TrackerConfig(model="full", islands=1).effective_islands == 1
+    assert settings.setting("islands").default == 0
+    assert TrackerConfig(model="full", particles=1).effective_islands == 1  # one a particle
+    with pytest.raises(InputError, match=r"islands: 2 is more than the particles \(1\)"):
+        TrackerConfig(model="full", particles=1, islands=2).validate()
+
+
 def test_ranges_and_choices():
     s = settings.setting("survival")
     assert s.range_text() == "(0, 1]" and s.check(1.0) == 1.0
