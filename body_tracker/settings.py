@@ -286,10 +286,11 @@ LIMB_SEARCH = {"full": "arms"}
 
 # The islands by body model where ``islands`` is 0: the full model's likelihood has
 # near-equal modes on real footage (the capture's runs of different seeds take different
-# paths, and the mean of two runs beats either), and two islands of its particles, their
-# estimate the mean of the two, track it better at the same particles and time (README,
-# "Beyond the thesis"); the walking models keep one filter, with which the synthetic suite
-# was measured.
+# paths, and the mean of two runs beats either).  Two islands of its particles, each
+# pass's estimate the mean of the two, make the forward and backward passes that `track`
+# combines better at the same particles and time; the forward pass alone (what the node
+# publishes) stays within its seeds' spread (README, "Both passes, the options once
+# more").  The walking models keep one filter, with which the synthetic suite was measured.
 ISLANDS = {"full": 2}
 
 
