@@ -285,7 +285,11 @@ def track(job: TrackJob) -> TrackSummary:
         else:
             joints0, where = _initial_row(job.init, job.start)
         used = backgrounds if uses_background else None
-        config = replace(job.config, ghost=_ghost(job, cameras, seq, used, source))
+        config = replace(
+            job.config,
+            ghost=_ghost(job, cameras, seq, used, source),
+            islands=job.config.islands_for(both_ways=job.backward),  # settings.ISLANDS_BOTH_WAYS
+        )
         estimated = [source.get(c) in ESTIMATED for c in job.cameras]
         try:
             tracker = Tracker(

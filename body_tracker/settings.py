@@ -284,19 +284,21 @@ def default_velocity(model: str) -> float:
 LIMB_SEARCH = {"full": "arms"}
 
 
-# The islands by body model where ``islands`` is 0: the full model's likelihood has
-# near-equal modes on real footage (the capture's runs of different seeds take different
-# paths, and the mean of two runs beats either).  Two islands of its particles, each
-# pass's estimate the mean of the two, make the forward and backward passes that `track`
-# combines better at the same particles and time; the forward pass alone (what the node
-# publishes) stays within its seeds' spread (README, "Both passes, the options once
-# more").  The walking models keep one filter, with which the synthetic suite was measured.
-ISLANDS = {"full": 2}
+# The islands where ``islands`` is 0, by body model, for a run tracked both ways (`track`
+# with its backward pass, smoothing.two_way): the full model's likelihood has near-equal
+# modes on real footage (the capture's runs of different seeds take different paths, and
+# the mean of two runs beats either).  Islands of its particles, each pass's estimate
+# their mean, make the two passes combine better at the same particles and time, while
+# each pass on its own tracks worse (an island holds fewer particles): the forward pass
+# alone, which is what the node publishes and ``track --backward off`` writes, keeps one
+# filter (README, "Both passes, the options once more").  The walking models keep one
+# filter, with which the synthetic suite was measured.
+ISLANDS_BOTH_WAYS = {"full": 3}
 
 
-def default_islands(model: str) -> int:
-    """The number of islands where ``islands`` is 0."""
-    return ISLANDS.get(model, 1)
+def default_islands(model: str, both_ways: bool = False) -> int:
+    """The number of islands where ``islands`` is 0 (``both_ways``: with a backward pass)."""
+    return ISLANDS_BOTH_WAYS.get(model, 1) if both_ways else 1
 
 
 def default_limb_search(model: str) -> str:
@@ -702,9 +704,10 @@ SETTINGS: tuple[Setting, ...] = (
         int,
         0,
         "particles in this many groups that never mix, each resampled and weighed as a "
-        "filter of its own; the estimate is their mean (1: one filter; 0: by model, "
-        + ", ".join(f"{m} {v}" for m, v in ISLANDS.items())
-        + ", the others 1)",
+        "filter of its own; the estimate is their mean (1: one filter; 0: 1, but tracked "
+        "both ways (track's backward pass) "
+        + ", ".join(f"the {m} model {v}" for m, v in ISLANDS_BOTH_WAYS.items())
+        + ")",
         "islands",
         low=0,
         high=64,

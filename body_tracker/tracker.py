@@ -119,7 +119,7 @@ class TrackerConfig:
     threads: int = default("threads")
     temper: float = default("temper")  # 0: by model (settings.default_temper)
     target_ess: float = default("target_ess")
-    islands: int = default("islands")  # 0: by model (settings.default_islands)
+    islands: int = default("islands")  # 0: by model and passes (settings.default_islands)
     shape: str = default("shape")
     torso_scale: float = default("torso_scale")
 
@@ -138,10 +138,14 @@ class TrackerConfig:
 
     @property
     def effective_islands(self) -> int:
-        """The number of islands of the filter (filter.py); by model, at most one a particle."""
+        """The number of islands of the filter (filter.py) tracking one way."""
+        return self.islands_for(both_ways=False)
+
+    def islands_for(self, both_ways: bool) -> int:
+        """The islands of a run tracked one way or both (by model; at most one a particle)."""
         if self.islands > 0:
             return int(self.islands)
-        return min(default_islands(self.model), self.effective_particles)
+        return min(default_islands(self.model, both_ways), self.effective_particles)
 
     def validate(self) -> None:
         """Refuse bad values with a message naming the setting."""

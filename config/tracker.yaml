@@ -130,8 +130,8 @@
     # [0, 1]
     target_ess: 0.0
     # islands: particles in this many groups that never mix, each resampled and weighed as a filter of
-    # its own; the estimate is their mean (1: one filter; 0: by model, full 2, the others 1)
-    # [0, 64]
+    # its own; the estimate is their mean (1: one filter; 0: 1, but tracked both ways (track's
+    # backward pass) the full model 3) [0, 64]
     islands: 0
     # shape: limb radii: stature proportions, or fit to the first frame's silhouettes (needs
     # backgrounds) (one of stature, fit)

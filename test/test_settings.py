@@ -204,14 +204,19 @@ def test_particles_zero_is_the_models_own_count():
     assert settings.setting("particles").default == 0
 
 
-def test_islands_zero_is_the_models_own_count():
-    """0 islands: two for the full model (near-equal modes on real footage), one otherwise."""
-    assert TrackerConfig(model="full").effective_islands == settings.ISLANDS["full"] == 2
+def test_islands_zero_is_the_models_own_count_tracked_both_ways():
+    """0 islands: one tracking one way; tracked both ways the full model's own count."""
+    assert settings.ISLANDS_BOTH_WAYS["full"] == 3
+    assert TrackerConfig(model="full").effective_islands == 1  # the node: forward only
+    assert TrackerConfig(model="full").islands_for(both_ways=True) == 3
     for model in ("walking", "lower_body", "single_limb"):
+        assert TrackerConfig(model=model).islands_for(both_ways=True) == 1
         assert TrackerConfig(model=model).effective_islands == 1
-    assert TrackerConfig(model="full", islands=1).effective_islands == 1
+    assert TrackerConfig(model="full", islands=2).islands_for(both_ways=False) == 2
+    assert TrackerConfig(model="full", islands=1).islands_for(both_ways=True) == 1
     assert settings.setting("islands").default == 0
-    assert TrackerConfig(model="full", particles=1).effective_islands == 1  # one a particle
+    one = TrackerConfig(model="full", particles=1)
+    assert one.islands_for(both_ways=True) == 1  # one a particle
     with pytest.raises(InputError, match=r"islands: 2 is more than the particles \(1\)"):
         TrackerConfig(model="full", particles=1, islands=2).validate()
 

@@ -114,6 +114,29 @@ def test_two_way_refuses_passes_of_different_shapes():
         two_way(np.zeros((3, 2, 3)), np.zeros((4, 2, 3)))
 
 
+def test_track_takes_the_models_islands_for_both_ways_only(tmp_path, monkeypatch):
+    """``islands`` 0: a run tracked both ways takes settings.ISLANDS_BOTH_WAYS, one way 1."""
+    from body_tracker import offline, settings
+
+    monkeypatch.setitem(settings.ISLANDS_BOTH_WAYS, "lower_body", 2)
+    islands = []
+
+    class Recorded(offline.Tracker):
+        def __init__(self, *args, **kwargs):
+            super().__init__(*args, **kwargs)
+            islands.append(self.filter.islands)
+
+    monkeypatch.setattr(offline, "Tracker", Recorded)
+    _, base = _walk_job(tmp_path, tmp_path / "forward.csv", backward=False, frames=3)
+    track(base)
+    assert islands == [1]
+    track(replace(base, out=tmp_path / "both.csv", backward=True))
+    assert islands == [1, 2, 2]  # the forward pass and the backward one
+    set_by_user = replace(base.config, islands=3)
+    track(replace(base, out=tmp_path / "three.csv", backward=False, config=set_by_user))
+    assert islands[-1] == 3
+
+
 @pytest.mark.slow
 def test_track_backward_runs_the_frames_back_and_combines_the_passes(
     tmp_path, capsys, monkeypatch
