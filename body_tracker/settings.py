@@ -206,15 +206,16 @@ def _number(v: float) -> str:
 def default_measurements(model: str) -> tuple[str, ...]:
     """The measurements used when none are named.
 
-    walking: the thesis's four and coverage (the two-sided silhouette holds the arms and
-    survives a light drop behind a pole on the synthetic stress suite; README,
-    "Accuracy"); full: the thesis's four (coverage read worse on the real capture); the
-    others edge and background (coverage would nearly double their cost per particle for
-    little gain).
+    walking and full: the thesis's four and coverage (the two-sided silhouette holds the
+    arms and survives a light drop behind a pole on the synthetic stress suite, README,
+    "Accuracy"; on the real capture, with the full model's islands and the backward
+    pass, it keeps stacked legs and an arm inside the torso from costing nothing, README,
+    "Coverage for the full model"); the others edge and background (coverage would nearly
+    double their cost per particle for little gain).
     """
-    if model == "walking":
+    if model in ("walking", "full"):
         return tuple(THESIS_MEASUREMENTS) + ("coverage",)
-    return tuple(THESIS_MEASUREMENTS) if model == "full" else ("edge", "background")
+    return ("edge", "background")
 
 
 # The final weights' power by body model where ``temper`` is 0: the full model (arms that
@@ -552,7 +553,7 @@ SETTINGS: tuple[Setting, ...] = (
         list,
         (),
         "subset of " + ", ".join(MEASUREMENTS) + " (empty: the thesis's four and "
-        "coverage for walking, the four for full, else edge and background; the node "
+        "coverage for walking and full, else edge and background; the node "
         "leaves out background and coverage while 'backgrounds' is empty)",
         "measurements",
         choices=MEASUREMENTS,

@@ -75,8 +75,8 @@
     # it) or root (the whole body shifted) (one of leg, root)
     stance_method: leg
     # measurements: subset of edge, ridge, background, template, coverage (empty: the thesis's four and
-    # coverage for walking, the four for full, else edge and background; the node leaves out
-    # background and coverage while 'backgrounds' is empty)
+    # coverage for walking and full, else edge and background; the node leaves out background
+    # and coverage while 'backgrounds' is empty)
     measurements: []
     # lambda_edge: lambda of the edge likelihood (§3.1.3) (0, 1)
     lambda_edge: 0.9
