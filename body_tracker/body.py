@@ -18,9 +18,15 @@ Four models share one set of joints and limbs:
   (§4.5.1 "tracking modulo arms": the head stops the legs creeping up the body);
   ``torso=False`` gives the legs alone with a pelvis block.
 - ``single_limb``: one calf whose root is the knee (§4.1).
-- ``full``: 3-DOF hips and shoulders for motion other than walking, and a foot with
+- ``full``: 3-DOF hips and shoulders for motion other than walking, a foot with
   a 1-DOF ankle on each calf (:func:`foot_segment`): the foot's pixels are then the
-  model's, not clutter that pulls the calf's far end.
+  model's, not clutter that pulls the calf's far end; and, with ``spine=True`` (the
+  setting ``spine``, off by default: the thesis's rigid torso, which the synthetic
+  renderer draws), a 2-DOF spine halfway up the torso (:data:`SPINE_AT`), so that the
+  chest (the torso's upper half, with the neck and the shoulders) bends forward, back
+  and sideways over the lower half, as a person does who reaches, leans or balances on
+  one leg (a rigid torso then stays too upright, and the neck, head and shoulders miss
+  the lean).
 
 Forward kinematics is vectorised over particles: every function takes states of
 shape (N, D) and loops only over the (few) joints.
@@ -28,7 +34,7 @@ shape (N, D) and loops only over the (few) joints.
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 
 import numpy as np
 
@@ -273,6 +279,11 @@ class BodyModel:
         self._chain_arrays: tuple | None = None
         self._frames: tuple | None = None
 
+    @property
+    def has_spine(self) -> bool:
+        """The full model's spine joint (build_model's ``spine``)."""
+        return any(j.name == "spine" for j in self.joints)
+
     def __repr__(self) -> str:
         return f"BodyModel({self.name!r}, dof={self.dim}, limbs={len(self.limbs)})"
 
@@ -428,6 +439,10 @@ _LIMITS = {
     # the thesis's model has no feet: the clinical range (dorsiflexion 20 deg, plantar
     # flexion 50 deg), a little wider
     "ankle_flexion": (-0.9, 0.5),
+    # nor a spine: the thoracolumbar spine's clinical range (flexion 80 deg, extension
+    # 25 deg, lateral bend 35 deg each way), a little wider
+    "spine_flexion": (-0.5, 1.4),
+    "spine_lateral": (-0.7, 0.7),
 }
 
 # Ranges a person obeys.  ``full`` (any motion): the active ranges of motion of the
@@ -506,8 +521,8 @@ class _Builder:
         )
         return len(self.joints) - 1
 
-    def limb(self, name, kind, joint, direction, extent=(0.0, 1.0), far_scale=1.0):
-        length, r0, r1 = self.shape.segments[name]
+    def limb(self, name, kind, joint, direction, extent=(0.0, 1.0), far_scale=1.0, segment=None):
+        length, r0, r1 = self.shape.segments[name] if segment is None else segment
         direction = np.asarray(direction, dtype=float)
         direction = direction / np.linalg.norm(direction)
         self.limbs.append(
@@ -600,18 +615,33 @@ def _foot(b: _Builder, side: str):
     )
 
 
+# The full model's spine: where along the torso (pelvis to the base of the neck) it bends.
+SPINE_AT = 0.5
+
 HEAD_EXTENT = (0.25, 0.9)  # chin to near the crown, as fractions of base of neck -> crown
 HEAD_FAR_SCALE = 0.8
 
 
-def _torso_and_head(b: _Builder, root: int):
+def _torso_and_head(b: _Builder, root: int, spine: bool = False) -> np.ndarray | None:
+    """The torso, the neck and the head; with ``spine``, the spine joint too.
+
+    With ``spine`` the torso's limb is its lower half and the neck hangs from the spine
+    joint (its degrees of freedom and the chest's limb come last: :func:`_chest`).
+    Returns the spine joint's offset from the root (None without one).
+    """
     tdir = np.asarray(b.shape.torso_direction, dtype=float)
     tlen = b.shape.segments["torso"][0]
-    b.limb("torso", "torso", root, tdir)
+    chest = None
+    if spine:
+        chest = tdir * tlen * SPINE_AT
+        b.limb("torso", "torso", root, tdir, extent=(0.0, SPINE_AT))
+        b.joint("spine", "root", chest, [])
+    else:
+        b.limb("torso", "torso", root, tdir)
     neck = b.joint(
         "neck",
-        "root",
-        tdir * tlen,
+        "root" if chest is None else "spine",
+        tdir * tlen - (0.0 if chest is None else chest),
         [
             (_Y, b.dof("neck_flexion", limits=b.limits["neck_flexion"])),
             (-_X, b.dof("neck_lateral", limits=b.limits["neck_lateral"])),
@@ -626,9 +656,32 @@ def _torso_and_head(b: _Builder, root: int):
     b.limb("head", "head", neck, _Z, extent=HEAD_EXTENT, far_scale=HEAD_FAR_SCALE)
     b.key("thorax", neck)
     b.key("head", neck, [0.0, 0.0, b.shape.segments["head"][0]])
+    return chest
 
 
-def _arms(b: _Builder, root: int, shoulder_dofs: int):
+def _chest(b: _Builder) -> None:
+    """The spine joint's flexion and lateral bend, and the chest's limb on it.
+
+    Added after every other degree of freedom and limb, which keep their indices.  The
+    chest is the torso's upper half, its radii those of the torso there, unless the
+    shape gives a segment of its own (a fitted shape, :func:`shape.with_radius_scale`).
+    """
+    i = [j.name for j in b.joints].index("spine")
+    axes = (
+        (_Y, b.dof("spine_flexion", limits=b.limits["spine_flexion"])),
+        (-_X, b.dof("spine_lateral", limits=b.limits["spine_lateral"])),
+    )
+    b.joints[i] = replace(b.joints[i], axes=axes)
+    tlen, r0, r1 = b.shape.segments["torso"]
+    if "chest" in b.shape.segments:
+        length, c0, c1 = b.shape.segments["chest"]
+    else:
+        length, c0, c1 = tlen * (1.0 - SPINE_AT), r0 + SPINE_AT * (r1 - r0), r1
+    b.limb("chest", "torso", i, b.shape.torso_direction, segment=(length, c0, c1))
+
+
+def _arms(b: _Builder, root: int, shoulder_dofs: int, chest: np.ndarray | None = None):
+    """The arms, their shoulders on the root or, ``chest`` its offset, on the spine joint."""
     for side, sign in (("right", -1.0), ("left", 1.0)):
         axes = [(-_Y, b.dof(f"{side}_shoulder_flexion", limits=b.limits["shoulder_flexion"]))]
         if shoulder_dofs == 3:
@@ -644,7 +697,12 @@ def _arms(b: _Builder, root: int, shoulder_dofs: int):
                     b.dof(f"{side}_shoulder_rotation", limits=b.limits["shoulder_rotation"]),
                 )
             )
-        sh = b.joint(f"{side}_shoulder", "root", b.shape.offsets[f"{side}_shoulder"], axes)
+        sh = b.joint(
+            f"{side}_shoulder",
+            "root" if chest is None else "spine",
+            b.shape.offsets[f"{side}_shoulder"] - (0.0 if chest is None else chest),
+            axes,
+        )
         upper = b.shape.segments[f"{side}_upper_arm"][0]
         el = b.joint(
             f"{side}_elbow",
@@ -665,11 +723,13 @@ def build_model(
     *,
     torso: bool = True,
     limits: str = "thesis",
+    spine: bool = False,
 ) -> BodyModel:
     """Build a body model by name.
 
     Build one of MODEL_NAMES over ``shape`` (average proportions if omitted) with the
-    joint ranges ``limits`` (JOINT_LIMITS, see :func:`joint_limits`).
+    joint ranges ``limits`` (JOINT_LIMITS, see :func:`joint_limits`).  ``spine``: the
+    full model's spine (the others have none; the setting ``spine``, off by default).
     """
     shape = shape or BodyShape.from_stature()
     b = _Builder(shape, joint_limits(name, limits))
@@ -686,13 +746,16 @@ def build_model(
         if name == "lower_body" and not torso:
             b.limb("pelvis", "pelvis", root, _Z)
         _legs(b, root, 3 if name == "full" else 1)
+        chest = None
         if name != "lower_body" or torso:
-            _torso_and_head(b, root)
+            chest = _torso_and_head(b, root, spine and name == "full")
         if name != "lower_body":
-            _arms(b, root, 3 if name == "full" else 1)
+            _arms(b, root, 3 if name == "full" else 1, chest)
         if name == "full":  # last: the other limbs and degrees of freedom keep their indices
             for side in ("right", "left"):
                 _foot(b, side)
+            if chest is not None:
+                _chest(b)
     else:
         raise ValueError(f"unknown body model {name!r}; expected one of {', '.join(MODEL_NAMES)}")
     model_name = name if (name != "lower_body" or torso) else "lower_body_legs"

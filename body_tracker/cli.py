@@ -305,12 +305,16 @@ def _cmd_urdf(args) -> int:
         where = f"{args.init} frame {args.frame}"
         try:
             model, _ = fit_body(
-                args.model, check_pose(row, where), torso=not args.legs_only, where=where
+                args.model,
+                check_pose(row, where),
+                torso=not args.legs_only,
+                where=where,
+                spine=args.spine,
             )
         except ValueError as e:
             raise InputError(f"{where}: cannot fit the body model to it ({e})") from None
     else:
-        model = build_model(args.model, torso=not args.legs_only)
+        model = build_model(args.model, torso=not args.legs_only, spine=args.spine)
     text = model_urdf(model, name=args.name)
     if args.out:
         from .paths import check_output_file
@@ -698,6 +702,7 @@ def build_parser() -> argparse.ArgumentParser:
     u = sub.add_parser("urdf", help="the URDF of a body model (for RViz / robot_state_publisher)")
     u.add_argument("--model", default=default("model"), choices=MODEL_NAMES)
     u.add_argument("--legs-only", action="store_true", help="lower_body without torso and head")
+    u.add_argument("--spine", action="store_true", help="full: a 2-DOF spine halfway up the torso")
     u.add_argument(
         "--init", default=None, help="joints CSV: fit the limb lengths to this pose (else average)"
     )

@@ -207,12 +207,14 @@ def fit_body(
     torso: bool = True,
     where: str = "initial pose",
     limits: str = "thesis",
+    spine: bool = False,
 ):
     """(BodyModel, state) fitted to one row of the joints CSV.
 
     ``where`` names the source in error messages (e.g. "init.csv frame 0"); ``limits``
-    the model's joint ranges (body.JOINT_LIMITS).  The full-model fit that gives a
-    1-DOF model its hips' and shoulders' rest rotations keeps the thesis's wide ranges.
+    the model's joint ranges (body.JOINT_LIMITS); ``spine`` the full model's spine.  The
+    full-model fit that gives a 1-DOF model its hips' and shoulders' rest rotations keeps
+    the thesis's wide ranges and a rigid torso.
     """
     joints = np.asarray(joints, dtype=float)
     missing = [n for n in required_joints(model_name, torso) if not _have(joints, n)]
@@ -222,14 +224,14 @@ def fit_body(
         )
     shape = shape_from_joints(joints, model_name)
     if model_name in ("walking",):
-        full = build_model("full", shape)
+        full = build_model("full", shape, spine=False)  # a walking model's torso is rigid
         full_state = fit_pose(full, joints, _initial_guess(full, joints))
         shape.rest.update(_rest_from_pose(full, full_state))
     elif model_name == "lower_body":
-        full = build_model("full", shape)
+        full = build_model("full", shape, spine=False)
         full_state = fit_pose(full, joints, _initial_guess(full, joints))
         rest = _rest_from_pose(full, full_state)
         shape.rest.update({k: v for k, v in rest.items() if k.endswith("_hip")})
-    model = build_model(model_name, shape, torso=torso, limits=limits)
+    model = build_model(model_name, shape, torso=torso, limits=limits, spine=spine)
     state = fit_pose(model, joints, _initial_guess(model, joints))
     return model, state

@@ -66,7 +66,8 @@ class PriorConfig:
 
     position_sigma: float = default("position_sigma")  # metres per frame, world position
     angle_sigma: float = default("angle_sigma")  # radians per frame, joint angles
-    root_angle_sigma: float = default("root_angle_sigma")  # radians per frame, world rotation
+    # radians per frame, world rotation and the full model's spine
+    root_angle_sigma: float = default("root_angle_sigma")
     neck_sigma: float = default("neck_sigma")  # radians per frame, the neck's joints
     velocity: float = default(
         "velocity"
@@ -98,7 +99,7 @@ class TemporalPrior:
         c = self.config
         sig = np.where(model.is_angle, c.angle_sigma, c.position_sigma).astype(float)
         for i, name in enumerate(model.dof_names):
-            if name in ("yaw", "pitch", "roll"):
+            if name in ("yaw", "pitch", "roll") or name.startswith("spine_"):
                 sig[i] = c.root_angle_sigma
             elif name.startswith("neck_"):
                 sig[i] = c.neck_sigma

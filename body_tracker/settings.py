@@ -315,7 +315,8 @@ SETTINGS: tuple[Setting, ...] = (
         "model",
         str,
         "walking",
-        "body model: walking (16 DOF, Table 1.1), lower_body, full (26 DOF), single_limb",
+        "body model: walking (16 DOF, Table 1.1), lower_body, full (26 DOF, 28 with the "
+        "spine), single_limb",
         "model",
         choices=MODEL_NAMES,
     ),
@@ -325,6 +326,14 @@ SETTINGS: tuple[Setting, ...] = (
         False,
         "lower_body without torso and head (pelvis, thighs, calves)",
         "legs_only",
+    ),
+    Setting(
+        "spine",
+        bool,
+        False,
+        "full model: a 2-DOF spine halfway up the torso (the chest bends over its lower "
+        "half); off: the thesis's rigid torso",
+        "spine",
     ),
     Setting(
         "joint_limits",
@@ -435,7 +444,7 @@ SETTINGS: tuple[Setting, ...] = (
         "root_angle_sigma",
         float,
         0.03,
-        "prior: radians per frame, world rotation",
+        "prior: radians per frame, world rotation (and the full model's spine)",
         "prior.root_angle_sigma",
         low=0.0,
         high=3.2,

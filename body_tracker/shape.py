@@ -24,7 +24,9 @@ background image per camera, each limb's width is measured in every view:
 A limb's radius scale is the median over views of each view's median ratio (a view
 wrong about a limb, through a ghost or an inpainted hole in its background, then
 counts once), pooled with its mirror limb (left and right are alike in a person; one
-hidden side borrows the other's); it is clipped to ``LIMITS`` and left at 1 when fewer
+hidden side borrows the other's) and the full model's chest with the torso below it
+(the two halves of one trunk, whose upper half the arms and the head often hide from
+the scan lines); it is clipped to ``LIMITS`` and left at 1 when fewer
 than ``MIN_LINES`` lines count.  Every semi-axis of the limb, at both
 ends, is multiplied by it (the taper and the torso's depth-to-width ratio are kept:
 one view sees only a width).
@@ -173,6 +175,10 @@ def _run_end(fg: np.ndarray, gap: int) -> int | None:
 
 
 def _mirror(name: str) -> str | None:
+    """The limb whose lines a limb's scale pools with its own: its mirror, or its trunk half."""
+    halves = {"torso": "chest", "chest": "torso"}
+    if name in halves:
+        return halves[name]
     for a, b in (("right_", "left_"), ("left_", "right_")):
         if name.startswith(a):
             return b + name[len(a) :]
@@ -242,4 +248,4 @@ def with_radius_scale(
     name = model.name
     if name == "lower_body_legs":
         name, torso = "lower_body", False
-    return build_model(name, shape, torso=torso, limits=limits)
+    return build_model(name, shape, torso=torso, limits=limits, spine=model.has_spine)

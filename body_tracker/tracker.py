@@ -88,6 +88,7 @@ class TrackerConfig:
 
     model: str = default("model")
     legs_only: bool = default("legs_only")  # lower_body without torso and head (§4.5.1)
+    spine: bool = default("spine")  # the full model's spine (body.build_model)
     particles: int = default("particles")  # 0: by model (settings.default_particles)
     measurements: tuple = default(
         "measurements"
@@ -227,6 +228,7 @@ class Tracker:
             torso=not config.legs_only,
             where=init_source,
             limits=config.joint_limits,
+            spine=config.spine,
         )
         if config.torso_scale != 1.0:
             self.model = with_radius_scale(

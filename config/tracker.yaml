@@ -8,11 +8,14 @@
   ros__parameters:
 
     # the filter (also body-tracker track's options)
-    # model: body model: walking (16 DOF, Table 1.1), lower_body, full (26 DOF), single_limb (one of
-    # walking, lower_body, single_limb, full)
+    # model: body model: walking (16 DOF, Table 1.1), lower_body, full (26 DOF, 28 with the spine),
+    # single_limb (one of walking, lower_body, single_limb, full)
     model: walking
     # legs_only: lower_body without torso and head (pelvis, thighs, calves)
     legs_only: false
+    # spine: full model: a 2-DOF spine halfway up the torso (the chest bends over its lower half);
+    # off: the thesis's rigid torso
+    spine: false
     # joint_limits: anatomical: ranges a person obeys (a walking knee to 1.6 rad); thesis: the thesis's (one
     # of anatomical, thesis)
     joint_limits: anatomical
@@ -42,7 +45,7 @@
     position_sigma: 0.02
     # angle_sigma: prior: radians per frame, joint angles [0, 3.2]
     angle_sigma: 0.08
-    # root_angle_sigma: prior: radians per frame, world rotation [0, 3.2]
+    # root_angle_sigma: prior: radians per frame, world rotation (and the full model's spine) [0, 3.2]
     root_angle_sigma: 0.03
     # neck_sigma: prior: radians per frame, the neck's joints (the head rides the torso) [0, 3.2]
     neck_sigma: 0.03

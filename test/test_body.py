@@ -285,3 +285,48 @@ def test_the_full_models_feet_stand_on_their_soles_and_follow_the_calves():
     np.testing.assert_allclose(m.limb_geometry(bent[None]).end[0, lf], g.end[0, lf])
     lo, hi = m.low[m.dof_index("left_ankle_flexion")], m.high[m.dof_index("left_ankle_flexion")]
     assert -1.0 < lo < -0.8 and 0.3 < hi < 0.6
+
+
+def test_the_full_models_spine_bends_the_chest_over_the_lower_torso():
+    """Halfway up the torso: flexion leans the chest forward, lateral bend to the left.
+
+    The lower torso, the pelvis and the legs stay; the neck, the head, the shoulders and
+    the arms go with the chest.  At zero the joints are those of the rigid torso (the
+    default, the thesis's and the synthetic renderer's), whose degrees of freedom and
+    limbs the spine's, added last, leave at their indices.
+    """
+    shape = BodyShape.from_stature(1.8)
+    m, rigid = build_model("full", shape, spine=True), build_model("full", shape)
+    assert m.has_spine and not rigid.has_spine
+    others = ("walking", "lower_body", "single_limb")
+    assert not any(build_model(n, spine=True).has_spine for n in others)
+    assert m.dof_names == rigid.dof_names + ("spine_flexion", "spine_lateral")
+    assert m.limb_names == rigid.limb_names + ("chest",)
+    s = m.neutral_state()
+    base = dict(zip(JOINT_NAMES, m.joint_positions(s[None])[0]))
+    np.testing.assert_allclose(
+        m.joint_positions(s[None]), rigid.joint_positions(s[None][:, : rigid.dim]), atol=1e-12
+    )
+    g, gr = m.limb_geometry(s[None]), rigid.limb_geometry(s[None][:, : rigid.dim])
+    torso, chest = m.limb_names.index("torso"), m.limb_names.index("chest")
+    # the two halves make up the rigid torso: same axis ends and radii
+    np.testing.assert_allclose(g.start[0, torso], gr.start[0, torso], atol=1e-12)
+    np.testing.assert_allclose(g.end[0, torso], g.start[0, chest], atol=1e-12)
+    np.testing.assert_allclose(g.end[0, chest], gr.end[0, torso], atol=1e-12)
+    np.testing.assert_allclose(g.radii1[torso], g.radii0[chest])
+    np.testing.assert_allclose(g.radii1[chest], gr.radii1[torso])
+    legs = [JOINT_NAMES.index(n) for n in JOINT_NAMES if n.endswith(("_hip", "_knee", "_ankle"))]
+    for dof, axis, sign in (("spine_flexion", 0, 1.0), ("spine_lateral", 1, 1.0)):
+        t = s.copy()
+        t[m.dof_index(dof)] = 0.5
+        moved = m.joint_positions(t[None])[0]
+        np.testing.assert_allclose(moved[legs], m.joint_positions(s[None])[0][legs], atol=1e-12)
+        up = dict(zip(JOINT_NAMES, moved))
+        assert sign * (up["thorax"][axis] - base["thorax"][axis]) > 0.1
+        assert up["thorax"][2] < base["thorax"][2]
+        assert up["left_shoulder"][2] < base["left_shoulder"][2] or axis == 0
+        gt = m.limb_geometry(t[None])
+        np.testing.assert_allclose(gt.end[0, torso], g.end[0, torso], atol=1e-12)
+        assert np.linalg.norm(gt.end[0, chest] - g.end[0, chest]) > 0.1
+    lo, hi = m.low[m.dof_index("spine_flexion")], m.high[m.dof_index("spine_flexion")]
+    assert lo < 0 < hi

@@ -188,6 +188,29 @@ def test_auto_initialisation_of_a_synthetic_walk(walk):
     assert err < 90.0, err
 
 
+def test_the_search_holds_the_full_models_spine_straight(walk):
+    """The full model's start is searched with its spine at zero (initialisation.STRAIGHT)."""
+    from body_tracker.initialisation import STRAIGHT
+
+    seq = MoboSequence(walk.root, walk.subject, walk.walk, walk.cameras)
+    cams = load_calibration(walk.calibration_path).select(walk.cameras)
+    a = auto_initialise(
+        cams,
+        seq.frame(0),
+        [seq.background(c) for c in walk.cameras],
+        model="full",
+        later=[seq.frame(10)],
+        config=TrackerConfig(model="full", spine=True, particles=60, layers=1, seed=0, threads=1),
+        rounds=3,
+        restarts=1,
+    )
+    assert a.model.has_spine and set(STRAIGHT) <= set(a.model.dof_names)
+    for name in STRAIGHT:
+        assert a.state[a.model.dof_index(name)] == 0.0
+    moved = [n for n in a.model.dof_names if n.endswith("_flexion") and n not in STRAIGHT]
+    assert any(a.state[a.model.dof_index(n)] != 0.0 for n in moved)  # the rest was searched
+
+
 @pytest.mark.slow
 def test_has_travelled_tells_a_walk_from_a_person_in_place(walk):
     """At its 11th set the node asks whether the hull moved over TRAVEL since the first."""

@@ -71,6 +71,27 @@ def test_fitted_widths_match_the_silhouette(three_cameras, stripes):
     np.testing.assert_allclose(fit.scale, TRUE_SCALE, rtol=0.12)
 
 
+def test_the_spines_two_trunk_halves_share_one_fitted_scale(three_cameras):
+    """With the spine (``spine: true``) the chest pools its scan lines with the torso's.
+
+    The arms and the head hide most of the chest from the scan lines (two lines here):
+    alone it would keep the stature radii while the torso below it is fitted.
+    """
+    model = build_model("full", spine=True)
+    state = _standing(model)
+    scale = np.append(TRUE_SCALE, TRUE_SCALE[model.limb_names.index("torso")])
+    frames, bgs = _scene(model, state, three_cameras, scale)
+    fit = fit_shape(model, state, three_cameras, frames, bgs)
+    torso, chest = model.limb_names.index("torso"), model.limb_names.index("chest")
+    assert fit.lines[chest] < fit.lines[torso]
+    assert fit.scale[chest] == fit.scale[torso]
+    assert abs(fit.scale[torso] - scale[torso]) < 0.1
+    wide = with_radius_scale(model, fit.scale)
+    assert wide.has_spine and wide.limb_names == model.limb_names
+    cfg = TrackerConfig(model="full", spine=True, particles=10, measurements=("edge",))
+    assert Tracker(cfg, three_cameras, model.joint_positions(state[None])[0]).model.has_spine
+
+
 def test_no_silhouette_keeps_the_stature_radii(three_cameras):
     model = build_model("full")
     state = _standing(model)

@@ -118,7 +118,7 @@ def test_ground_truth_matches_the_rendered_states(seq):
     truth = read_joints(seq.truth_path)
     assert list(truth.frames) == list(range(FRAMES))
     assert np.isfinite(truth.positions).all() and truth.positions.shape == (FRAMES, 15, 3)
-    model = build_model("full", seq.shape)
+    model = build_model("full", seq.shape, spine=False)
     np.testing.assert_allclose(truth.positions, model.joint_positions(seq.states), atol=2e-6)
     np.testing.assert_allclose(truth.positions, seq.joints, atol=2e-6)
 
@@ -131,7 +131,7 @@ def test_projected_joints_and_limb_axes_fall_on_the_person(seq):
     inner = [
         JOINT_NAMES.index(n) for n in JOINT_NAMES if n != "head"
     ]  # head = crown apex, on the outline
-    geom = build_model("full", seq.shape).limb_geometry(seq.states)
+    geom = build_model("full", seq.shape, spine=False).limb_geometry(seq.states)
     for cam in calib.cameras.values():
         for k in range(FRAMES):
             mask = silhouette(seq, cam.name, k)

@@ -251,8 +251,8 @@ def test_same_colour_clothing_has_one_colour_over_each_limb(plain, same):
         np.testing.assert_array_equal(block(a1, part), block(a0, part))
     # in the images: the near limb's upper and lower segment share their colour, unlike
     # the plain sequence's short sleeves
-    geom = build_model("full", same.shape).limb_geometry(same.states)
-    names = build_model("full", same.shape).limb_names
+    geom = build_model("full", same.shape, spine=False).limb_geometry(same.states)
+    names = build_model("full", same.shape, spine=False).limb_names
     for cam in same.calibration.cameras.values():
         side = min(
             ("right", "left"),
@@ -326,7 +326,7 @@ def test_other_body_shape_ground_truth_is_the_rendered_body(tmp_path_factory):
         frames=1,
     )
     truth = read_joints(seq.truth_path)
-    model = build_model("full", seq.shape)
+    model = build_model("full", seq.shape, spine=False)
     np.testing.assert_allclose(truth.positions, model.joint_positions(seq.states), atol=2e-6)
     inner = [JOINT_NAMES.index(n) for n in JOINT_NAMES if n != "head"]
     for cam in seq.calibration.cameras.values():

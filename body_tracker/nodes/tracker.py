@@ -273,7 +273,7 @@ class TrackerNode(Node):
         model = (
             self.tracker.model
             if self.tracker is not None
-            else build_model(config.model, limits=config.joint_limits)
+            else build_model(config.model, limits=config.joint_limits, spine=config.spine)
         )
         self._js_index = (
             list(range(model.dim)) if self.joint_state_layout == "full" else angle_dofs(model)

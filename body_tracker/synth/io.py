@@ -39,7 +39,8 @@ class SynthResult:
     calibration_path: Path
     truth_path: Path
     stature: float  # metres, sole to the top of the head standing upright
-    shape: BodyShape  # build_model("full", shape) reproduces the rendered limbs and joints
+    # build_model("full", shape, spine=False) reproduces the rendered limbs and joints
+    shape: BodyShape
     speed: float  # mean walking speed, m/s
     cadence: float  # steps per minute
     states: np.ndarray  # (frames, D) ``full`` model states that were rendered

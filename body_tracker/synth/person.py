@@ -167,7 +167,7 @@ def _clear_trunk(segments: dict, offsets: dict, stature: float) -> None:
 def _draw_person(rng, stress: Stress = NO_STRESS, seed: int = 0) -> _Person:
     """Shape, light, clothes and textures; ``seed`` only seeds the stress options' own streams."""
     shape = _draw_shape(rng, stress)
-    model = build_model("full", shape)
+    model = build_model("full", shape, spine=False)  # the rendered torso is rigid
     elevation = rng.uniform(np.radians(50), np.radians(70))
     azimuth = rng.uniform(0, 2 * np.pi)
     light = _Light(
