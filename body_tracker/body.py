@@ -21,12 +21,13 @@ Four models share one set of joints and limbs:
 - ``full``: 3-DOF hips and shoulders for motion other than walking, a foot with
   a 1-DOF ankle on each calf (:func:`foot_segment`): the foot's pixels are then the
   model's, not clutter that pulls the calf's far end; and, with ``spine=True`` (the
-  setting ``spine``, off by default: the thesis's rigid torso, which the synthetic
-  renderer draws), a 2-DOF spine halfway up the torso (:data:`SPINE_AT`), so that the
-  chest (the torso's upper half, with the neck and the shoulders) bends forward, back
-  and sideways over the lower half, as a person does who reaches, leans or balances on
-  one leg (a rigid torso then stays too upright, and the neck, head and shoulders miss
-  the lean).
+  setting ``spine``, on by default; ``build_model``'s own default is the thesis's
+  rigid torso, which the synthetic renderer draws), a 2-DOF spine halfway up the torso
+  (:data:`SPINE_AT`), so that the chest (the torso's upper half, with the neck and the
+  shoulders) bends forward, back and sideways over the lower half, as a person does who
+  reaches, leans or balances on one leg (a rigid torso then stays too upright, and the
+  neck, head and shoulders miss the lean).  In the likelihood the two trunk halves
+  share the rigid torso's weight (:attr:`Limb.share`).
 
 Forward kinematics is vectorised over particles: every function takes states of
 shape (N, D) and loops only over the (few) joints.
@@ -130,10 +131,13 @@ class Limb:
     # how much its far radii shrink there; the whole segment for every limb but the head.
     extent: tuple = (0.0, 1.0)
     far_scale: float = 1.0
+    # The share of its body part the limb stands for in the likelihood: 1 but for the
+    # spine's two trunk halves, which together weigh what the rigid torso weighs.
+    share: float = 1.0
 
     @property
     def static_weight(self) -> float:
-        return STATIC_WEIGHTS[self.kind]
+        return STATIC_WEIGHTS[self.kind] * self.share
 
 
 @dataclass
@@ -266,6 +270,7 @@ class BodyModel:
         self.wraps = np.array([d.wraps for d in self.dofs])
         self.limb_names = tuple(lb.name for lb in self.limbs)
         self.static_weights = np.array([lb.static_weight for lb in self.limbs])
+        self.shares = np.array([lb.share for lb in self.limbs])
         self._radii0 = np.array([lb.radii0 for lb in self.limbs])
         self._radii1 = np.array([lb.radii1 for lb in self.limbs])
         ext = np.array([lb.extent for lb in self.limbs], dtype=float).reshape(-1, 2)
@@ -521,7 +526,17 @@ class _Builder:
         )
         return len(self.joints) - 1
 
-    def limb(self, name, kind, joint, direction, extent=(0.0, 1.0), far_scale=1.0, segment=None):
+    def limb(
+        self,
+        name,
+        kind,
+        joint,
+        direction,
+        extent=(0.0, 1.0),
+        far_scale=1.0,
+        segment=None,
+        share=1.0,
+    ):
         length, r0, r1 = self.shape.segments[name] if segment is None else segment
         direction = np.asarray(direction, dtype=float)
         direction = direction / np.linalg.norm(direction)
@@ -537,6 +552,7 @@ class _Builder:
                 _cross_axis(direction),
                 tuple(extent),
                 float(far_scale),
+                float(share),
             )
         )
         return len(self.limbs) - 1
@@ -634,7 +650,7 @@ def _torso_and_head(b: _Builder, root: int, spine: bool = False) -> np.ndarray |
     chest = None
     if spine:
         chest = tdir * tlen * SPINE_AT
-        b.limb("torso", "torso", root, tdir, extent=(0.0, SPINE_AT))
+        b.limb("torso", "torso", root, tdir, extent=(0.0, SPINE_AT), share=SPINE_AT)
         b.joint("spine", "root", chest, [])
     else:
         b.limb("torso", "torso", root, tdir)
@@ -677,7 +693,14 @@ def _chest(b: _Builder) -> None:
         length, c0, c1 = b.shape.segments["chest"]
     else:
         length, c0, c1 = tlen * (1.0 - SPINE_AT), r0 + SPINE_AT * (r1 - r0), r1
-    b.limb("chest", "torso", i, b.shape.torso_direction, segment=(length, c0, c1))
+    b.limb(
+        "chest",
+        "torso",
+        i,
+        b.shape.torso_direction,
+        segment=(length, c0, c1),
+        share=1.0 - SPINE_AT,
+    )
 
 
 def _arms(b: _Builder, root: int, shoulder_dofs: int, chest: np.ndarray | None = None):
@@ -729,7 +752,7 @@ def build_model(
 
     Build one of MODEL_NAMES over ``shape`` (average proportions if omitted) with the
     joint ranges ``limits`` (JOINT_LIMITS, see :func:`joint_limits`).  ``spine``: the
-    full model's spine (the others have none; the setting ``spine``, off by default).
+    full model's spine (the others have none; the setting ``spine``, on by default).
     """
     shape = shape or BodyShape.from_stature()
     b = _Builder(shape, joint_limits(name, limits))

@@ -34,7 +34,7 @@ from typing import NoReturn
 from .background import RADIUS_SCALE
 from .body import MODEL_NAMES
 from .errors import InputError
-from .settings import TRACKER_SETTINGS, Setting, config_from, default
+from .settings import RUNS, TRACKER_SETTINGS, Setting, config_from, default
 from .smoothing import BACKWARD, SMOOTH
 from .tracker import TrackerConfig
 
@@ -229,6 +229,7 @@ def _cmd_track(args) -> int:
         background_estimate=args.background_estimate,
         smooth=args.smooth,
         backward=args.backward == "on",
+        runs=args.runs,
     )
     s = track(job)
     notes = ", ".join(f"{c}: {src}" for c, src in s.backgrounds.items())
@@ -237,6 +238,7 @@ def _cmd_track(args) -> int:
         f"mean ESS {s.mean_ess:.1f}"
         + (f", {s.passes} passes" if s.passes > 1 else "")
         + (", forward and backward" if s.backward else "")
+        + (f", {s.runs} runs averaged" if s.runs > 1 else "")
         + (f"; backgrounds {notes}" if notes else "")
         + f"; wrote {args.out}"
     )
@@ -570,6 +572,18 @@ def build_parser() -> argparse.ArgumentParser:
         ),
     )
     t.add_argument(
+        "--runs",
+        type=int,
+        default=0,
+        metavar="N",
+        help=(
+            "independent runs of the whole job, each with a seed of its own, their joints "
+            "averaged frame by frame (N times the time); 0: by model ("
+            + ", ".join(f"the {m} model {n}" for m, n in RUNS.items())
+            + ", the others 1)"
+        ),
+    )
+    t.add_argument(
         "--background-estimate",
         choices=("auto", "median", "stable"),  # offline.ESTIMATES
         default="auto",
@@ -702,7 +716,15 @@ def build_parser() -> argparse.ArgumentParser:
     u = sub.add_parser("urdf", help="the URDF of a body model (for RViz / robot_state_publisher)")
     u.add_argument("--model", default=default("model"), choices=MODEL_NAMES)
     u.add_argument("--legs-only", action="store_true", help="lower_body without torso and head")
-    u.add_argument("--spine", action="store_true", help="full: a 2-DOF spine halfway up the torso")
+    u.add_argument(
+        "--spine",
+        type=_on_off,
+        default=default("spine"),
+        metavar="on|off",
+        help="full: a 2-DOF spine halfway up the torso (default "
+        + ("on" if default("spine") else "off")
+        + ", as the tracker's)",
+    )
     u.add_argument(
         "--init", default=None, help="joints CSV: fit the limb lengths to this pose (else average)"
     )

@@ -81,11 +81,6 @@ Z_SIGMA = 0.004  # metres per round: the search's noise on the pelvis height
 # the search's rounds carry this share of a particle's last move into the next (momentum
 # over one frame's rounds, not motion; the tracker's own velocity is by model)
 SEARCH_VELOCITY = 0.5
-# the degrees of freedom the search holds at zero: the full model's spine.  Searched
-# freely on one frame's silhouettes, its bend trades with the pelvis's pitch and the
-# hips' and the start is worse (README, "A spine for the full model"); the tracker bends
-# it from the first frame on
-STRAIGHT = ("spine_flexion", "spine_lateral")
 
 
 @dataclass
@@ -340,15 +335,16 @@ def _search(
         temper=1.0,
         target_ess=0.0,
         islands=1,  # one pose: the mean of islands on different poses is none of them
+        # the rigid torso: searched freely on one frame's silhouettes, a spine's bend
+        # trades with the pelvis's pitch and the hips', and holding it straight still
+        # starts worse (README, "A spine for the full model"); the tracker fits its own
+        # body, spine and all, to the joints found and bends it from the first frame on
+        spine=False,
     )
     tr = Tracker(cfg, cameras, joints, backgrounds, init_source="the foreground hull")
     frames = tr.frames(images)
     model, f = tr.model, tr.filter
     spread = np.where(model.is_angle, SPREAD, 0.05)
-    for name in STRAIGHT:
-        if name in model.dof_names:
-            i = model.dof_index(name)
-            tr.initial_state[i] = spread[i] = f.prior.sigma[i] = 0.0
     spread[model.dof_index("z")] = 0.01
     for name in ("yaw",):
         spread[model.dof_index(name)] = 0.3
@@ -506,9 +502,7 @@ def auto_initialise(
     hull = visual_hull(cameras, [solid(m) for m in masks])
     stature = float(np.clip(hull.height, *STATURE_RANGE))
     yaw0 = hull_yaw(hull)
-    template = build_model(
-        model, BodyShape.from_stature(stature), limits=config.joint_limits, spine=config.spine
-    )
+    template = build_model(model, BodyShape.from_stature(stature), limits=config.joint_limits)
     facing, candidates = "search", None
     for images_then in later or []:
         moved = _travel(hull, cameras, images_then, backgrounds, thr)

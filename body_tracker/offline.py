@@ -18,6 +18,11 @@ The backward pass (``--backward``, on by default; :func:`_backward_pass`): after
 pass, its frames are tracked again from the last back to the first, starting from the
 last pass's estimate of the last frame, and the joints written are the two passes'
 estimates combined frame by frame (:func:`smoothing.two_way`), then smoothed over time.
+
+Runs (``--runs``, :func:`_runs`; by model where 0, ``settings.RUNS``): the whole job,
+passes and backward pass, is made that many times (:func:`_track_run`), the first run with
+the job's seed and each other with a seed of its own (:func:`_run_seed`), and the joints
+written are the runs' mean frame by frame (:func:`smoothing.ensemble_mean`).
 """
 
 from __future__ import annotations
@@ -41,7 +46,8 @@ from .measurements import NEEDS_BACKGROUND
 from .mobo import MoboSequence
 from .overlay import draw_pose, eccentricity_plot
 from .paths import check_distinct_outputs, check_output_dir, check_output_file
-from .smoothing import BACKWARD, SMOOTH, smooth_track, two_way
+from .settings import default_runs
+from .smoothing import BACKWARD, SMOOTH, ensemble_mean, smooth_track, two_way
 from .tracker import FrameEstimate, Tracker, TrackerConfig
 
 REFINE_FRAMES = 49  # frames sampled for a background masked at a pass's estimates
@@ -79,6 +85,7 @@ class TrackJob:
     smooth: float = SMOOTH  # frames: the written joints' Gaussian over time (smoothing.py;
     # the node publishes each frame's estimate as it comes)
     backward: bool = BACKWARD  # a backward pass over the frames, combined with the forward
+    runs: int = 0  # independent runs, their joints averaged (_runs; 0: by model)
 
 
 @dataclass
@@ -92,6 +99,7 @@ class TrackSummary:
     ghost: str = ""  # the ghost setting as decided (auto becomes person or background)
     passes: int = 1  # tracking passes made (the last one's estimates are the result)
     backward: bool = False  # the last pass's frames were tracked back as well (--backward)
+    runs: int = 1  # independent runs averaged (--runs)
 
 
 def _initial_row(path: Path, start: int) -> tuple[np.ndarray, str]:
@@ -107,7 +115,9 @@ def _initial_row(path: Path, start: int) -> tuple[np.ndarray, str]:
     return check_pose(row, where), where
 
 
-def _auto_initial(job: TrackJob, cameras, seq: MoboSequence, backgrounds, stop: int):
+def _auto_initial(
+    job: TrackJob, config: TrackerConfig, cameras, seq: MoboSequence, backgrounds, stop: int
+):
     """The initial pose found automatically, a note of where it came from, its floor.
 
     The initial pose found from the first frame's foreground (and the frames up to
@@ -123,9 +133,9 @@ def _auto_initial(job: TrackJob, cameras, seq: MoboSequence, backgrounds, stop: 
         cameras,
         seq.frame(job.start),
         backgrounds,
-        model=job.config.model,
+        model=config.model,
         later=later,
-        config=job.config,
+        config=config,
     )
     if job.progress:
         print(
@@ -259,6 +269,7 @@ def check_job_outputs(job: TrackJob) -> None:
 
 def track(job: TrackJob) -> TrackSummary:
     check_job_outputs(job)
+    runs = _runs(job)
     calib = load_calibration(job.calib)
     cameras = calib.select(job.cameras)
     seq = MoboSequence(job.mobo, job.subject, job.walk, job.cameras)
@@ -274,21 +285,94 @@ def track(job: TrackJob) -> TrackSummary:
     if auto or uses_background:
         backgrounds, source = _backgrounds(seq, _estimate(job))
     passes = _passes(job, source)
-    seconds, summary = 0.0, None
+    results = []
+    for r in range(runs):
+        if runs > 1 and job.progress:
+            print(f"run {r + 1} of {runs}", file=sys.stderr)
+        seed = job.config.seed if r == 0 else _run_seed(job.config.seed, r)
+        results.append(
+            _track_run(
+                job,
+                replace(job.config, seed=seed),
+                cameras,
+                seq,
+                stop,
+                backgrounds,
+                dict(source),
+                passes,
+                outputs=r == 0,
+            )
+        )
+    first = results[0]
+    # the runs' joints averaged frame by frame (ensemble_mean); the pictures, diagnostics and
+    # the backgrounds' notes are the first run's
+    _write_result(job, first.run, ensemble_mean([x.rows for x in results]))
+    seconds = sum(x.seconds for x in results)
+    steps = sum(x.steps for x in results)
+    ess = [e for x in results for e in x.run.ess]
+    return TrackSummary(
+        frames=len(first.run.frames),
+        seconds=seconds,
+        fps=steps / max(seconds, 1e-9),
+        mean_ess=float(np.mean(ess)) if ess else float("nan"),
+        backgrounds=first.source,
+        check=_check_summary(first.run.checks) if first.run.checks else "",
+        ghost=first.ghost,
+        passes=passes,
+        backward=first.backward,
+        runs=runs,
+    )
+
+
+@dataclass
+class _Run:
+    """One run of a job: its last pass, its joints (both passes combined), its cost."""
+
+    run: "_Pass"
+    rows: np.ndarray  # (F, 15, 3) the frames' joints in order
+    seconds: float
+    steps: int  # filter steps over its passes
+    source: dict  # camera -> background note
+    ghost: str
+    backward: bool
+
+
+def _track_run(
+    job: TrackJob,
+    job_config: TrackerConfig,
+    cameras,
+    seq: MoboSequence,
+    stop: int,
+    backgrounds,
+    source: dict,
+    passes: int,
+    outputs: bool,
+) -> _Run:
+    """One run: the passes, then the backward pass, with the tracker settings ``job_config``.
+
+    ``outputs``: the pictures and diagnostics the job asks for, from its last pass.
+    """
+    auto = str(job.init) == AUTO
+    uses_background = (
+        any(m in NEEDS_BACKGROUND for m in job_config.measurements) or job_config.shape == "fit"
+    )
+    seconds = 0.0
     for p in range(passes):
         last = p == passes - 1
         if passes > 1 and job.progress:
             print(f"pass {p + 1} of {passes}", file=sys.stderr)
         ground = None  # the ground prior's height: from the initial pose (GroundContact.of)
         if auto:
-            joints0, where, ground = _auto_initial(job, cameras, seq, backgrounds, stop)
+            joints0, where, ground = _auto_initial(
+                job, job_config, cameras, seq, backgrounds, stop
+            )
         else:
             joints0, where = _initial_row(job.init, job.start)
         used = backgrounds if uses_background else None
         config = replace(
-            job.config,
+            job_config,
             ghost=_ghost(job, cameras, seq, used, source),
-            islands=job.config.islands_for(both_ways=job.backward),  # settings.ISLANDS_BOTH_WAYS
+            islands=job_config.islands_for(both_ways=job.backward),  # settings.ISLANDS_BOTH_WAYS
         )
         estimated = [source.get(c) in ESTIMATED for c in job.cameras]
         try:
@@ -303,39 +387,42 @@ def track(job: TrackJob) -> TrackSummary:
             )
         except ValueError as e:  # the body fit on a pose it cannot use
             raise InputError(f"{where}: cannot fit the body model to it ({e})") from None
-        run = _run_pass(job, tracker, seq, list(range(job.start, stop)), outputs=last)
+        run = _run_pass(job, tracker, seq, list(range(job.start, stop)), outputs=outputs and last)
         seconds += run.seconds
         if not last:
             assert backgrounds is not None  # passes > 1 only with estimated backgrounds
             backgrounds, source = _refined_backgrounds(job, tracker, seq, run, backgrounds, source)
-            continue
-        backward = None
-        if job.backward and len(run.frames) > 1:
-            backward = _backward_pass(job, config, cameras, used, estimated, seq, run, tracker)
-            seconds += backward.seconds
-        _write_result(job, run, _combined(run, backward))
-        for cam, share, colour in zip(job.cameras, tracker.held_share, tracker.colour_ghosts):
-            if share is not None:
-                by_colour = (
-                    "" if colour is None else f", {colour.share:.3f} of the image by colour"
-                )
-                source[cam] += (
-                    f" ({share:.2f} of the initial silhouette held as the person{by_colour})"
-                )
-        steps = max(len(run.frames) - 1, 1) * (passes + (backward is not None))
-        summary = TrackSummary(
-            frames=len(run.frames),
-            seconds=seconds,
-            fps=steps / max(seconds, 1e-9),
-            mean_ess=float(np.mean(run.ess)) if run.ess else float("nan"),
-            backgrounds=source,
-            check=_check_summary(run.checks) if run.checks else "",
-            ghost=config.ghost,
-            passes=passes,
-            backward=backward is not None,
-        )
-    assert summary is not None  # passes >= 1
-    return summary
+    backward = None
+    if job.backward and len(run.frames) > 1:
+        backward = _backward_pass(job, config, cameras, used, estimated, seq, run, tracker)
+        seconds += backward.seconds
+    for cam, share, colour in zip(job.cameras, tracker.held_share, tracker.colour_ghosts):
+        if share is not None:
+            by_colour = "" if colour is None else f", {colour.share:.3f} of the image by colour"
+            source[cam] += (
+                f" ({share:.2f} of the initial silhouette held as the person{by_colour})"
+            )
+    return _Run(
+        run=run,
+        rows=_combined(run, backward),
+        seconds=seconds,
+        steps=max(len(run.frames) - 1, 1) * (passes + (backward is not None)),
+        source=source,
+        ghost=config.ghost,
+        backward=backward is not None,
+    )
+
+
+def _runs(job: TrackJob) -> int:
+    """How many independent runs the job averages (``job.runs``; 0: by model, RUNS)."""
+    if job.runs < 0:
+        raise InputError(f"--runs {job.runs}: at least 1 (or 0: by model)")
+    return job.runs or default_runs(job.config.model)
+
+
+def _run_seed(seed: int, run: int) -> int:
+    """Run ``run``'s seed (the first run keeps the job's): a stream of its own, fixed by both."""
+    return int(np.random.SeedSequence([seed, 3, run]).generate_state(1)[0] & 0x7FFFFFFF)
 
 
 @dataclass

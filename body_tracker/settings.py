@@ -297,6 +297,19 @@ LIMB_SEARCH = {"full": "arms"}
 ISLANDS_BOTH_WAYS = {"full": 3}
 
 
+# ``track --runs`` where it is 0, by body model: independent runs, each with a seed of its
+# own, their joints averaged (smoothing.ensemble_mean).  The full model's runs take
+# different paths through its near-equal modes on real footage, and their mean beats
+# either (README, "Runs averaged"); the walking models run once, as the synthetic suite
+# was measured.
+RUNS = {"full": 2}
+
+
+def default_runs(model: str) -> int:
+    """The independent runs ``track`` averages where ``--runs`` is 0."""
+    return RUNS.get(model, 1)
+
+
 def default_islands(model: str, both_ways: bool = False) -> int:
     """The number of islands where ``islands`` is 0 (``both_ways``: with a backward pass)."""
     return ISLANDS_BOTH_WAYS.get(model, 1) if both_ways else 1
@@ -330,10 +343,11 @@ SETTINGS: tuple[Setting, ...] = (
     Setting(
         "spine",
         bool,
-        False,
+        True,
         "full model: a 2-DOF spine halfway up the torso (the chest bends over its lower "
         "half); off: the thesis's rigid torso",
         "spine",
+        bool_style="onoff",
     ),
     Setting(
         "joint_limits",

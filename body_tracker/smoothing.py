@@ -19,7 +19,11 @@ from opposite sides and take different paths through the likelihood's near-equal
 particles' spread).  This is the Gaussian form of two-filter smoothing (Briers, Doucet and
 Maskell 2010), with the passes' particle clouds summarised by their means and spreads.
 
-A live node cannot do either without waiting for later frames, so the node publishes the
+Offline, the whole job can also be run more than once, each run with a seed of its own
+(``body-tracker track --runs``): the runs take different paths through those modes and
+:func:`ensemble_mean` averages their joints.
+
+A live node cannot do any of these without waiting for later frames, so the node publishes the
 forward estimate of each frame as it comes (README, *Offline commands*).
 """
 
@@ -105,3 +109,18 @@ def two_way(
     with np.errstate(invalid="ignore", divide="ignore"):
         out = (wf * np.nan_to_num(f) + wb * np.nan_to_num(b)) / total
     return np.where(total > 0, out, np.nan)
+
+
+def ensemble_mean(tracks: list) -> np.ndarray:
+    """Independent runs' joints, each (F, ...), averaged entry by entry over the runs.
+
+    An entry missing (NaN) in some runs is the mean of the others; missing in all, NaN.
+    """
+    t = np.array(tracks, dtype=float)
+    if len(t) == 0:
+        raise ValueError("ensemble_mean needs one run at least")
+    known = np.isfinite(t)
+    count = known.sum(axis=0)
+    total = np.where(known, t, 0.0).sum(axis=0)
+    with np.errstate(invalid="ignore", divide="ignore"):
+        return np.where(count > 0, total / count, np.nan)

@@ -577,7 +577,7 @@ class Tracker:
         cfg = self.config
         geom = self.model.limb_geometry(states) if geom is None else geom
         n_limbs = len(self.model.limbs)
-        static = self.model.static_weights if cfg.static_weights else np.ones(n_limbs)
+        static = self.model.static_weights if cfg.static_weights else self.model.shares
         out: dict[str, tuple[list, list, list]] = {m: ([], [], []) for m in cfg.measurements}
         projs = [project_limbs(cam, geom) for cam in self.cameras]
         # every camera's maps, the largest first: the first task of each camera, then the second

@@ -15,7 +15,7 @@
     legs_only: false
     # spine: full model: a 2-DOF spine halfway up the torso (the chest bends over its lower half);
     # off: the thesis's rigid torso
-    spine: false
+    spine: true
     # joint_limits: anatomical: ranges a person obeys (a walking knee to 1.6 rad); thesis: the thesis's (one
     # of anatomical, thesis)
     joint_limits: anatomical

@@ -188,27 +188,33 @@ def test_auto_initialisation_of_a_synthetic_walk(walk):
     assert err < 90.0, err
 
 
-def test_the_search_holds_the_full_models_spine_straight(walk):
-    """The full model's start is searched with its spine at zero (initialisation.STRAIGHT)."""
-    from body_tracker.initialisation import STRAIGHT
+def test_the_full_models_start_is_searched_with_the_rigid_torso(walk):
+    """With the spine on, the start is the rigid torso's search, seed for seed.
 
+    The search's body has no spine, whatever the setting: the tracker fits its own body,
+    spine and all, to the joints found.
+    """
     seq = MoboSequence(walk.root, walk.subject, walk.walk, walk.cameras)
     cams = load_calibration(walk.calibration_path).select(walk.cameras)
-    a = auto_initialise(
-        cams,
-        seq.frame(0),
-        [seq.background(c) for c in walk.cameras],
-        model="full",
-        later=[seq.frame(10)],
-        config=TrackerConfig(model="full", spine=True, particles=60, layers=1, seed=0, threads=1),
-        rounds=3,
-        restarts=1,
-    )
-    assert a.model.has_spine and set(STRAIGHT) <= set(a.model.dof_names)
-    for name in STRAIGHT:
-        assert a.state[a.model.dof_index(name)] == 0.0
-    moved = [n for n in a.model.dof_names if n.endswith("_flexion") and n not in STRAIGHT]
-    assert any(a.state[a.model.dof_index(n)] != 0.0 for n in moved)  # the rest was searched
+    found = [
+        auto_initialise(
+            cams,
+            seq.frame(0),
+            [seq.background(c) for c in walk.cameras],
+            model="full",
+            later=[seq.frame(10)],
+            config=TrackerConfig(
+                model="full", spine=spine, particles=60, layers=1, seed=0, threads=1
+            ),
+            rounds=3,
+            restarts=1,
+        )
+        for spine in (True, False)
+    ]
+    assert not any(a.model.has_spine for a in found)
+    np.testing.assert_array_equal(found[0].joints, found[1].joints)
+    moved = [n for n in found[0].model.dof_names if n.endswith("_flexion")]
+    assert any(found[0].state[found[0].model.dof_index(n)] != 0.0 for n in moved)  # searched
 
 
 @pytest.mark.slow

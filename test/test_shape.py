@@ -185,8 +185,9 @@ def test_torso_scale_widens_the_torso_only(three_cameras):
     plain, wide = tracker(1.0), tracker(1.3)
     g0 = plain.model.limb_geometry(plain.initial_state[None])
     g1 = wide.model.limb_geometry(wide.initial_state[None])
-    torso = plain.model.limb_names.index("torso")
-    expect = np.where(np.arange(len(plain.model.limbs)) == torso, 1.3, 1.0)[:, None]
+    trunk = [lb.kind == "torso" for lb in plain.model.limbs]  # with the spine, the chest too
+    assert sum(trunk) == (2 if plain.model.has_spine else 1)
+    expect = np.where(trunk, 1.3, 1.0)[:, None]
     np.testing.assert_allclose(g1.radii0, g0.radii0 * expect)
     np.testing.assert_allclose(g1.radii1, g0.radii1 * expect)
     np.testing.assert_allclose(g1.end, g0.end)

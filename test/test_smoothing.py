@@ -7,9 +7,10 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from body_tracker.errors import InputError
 from body_tracker.joints import read_joints
 from body_tracker.offline import TrackJob, track
-from body_tracker.smoothing import smooth_track, two_way
+from body_tracker.smoothing import ensemble_mean, smooth_track, two_way
 from body_tracker.synth import synthesize
 from body_tracker.tracker import TrackerConfig
 
@@ -192,3 +193,44 @@ def test_two_way_keeps_the_forward_pass_where_the_passes_hold_different_modes():
     assert np.allclose(out[:, 1], 0.0)
     # the gate is the squared distance against the sum of the variances
     assert np.allclose(two_way(f, b, var, var, gate=200.0)[1, 0], [0.1, 0, 0])
+
+
+def test_ensemble_mean_averages_the_runs_and_skips_a_joint_one_lacks():
+    a = np.zeros((3, 2, 3))
+    b = np.ones((3, 2, 3))
+    c = np.full((3, 2, 3), 5.0)
+    assert np.allclose(ensemble_mean([a, b, c]), 2.0)
+    assert np.array_equal(ensemble_mean([b]), b)
+    b[1, 0] = np.nan  # one run lost that joint there: the others' mean
+    a[:, 1] = b[:, 1] = c[:, 1] = np.nan  # a joint no run has stays missing
+    out = ensemble_mean([a, b, c])
+    assert np.allclose(out[1, 0], 2.5) and np.allclose(out[[0, 2], 0], 2.0)
+    assert np.all(np.isnan(out[:, 1]))
+    with pytest.raises(ValueError, match="one run"):
+        ensemble_mean([])
+
+
+def test_track_runs_averages_independent_runs_of_their_own_seeds(tmp_path):
+    """``runs`` 2 writes the mean of the job's run and one with the second run's seed.
+
+    The first run keeps the job's seed (``runs`` 1 writes it alone); the second's seed
+    is another stream fixed by it.  ``runs`` 0 takes the model's (settings.RUNS: the
+    lower_body model's is 1).
+    """
+    from body_tracker.offline import _run_seed
+
+    _, base = _walk_job(tmp_path, tmp_path / "one.csv", backward=False, frames=3, runs=1)
+    track(base)
+    other = replace(base.config, seed=_run_seed(base.config.seed, 1))
+    track(replace(base, out=tmp_path / "other.csv", config=other))
+    s = track(replace(base, out=tmp_path / "two.csv", runs=2))
+    assert s.runs == 2 and s.frames == 3
+    one, two = (read_joints(tmp_path / f"{n}.csv").positions for n in ("one", "two"))
+    second = read_joints(tmp_path / "other.csv").positions
+    assert not np.allclose(one, second, atol=1e-4, equal_nan=True)  # another seed, another run
+    assert np.allclose(two, (one + second) / 2, atol=2e-6, equal_nan=True)
+    by_model = track(replace(base, out=tmp_path / "by_model.csv", runs=0))
+    assert by_model.runs == 1
+    assert _run_seed(3, 1) != _run_seed(3, 2) and _run_seed(3, 1) != _run_seed(4, 1)
+    with pytest.raises(InputError, match="--runs -1: at least 1"):
+        track(replace(base, out=tmp_path / "none.csv", runs=-1))
