@@ -47,7 +47,8 @@ setup(
         "scipy>=1.10,<2",
         "PyYAML>=6,<7",
         "rosbags>=0.10,<0.12",
-        "numba>=0.60,<1",  # the compiled sample loops of kernels.py (README: Dependencies)
+        # the compiled sample loops of kernels.py (docs/experiments/speed.md, *Threads and numba*)
+        "numba>=0.60,<1",
     ],
     extras_require={
         "ros": ROS_WHEELS,
@@ -66,9 +67,11 @@ setup(
     entry_points={
         "console_scripts": [
             "body-tracker = body_tracker.cli:main",
-            "tracker = body_tracker.nodes.tracker:main",
-            "synchronizer = body_tracker.nodes.synchronizer:main",
-            "replay = body_tracker.nodes.replay:main",
+            # the nodes start through body_tracker.launcher, which imports the node module
+            # (rclpy, NumPy, OpenCV: a second or more) and ends a Ctrl-C meanwhile quietly
+            "tracker = body_tracker.launcher:tracker",
+            "synchronizer = body_tracker.launcher:synchronizer",
+            "replay = body_tracker.launcher:replay",
         ],
     },
 )

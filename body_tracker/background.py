@@ -39,6 +39,8 @@ frame's colour alone (:class:`ColourGhost`; tracker.GHOSTS says when it is used)
 from __future__ import annotations
 
 from dataclasses import dataclass
+import os
+from pathlib import Path
 
 import cv2
 import numpy as np
@@ -56,6 +58,24 @@ COLOUR_BINS = 16  # per channel, of the colour models of :func:`colour_ghost`
 GHOST_COLOUR = 0.7  # P(person | colour) of a background pixel above which it shows the person
 EXTREMITY_M = {"calf": 0.16, "forearm": 0.11, "head": 0.08}  # disc radius at the far end, metres
 GHOST_WARNING = 0.5  # ghost fraction above which a command warns
+
+
+def differs(image: np.ndarray, background: np.ndarray, threshold: float, full_scale=255.0):
+    """The foreground rule: where some channel of ``image`` differs from ``background``.
+
+    (H, W) bool: the largest channel difference exceeds ``threshold`` of the intensity
+    range, ``full_scale`` (255 for 8-bit images, 1 for the pyramids' [0, 1] levels).
+    Every foreground of the package is this rule (the measurements' map counts it per
+    pyramid level in a compiled loop, :func:`body_tracker.kernels.add_foreground`).
+    """
+    a, b = np.asarray(image), np.asarray(background)
+    if a.dtype == np.uint8:  # no wrap-around in the difference
+        a, b = a.astype(np.int16), b.astype(np.int16)
+    diff = np.abs(a - b)
+    top = diff[..., 0].copy()
+    for c in range(1, diff.shape[-1]):  # numpy's max over a short last axis is slow
+        np.maximum(top, diff[..., c], out=top)
+    return top > threshold * full_scale
 
 
 @dataclass
@@ -184,12 +204,10 @@ def ghost_fraction(
 ) -> float:
     """Mean over frames of the share of ``cores`` (F, H, W) the background explains."""
     shares = []
-    bg = background.astype(np.int16)
     for img, core in zip(frames, cores):
         if not core.any():
             continue
-        diff = np.abs(img.astype(np.int16) - bg).max(axis=2)
-        shares.append(float(np.mean(diff[core] <= threshold * 255)))
+        shares.append(float(np.mean(~differs(img, background, threshold)[core])))
     return float(np.mean(shares)) if shares else float("nan")
 
 
@@ -360,7 +378,8 @@ def estimate_method(auto: bool) -> str:
     The still-pixel mode for an automatic start, whose foreground must show the person
     alone (the median's ghost of a person who stays draws the search onto it); the
     temporal median where the initial pose is given, whose ghost the tracker holds as the
-    person (``ghost``), and which measured as well or better there (README, *Real footage*).
+    person (``ghost``), and which measured as well or better there
+    (docs/experiments/auto-start.md, *The still-pixel mode*).
     """
     return "stable" if auto else "median"
 
@@ -442,6 +461,30 @@ def joints_for_frames(track, indices) -> np.ndarray:
     return np.array(rows)
 
 
+def _stage_image(path, image, made: list) -> Path:
+    """Write ``image`` (JPEG) under a temporary name beside ``path``; return that name.
+
+    The name starts with a dot, so it is no MoBo background (formats.md §1) while it
+    waits.  Directories created for it are appended to ``made``.
+    """
+    from .errors import InputError
+
+    path = Path(path)
+    missing = [d for d in (path.parent, *path.parent.parents) if not d.exists()]
+    path.parent.mkdir(parents=True, exist_ok=True)
+    made.extend(reversed(missing))
+    ok, data = cv2.imencode(".jpg", image, [cv2.IMWRITE_JPEG_QUALITY, 95])
+    if not ok:
+        raise InputError(f"{path}: cannot encode background image")
+    tmp = path.with_name(f".{path.name}.{os.getpid()}.part")
+    try:
+        tmp.write_bytes(data.tobytes())
+    except BaseException:
+        tmp.unlink(missing_ok=True)
+        raise
+    return tmp
+
+
 @dataclass
 class CameraBackground:
     camera: str
@@ -470,10 +513,10 @@ def write_backgrounds(
     The work behind ``body-tracker background``: every camera's masked-median
     background written where MoBo keeps backgrounds (``<out>/moboJpg/<subject>/bgImage/
     <camera>/backgroundImage22_00000000.jpg``; ``out`` defaults to the sequence's own
-    root, so ``track`` then uses it).
+    root, so ``track`` then uses it).  Every camera's image is estimated and written
+    under a temporary name in its directory first; only then are the old background
+    images (``overwrite``) replaced, so a camera that fails leaves every old one as it was.
     """
-    from pathlib import Path
-
     from .calibration import load_calibration
     from .errors import InputError
     from .joints import read_joints
@@ -493,34 +536,49 @@ def write_backgrounds(
     indices = sample_frames(len(seq), count)
     model, states = posed_states(model_name, joints_for_frames(track, indices))
     results = []
-    for ci, (name, cam) in enumerate(zip(cameras, cams)):
-        frames = [read_image(seq.frame_files(k)[ci]) for k in indices]
-        if frames[0].shape[:2] != (cam.height, cam.width):
-            raise InputError(
-                f"{seq.frame_files(indices[0])[ci]}: frame is {frames[0].shape[1]}x"
-                f"{frames[0].shape[0]}, calibration of {name} says {cam.width}x{cam.height}"
+    staged: list[tuple[Path, Path]] = []  # (temporary file, final path), one per camera
+    made: list[Path] = []  # directories created here, removed again on failure
+    try:
+        for ci, (name, cam) in enumerate(zip(cameras, cams)):
+            frames = [read_image(seq.frame_files(k)[ci]) for k in indices]
+            if frames[0].shape[:2] != (cam.height, cam.width):
+                raise InputError(
+                    f"{seq.frame_files(indices[0])[ci]}: frame is {frames[0].shape[1]}x"
+                    f"{frames[0].shape[0]}, calibration of {name} says {cam.width}x{cam.height}"
+                )
+            est = estimate_background(
+                frames,
+                cam,
+                model,
+                states,
+                radius_scale=radius_scale,
+                threshold=threshold,
+                indices=indices,
             )
-        est = estimate_background(
-            frames,
-            cam,
-            model,
-            states,
-            radius_scale=radius_scale,
-            threshold=threshold,
-            indices=indices,
-        )
-        cores = person_masks(model, states, cam, 1.0, 0.0, extremities=False)
-        plain = np.median(np.stack(frames), axis=0).astype(np.uint8)
-        path = background_path(out, subject, name, 0)
-        path.parent.mkdir(parents=True, exist_ok=True)
+            cores = person_masks(model, states, cam, 1.0, 0.0, extremities=False)
+            plain = np.median(np.stack(frames), axis=0).astype(np.uint8)
+            path = background_path(out, subject, name, 0)
+            staged.append((_stage_image(path, est.image, made), path))
+            results.append(
+                CameraBackground(
+                    name,
+                    path,
+                    est.ghost,
+                    ghost_fraction(plain, frames, cores, threshold),
+                    est.unseen,
+                )
+            )
+    except BaseException:
+        for tmp, _ in staged:
+            tmp.unlink(missing_ok=True)
+        for d in reversed(made):
+            if d.is_dir() and not any(d.iterdir()):
+                d.rmdir()
+        raise
+    # every camera's new image is on disk: only now are the old ones replaced
+    for tmp, path in staged:
         for old in path.parent.iterdir():
-            if BACKGROUND_RE.match(old.name):
+            if BACKGROUND_RE.match(old.name) and old.name != path.name:
                 old.unlink()
-        if not cv2.imwrite(str(path), est.image, [cv2.IMWRITE_JPEG_QUALITY, 95]):
-            raise InputError(f"{path}: cannot write background image")
-        results.append(
-            CameraBackground(
-                name, path, est.ghost, ghost_fraction(plain, frames, cores, threshold), est.unseen
-            )
-        )
+        os.replace(tmp, path)
     return results

@@ -3,7 +3,7 @@
 
 Writing (:func:`write_mobo_bag`)
 --------------------------------
-Each camera ``c`` of a MoBo sequence (../shared/spec/formats.md §1) becomes two topics,
+Each camera ``c`` of a MoBo sequence (docs/formats.md §1) becomes two topics,
 
 - ``<prefix>/c/image_raw``: ``sensor_msgs/msg/Image``, ``bgr8``, rows packed, and
 - ``<prefix>/c/camera_info``: ``sensor_msgs/msg/CameraInfo``, one per frame,

@@ -32,6 +32,7 @@ import time
 import numpy as np
 
 from .calibration import load_calibration
+from .errors import InputError
 from .joints import read_joints
 from .measurements import THESIS_MEASUREMENTS
 from .mobo import MoboSequence
@@ -204,3 +205,189 @@ def run_bench(
             "CPU us per particle-layer-camera, fixed CPU ms per frame, peak RSS MB"
         )
     return rows
+
+
+# the phases of a step (timing.py, tracker.py), in the order printed
+PHASES = (
+    "pyramids",
+    "maps",
+    "projection",
+    "view weights",
+    "edge samples",
+    "area samples",
+    "coverage",
+    "likelihood mapping",
+    "filter",
+    "limb search",
+    "loss watch",
+    "ghosts",
+    "start",
+    "step",
+)
+
+
+# the reference joints of a sequence: an import's (the .trc's keypoints), a synthetic one's
+TRUTHS = ("joints.csv", "ground_truth.csv")
+
+
+def find_sequence(root) -> tuple[str, str, list[str]]:
+    """The subject, walk and cameras of the one sequence under ``root`` (an import's output).
+
+    The cameras are the calibration's, in its order; a root with no sequence, or with
+    several subjects or walks, is refused in one line.
+    """
+    from pathlib import Path
+
+    root = Path(root)
+    calib = root / "calibration.yaml"
+    if not calib.is_file():
+        raise InputError(f"--capture {root}: no calibration.yaml (an imported sequence has one)")
+    walks = sorted(  # moboJpg/SUBJECT/WALK; the subject's bgImage holds its backgrounds
+        p for p in (root / "moboJpg").glob("*/*") if p.is_dir() and p.name != "bgImage"
+    )
+    if len(walks) != 1:
+        found = ", ".join(str(p.relative_to(root)) for p in walks[:4]) or "none"
+        raise InputError(
+            f"--capture {root}: expected one subject and walk under moboJpg, found {found}"
+        )
+    return walks[0].parent.name, walks[0].name, list(load_calibration(calib).cameras)
+
+
+def capture_track(
+    root,
+    out,
+    config: TrackerConfig,
+    frames: int | None = None,
+    backward: bool = False,
+    runs: int = 1,
+) -> dict:
+    """One ``body-tracker track`` of ``root`` from its reference's first row, measured.
+
+    Returns the figures of a row of :func:`run_capture_bench`: frames, CPU and wall
+    seconds per frame (start-up included), the start-up's wall seconds, each phase's CPU
+    and wall ms per frame (the first run's last forward pass; the first frame's start
+    counted in "start"), peak RSS and the error against the reference (``TRUTHS``; on
+    an imported capture, the peer's keypoints).
+    """
+    from pathlib import Path
+
+    from .evaluation import evaluate
+    from .offline import TrackJob, track
+
+    root = Path(root)
+    subject, walk, cameras = find_sequence(root)
+    truth = next((root / f for f in TRUTHS if (root / f).is_file()), None)
+    if truth is None:
+        raise InputError(
+            f"--capture {root}: no {' or '.join(TRUTHS)} (import the footage with --trc)"
+        )
+    job = TrackJob(
+        mobo=root,
+        subject=subject,
+        walk=walk,
+        cameras=cameras,
+        calib=root / "calibration.yaml",
+        init=truth,
+        out=Path(out),
+        config=config,
+        frames=frames,
+        progress=False,
+        backward=backward,
+        runs=runs,
+    )
+    c0, w0 = time.process_time(), time.perf_counter()
+    summary = track(job)
+    cpu, wall = time.process_time() - c0, time.perf_counter() - w0
+    ev = evaluate(read_joints(out), read_joints(truth), ("the result", str(truth)))
+    steps = max(summary.frames, 1)  # per frame: the first's start included
+    return {
+        "frames": summary.frames,
+        "cpu_s_per_frame": cpu / summary.frames,
+        "wall_s_per_frame": wall / summary.frames,
+        "start_up_s": summary.start_up,
+        "phases_cpu_ms_per_frame": {
+            k: 1000 * v[1] / steps for k, v in summary.times.items() if k in PHASES
+        },
+        "phases_wall_ms_per_frame": {
+            k: 1000 * v[0] / steps for k, v in summary.times.items() if k in PHASES
+        },
+        "peak_rss_mb": resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0,
+        "reference": truth.name,
+        "mean_mm": ev.mean_mm,
+        "worst_frame_mm": ev.max_frame_mm,
+    }
+
+
+def run_capture_bench(
+    root,
+    frames: int | None = 20,
+    seed: int = 0,
+    model: str = "full",
+    threads: int = 1,
+    defaults: bool = False,
+    as_json: bool = False,
+) -> list[dict]:
+    """``body-tracker bench --capture ROOT``: one live step on an imported sequence, profiled.
+
+    The tracker node's work on every set (the forward pass, one run, from the reference's
+    first row, the backgrounds estimated from the frames as ``track`` does) over
+    ``frames`` frames, with each phase's CPU time per step; with ``defaults``, the same
+    figures for ``track``'s defaults (both passes, the runs by model) over the whole
+    sequence.  Message handling (the nodes' image conversion) is not in these figures.
+    """
+    from dataclasses import replace
+
+    config = TrackerConfig(model=model, seed=seed, threads=threads)
+    # (name, frames, backward pass, runs)
+    cases: list[tuple[str, int | None, bool, int]] = [
+        ("live step (forward pass, one run)", frames, False, 1)
+    ]
+    if defaults:
+        cases.append(("track with its defaults", None, True, 0))
+    rows = []
+    with tempfile.TemporaryDirectory(prefix="body-tracker-bench-") as tmp:
+        for i, (name, count, backward, runs) in enumerate(cases):
+            r = capture_track(
+                root, os.path.join(tmp, f"{i}.csv"), replace(config), count, backward, runs
+            )
+            r.update(case=name, model=model, seed=seed, threads=threads)
+            rows.append(r)
+            if not as_json:
+                _print_capture_row(r)
+    if as_json:
+        print(json.dumps({"machine": _machine(), "results": rows}, indent=2))
+    return rows
+
+
+def _machine() -> dict:
+    return {
+        "python": platform.python_version(),
+        "cpus": os.cpu_count(),
+        "processor": platform.machine(),
+    }
+
+
+def _print_capture_row(r: dict) -> None:
+    cpu = r["phases_cpu_ms_per_frame"]
+    total = sum(cpu.values()) or 1.0
+    print(
+        f"{r['case']}: model {r['model']}, seed {r['seed']}, {r['threads']} thread(s), "
+        f"{r['frames']} frames"
+    )
+    print(
+        f"  {r['cpu_s_per_frame'] * 1000:.0f} CPU ms and {r['wall_s_per_frame'] * 1000:.0f} "
+        f"wall ms per frame, start-up included ({r['start_up_s']:.1f} s before the first "
+        f"step); peak RSS {r['peak_rss_mb']:.0f} MB"
+    )
+    print(
+        f"  error against {r['reference']}: {r['mean_mm']:.1f} mm mean, worst frame "
+        f"{r['worst_frame_mm']:.1f} mm"
+    )
+    print(f"  {'phase, per frame':20s} {'CPU ms':>8s} {'share':>6s} {'wall ms':>8s}")
+    for k in PHASES:
+        if k in cpu:
+            print(
+                f"  {k:20s} {cpu[k]:8.1f} {cpu[k] / total:6.1%} "
+                f"{r['phases_wall_ms_per_frame'][k]:8.1f}"
+            )
+    print(f"  {'all':20s} {total:8.1f}")

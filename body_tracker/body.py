@@ -39,7 +39,7 @@ from dataclasses import dataclass, field, replace
 
 import numpy as np
 
-# The 15 joints of the joint-positions CSV (../shared/spec/formats.md §3), in order.
+# The 15 joints of the joint-positions CSV (docs/formats.md §3), in order.
 JOINT_NAMES = (
     "pelvis",
     "thorax",

@@ -1,5 +1,5 @@
 # SPDX-License-Identifier: BSD-3-Clause
-"""The calibration parameter file (../shared/spec/formats.md §2).
+"""The calibration parameter file (docs/formats.md §2).
 
 An ordinary ROS 2 parameters YAML file holding every camera; the offline tools read it
 here and the nodes get the same values through ``--ros-args --params-file``.  Loading
@@ -145,13 +145,58 @@ def check_camera_pose(cam: Camera, where: str) -> None:
         )
 
 
+def _seen(cam: Camera, points) -> bool:
+    """Whether any of ``points`` (N, 3; NaN rows ignored) lies in front of ``cam`` and in view."""
+    p = np.asarray(points, dtype=float).reshape(-1, 3)
+    p = p[np.all(np.isfinite(p), axis=1)]
+    if not len(p):
+        return True
+    with np.errstate(all="ignore"):
+        pixels = cam.project(p)
+    front = cam.depth(p) > 0
+    return bool(np.any(front & np.all(np.isfinite(pixels), axis=-1) & cam.in_image(pixels)))
+
+
+def scene_warnings(cameras) -> list[str]:
+    """One line per camera that sees none of the scene's origin region (SCENE_POINTS).
+
+    Where no initial pose is known (``auto``) this is the only check that a camera looks
+    at the working volume; it warns, not refuses, since a calibration's origin may lie
+    outside the capture volume (a corner of the room).
+    """
+    return [
+        f"camera '{cam.name}': none of the world origin and the 2 m box around it is in "
+        f"its {cam.width}x{cam.height} image (calibration wrong, or the scene elsewhere?)"
+        for cam in cameras
+        if not _seen(cam, SCENE_POINTS)
+    ]
+
+
+def check_pose_in_views(cameras, joints, where: str) -> None:
+    """Refuse an initial pose that some camera does not see at all.
+
+    Refuse, naming ``where`` and the camera, when no known joint of ``joints`` (15, 3)
+    projects inside a camera's image (a camera at tz = 0 beside the person, a
+    distortion or pose that sends the person out of view): the tracker could not use
+    that camera, and the calibration or the pose is wrong.
+    """
+    for cam in cameras:
+        if not _seen(cam, joints):
+            raise InputError(
+                f"{where}: camera '{cam.name}' sees none of its joints (each is behind the "
+                f"camera or outside its {cam.width}x{cam.height} image): is the calibration "
+                "or the pose wrong?"
+            )
+
+
 def camera_from_parameters(name: str, table, where: str) -> Camera:
     """One camera from its parameter mapping (as in the file, or from node parameters).
 
     Besides presence, type and finiteness of every key: whole-number image sizes,
     positive and plausible focal lengths, a principal point near the image, rotations
-    in radians, and a camera near the world origin that faces it
-    (:func:`check_camera_pose`).
+    in radians, a distortion that is a lens's over the image (monotonic, invertible,
+    no more than a factor of ten: :meth:`body_tracker.camera.Camera.distortion_problem`),
+    and a camera near the world origin that faces it (:func:`check_camera_pose`).
     """
     if not isinstance(table, dict):
         raise InputError(f"{where}: camera '{name}' has no parameters")
@@ -159,6 +204,9 @@ def camera_from_parameters(name: str, table, where: str) -> Camera:
     width = _image_size(where, table, "image_width")
     height = _image_size(where, table, "image_height")
     cam = _camera(name, table, where, width, height)
+    problem = cam.distortion_problem()
+    if problem:
+        raise InputError(f"{where}: {problem}")
     check_camera_pose(cam, where)
     return cam
 
@@ -209,6 +257,11 @@ def _camera(name: str, table: dict, where: str, width: int, height: int) -> Came
     raise InputError(f"{where}: unknown model {model!r} (expected tsai or opencv)")
 
 
+#: The longest camera name: it is a token of topic names (ROS 2 allows 247 characters in
+#: all, and ``/synchronized/<camera>/image_raw`` adds 24) and of directory names.
+MAX_CAMERA_NAME = 200
+
+
 def check_camera_names(names, where: str) -> None:
     """Distinct names, each usable as a ROS parameter and topic name part."""
     seen = set()
@@ -218,10 +271,19 @@ def check_camera_names(names, where: str) -> None:
                 f"{where}: 'cameras' names {n!r} twice; camera names must be distinct"
             )
         seen.add(n)
-        if not n or not all(ch.isalnum() or ch == "_" for ch in n) or n[0].isdigit():
+        if (
+            not n
+            or not all(ch.isascii() and (ch.isalnum() or ch == "_") for ch in n)
+            or n[0].isdigit()
+        ):
             raise InputError(
                 f"{where}: camera name {n!r} must be letters, digits and '_' (not starting "
                 "with a digit): it names parameters and topics"
+            )
+        if len(n) > MAX_CAMERA_NAME:
+            raise InputError(
+                f"{where}: camera name {n[:20]}... is {len(n)} characters, more than "
+                f"{MAX_CAMERA_NAME}: it names topics, which ROS 2 limits to 247 characters"
             )
 
 

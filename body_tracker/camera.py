@@ -24,6 +24,9 @@ import cv2
 import numpy as np
 
 _MM = 1000.0
+#: The most a lens's distortion scales the image corners' distance from the principal point
+#: (undistorted / distorted, or its inverse); real lenses stay well within a factor of 2.
+MAX_DISTORTION = 10.0
 
 
 def rotation_zyx(rx: float, ry: float, rz: float) -> np.ndarray:
@@ -185,6 +188,23 @@ class Camera:
             & (v <= self.height - 1 + margin)
         )
 
+    def corners(self) -> np.ndarray:
+        """The image's four corner pixels (4, 2)."""
+        w, h = self.width - 1.0, self.height - 1.0
+        return np.array([[0.0, 0.0], [w, 0.0], [0.0, h], [w, h]])
+
+    def distortion_problem(self) -> str | None:
+        """Why the distortion is no lens over this image, or None when it is one.
+
+        A lens's distortion is a monotonic radial mapping over the image (else pixels
+        beyond its fold have no single ray and the projection cannot be inverted there),
+        and it moves the image corners by less than :data:`MAX_DISTORTION` times their
+        distance from the principal point, either way (kappa1 = 1e6 1/mm^2, or an
+        OpenCV k1 of 1e9, squeezes the whole scene into a few pixels or a whole
+        hemisphere into the image).
+        """
+        return None
+
 
 class TsaiCamera(Camera):
     """Reg Willson's Tsai model, parameters and units as in the calibration file."""
@@ -294,6 +314,29 @@ class TsaiCamera(Camera):
         rms = float(np.sqrt(np.mean((pu - us.ravel()) ** 2 + (pv - vs.ravel()) ** 2)))
         return kmat, d, rms
 
+    def distortion_problem(self) -> str | None:
+        """See :meth:`Camera.distortion_problem`: Ru = Rd (1 + kappa1 Rd^2) over the image."""
+        p = self.params
+        k = p["kappa1"]
+        c = self.corners()
+        xd = (c[:, 0] - p["cx"]) * p["dpx"] / p["sx"]
+        yd = (c[:, 1] - p["cy"]) * p["dpy"]
+        rd2 = float(np.max(xd * xd + yd * yd))
+        if k < 0 and 3.0 * -k * rd2 >= 1.0:  # dRu/dRd = 1 + 3 kappa1 Rd^2 reaches 0
+            fold = 1.0 / np.sqrt(-3.0 * k) / p["dpy"]
+            return (
+                f"kappa1 = {k:g} folds the distortion back {fold:.0f} pixels from the principal "
+                f"point, inside the {self.width}x{self.height} image (not invertible there)"
+            )
+        factor = 1.0 + k * rd2
+        if not 1.0 / MAX_DISTORTION <= factor <= MAX_DISTORTION:
+            return (
+                f"kappa1 = {k:g} puts the image corners {factor:.3g} times as far from the "
+                f"principal point undistorted as distorted (no lens does more than "
+                f"{MAX_DISTORTION:g}; kappa1 is in 1/mm^2)"
+            )
+        return None
+
 
 class OpenCVCamera(Camera):
     """OpenCV's pinhole + Brown-Conrady model: K, D (4, 5 or 8), rvec, tvec (metres)."""
@@ -363,6 +406,60 @@ class OpenCVCamera(Camera):
         d = self._d8[:5].copy()
         exact = not np.any(self._d8[5:])
         return self.k.copy(), d, 0.0 if exact else float("nan")
+
+    def distortion_problem(self) -> str | None:
+        """See :meth:`Camera.distortion_problem`: the radial part of D over the image.
+
+        The distorted radius r (1 + k1 r^2 + k2 r^4 + k3 r^6) / (1 + k4 r^2 + k5 r^4
+        + k6 r^6) of the undistorted normalised radius r must rise (and its denominator
+        stay positive) from 0 to the image corners' radius, reached within
+        :data:`MAX_DISTORTION` times it either way.  The tangential terms are left out.
+        """
+        k1, k2, _, _, k3, k4, k5, k6 = self._d8
+
+        def below(r):
+            r2 = r * r
+            return 1 + r2 * (k4 + r2 * (k5 + r2 * k6))
+
+        def distorted(r):
+            r2 = r * r
+            with np.errstate(all="ignore"):
+                return r * (1 + r2 * (k1 + r2 * (k2 + r2 * k3))) / below(r)
+
+        k = self.k
+        c = self.corners()
+        yd = (c[:, 1] - k[1, 2]) / k[1, 1]
+        xd = (c[:, 0] - k[0, 2] - k[0, 1] * yd) / k[0, 0]
+        corner = float(np.max(np.hypot(xd, yd)))
+        r = np.linspace(0.0, MAX_DISTORTION * corner, 4001)
+        rd = distorted(r)
+        reached = np.nonzero(rd >= corner)[0]
+        end = int(reached[0]) if reached.size else len(r) - 1
+        broken = (below(r[1 : end + 1]) <= 0) | ~(np.diff(rd[: end + 1]) > 0)
+        coefficients = [float(v) for v in self.d]
+        if np.any(broken):
+            at = int(np.argmax(broken))  # the last radius where the mapping still rises
+            fold = float(np.nanmax(rd[: at + 1])) * k[1, 1]
+            return (
+                f"distortion d = {coefficients} folds back {fold:.3g} pixels from the "
+                f"principal point, inside the {self.width}x{self.height} image (not "
+                "invertible there)"
+            )
+        if not reached.size:
+            factor = f"over {MAX_DISTORTION:g}"
+        else:  # the corner's undistorted radius, by bisection on its rising grid step
+            lo, hi = float(r[max(end - 1, 0)]), float(r[end])
+            for _ in range(60):
+                mid = 0.5 * (lo + hi)
+                lo, hi = (mid, hi) if distorted(mid) < corner else (lo, mid)
+            if hi >= corner / MAX_DISTORTION:
+                return None
+            factor = f"{hi / corner:.3g}"
+        return (
+            f"distortion d = {coefficients} puts the image corners {factor} times as far "
+            f"from the principal point undistorted as distorted (no lens does more than "
+            f"{MAX_DISTORTION:g} either way)"
+        )
 
 
 def look_at(

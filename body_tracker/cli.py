@@ -14,8 +14,8 @@
     body-tracker background --mobo ROOT --subject S --walk W --cameras A,B --calib CAL.yaml
                             --joints JOINTS.csv [--out ROOT] [--count N] [--overwrite]
     body-tracker import --videos A.mp4,B.mp4,... --calib Calib.toml --out OUT [--trc T.trc]
-                        [--subject S] [--walk W] [--offset CAM:DX,DY] [--sync CAM:N]
-                        [--frames N] [--scale F]
+                        [--subject S] [--walk W] [--offset CAM:DX,DY] [--sync CAM:N,...|off]
+                        [--frames N] [--scale F] [--overwrite]
     body-tracker bench [--threads 1,2] [--frames 4] [--quick] [--json]
     body-tracker urdf [--model M] [--init JOINTS.csv] [--out FILE]
 
@@ -34,9 +34,9 @@ from typing import NoReturn
 from .background import RADIUS_SCALE
 from .body import MODEL_NAMES
 from .errors import InputError
-from .settings import RUNS, TRACKER_SETTINGS, Setting, config_from, default
+from .settings import RUNS, TRACKER_SETTINGS, Setting, default
 from .smoothing import BACKWARD, SMOOTH
-from .tracker import TrackerConfig
+from .tracker import TrackerConfig, config_from
 
 PROG = "body-tracker"
 
@@ -251,7 +251,11 @@ def _cmd_eval(args) -> int:
     from .evaluation import evaluate, format_report
     from .joints import read_joints
 
-    ev = evaluate(read_joints(args.result), read_joints(args.truth))
+    ev = evaluate(
+        read_joints(args.result),
+        read_joints(args.truth),
+        names=(f"the result {args.result}", f"the ground truth {args.truth}"),
+    )
     if args.json:
         print(json.dumps(ev.to_dict(), indent=2))
     else:
@@ -260,9 +264,82 @@ def _cmd_eval(args) -> int:
 
 
 def _cmd_bench(args) -> int:
-    from .bench import run_bench
+    from .bench import run_bench, run_capture_bench
 
-    run_bench(frames=args.frames, threads=tuple(args.threads), as_json=args.json, quick=args.quick)
+    if args.capture is not None and args.live:
+        return _live_bench(args)
+    if args.capture is not None:
+        run_capture_bench(
+            args.capture,
+            frames=args.frames or 20,
+            seed=args.seed,
+            model=args.model,
+            threads=args.threads[0],
+            defaults=args.defaults,
+            as_json=args.json,
+        )
+        return 0
+    run_bench(
+        frames=args.frames or 4, threads=tuple(args.threads), as_json=args.json, quick=args.quick
+    )
+    return 0
+
+
+def _live_bench(args) -> int:
+    import tempfile
+
+    import yaml
+
+    from .pipeline import run_live
+
+    params = {"model": args.model, "seed": args.seed}
+    for item in args.param or ():
+        name, sep, value = item.partition("=")
+        if not sep:
+            raise InputError(f"--param {item!r}: expected NAME=VALUE (a tracker parameter)")
+        params[name] = yaml.safe_load(value)
+    with tempfile.TemporaryDirectory(prefix="body-tracker-live-") as tmp:
+        r = run_live(args.capture, args.keep or tmp, args.live, args.fps, params)
+        lines = [
+            f"live through the three nodes: {r.seconds:.1f} s of playback at {args.fps:g} "
+            f"sets/s, model {args.model}, seed {args.seed}",
+            f"  {r.fps:.2f} sets/s processed ({r.sets_processed} of {r.sets_published}; "
+            f"{r.sets_skipped} skipped, newest kept), {r.cpu_ms_per_set:.0f} CPU ms per "
+            f"processed set, peak RSS {r.peak_rss_mb:.0f} MB",
+            f"  start-up {r.start_up_s:.1f} s (nodes started to graph connected), first "
+            f"estimate {r.first_estimate_s:.1f} s after the first set",
+            f"  published estimates against the reference: {r.mean_mm:.1f} mm mean, worst "
+            f"{r.worst_mm:.1f} mm",
+        ]
+        if args.json:
+            print(json.dumps({**r.__dict__, "fps": r.fps, "log": str(r.log)}, indent=2))
+        else:
+            print("\n".join(lines))
+    return 0
+
+
+def _cmd_experiments(args) -> int:
+    from .experiments import ThesisJob, run_thesis
+
+    s = run_thesis(
+        ThesisJob(
+            out=Path(args.out),
+            sequence=Path(args.sequence) if args.sequence else None,
+            quick=args.quick,
+            seeds=tuple(args.seeds) if args.seeds is not None else None,
+            frames=args.frames,
+            particles=args.particles,
+            model=args.model,
+            sections=tuple(args.sections),
+            subject=args.subject,
+            walk=args.walk,
+            progress=not args.quiet,
+        )
+    )
+    print(
+        f"ran {s.runs} runs in {s.seconds / 60:.1f} min (CPU {s.cpu_seconds / 60:.1f} min); "
+        f"wrote {s.report} and its tables and pictures in {s.out}"
+    )
     return 0
 
 
@@ -376,7 +453,7 @@ def _cmd_import(args) -> int:
     from .importer import ImportJob, import_footage, parse_offset, parse_sync
 
     offsets = dict(parse_offset(o) for o in args.offset)
-    sync = parse_sync(args.sync)
+    sync, find_sync = parse_sync(args.sync)
     s = import_footage(
         ImportJob(
             videos=args.videos,
@@ -387,6 +464,7 @@ def _cmd_import(args) -> int:
             walk=args.walk,
             offsets=offsets,
             sync=sync,
+            find_sync=find_sync,
             frames=args.frames,
             scale=args.scale,
             overwrite=args.overwrite,
@@ -547,7 +625,8 @@ def build_parser() -> argparse.ArgumentParser:
         default=1,
         help=(
             "tracking passes; each after the first starts again on the temporal medians "
-            "masked at the previous pass's estimates (README, Automatic initialisation)"
+            "masked at the previous pass's estimates (docs/experiments/auto-start.md, "
+            "*More passes*)"
         ),
     )
     t.add_argument(
@@ -669,9 +748,10 @@ def build_parser() -> argparse.ArgumentParser:
         "--sync",
         action="append",
         default=[],
-        metavar="CAM:N",
-        help="camera CAM's video frame N is sequence frame 0 (default 0: the videos and the "
-        ".trc's first row start together); comma-separated or repeated",
+        metavar="CAM:N|off|auto",
+        help="camera CAM's video frame N is sequence frame 0 (comma-separated or repeated; "
+        "cameras not named: 0); off: every camera from frame 0; auto (the default): with "
+        "--trc the starts are found from the keypoints, without it every camera starts at 0",
     )
     im.add_argument("--frames", type=_positive_int, default=None, help="import at most N frames")
     im.add_argument(
@@ -680,7 +760,11 @@ def build_parser() -> argparse.ArgumentParser:
         default=1.0,
         help="resize frames by this factor, intrinsics to match (e.g. 0.5)",
     )
-    im.add_argument("--overwrite", action="store_true", help="replace frames imported before")
+    im.add_argument(
+        "--overwrite",
+        action="store_true",
+        help="replace frames imported before, and an OUT's calibration.yaml and joints.csv",
+    )
     im.set_defaults(func=_cmd_import)
 
     d = sub.add_parser(
@@ -742,12 +826,93 @@ def build_parser() -> argparse.ArgumentParser:
         default=[1, 2],
         help="thread counts to compare (default 1,2)",
     )
-    b.add_argument("--frames", type=_positive_int, default=4, help="timed frames per row")
+    b.add_argument(
+        "--frames",
+        type=_positive_int,
+        default=None,
+        help="timed frames per row (default 4; with --capture 20)",
+    )
     b.add_argument(
         "--quick", action="store_true", help="two particle counts per case, none above 2000"
     )
     b.add_argument("--json", action="store_true")
+    b.add_argument(
+        "--capture",
+        default=None,
+        metavar="DIR",
+        help="an imported sequence (body-tracker import --trc): profile the tracker node's "
+        "step on it (the forward pass from joints.csv's first row), phase by phase, and its "
+        "error against joints.csv; --frames frames (default 20), the first --threads count",
+    )
+    b.add_argument(
+        "--defaults",
+        action="store_true",
+        help="with --capture: also track the whole sequence with track's defaults",
+    )
+    b.add_argument("--model", default="full", help="with --capture: the body model (full)")
+    b.add_argument(
+        "--live",
+        type=float,
+        default=0.0,
+        metavar="SECONDS",
+        help="with --capture: replay the sequence through the three nodes for this many "
+        "seconds, looping, the tracker keeping the newest set, and print what it processed",
+    )
+    b.add_argument(
+        "--fps", type=float, default=30.0, help="with --live: the replay's rate (sets/s)"
+    )
+    b.add_argument(
+        "--param",
+        action="append",
+        metavar="NAME=VALUE",
+        help="with --live: a tracker parameter (repeated), e.g. background_sets=60",
+    )
+    b.add_argument("--keep", default=None, help="with --live: keep the logs and CSV here")
+    b.add_argument("--seed", type=int, default=0, help="with --capture: the tracker's seed")
     b.set_defaults(func=_cmd_bench)
+
+    x = sub.add_parser(
+        "experiments", help="rerun the thesis's Chapter 4 and write a report (markdown, CSV, PNG)"
+    )
+    x.add_argument("experiment", choices=["thesis"], help="thesis: Chapter 4, sections 4.1-4.5")
+    x.add_argument("--out", required=True, help="directory for the report, tables and pictures")
+    x.add_argument(
+        "--sequence",
+        default=None,
+        help="a MoBo sequence or import (calibration.yaml, ground_truth.csv or joints.csv); "
+        "default: the embedded synthetic walk, rendered into OUT/sequence",
+    )
+    x.add_argument(
+        "--quick", action="store_true", help="a smoke run: 5 frames, at most 60 particles"
+    )
+    x.add_argument(
+        "--seeds",
+        type=int,
+        nargs="+",
+        default=None,
+        help="tracker seeds, each run once per seed (default 0 1; --quick 0)",
+    )
+    x.add_argument("--frames", type=_positive_int, default=None, help="use the first N frames")
+    x.add_argument(
+        "--particles", type=_positive_int, default=None, help="every run's particles"
+    )
+    x.add_argument(
+        "--model",
+        default="lower_body",
+        choices=["lower_body", "walking", "full"],
+        help="the body model of 4.2-4.4 (the thesis: lower_body)",
+    )
+    x.add_argument(
+        "--sections",
+        type=_csv_list,
+        default=["4.1", "4.2", "4.3", "4.4", "4.5"],
+        help="comma-separated sections to run (default all: 4.1,4.2,4.3,4.4,4.5)",
+    )
+    x.add_argument("--subject", default=None, help="with --sequence: the subject (if several)")
+    x.add_argument("--walk", default=None, help="with --sequence: the walk (if several)")
+    x.add_argument("--quiet", action="store_true")
+    _one_line_errors(x)
+    x.set_defaults(func=_cmd_experiments)
     return p
 
 

@@ -43,15 +43,23 @@ Rules:
   Head, the others by name (RKnee is right_knee, ...).  Units ``mm`` are converted
   to metres.
 - Synchronisation (``--sync``).  Sequence frame k of camera c is its video frame
-  k + s_c; s_c is 0 unless ``--sync CAM:N`` gives it, so a camera whose recording
-  started N frames before the others' (or before the .trc's first row) is aligned
-  by ``--sync CAM:N``.  Cameras that are not frame-locked (consumer cameras,
-  separate recorders) and keypoints whose first row is a later instant than the
-  videos' first frame need it: on the shared capture the peer's keypoints, drawn on
-  each view's foreground, fit cam_01, cam_02 and cam_04's video frame r + 1 and
-  cam_03's frame r + 2 best for the .trc's row r (``scripts/sync_check.py``; README,
-  *Offline commands*).  The sequence ends with the camera whose video, from its start,
-  is shortest.
+  k + s_c.  With keypoints and no ``--sync CAM:N``, the starts s_c are found from the
+  keypoints (:mod:`.footage_sync`: the keypoints' moving limbs drawn on each view's
+  foreground for shifts of -5..+5 frames), as the frames are imported, and said in
+  one notice with each camera's sureness (low ones warned about); a camera that
+  started after the keypoints' first row leaves that many rows of the keypoints out
+  instead of a negative start.  ``--sync CAM:N`` sets them (a camera not named starts
+  at 0), ``--sync off`` keeps every camera at 0, as does an import without
+  keypoints: then the videos are taken as in step.  Cameras that are not
+  frame-locked (consumer cameras, separate recorders) and keypoints whose first row is
+  a later instant than the videos' first frame need it: on the shared capture the
+  peer's keypoints fit cam_01, cam_02 and cam_04's video frame r + 1 and cam_03's
+  frame r + 2 best for the .trc's row r (``scripts/sync_check.py`` prints the scores;
+  docs/experiments/sync.md, *Cameras out of step*).  The sequence ends with the camera
+  whose video, from its start, is shortest.
+- An ``OUT`` that holds a calibration.yaml (or, with keypoints, a joints.csv) of
+  another sequence, or that is the videos' own folder, is refused unless ``--overwrite``
+  says to replace them: nothing is written.
 """
 
 from __future__ import annotations
@@ -71,11 +79,14 @@ from .body import JOINT_NAMES
 from .calibration import Calibration, save_calibration
 from .camera import OpenCVCamera
 from .errors import InputError
+from .footage_sync import SEARCH_ROWS, SHIFTS, UNSURE, Probe, Starts, find_starts
 from .joints import write_joints
 from .mobo import FRAME_RE, frame_path
+from .paths import same_file
 
 MAX_SIZE_MISMATCH = 16  # pixels per axis a video may differ from its calibration
 JPEG_QUALITY = 95
+MIN_SYNC_ROWS = 30  # keypoint rows the search for the starts needs, at least
 
 # .trc axis mapping: world[i] = trc[TRC_TO_WORLD[i]]  (Y-up trc -> z-up world)
 TRC_TO_WORLD = (2, 0, 1)
@@ -116,6 +127,7 @@ class ImportJob:
     sync: dict = field(
         default_factory=dict
     )  # camera name -> its video frame that is sequence frame 0 (default 0)
+    find_sync: bool = True  # with keypoints and no ``sync``: the starts found from them
     frames: int | None = None  # import at most this many frames
     scale: float = 1.0
     overwrite: bool = False
@@ -135,6 +147,11 @@ class ImportSummary:
     joints_path: Path | None
     notices: list
     sync: dict = field(default_factory=dict)  # camera name -> its first video frame
+    # how ``sync`` was set: "keypoints" (found), "given" (--sync CAM:N), "off" (--sync off),
+    # "no keypoints" (no .trc: taken as in step), "too few rows" (too short to search)
+    sync_how: str = "given"
+    sync_search: Starts | None = None  # the search's scores and sureness, where it ran
+    first_row: int = 0  # the keypoints' row that is joints.csv's row 0
 
 
 # -- the calibration -------------------------------------------------------------------
@@ -423,12 +440,21 @@ def import_footage(job: ImportJob) -> ImportSummary:
     ]
     if existing and not job.overwrite:
         raise InputError(f"{existing[0]}: already holds frames (give --overwrite to replace them)")
+    if not job.overwrite:
+        _refuse_replacing(root, videos, trc is not None)
     sizes = [
         (max(1, round(c.width * job.scale)), max(1, round(c.height * job.scale))) for c in cameras
     ]
     out_cams = [
         scaled_camera(c, *s) if s != (c.width, c.height) else c for c, s in zip(cameras, sizes)
     ]
+    how = "given" if job.sync else "off" if not job.find_sync else "no keypoints"
+    if trc is not None and how == "no keypoints":
+        how = "keypoints" if len(joints) >= MIN_SYNC_ROWS else "too few rows"
+    probes = {}
+    if how == "keypoints":  # scored as the frames are imported, each from its video frame 0
+        probes = {c.name: Probe(c, joints[:SEARCH_ROWS]) for c in out_cams}
+    samples: dict = {c.name: [] for c in cameras}
     opened = []
     try:
         for v, c in zip(videos, cameras):
@@ -446,10 +472,12 @@ def import_footage(job: ImportJob) -> ImportSummary:
             # video frames, numbered as in the video until the starts are known
             last = None
             if job.frames is not None:
-                last = job.frames + job.sync.get(cam.name, 0)
+                last = job.frames + (2 * SHIFTS if probes else job.sync.get(cam.name, 0))
+            probe = probes.get(cam.name)
             n = 0
-            for img in o.frames():
-                if last is not None and n >= last:
+            for k, img in enumerate(o.frames()):
+                sampled = probe is not None and k < probe.rows
+                if last is not None and n >= last and not sampled:
                     break
                 if (w, h) != (cam.width, cam.height):
                     img = cv2.resize(
@@ -457,6 +485,10 @@ def import_footage(job: ImportJob) -> ImportSummary:
                         (w, h),
                         interpolation=cv2.INTER_AREA if job.scale < 1 else cv2.INTER_LINEAR,
                     )
+                if probe is not None and sampled:
+                    samples[cam.name].append(probe.sample(img))
+                if last is not None and n >= last:
+                    continue
                 path = frame_path(root, job.subject, job.walk, cam.name, n)
                 if n == 0:
                     path.parent.mkdir(parents=True, exist_ok=True)
@@ -467,10 +499,24 @@ def import_footage(job: ImportJob) -> ImportSummary:
     finally:
         for o in opened:
             o.close()
-    starts = {c.name: job.sync.get(c.name, 0) for c in cameras}
+    search = None
+    first_row = 0
+    if probes:
+        search = find_starts(
+            {c.name: _row_scores(probes[c.name], c, joints, samples[c.name]) for c in out_cams}
+        )
+        starts, first_row = dict(search.starts), search.first_row
+    else:
+        starts = {c.name: job.sync.get(c.name, 0) for c in cameras}
     for cam, n in zip(cameras, counts):
         if starts[cam.name] >= n:
+            if how == "keypoints":
+                raise InputError(
+                    f"{cam.name}: its video has {n} frames, the start found from the keypoints "
+                    f"is {starts[cam.name]} (give --sync)"
+                )
             raise InputError(f"--sync {cam.name}:{starts[cam.name]}: its video has {n} frames")
+    notice(_sync_line(how, starts, search, len(joints) if trc is not None else 0, job.sync))
     lengths = [n - starts[cam.name] for cam, n in zip(cameras, counts)]
     frames = min(lengths)
     if job.frames is not None:
@@ -492,6 +538,7 @@ def import_footage(job: ImportJob) -> ImportSummary:
     save_calibration(calibration_path, Calibration("world", {c.name: c for c in out_cams}))
     joints_path = None
     if trc is not None:
+        joints = joints[first_row:]
         if len(joints) < frames:
             notice(
                 f"{job.trc}: {len(joints)} rows for {frames} frames; "
@@ -503,6 +550,9 @@ def import_footage(job: ImportJob) -> ImportSummary:
         _check_keypoints(out_cams, rows, job.trc, notice)
     return ImportSummary(
         sync=starts,
+        sync_how=how,
+        sync_search=search,
+        first_row=first_row,
         root=root,
         subject=job.subject,
         walk=job.walk,
@@ -514,6 +564,76 @@ def import_footage(job: ImportJob) -> ImportSummary:
         joints_path=joints_path,
         notices=notices,
     )
+
+
+def _refuse_replacing(root: Path, videos: list[Path], joints: bool) -> None:
+    """An InputError where ``root`` holds files of something else that the import would replace.
+
+    Called where ``root`` holds no frames of this sequence (those are this sequence's, and
+    refused by themselves): its calibration.yaml (and joints.csv, when keypoints are written)
+    belong to another sequence, and the videos' own folder is no place for a sequence.
+    """
+    for name in ("calibration.yaml", "joints.csv") if joints else ("calibration.yaml",):
+        if (root / name).exists():
+            raise InputError(
+                f"{root / name}: already exists, of another sequence or import "
+                "(give --overwrite to replace it, or another --out)"
+            )
+    for v in videos:
+        if same_file(v.parent, root):
+            raise InputError(
+                f"{v}: --out {root} is the videos' own folder "
+                "(give another --out, or --overwrite to write the sequence there)"
+            )
+
+
+def _row_scores(probe: Probe, cam, joints: np.ndarray, samples: list) -> np.ndarray:
+    """The probe's scores of the frames sampled (fewer than it asked: a shorter video)."""
+    if len(samples) < probe.rows:
+        if len(samples) < 2:
+            return np.full((2 * probe.shifts + 1, len(samples)), np.nan)
+        short = Probe(cam, joints[: len(samples)], probe.shifts)
+        keep = np.searchsorted(probe.linear, short.linear)  # its pixels are the probe's too
+        return short.row_scores(np.stack(samples)[:, keep])
+    return probe.row_scores(np.stack(samples))
+
+
+def _sync_line(how: str, starts: dict, search: Starts | None, rows: int, given: dict) -> str:
+    """The one notice that says where each camera starts and how that was decided."""
+    shown = ", ".join(f"{c} +{s}" for c, s in starts.items())
+    if how == "given":
+        rest = "; the cameras not named start at 0" if set(given) != set(starts) else ""
+        return f"sync: {shown} frames (given by --sync{rest})"
+    if how == "off":
+        return "sync: every camera from its video frame 0 (--sync off: taken as in step)"
+    if how == "no keypoints":
+        return (
+            "sync: every camera from its video frame 0 (no keypoints, --trc, to find the "
+            "starts from: taken as in step; --sync CAM:N,... to set them)"
+        )
+    if how == "too few rows":
+        return (
+            f"sync: every camera from its video frame 0 (the keypoints' {rows} rows are too "
+            f"few to find the starts from, {MIN_SYNC_ROWS} needed: taken as in step; "
+            "--sync CAM:N,... to set them)"
+        )
+    assert search is not None
+    sure = ", ".join(f"{c} {v:.2f}" for c, v in search.sureness.items())
+    text = f"sync: {shown} frames (found from the keypoints"
+    if search.first_row:
+        text += f", their first {search.first_row} rows left out"
+    text += f"; sureness {sure}"
+    if search.unsure:
+        edge, said = search.tried, []
+        for c in search.unsure:
+            if search.shifts[c] is None:
+                said.append(f"{c} not found, taken as the others")
+            elif abs(search.shifts[c]) == edge:
+                said.append(f"{c} at the edge of the shifts tried, -{edge}..+{edge}")
+            else:
+                said.append(f"{c} below {UNSURE:g}")
+        text += f"; warning: unsure: {', '.join(said)}: check with scripts/sync_check.py"
+    return text + "; --sync CAM:N,... sets them, --sync off keeps every camera at 0)"
 
 
 def _renumber(root, subject, walk, camera: str, count: int, start: int, frames: int) -> None:
@@ -546,11 +666,19 @@ def _check_keypoints(cameras, joints, trc_path, notice) -> None:
             )
 
 
-def parse_sync(texts) -> dict:
-    """['CAM:N', ...] (each may be comma-separated) -> {CAM: N}."""
+def parse_sync(texts) -> tuple[dict, bool]:
+    """['CAM:N', ...] (each may be comma-separated), or ['off'] / ['auto'] -> ({CAM: N}, find).
+
+    ``find``: whether the starts are to be found from the keypoints (no CAM:N given and
+    not ``off``).
+    """
     starts: dict = {}
+    words = set()
     for text in texts:
         for part in text.split(","):
+            if part.strip().lower() in ("off", "auto"):
+                words.add(part.strip().lower())
+                continue
             cam, sep, rest = part.partition(":")
             try:
                 if not sep or not cam:
@@ -561,10 +689,14 @@ def parse_sync(texts) -> dict:
             except ValueError:
                 raise InputError(
                     f"--sync {part!r}: expected CAM:N (N >= 0, the camera's video frame that "
-                    "is sequence frame 0)"
+                    "is sequence frame 0), off or auto"
                 ) from None
             starts[cam] = n
-    return starts
+    if len(words) > 1 or (words and starts):
+        raise InputError(
+            f"--sync {','.join(texts)}: give CAM:N,... or off or auto, not several of them"
+        )
+    return starts, not starts and "off" not in words
 
 
 def parse_offset(text: str) -> tuple[str, tuple[int, int]]:

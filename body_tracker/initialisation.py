@@ -16,8 +16,8 @@ foreground, without a hand-made or keypoint-detected initial pose.
    tall: a poor foreground breaks hulls), the person faces the way they move (walking
    forwards).  The offline ``track`` and the node give the frames ``TRAVEL_FRAMES`` and
    ``LONG_TRAVEL_FRAMES`` later (for a person who moves slowly, or a camera at a high
-   frame rate: README, *Automatic initialisation*); the node holds its sets only until
-   the first where the person has moved enough by then.
+   frame rate: docs/experiments/auto-start.md, *Automatic initialisation*); the node
+   holds its sets only until the first where the person has moved enough by then.
    Otherwise the standing template is scored at ``YAWS`` headings by its silhouettes'
    overlap with the foreground (the hull's own cross-section is no guide with three or
    four views, which carve it as much as the body does); front and back look alike, so
@@ -29,7 +29,8 @@ foreground, without a hand-made or keypoint-detected initial pose.
    noise narrowed round by round over ``ROUNDS`` rounds, ``RESTARTS`` times with other
    seeds.  Of the searches, the one whose model silhouette overlaps the foreground best
    (intersection over union, mean over views) wins (a better overlap came with a better
-   pose on a synthetic walk; README), among those that stand (both feet near the floor,
+   pose on a synthetic walk; docs/experiments/auto-start.md, *Twenty-four search rounds,
+   and thighs hanging*), among those that stand (both feet near the floor,
    :func:`feet_grounded`, and both thighs hanging, :func:`thighs_hanging`) where any
    does.
 
@@ -337,8 +338,9 @@ def _search(
         islands=1,  # one pose: the mean of islands on different poses is none of them
         # the rigid torso: searched freely on one frame's silhouettes, a spine's bend
         # trades with the pelvis's pitch and the hips', and holding it straight still
-        # starts worse (README, "A spine for the full model"); the tracker fits its own
-        # body, spine and all, to the joints found and bends it from the first frame on
+        # starts worse (docs/experiments/spine.md, *A spine for the full model*); the
+        # tracker fits its own body, spine and all, to the joints found and bends it from
+        # the first frame on
         spine=False,
     )
     tr = Tracker(cfg, cameras, joints, backgrounds, init_source="the foreground hull")

@@ -1,5 +1,5 @@
 # SPDX-License-Identifier: BSD-3-Clause
-"""The joint-positions CSV (../shared/spec/formats.md §3): ground truth, initial pose, results.
+"""The joint-positions CSV (docs/formats.md §3): ground truth, initial pose, results.
 
 ``frame`` then x, y, z in metres for the 15 joints of :data:`body.JOINT_NAMES`.
 Unknown values are empty fields (NaN here); extra columns after these are ignored.
@@ -37,6 +37,11 @@ class JointTrack:
 
 
 def read_joints(path) -> JointTrack:
+    """The joints CSV at ``path``; an InputError names the file, line and problem.
+
+    One row per frame: a frame given twice with the same values is read once, with
+    different values refused (which of them would be the pose is anyone's guess).
+    """
     path = Path(path)
     try:
         with path.open(newline="") as fh:
@@ -51,12 +56,14 @@ def read_joints(path) -> JointTrack:
     if not header or header[0] != "frame":
         raise InputError(f"{path}: first column must be 'frame'")
     col = {name: i for i, name in enumerate(header)}
-    frames, data = [], []
+    frames: list[int] = []
+    data: list[np.ndarray] = []
+    seen: dict[int, tuple[int, int]] = {}  # frame -> (its row in data, its line)
     for lineno, row in enumerate(rows[1:], start=2):
         if not any(cell.strip() for cell in row):
             continue
         try:
-            frames.append(int(row[0]))
+            frame = int(row[0])
         except ValueError:
             raise InputError(f"{path}:{lineno}: frame {row[0]!r} is not an integer") from None
         values = np.full((len(JOINT_NAMES), 3), np.nan)
@@ -74,6 +81,16 @@ def read_joints(path) -> JointTrack:
                 if not math.isfinite(v):
                     raise InputError(f"{path}:{lineno}: {name}_{axis} is not finite")
                 values[j, a] = v
+        if frame in seen:
+            first, first_line = seen[frame]
+            if np.array_equal(values, data[first], equal_nan=True):
+                continue  # the same row twice: nothing is ambiguous
+            raise InputError(
+                f"{path}:{lineno}: frame {frame} has a second, different row (the first is "
+                f"line {first_line}); a joints CSV holds one row per frame"
+            )
+        seen[frame] = (len(data), lineno)
+        frames.append(frame)
         data.append(values)
     if not frames:
         raise InputError(f"{path}: joints file has a header but no rows")
@@ -91,38 +108,65 @@ def write_joints(path, frames, positions) -> None:
             )
 
 
+def _first_line(path: Path, doing: str) -> str | None:
+    """The first line of an existing, non-empty file; None for a missing or empty one."""
+    if not path.exists() or path.is_dir():
+        return None
+    try:
+        if not path.stat().st_size:
+            return None
+        with path.open(newline="") as fh:
+            return fh.readline().strip()
+    except (OSError, UnicodeDecodeError) as e:
+        raise InputError(f"{path}: cannot read it to {doing} ({e})") from None
+
+
+def check_joints_output(path, what: str = "", *, append: bool = False) -> bool:
+    """Refuse to write into an existing file that is not a joints CSV.
+
+    A missing or empty file may be written.  An existing one is a joints CSV when its
+    first line is the header of formats.md §3; to ``append`` rows to it, that header
+    exactly (the rows come in its column order), to replace it, that header with any
+    extra columns after it.  Anything else (notes, an image, a calibration) is refused
+    with an InputError naming ``what`` and the path, never truncated.  Returns whether
+    the file holds a header already.
+    """
+    path = Path(path)
+    doing = "append" if append else "overwrite"
+    line = _first_line(path, doing)
+    if line is None:
+        return False
+    cells = [c.strip() for c in line.split(",")]
+    if cells == HEADER or (not append and cells[: len(HEADER)] == HEADER):
+        return True
+    prefix = f"{what} " if what else ""
+    raise InputError(
+        f"{prefix}{path}: exists and is not a joints CSV (its first line is not the header of "
+        f"formats.md §3); refusing to {doing} it"
+    )
+
+
 class JointsAppender:
     """Appends rows to a joints CSV, as the tracker node's ``output_csv`` does.
 
     A new or empty file gets the header first.  An existing file is appended to only
     if its first line is this format's header (a results file of an earlier run); any
-    other file is refused with an InputError, never truncated.
+    other file is refused with an InputError (:func:`check_joints_output`), never
+    truncated.
     """
 
     def __init__(self, path):
         self.path = Path(path)
-        header = ",".join(HEADER)
-        existing = ""
-        if self.path.exists():
-            try:
-                with self.path.open(newline="") as fh:
-                    existing = fh.readline().strip()
-            except (OSError, UnicodeDecodeError) as e:
-                raise InputError(f"{self.path}: cannot read it to append ({e})") from None
-            if existing != header and self.path.stat().st_size:
-                raise InputError(
-                    f"{self.path}: exists and is not a joints CSV (its first line is not the "
-                    "header of formats.md §3); refusing to append to it"
-                )
+        existing = check_joints_output(self.path, append=True)
         try:
             self._fh: TextIO | None = self.path.open("a", newline="")
         except OSError as e:
             raise InputError(
                 f"{self.path}: cannot open for appending ({e.strerror or e})"
             ) from None
-        self.appended = bool(existing)
+        self.appended = existing
         if not existing:
-            self._fh.write(header + "\n")
+            self._fh.write(",".join(HEADER) + "\n")
             self._fh.flush()
 
     def write(self, frame: int, positions) -> None:

@@ -807,11 +807,15 @@ def area_sums(
     tpl_sums = np.zeros((n_part, n_limbs))
     tpl_counts = np.zeros((n_part, n_limbs), np.int64)
     xmax, ymax = w - 1.0 - margin, h - 1.0 - margin
-    for n in prange(n_part):
-        pn = params[n]
-        hidden = np.empty(longest, np.bool_)  # _mark_hidden sets each run's part
-        slab = np.empty((n_limbs, SLAB))  # _slabs sets each limb's candidates' rows
-        for k in range(n_limbs):
+    # limb-major: every particle's samples of one limb read one small part of the maps,
+    # which stays in the cache; particle-major order reads the whole body's region per
+    # particle, the same sums at several times the cost where limbs are large (the edge
+    # loop reads one orientation plane per limb side, and particle-major suits it)
+    for k in range(n_limbs):
+        for n in prange(n_part):
+            pn = params[n]
+            hidden = np.empty(longest, np.bool_)  # _mark_hidden sets each run's part
+            slab = np.empty((n_limbs, SLAB))  # _slabs sets the candidates' rows
             lk = _limb(pn, k)
             ridge_off = 0
             if ridge_maps is not None and use_ridge:

@@ -92,7 +92,7 @@ import cv2
 import numpy as np
 
 from . import kernels
-from .background import FOREGROUND_THRESHOLD, ColourGhost
+from .background import FOREGROUND_THRESHOLD, ColourGhost, differs
 from .projection import (
     LimbProjection,
     Sampling,
@@ -112,6 +112,7 @@ from .pyramid import (
     level_window,
     upsample,
 )
+from .timing import PhaseTimes, untimed
 
 MEASUREMENTS = ("edge", "ridge", "background", "template", "coverage")
 THESIS_MEASUREMENTS = MEASUREMENTS[:4]
@@ -143,14 +144,6 @@ TABLE = {
     )
 }
 NEEDS_BACKGROUND = tuple(m.name for m in TABLE.values() if m.needs_background)
-
-
-def _channel_max(a: np.ndarray) -> np.ndarray:
-    """Max over the (short) last axis; numpy's reduction along it is slow."""
-    out = a[..., 0].copy()
-    for c in range(1, a.shape[-1]):
-        np.maximum(out, a[..., c], out=out)
-    return out
 
 
 def _steering(second: bool) -> np.ndarray:
@@ -495,7 +488,7 @@ class CameraFrame:
         inv = self._inverse("gain")
         if inv is not None:
             img = img * inv
-        mask = _channel_max(np.abs(img - bg.levels[level])) > self.threshold
+        mask = differs(img, bg.levels[level], self.threshold, full_scale=1.0)
         h, w = mask.shape
         if self.ghost is not None and self.ghost.mask.any():
             # where the background shows the person, the frame's colour tells (as in the map)
@@ -611,12 +604,15 @@ def measure(
     occlusion: bool = True,
     template: Template | None = None,
     margin: float = 1.0,
+    times: PhaseTimes | None = None,
 ) -> dict:
     """The measurements ``names`` of every particle of ``proj`` in one camera.
 
     The measurements ``names`` of every particle of ``proj`` in one camera:
-    name -> (values (N, L) or (N, 1), visible of the same shape).
+    name -> (values (N, L) or (N, 1), visible of the same shape).  ``times``: where the
+    maps and each sample loop's seconds are counted (timing.py).
     """
+    phase = times.phase if times is not None else untimed
     sampling = sampling or Sampling()
     names = tuple(names)
     unknown = [m for m in names if m not in TABLE]
@@ -632,25 +628,17 @@ def measure(
     ) + proj.occluders
     out = {}
     wanted = {TABLE[m].samples for m in names}
-    prepare(frame, proj, names)
+    with phase("maps"):  # built already where the tracker built them side by side
+        prepare(frame, proj, names)
     if wanted & {"edge", "area"}:
         x0, y0, _, _ = frame.box
-        rw, rh = frame.region_size
+
+        def placed(lay) -> tuple:  # what both sample loops take first: where samples lie
+            return (params, *lay.runs_args, lay.t, lay.s, *geometry, x0, y0, *frame.region_size)
     if "edge" in wanted:
         lay = edge_layout(proj, sampling)
-        sums, counts = kernels.edge_sums(
-            params,
-            *lay.runs_args,
-            lay.t,
-            lay.s,
-            *geometry,
-            x0,
-            y0,
-            rw,
-            rh,
-            frame.map("edge").ravel(),
-            _BOUNDS,
-        )
+        with phase("edge samples"):
+            sums, counts = kernels.edge_sums(*placed(lay), frame.map("edge").ravel(), _BOUNDS)
         out["edge"] = _mean(sums, counts)
     if "area" in wanted:
         lay = area_layout(proj, sampling)
@@ -675,25 +663,18 @@ def measure(
             # the common case, background alone: a loop compiled without the other two (one
             # more compiled loop, not one per combination)
             ridge_maps = colours = None
-        counts, fg_s, ridge_s, tpl_s, tpl_n = kernels.area_sums(
-            params,
-            *lay.runs_args,
-            lay.t,
-            lay.s,
-            *geometry,
-            x0,
-            y0,
-            rw,
-            rh,
-            fg,
-            ridge_maps,
-            levels,
-            _BOUNDS,
-            colours,
-            channels,
-            ref,
-            ref_ok,
-        )
+        with phase("area samples"):
+            counts, fg_s, ridge_s, tpl_s, tpl_n = kernels.area_sums(
+                *placed(lay),
+                fg,
+                ridge_maps,
+                levels,
+                _BOUNDS,
+                colours,
+                channels,
+                ref,
+                ref_ok,
+            )
         for name, sums, n in (
             ("background", fg_s, counts),
             ("ridge", ridge_s, counts),
@@ -702,14 +683,16 @@ def measure(
             if name in names:
                 out[name] = _mean(sums, n)
     if "coverage" in names:
-        pts = frame.foreground_points()
+        with phase("maps"):
+            pts = frame.foreground_points()
         n = params.shape[0]
         if len(pts) == 0:
             out["coverage"] = (np.zeros((n, 1)), np.zeros((n, 1), bool))
         else:
-            frac = kernels.coverage(
-                params, np.ascontiguousarray(pts[:, 0]), np.ascontiguousarray(pts[:, 1]), 1.0
-            )
+            with phase("coverage"):
+                frac = kernels.coverage(
+                    params, np.ascontiguousarray(pts[:, 0]), np.ascontiguousarray(pts[:, 1]), 1.0
+                )
             out["coverage"] = (frac[:, None], np.ones((n, 1), bool))
     return {m: out[m] for m in names}
 

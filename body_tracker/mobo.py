@@ -1,5 +1,5 @@
 # SPDX-License-Identifier: BSD-3-Clause
-"""CMU MoBo frame directories (../shared/spec/formats.md §1), read and written.
+"""CMU MoBo frame directories (docs/formats.md §1), read and written.
 
 ::
 
@@ -64,6 +64,39 @@ def _frame_list(numbers) -> str:
     return text + (f" and {len(numbers) - 5} more" if len(numbers) > 5 else "")
 
 
+def shares_numbering(numbers: dict) -> bool:
+    """Whether the cameras number their frames alike.
+
+    True when more than half of the smallest camera's frame numbers are common to all
+    cameras (one counter, some frames missing); independent counters (formats.md §1
+    allows any suffixes) share few or none.
+    """
+    sets = [set(n) for n in numbers.values()]
+    common = set.intersection(*sets)
+    return 2 * len(common) > min(len(s) for s in sets)
+
+
+def _check_pairing(where: Path, numbers: dict) -> None:
+    """Refuse cameras whose k-th frames cannot be the same instant (see MoboSequence)."""
+    sets = {cam: set(n) for cam, n in numbers.items()}
+    first = next(iter(sets.values()))
+    if all(s == first for s in sets.values()):
+        return
+    counts = ", ".join(f"{c}: {len(n)}" for c, n in numbers.items())
+    if shares_numbering(numbers):
+        every = set().union(*sets.values())
+        lacking = {cam: every - s for cam, s in sets.items() if len(s) != len(every)}
+        detail = "; ".join(f"{c} lacks frame {_frame_list(m)}" for c, m in lacking.items())
+        raise InputError(
+            f"{where}: cameras have different frames ({detail}; frame counts {counts})"
+        )
+    if len({len(n) for n in numbers.values()}) > 1:
+        raise InputError(
+            f"{where}: cameras have different frame counts ({counts}); frame k is every "
+            "camera's k-th file (formats.md §1), so each camera needs as many frames"
+        )
+
+
 def read_image(path, flags=cv2.IMREAD_COLOR) -> np.ndarray:
     """An image, or an InputError naming the file."""
     path = Path(path)
@@ -80,7 +113,23 @@ def read_image(path, flags=cv2.IMREAD_COLOR) -> np.ndarray:
 
 
 class MoboSequence:
-    """One walk of one subject seen by several cameras."""
+    """One walk of one subject seen by several cameras.
+
+    Frames pair by position (formats.md §1): frame k of the sequence is the k-th file,
+    in ascending suffix order, of every camera, whatever the suffixes are; cameras
+    may number their frames differently (the real database's ``vr03_7/im22_13573193.jpg``
+    beside ``vr13_7/im22_13515360.jpg``).  ``numbers[camera]`` holds each camera's
+    suffixes in that order.
+
+    Refused with an InputError naming the directory:
+
+    - cameras with different frame counts: the counts are named (position pairing
+      cannot tell which frames a camera lacks, so the sequence is not cut to the
+      shortest camera);
+    - cameras that share one numbering (more than half of the frame numbers common to
+      all) but not every frame: a gap, named by the frames each camera lacks, since
+      pairing by position would pair every frame after it with another instant.
+    """
 
     def __init__(self, root, subject: str, walk: str, cameras):
         self.root = Path(root)
@@ -95,7 +144,7 @@ class MoboSequence:
         if not (base / walk).is_dir():
             raise InputError(f"{base / walk}: no such subject/walk directory")
         self.files: dict[str, list[Path]] = {}
-        numbers: dict[str, list[int]] = {}
+        self.numbers: dict[str, list[int]] = {}
         for cam in self.cameras:
             d = base / walk / cam
             if not d.is_dir():
@@ -103,20 +152,10 @@ class MoboSequence:
             found = _numbered(d, FRAME_RE)
             if not found:
                 raise InputError(f"{d}: no frames (im22_<8 digits>.jpg)")
-            numbers[cam] = [n for n, _ in found]
+            self.numbers[cam] = [n for n, _ in found]
             self.files[cam] = [p for _, p in found]
-        # Frames are paired by their number, never by position: a camera that lost a
-        # frame would otherwise pair every later frame with the wrong instant.
-        every = set().union(*map(set, numbers.values()))
-        lacking = {cam: every - set(n) for cam, n in numbers.items() if len(n) != len(every)}
-        if lacking:
-            counts = ", ".join(f"{c}: {len(n)}" for c, n in numbers.items())
-            detail = "; ".join(f"{c} lacks frame {_frame_list(m)}" for c, m in lacking.items())
-            raise InputError(
-                f"{base / walk}: cameras have different frames ({detail}; frame counts {counts})"
-            )
-        self.frame_numbers = numbers[self.cameras[0]]
-        self.num_frames = len(self.frame_numbers)
+        _check_pairing(base / walk, self.numbers)
+        self.num_frames = len(self.files[self.cameras[0]])
 
     def __len__(self) -> int:
         return self.num_frames

@@ -31,17 +31,18 @@ from dataclasses import dataclass, field, replace
 import json
 from pathlib import Path
 import sys
+import time
 
 import cv2
 import numpy as np
 
 from . import plots
 from .background import METHODS, estimate_from_frames, estimate_method
-from .calibration import load_calibration
+from .calibration import check_pose_in_views, load_calibration, scene_warnings
 from .errors import InputError
 from .fitting import fit_pose
 from .initialisation import AUTO, LONG_TRAVEL_FRAMES, TRAVEL_FRAMES
-from .joints import check_pose, read_joints, write_joints
+from .joints import check_joints_output, check_pose, read_joints, write_joints
 from .measurements import NEEDS_BACKGROUND
 from .mobo import MoboSequence
 from .overlay import draw_pose, eccentricity_plot
@@ -100,6 +101,10 @@ class TrackSummary:
     passes: int = 1  # tracking passes made (the last one's estimates are the result)
     backward: bool = False  # the last pass's frames were tracked back as well (--backward)
     runs: int = 1  # independent runs averaged (--runs)
+    # the first run's last pass: {phase: (wall s, CPU s, calls)} over its steps (timing.py)
+    times: dict = field(default_factory=dict)
+    start_up: float = 0.0  # seconds before the first frame's step: backgrounds, the start
+    steps: int = 0  # filter steps over every pass of every run
 
 
 def _initial_row(path: Path, start: int) -> tuple[np.ndarray, str]:
@@ -177,7 +182,8 @@ def _ghost(job: TrackJob, cameras, seq: MoboSequence, backgrounds, source: dict)
         return "background"
     if str(job.init) == AUTO and not any(source.get(c) == STILL for c in job.cameras):
         # an automatic start on the temporal median, drawn onto its ghost, is 13-20 cm
-        # off: its silhouette would hold the wrong pixels (README, Automatic initialisation)
+        # off: its silhouette would hold the wrong pixels (docs/experiments/ghosts.md,
+        # *The person who stays in place*)
         return "background"
     stays, why = _person_stays(job, cameras, seq, backgrounds)
     ghost = "person" if stays else "background"
@@ -246,7 +252,11 @@ class _CameraFrames:
 
 
 def check_job_outputs(job: TrackJob) -> None:
-    """Refuse, before any work, outputs that would overwrite an input or cannot be written."""
+    """Refuse, before any work, outputs that would overwrite an input or cannot be written.
+
+    An existing ``--out`` must be a joints CSV (a result of an earlier run), never
+    another file (:func:`body_tracker.joints.check_joints_output`).
+    """
     inputs = (
         {"--calib": job.calib}
         if str(job.init) == AUTO
@@ -259,6 +269,7 @@ def check_job_outputs(job: TrackJob) -> None:
         "the MoBo silhouettes": Path(job.mobo) / "moboBgSub",
     }
     check_output_file(job.out, "--out", inputs, protected_dirs=sequence)
+    check_joints_output(job.out, "--out")  # an existing file is replaced only if it is one
     if job.diagnostics is not None:
         check_output_file(job.diagnostics, "--diagnostics", inputs, protected_dirs=sequence)
     check_distinct_outputs({"--out": job.out, "--diagnostics": job.diagnostics})
@@ -268,6 +279,7 @@ def check_job_outputs(job: TrackJob) -> None:
 
 
 def track(job: TrackJob) -> TrackSummary:
+    began = time.perf_counter()
     check_job_outputs(job)
     runs = _runs(job)
     calib = load_calibration(job.calib)
@@ -277,6 +289,12 @@ def track(job: TrackJob) -> TrackSummary:
         raise InputError(f"--start {job.start}: the sequence has frames 0..{len(seq) - 1}")
     stop = len(seq) if job.frames is None else min(len(seq), job.start + job.frames)
     auto = str(job.init) == AUTO
+    # every camera must see the person: the initial pose where known, else the origin region
+    if auto:
+        for line in scene_warnings(cameras):
+            print(f"body-tracker: warning: {job.calib}: {line}", file=sys.stderr)
+    else:
+        check_pose_in_views(cameras, *_initial_row(job.init, job.start))
     backgrounds: list | None = None
     source: dict[str, str] = {}
     uses_background = (
@@ -307,6 +325,7 @@ def track(job: TrackJob) -> TrackSummary:
     # the runs' joints averaged frame by frame (ensemble_mean); the pictures, diagnostics and
     # the backgrounds' notes are the first run's
     _write_result(job, first.run, ensemble_mean([x.rows for x in results]))
+    start_up = first.started - began
     seconds = sum(x.seconds for x in results)
     steps = sum(x.steps for x in results)
     ess = [e for x in results for e in x.run.ess]
@@ -321,6 +340,9 @@ def track(job: TrackJob) -> TrackSummary:
         passes=passes,
         backward=first.backward,
         runs=runs,
+        times=first.times,
+        start_up=start_up,
+        steps=steps,
     )
 
 
@@ -335,6 +357,8 @@ class _Run:
     source: dict  # camera -> background note
     ghost: str
     backward: bool
+    times: dict  # the last pass's tracker's phase times (timing.py)
+    started: float  # perf_counter when the first pass's first step began
 
 
 def _track_run(
@@ -356,7 +380,7 @@ def _track_run(
     uses_background = (
         any(m in NEEDS_BACKGROUND for m in job_config.measurements) or job_config.shape == "fit"
     )
-    seconds = 0.0
+    seconds = started = 0.0
     for p in range(passes):
         last = p == passes - 1
         if passes > 1 and job.progress:
@@ -387,6 +411,8 @@ def _track_run(
             )
         except ValueError as e:  # the body fit on a pose it cannot use
             raise InputError(f"{where}: cannot fit the body model to it ({e})") from None
+        if p == 0:
+            started = time.perf_counter()
         run = _run_pass(job, tracker, seq, list(range(job.start, stop)), outputs=outputs and last)
         seconds += run.seconds
         if not last:
@@ -410,6 +436,8 @@ def _track_run(
         source=source,
         ghost=config.ghost,
         backward=backward is not None,
+        times=tracker.times.snapshot(),
+        started=started,
     )
 
 

@@ -58,7 +58,8 @@ class PipelineResult:
 
 
 def node_command(name: str, ros_args: list[str]) -> list[str]:
-    return [sys.executable, "-m", f"body_tracker.nodes.{name}", "--ros-args", *ros_args]
+    """The command line of node ``name``, started as its executable starts it (launcher)."""
+    return [sys.executable, "-m", "body_tracker.launcher", name, "--ros-args", *ros_args]
 
 
 def ros_param(name: str, value) -> list[str]:
@@ -146,6 +147,18 @@ def _wait_for_tracker(
         if now > deadline:
             raise InputError(f"the tracker did not finish {frames} frames in time")
         time.sleep(0.5)
+
+
+def _start_nodes(args: dict, env: dict, logs: Path, procs: dict) -> None:
+    """Start each of NODES with its arguments ``args[name]``, its log in ``logs``.
+
+    Into ``procs`` (name -> process) as each starts, so that the caller stops what started.
+    """
+    for name in NODES:
+        log = open(logs / f"{name}.log", "w")
+        procs[name] = subprocess.Popen(
+            node_command(name, args[name]), env=env, stdout=log, stderr=subprocess.STDOUT
+        )
 
 
 def stop_nodes(procs, timeout: float = 10.0) -> None:
@@ -265,13 +278,9 @@ def run_pipeline(
         + ros_param("wait_for_subscribers", 1)
         + ros_param("fps", FPS),
     }
-    procs = {}
+    procs: dict[str, subprocess.Popen] = {}
     try:
-        for name in NODES:
-            log = open(logs / f"{name}.log", "w")
-            procs[name] = subprocess.Popen(
-                node_command(name, args[name]), env=env, stdout=log, stderr=subprocess.STDOUT
-            )
+        _start_nodes(args, env, logs, procs)
         _wait_for_graph(cameras, domain, CONNECT_TIMEOUT, procs)
         started = time.monotonic()
         if not quiet:
@@ -300,3 +309,189 @@ def run_pipeline(
         overlays=overlays,
         logs=logs,
     )
+
+
+@dataclass
+class LiveResult:
+    """What the tracker node did with a sequence replayed at its own rate (:func:`run_live`)."""
+
+    seconds: float  # of playback, from the resume to the nodes' stop
+    sets_published: int  # sets the replay's frames make over that time (frames x loops)
+    sets_processed: int  # steps the tracker made (its output rows)
+    sets_skipped: int  # sets the tracker replaced by a newer one (newest kept)
+    start_up_s: float  # from starting the nodes to a connected graph
+    first_estimate_s: float  # from the resume to the tracker's first output row
+    cpu_ms_per_set: float  # the tracker process's CPU time after start-up per processed set
+    peak_rss_mb: float  # the tracker process's peak resident memory
+    mean_mm: float  # the processed sets' error against the reference, by frame
+    worst_mm: float
+    log: Path
+
+    @property
+    def fps(self) -> float:
+        return self.sets_processed / max(self.seconds, 1e-9)
+
+
+def _proc_figures(pid: int) -> tuple[float, float]:
+    """(CPU seconds, peak RSS MB) of a running process, from /proc (NaN where unknown)."""
+    try:
+        fields = Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()
+        cpu = (int(fields[11]) + int(fields[12])) / os.sysconf("SC_CLK_TCK")
+        status = Path(f"/proc/{pid}/status").read_text()
+        rss = next(int(ln.split()[1]) for ln in status.splitlines() if ln.startswith("VmHWM"))
+        return cpu, rss / 1024.0
+    except (OSError, StopIteration, IndexError, ValueError):
+        return float("nan"), float("nan")
+
+
+def _rows_error(result_csv: Path, truth) -> tuple[int, float, float]:
+    """(rows, mean mm, worst row mm) of a node's output CSV against ``truth`` by frame.
+
+    A looped replay writes a frame once per loop, so rows are compared one by one (the
+    joints CSV reader takes one row per frame).
+    """
+    import numpy as np
+
+    from .body import JOINT_NAMES
+
+    if not result_csv.is_file():
+        return 0, float("nan"), float("nan")
+    lines = result_csv.read_text().splitlines()
+    header = lines[0].split(",") if lines else []
+    cols = [header.index(f"{j}_{a}") for j in JOINT_NAMES for a in "xyz" if f"{j}_x" in header]
+    index = {int(f): i for i, f in enumerate(truth.frames)}
+    errors = []
+    for line in lines[1:]:
+        cells = line.split(",")
+        i = index.get(int(cells[0]))
+        if i is None:
+            continue
+        est = np.array([float(cells[c]) for c in cols]).reshape(-1, 3)
+        ref = truth.positions[i][[JOINT_NAMES.index(header[c][:-2]) for c in cols[::3]]]
+        d = np.linalg.norm(est - ref, axis=1)
+        if np.isfinite(d).any():
+            errors.append(float(np.nanmean(d)) * 1000.0)
+    if not errors:
+        return len(lines) - 1, float("nan"), float("nan")
+    return len(lines) - 1, float(np.mean(errors)), float(np.max(errors))
+
+
+def run_live(
+    root,
+    out,
+    seconds: float = 30.0,
+    fps: float | None = None,
+    params: dict | None = None,
+    quiet: bool = False,
+) -> LiveResult:
+    """Replay the sequence ``root`` through the three nodes as a live camera rig, looping.
+
+    The replay plays the MoBo sequence at ``fps`` (default FPS; the recording's rate,
+    e.g. 60 for the shared capture) for ``seconds`` of playback, looping; the
+    synchronizer matches the sets; the tracker keeps the newest set
+    (``process_every_set`` false, as for live cameras), from the reference's first row
+    (joints.csv or ground_truth.csv, started again at each loop: ``on_time_jump``), with
+    ``params`` (tracker parameters, e.g. model, background_sets) added.  Returns what
+    the tracker processed and skipped, its CPU time and memory, how soon its first
+    estimate came, and the error of what it published against the reference.
+    """
+    from .bench import TRUTHS, find_sequence
+
+    root, out = Path(root), Path(out)
+    subject, walk, cameras = find_sequence(root)
+    truth_path = next((root / f for f in TRUTHS if (root / f).is_file()), None)
+    if truth_path is None:
+        raise InputError(f"{root}: no {' or '.join(TRUTHS)} to start from and compare with")
+    calib_path = root / "calibration.yaml"
+    fps = FPS if fps is None else float(fps)
+    truth = read_joints(truth_path)
+    MoboSequence(root, subject, walk, cameras)  # refuses a sequence it cannot play
+    out.mkdir(parents=True, exist_ok=True)
+    result_csv = out / "live.csv"
+    result_csv.unlink(missing_ok=True)
+    logs = out / "logs"
+    logs.mkdir(exist_ok=True)
+    tracker_params = {"model": "full", **(params or {})}
+    _compile_sample_loops(
+        load_calibration(calib_path).select(cameras),
+        truth.positions[0],
+        str(tracker_params["model"]),
+        tuple(tracker_params.get("measurements") or ()) or _default_measurements(tracker_params),
+    )
+    domain = 10 + (os.getpid() % 80)
+    env = loopback_environment(domain)
+    args = _live_args(root, subject, walk, cameras, truth_path, result_csv, fps, tracker_params)
+    procs: dict[str, subprocess.Popen] = {}
+    first = float("nan")
+    try:
+        t0 = time.monotonic()
+        _start_nodes(args, env, logs, procs)
+        _wait_for_graph(cameras, domain, CONNECT_TIMEOUT, procs)
+        started = time.monotonic()
+        start_up = started - t0
+        cpu0, _ = _proc_figures(procs["tracker"].pid)  # its start-up: imports, loops loaded
+        if not quiet:
+            print(f"live replay running for {seconds:.0f} s at {fps:g} sets/s", file=sys.stderr)
+        while time.monotonic() < started + seconds:
+            if procs["tracker"].poll() is not None:
+                raise InputError(
+                    f"the tracker node exited (status {procs['tracker'].returncode}); see "
+                    f"{logs / 'tracker.log'}"
+                )
+            if first != first and result_csv.is_file() and result_csv.stat().st_size > 0:
+                if len(result_csv.read_text().splitlines()) > 1:
+                    first = time.monotonic() - started
+            time.sleep(0.1)
+        played = time.monotonic() - started
+        cpu, rss = _proc_figures(procs["tracker"].pid)
+    finally:
+        stop_nodes(procs.values())
+    rows, mean, worst = _rows_error(result_csv, truth)
+    skipped = 0
+    for line in (logs / "tracker.log").read_text().splitlines():
+        if "sets processed," in line:
+            try:
+                skipped = int(line.split("sets processed, ", 1)[1].split(" skipped", 1)[0])
+            except ValueError:
+                pass
+    return LiveResult(
+        seconds=played,
+        sets_published=int(played * fps),
+        sets_processed=rows,
+        sets_skipped=skipped,
+        start_up_s=start_up,
+        first_estimate_s=first,
+        cpu_ms_per_set=1000.0 * (cpu - cpu0) / max(rows, 1),
+        peak_rss_mb=rss,
+        mean_mm=mean,
+        worst_mm=worst,
+        log=logs / "tracker.log",
+    )
+
+
+def _live_args(root, subject, walk, cameras, truth_path, result_csv, fps, tracker_params) -> dict:
+    """The three nodes' arguments for :func:`run_live`."""
+    calib_path = root / "calibration.yaml"
+    return {
+        "synchronizer": ros_param("cameras", cameras) + ros_param("wait_for_subscribers", 1),
+        "tracker": ["--params-file", str(calib_path)]
+        + ros_param("initial_pose", truth_path)
+        + ros_param("output_csv", result_csv)
+        + ros_param("fps", fps)
+        + ros_param("progress_period", 1.0)
+        + [a for k, v in tracker_params.items() for a in ros_param(k, v)],
+        "replay": ["--params-file", str(calib_path)]
+        + ros_param("mobo_root", root)
+        + ros_param("subject", subject)
+        + ros_param("walk", walk)
+        + ros_param("fps", fps)
+        + ros_param("loop", True)
+        + ros_param("start_paused", True)
+        + ros_param("wait_for_subscribers", 1),
+    }
+
+
+def _default_measurements(params: dict) -> tuple:
+    from .settings import default_measurements
+
+    return tuple(default_measurements(str(params.get("model", "full"))))

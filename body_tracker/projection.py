@@ -39,7 +39,7 @@ want them (template capture, drawing, tests).
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from functools import lru_cache
 
 import numpy as np
@@ -60,6 +60,20 @@ class Sampling:
     max_across: int = 8
     min_along: int = 3
     min_across: int = 2
+
+    def spaced(self, factor: float) -> Sampling:
+        """These densities with the samples ``factor`` times farther apart.
+
+        The counts' limits are kept: 2 reads about a quarter of a large limb's interior
+        samples and half its silhouette samples.
+        """
+        if factor == 1.0:
+            return self
+        return replace(
+            self,
+            edge_spacing=self.edge_spacing * factor,
+            area_spacing=self.area_spacing * factor,
+        )
 
 
 @dataclass

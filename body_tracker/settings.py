@@ -7,7 +7,8 @@ is made from this table:
 
 - :class:`~body_tracker.tracker.TrackerConfig` and its sub-configs
   (:class:`~body_tracker.prior.PriorConfig`, :class:`~body_tracker.recovery.RecoveryConfig`)
-  take their defaults from it (:func:`default`) and are built by :func:`config_from`;
+  take their defaults from it (:func:`default`) and are built by
+  :func:`body_tracker.tracker.config_from`;
 - ``body-tracker track``'s options (:func:`body_tracker.cli.add_tracker_options`);
 - the tracker node's parameter declarations (:mod:`body_tracker.nodes.tracker`);
 - validation (:meth:`Setting.check`: one line naming the setting);
@@ -36,21 +37,25 @@ from dataclasses import dataclass
 import math
 import os
 import sys
-from typing import TYPE_CHECKING, Any
+from typing import Any
 
 import numpy as np
 
-from .background import FOREGROUND_THRESHOLD
 from .body import JOINT_LIMITS, MODEL_NAMES
 from .errors import InputError
 from .likelihood import DEFAULT_LAMBDAS
-from .measurements import EXPOSURES, MEASUREMENTS, THESIS_MEASUREMENTS
 from .resampling import SCHEMES
-from .shape import SHAPES
 from .topics import SYNCHRONIZED
 
-if TYPE_CHECKING:
-    from .tracker import TrackerConfig
+# Choices and defaults that the image modules define, written out so that the schema (and the
+# filter, the prior and the nodes' parameter checks with it) loads no image code;
+# test/test_settings.py holds each to its module's own.
+MEASUREMENTS = ("edge", "ridge", "background", "template", "coverage")  # measurements.py
+THESIS_MEASUREMENTS = MEASUREMENTS[:4]  # measurements.py: the thesis's four
+EXPOSURES = ("gain", "thesis")  # measurements.py
+SHAPES = ("stature", "fit")  # shape.py
+FOREGROUND_THRESHOLD = 0.08  # background.py
+
 
 GROUPS = ("tracker", "node")
 BOOL_STYLES = ("flag", "negated", "onoff")
@@ -207,10 +212,11 @@ def default_measurements(model: str) -> tuple[str, ...]:
     """The measurements used when none are named.
 
     walking and full: the thesis's four and coverage (the two-sided silhouette holds the
-    arms and survives a light drop behind a pole on the synthetic stress suite, README,
-    "Accuracy"; on the real capture, with the full model's islands and the backward
-    pass, it keeps stacked legs and an arm inside the torso from costing nothing, README,
-    "Coverage for the full model"); the others edge and background (coverage would nearly
+    arms and survives a light drop behind a pole on the synthetic stress suite,
+    docs/experiments/coverage.md, *Coverage for the walking model*; on the real capture,
+    with the full model's islands and the backward pass, it keeps stacked legs and an arm
+    inside the torso from costing nothing, docs/experiments/coverage.md, *Coverage for the
+    full model*); the others edge and background (coverage would nearly
     double their cost per particle for little gain).
     """
     if model in ("walking", "full"):
@@ -220,12 +226,14 @@ def default_measurements(model: str) -> tuple[str, ...]:
 
 # The final weights' power by body model where ``temper`` is 0: the full model (arms that
 # reach and wave, poses the temporal prior knows little of) keeps more particles in play;
-# the walking models are better with plain weighting (README, "Real footage").
+# the walking models are better with plain weighting (docs/experiments/capture.md,
+# *Tempered weights*).
 TEMPER = {"full": 0.3}
 
 # The particles by body model where ``particles`` is 0: the full model's 26 degrees of
 # freedom (a person balancing, reaching, waving) lose a limb for good on fewer runs with
-# twice the walking models' count, at twice the time per frame (README, "Real footage");
+# twice the walking models' count, at twice the time per frame (docs/experiments/capture.md,
+# *Eighteen seeds, and the full model's particles*);
 # the walking models keep the count the synthetic suite was measured with.
 PARTICLES = {"full": 2000}
 DEFAULT_PARTICLES = 1000
@@ -236,7 +244,7 @@ def node_threads() -> int:
 
     The node shares the cores with the synchronizer and the camera drivers or a replay;
     starved, the synchronizer's best-effort image subscriptions lose images, and with
-    them whole sets (README, *Speed*).
+    them whole sets (docs/experiments/ros-graph.md, *Image subscriptions and buffers*).
     """
     return max(1, (os.cpu_count() or 1) - 1)
 
@@ -253,8 +261,8 @@ def default_temper(model: str) -> float:
 
 # The prior's adaptive noise gain by body model where ``adapt_gain`` is negative: the full
 # model (a person balancing and moving the arms, 60 frames/s) is better with the noise of
-# still joints narrowed (README, "Beyond the thesis"); the walking models keep the
-# configured sigmas, with which the synthetic suite was measured.
+# still joints narrowed (docs/experiments/capture.md, *Adaptive noise and feet*); the
+# walking models keep the configured sigmas, with which the synthetic suite was measured.
 ADAPT_GAIN = {"full": 2.0}
 
 
@@ -266,8 +274,9 @@ def default_adapt_gain(model: str) -> float:
 # The prior's damped constant velocity by body model where ``velocity`` is negative: a
 # particle's own last step, carried on, follows a person who walks steadily, but
 # overshoots one who balances and sways (the full model on the capture is better and
-# steadier from run to run with a quarter of it; README, "Real footage"); the walking
-# models keep the half with which the synthetic suite was measured.
+# steadier from run to run with a quarter of it; docs/experiments/prior.md, *A quarter of
+# the velocity for the full model*); the walking models keep the half with which the
+# synthetic suite was measured.
 VELOCITY = {"full": 0.25}
 DEFAULT_VELOCITY = 0.5
 
@@ -279,9 +288,9 @@ def default_velocity(model: str) -> float:
 
 # The limb search by body model where ``limb_search`` is auto: the full model's arms reach
 # and wave (the capture: an arm raised while the estimate's hangs, a forearm pointing the
-# wrong way), and are searched again (README, "Real footage"); the walking models' arms
-# swing about their initial pose (the arm posture prior), and the synthetic suite was
-# measured without it.
+# wrong way), and are searched again (docs/experiments/limb-search.md, *The limb search*);
+# the walking models' arms swing about their initial pose (the arm posture prior), and the
+# synthetic suite was measured without it.
 LIMB_SEARCH = {"full": "arms"}
 
 
@@ -292,16 +301,16 @@ LIMB_SEARCH = {"full": "arms"}
 # their mean, make the two passes combine better at the same particles and time, while
 # each pass on its own tracks worse (an island holds fewer particles): the forward pass
 # alone, which is what the node publishes and ``track --backward off`` writes, keeps one
-# filter (README, "Both passes, the options once more").  The walking models keep one
-# filter, with which the synthetic suite was measured.
+# filter (docs/experiments/islands.md, *Three islands where both passes run*).  The
+# walking models keep one filter, with which the synthetic suite was measured.
 ISLANDS_BOTH_WAYS = {"full": 3}
 
 
 # ``track --runs`` where it is 0, by body model: independent runs, each with a seed of its
 # own, their joints averaged (smoothing.ensemble_mean).  The full model's runs take
 # different paths through its near-equal modes on real footage, and their mean beats
-# either (README, "Runs averaged"); the walking models run once, as the synthetic suite
-# was measured.
+# either (docs/experiments/runs.md, *Runs averaged*); the walking models run once, as the
+# synthetic suite was measured.
 RUNS = {"full": 2}
 
 
@@ -683,6 +692,17 @@ SETTINGS: tuple[Setting, ...] = (
         "occlusion",
         bool_style="negated",
     ),
+    Setting(
+        "sample_spacing",
+        float,
+        1.0,
+        "the measurements' samples this many times farther apart than their defined "
+        "densities (1: as defined; 2: about a quarter of a large limb's interior samples and "
+        "half its silhouette samples, for live cameras that need the speed)",
+        "sample_spacing",
+        low=1.0,
+        high=4.0,
+    ),
     # -- priors a person obeys --------------------------------------------------------------
     Setting(
         "ground_sigma",
@@ -950,6 +970,18 @@ SETTINGS: tuple[Setting, ...] = (
         reason="a topic",
     ),
     Setting(
+        "silent_after",
+        float,
+        3.0,
+        "seconds without images from matched publishers before the image topics are "
+        "warned about and subscribed again (a killed or restarted synchronizer)",
+        low=0.1,
+        high=1e6,
+        group="node",
+        cli=None,
+        reason="live topics",
+    ),
+    Setting(
         "body_frame",
         str,
         "base_link",
@@ -1117,31 +1149,6 @@ def check_config(config: Any, section: str = "") -> None:
             value = _get(config, s.target)
         if value is not _MISSING:  # a lambdas dict may name some measurements only
             s.check(value, s.target)
-
-
-def config_from(values: Mapping[str, Any]) -> TrackerConfig:
-    """A TrackerConfig from setting name -> value; settings not given keep their defaults."""
-    from .prior import PriorConfig
-    from .recovery import RecoveryConfig
-    from .tracker import TrackerConfig
-
-    unknown = [k for k in values if k not in BY_NAME or BY_NAME[k].group != "tracker"]
-    if unknown:
-        raise InputError(f"unknown tracker setting {', '.join(unknown)}")
-    top: dict[str, Any] = {}
-    parts: dict[str, dict[str, Any]] = {s: section_defaults(s) for s in SECTIONS}
-    for name, value in values.items():
-        head, _, tail = BY_NAME[name].target.partition(".")
-        if tail:
-            parts[head][tail] = value
-        else:
-            top[head] = tuple(value) if isinstance(value, list) else value
-    return TrackerConfig(
-        **top,
-        prior=PriorConfig(**parts["prior"]),
-        recovery=RecoveryConfig(**parts["recovery"]),
-        lambdas=parts["lambdas"],
-    )
 
 
 # -- the generated files ----------------------------------------------------------------------

@@ -44,7 +44,7 @@ from dataclasses import dataclass, field, replace
 import cv2
 import numpy as np
 
-from .background import FOREGROUND_THRESHOLD
+from .background import FOREGROUND_THRESHOLD, differs
 from .body import BodyModel, build_model
 from .camera import Camera
 from .kernels import C1X, C1Y, C2X, C2Y, P0X, P0Y
@@ -89,8 +89,7 @@ def foreground(image: np.ndarray, background: np.ndarray, threshold: float) -> n
     (H, W) bool: some channel differs from the background by more than ``threshold``
     of the intensity range, opened and closed with a 3x3 square (speckle, pinholes).
     """
-    diff = np.abs(image.astype(np.int16) - background.astype(np.int16)).max(axis=2)
-    mask = (diff > threshold * 255).astype(np.uint8)
+    mask = differs(image, background, threshold).astype(np.uint8)
     k = np.ones((3, 3), np.uint8)
     mask = cv2.morphologyEx(mask, cv2.MORPH_OPEN, k)
     mask = cv2.morphologyEx(mask, cv2.MORPH_CLOSE, k)

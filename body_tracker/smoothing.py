@@ -24,7 +24,7 @@ Offline, the whole job can also be run more than once, each run with a seed of i
 :func:`ensemble_mean` averages their joints.
 
 A live node cannot do any of these without waiting for later frames, so the node publishes the
-forward estimate of each frame as it comes (README, *Offline commands*).
+forward estimate of each frame as it comes (docs/experiments/two-way.md, *The backward pass*).
 """
 
 from __future__ import annotations

@@ -466,3 +466,18 @@ class TimeJumpWatch:
         self.last = [None] * self.num_streams
         for h in self._held:
             h.clear()
+
+
+def next_live(stamps, i: int, due_ns: int) -> int:
+    """The held set a live tracker takes after set ``i``: the newest one due by ``due_ns``.
+
+    ``stamps`` (ns, ascending) are sets held while nothing was tracked (the tracker
+    node's background or automatic-start sets).  Tracking them as live sets would have
+    been tracked, each step ends at ``due_ns`` (set ``i``'s stamp plus the step's
+    duration) and takes the newest set stamped by then, or the next one where none is.
+    Returns its index (``len(stamps)`` past the end).
+    """
+    j = i + 1
+    while j + 1 < len(stamps) and stamps[j + 1] <= due_ns:
+        j += 1
+    return min(j, len(stamps))

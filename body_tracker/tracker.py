@@ -24,6 +24,7 @@ class; it imports nothing from ROS.
 
 from __future__ import annotations
 
+from collections.abc import Mapping
 from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass, field
 from itertools import zip_longest
@@ -33,7 +34,7 @@ from typing import Any
 import cv2
 import numpy as np
 
-from .background import ColourGhost, colour_ghost, person_masks
+from .background import ColourGhost, colour_ghost, differs, person_masks
 from .body import ANKLE_HEIGHT
 from .camera import Camera
 from .diagnostics import eccentricity_area, effective_sample_size
@@ -66,6 +67,8 @@ from .recovery import (
     triangulate_foreground,
 )
 from .settings import (
+    BY_NAME,
+    SECTIONS,
     check_config,
     default,
     default_islands,
@@ -76,6 +79,7 @@ from .settings import (
     section_defaults,
 )
 from .shape import ShapeFit, fit_shape, with_radius_scale
+from .timing import PhaseTimes
 from .weights import view_weights
 
 
@@ -101,6 +105,7 @@ class TrackerConfig:
     exposure: str = default("exposure")
     ghost: str = default("ghost")
     sampling: Sampling = field(default_factory=Sampling)  # code-only (settings.py says why)
+    sample_spacing: float = default("sample_spacing")  # the samples this much farther apart
     prior: PriorConfig = field(default_factory=PriorConfig)
     resampling: str = default("resampling")
     ess_threshold: float = default("ess_threshold")
@@ -126,6 +131,11 @@ class TrackerConfig:
 
     def __post_init__(self) -> None:
         self.measurements = tuple(self.measurements) or default_measurements(self.model)
+
+    @property
+    def effective_sampling(self) -> Sampling:
+        """The sample densities measured with: ``sampling`` spaced by ``sample_spacing``."""
+        return self.sampling.spaced(self.sample_spacing)
 
     @property
     def effective_particles(self) -> int:
@@ -162,6 +172,28 @@ class TrackerConfig:
                 f"lambdas: unknown measurement {', '.join(map(repr, unknown))} "
                 f"(expected {', '.join(MEASUREMENTS)})"
             )
+
+
+
+def config_from(values: Mapping[str, Any]) -> TrackerConfig:
+    """A TrackerConfig from setting name -> value; settings not given keep their defaults."""
+    unknown = [k for k in values if k not in BY_NAME or BY_NAME[k].group != "tracker"]
+    if unknown:
+        raise InputError(f"unknown tracker setting {', '.join(unknown)}")
+    top: dict[str, Any] = {}
+    parts: dict[str, dict[str, Any]] = {s: section_defaults(s) for s in SECTIONS}
+    for name, value in values.items():
+        head, _, tail = BY_NAME[name].target.partition(".")
+        if tail:
+            parts[head][tail] = value
+        else:
+            top[head] = tuple(value) if isinstance(value, list) else value
+    return TrackerConfig(
+        **top,
+        prior=PriorConfig(**parts["prior"]),
+        recovery=RecoveryConfig(**parts["recovery"]),
+        lambdas=parts["lambdas"],
+    )
 
 
 @dataclass
@@ -317,6 +349,8 @@ class Tracker:
         )
         self.frames_seen = 0
         self.last_state: np.ndarray | None = None  # the last published state
+        # where the steps' seconds went, per phase (timing.py; body-tracker bench --capture)
+        self.times = PhaseTimes()
         self._warm_up()
 
     def _warm_up(self) -> None:
@@ -326,7 +360,7 @@ class Tracker:
             self.cameras[0],
             self.model.limb_geometry(self.initial_state[None]),
             cfg.measurements,
-            cfg.sampling,
+            cfg.effective_sampling,
             cfg.occlusion,
             cfg.background_threshold,
         )
@@ -357,31 +391,13 @@ class Tracker:
     def step(self, images) -> FrameEstimate:
         """Consume one synchronised set of images (one per camera, in camera order)."""
         t0 = time.perf_counter()
-        if self.frames_seen == 0 and self.config.shape == "fit":
-            self._fit_shape(images)
-        if self.frames_seen == 0 and self.config.ghost == "person":
-            self._hold_ghosts(images)
-        frames = self.frames(images)
-        watch: dict[str, Any] = {}  # the loss watch's fields of FrameEstimate
-        if self.frames_seen == 0:
-            self._start(frames)
-            est = self.filter.estimate(self.config.top_k)
-            if self.monitor is not None:  # the known pose's support: the first reference
-                support = foreground_support(
-                    self.model, self.cameras, frames, self.initial_state, self.config.sampling
-                )
-                self.monitor.remember(support)
-                watch = dict(support=support)
-        else:
-            searched = self._search_limbs(frames)
-            est = self._step(frames)
-            if self.monitor is not None:
-                est, watch = self._watch(frames, est)
-            watch["searched"] = searched
+        with self.times.phase("step"):
+            est, watch = self._step_phases(images)
         self.frames_seen += 1
         state = self._published(est)
         self.last_state = state
-        self._release_ghosts(state)
+        with self.times.phase("ghosts"):
+            self._release_ghosts(state)
         w = self.filter.weights
         return FrameEstimate(
             index=self.frames_seen - 1,
@@ -399,6 +415,41 @@ class Tracker:
             **watch,
         )
 
+    def _step_phases(self, images) -> tuple:
+        """:meth:`step`'s work, each part timed: (the filter's estimate, the watch's fields)."""
+        phase = self.times.phase
+        with phase("start"):
+            if self.frames_seen == 0 and self.config.shape == "fit":
+                self._fit_shape(images)
+            if self.frames_seen == 0 and self.config.ghost == "person":
+                self._hold_ghosts(images)
+        with phase("pyramids"):
+            frames = self.frames(images)
+        watch: dict[str, Any] = {}  # the loss watch's fields of FrameEstimate
+        if self.frames_seen == 0:
+            with phase("start"):
+                self._start(frames)
+                est = self.filter.estimate(self.config.top_k)
+                if self.monitor is not None:  # the known pose's support: the first reference
+                    support = foreground_support(
+                        self.model,
+                        self.cameras,
+                        frames,
+                        self.initial_state,
+                        self.config.effective_sampling,
+                    )
+                    self.monitor.remember(support)
+                    watch = dict(support=support)
+            return est, watch
+        with phase("limb search"):
+            searched = self._search_limbs(frames)
+        est = self._step(frames)
+        if self.monitor is not None:
+            with phase("loss watch"):
+                est, watch = self._watch(frames, est)
+        watch["searched"] = searched
+        return est, watch
+
     def joint_spread(self) -> np.ndarray:
         """(15,) how widely the particles place each joint now.
 
@@ -414,9 +465,11 @@ class Tracker:
         return est.mean if self.config.estimate == "mean" else est.best
 
     def _step(self, frames):
-        return self.filter.step(
-            lambda states, layer: self.log_likelihood(states, frames, layer), self.config.top_k
-        )
+        with self.times.phase("filter"):  # resampling, the prior, the weights, the estimate
+            return self.filter.step(
+                lambda states, layer: self.log_likelihood(states, frames, layer),
+                self.config.top_k,
+            )
 
     def _search_limbs(self, frames) -> tuple:
         """Arms or legs the last estimate left, searched again on this frame (recovery.py)."""
@@ -439,7 +492,7 @@ class Tracker:
             if mon.boost_left == 0:
                 prior.scale = 1.0
         support = foreground_support(
-            self.model, self.cameras, frames, self._published(est), self.config.sampling
+            self.model, self.cameras, frames, self._published(est), self.config.effective_sampling
         )
         event = mon.update(self.frames_seen, support)
         spread = False
@@ -509,9 +562,10 @@ class Tracker:
                 margin_px=0.0,
                 extremities=False,
             )[0]
-            frame = self._checked(img, cam, "frame").astype(np.int16)
-            same = np.abs(frame - self.background_images[ci].astype(np.int16)).max(axis=2)
-            held = person & (same <= self.config.background_threshold * 255)
+            frame = self._checked(img, cam, "frame")
+            held = person & ~differs(
+                frame, self.background_images[ci], self.config.background_threshold
+            )
             self.held[ci] = held
             self.held_share[ci] = float(held.sum() / max(person.sum(), 1))
             self.colour_ghosts[ci] = colour_ghost(
@@ -579,22 +633,30 @@ class Tracker:
         n_limbs = len(self.model.limbs)
         static = self.model.static_weights if cfg.static_weights else self.model.shares
         out: dict[str, tuple[list, list, list]] = {m: ([], [], []) for m in cfg.measurements}
-        projs = [project_limbs(cam, geom) for cam in self.cameras]
-        # every camera's maps, the largest first: the first task of each camera, then the second
-        per_camera = [map_tasks(f, p, cfg.measurements) for f, p in zip(frames, projs)]
-        self._run([t for group in zip_longest(*per_camera) for t in group if t is not None])
+        phase = self.times.phase
+        with phase("projection"):  # the limbs in every view, and who may hide whom
+            projs = [project_limbs(cam, geom) for cam in self.cameras]
+        with phase("maps"):
+            # every camera's maps, the largest first: the first task of each camera, then the
+            # second
+            per_camera = [map_tasks(f, p, cfg.measurements) for f, p in zip(frames, projs)]
+            self._run([t for group in zip_longest(*per_camera) for t in group if t is not None])
         for c, (proj, frame) in enumerate(zip(projs, frames)):
-            if cfg.view_weights:
-                e = view_weights(static, proj.view_cosine)
-            else:
-                e = np.broadcast_to(n_limbs * static / static.sum(), (states.shape[0], n_limbs))
+            with phase("view weights"):
+                if cfg.view_weights:
+                    e = view_weights(static, proj.view_cosine)
+                else:
+                    e = np.broadcast_to(
+                        n_limbs * static / static.sum(), (states.shape[0], n_limbs)
+                    )
             got = measure(
                 frame,
                 proj,
                 cfg.measurements,
-                cfg.sampling,
+                cfg.effective_sampling,
                 cfg.occlusion,
                 self.templates[c] if self.templates else None,
+                times=self.times,
             )
             for m, (v, vis) in got.items():
                 out[m][0].append(v)
@@ -632,13 +694,15 @@ class Tracker:
         Measurement name -> (C, N, L) weighted log-likelihood of each limb in each
         camera; ``ground`` and ``arms`` -> (N,), where they are on.
         """
-        geom = self.model.limb_geometry(states)
+        with self.times.phase("projection"):
+            geom = self.model.limb_geometry(states)
         terms = {}
         for m, (values, visible, e) in self.measure(states, frames, geom).items():
-            ll = self.mappings[m].observe(
-                values, visible, learn=self._learn and layer == 0
-            )  # (C, N, L)
-            terms[m] = e * ll
+            with self.times.phase("likelihood mapping"):
+                ll = self.mappings[m].observe(
+                    values, visible, learn=self._learn and layer == 0
+                )  # (C, N, L)
+                terms[m] = e * ll
         if self.ground is not None:
             terms["ground"] = self.ground.log_prior(geom)
         if self.arms is not None:
@@ -655,7 +719,8 @@ the frames (the still-pixel mode, background.stable_background, shows less of th
 the shared treadmill capture the torso, shorts and the leg the person stands on.
 Background subtraction then calls the person's pixels there background, and the
 background measurement pushes the limbs off them: the standing leg lifts and flies off
-(README, *Offline commands*). With ``ghost: person`` the pixels of the first frame that
+(docs/experiments/ghosts.md, *The ghost held as the person*). With ``ghost: person`` the
+pixels of the first frame that
 lie inside the body model's silhouette at the initial pose (a pose known to a fraction
 of a limb's width: unwidened, the model is narrower than the person) and that the
 background does not tell from the frame (no channel differs by more than the background
@@ -679,8 +744,9 @@ person that the scene around them does not share (by colour, a shirt the colour 
 wall is scene), the light of the first frame, and an estimate that stays on the person
 (an estimate that loses a limb releases the ghost under it, and that limb's pixels read
 as before). Where the person walks off, the pixels held at the start (also the person's
-colours that match the scene there, which the median cannot tell from a ghost; README,
-*Offline commands*) pull a weak estimate back to them, and an estimate that stays there
+colours that match the scene there, which the median cannot tell from a ghost;
+docs/experiments/ghosts.md, *The ghost held as the person*) pull a weak estimate back to
+them, and an estimate that stays there
 does not release them. So ``auto`` (the default) is decided by the offline ``track``
 before its first frame: ``person`` where the person stays in place
 (:func:`initialisation.stays_in_place` over frames sampled from the whole sequence, the
@@ -758,8 +824,8 @@ class ArmPosture:
     one arm swings forward the other swings back).  Without it an arm that the images
     barely constrain (one seen against the torso or towards an occluder, one fabric over
     upper arm and forearm) drifts as the prior's random walk takes it, swings forward
-    where it swings back, or folds its forearm up to the elbow's limit (README: *Robust
-    tracking* has the stress suite's figures).
+    where it swings back, or folds its forearm up to the elbow's limit
+    (docs/experiments/stress.md, *The robust settings on the stress suite*, has the figures).
 
     Assumed: walking, arms hanging and swinging (not reaching, waving or carrying).
     """

@@ -17,8 +17,8 @@ only the view-dependent factor remains.  The thesis set its static weights from 
 reliable each limb's measurements were in its own footage (head 19, torso 0.5).
 Where that does not hold they hurt: a camouflaged head (hair against a wall of its
 colour) then outweighs everything else, and the torso, the largest and steadiest
-region, barely counts.  The README (*Beyond the thesis*) gives the accuracy with
-either on the synthetic sequences.
+region, barely counts.  docs/experiments/synthetic.md, *Equal static limb weights*, gives
+the accuracy with either on the synthetic sequences.
 """
 
 from __future__ import annotations

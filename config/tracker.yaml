@@ -119,6 +119,10 @@
     view_weights: true
     # occlusion: test samples for self-occlusion; false: ignore it
     occlusion: true
+    # sample_spacing: the measurements' samples this many times farther apart than their defined densities (1:
+    # as defined; 2: about a quarter of a large limb's interior samples and half its
+    # silhouette samples, for live cameras that need the speed) [1, 4]
+    sample_spacing: 1.0
     # ground_sigma: metres: the lower ankle stays near its height over the floor: z = 0, or where the
     # initial pose stands where its lower ankle is over 3 cm off that height (0 or inf: off)
     # [0, inf]
@@ -195,6 +199,9 @@
     overlay_particles: 10
     # input_prefix: namespace of the synchronized image topics
     input_prefix: synchronized
+    # silent_after: seconds without images from matched publishers before the image topics are warned about
+    # and subscribed again (a killed or restarted synchronizer) [0.1, 1e+06]
+    silent_after: 3.0
     # body_frame: frame of the body root (pelvis) in body_pose, TF and the URDF
     body_frame: base_link
     # joint_state_layout: joint_states holds the joint angles only (the URDF's joints; the root pose is

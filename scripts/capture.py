@@ -7,11 +7,11 @@
 
 The capture (../shared/data/pose2sim_balancing: four calibrated cameras, one person on a
 treadmill, Pose2Sim's triangulated keypoints as the reference) is imported once into
-CACHE/capture, at half size and in step (``SYNC``: README, *Offline commands*), unless
-CACHE holds that import already (its stamp, capture.json, says so).  Then one
-``body-tracker track`` per seed (the ``full`` model, the peer's first row as the initial
-pose, one thread each, ``--jobs`` at a time, the options after ``--`` added) is compared
-with the peer's keypoints.
+CACHE/capture, at half size with the import's defaults (the cameras' starts found from
+the keypoints, as a user gets them), unless CACHE holds that import already (its stamp,
+capture.json, says so).  Then one ``body-tracker track`` per seed (the ``full`` model,
+the peer's first row as the initial pose, one thread each, ``--jobs`` at a time, the
+options after ``--`` added) is compared with the peer's keypoints.
 
 Printed: per seed the mean, median and worst frame (mm) and the CPU seconds per frame;
 over the seeds the mean, median and worst of the seeds' means, the seeds whose mean is
@@ -35,7 +35,6 @@ from body_tracker.errors import InputError
 DATA = Path(__file__).resolve().parents[1].parent / "shared" / "data" / "pose2sim_balancing"
 VIDEOS = [f"cam0{k}.mp4" for k in range(1, 5)]
 CALIB, TRC = "Calib_qualisys.toml", "BalancingTrial_0-100.trc"
-SYNC = {"cam_01": 1, "cam_02": 1, "cam_03": 2, "cam_04": 1}  # cam_03 runs a frame behind
 SCALE = 0.5
 SUBJECT, WALK = "00001", "trial"
 
@@ -45,7 +44,7 @@ def import_once(data: Path, cache: Path) -> Path:
     from body_tracker.importer import ImportJob, import_footage
 
     root = cache / "capture"
-    stamp = {"data": str(data.resolve()), "sync": SYNC, "scale": SCALE}
+    stamp = {"data": str(data.resolve()), "sync": "auto", "scale": SCALE}
     stamp_file = root / "capture.json"
     if stamp_file.is_file() and json.loads(stamp_file.read_text()) == stamp:
         return root
@@ -59,7 +58,6 @@ def import_once(data: Path, cache: Path) -> Path:
             calib=data / CALIB,
             out=root,
             trc=data / TRC,
-            sync=SYNC,
             scale=SCALE,
             overwrite=True,
             notice=lambda line: print(f"# import: {line}", file=sys.stderr),
@@ -70,11 +68,13 @@ def import_once(data: Path, cache: Path) -> Path:
 
 
 def track_command(root: Path, seed: int, out: Path, frames: int | None, extra: list) -> list:
+    from body_tracker.calibration import load_calibration
+
     options = {
         "--mobo": root,
         "--subject": SUBJECT,
         "--walk": WALK,
-        "--cameras": ",".join(SYNC),
+        "--cameras": ",".join(load_calibration(root / "calibration.yaml").cameras),
         "--calib": root / "calibration.yaml",
         "--init": root / "joints.csv",
         "--model": "full",

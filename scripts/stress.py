@@ -1,6 +1,6 @@
 #!/usr/bin/env python3
 # SPDX-License-Identifier: BSD-3-Clause
-"""Render issue 8's stress suite and print the commands that track and evaluate it.
+"""Render the stress suite and print the commands that track and evaluate it.
 
     python scripts/stress.py CACHE [--seeds 1,2,3] [--frames 60] [--configs NAME,...]
                              [--particles 2000] [--model walking] [--no-render]
@@ -9,9 +9,9 @@ For every seed and configuration (see CONFIGS) the sequence is rendered into
 CACHE/NAME/seedS unless that directory already holds one rendered with the same
 options by this renderer (its stamp, stress.json, says so).  Then the
 ``body-tracker track`` and ``body-tracker eval`` command lines are printed, one pair
-per sequence, with the issue's settings (walking model, default measurements,
-2000 particles, initial pose from the first ground-truth row); this script runs no
-tracking.
+per sequence, with the suite's settings (docs/experiments/stress.md: walking model,
+default measurements, 2000 particles, initial pose from the first ground-truth row); this
+script runs no tracking.
 """
 
 from __future__ import annotations

@@ -577,3 +577,18 @@ def test_a_pass_masks_the_person_out_of_the_medians_for_the_next(walk10, tmp_pat
     kept = {c: "bgImage" for c in walk10.cameras}
     again, said = _refined_backgrounds(job, tracker, seq, run, images, kept)
     assert said == kept and all(a is b for a, b in zip(again, images))
+
+
+def test_differs_is_the_one_foreground_rule():
+    """Some channel differs by more than the threshold of the range (strictly), any dtype."""
+    from body_tracker.background import differs
+
+    bg = np.full((2, 3, 3), 100, np.uint8)
+    img = bg.copy()
+    img[0, 0, 2] = 121  # 21 > 0.08 * 255 = 20.4
+    img[0, 1, 0] = 80  # 20 below: not more than the threshold
+    img[1, 2, 1] = 0  # 100 below: no wrap-around of uint8
+    got = differs(img, bg, 0.08)
+    assert got.tolist() == [[True, False, False], [False, False, True]]
+    # the pyramids' [0, 1] intensities: the same pixels
+    assert (differs(img / 255.0, bg / 255.0, 0.08, full_scale=1.0) == got).all()

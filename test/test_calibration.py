@@ -182,6 +182,12 @@ def _example_with(**changes):
         ({"vr03_7__tsai__cx": -5000.0}, "principal point"),
         ({"cameras": ["vr03_7", "vr03_7"]}, "names 'vr03_7' twice"),
         ({"cameras": ["vr03_7", "2d"]}, "camera name '2d'"),
+        ({"cameras": ["vr03_7", "a b"]}, "camera name 'a b'"),
+        ({"cameras": ["vr03_7", "c" * 300]}, "300 characters, more than 200"),
+        ({"vr03_7__tsai__kappa1": 1e6}, "kappa1 = 1e+06 puts the image corners"),
+        ({"vr03_7__tsai__kappa1": -0.05}, "folds the distortion back"),
+        ({"vr05_7__opencv__d": [1e9, 0.0, 0.0, 0.0, 0.0]}, "distortion d = [1000000000.0"),
+        ({"vr05_7__opencv__d": [-5.0, 0.0, 0.0, 0.0, 0.0]}, "folds back"),
     ],
 )
 def test_implausible_calibrations_are_refused_by_name(tmp_path, changes, needle):
@@ -192,3 +198,32 @@ def test_implausible_calibrations_are_refused_by_name(tmp_path, changes, needle)
     camera = [c for c in ("vr03_7", "vr05_7") if any(k.startswith(c) for k in changes)]
     if camera:
         assert f"camera '{camera[0]}'" in str(e.value)
+
+
+@pytest.mark.parametrize("kappa1", [-5e-3, -4e-4, 0.0, 6e-4, 5e-3, 0.3])
+def test_lens_like_distortions_pass(kappa1):
+    assert tsai_camera(kappa1=kappa1).distortion_problem() is None
+
+
+@pytest.mark.parametrize(
+    "d", [[-0.1, 0.01, 0.0, 0.0, 0.0], [0.5, 0.2, 0.0, 0.0, 0.0], [-0.3, 0.1, 0.0, 0.0, 0.0]]
+)
+def test_lens_like_opencv_distortions_pass(d):
+    cam = tsai_camera()
+    ocv = OpenCVCamera("o", 640, 486, cam.intrinsic_matrix(), d, np.zeros(3), [0.0, 0.0, 4.0])
+    assert ocv.distortion_problem() is None
+
+
+def test_a_pose_no_camera_sees_is_refused_naming_the_camera():
+    from body_tracker.calibration import check_pose_in_views, scene_warnings
+
+    seeing, beside = tsai_camera("a"), tsai_camera("b", center=(0.0, -4.0, 1.0), target=(1, -4, 1))
+    pose = np.zeros((15, 3))
+    pose[:, 2] = np.linspace(0.1, 1.7, 15)
+    pose[3] = np.nan  # unknown joints are not asked for
+    check_pose_in_views([seeing], pose, "init.csv frame 0")
+    with pytest.raises(InputError, match=r"init.csv frame 0: camera 'b' sees none of its joints"):
+        check_pose_in_views([seeing, beside], pose, "init.csv frame 0")
+    assert scene_warnings([seeing]) == []
+    (line,) = scene_warnings([seeing, beside])
+    assert line.startswith("camera 'b': none of the world origin")

@@ -424,3 +424,262 @@ def test_the_likelihood_prefers_the_pose_on_the_images(seq):
     worst = min(change, key=change.get)
     assert worst in ("left_calf", "left_thigh") and change[worst] < -1.0, change
     assert abs(change["right_calf"]) < 0.2 * abs(change[worst]), change
+
+
+# -- frames pair by position (formats.md §1) --------------------------------------------
+
+
+def _renumber(root, cam, first: int, step: int) -> list[Path]:
+    """Give camera ``cam``'s frames numbers of its own (same order); the new paths, in order."""
+    d = _frames_dir(root, cam)
+    frames = sorted(d.glob("im22_*.jpg"))
+    moved = [(p, d / f"part_{k}") for k, p in enumerate(frames)]
+    for old, tmp in moved:
+        old.rename(tmp)
+    new = [d / f"im22_{first + k * step:08d}.jpg" for k in range(len(frames))]
+    for (_, tmp), target in zip(moved, new):
+        tmp.rename(target)
+    return new
+
+
+def test_cameras_numbering_their_frames_differently_pair_by_position(seq, tmp_path):
+    from body_tracker.mobo import MoboSequence
+
+    root = _copy(seq, tmp_path)
+    original = MoboSequence(seq.root, SUBJECT, WALK, seq.cameras)
+    firsts = [13573193, 13515360, 20000]  # as the real database's vr03_7 and vr13_7 do
+    for cam, first, step in zip(seq.cameras, firsts, (33, 34, 1)):
+        _renumber(root, cam, first, step)
+    mobo = MoboSequence(root, SUBJECT, WALK, seq.cameras)
+    assert len(mobo) == len(original)
+    for k in range(len(mobo)):  # frame k is every camera's k-th file: the same instant
+        for ours, theirs in zip(mobo.frame_files(k), original.frame_files(k)):
+            assert ours.read_bytes() == theirs.read_bytes()
+    assert mobo.numbers[seq.cameras[0]][:2] == [13573193, 13573226]
+    r = cli(
+        "mobo2bag", "--mobo", root, "--subject", SUBJECT, "--walk", WALK,
+        "--cameras", ",".join(seq.cameras), "--calib", seq.calibration_path,
+        "--out", tmp_path / "bag",
+    )  # fmt: skip
+    assert r.returncode == 0 and f"wrote {len(original)} frames" in r.stdout, r.stderr
+
+
+def test_cameras_numbered_differently_with_different_counts_are_refused_naming_the_counts(
+    seq, tmp_path
+):
+    root = _copy(seq, tmp_path)
+    a, b = seq.cameras[0], seq.cameras[1]
+    _renumber(root, a, 13573193, 33)
+    _renumber(root, b, 13515360, 33)[-1].unlink()
+    n = len(list(_frames_dir(root, a).iterdir()))
+    line = one_line_error(
+        cli(*track_args(seq, tmp_path / "r.csv", root=root)),
+        "different frame counts",
+        f"{a}: {n}",
+        f"{b}: {n - 1}",
+    )
+    assert "lacks" not in line  # with numberings of their own no frame can be named
+
+
+# -- outputs never destroy data ---------------------------------------------------------
+
+
+def _digests(paths) -> dict:
+    import hashlib
+
+    return {str(p): hashlib.sha256(Path(p).read_bytes()).hexdigest() for p in paths}
+
+
+def test_track_out_over_a_file_that_is_not_a_joints_csv_is_refused(seq, tmp_path):
+    notes = tmp_path / "notes.txt"
+    notes.write_text("frame numbers of the good takes: 3, 9\n")
+    before = _digests([notes])
+    one_line_error(
+        cli(*track_args(seq, notes, extra=["--model", "lower_body", "--particles", "10"])),
+        "--out",
+        notes,
+        "not a joints CSV",
+        "refusing to overwrite",
+    )
+    assert _digests([notes]) == before
+
+
+def _background_args(root, cameras, calib, joints, *extra):
+    return [
+        "background", "--mobo", root, "--subject", SUBJECT, "--walk", WALK,
+        "--cameras", ",".join(cameras), "--calib", calib, "--joints", joints,
+        "--count", "3", *extra,
+    ]  # fmt: skip
+
+
+def test_background_overwrite_that_fails_on_a_later_camera_keeps_every_old_image(seq, tmp_path):
+    import cv2
+
+    root = _copy(seq, tmp_path)
+    bg = root / "moboJpg" / SUBJECT / "bgImage"
+    old = sorted(p for p in bg.rglob("*") if p.is_file())
+    assert {p.parent.name for p in old} == set(seq.cameras)  # every camera has some
+    before = _digests(old)
+    late = seq.cameras[-1]  # its frames a size the calibration does not say
+    for f in _frames_dir(root, late).iterdir():
+        img = cv2.imread(str(f))
+        cv2.imwrite(str(f), cv2.resize(img, (img.shape[1] // 2, img.shape[0] // 2)))
+    args = _background_args(root, seq.cameras, seq.calibration_path, seq.truth_path)
+    one_line_error(cli(*args, "--overwrite"), late, "calibration of")
+    assert sorted(p for p in bg.rglob("*") if p.is_file()) == old  # nothing added or removed
+    assert _digests(old) == before
+    # the cameras that work are replaced, each by its one new image, nothing else left
+    r = cli(*_background_args(root, seq.cameras[:-1], seq.calibration_path, seq.truth_path),
+            "--overwrite")  # fmt: skip
+    assert r.returncode == 0, r.stderr
+    for cam in seq.cameras[:-1]:
+        assert [p.name for p in (bg / cam).iterdir()] == ["backgroundImage22_00000000.jpg"]
+    assert _digests(sorted((bg / late).iterdir())) == {
+        k: v for k, v in before.items() if Path(k).parent.name == late
+    }
+
+
+def test_background_into_a_new_root_that_fails_on_a_later_camera_leaves_nothing(seq, tmp_path):
+    import cv2
+
+    root = _copy(seq, tmp_path)
+    for f in _frames_dir(root, seq.cameras[-1]).iterdir():
+        img = cv2.imread(str(f))
+        cv2.imwrite(str(f), cv2.resize(img, (img.shape[1] // 2, img.shape[0] // 2)))
+    out = tmp_path / "out"
+    out.mkdir()
+    args = _background_args(root, seq.cameras, seq.calibration_path, seq.truth_path)
+    one_line_error(cli(*args, "--out", out), "calibration of")
+    assert list(out.iterdir()) == []  # no image, temporary file or directory left
+
+
+# -- bad input that was accepted ---------------------------------------------------------
+
+
+def _calibration_with(seq, tmp_path, cam: str, change) -> Path:
+    import yaml
+
+    doc = yaml.safe_load(Path(seq.calibration_path).read_text())
+    change(doc["/**"]["ros__parameters"][cam])
+    cal = tmp_path / "cal.yaml"
+    cal.write_text(yaml.safe_dump(doc))
+    return cal
+
+
+def _as_opencv(table: dict, d) -> None:
+    """Replace a Tsai camera's parameters by the OpenCV camera of the same pinhole, with ``d``."""
+    from body_tracker.camera import TsaiCamera
+
+    t = table["tsai"]
+    cam = TsaiCamera("c", table["image_width"], table["image_height"], **t)
+    import cv2
+
+    rvec, _ = cv2.Rodrigues(cam.rotation)
+    table.pop("tsai")
+    table["model"] = "opencv"
+    table["opencv"] = {
+        "k": [float(v) for v in cam.intrinsic_matrix().ravel()],
+        "d": [float(v) for v in d],
+        "rvec": [float(v) for v in rvec.ravel()],
+        "tvec": [float(v) for v in cam.translation],
+    }
+
+
+@pytest.mark.parametrize(
+    "case, needles",
+    [
+        ("kappa1 1e6", ("kappa1 = 1e+06", "times as far")),
+        ("kappa1 folding", ("kappa1 = -0.05", "folds the distortion back")),
+        ("opencv d 1e9", ("distortion d = [1000000000.0", "times as far")),
+        ("opencv d folding", ("distortion d = [-5.0", "folds back")),
+        ("tz 0", ("sees none of its joints", "frame 0")),
+    ],
+)
+def test_a_calibration_no_lens_or_view_could_have_is_refused(seq, tmp_path, case, needles):
+    cam = seq.cameras[1]
+    change = {
+        "kappa1 1e6": lambda t: t["tsai"].update(kappa1=1e6),
+        "kappa1 folding": lambda t: t["tsai"].update(kappa1=-0.05),
+        "opencv d 1e9": lambda t: _as_opencv(t, [1e9, 0.0, 0.0, 0.0, 0.0]),
+        "opencv d folding": lambda t: _as_opencv(t, [-5.0, 0.0, 0.0, 0.0, 0.0]),
+        "tz 0": lambda t: t["tsai"].update(tz=0.0),
+    }[case]
+    cal = _calibration_with(seq, tmp_path, cam, change)
+    extra = ["--model", "lower_body", "--particles", "10"]
+    line = one_line_error(cli(*track_args(seq, tmp_path / "r.csv", calib=cal, extra=extra)))
+    assert f"camera '{cam}'" in line, line
+    for n in needles:
+        assert n in line, line
+
+
+def test_the_same_pinhole_as_an_opencv_camera_still_loads(seq, tmp_path):
+    from body_tracker.calibration import load_calibration
+
+    cal = _calibration_with(seq, tmp_path, seq.cameras[1], lambda t: _as_opencv(t, [0.0] * 5))
+    assert load_calibration(cal).cameras[seq.cameras[1]].model == "opencv"
+
+
+def test_an_init_file_with_two_different_rows_for_a_frame_is_refused(seq, tmp_path):
+    lines = Path(seq.truth_path).read_text().splitlines()
+    again = lines[2].split(",")
+    again[0] = "0"  # frame 1's values, labelled frame 0: two rows for frame 0
+    init = tmp_path / "init.csv"
+    init.write_text("\n".join(lines + [",".join(again)]) + "\n")
+    where = f"{init}:{len(lines) + 1}"
+    for r in (
+        cli(*track_args(seq, tmp_path / "r.csv", init=init, extra=["--model", "lower_body"])),
+        cli("eval", init, seq.truth_path),
+        cli("eval", seq.truth_path, init),
+    ):
+        one_line_error(r, where, "frame 0", "different row", "line 2")
+    # the same row twice is no ambiguity
+    same = tmp_path / "same.csv"
+    same.write_text("\n".join(lines + [lines[1]]) + "\n")
+    assert cli("eval", same, seq.truth_path).returncode == 0
+
+
+def _truth_rows(seq):
+    return Path(seq.truth_path).read_text().splitlines()
+
+
+def test_eval_names_the_joints_it_leaves_out(seq, tmp_path):
+    lines = _truth_rows(seq)
+    header = lines[0].split(",")
+    keep = [i for i, h in enumerate(header) if not h.startswith("left_wrist")]
+    result = tmp_path / "r.csv"
+    result.write_text("\n".join(",".join(r.split(",")[i] for i in keep) for r in lines) + "\n")
+    r = cli("eval", result, seq.truth_path)
+    assert r.returncode == 0, r.stderr
+    first, second = r.stdout.splitlines()[:2]
+    assert f"over {len(lines) - 1} frames" in first
+    assert second == f"not in the mean: left_wrist (no value in the result {result})"
+    report = json.loads(cli("eval", result, seq.truth_path, "--json").stdout)
+    assert list(report["not_compared"]) == ["left_wrist"]
+
+
+def test_eval_of_one_frame_says_so(seq, tmp_path):
+    one = tmp_path / "one.csv"
+    one.write_text("\n".join(_truth_rows(seq)[:2]) + "\n")
+    r = cli("eval", one, seq.truth_path)
+    assert r.returncode == 0, r.stderr
+    assert "over 1 frame only (frame 0)" in r.stdout and "frames" not in r.stdout.splitlines()[0]
+
+
+def test_eval_says_why_nothing_can_be_compared(seq, tmp_path):
+    lines = _truth_rows(seq)
+    absurd = tmp_path / "absurd.csv"
+    cells = lines[1].split(",")
+    absurd.write_text("\n".join([lines[0], ",".join([cells[0]] + ["1e300"] * 45)]) + "\n")
+    one_line_error(
+        cli("eval", absurd, seq.truth_path), "45 implausible values", "pelvis_x = 1e+300"
+    )
+    late = tmp_path / "late.csv"
+    late.write_text(lines[0] + "\n" + ",".join(["100"] + cells[1:]) + "\n")
+    one_line_error(cli("eval", late, seq.truth_path), "no frame in common", "frames 100")
+    # one absurd value among good ones is left out, and said
+    one_bad = tmp_path / "one_bad.csv"
+    one_bad.write_text(
+        "\n".join([lines[0], ",".join([cells[0], "1e300"] + cells[2:])] + lines[2:])
+    )
+    r = cli("eval", one_bad, seq.truth_path)
+    assert r.returncode == 0 and "1 implausible value (more than" in r.stdout, r.stdout + r.stderr

@@ -20,7 +20,8 @@ from body_tracker.evaluation import evaluate
 from body_tracker.joints import read_joints
 
 pytestmark = [footage, pytest.mark.slow]
-IN_STEP = {"cam_01": 1, "cam_02": 1, "cam_03": 2, "cam_04": 1}  # README: scripts/sync_check.py
+# the starts the import finds (docs/experiments/sync.md, *Cameras out of step*)
+IN_STEP = {"cam_01": 1, "cam_02": 1, "cam_03": 2, "cam_04": 1}
 
 
 def test_the_automatic_start_faces_the_way_the_person_moves(tmp_path, capsys):

@@ -8,6 +8,7 @@ capture in ../shared/data/pose2sim_balancing and skip where it is absent.
 
 from __future__ import annotations
 
+import hashlib
 import itertools
 from pathlib import Path
 import tomllib
@@ -205,7 +206,10 @@ def test_synthetic_import_sizes_names_axes_and_padding(inputs, capsys):
     assert notices == [
         "body-tracker: notice: cam_b.avi is 92x128, calibration of cam_b says 96x128: video "
         "pixel (0,0) taken as calibration pixel (0,0), 4 columns padded on the right "
-        "(border replicated)"
+        "(border replicated)",
+        "body-tracker: notice: sync: every camera from its video frame 0 (the keypoints' 6 "
+        "rows are too few to find the starts from, 30 needed: taken as in step; --sync "
+        "CAM:N,... to set them)",
     ]
     cal = load_calibration(out / "calibration.yaml")
     assert list(cal.cameras) == ["cam_b", "cam_a"]
@@ -336,8 +340,11 @@ def test_different_frame_counts_keep_the_common_part(tmp_path):
     )
     assert s.frames == 4 and len(MoboSequence(tmp_path / "o", "00001", "trial", s.cameras)) == 4
     assert notes == [
-        "the videos have different frame counts (cam_a.avi: 4, cam_b.avi: 6): keeping frames 0..3"
+        "sync: every camera from its video frame 0 (no keypoints, --trc, to find the starts "
+        "from: taken as in step; --sync CAM:N,... to set them)",
+        "the videos have different frame counts (cam_a.avi: 4, cam_b.avi: 6): keeping frames 0..3",
     ]
+    assert s.sync == {"cam_a": 0, "cam_b": 0} and s.sync_how == "no keypoints"
 
 
 def test_sync_starts_each_camera_at_its_frame(tmp_path, capsys):
@@ -515,6 +522,10 @@ def _bad_cases(tmp: Path):
             ["--videos", videos, "--calib", calib, "--sync", "cam_c:1"],
             "--sync cam_c: no such camera",
         ),
+        "sync off and starts": (
+            ["--videos", videos, "--calib", calib, "--sync", "off", "--sync", "cam_a:1"],
+            "--sync off,cam_a:1: give CAM:N,... or off or auto, not several of them",
+        ),
         "offset too large": (
             ["--videos", videos, "--calib", calib, "--trc", trc, "--offset", "cam_a:40,0"],
             "--offset cam_a:40,0: at most 16 pixels",
@@ -538,6 +549,7 @@ def _bad_cases(tmp: Path):
         "subject",
         "sync syntax",
         "sync camera",
+        "sync off and starts",
         "offset too large",
     ],
 )
@@ -565,6 +577,61 @@ def test_existing_frames_need_overwrite(inputs, capsys):
     assert rc == 2 and "already holds frames (give --overwrite" in err
     assert _run(capsys, *args, "--frames", "2", "--overwrite")[0] == 0
     assert len(MoboSequence(tmp / "o", "00001", "trial", ["cam_a", "cam_b"])) == 2
+
+
+def _checksums(folder: Path) -> dict:
+    return {
+        p.relative_to(folder): hashlib.sha256(p.read_bytes()).hexdigest()
+        for p in sorted(folder.rglob("*"))
+        if p.is_file()
+    }
+
+
+@pytest.mark.parametrize("case", ["subject", "walk", "cameras", "joints only", "video folder"])
+def test_out_of_something_else_needs_overwrite(inputs, capsys, case):
+    """An OUT whose calibration.yaml or joints.csv is another sequence's is left as it was.
+
+    Refused in one line naming the file, exit 2, every file there unchanged and nothing
+    added; ``--overwrite`` imports.  The videos' own folder is refused, naming a video.
+    """
+    tmp, cams, _ = inputs
+    videos = f"{tmp / 'cam_a.avi'},{tmp / 'cam_b.avi'}"
+    args = ["--videos", videos, "--calib", str(tmp / "Calib.toml"), "--trc", str(tmp / "T.trc")]
+    out = tmp / "o"
+    first = [*args, "--out", str(out), "--frames", "2"]
+    again = [*args, "--out", str(out), "--frames", "3"]
+    says = f"{out / 'calibration.yaml'}: already exists"
+    if case == "subject":
+        again += ["--subject", "00002"]
+    elif case == "walk":
+        again += ["--walk", "other"]
+    elif case == "cameras":
+        renamed = [
+            OpenCVCamera(n, c.width, c.height, c.k, c.d, c.rvec, c.translation)
+            for n, c in zip(("left", "right"), cams)
+        ]
+        write_toml(tmp / "Other.toml", renamed)
+        again[again.index(str(tmp / "Calib.toml"))] = str(tmp / "Other.toml")
+    elif case == "joints only":
+        out.mkdir()
+        (out / "joints.csv").write_text("frame,mine\n0,1\n")
+        first = None
+        says = f"{out / 'joints.csv'}: already exists"
+    else:
+        out = tmp
+        first = None
+        again = [*args, "--out", str(tmp)]
+        says = f"{tmp / 'cam_a.avi'}: --out {tmp} is the videos' own folder"
+    if first is not None:
+        assert _run(capsys, *first)[0] == 0
+    before = _checksums(out)
+    rc, _, err = _run(capsys, *again)
+    assert rc == 2 and len(err.strip().splitlines()) == 1, err
+    assert err.startswith(f"body-tracker: error: {says}") and "--overwrite" in err, err
+    assert _checksums(out) == before
+    rc, _, err = _run(capsys, *again, "--overwrite")
+    assert rc == 0, err
+    assert (out / "calibration.yaml").is_file() and (out / "joints.csv").is_file()
 
 
 def test_trc_units_and_empty_cells(tmp_path):
@@ -625,7 +692,7 @@ def test_footage_sizes_names_and_notices(imported):
     assert len(seq) == N_FOOTAGE
     for img, cam in zip(seq.frame(0), cal.cameras.values()):
         assert img.shape == (960, 544, 3) and (cam.width, cam.height) == (544, 960)
-    assert len(notes) == 2
+    assert len(notes) == 3 and notes[2].startswith("sync: ")  # test_footage_sync_found
     for n, cam in zip(notes, ("cam01.mp4", "cam02.mp4")):
         assert (
             n.startswith(f"{cam} is 1080x1920, calibration of cam_{cam[3:5]} says 1088x1920")
@@ -640,6 +707,51 @@ def test_footage_sizes_names_and_notices(imported):
         joints.positions[0],
     )
     tracker.step(seq.frame(0))
+
+
+@footage
+def test_footage_sync_found(imported):
+    """The default import finds the capture's starts: cam_03 a frame behind the others.
+
+    The .trc's row r is video frame r + 1 of cam_01, cam_02 and cam_04 and r + 2 of
+    cam_03 (docs/experiments/sync.md, *The import finds the starts*); every camera sure of
+    it (measured 1.00, 0.81, 0.89, 1.00 with the frames scored as written, before JPEG).
+    """
+    s, notes = imported
+    assert s.sync == {"cam_01": 1, "cam_02": 1, "cam_03": 2, "cam_04": 1}
+    assert s.sync_how == "keypoints" and s.first_row == 0 and not s.sync_search.unsure
+    sure = ", ".join(f"{c} {v:.2f}" for c, v in s.sync_search.sureness.items())
+    assert notes[2] == (
+        "sync: cam_01 +1, cam_02 +1, cam_03 +2, cam_04 +1 frames (found from the keypoints; "
+        f"sureness {sure}; --sync CAM:N,... sets them, --sync off keeps every camera at 0)"
+    )
+
+
+@footage
+@pytest.mark.parametrize(
+    "sync, starts",
+    [
+        (["cam_03:1"], {"cam_01": 0, "cam_02": 0, "cam_03": 1, "cam_04": 0}),
+        (["off"], {"cam_01": 0, "cam_02": 0, "cam_03": 0, "cam_04": 0}),
+    ],
+)
+def test_footage_sync_given_or_off(tmp_path, capsys, sync, starts):
+    videos = ",".join(str(DATA / f"cam0{i}.mp4") for i in range(1, 5))
+    args = ["--videos", videos, "--calib", str(DATA / "Calib_qualisys.toml")]
+    args += ["--trc", str(DATA / "BalancingTrial_0-100.trc"), "--scale", "0.25"]
+    rc, _, err = _run(capsys, *args, "--frames", "2", "--out", str(tmp_path), "--sync", *sync)
+    assert rc == 0, err
+    said = [line for line in err.splitlines() if "notice: sync:" in line]
+    assert len(said) == 1 and ("given by --sync" if sync != ["off"] else "--sync off") in said[0]
+    got = read_image(tmp_path / "moboJpg/00001/trial/cam_03/im22_00000000.jpg").astype(float)
+    cap = cv2.VideoCapture(str(DATA / "cam03.mp4"))
+    diffs = []
+    for _ in range(4):  # cam03.mp4 is the calibration's size: no padding
+        ok, raw = cap.read()
+        small = cv2.resize(raw, got.shape[1::-1], interpolation=cv2.INTER_AREA)
+        diffs.append(np.abs(got - small.astype(float)).mean())
+    cap.release()
+    assert int(np.argmin(diffs)) == starts["cam_03"], diffs  # sequence frame 0 is that frame
 
 
 @footage
@@ -724,7 +836,8 @@ def test_footage_frames_are_the_videos_padded_on_the_right(imported):
     """
     s, _ = imported
     cap = cv2.VideoCapture(str(DATA / "cam01.mp4"))
-    ok, raw = cap.read()
+    for _ in range(s.sync["cam_01"] + 1):  # the video frame that is sequence frame 0
+        ok, raw = cap.read()
     cap.release()
     assert ok and raw.shape[1] == 1080
     got = read_image(

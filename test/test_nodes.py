@@ -329,7 +329,8 @@ def test_replay_synchronizer_tracker_publish_stamped_poses(sequence, nodes, list
     result = read_joints(result_csv)
     assert len(result) == FRAMES
     ev = evaluate(result, read_joints(seq.truth_path))
-    # issue 1's bounds for lower_body with edge and background: 40 mm mean, no frame over 100 mm
+    # the targets for lower_body with edge and background (docs/experiments/synthetic.md,
+    # *The demo*): 40 mm mean, no frame over 100 mm
     assert ev.mean_mm <= 40.0, f"mean joint error {ev.mean_mm:.1f} mm over the streamed frames"
     assert ev.max_frame_mm <= 100.0, f"worst frame {ev.max_frame_mm:.1f} mm"
     # the PoseArray of body joints carries the same positions as the CSV
@@ -988,6 +989,112 @@ def test_an_absurd_initial_pose_is_one_line(sequence):
     assert "not a plausible position" in line
 
 
+LONG = "a" * 300  # past ROS 2's 247 characters of a topic name
+
+
+def _renamed_camera(sequence, tmp_path, name: str) -> Path:
+    cal = tmp_path / "cal.yaml"
+    cal.write_text(Path(sequence.calibration_path).read_text().replace(sequence.cameras[1], name))
+    return cal
+
+
+@pytest.mark.parametrize(
+    "node, case",
+    [
+        ("synchronizer", "cameras with a space"),
+        ("synchronizer", "cameras starting with a digit"),
+        ("synchronizer", "cameras too long"),
+        ("synchronizer", "input_prefix with a space"),
+        ("synchronizer", "input_prefix too long"),
+        ("synchronizer", "output_prefix too long"),
+        ("synchronizer", "prefix and camera too long together"),
+        ("tracker", "input_prefix too long"),
+        ("tracker", "calibration camera too long"),
+        ("replay", "topic_prefix too long"),
+        ("replay", "topic_prefix with a space"),
+    ],
+)
+def test_names_ros_refuses_as_topics_are_one_line_naming_the_parameter(
+    sequence, tmp_path, node, case
+):
+    """Each once ended in rclpy's InvalidTopicNameException (a traceback, exit 1)."""
+    if node == "synchronizer":
+        params, needle = {
+            "cameras with a space": ({"cameras": ["a b", "c"]}, "parameter 'cameras'"),
+            "cameras starting with a digit": ({"cameras": ["7a", "c"]}, "parameter 'cameras'"),
+            "cameras too long": ({"cameras": [LONG, "c"]}, "parameter 'cameras'"),
+            "input_prefix with a space": ({"input_prefix": "a b"}, "parameter 'input_prefix'"),
+            "input_prefix too long": ({"input_prefix": LONG}, "parameter 'input_prefix'"),
+            "output_prefix too long": ({"output_prefix": LONG}, "parameter 'output_prefix'"),
+            "prefix and camera too long together": (
+                {"input_prefix": "p" * 100, "cameras": ["c" * 150]},
+                "parameter 'input_prefix'",
+            ),
+        }[case]
+        args = [a for k, v in params.items() for a in ros_param(k, v)]
+    elif node == "tracker":
+        if case == "input_prefix too long":
+            args, needle = _tracker_args(sequence, input_prefix=LONG), "parameter 'input_prefix'"
+        else:
+            cal = _renamed_camera(sequence, tmp_path, LONG)
+            args = ["--params-file", str(cal)] + _tracker_args(sequence)[2:]
+            needle = "parameter 'cameras'"
+    else:
+        prefix = LONG if case == "topic_prefix too long" else "a b"
+        args = (
+            ["--params-file", str(sequence.calibration_path)]
+            + ros_param("mobo_root", sequence.root)
+            + ros_param("subject", SUBJECT)
+            + ros_param("walk", WALK)
+            + ros_param("topic_prefix", prefix)
+        )
+        needle = "parameter 'topic_prefix'"
+    line = _refused(node, args, needle)
+    assert "letters, digits and '_'" in line or "characters" in line, line
+
+
+def test_a_camera_that_sees_none_of_the_initial_pose_is_one_line(sequence, tmp_path):
+    import yaml
+
+    doc = yaml.safe_load(Path(sequence.calibration_path).read_text())
+    doc["/**"]["ros__parameters"][sequence.cameras[1]]["tsai"]["tz"] = 0.0
+    cal = tmp_path / "cal.yaml"
+    cal.write_text(yaml.safe_dump(doc))
+    args = ["--params-file", str(cal)] + _tracker_args(sequence)[2:]
+    _refused("tracker", args, f"camera '{sequence.cameras[1]}' sees none of its joints")
+
+
+def test_an_initial_pose_file_with_two_rows_for_a_frame_is_one_line(sequence, tmp_path):
+    lines = Path(sequence.truth_path).read_text().splitlines()
+    init = tmp_path / "init.csv"
+    init.write_text("\n".join(lines + ["0" + lines[2][lines[2].index(",") :]]) + "\n")
+    _refused("tracker", _tracker_args(sequence, initial_pose=init), init, "frame 0", "line 2")
+
+
+@pytest.mark.parametrize("node", ["synchronizer", "tracker"])
+def test_a_stop_signal_while_a_node_still_loads_ends_it_quietly(sequence, node):
+    """Ctrl-C while the node's module imports rclpy, NumPy, OpenCV: status 0, no traceback.
+
+    The executables start through body_tracker.launcher, as node_command does; the
+    imports take about a second, so 0.2-0.6 s falls inside them (later, the node is
+    built and the signal stops it as any other: status 0 as well).
+    """
+    args = _tracker_args(sequence) if node == "tracker" else []
+    for delay in (0.2, 0.4, 0.6):
+        p = subprocess.Popen(
+            node_command(node, args),
+            stdout=subprocess.PIPE,
+            stderr=subprocess.STDOUT,
+            text=True,
+            env=os.environ,
+        )
+        time.sleep(delay)
+        p.send_signal(signal.SIGINT)
+        out, _ = p.communicate(timeout=120)
+        assert p.returncode == 0, (delay, out)
+        assert "Traceback" not in out and "KeyboardInterrupt" not in out, (delay, out)
+
+
 def test_a_bag_that_does_not_match_the_cameras_is_one_line(sequence, tmp_path):
     from body_tracker.bag import write_mobo_bag
 
@@ -1087,7 +1194,7 @@ def test_a_stop_signal_while_a_node_is_built_lets_it_finish_and_close(tmp_path):
     assert "Traceback" not in out.stderr, out.stderr
 
 
-# -- the README's hand-start recipe ----------------------------------------------------------
+# -- the hand-start recipe (README, *By hand, in three shells*) ------------------------------
 
 
 def test_the_readme_recipe_works_as_written(sequence, nodes, listener, tmp_path):

@@ -5,7 +5,7 @@ import numpy as np
 import pytest
 
 from body_tracker.errors import InputError
-from body_tracker.joints import HEADER, JointsAppender, read_joints
+from body_tracker.joints import HEADER, JointsAppender, check_joints_output, read_joints
 from body_tracker.paths import (
     check_distinct_outputs,
     check_output_dir,
@@ -40,6 +40,20 @@ def test_appender_refuses_other_files_and_leaves_them(tmp_path):
     empty.write_text("")
     JointsAppender(empty).close()
     assert empty.read_text() == ",".join(HEADER) + "\n"
+
+
+def test_replacing_a_file_that_is_not_a_joints_csv_is_refused(tmp_path):
+    path = tmp_path / "r.csv"
+    assert check_joints_output(path, "--out") is False  # missing: written
+    path.write_text(",".join(HEADER) + ",note\n0," + ",".join(["1.0"] * 45) + ",x\n")
+    assert check_joints_output(path, "--out") is True  # extra columns: still one
+    with pytest.raises(InputError, match="refusing to append"):
+        check_joints_output(path, append=True)  # its rows would not line up
+    for text in ("frame,x\n1,2\n", "notes\n", "\x89PNG"):
+        path.write_text(text)
+        with pytest.raises(InputError, match=r"--out .*r.csv: exists and is not a joints CSV"):
+            check_joints_output(path, "--out")
+        assert path.read_text() == text
 
 
 def test_output_checks(tmp_path):

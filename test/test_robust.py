@@ -1,5 +1,5 @@
 # SPDX-License-Identifier: BSD-3-Clause
-"""Priors a person obeys (the ground) and loss detection with recovery (issue 8)."""
+"""Priors a person obeys (the ground), loss detection and recovery: docs/experiments/stress.md."""
 
 from conftest import tsai_camera
 import numpy as np

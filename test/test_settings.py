@@ -15,8 +15,8 @@ from body_tracker.cli import build_parser, tracker_config
 from body_tracker.errors import InputError
 from body_tracker.prior import PriorConfig
 from body_tracker.recovery import RecoveryConfig
-from body_tracker.settings import NODE_SETTINGS, SETTINGS, TRACKER_SETTINGS, config_from, default
-from body_tracker.tracker import TrackerConfig
+from body_tracker.settings import NODE_SETTINGS, SETTINGS, TRACKER_SETTINGS, default
+from body_tracker.tracker import TrackerConfig, config_from
 
 REPO = Path(__file__).resolve().parents[1]
 CODE_ONLY = {"sampling", "prior.sigmas"}  # settings.py's docstring gives the reasons
@@ -298,3 +298,29 @@ def test_the_node_declares_every_setting_with_its_schema():
     bad = Parameters(_FakeNode({"measurements": ["edge", "nope"]}))
     with pytest.raises(InputError, match="parameter 'measurements': unknown nope"):
         declare_setting(bad, settings.setting("measurements"))
+
+
+def test_the_schemas_written_out_choices_are_the_modules_own():
+    """settings.py writes out what the image modules define, so that it imports none of them."""
+    from body_tracker import background, measurements, settings, shape
+
+    assert settings.MEASUREMENTS == measurements.MEASUREMENTS
+    assert settings.THESIS_MEASUREMENTS == measurements.THESIS_MEASUREMENTS
+    assert settings.EXPOSURES == measurements.EXPOSURES
+    assert settings.SHAPES == shape.SHAPES
+    assert settings.FOREGROUND_THRESHOLD == background.FOREGROUND_THRESHOLD
+
+
+def test_the_filter_and_the_schema_load_no_image_code():
+    """The filter knows nothing of images: importing it (or the settings) loads no OpenCV."""
+    import subprocess
+    import sys
+
+    for module in ("body_tracker.filter", "body_tracker.settings", "body_tracker.prior"):
+        code = (
+            f"import sys, {module}; "
+            "bad = [m for m in ('cv2', 'scipy', 'numba', 'rclpy') if m in sys.modules]; "
+            "print(','.join(bad))"
+        )
+        r = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True)
+        assert r.returncode == 0 and r.stdout.strip() == "", (module, r.stdout, r.stderr)

@@ -41,7 +41,7 @@ def plain(tmp_path_factory):
 
 @pytest.fixture(scope="module")
 def occluded(tmp_path_factory):
-    """The issue's scene: a pole in one view, and the light halving at frame STEP."""
+    """The stress suite's scene: a pole in one view, and the light halving at frame STEP."""
     return render(tmp_path_factory, "occluded", Stress(occluder=OCCLUDED, light_step=(STEP, 0.5)))
 
 

@@ -451,3 +451,54 @@ def test_held_messages_are_bounded():
         TimeJumpWatch(1, confirm=0)
     with pytest.raises(ValueError):
         TimeJumpWatch(1, confirm=3, hold=2)
+
+
+def test_next_live_takes_the_newest_held_set_a_step_reaches():
+    """Held sets tracked as live ones: after each step the newest set due by its end."""
+    from body_tracker.timesync import next_live
+
+    stamps = [0, 10, 20, 30, 40, 50]
+    assert next_live(stamps, 0, 5) == 1  # none due yet: the next one
+    assert next_live(stamps, 0, 10) == 1
+    assert next_live(stamps, 0, 35) == 3  # 10, 20 and 30 are due: the newest, 30
+    assert next_live(stamps, 3, 1000) == 5  # the last held set is always tracked
+    assert next_live(stamps, 5, 1000) == 6  # past the end
+    # a walk through: steps of 25 ns track 0, 20, 40, 50 (the last)
+    i, order = 0, []
+    while i < len(stamps):
+        order.append(stamps[i])
+        i = next_live(stamps, i, stamps[i] + 25)
+    assert order == [0, 20, 40, 50]
+
+
+def test_the_tracker_node_catches_up_on_held_sets_as_live_tracking_would():
+    """Held sets: all of them with process_every_set, else the newest due after each step."""
+    from types import SimpleNamespace
+
+    pytest.importorskip("rclpy")
+    from body_tracker.nodes.tracker import TrackerNode
+
+    held = [(k * 10**8, None, None) for k in range(10)]  # ten sets 0.1 s apart
+
+    def run(every: bool, step_s: float):
+        node = SimpleNamespace(process_every_set=every, stats={"skipped": 0})
+        done = []
+
+        def track(stamp, msgs, images):
+            done.append(stamp // 10**8)
+            clock[0] += step_s
+
+        TrackerNode._catch_up(node, held, track)
+        return done, node.stats["skipped"]
+
+    import body_tracker.nodes.tracker as mod
+
+    clock = [0.0]
+    real = mod.time.monotonic
+    mod.time.monotonic = lambda: clock[0]
+    try:
+        assert run(True, 0.25) == (list(range(10)), 0)
+        assert run(False, 0.25) == ([0, 2, 4, 6, 8, 9], 4)  # 0.25 s steps: every 2nd or so
+        assert run(False, 0.05) == (list(range(10)), 0)  # faster than the sets: every one
+    finally:
+        mod.time.monotonic = real

@@ -6,6 +6,13 @@
   than Fast DDS's default 512 KB shared-memory segment and its default socket
   buffers, so without the sizes below they travel as UDP fragments and a burst of
   frames loses most of them; here the segment holds several frames per participant.
+  With ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST, rmw_fastrtps adds a default shared-memory
+  and UDP transport of its own to these.  Kept on shared memory: user traffic on UDP alone
+  (a defaultUnicastLocatorList on 127.0.0.1) lost no image either, but took about 58
+  datagrams per 1 MB image and twice the publisher's CPU, and it recovered from
+  synchronizer restarts no better.  What a killed process leaves in /dev/shm the
+  nodes clean up themselves (body_tracker.rosenv: remove_stale_segments,
+  release_orphaned_ports).
 -->
 <profiles xmlns="http://www.eprosima.com/XMLSchemas/fastRTPS_Profiles">
   <transport_descriptors>

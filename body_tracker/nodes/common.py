@@ -9,6 +9,7 @@ once per topic and kind, counted, and skipped.
 
 from __future__ import annotations
 
+import collections
 import os
 import re
 import signal
@@ -22,8 +23,10 @@ from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescriptor
 import rclpy
 from rclpy.exceptions import (
+    InvalidHandle,
     InvalidParameterTypeException,
     InvalidParameterValueException,
+    InvalidTopicNameException,
     ParameterUninitializedException,
 )
 from rclpy.executors import (
@@ -31,15 +34,19 @@ from rclpy.executors import (
     MultiThreadedExecutor,
     SingleThreadedExecutor,
 )
+from rclpy.expand_topic_name import expand_topic_name
 from rclpy.node import Node
 from rclpy.parameter import Parameter
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 from rclpy.signals import SignalHandlerOptions
+from rclpy.validate_topic_name import validate_topic_name
 
 from ..calibration import Calibration, calibration_from_parameters, check_camera_names
 from ..camera import TsaiCamera
 from ..errors import InputError
+from ..rosenv import release_orphaned_ports, remove_stale_segments
 from ..settings import Setting
+from ..topics import camera_topic
 
 _TYPE_NAMES = {
     Parameter.Type.BOOL: "a boolean",
@@ -261,6 +268,79 @@ def calibration_from_node(params: Parameters, cameras_default=None) -> Calibrati
     return calibration_from_parameters(table, "parameters")
 
 
+#: The longest topic name ROS 2 takes once expanded (rmw's 255 characters less 8 for DDS).
+MAX_TOPIC_LENGTH = 247
+TOPIC_RULE = (
+    "ROS 2 topic names are '/'-separated tokens of letters, digits and '_', no token "
+    f"starting with a digit, at most {MAX_TOPIC_LENGTH} characters once expanded"
+)
+_RESOLVE_ERROR = re.compile(r"failed to resolve name: (.*?)(?:, at /|$)")
+
+
+def _shown(name: str) -> str:
+    return name if len(name) <= 60 else f"{name[:40]}...{name[-12:]} ({len(name)} characters)"
+
+
+def topic_name_error(node: Node, name: str) -> str | None:
+    """Why ROS 2 would refuse topic ``name`` for ``node``, or None when it takes it.
+
+    rclpy's own rules: :func:`rclpy.validate_topic_name.validate_topic_name` for the
+    name as given, then the node's expansion and remapping
+    (:meth:`rclpy.node.Node.resolve_topic_name`), which also bounds the length.
+    """
+    try:
+        validate_topic_name(name)
+    except InvalidTopicNameException as e:
+        first = str(e).splitlines()[0].removeprefix("Invalid topic name: ")
+        return first.rstrip(":")
+    try:
+        node.resolve_topic_name(name)
+    except RuntimeError as e:  # rclpy's RCLError
+        m = _RESOLVE_ERROR.search(str(e))
+        why = m.group(1) if m else str(e).splitlines()[0]
+        if "length" in why:
+            full = expand_topic_name(name, node.get_name(), node.get_namespace())
+            return f"{len(full)} characters once expanded, more than {MAX_TOPIC_LENGTH}"
+        return why
+    return None
+
+
+def check_camera_topic_names(
+    node: Node,
+    cameras,
+    prefix: str,
+    prefix_parameter: str,
+    leaves=("image_raw",),
+    *,
+    cameras_parameter: str = "cameras",
+    absolute: bool = False,
+) -> None:
+    """Refuse, naming the parameter, topics ``<prefix>/<camera>/<leaf>`` ROS 2 would refuse.
+
+    Checked before the node creates any of them, so that a bad ``prefix_parameter`` or
+    camera name (``cameras_parameter``) is one line, not rclpy's exception.
+    ``absolute`` as in :func:`body_tracker.topics.camera_topic`.
+    """
+    tokens = [t for t in prefix.strip("/").split("/") if t]
+    if tokens:
+        why = topic_name_error(node, "/".join(tokens))
+        if why:
+            raise InputError(
+                f"parameter '{prefix_parameter}': {_shown(prefix)!r} is not a valid topic "
+                f"namespace ({why}; {TOPIC_RULE})"
+            )
+    for cam in cameras:
+        for leaf in leaves:
+            topic = camera_topic(cam, leaf, prefix, absolute=absolute)
+            why = topic_name_error(node, topic)
+            if why:
+                blame = prefix_parameter if tokens else cameras_parameter
+                raise InputError(
+                    f"parameter '{blame}': camera {_shown(cam)!r} gives topic {_shown(topic)!r}, "
+                    f"which ROS 2 refuses ({why}; {TOPIC_RULE})"
+                )
+
+
 class OnceLog:
     """Logs a problem once per (topic, kind), counts every occurrence."""
 
@@ -322,6 +402,217 @@ class RateLimitedLog:
         return True
 
 
+def _message_id(info) -> tuple:
+    """What tells one message from another: its publisher and that publisher's sequence number."""
+    gid = info.get("publisher_gid") if isinstance(info, dict) else None
+    seq = info.get("publication_sequence_number") if isinstance(info, dict) else None
+    if seq is None and isinstance(info, dict):
+        seq = info.get("source_timestamp")
+    return (tuple(gid["data"]) if isinstance(gid, dict) and "data" in gid else None, seq)
+
+
+class SilentInputs:
+    """Subscriptions with matched publishers that deliver nothing: told, and made again.
+
+    A subscription can have matched publishers and still receive nothing: a publisher
+    killed stays matched until its participant's lease runs out (about 20 s), and one
+    restarted beside it can stay unheard, as when Fast DDS removed this process's
+    shared-memory input port while it listened (taking it for a dead process's):
+    writers then fill a new port nobody reads.  ``check`` (on a timer) finds the topics
+    whose subscription has a matched publisher but has heard nothing for
+    ``silent_after`` seconds (since the last message, the subscription or a publisher
+    joining), warns once per silence in one line naming them, and makes their
+    subscriptions again, then again after twice as long each time (at most
+    ``MAX_WAIT`` s) while the silence lasts.  Each check also looks for such a removed
+    port and releases its lock (:func:`body_tracker.rosenv.release_orphaned_ports`,
+    told in its own line), then makes every subscription again at once, which opens
+    the port afresh.  The subscription replaced stays until its successor is matched, so
+    that nothing an idle but healthy publisher sends meanwhile is lost (it goes
+    ``GRACE`` seconds after that: the publishers match the new one a little later than
+    it matches them); a message both deliver is passed on once (told apart by
+    publisher and sequence number).  The first message after a silence is told at
+    INFO, with how long it lasted.
+
+    ``create(i, callback)`` makes topic i's subscription with ``callback(msg, info)``
+    (or returns None: not subscribed for now); ``on_message(i, msg)`` gets each message.
+    """
+
+    MAX_WAIT = 60.0
+    GRACE = 1.0  # seconds a replaced subscription stays once its successor is matched
+    KEEP_IDS = 64  # message ids remembered per topic, to drop the copy a second subscription gets
+
+    def __init__(self, node: Node, topics, create, on_message, silent_after: float, what="images"):
+        self.node = node
+        self.topics = list(topics)
+        self._create = create
+        self._on_message = on_message
+        self.silent_after = float(silent_after)
+        self.what = what
+        self.period = max(0.05, min(0.5, self.silent_after / 4))
+        n = len(self.topics)
+        now = time.monotonic()
+        self.subs: list = [None] * n
+        self._old: list = [None] * n  # a replaced subscription, kept until its successor matches
+        self._old_since = [now] * n
+        self._heard: list[float | None] = [None] * n
+        self._ref = [now] * n  # silence counts from here (subscribed, a publisher joined)
+        self._count = [0] * n  # matched publishers at the last check
+        self._wait = [self.silent_after] * n
+        self._silent: list[float | None] = [None] * n  # when the current silence began
+        self._tries = [0] * n
+        self._recovered: list = []  # (topic index, seconds, re-subscriptions), told by check
+        self._ids: list[collections.deque] = [collections.deque() for _ in range(n)]
+        self._id_sets: list[set] = [set() for _ in range(n)]
+        self._tick: float | None = None
+        self.resubscriptions = 0
+        self._lock = threading.Lock()  # the state _deliver shares
+        self._edit = threading.Lock()  # making and dropping subscriptions (check's own thread)
+
+    def subscribe(self, i: int) -> None:
+        """Make topic i's subscription now (at start, or for other QoS), dropping the old ones."""
+        with self._edit:
+            for old in (self._old[i], self.subs[i]):
+                if old is not None:
+                    self.node.destroy_subscription(old)
+            self._old[i] = None
+            self.subs[i] = self._create(i, self._callback(i))
+            with self._lock:
+                self._ref[i] = time.monotonic()
+
+    def silent(self) -> list[str]:
+        """The topics silent now (matched publishers, nothing for ``silent_after``)."""
+        with self._lock:
+            return [t for t, s in zip(self.topics, self._silent) if s is not None]
+
+    def _callback(self, i: int):
+        return lambda msg, info: self._deliver(i, msg, info)
+
+    def _deliver(self, i: int, msg, info) -> None:
+        key = _message_id(info)
+        with self._lock:
+            if key[1] is not None:
+                if key in self._id_sets[i]:
+                    return  # the copy the other subscription of this topic delivered
+                self._ids[i].append(key)
+                self._id_sets[i].add(key)
+                if len(self._ids[i]) > self.KEEP_IDS:
+                    self._id_sets[i].discard(self._ids[i].popleft())
+            now = time.monotonic()
+            self._heard[i] = now
+            began = self._silent[i]
+            if began is not None:
+                self._recovered.append((i, now - began, self._tries[i]))
+                self._silent[i] = None
+                self._tries[i] = 0
+                self._wait[i] = self.silent_after
+        self._on_message(i, msg)
+
+    def check(self) -> None:
+        """Find the silent topics; warn, subscribe again, tell recoveries (a timer's callback).
+
+        On a multi-threaded executor, best on a timer of its own callback group, so that it
+        runs beside a callback of the node's that takes long.
+        """
+        with self._edit:
+            self._check()
+
+    def _check(self) -> None:
+        now = time.monotonic()
+        # the executor was held up: what was sent meanwhile may still wait in the reader
+        late = self._tick is not None and now - self._tick > max(2 * self.period, 1.0)
+        self._tick = now
+        newly, again = [], []
+        # this node's shared-memory input port removed under it: nothing can arrive until it is
+        # opened afresh, which its lock prevents; released, every subscription is made again now
+        released = release_orphaned_ports()
+        if released:
+            for i, sub in enumerate(self.subs):
+                if sub is not None:
+                    with self._lock:
+                        self._ref[i] = now
+                    self._resubscribe(i, now)
+        for i, sub in enumerate(self.subs):
+            old = self._old[i]
+            if old is not None:
+                # the successor matched as many publishers: they match it a little later (what
+                # they send before is lost to it), so the old one goes after GRACE seconds
+                if sub is None or old.get_publisher_count() == 0:
+                    self._retire(i)
+                elif sub.get_publisher_count() < max(1, old.get_publisher_count()):
+                    self._old_since[i] = now
+                elif now - self._old_since[i] >= self.GRACE:
+                    self._retire(i)
+            if sub is None:
+                continue
+            n = sub.get_publisher_count()
+            with self._lock:
+                if late:
+                    self._ref[i] = now
+                if n > self._count[i]:  # a publisher joined: it gets silent_after of its own
+                    self._ref[i] = now
+                    self._wait[i] = self.silent_after
+                self._count[i] = n
+                if n == 0:
+                    continue
+                heard = self._heard[i]
+                last = self._ref[i] if heard is None else max(self._ref[i], heard)
+                if now - last < self._wait[i]:
+                    continue
+                if self._silent[i] is None:
+                    self._silent[i] = last
+                    newly.append((i, now - last, heard is None))
+                else:
+                    again.append(i)
+                self._tries[i] += 1
+                self._ref[i] = now
+                self._wait[i] = min(2 * self._wait[i], self.MAX_WAIT)
+            self._resubscribe(i, now)
+        with self._lock:
+            recovered, self._recovered = self._recovered, []
+        log = self.node.get_logger()
+        if released:
+            log.warning(
+                f"shared-memory input port{'s' if len(released) > 1 else ''} "
+                f"{', '.join(map(str, released))} of this node removed while it listened "
+                "(Fast DDS took it for a dead process's): nothing sent to it arrived, and Fast "
+                "DDS could not open it again ('open_and_lock_file failed') while the old "
+                "listener held its lock; lock released, subscribing again to open it afresh"
+            )
+        if newly:
+            longest = max(s for _, s, _ in newly)
+            since = " since subscribing" if all(never for *_, never in newly) else ""
+            log.warning(
+                f"{', '.join(self.topics[i] for i, _, _ in newly)}: publishers matched but no "
+                f"{self.what} for {longest:.1f} s{since} (silent_after {self.silent_after:g} s): "
+                "the publisher stopped, was killed (it stays matched until its lease runs "
+                "out) or its connection broke when it restarted; subscribing again, and again "
+                "while it lasts"
+            )
+        for i in again:
+            log.debug(f"{self.topics[i]}: still silent; subscribing again ({self._tries[i]})")
+        if recovered:
+            longest = max(s for _, s, _ in recovered)
+            tries = max(k for *_, k in recovered)
+            log.info(
+                f"{', '.join(self.topics[i] for i, _, _ in recovered)}: {self.what} arrive "
+                f"again after {longest:.1f} s of silence (subscribed again "
+                f"{tries} time{'s' if tries != 1 else ''})"
+            )
+
+    def _resubscribe(self, i: int, now: float) -> None:
+        """Make topic i's subscription again, keeping the old one until the new one matches."""
+        fresh = self._create(i, self._callback(i))
+        self._retire(i)
+        self._old[i], self._old_since[i] = self.subs[i], now
+        self.subs[i] = fresh
+        self.resubscriptions += 1
+
+    def _retire(self, i: int) -> None:
+        if self._old[i] is not None:
+            self.node.destroy_subscription(self._old[i])
+            self._old[i] = None
+
+
 def diagnostic(node: Node, name: str, level: int, message: str, values: dict) -> DiagnosticArray:
     arr = DiagnosticArray()
     arr.header.stamp = node.get_clock().now().to_msg()
@@ -343,7 +634,9 @@ def run(factory, args=None, threads: int = 2) -> int:
     """Start a node, spin it until Ctrl-C, SIGTERM or its own end, clean up; exit status.
 
     An InputError while the node starts (a bad parameter, a missing bag) and arguments
-    rcl cannot parse (a broken params file) are one line on stderr and status 2.
+    rcl cannot parse (a broken params file) are one line on stderr and status 2.  Before
+    rclpy starts, the shared-memory segments of Fast DDS processes that died are removed
+    (:func:`body_tracker.rosenv.remove_stale_segments`).
 
     A stop signal only sets a flag that the spin loop reads (within 0.1 s).  It never
     raises: an exception thrown into the main thread at an arbitrary point could leave
@@ -356,6 +649,8 @@ def run(factory, args=None, threads: int = 2) -> int:
     still publish).  A node ends itself by setting ``done`` (``exit_at_end``,
     ``exit_after``).  A second stop signal ends the process at once (status 130).
     """
+    # a node killed (SIGKILL) leaves its shared-memory segments behind: the dead ones go first
+    stale = [n for n in remove_stale_segments() if not n.endswith("_el")]
     try:
         _init(args)
     except InputError as e:
@@ -372,12 +667,22 @@ def run(factory, args=None, threads: int = 2) -> int:
     code = 0
     try:
         node = factory()
+        if stale:
+            node.get_logger().info(
+                f"removed {len(stale)} shared-memory segment{'s' if len(stale) != 1 else ''} "
+                "of ended processes (Fast DDS leaves them behind a process killed)"
+            )
         executor = (
             MultiThreadedExecutor(num_threads=threads) if threads > 1 else SingleThreadedExecutor()
         )
         executor.add_node(node)
         while not _STOP.is_set() and rclpy.ok() and not getattr(node, "done", False):
-            executor.spin_once(timeout_sec=0.1)
+            try:
+                executor.spin_once(timeout_sec=0.1)
+            except InvalidHandle:
+                # a callback on another thread destroyed an entity (a subscription made again,
+                # SilentInputs) while this one gathered the work: gather it again without it
+                continue
         code = getattr(node, "exit_code", 0)
     except InputError as e:
         print(f"{_name(factory)}: error: {e}", file=sys.stderr)

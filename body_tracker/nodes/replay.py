@@ -42,7 +42,13 @@ from ..bag import (
 )
 from ..errors import InputError
 from ..mobo import MoboSequence
-from .common import Parameters, calibration_from_node, reliable_qos, run
+from .common import (
+    Parameters,
+    calibration_from_node,
+    check_camera_topic_names,
+    reliable_qos,
+    run,
+)
 
 
 def _message_class(msgtype: str | None):
@@ -84,6 +90,7 @@ class ReplayNode(Node):
         walk = p.declare("walk", "slowWalk", "MoBo walk")
         fps = p.declare("fps", 30.0, "MoBo frame rate", low=0.001, high=10000.0)
         prefix = p.declare("topic_prefix", "", "namespace for the MoBo topics")
+        check_camera_topic_names(self, [], prefix, "topic_prefix")
         write_bag = p.declare(
             "write_bag", "", "write the MoBo sequence to this rosbag2, then play it"
         )
@@ -125,6 +132,14 @@ class ReplayNode(Node):
         self.reader: BagReader | None = None
         if root:
             calib = calibration_from_node(p)
+            check_camera_topic_names(
+                self,
+                list(calib.cameras),
+                prefix,
+                "topic_prefix",
+                ("image_raw", "camera_info"),
+                absolute=True,
+            )
             seq = MoboSequence(root, subject, walk, list(calib.cameras))
             if write_bag:
                 summary = write_mobo_bag(

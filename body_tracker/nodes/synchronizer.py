@@ -22,6 +22,12 @@ Memory is bounded: ``queue_size`` images per camera in the matcher (the oldest
 overflow first, warned once per camera with the likely cause), ``queue_size``
 formed sets held for subscribers (``wait_for_subscribers``), ``queue_size`` held-back
 images per camera while a time jump is being confirmed.
+
+A camera topic whose publishers are matched but that delivers nothing for
+``silent_after`` seconds (a replay or driver restarted and not heard) is warned about
+and subscribed again, then again at growing intervals while the silence lasts
+(:class:`body_tracker.nodes.common.SilentInputs`); the images arriving again are told
+at INFO.
 """
 
 from __future__ import annotations
@@ -37,6 +43,7 @@ from rclpy.qos import ReliabilityPolicy
 from sensor_msgs.msg import Image
 
 from ..bag import ns_to_stamp, stamp_to_ns
+from ..calibration import check_camera_names
 from ..errors import InputError
 from ..timesync import ApproximateTimeSync, TimeJumpWatch
 from ..topics import SYNCHRONIZED, camera_topic
@@ -47,6 +54,8 @@ from .common import (
     OnceLog,
     Parameters,
     RateLimitedLog,
+    SilentInputs,
+    check_camera_topic_names,
     diagnostic,
     input_reliability,
     reliable_qos,
@@ -73,6 +82,7 @@ class SynchronizerNode(Node):
         )
         if not self.cameras or len(set(self.cameras)) != len(self.cameras):
             raise InputError("parameter 'cameras': give distinct camera names")
+        check_camera_names(self.cameras, "parameter 'cameras'")
         slop = p.declare(
             "slop", 0.010, "largest spread of stamps in a set, seconds", low=0.0, high=10.0
         )
@@ -138,6 +148,9 @@ class SynchronizerNode(Node):
         out_prefix = p.declare(
             "output_prefix", SYNCHRONIZED, "namespace of the synchronized topics"
         )
+        # before any topic is made: a bad name is one line, not rclpy's exception
+        check_camera_topic_names(self, self.cameras, in_prefix, "input_prefix")
+        check_camera_topic_names(self, self.cameras, out_prefix, "output_prefix")
         period = int(max(0.0, 1e9 / fps - 2e9 * jitter)) if fps > 0 else 0
         self.sync = ApproximateTimeSync(
             len(self.cameras), round(slop * 1e9), queue, min_period_ns=period
@@ -167,12 +180,16 @@ class SynchronizerNode(Node):
         self._subscribed_since = None
         if self.wait_for:
             self.create_timer(0.05, self._flush)
-        self._subs: list = [None] * len(self.inputs)
         self._reliability: list = [None] * len(self.inputs)  # what each subscription asks
         self._incomplete_told = False
+        # matched but silent camera topics (a restarted replay or driver unheard): subscribed again
+        self.silence = SilentInputs(
+            self, self.inputs, self._input_subscription, self._on_image, self.silent_after
+        )
         self._subscribe_inputs()
         if self.input_mode == "auto":  # publishers come and go: follow what they offer
             self.create_timer(0.5, self._subscribe_inputs)
+        self.create_timer(self.silence.period, self.silence.check)
         self.create_timer(1.0, self._diagnostics)
         self.get_logger().info(
             f"matching {', '.join(self.inputs)} within {slop * 1000:.1f} ms "
@@ -195,22 +212,8 @@ class SynchronizerNode(Node):
             want = input_reliability(self.input_mode, offered)
             if want is None or want == self._reliability[i]:
                 continue
-            if self._subs[i] is not None:
-                self.destroy_subscription(self._subs[i])
-            self._subs[i] = self.create_subscription(
-                Image,
-                topic,
-                lambda m, i=i: self._on_image(i, m),
-                volatile_qos(want, self._queue),
-                # auto: a publisher this subscription cannot match is followed within the
-                # poll, not warned about by rclpy (reliable: its warning says what is wrong)
-                event_callbacks=(
-                    SubscriptionEventCallbacks(incompatible_qos=lambda _event: None)
-                    if self.input_mode == "auto"
-                    else None
-                ),
-            )
             before, self._reliability[i] = self._reliability[i], want
+            self.silence.subscribe(i)
             if self.input_mode == "auto":
                 why = (
                     "reliable (every publisher offers it)"
@@ -219,6 +222,24 @@ class SynchronizerNode(Node):
                 )
                 again = "" if before is None else " again: what its publishers offer changed"
                 self.get_logger().info(f"{topic}: subscribed {why}{again}")
+
+    def _input_subscription(self, i: int, callback):
+        """Camera topic i's subscription, with the reliability chosen for it (None: none yet)."""
+        if self._reliability[i] is None:
+            return None
+        return self.create_subscription(
+            Image,
+            self.inputs[i],
+            callback,
+            volatile_qos(self._reliability[i], self._queue),
+            # auto: a publisher this subscription cannot match is followed within the
+            # poll, not warned about by rclpy (reliable: its warning says what is wrong)
+            event_callbacks=(
+                SubscriptionEventCallbacks(incompatible_qos=lambda _event: None)
+                if self.input_mode == "auto"
+                else None
+            ),
+        )
 
     def _on_image(self, i: int, msg: Image) -> None:
         stamp = stamp_to_ns(msg.header.stamp)
@@ -338,6 +359,7 @@ class SynchronizerNode(Node):
             "images_held_back": held,
             "stray_images": strays,
             "problems": self.problems.total(),
+            "resubscriptions": self.silence.resubscriptions,
         }
         names = {
             ReliabilityPolicy.RELIABLE: "reliable",

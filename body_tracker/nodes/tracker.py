@@ -35,6 +35,13 @@ stamps followed by normal ones): ``time_jump_images`` images in a row older than
 topic's last (each newer than the one before) restart tracking; ``on_time_jump``
 chooses between re-initialising from the initial pose and keeping the last estimate.
 Each restart is logged, the first three and then at most one a minute.
+
+Image topics whose publishers are matched but that deliver nothing for ``silent_after``
+seconds (a synchronizer killed, or restarted and not heard:
+:class:`body_tracker.nodes.common.SilentInputs`) are warned about in one line naming
+them and subscribed again, then again at growing intervals while the silence lasts;
+the images arriving again are told at INFO, and /diagnostics counts the
+re-subscriptions.
 """
 
 from __future__ import annotations
@@ -43,6 +50,7 @@ import collections
 from dataclasses import replace
 import queue
 import threading
+import time
 from types import SimpleNamespace
 from typing import Any
 
@@ -50,6 +58,7 @@ import cv2
 from diagnostic_msgs.msg import DiagnosticArray
 from geometry_msgs.msg import Pose, PoseArray, PoseStamped, TransformStamped
 import numpy as np
+from rclpy.callback_groups import MutuallyExclusiveCallbackGroup
 from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 from sensor_msgs.msg import CameraInfo, Image, JointState
@@ -64,6 +73,7 @@ except ImportError:
 from ..background import METHODS, backgrounds_from_sets, estimate_method
 from ..bag import optical_frame, stamp_to_ns
 from ..body import JOINT_NAMES, build_model
+from ..calibration import check_pose_in_views, scene_warnings
 from ..errors import InputError
 from ..fitting import fit_body
 from ..imagemsg import ImageError, bgr_to_image_fields, image_to_bgr
@@ -80,10 +90,10 @@ from ..measurements import NEEDS_BACKGROUND
 from ..mobo import read_image
 from ..overlay import draw_pose
 from ..paths import check_output_dir, check_output_file
-from ..settings import SETTINGS, TRACKER_SETTINGS, config_from, default_measurements, node_threads
-from ..timesync import TimeJumpWatch
+from ..settings import SETTINGS, TRACKER_SETTINGS, default_measurements, node_threads
+from ..timesync import TimeJumpWatch, next_live
 from ..topics import OVERLAY, camera_topic
-from ..tracker import Tracker
+from ..tracker import Tracker, config_from
 from ..urdf import angle_dofs, model_urdf
 from .common import (
     OK,
@@ -91,7 +101,9 @@ from .common import (
     OnceLog,
     Parameters,
     RateLimitedLog,
+    SilentInputs,
     calibration_from_node,
+    check_camera_topic_names,
     declare_setting,
     diagnostic,
     reliable_qos,
@@ -201,8 +213,11 @@ class TrackerNode(Node):
                     "needs 'backgrounds' (one image per camera) or 'background_sets'"
                 )
             joints0, where = None, "the auto initialisation"
+            for line in scene_warnings(cams):  # no pose known: the origin region must be seen
+                self.get_logger().warning(f"calibration: {line}")
         else:
             joints0, where = self._initial_joints(init_file, init_frame, v["initial_joints"])
+            check_pose_in_views(cams, joints0, where)
         needs_bg = self.auto or any(m in NEEDS_BACKGROUND for m in config.measurements)
         # sets still to hold before the backgrounds are estimated from them (background_sets)
         self._bg_wanted = bg_sets if needs_bg else 0
@@ -267,6 +282,10 @@ class TrackerNode(Node):
 
         self.cameras = [c.name for c in cams]
         self.topics = [camera_topic(c, "image_raw", prefix) for c in self.cameras]
+        # before any topic is made: a bad name is one line, not rclpy's exception
+        check_camera_topic_names(self, self.cameras, prefix, "input_prefix")
+        check_camera_topic_names(self, self.cameras, "", "cameras", ("camera_info",))
+        check_camera_topic_names(self, self.cameras, OVERLAY, "cameras")
         self.problems = OnceLog(self)
         self.joint_state_layout = v["joint_state_layout"]
         self.body_frame = v["body_frame"]
@@ -332,10 +351,18 @@ class TrackerNode(Node):
         )
         # replaying at any rate must not drop sets: the reader keeps up to max_queued_sets
         depth = min(self.max_queued, 1000) if self.process_every_set else 10
-        for i, topic in enumerate(self.topics):
-            self.create_subscription(
-                Image, topic, lambda m, i=i: self._on_image(i, m), reliable_qos(depth)
-            )
+        # matched but silent image topics (a restarted synchronizer unheard): told, made again
+        self.silence = SilentInputs(
+            self,
+            self.topics,
+            lambda i, callback: self.create_subscription(
+                Image, self.topics[i], callback, reliable_qos(depth)
+            ),
+            self._on_image,
+            v["silent_after"],
+        )
+        for i in range(len(self.topics)):
+            self.silence.subscribe(i)
             self.create_subscription(
                 CameraInfo,
                 camera_topic(self.cameras[i], "camera_info"),
@@ -381,6 +408,9 @@ class TrackerNode(Node):
         )
         self._writer.start()
         self.create_timer(1.0, self._publish_diagnostics)
+        # its own group: the check runs beside a callback of the others that takes long
+        own = MutuallyExclusiveCallbackGroup()
+        self.create_timer(self.silence.period, self.silence.check, callback_group=own)
         progress = v["progress_period"]
         if progress > 0:
             self.create_timer(progress, self._log_progress)
@@ -634,8 +664,10 @@ class TrackerNode(Node):
             self.tracker = self._new_tracker()
             self.robot_description = model_urdf(self.tracker.model, base_link=self.body_frame)
             self.pub_description.publish(String(data=self.robot_description))
-        for item in held:
-            self._after_backgrounds(*item)
+            self._catch_up(held, self._track)
+        else:  # the automatic start holds its own sets: every one goes to it
+            for item in held:
+                self._after_backgrounds(*item)
 
     def _active(self) -> Tracker:
         """The tracker; there is one once the initial pose is known (initial_pose auto)."""
@@ -696,8 +728,27 @@ class TrackerNode(Node):
         )
         self.robot_description = model_urdf(self._active().model, base_link=self.body_frame)
         self.pub_description.publish(String(data=self.robot_description))
-        for item in held:
-            self._track(*item)
+        self._catch_up(held, self._track)
+
+    def _catch_up(self, held: list, track) -> None:
+        """Track held sets (the backgrounds' or the automatic start's), the first one first.
+
+        With ``process_every_set`` every one; live, as the node tracks the sets that
+        arrive: after each step the newest held set whose stamp the step's own duration
+        has reached (the next one at least), the others counted as skipped.  So the first
+        estimate comes one step after the sets are held, not one step per held set.
+        """
+        stamps = [item[0] for item in held]
+        i = 0
+        while i < len(held):
+            t0 = time.monotonic()
+            track(*held[i])
+            if self.process_every_set:
+                i += 1
+                continue
+            j = next_live(stamps, i, stamps[i] + int((time.monotonic() - t0) * 1e9))
+            self.stats["skipped"] += j - i - 1
+            i = j
 
     def _track(self, stamp: int, msgs, images) -> None:
         try:
@@ -836,6 +887,8 @@ class TrackerNode(Node):
             )
             cause = self._incomplete_cause
         values["problems"] = self.problems.total()
+        values["resubscriptions"] = self.silence.resubscriptions
+        silent = self.silence.silent()
         level, message = OK, "tracking"
         if est is not None:
             values.update(
@@ -855,6 +908,9 @@ class TrackerNode(Node):
             message = f"estimating the backgrounds: {len(self._bg_held)} of {self._bg_wanted} held"
         else:
             level, message = WARN, "waiting for synchronized image sets"
+        if silent:
+            level = max(level, WARN)
+            message += f"; publishers matched but silent: {', '.join(silent)}"
         if self.problems.total():
             level = max(level, WARN)
             message += f"; {self.problems.total()} bad messages skipped"

@@ -1,7 +1,7 @@
 # SPDX-License-Identifier: BSD-3-Clause
 """Synthetic CMU-MoBo-style sequences: the project's embedded default data.
 
-:func:`synthesize` writes a complete MoBo directory (../shared/spec/formats.md §1), a Tsai
+:func:`synthesize` writes a complete MoBo directory (docs/formats.md §1), a Tsai
 calibration file (§2) and the ground-truth joints (§3) of a person walking through a
 cluttered room seen by three calibrated cameras.  Everything follows from ``seed``
 (numpy Generators only), so the same seed gives byte-identical files.

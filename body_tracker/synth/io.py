@@ -1,7 +1,7 @@
 # SPDX-License-Identifier: BSD-3-Clause
 """Writing a rendered plan as a MoBo directory: :func:`synthesize`.
 
-:func:`synthesize` writes a complete MoBo directory (../shared/spec/formats.md §1), a
+:func:`synthesize` writes a complete MoBo directory (docs/formats.md §1), a
 Tsai calibration file (§2) and the ground-truth joints (§3): background images first,
 then every frame of every camera, each exposed with fresh sensor noise from the
 sensor stream (the second child of ``SeedSequence(seed)``).
