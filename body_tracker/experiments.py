@@ -27,6 +27,12 @@ The experiments (:data:`SECTIONS`):
   thesis's full body (the 16-DOF ``walking`` model of Table 1.1) and the project's
   ``full`` model (4.5.2).
 
+Three checks say why the thesis settings differ where they do: the prior check (with
+4.4: the thesis's diffusion at today's positional sigma, :data:`PRIOR_CHECK`), the ground
+check (with 4.2: background and template alone with today's ground contact prior,
+:data:`GROUND_CHECK`) and the weights check (with 4.5: the torso and head with equal
+static limb weights, :data:`WEIGHTS_CHECK`).
+
 It writes to ``--out``: ``report.md`` (a table per figure, the thesis's claim beside
 ours and one line on where they agree or differ), ``runs.csv`` (one row per run),
 ``frames.csv`` (per frame), ``curves.csv`` (the cumulative weight curves),
