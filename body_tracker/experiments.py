@@ -2127,6 +2127,35 @@ def _setting_text(v: Any) -> str:
     return f"{v:g}" if isinstance(v, float) else str(v)
 
 
+
+# the columns of a row of the thesis's settings beside today's defaults (4.2, 4.4)
+PAIR_HEAD = [
+    f"{st}: {col}"
+    if col == "legs mm"
+    else col
+    for st in ("thesis", "today")
+    for col in ("legs mm", "lost at", "pelvis", "ecc.", "ESS")
+]
+
+
+def _pair_cells(th, df) -> list:
+    """The cells of :data:`PAIR_HEAD` for the two settings' rows (``-`` where one is missing)."""
+    cells: list = []
+    for r in (th, df):
+        cells += (
+            [
+                _seeds_text(r, "legs_mm"),
+                _lost(r),
+                _n(r.v("pelvis_height_bias_mm"), 0),
+                _n(r.v("eccentricity_area"), 3),
+                _pct(r.v("ess_fraction")),
+            ]
+            if r is not None
+            else ["-"] * 5
+        )
+    return cells
+
+
 def _pair(rows: dict[str, Row], key: str) -> tuple[Row | None, Row | None]:
     return rows.get(key.format(st="thesis")), rows.get(key.format(st="defaults"))
 
@@ -2248,23 +2277,8 @@ def _section_4_2(rows: dict[str, Row], picks: list[dict], meta: dict, out: Path)
         for lam in LAMBDAS[m]:
             th, df = _pair(rows, f"4.2/{{st}}/{m}/{lam:g}")
             cells = [f"{lam:g}" + (" (thesis)" if math.isclose(lam, THESIS_LAMBDA[m]) else "")]
-            for r in (th, df):
-                cells += (
-                    [
-                        _seeds_text(r, "legs_mm"),
-                        _lost(r),
-                        _n(r.v("pelvis_height_bias_mm"), 0),
-                        _n(r.v("eccentricity_area"), 3),
-                        _pct(r.v("ess_fraction")),
-                    ]
-                    if r is not None
-                    else ["-"] * 5
-                )
-            lines.append(cells)
-        head = ["lambda"]
-        for st in ("thesis", "today"):
-            head += [f"{st}: legs mm", "lost at", "pelvis", "ecc.", "ESS"]
-        t += _table(head, lines)
+            lines.append(cells + _pair_cells(th, df))
+        t += _table(["lambda", *PAIR_HEAD], lines)
         pk = {p["settings"]: p for p in picks if p["measurement"] == m}
         t.append(f"**Thesis**: {THESIS_SAYS[m]}")
         t.append("")
@@ -2568,23 +2582,8 @@ def _section_4_4(rows: dict[str, Row], meta: dict, out: Path) -> list[str]:
         lb = _combo_label(ms)
         th, df = _pair(rows, f"4.4/{{st}}/{lb}")
         cells = [lb]
-        for r in (th, df):
-            cells += (
-                [
-                    _seeds_text(r, "legs_mm"),
-                    _lost(r),
-                    _n(r.v("pelvis_height_bias_mm"), 0),
-                    _n(r.v("eccentricity_area"), 3),
-                    _pct(r.v("ess_fraction")),
-                ]
-                if r is not None
-                else ["-"] * 5
-            )
-        lines.append(cells)
-    head = ["measurements"]
-    for st in ("thesis", "today"):
-        head += [f"{st}: legs mm", "lost at", "pelvis", "ecc.", "ESS"]
-    t += _table(head, lines)
+        lines.append(cells + _pair_cells(th, df))
+    t += _table(["measurements", *PAIR_HEAD], lines)
     by_count = []
     for size in range(1, 5):
         cells = [str(size)]
