@@ -20,6 +20,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 import json
+import math
 import os
 from pathlib import Path
 import signal
@@ -438,7 +439,7 @@ def run_live(
                     f"the tracker node exited (status {procs['tracker'].returncode}); see "
                     f"{logs / 'tracker.log'}"
                 )
-            if first != first and result_csv.is_file() and result_csv.stat().st_size > 0:
+            if math.isnan(first) and result_csv.is_file():  # the first row after the header
                 if len(result_csv.read_text().splitlines()) > 1:
                     first = time.monotonic() - started
             time.sleep(0.1)
